@@ -1,0 +1,693 @@
+//! The `Bitmap`: a labelled occupancy grid over an oriented rectangle (thesis section C.2).
+
+use crate::error::{LemonError, Result};
+use crate::geom::{min_area_rect, point_in_polygon, Point, Pose};
+use crate::robot::RobotConfig;
+use serde::{Deserialize, Serialize};
+
+/// Label flag: at least one obstacle point lies in the pixel (or a forbidden zone covers it).
+pub const OBSTACLE: u8 = 1;
+/// Label flag: free pixel next to an obstacle pixel.
+pub const BOUNDARY: u8 = 2;
+/// Label flag: free pixel that the robot can clean from its start pose.
+pub const REACHABLE: u8 = 4;
+/// Label flag: pixel swept by a brush along the final path.
+pub const CLEANED: u8 = 8;
+/// Label flag: pixel where the robot centre can stand (clearance >= half width), connected
+/// to the start pose.
+pub const CENTER_OK: u8 = 16;
+
+/// Largest grid accepted, in pixels (about 1.6 GB of working memory at the limit).
+pub const MAX_PIXELS: usize = 60_000_000;
+
+/// A zone the robot must not enter, given by the operator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum ForbiddenZone {
+    /// A disc.
+    Circle {
+        /// Centre.
+        center: Point,
+        /// Radius (m).
+        radius: f64,
+    },
+    /// A simple polygon (vertices in order).
+    Polygon {
+        /// Vertices.
+        vertices: Vec<Point>,
+    },
+}
+
+/// Labelled grid over an oriented rectangle of the map frame.
+#[derive(Debug, Clone)]
+pub struct Bitmap {
+    /// World position of the corner of pixel (0, 0).
+    pub origin: Point,
+    /// Direction of the grid's x axis in the world frame (rad).
+    pub angle: f64,
+    /// Pixel size (m).
+    pub res: f64,
+    /// Number of columns.
+    pub width: usize,
+    /// Number of rows (row 0 at the bottom).
+    pub height: usize,
+    labels: Vec<u8>,
+    /// Manhattan distance (pixels) from each pixel to the nearest obstacle pixel (figure C-2).
+    pub manhattan: Vec<u32>,
+    /// Euclidean distance (m) from each pixel centre to the nearest obstacle pixel centre.
+    pub clearance: Vec<f32>,
+    cos_a: f64,
+    sin_a: f64,
+}
+
+impl Bitmap {
+    fn empty(origin: Point, angle: f64, res: f64, width: usize, height: usize) -> Result<Self> {
+        if width == 0 || height == 0 {
+            return Err(LemonError::EmptyMap("the map has no extent".into()));
+        }
+        let n = width.checked_mul(height).unwrap_or(usize::MAX);
+        if n > MAX_PIXELS {
+            return Err(LemonError::MapTooLarge { width, height, limit: MAX_PIXELS });
+        }
+        let (sin_a, cos_a) = angle.sin_cos();
+        Ok(Self {
+            origin,
+            angle,
+            res,
+            width,
+            height,
+            labels: vec![0; n],
+            manhattan: Vec::new(),
+            clearance: Vec::new(),
+            cos_a,
+            sin_a,
+        })
+    }
+
+    /// Builds the grid from obstacle points: the enclosing rectangle of least area (so of
+    /// least memory) is chosen, grown by a margin of two pixels, and every pixel holding a
+    /// point becomes OBSTACLE, as do the pixels all around the border.
+    pub fn from_points(points: &[Point], res: f64) -> Result<Self> {
+        if !(res.is_finite() && res > 0.0) {
+            return Err(LemonError::InvalidParameter {
+                name: "resolution".into(),
+                reason: format!("must be a positive number of metres per pixel, got {res}"),
+            });
+        }
+        if points.len() < 2 {
+            return Err(LemonError::EmptyMap(format!(
+                "need at least two obstacle points, got {}",
+                points.len()
+            )));
+        }
+        let rect = min_area_rect(points);
+        let margin = 2.0 * res;
+        let (s, c) = rect.angle.sin_cos();
+        let origin = Point::new(
+            rect.origin.x - margin * c + margin * s,
+            rect.origin.y - margin * s - margin * c,
+        );
+        let width = ((rect.width + 2.0 * margin) / res).ceil() as usize + 1;
+        let height = ((rect.height + 2.0 * margin) / res).ceil() as usize + 1;
+        let mut bm = Self::empty(origin, rect.angle, res, width, height)?;
+        for p in points {
+            if let Some((i, j)) = bm.world_to_pixel(p) {
+                let k = bm.idx(i, j);
+                bm.labels[k] |= OBSTACLE;
+            }
+        }
+        bm.frame_border();
+        Ok(bm)
+    }
+
+    /// Builds an axis-aligned grid from an occupancy image (`true` = obstacle), row 0 at
+    /// the top as in image files; the map origin is the image's bottom-left corner.
+    pub fn from_occupancy_rows(rows_top_down: &[Vec<bool>], res: f64) -> Result<Self> {
+        if !(res.is_finite() && res > 0.0) {
+            return Err(LemonError::InvalidParameter {
+                name: "scale".into(),
+                reason: format!("must be a positive number of metres per pixel, got {res}"),
+            });
+        }
+        let height = rows_top_down.len();
+        let width = rows_top_down.first().map(|r| r.len()).unwrap_or(0);
+        let mut bm = Self::empty(Point::new(0.0, 0.0), 0.0, res, width, height)?;
+        for (r, row) in rows_top_down.iter().enumerate() {
+            let j = height - 1 - r;
+            for (i, &occ) in row.iter().enumerate().take(width) {
+                if occ {
+                    let k = bm.idx(i, j);
+                    bm.labels[k] |= OBSTACLE;
+                }
+            }
+        }
+        bm.frame_border();
+        Ok(bm)
+    }
+
+    fn frame_border(&mut self) {
+        for i in 0..self.width {
+            let a = self.idx(i, 0);
+            let b = self.idx(i, self.height - 1);
+            self.labels[a] |= OBSTACLE;
+            self.labels[b] |= OBSTACLE;
+        }
+        for j in 0..self.height {
+            let a = self.idx(0, j);
+            let b = self.idx(self.width - 1, j);
+            self.labels[a] |= OBSTACLE;
+            self.labels[b] |= OBSTACLE;
+        }
+    }
+
+    /// Marks every pixel whose centre lies in the zone as OBSTACLE.
+    pub fn add_forbidden(&mut self, zone: &ForbiddenZone) -> Result<()> {
+        match zone {
+            ForbiddenZone::Circle { center, radius } => {
+                if !(radius.is_finite() && *radius > 0.0 && center.x.is_finite() && center.y.is_finite()) {
+                    return Err(LemonError::InvalidParameter {
+                        name: "forbid circle".into(),
+                        reason: "centre must be finite and radius positive".into(),
+                    });
+                }
+                self.fill_where(|p| p.dist(center) <= *radius);
+            }
+            ForbiddenZone::Polygon { vertices } => {
+                if vertices.len() < 3 || vertices.iter().any(|v| !v.x.is_finite() || !v.y.is_finite()) {
+                    return Err(LemonError::InvalidParameter {
+                        name: "forbid polygon".into(),
+                        reason: "needs at least three finite vertices".into(),
+                    });
+                }
+                self.fill_where(|p| point_in_polygon(p, vertices));
+            }
+        }
+        Ok(())
+    }
+
+    fn fill_where(&mut self, inside: impl Fn(&Point) -> bool) {
+        for j in 0..self.height {
+            for i in 0..self.width {
+                if inside(&self.pixel_center(i, j)) {
+                    let k = self.idx(i, j);
+                    self.labels[k] |= OBSTACLE;
+                }
+            }
+        }
+    }
+
+    /// Linear index of pixel (i, j).
+    #[inline]
+    pub fn idx(&self, i: usize, j: usize) -> usize {
+        j * self.width + i
+    }
+
+    /// Labels of pixel (i, j).
+    #[inline]
+    pub fn label(&self, i: usize, j: usize) -> u8 {
+        self.labels[self.idx(i, j)]
+    }
+
+    /// All labels, row-major from the bottom row.
+    pub fn labels(&self) -> &[u8] {
+        &self.labels
+    }
+
+    /// Sets a flag on pixel (i, j).
+    #[inline]
+    pub fn set_flag(&mut self, i: usize, j: usize, flag: u8) {
+        let k = self.idx(i, j);
+        self.labels[k] |= flag;
+    }
+
+    /// Clears a flag on every pixel.
+    pub fn clear_flag_everywhere(&mut self, flag: u8) {
+        for l in self.labels.iter_mut() {
+            *l &= !flag;
+        }
+    }
+
+    /// Map-frame coordinates expressed in the grid frame (m).
+    #[inline]
+    pub fn to_local(&self, p: &Point) -> (f64, f64) {
+        let dx = p.x - self.origin.x;
+        let dy = p.y - self.origin.y;
+        (dx * self.cos_a + dy * self.sin_a, -dx * self.sin_a + dy * self.cos_a)
+    }
+
+    /// Grid-frame coordinates (m) expressed in the map frame.
+    #[inline]
+    pub fn to_world(&self, u: f64, v: f64) -> Point {
+        Point::new(
+            self.origin.x + u * self.cos_a - v * self.sin_a,
+            self.origin.y + u * self.sin_a + v * self.cos_a,
+        )
+    }
+
+    /// Pixel holding the point, if inside the grid.
+    #[inline]
+    pub fn world_to_pixel(&self, p: &Point) -> Option<(usize, usize)> {
+        let (u, v) = self.to_local(p);
+        let fi = (u / self.res).floor();
+        let fj = (v / self.res).floor();
+        if fi < 0.0 || fj < 0.0 || !fi.is_finite() || !fj.is_finite() {
+            return None;
+        }
+        let (i, j) = (fi as usize, fj as usize);
+        if i >= self.width || j >= self.height {
+            return None;
+        }
+        Some((i, j))
+    }
+
+    /// Map-frame centre of pixel (i, j).
+    #[inline]
+    pub fn pixel_center(&self, i: usize, j: usize) -> Point {
+        self.to_world((i as f64 + 0.5) * self.res, (j as f64 + 0.5) * self.res)
+    }
+
+    /// Corners of the grid in the map frame (counter-clockwise from the origin).
+    pub fn corners(&self) -> [Point; 4] {
+        let w = self.width as f64 * self.res;
+        let h = self.height as f64 * self.res;
+        [self.to_world(0.0, 0.0), self.to_world(w, 0.0), self.to_world(w, h), self.to_world(0.0, h)]
+    }
+
+    /// True when the pixel is not an obstacle.
+    #[inline]
+    pub fn is_free(&self, i: usize, j: usize) -> bool {
+        self.labels[self.idx(i, j)] & OBSTACLE == 0
+    }
+
+    /// Counts pixels holding all bits of `flags`.
+    pub fn count(&self, flags: u8) -> usize {
+        self.labels.iter().filter(|&&l| l & flags == flags).count()
+    }
+
+    /// Labels BOUNDARY pixels (free with a 4-neighbour obstacle) and computes the Manhattan
+    /// and Euclidean distance transforms to obstacles.
+    pub fn compute_fields(&mut self) {
+        let (w, h) = (self.width, self.height);
+        for j in 0..h {
+            for i in 0..w {
+                let k = self.idx(i, j);
+                if self.labels[k] & OBSTACLE != 0 {
+                    continue;
+                }
+                let obst = |ii: usize, jj: usize| self.labels[jj * w + ii] & OBSTACLE != 0;
+                let near = (i > 0 && obst(i - 1, j))
+                    || (i + 1 < w && obst(i + 1, j))
+                    || (j > 0 && obst(i, j - 1))
+                    || (j + 1 < h && obst(i, j + 1));
+                if near {
+                    self.labels[k] |= BOUNDARY;
+                } else {
+                    self.labels[k] &= !BOUNDARY;
+                }
+            }
+        }
+        let obstacles: Vec<bool> = self.labels.iter().map(|l| l & OBSTACLE != 0).collect();
+        self.manhattan = manhattan_transform(&obstacles, w, h);
+        let d2 = euclidean_transform_sq(&obstacles, w, h);
+        self.clearance = d2.iter().map(|&d| (d.sqrt() * self.res) as f32).collect();
+    }
+
+    /// Clearance (m) at the pixel holding the point, or 0 outside the grid.
+    #[inline]
+    pub fn clearance_at(&self, p: &Point) -> f64 {
+        match self.world_to_pixel(p) {
+            Some((i, j)) => self.clearance[self.idx(i, j)] as f64,
+            None => 0.0,
+        }
+    }
+
+    /// True when the robot footprint at `q` covers no obstacle pixel centre and lies inside
+    /// the grid. Uses the distance field to decide most cases without scanning pixels.
+    pub fn footprint_free(&self, q: &Pose, robot: &RobotConfig) -> bool {
+        let Some((ci, cj)) = self.world_to_pixel(&q.point()) else {
+            return false;
+        };
+        let c = self.clearance[self.idx(ci, cj)] as f64;
+        let slack = self.res * std::f64::consts::FRAC_1_SQRT_2;
+        let half_w = robot.width / 2.0;
+        let half_l = robot.length / 2.0;
+        let circum = half_w.hypot(half_l);
+        if c - slack > circum {
+            return true;
+        }
+        if c + slack < half_w.min(half_l) {
+            return false;
+        }
+        // Exact scan of the pixels under the footprint.
+        let (s, co) = q.theta.sin_cos();
+        let ext_x = half_l * co.abs() + half_w * s.abs();
+        let ext_y = half_l * s.abs() + half_w * co.abs();
+        let corners = [
+            Point::new(q.x - ext_x, q.y - ext_y),
+            Point::new(q.x + ext_x, q.y - ext_y),
+            Point::new(q.x + ext_x, q.y + ext_y),
+            Point::new(q.x - ext_x, q.y + ext_y),
+        ];
+        let (mut umin, mut umax, mut vmin, mut vmax) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for p in &corners {
+            let (u, v) = self.to_local(p);
+            umin = umin.min(u);
+            umax = umax.max(u);
+            vmin = vmin.min(v);
+            vmax = vmax.max(v);
+        }
+        let i0 = (umin / self.res - 0.5).floor();
+        let i1 = (umax / self.res - 0.5).ceil();
+        let j0 = (vmin / self.res - 0.5).floor();
+        let j1 = (vmax / self.res - 0.5).ceil();
+        if i0 < 0.0 || j0 < 0.0 || i1 >= self.width as f64 || j1 >= self.height as f64 {
+            return false;
+        }
+        for j in j0 as usize..=j1 as usize {
+            for i in i0 as usize..=i1 as usize {
+                let k = self.idx(i, j);
+                if self.labels[k] & OBSTACLE == 0 {
+                    continue;
+                }
+                let p = self.pixel_center(i, j);
+                let dx = p.x - q.x;
+                let dy = p.y - q.y;
+                let f = dx * co + dy * s;
+                let l = -dx * s + dy * co;
+                if f.abs() <= half_l && l.abs() <= half_w {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// Computes CENTER_OK (clearance >= half width, connected to `start`) and REACHABLE
+    /// (free pixels within the brush reach of a CENTER_OK pixel). Fails when the start
+    /// footprint collides.
+    pub fn compute_reachable(&mut self, start: &Pose, robot: &RobotConfig) -> Result<()> {
+        if !self.footprint_free(start, robot) {
+            return Err(LemonError::StartInCollision { x: start.x, y: start.y, theta: start.theta });
+        }
+        self.clear_flag_everywhere(CENTER_OK | REACHABLE);
+        let (w, h) = (self.width, self.height);
+        let half_w = robot.width / 2.0;
+        let Some((si, sj)) = self.world_to_pixel(&start.point()) else {
+            return Err(LemonError::StartInCollision { x: start.x, y: start.y, theta: start.theta });
+        };
+        let ok = |bm: &Bitmap, k: usize| bm.clearance[k] as f64 >= half_w;
+        let mut stack = vec![(si, sj)];
+        let k0 = self.idx(si, sj);
+        self.labels[k0] |= CENTER_OK;
+        while let Some((i, j)) = stack.pop() {
+            let mut visit = |ii: usize, jj: usize, bm: &mut Bitmap| {
+                let k = jj * w + ii;
+                if bm.labels[k] & CENTER_OK == 0 && ok(bm, k) {
+                    bm.labels[k] |= CENTER_OK;
+                    stack.push((ii, jj));
+                }
+            };
+            if i > 0 {
+                visit(i - 1, j, self);
+            }
+            if i + 1 < w {
+                visit(i + 1, j, self);
+            }
+            if j > 0 {
+                visit(i, j - 1, self);
+            }
+            if j + 1 < h {
+                visit(i, j + 1, self);
+            }
+        }
+        // Free pixels 4-connected to the start: brushes do not reach through walls.
+        let mut component = vec![false; w * h];
+        let mut stack = vec![(si, sj)];
+        component[k0] = true;
+        while let Some((i, j)) = stack.pop() {
+            let mut visit = |ii: usize, jj: usize| {
+                let k = jj * w + ii;
+                if !component[k] && self.labels[k] & OBSTACLE == 0 {
+                    component[k] = true;
+                    stack.push((ii, jj));
+                }
+            };
+            if i > 0 {
+                visit(i - 1, j);
+            }
+            if i + 1 < w {
+                visit(i + 1, j);
+            }
+            if j > 0 {
+                visit(i, j - 1);
+            }
+            if j + 1 < h {
+                visit(i, j + 1);
+            }
+        }
+        let sources: Vec<bool> = self.labels.iter().map(|l| l & CENTER_OK != 0).collect();
+        let d2 = euclidean_transform_sq(&sources, w, h);
+        let reach = (robot.side_brush_offset().max(robot.main_brush_width / 2.0)) / self.res;
+        let reach2 = reach * reach;
+        for k in 0..w * h {
+            if component[k] && d2[k] <= reach2 {
+                self.labels[k] |= REACHABLE;
+            }
+        }
+        Ok(())
+    }
+
+    /// Marks with `flag` the pixels under the lateral band `[left_min, left_max]` (metres to
+    /// the left of the centre, negative to the right) along consecutive poses, which must be
+    /// at most half a pixel apart. Returns how many pixels holding `count_mask` were newly
+    /// flagged.
+    pub fn sweep_band(&mut self, poses: &[Pose], left_min: f64, left_max: f64, flag: u8, count_mask: u8) -> usize {
+        let mut newly = 0;
+        let step = self.res * 0.5;
+        let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
+        for q in poses {
+            for t in 0..=n {
+                let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
+                let p = q.local_to_world(0.0, lat);
+                if let Some((i, j)) = self.world_to_pixel(&p) {
+                    let k = self.idx(i, j);
+                    let l = self.labels[k];
+                    if l & flag == 0 {
+                        if l & count_mask == count_mask {
+                            newly += 1;
+                        }
+                        self.labels[k] |= flag;
+                    }
+                }
+            }
+        }
+        newly
+    }
+}
+
+/// Manhattan (4-neighbour) distance in pixels to the nearest `true` pixel (two passes).
+pub fn manhattan_transform(sources: &[bool], w: usize, h: usize) -> Vec<u32> {
+    let inf = (w + h) as u32 + 1;
+    let mut d: Vec<u32> = sources.iter().map(|&s| if s { 0 } else { inf }).collect();
+    for j in 0..h {
+        for i in 0..w {
+            let k = j * w + i;
+            if i > 0 {
+                d[k] = d[k].min(d[k - 1] + 1);
+            }
+            if j > 0 {
+                d[k] = d[k].min(d[k - w] + 1);
+            }
+        }
+    }
+    for j in (0..h).rev() {
+        for i in (0..w).rev() {
+            let k = j * w + i;
+            if i + 1 < w {
+                d[k] = d[k].min(d[k + 1] + 1);
+            }
+            if j + 1 < h {
+                d[k] = d[k].min(d[k + w] + 1);
+            }
+        }
+    }
+    d
+}
+
+/// Exact squared Euclidean distance (pixels squared) to the nearest `true` pixel
+/// (Felzenszwalb and Huttenlocher's separable lower-envelope algorithm).
+pub fn euclidean_transform_sq(sources: &[bool], w: usize, h: usize) -> Vec<f64> {
+    let inf = 1e20;
+    let mut g: Vec<f64> = sources.iter().map(|&s| if s { 0.0 } else { inf }).collect();
+    let n = w.max(h);
+    let mut f = vec![0.0; n];
+    let mut out = vec![0.0; n];
+    let mut v = vec![0usize; n];
+    let mut z = vec![0.0; n + 1];
+    // Columns.
+    for i in 0..w {
+        for j in 0..h {
+            f[j] = g[j * w + i];
+        }
+        edt_1d(&f[..h], &mut out[..h], &mut v, &mut z);
+        for j in 0..h {
+            g[j * w + i] = out[j];
+        }
+    }
+    // Rows.
+    for j in 0..h {
+        f[..w].copy_from_slice(&g[j * w..(j + 1) * w]);
+        edt_1d(&f[..w], &mut out[..w], &mut v, &mut z);
+        g[j * w..(j + 1) * w].copy_from_slice(&out[..w]);
+    }
+    g
+}
+
+fn edt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
+    let n = f.len();
+    if n == 0 {
+        return;
+    }
+    let mut k = 0usize;
+    v[0] = 0;
+    z[0] = f64::NEG_INFINITY;
+    z[1] = f64::INFINITY;
+    for q in 1..n {
+        let fq = f[q] + (q * q) as f64;
+        let mut s;
+        loop {
+            let p = v[k];
+            s = (fq - (f[p] + (p * p) as f64)) / (2.0 * q as f64 - 2.0 * p as f64);
+            if s <= z[k] {
+                k -= 1;
+            } else {
+                break;
+            }
+        }
+        k += 1;
+        v[k] = q;
+        z[k] = s;
+        z[k + 1] = f64::INFINITY;
+    }
+    k = 0;
+    for (q, dq) in d.iter_mut().enumerate().take(n) {
+        while z[k + 1] < q as f64 {
+            k += 1;
+        }
+        let p = v[k];
+        let dx = q as f64 - p as f64;
+        *dq = dx * dx + f[p];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 10 m x 6 m box room outline sampled every 2 cm.
+    pub(crate) fn box_points(w: f64, h: f64) -> Vec<Point> {
+        let mut pts = Vec::new();
+        let n = (w / 0.02) as usize;
+        for k in 0..=n {
+            let x = k as f64 * 0.02;
+            pts.push(Point::new(x, 0.0));
+            pts.push(Point::new(x, h));
+        }
+        let n = (h / 0.02) as usize;
+        for k in 0..=n {
+            let y = k as f64 * 0.02;
+            pts.push(Point::new(0.0, y));
+            pts.push(Point::new(w, y));
+        }
+        pts
+    }
+
+    #[test]
+    fn labels_of_box_room() {
+        let mut bm = Bitmap::from_points(&box_points(10.0, 6.0), 0.05).unwrap();
+        bm.compute_fields();
+        // The grid is roughly 10 m x 6 m plus margins.
+        assert!((bm.width as f64 * 0.05 - 10.2).abs() < 0.2, "{}", bm.width);
+        // Border pixels are obstacles.
+        assert!(!bm.is_free(0, 0) && !bm.is_free(bm.width - 1, bm.height - 1));
+        let centre = bm.world_to_pixel(&Point::new(5.0, 3.0)).unwrap();
+        assert!(bm.is_free(centre.0, centre.1));
+        assert_eq!(bm.label(centre.0, centre.1) & BOUNDARY, 0);
+        let near_wall = bm.world_to_pixel(&Point::new(5.0, 0.06)).unwrap();
+        assert_ne!(bm.label(near_wall.0, near_wall.1) & BOUNDARY, 0);
+        let robot = RobotConfig::default();
+        bm.compute_reachable(&Pose::new(5.0, 3.0, 0.0), &robot).unwrap();
+        let reach = bm.count(REACHABLE) as f64 * 0.05 * 0.05;
+        // Nearly the whole interior is cleanable (corners lose a little).
+        assert!(reach > 57.0 && reach < 60.5, "reachable area {reach}");
+    }
+
+    #[test]
+    fn start_in_collision_is_an_error() {
+        let mut bm = Bitmap::from_points(&box_points(10.0, 6.0), 0.05).unwrap();
+        bm.compute_fields();
+        let err = bm.compute_reachable(&Pose::new(0.1, 3.0, 0.0), &RobotConfig::default()).unwrap_err();
+        assert!(matches!(err, LemonError::StartInCollision { .. }));
+    }
+
+    #[test]
+    fn forbidden_circle_and_polygon() {
+        let mut bm = Bitmap::from_points(&box_points(10.0, 6.0), 0.05).unwrap();
+        bm.add_forbidden(&ForbiddenZone::Circle { center: Point::new(3.0, 3.0), radius: 0.5 }).unwrap();
+        bm.add_forbidden(&ForbiddenZone::Polygon {
+            vertices: vec![Point::new(6.0, 1.0), Point::new(7.0, 1.0), Point::new(7.0, 2.0)],
+        })
+        .unwrap();
+        let (i, j) = bm.world_to_pixel(&Point::new(3.2, 3.1)).unwrap();
+        assert!(!bm.is_free(i, j));
+        let (i, j) = bm.world_to_pixel(&Point::new(6.9, 1.2)).unwrap();
+        assert!(!bm.is_free(i, j));
+        let (i, j) = bm.world_to_pixel(&Point::new(6.1, 1.9)).unwrap();
+        assert!(bm.is_free(i, j));
+        assert!(bm
+            .add_forbidden(&ForbiddenZone::Circle { center: Point::new(0.0, 0.0), radius: f64::NAN })
+            .is_err());
+    }
+
+    #[test]
+    fn distance_transforms_match_brute_force() {
+        let (w, h) = (23, 17);
+        let mut src = vec![false; w * h];
+        for &(i, j) in &[(3, 4), (20, 1), (11, 15), (0, 16)] {
+            src[j * w + i] = true;
+        }
+        let man = manhattan_transform(&src, w, h);
+        let euc = euclidean_transform_sq(&src, w, h);
+        for j in 0..h {
+            for i in 0..w {
+                let mut bm = u32::MAX;
+                let mut be = f64::MAX;
+                for jj in 0..h {
+                    for ii in 0..w {
+                        if src[jj * w + ii] {
+                            let di = (i as i64 - ii as i64).abs();
+                            let dj = (j as i64 - jj as i64).abs();
+                            bm = bm.min((di + dj) as u32);
+                            be = be.min((di * di + dj * dj) as f64);
+                        }
+                    }
+                }
+                assert_eq!(man[j * w + i], bm);
+                assert_eq!(euc[j * w + i], be);
+            }
+        }
+    }
+
+    #[test]
+    fn footprint_check_against_wall() {
+        let mut bm = Bitmap::from_points(&box_points(10.0, 6.0), 0.05).unwrap();
+        bm.compute_fields();
+        let robot = RobotConfig::default();
+        // Body 0.35 m half width: at 0.45 m from the wall it fits, at 0.30 m it does not.
+        assert!(bm.footprint_free(&Pose::new(5.0, 0.45, 0.0), &robot));
+        assert!(!bm.footprint_free(&Pose::new(5.0, 0.30, 0.0), &robot));
+        // Turned across the wall, the 0.5 m half length collides at 0.45 m.
+        assert!(!bm.footprint_free(&Pose::new(5.0, 0.45, 1.5707963), &robot));
+        assert!(!bm.footprint_free(&Pose::new(-3.0, 3.0, 0.0), &robot));
+    }
+}

@@ -1,0 +1,519 @@
+//! Shortest Reeds–Shepp and Dubins curves for a class (1,1) robot, and their sampling.
+//!
+//! The Reeds–Shepp word families (CSC, CCC, CCCC, CCSC, CCSCC with time-flip and
+//! reflection symmetries) follow Reeds and Shepp (1990) as restated by Kavraki's group in
+//! OMPL; the Dubins words are the six classical ones.
+
+use crate::geom::{wrap_angle, Pose};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Kind of elementary motion of a curve.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SegKind {
+    /// Arc turning left (counter-clockwise when driving forward).
+    Left,
+    /// Straight line.
+    Straight,
+    /// Arc turning right.
+    Right,
+}
+
+/// One elementary motion: its kind and signed length in metres (negative = reverse).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CurveSeg {
+    /// Motion kind.
+    pub kind: SegKind,
+    /// Signed length (m); negative when driven in reverse.
+    pub length: f64,
+}
+
+/// A sequence of arcs of radius `radius` and straight lines from a start pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Curve {
+    /// Elementary motions in driving order.
+    pub segs: Vec<CurveSeg>,
+    /// Turning radius of the arcs (m).
+    pub radius: f64,
+}
+
+const ZERO: f64 = 10.0 * f64::EPSILON;
+
+impl Curve {
+    /// Total driven length (m).
+    pub fn length(&self) -> f64 {
+        self.segs.iter().map(|s| s.length.abs()).sum()
+    }
+
+    /// Number of changes of driving direction.
+    pub fn cusps(&self) -> usize {
+        let dirs: Vec<bool> = self.segs.iter().filter(|s| s.length.abs() > 1e-9).map(|s| s.length < 0.0).collect();
+        dirs.windows(2).filter(|w| w[0] != w[1]).count()
+    }
+
+    /// Pose reached after driving `s` metres (unsigned, along the curve) from `start`,
+    /// with a flag telling whether the robot drives in reverse there.
+    pub fn pose_at(&self, start: &Pose, s: f64) -> (Pose, bool) {
+        let mut q = *start;
+        let mut left = s;
+        let mut rev = false;
+        for seg in &self.segs {
+            let l = seg.length.abs();
+            if l < 1e-12 {
+                continue;
+            }
+            rev = seg.length < 0.0;
+            let take = left.min(l);
+            q = advance(&q, seg.kind, take * seg.length.signum(), self.radius);
+            left -= take;
+            if left <= 0.0 {
+                break;
+            }
+        }
+        (q, rev)
+    }
+
+    /// End pose of the curve.
+    pub fn end(&self, start: &Pose) -> Pose {
+        let mut q = *start;
+        for seg in &self.segs {
+            q = advance(&q, seg.kind, seg.length, self.radius);
+        }
+        q
+    }
+
+    /// Poses at most `step` metres apart along the curve, both ends included, each with its
+    /// reverse flag.
+    pub fn sample(&self, start: &Pose, step: f64) -> Vec<(Pose, bool)> {
+        let mut out = vec![(*start, self.segs.first().map(|s| s.length < 0.0).unwrap_or(false))];
+        let mut q = *start;
+        for seg in &self.segs {
+            let l = seg.length.abs();
+            if l < 1e-12 {
+                continue;
+            }
+            let n = (l / step).ceil().max(1.0) as usize;
+            let rev = seg.length < 0.0;
+            for k in 1..=n {
+                let d = seg.length * k as f64 / n as f64;
+                out.push((advance(&q, seg.kind, d, self.radius), rev));
+            }
+            q = advance(&q, seg.kind, seg.length, self.radius);
+        }
+        out
+    }
+}
+
+/// Drives `s` signed metres of one elementary motion from `q`.
+pub fn advance(q: &Pose, kind: SegKind, s: f64, r: f64) -> Pose {
+    match kind {
+        SegKind::Straight => Pose::new(q.x + s * q.theta.cos(), q.y + s * q.theta.sin(), q.theta),
+        SegKind::Left | SegKind::Right => {
+            let k = if kind == SegKind::Left { 1.0 / r } else { -1.0 / r };
+            let th = q.theta + k * s;
+            Pose::new(
+                q.x + (th.sin() - q.theta.sin()) / k,
+                q.y - (th.cos() - q.theta.cos()) / k,
+                wrap_angle(th),
+            )
+        }
+    }
+}
+
+fn mod2pi_sym(x: f64) -> f64 {
+    // Into [-pi, pi], as the reference formulas expect.
+    let mut v = x % (2.0 * PI);
+    if v < -PI {
+        v += 2.0 * PI;
+    } else if v > PI {
+        v -= 2.0 * PI;
+    }
+    v
+}
+
+fn polar(x: f64, y: f64) -> (f64, f64) {
+    (x.hypot(y), y.atan2(x))
+}
+
+fn tau_omega(u: f64, v: f64, xi: f64, eta: f64, phi: f64) -> (f64, f64) {
+    let delta = mod2pi_sym(u - v);
+    let a = u.sin() - delta.sin();
+    let b = u.cos() - delta.cos() - 1.0;
+    let t1 = (eta * a - xi * b).atan2(xi * a + eta * b);
+    let t2 = 2.0 * (delta.cos() - v.cos() - u.cos()) + 3.0;
+    let tau = if t2 < 0.0 { mod2pi_sym(t1 + PI) } else { mod2pi_sym(t1) };
+    let omega = mod2pi_sym(tau - u + v - phi);
+    (tau, omega)
+}
+
+fn lp_sp_lp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
+    let (u, t) = polar(x - phi.sin(), y - 1.0 + phi.cos());
+    if t >= -ZERO {
+        let v = mod2pi_sym(phi - t);
+        if v >= -ZERO {
+            return Some((t, u, v));
+        }
+    }
+    None
+}
+
+fn lp_sp_rp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
+    let (u1, t1) = polar(x + phi.sin(), y - 1.0 - phi.cos());
+    let u1 = u1 * u1;
+    if u1 >= 4.0 {
+        let u = (u1 - 4.0).sqrt();
+        let theta = 2.0f64.atan2(u);
+        let t = mod2pi_sym(t1 + theta);
+        let v = mod2pi_sym(t - phi);
+        if t >= -ZERO && v >= -ZERO {
+            return Some((t, u, v));
+        }
+    }
+    None
+}
+
+fn lp_rm_l(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
+    let xi = x - phi.sin();
+    let eta = y - 1.0 + phi.cos();
+    let (u1, theta) = polar(xi, eta);
+    if u1 <= 4.0 {
+        let u = -2.0 * (0.25 * u1).asin();
+        let t = mod2pi_sym(theta + 0.5 * u + PI);
+        let v = mod2pi_sym(phi - t + u);
+        if t >= -ZERO && u <= ZERO {
+            return Some((t, u, v));
+        }
+    }
+    None
+}
+
+fn lp_rup_lum_rm(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
+    let xi = x + phi.sin();
+    let eta = y - 1.0 - phi.cos();
+    let rho = 0.25 * (2.0 + (xi * xi + eta * eta).sqrt());
+    if rho <= 1.0 {
+        let u = rho.acos();
+        let (t, v) = tau_omega(u, -u, xi, eta, phi);
+        if t >= -ZERO && v <= ZERO {
+            return Some((t, u, v));
+        }
+    }
+    None
+}
+
+fn lp_rum_lum_rp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
+    let xi = x + phi.sin();
+    let eta = y - 1.0 - phi.cos();
+    let rho = (20.0 - xi * xi - eta * eta) / 16.0;
+    if (0.0..=1.0).contains(&rho) {
+        let u = -rho.acos();
+        if u >= -0.5 * PI {
+            let (t, v) = tau_omega(u, u, xi, eta, phi);
+            if t >= -ZERO && v >= -ZERO {
+                return Some((t, u, v));
+            }
+        }
+    }
+    None
+}
+
+fn lp_rm_sm_lm(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
+    let xi = x - phi.sin();
+    let eta = y - 1.0 + phi.cos();
+    let (rho, theta) = polar(xi, eta);
+    if rho >= 2.0 {
+        let r = (rho * rho - 4.0).sqrt();
+        let u = 2.0 - r;
+        let t = mod2pi_sym(theta + r.atan2(-2.0));
+        let v = mod2pi_sym(phi - 0.5 * PI - t);
+        if t >= -ZERO && u <= ZERO && v <= ZERO {
+            return Some((t, u, v));
+        }
+    }
+    None
+}
+
+fn lp_rm_sm_rm(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
+    let xi = x + phi.sin();
+    let eta = y - 1.0 - phi.cos();
+    let (rho, theta) = polar(-eta, xi);
+    if rho >= 2.0 {
+        let t = theta;
+        let u = 2.0 - rho;
+        let v = mod2pi_sym(t + 0.5 * PI - phi);
+        if t >= -ZERO && u <= ZERO && v <= ZERO {
+            return Some((t, u, v));
+        }
+    }
+    None
+}
+
+fn lp_rm_s_lm_rp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
+    let xi = x + phi.sin();
+    let eta = y - 1.0 - phi.cos();
+    let (rho, _theta) = polar(xi, eta);
+    if rho >= 2.0 {
+        let u = 4.0 - (rho * rho - 4.0).sqrt();
+        if u <= ZERO {
+            let t = mod2pi_sym(((4.0 - u) * xi - 2.0 * eta).atan2(-2.0 * xi + (u - 4.0) * eta));
+            let v = mod2pi_sym(t - phi);
+            if t >= -ZERO && v >= -ZERO {
+                return Some((t, u, v));
+            }
+        }
+    }
+    None
+}
+
+use SegKind::{Left as L, Right as R, Straight as S};
+
+/// Collects every admissible Reeds–Shepp word between normalised poses (unit radius):
+/// each entry is a list of (kind, signed unit length).
+fn rs_candidates(x: f64, y: f64, phi: f64) -> Vec<Vec<(SegKind, f64)>> {
+    let mut out: Vec<Vec<(SegKind, f64)>> = Vec::with_capacity(48);
+    let flip = |k: SegKind| match k {
+        L => R,
+        R => L,
+        S => S,
+    };
+    // Adds a word found for the transformed problem, undoing time flip and reflection.
+    let mut push = |kinds: &[SegKind], lens: &[f64], timeflip: bool, reflect: bool| {
+        let w: Vec<(SegKind, f64)> = kinds
+            .iter()
+            .zip(lens)
+            .map(|(&k, &l)| (if reflect { flip(k) } else { k }, if timeflip { -l } else { l }))
+            .collect();
+        out.push(w);
+    };
+    let h = 0.5 * PI;
+    // CSC
+    for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
+        let (xx, yy, pp) = transform(x, y, phi, tf, rf);
+        if let Some((t, u, v)) = lp_sp_lp(xx, yy, pp) {
+            push(&[L, S, L], &[t, u, v], tf, rf);
+        }
+        if let Some((t, u, v)) = lp_sp_rp(xx, yy, pp) {
+            push(&[L, S, R], &[t, u, v], tf, rf);
+        }
+    }
+    // CCC
+    let xb = x * phi.cos() + y * phi.sin();
+    let yb = x * phi.sin() - y * phi.cos();
+    for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
+        let (xx, yy, pp) = transform(x, y, phi, tf, rf);
+        if let Some((t, u, v)) = lp_rm_l(xx, yy, pp) {
+            push(&[L, R, L], &[t, u, v], tf, rf);
+        }
+        let (xx, yy, pp) = transform(xb, yb, phi, tf, rf);
+        if let Some((t, u, v)) = lp_rm_l(xx, yy, pp) {
+            push(&[L, R, L], &[v, u, t], tf, rf);
+        }
+    }
+    // CCCC
+    for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
+        let (xx, yy, pp) = transform(x, y, phi, tf, rf);
+        if let Some((t, u, v)) = lp_rup_lum_rm(xx, yy, pp) {
+            push(&[L, R, L, R], &[t, u, -u, v], tf, rf);
+        }
+        if let Some((t, u, v)) = lp_rum_lum_rp(xx, yy, pp) {
+            push(&[L, R, L, R], &[t, u, u, v], tf, rf);
+        }
+    }
+    // CCSC
+    for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
+        let (xx, yy, pp) = transform(x, y, phi, tf, rf);
+        if let Some((t, u, v)) = lp_rm_sm_lm(xx, yy, pp) {
+            push(&[L, R, S, L], &[t, -h, u, v], tf, rf);
+        }
+        if let Some((t, u, v)) = lp_rm_sm_rm(xx, yy, pp) {
+            push(&[L, R, S, R], &[t, -h, u, v], tf, rf);
+        }
+        let (xx, yy, pp) = transform(xb, yb, phi, tf, rf);
+        if let Some((t, u, v)) = lp_rm_sm_lm(xx, yy, pp) {
+            push(&[L, S, R, L], &[v, u, -h, t], tf, rf);
+        }
+        if let Some((t, u, v)) = lp_rm_sm_rm(xx, yy, pp) {
+            push(&[R, S, R, L], &[v, u, -h, t], tf, rf);
+        }
+    }
+    // CCSCC
+    for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
+        let (xx, yy, pp) = transform(x, y, phi, tf, rf);
+        if let Some((t, u, v)) = lp_rm_s_lm_rp(xx, yy, pp) {
+            push(&[L, R, S, L, R], &[t, -h, u, -h, v], tf, rf);
+        }
+    }
+    out
+}
+
+fn transform(x: f64, y: f64, phi: f64, timeflip: bool, reflect: bool) -> (f64, f64, f64) {
+    match (timeflip, reflect) {
+        (false, false) => (x, y, phi),
+        (true, false) => (-x, y, -phi),
+        (false, true) => (x, -y, -phi),
+        (true, true) => (-x, -y, phi),
+    }
+}
+
+fn normalise(a: &Pose, b: &Pose, r: f64) -> (f64, f64, f64) {
+    let dx = b.x - a.x;
+    let dy = b.y - a.y;
+    let (s, c) = a.theta.sin_cos();
+    ((c * dx + s * dy) / r, (-s * dx + c * dy) / r, b.theta - a.theta)
+}
+
+fn to_curve(word: &[(SegKind, f64)], r: f64) -> Curve {
+    Curve {
+        segs: word
+            .iter()
+            .filter(|(_, l)| l.abs() > 1e-12)
+            .map(|&(kind, l)| CurveSeg { kind, length: l * r })
+            .collect(),
+        radius: r,
+    }
+}
+
+/// Every admissible Reeds–Shepp curve from `a` to `b`, shortest first.
+pub fn reeds_shepp_all(a: &Pose, b: &Pose, r: f64) -> Vec<Curve> {
+    let (x, y, phi) = normalise(a, b, r);
+    let mut words = rs_candidates(x, y, phi);
+    let len = |w: &Vec<(SegKind, f64)>| w.iter().map(|(_, l)| l.abs()).sum::<f64>();
+    words.sort_by(|p, q| len(p).total_cmp(&len(q)));
+    words.iter().map(|w| to_curve(w, r)).collect()
+}
+
+/// Shortest Reeds–Shepp curve from `a` to `b` with turning radius `r`.
+pub fn reeds_shepp(a: &Pose, b: &Pose, r: f64) -> Curve {
+    let (x, y, phi) = normalise(a, b, r);
+    let words = rs_candidates(x, y, phi);
+    let len = |w: &Vec<(SegKind, f64)>| w.iter().map(|(_, l)| l.abs()).sum::<f64>();
+    let best = words.iter().min_by(|p, q| len(p).total_cmp(&len(q)));
+    match best {
+        Some(w) => to_curve(w, r),
+        None => Curve { segs: Vec::new(), radius: r },
+    }
+}
+
+fn mod2pi_pos(x: f64) -> f64 {
+    x.rem_euclid(2.0 * PI)
+}
+
+/// Every admissible Dubins curve (forward only) from `a` to `b`, shortest first.
+pub fn dubins_all(a: &Pose, b: &Pose, r: f64) -> Vec<Curve> {
+    let dx = b.x - a.x;
+    let dy = b.y - a.y;
+    let d = dx.hypot(dy) / r;
+    let th = if d > 0.0 { dy.atan2(dx) } else { 0.0 };
+    let al = mod2pi_pos(a.theta - th);
+    let be = mod2pi_pos(b.theta - th);
+    let (sa, ca) = al.sin_cos();
+    let (sb, cb) = be.sin_cos();
+    let c_ab = (al - be).cos();
+    let mut words: Vec<[(SegKind, f64); 3]> = Vec::new();
+    if d < 1e-10 && (al - be).abs() < 1e-10 {
+        return vec![Curve { segs: Vec::new(), radius: r }];
+    }
+    // LSL
+    let p2 = 2.0 + d * d - 2.0 * c_ab + 2.0 * d * (sa - sb);
+    if p2 >= 0.0 {
+        let t1 = (cb - ca).atan2(d + sa - sb);
+        words.push([(L, mod2pi_pos(t1 - al)), (S, p2.sqrt()), (L, mod2pi_pos(be - t1))]);
+    }
+    // RSR
+    let p2 = 2.0 + d * d - 2.0 * c_ab + 2.0 * d * (sb - sa);
+    if p2 >= 0.0 {
+        let t1 = (ca - cb).atan2(d - sa + sb);
+        words.push([(R, mod2pi_pos(al - t1)), (S, p2.sqrt()), (R, mod2pi_pos(t1 - be))]);
+    }
+    // LSR
+    let p2 = -2.0 + d * d + 2.0 * c_ab + 2.0 * d * (sa + sb);
+    if p2 >= 0.0 {
+        let p = p2.sqrt();
+        let t0 = (-ca - cb).atan2(d + sa + sb) - (-2.0f64).atan2(p);
+        words.push([(L, mod2pi_pos(t0 - al)), (S, p), (R, mod2pi_pos(t0 - be))]);
+    }
+    // RSL
+    let p2 = -2.0 + d * d + 2.0 * c_ab - 2.0 * d * (sa + sb);
+    if p2 >= 0.0 {
+        let p = p2.sqrt();
+        let t0 = (ca + cb).atan2(d - sa - sb) - 2.0f64.atan2(p);
+        words.push([(R, mod2pi_pos(al - t0)), (S, p), (L, mod2pi_pos(be - t0))]);
+    }
+    // RLR
+    let t = (6.0 - d * d + 2.0 * c_ab + 2.0 * d * (sa - sb)) / 8.0;
+    if t.abs() <= 1.0 {
+        let phi = (ca - cb).atan2(d - sa + sb);
+        let p = mod2pi_pos(2.0 * PI - t.acos());
+        let t1 = mod2pi_pos(al - phi + mod2pi_pos(p / 2.0));
+        let q = mod2pi_pos(al - be - t1 + mod2pi_pos(p));
+        words.push([(R, t1), (L, p), (R, q)]);
+    }
+    // LRL
+    let t = (6.0 - d * d + 2.0 * c_ab + 2.0 * d * (sb - sa)) / 8.0;
+    if t.abs() <= 1.0 {
+        let phi = (ca - cb).atan2(d + sa - sb);
+        let p = mod2pi_pos(2.0 * PI - t.acos());
+        let t1 = mod2pi_pos(-al - phi + p / 2.0);
+        let q = mod2pi_pos(be - al - t1 + mod2pi_pos(p));
+        words.push([(L, t1), (R, p), (L, q)]);
+    }
+    let len = |w: &[(SegKind, f64); 3]| w.iter().map(|(_, l)| l.abs()).sum::<f64>();
+    words.sort_by(|p, q| len(p).total_cmp(&len(q)));
+    words.iter().map(|w| to_curve(w, r)).collect()
+}
+
+/// Shortest Dubins curve (forward only) from `a` to `b` with turning radius `r`.
+pub fn dubins(a: &Pose, b: &Pose, r: f64) -> Curve {
+    dubins_all(a, b, r).into_iter().next().unwrap_or(Curve { segs: Vec::new(), radius: r })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn close(a: &Pose, b: &Pose) -> bool {
+        (a.x - b.x).abs() < 1e-7 && (a.y - b.y).abs() < 1e-7 && wrap_angle(a.theta - b.theta).abs() < 1e-7
+    }
+
+    #[test]
+    fn straight_ahead_and_behind() {
+        let a = Pose::new(0.0, 0.0, 0.0);
+        let b = Pose::new(3.0, 0.0, 0.0);
+        assert!((reeds_shepp(&a, &b, 0.5).length() - 3.0).abs() < 1e-9);
+        assert!((dubins(&a, &b, 0.5).length() - 3.0).abs() < 1e-9);
+        let c = Pose::new(-3.0, 0.0, 0.0);
+        let rs = reeds_shepp(&a, &c, 0.5);
+        assert!((rs.length() - 3.0).abs() < 1e-9);
+        assert_eq!(rs.cusps(), 0);
+        assert!(dubins(&a, &c, 0.5).length() > 3.0 + 2.0 * PI * 0.5 * 0.9);
+    }
+
+    #[test]
+    fn u_turn_half_circle() {
+        let a = Pose::new(0.0, 0.0, 0.0);
+        let b = Pose::new(0.0, 1.0, PI);
+        assert!((dubins(&a, &b, 0.5).length() - PI * 0.5).abs() < 1e-9);
+        assert!((reeds_shepp(&a, &b, 0.5).length() - PI * 0.5).abs() < 1e-9);
+    }
+
+    proptest! {
+        #[test]
+        fn curves_reach_their_goal(x in -8.0f64..8.0, y in -8.0f64..8.0, t0 in -3.1f64..3.1, t1 in -3.1f64..3.1) {
+            let a = Pose::new(0.3, -0.2, t0);
+            let b = Pose::new(x, y, t1);
+            let rs = reeds_shepp(&a, &b, 0.7);
+            prop_assert!(close(&rs.end(&a), &b), "rs end {:?} goal {:?} {:?}", rs.end(&a), b, rs);
+            let du = dubins(&a, &b, 0.7);
+            prop_assert!(close(&du.end(&a), &b), "dubins end {:?} goal {:?}", du.end(&a), b);
+            prop_assert!(rs.length() <= du.length() + 1e-9);
+            prop_assert!(rs.length() >= a.point().dist(&b.point()) - 1e-9);
+            // Reeds–Shepp distance is symmetric.
+            prop_assert!((reeds_shepp(&b, &a, 0.7).length() - rs.length()).abs() < 1e-7);
+            let s = rs.sample(&a, 0.05);
+            for w in s.windows(2) {
+                prop_assert!(w[0].0.point().dist(&w[1].0.point()) <= 0.05 + 1e-9);
+            }
+        }
+    }
+}
