@@ -1,0 +1,21 @@
+//! The transhumus bus: ZeroMQ sockets with the mesh's reliability properties, and the plumbing every
+//! service binary shares.
+//!
+//! It is the only crate that touches ZeroMQ. It is not the wire format (that is `transhumus-proto`) and
+//! holds no strategy or device logic.
+//!
+//! # Layout
+//! - [`socket`]: [`Bus`] (context, options, endpoints) and the roles [`Pusher`], [`Subscriber`], [`Hub`].
+//! - `monitor`: socket-event threads that log dropped peers and count connections.
+//! - [`service`]: [`CommonArgs`] (the `--main`/port flags every binary flattens), tracing set-up,
+//!   [`Shutdown`] on SIGINT/SIGTERM, and the exit codes.
+//!
+//! The backend is libzmq through the `zmq` crate; see README.md for why, and for the six properties the
+//! tests in `tests/` prove on real processes.
+
+mod monitor;
+pub mod service;
+pub mod socket;
+
+pub use service::{exit, init_tracing, CommonArgs, LogFormat, Shutdown};
+pub use socket::{Bus, BusError, BusOptions, Endpoints, Hub, Pusher, Subscriber};

@@ -1,0 +1,167 @@
+//! What every service binary shares: the bus flags, logging, signals and exit codes.
+
+use std::net::ToSocketAddrs;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crate::socket::{
+    Bus, BusOptions, Endpoints, DEFAULT_MAX_MESSAGE_SIZE, DEFAULT_PUB_PORT, DEFAULT_PULL_PORT,
+};
+
+/// Exit codes of every transhumus binary (sysexits-style, so scripts and systemd can tell them apart).
+pub mod exit {
+    /// Clean stop (end of input, or SIGINT/SIGTERM).
+    pub const OK: u8 = 0;
+    /// A runtime failure not covered below.
+    pub const FAILURE: u8 = 1;
+    /// Bad command line (clap's own code).
+    pub const USAGE: u8 = 2;
+    /// Bad input data (a log or map file that cannot be used).
+    pub const DATA: u8 = 65;
+    /// A resource is unavailable (port already bound, device missing).
+    pub const UNAVAILABLE: u8 = 69;
+    /// Bad configuration (site file, flag values that contradict each other).
+    pub const CONFIG: u8 = 78;
+}
+
+/// How log lines are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum LogFormat {
+    /// Human-readable lines.
+    Text,
+    /// One JSON object per line (for log collectors).
+    Json,
+}
+
+/// Flags every module of the mesh takes (flattened into each binary's own flags).
+///
+/// Precedence: defaults < environment (`TRANSHUMUS_*`) < flags.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// Host name or address of the machine running `trajectory`.
+    #[arg(long, env = "TRANSHUMUS_MAIN", default_value = "127.0.0.1")]
+    pub main: String,
+    /// Port of the trajectory's PULL socket (where patches are pushed).
+    #[arg(long, env = "TRANSHUMUS_PULL_PORT", default_value_t = DEFAULT_PULL_PORT)]
+    pub pull_port: u16,
+    /// Port of the trajectory's PUB socket (where the state is published).
+    #[arg(long, env = "TRANSHUMUS_PUB_PORT", default_value_t = DEFAULT_PUB_PORT)]
+    pub pub_port: u16,
+    /// Largest bus message accepted from a peer, in bytes; larger ones are refused.
+    #[arg(long, env = "TRANSHUMUS_MAX_MESSAGE_SIZE", default_value_t = DEFAULT_MAX_MESSAGE_SIZE)]
+    pub max_message_size: i64,
+    /// Log line format.
+    #[arg(long, env = "TRANSHUMUS_LOG_FORMAT", value_enum, default_value = "text")]
+    pub log_format: LogFormat,
+}
+
+impl CommonArgs {
+    /// The endpoints these flags describe.
+    pub fn endpoints(&self) -> Endpoints {
+        Endpoints {
+            main: self.main.clone(),
+            pull_port: self.pull_port,
+            pub_port: self.pub_port,
+        }
+    }
+
+    /// Socket options with the flags applied.
+    pub fn options(&self) -> BusOptions {
+        BusOptions {
+            max_message_size: self.max_message_size,
+            ..BusOptions::default()
+        }
+    }
+
+    /// Waits until `--main` resolves (logging why not every few seconds), then returns the bus.
+    ///
+    /// `None` when shutdown was requested first. An unknown host is an operator error worth a clear
+    /// message, not a crash: the name may appear later (a container starting, DNS coming up).
+    pub fn connect(&self, shutdown: &Shutdown) -> Option<Bus> {
+        let mut last_warning: Option<Instant> = None;
+        loop {
+            match (self.main.as_str(), self.pull_port).to_socket_addrs() {
+                Ok(addrs) => {
+                    if addrs.count() > 0 {
+                        return Some(Bus::new(self.endpoints(), self.options()));
+                    }
+                    warn_every(&mut last_warning, &self.main, "no address")
+                }
+                Err(e) => warn_every(&mut last_warning, &self.main, &e.to_string()),
+            }
+            if shutdown.sleep(Duration::from_millis(500)) {
+                return None;
+            }
+        }
+    }
+}
+
+fn warn_every(last: &mut Option<Instant>, host: &str, reason: &str) {
+    if last.is_none_or(|t| t.elapsed() > Duration::from_secs(5)) {
+        tracing::warn!(main = host, "cannot resolve the trajectory host `{host}` ({reason}); retrying");
+        *last = Some(Instant::now());
+    }
+}
+
+/// Installs the `tracing` subscriber once, in `main`. `RUST_LOG` filters (default `info`).
+pub fn init_tracing(format: LogFormat) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
+    match format {
+        LogFormat::Text => builder.init(),
+        LogFormat::Json => builder.json().init(),
+    }
+}
+
+/// A stop request: set by SIGINT/SIGTERM (or by hand in tests), polled by every loop.
+#[derive(Clone, Default)]
+pub struct Shutdown {
+    flag: Arc<AtomicBool>,
+}
+
+impl Shutdown {
+    /// A flag set by SIGINT and SIGTERM. A second signal while stopping exits at once.
+    pub fn install() -> std::io::Result<Shutdown> {
+        let shutdown = Shutdown::default();
+        for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+            // The second signal terminates immediately (status 130/143), the first only sets the flag.
+            signal_hook::flag::register_conditional_shutdown(signal, 1, shutdown.flag.clone())?;
+            signal_hook::flag::register(signal, shutdown.flag.clone())?;
+        }
+        Ok(shutdown)
+    }
+
+    /// A flag nobody but [`Shutdown::trigger`] sets (tests, in-process runs).
+    pub fn manual() -> Shutdown {
+        Shutdown::default()
+    }
+
+    /// Requests the stop.
+    pub fn trigger(&self) {
+        self.flag.store(true, Ordering::SeqCst);
+    }
+
+    /// Whether the stop was requested.
+    pub fn requested(&self) -> bool {
+        self.flag.load(Ordering::SeqCst)
+    }
+
+    /// Sleeps up to `duration`, waking early on a stop request; returns whether one was made.
+    pub fn sleep(&self, duration: Duration) -> bool {
+        let end = Instant::now() + duration;
+        loop {
+            if self.requested() {
+                return true;
+            }
+            let now = Instant::now();
+            if now >= end {
+                return false;
+            }
+            std::thread::sleep((end - now).min(Duration::from_millis(50)));
+        }
+    }
+}

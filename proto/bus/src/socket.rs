@@ -1,0 +1,368 @@
+//! The four roles of the mesh on libzmq: [`Pusher`], [`Subscriber`], and the trajectory's [`Hub`]
+//! (PULL + PUB).
+//!
+//! Every socket gets the options that give the mesh its reliability properties (see the crate README):
+//! short reconnect intervals, ZMTP heartbeats, a maximum message size, bounded queues and a bounded linger.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use transhumus_proto::wire::{encode_push, Patch, Snapshot, SnapshotError};
+use transhumus_proto::HostId;
+
+use crate::monitor::{spawn_monitor, MonitorHandle, Role};
+
+/// Default port of the trajectory's PULL socket (inputs).
+pub const DEFAULT_PULL_PORT: u16 = 1337;
+/// Default port of the trajectory's PUB socket (state).
+pub const DEFAULT_PUB_PORT: u16 = 1338;
+/// Default largest accepted message, bytes (1 MiB).
+pub const DEFAULT_MAX_MESSAGE_SIZE: i64 = 1 << 20;
+
+/// Socket options shared by every role. The defaults are the ones the property tests prove.
+#[derive(Debug, Clone)]
+pub struct BusOptions {
+    /// Largest message accepted from a peer, bytes; a peer sending more is disconnected.
+    pub max_message_size: i64,
+    /// Messages a pusher queues while the trajectory is away or slow; beyond it sends are refused.
+    pub push_queue: i32,
+    /// Messages the trajectory holds for one subscriber before dropping new ones.
+    pub publish_queue: i32,
+    /// Messages the trajectory's PULL socket buffers per pusher.
+    pub pull_queue: i32,
+    /// How long a closing socket keeps trying to deliver what it accepted.
+    pub linger: Duration,
+    /// First reconnection delay after a peer went away.
+    pub reconnect: Duration,
+    /// Longest reconnection delay (back-off cap).
+    pub reconnect_max: Duration,
+    /// Interval of ZMTP heartbeats (PING) on every connection.
+    pub heartbeat: Duration,
+    /// A connection whose peer answered no heartbeat for this long is dropped and re-dialled.
+    pub heartbeat_timeout: Duration,
+}
+
+impl Default for BusOptions {
+    fn default() -> Self {
+        BusOptions {
+            max_message_size: DEFAULT_MAX_MESSAGE_SIZE,
+            push_queue: 10_000,
+            publish_queue: 64,
+            pull_queue: 100_000,
+            linger: Duration::from_millis(1_000),
+            reconnect: Duration::from_millis(100),
+            reconnect_max: Duration::from_millis(500),
+            heartbeat: Duration::from_millis(500),
+            heartbeat_timeout: Duration::from_millis(1_500),
+        }
+    }
+}
+
+/// Where the trajectory is: its host and ports.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Endpoints {
+    /// Host name or address of the trajectory (`--main`).
+    pub main: String,
+    /// Port of its PULL socket.
+    pub pull_port: u16,
+    /// Port of its PUB socket.
+    pub pub_port: u16,
+}
+
+impl Default for Endpoints {
+    fn default() -> Self {
+        Endpoints {
+            main: "127.0.0.1".to_owned(),
+            pull_port: DEFAULT_PULL_PORT,
+            pub_port: DEFAULT_PUB_PORT,
+        }
+    }
+}
+
+impl Endpoints {
+    /// URL a pusher connects to.
+    pub fn push_url(&self) -> String {
+        format!("tcp://{}:{}", bracket(&self.main), self.pull_port)
+    }
+    /// URL a subscriber connects to.
+    pub fn sub_url(&self) -> String {
+        format!("tcp://{}:{}", bracket(&self.main), self.pub_port)
+    }
+}
+
+fn bracket(host: &str) -> String {
+    if host.contains(':') && !host.starts_with('[') {
+        format!("[{host}]")
+    } else {
+        host.to_owned()
+    }
+}
+
+/// What can go wrong on the bus.
+#[derive(Debug, thiserror::Error)]
+pub enum BusError {
+    /// A ZeroMQ call failed.
+    #[error("{what}: {source}")]
+    Zmq {
+        /// What was being done ("bind tcp://*:1337").
+        what: String,
+        /// libzmq's error.
+        source: zmq::Error,
+    },
+    /// The outgoing queue is full (the trajectory is away or slower than us): the message was dropped.
+    #[error("outgoing queue full, message dropped (is the trajectory running?)")]
+    QueueFull,
+    /// A published frame could not be decoded.
+    #[error(transparent)]
+    Snapshot(#[from] SnapshotError),
+}
+
+fn zmq_err(what: impl Into<String>) -> impl FnOnce(zmq::Error) -> BusError {
+    let what = what.into();
+    move |source| BusError::Zmq { what, source }
+}
+
+fn millis(d: Duration) -> i32 {
+    i32::try_from(d.as_millis()).unwrap_or(i32::MAX)
+}
+
+/// One process's handle on the bus: a ZeroMQ context plus the options and endpoints.
+///
+/// Dropping the last socket and the `Bus` waits up to [`BusOptions::linger`] for queued messages to go.
+#[derive(Clone)]
+pub struct Bus {
+    context: zmq::Context,
+    /// Socket options for every socket made from this bus.
+    pub options: BusOptions,
+    /// Where the trajectory is.
+    pub endpoints: Endpoints,
+}
+
+impl Bus {
+    /// A bus reaching the trajectory at `endpoints`.
+    pub fn new(endpoints: Endpoints, options: BusOptions) -> Bus {
+        Bus {
+            context: zmq::Context::new(),
+            options,
+            endpoints,
+        }
+    }
+
+    fn socket(&self, kind: zmq::SocketType, what: &str) -> Result<zmq::Socket, BusError> {
+        let o = &self.options;
+        let socket = self
+            .context
+            .socket(kind)
+            .map_err(zmq_err(format!("create {what} socket")))?;
+        let set = |r: zmq::Result<()>, opt: &str| r.map_err(zmq_err(format!("set {opt} on {what}")));
+        set(socket.set_linger(millis(o.linger)), "linger")?;
+        set(socket.set_maxmsgsize(o.max_message_size), "maxmsgsize")?;
+        set(socket.set_reconnect_ivl(millis(o.reconnect)), "reconnect_ivl")?;
+        set(socket.set_reconnect_ivl_max(millis(o.reconnect_max)), "reconnect_ivl_max")?;
+        set(socket.set_heartbeat_ivl(millis(o.heartbeat)), "heartbeat_ivl")?;
+        set(socket.set_heartbeat_timeout(millis(o.heartbeat_timeout)), "heartbeat_timeout")?;
+        set(socket.set_heartbeat_ttl(millis(o.heartbeat_timeout)), "heartbeat_ttl")?;
+        set(socket.set_handshake_ivl(2_000), "handshake_ivl")?;
+        set(socket.set_tcp_keepalive(1), "tcp_keepalive")?;
+        Ok(socket)
+    }
+
+    /// A PUSH socket connected to the trajectory's PULL socket. Never blocks, even if nobody listens yet.
+    pub fn pusher(&self) -> Result<Pusher, BusError> {
+        let socket = self.socket(zmq::PUSH, "push")?;
+        socket
+            .set_sndhwm(self.options.push_queue)
+            .map_err(zmq_err("set sndhwm on push"))?;
+        let url = self.endpoints.push_url();
+        let monitor = spawn_monitor(&self.context, &socket, Role::Pusher, &url)?;
+        socket
+            .connect(&url)
+            .map_err(zmq_err(format!("connect push to {url}")))?;
+        Ok(Pusher {
+            socket,
+            monitor,
+            dropped: Arc::new(AtomicU64::new(0)),
+        })
+    }
+
+    /// A SUB socket connected to the trajectory's PUB socket, subscribed to everything.
+    ///
+    /// It keeps only the newest state (`ZMQ_CONFLATE`): a reader that falls behind skips stale states
+    /// instead of queueing them, and the trajectory never waits for it.
+    pub fn subscriber(&self) -> Result<Subscriber, BusError> {
+        let socket = self.socket(zmq::SUB, "sub")?;
+        socket
+            .set_conflate(true)
+            .map_err(zmq_err("set conflate on sub"))?;
+        socket
+            .set_subscribe(b"")
+            .map_err(zmq_err("subscribe on sub"))?;
+        let url = self.endpoints.sub_url();
+        let monitor = spawn_monitor(&self.context, &socket, Role::Subscriber, &url)?;
+        socket
+            .connect(&url)
+            .map_err(zmq_err(format!("connect sub to {url}")))?;
+        Ok(Subscriber { socket, monitor })
+    }
+
+    /// The trajectory's side: PULL and PUB sockets bound on `bind` (e.g. `*` or `127.0.0.1`).
+    pub fn hub(&self, bind: &str) -> Result<Hub, BusError> {
+        let pull = self.socket(zmq::PULL, "pull")?;
+        pull.set_rcvhwm(self.options.pull_queue)
+            .map_err(zmq_err("set rcvhwm on pull"))?;
+        let publish = self.socket(zmq::PUB, "pub")?;
+        publish
+            .set_sndhwm(self.options.publish_queue)
+            .map_err(zmq_err("set sndhwm on pub"))?;
+        let pull_url = format!("tcp://{}:{}", bracket(bind), self.endpoints.pull_port);
+        let pub_url = format!("tcp://{}:{}", bracket(bind), self.endpoints.pub_port);
+        let pull_monitor = spawn_monitor(&self.context, &pull, Role::Pull, &pull_url)?;
+        let pub_monitor = spawn_monitor(&self.context, &publish, Role::Publish, &pub_url)?;
+        pull.bind(&pull_url)
+            .map_err(zmq_err(format!("bind pull on {pull_url}")))?;
+        publish
+            .bind(&pub_url)
+            .map_err(zmq_err(format!("bind pub on {pub_url}")))?;
+        Ok(Hub {
+            pull,
+            publish,
+            _monitors: [pull_monitor, pub_monitor],
+        })
+    }
+}
+
+/// Sends patches to the trajectory.
+pub struct Pusher {
+    socket: zmq::Socket,
+    monitor: MonitorHandle,
+    dropped: Arc<AtomicU64>,
+}
+
+impl Pusher {
+    /// Pushes `[host, {patch}]`. Never blocks: when the queue is full the patch is dropped and counted.
+    pub fn send(&self, host: HostId, patch: &Patch) -> Result<(), BusError> {
+        self.send_raw(&encode_push(host, patch))
+    }
+
+    /// Pushes an already encoded frame (tools and tests).
+    pub fn send_raw(&self, frame: &[u8]) -> Result<(), BusError> {
+        match self.socket.send(frame, zmq::DONTWAIT) {
+            Ok(()) => Ok(()),
+            Err(zmq::Error::EAGAIN) => {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+                Err(BusError::QueueFull)
+            }
+            Err(source) => Err(BusError::Zmq {
+                what: "push".into(),
+                source,
+            }),
+        }
+    }
+
+    /// How many patches were dropped because the queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    /// Whether a connection to the trajectory is currently established (from socket events).
+    pub fn connected(&self) -> bool {
+        self.monitor.connected()
+    }
+
+    /// How many times the connection was lost (including heartbeat time-outs).
+    pub fn disconnections(&self) -> u64 {
+        self.monitor.disconnections()
+    }
+}
+
+/// Receives the trajectory's published states.
+pub struct Subscriber {
+    socket: zmq::Socket,
+    monitor: MonitorHandle,
+}
+
+impl Subscriber {
+    /// Waits up to `timeout` for the next published frame; `None` when nothing arrived.
+    pub fn recv_raw(&self, timeout: Duration) -> Result<Option<Vec<u8>>, BusError> {
+        let timeout_ms = i64::try_from(timeout.as_millis()).unwrap_or(i64::MAX);
+        let ready = self
+            .socket
+            .poll(zmq::POLLIN, timeout_ms)
+            .map_err(zmq_err("poll sub"))?;
+        if ready == 0 {
+            return Ok(None);
+        }
+        match self.socket.recv_bytes(zmq::DONTWAIT) {
+            Ok(bytes) => Ok(Some(bytes)),
+            Err(zmq::Error::EAGAIN) => Ok(None),
+            Err(source) => Err(BusError::Zmq {
+                what: "receive on sub".into(),
+                source,
+            }),
+        }
+    }
+
+    /// Waits up to `timeout` for the next state and decodes it.
+    pub fn recv(&self, timeout: Duration) -> Result<Option<Snapshot>, BusError> {
+        match self.recv_raw(timeout)? {
+            Some(bytes) => Ok(Some(Snapshot::decode(&bytes)?)),
+            None => Ok(None),
+        }
+    }
+
+    /// Whether a connection to the trajectory is currently established (from socket events).
+    pub fn connected(&self) -> bool {
+        self.monitor.connected()
+    }
+
+    /// How many times the connection was lost (including heartbeat time-outs).
+    pub fn disconnections(&self) -> u64 {
+        self.monitor.disconnections()
+    }
+}
+
+/// The trajectory's two bound sockets.
+pub struct Hub {
+    pull: zmq::Socket,
+    publish: zmq::Socket,
+    _monitors: [MonitorHandle; 2],
+}
+
+impl Hub {
+    /// Waits up to `timeout` for pushed input; true when at least one frame is ready.
+    pub fn wait_input(&self, timeout: Duration) -> Result<bool, BusError> {
+        let timeout_ms = i64::try_from(timeout.as_millis()).unwrap_or(i64::MAX);
+        let ready = self
+            .pull
+            .poll(zmq::POLLIN, timeout_ms)
+            .map_err(zmq_err("poll pull"))?;
+        Ok(ready > 0)
+    }
+
+    /// Takes one pushed frame if one is ready, without waiting.
+    pub fn try_recv(&self) -> Result<Option<Vec<u8>>, BusError> {
+        match self.pull.recv_bytes(zmq::DONTWAIT) {
+            Ok(bytes) => Ok(Some(bytes)),
+            Err(zmq::Error::EAGAIN) => Ok(None),
+            Err(source) => Err(BusError::Zmq {
+                what: "receive on pull".into(),
+                source,
+            }),
+        }
+    }
+
+    /// Publishes a frame to every subscriber. Never blocks: a subscriber whose queue is full misses it.
+    pub fn publish(&self, frame: &[u8]) -> Result<(), BusError> {
+        match self.publish.send(frame, zmq::DONTWAIT) {
+            Ok(()) | Err(zmq::Error::EAGAIN) => Ok(()),
+            Err(source) => Err(BusError::Zmq {
+                what: "publish".into(),
+                source,
+            }),
+        }
+    }
+}
+
+
+

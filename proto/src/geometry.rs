@@ -1,0 +1,309 @@
+//! Plane geometry in the site frame (metres): points, segments and simple polygons.
+
+use serde::{Deserialize, Serialize};
+
+/// A point or vector of the plane, metres.
+pub type Point = nalgebra::Vector2<f64>;
+
+/// Builds a [`Point`].
+pub fn pt(x: f64, y: f64) -> Point {
+    Point::new(x, y)
+}
+
+/// A simple polygon given by its vertices in order (either orientation), implicitly closed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "Vec<[f64; 2]>", into = "Vec<[f64; 2]>")]
+pub struct Polygon {
+    vertices: Vec<Point>,
+}
+
+/// Why a list of vertices is not a usable polygon.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PolygonError {
+    /// Fewer than three vertices.
+    #[error("a polygon needs at least 3 vertices, got {0}")]
+    TooFewVertices(usize),
+    /// A coordinate is NaN or infinite.
+    #[error("vertex {0} has a non-finite coordinate")]
+    NonFinite(usize),
+    /// The vertices enclose no area.
+    #[error("the polygon has zero area")]
+    Degenerate,
+}
+
+impl TryFrom<Vec<[f64; 2]>> for Polygon {
+    type Error = PolygonError;
+    fn try_from(raw: Vec<[f64; 2]>) -> Result<Self, Self::Error> {
+        Polygon::new(raw.into_iter().map(|[x, y]| pt(x, y)).collect())
+    }
+}
+
+impl From<Polygon> for Vec<[f64; 2]> {
+    fn from(polygon: Polygon) -> Self {
+        polygon.vertices.iter().map(|p| [p.x, p.y]).collect()
+    }
+}
+
+impl Polygon {
+    /// Builds a polygon, refusing fewer than 3 vertices, non-finite ones, or zero area.
+    pub fn new(vertices: Vec<Point>) -> Result<Polygon, PolygonError> {
+        if vertices.len() < 3 {
+            return Err(PolygonError::TooFewVertices(vertices.len()));
+        }
+        if let Some(i) = vertices
+            .iter()
+            .position(|p| !p.x.is_finite() || !p.y.is_finite())
+        {
+            return Err(PolygonError::NonFinite(i));
+        }
+        let polygon = Polygon { vertices };
+        if polygon.area() < 1e-12 {
+            return Err(PolygonError::Degenerate);
+        }
+        Ok(polygon)
+    }
+
+    /// The vertices in order.
+    pub fn vertices(&self) -> &[Point] {
+        &self.vertices
+    }
+
+    /// The edges as (start, end) pairs, closing edge included.
+    pub fn edges(&self) -> impl Iterator<Item = (Point, Point)> + '_ {
+        let n = self.vertices.len();
+        (0..n).map(move |i| (self.vertices[i], self.vertices[(i + 1) % n]))
+    }
+
+    /// Unsigned area, m² (shoelace formula).
+    pub fn area(&self) -> f64 {
+        self.signed_area().abs()
+    }
+
+    fn signed_area(&self) -> f64 {
+        self.edges().map(|(a, b)| a.x * b.y - b.x * a.y).sum::<f64>() / 2.0
+    }
+
+    /// Centroid of the enclosed area.
+    pub fn centroid(&self) -> Point {
+        let area = self.signed_area();
+        let mut c = pt(0.0, 0.0);
+        for (a, b) in self.edges() {
+            let cross = a.x * b.y - b.x * a.y;
+            c += (a + b) * cross;
+        }
+        c / (6.0 * area)
+    }
+
+    /// Axis-aligned bounding box as (min corner, max corner).
+    pub fn bounds(&self) -> (Point, Point) {
+        let mut lo = self.vertices[0];
+        let mut hi = self.vertices[0];
+        for p in &self.vertices {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        (lo, hi)
+    }
+
+    /// Winding number of the polygon around `p` (non-zero means inside).
+    pub fn winding_number(&self, p: Point) -> i32 {
+        let mut winding = 0;
+        for (a, b) in self.edges() {
+            let side = (b - a).perp(&(p - a));
+            if a.y <= p.y {
+                if b.y > p.y && side > 0.0 {
+                    winding += 1;
+                }
+            } else if b.y <= p.y && side < 0.0 {
+                winding -= 1;
+            }
+        }
+        winding
+    }
+
+    /// Whether `p` lies inside (winding-number test; points on the boundary may go either way).
+    pub fn contains(&self, p: Point) -> bool {
+        self.winding_number(p) != 0
+    }
+
+    /// Distance from `p` to the polygon's boundary.
+    pub fn boundary_distance(&self, p: Point) -> f64 {
+        self.edges()
+            .map(|(a, b)| point_segment_distance(p, a, b))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Whether `p` is inside and at least `margin` away from the boundary.
+    pub fn contains_with_margin(&self, p: Point, margin: f64) -> bool {
+        self.contains(p) && self.boundary_distance(p) >= margin
+    }
+
+    /// Shortest distance between the segment [p, q] and the polygon's boundary.
+    pub fn segment_boundary_distance(&self, p: Point, q: Point) -> f64 {
+        self.edges()
+            .map(|(a, b)| segment_segment_distance(p, q, a, b))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    /// Whether the whole segment [p, q] stays inside, more than `margin` from the boundary.
+    pub fn contains_segment(&self, p: Point, q: Point, margin: f64) -> bool {
+        self.contains(p) && self.contains(q) && self.segment_boundary_distance(p, q) > margin
+    }
+
+    /// Whether the segment [p, q] comes within `margin` of the polygon (touches, crosses or enters it).
+    pub fn segment_near(&self, p: Point, q: Point, margin: f64) -> bool {
+        self.contains(p) || self.contains(q) || self.segment_boundary_distance(p, q) < margin
+    }
+}
+
+/// Distance from `p` to the segment [a, b].
+pub fn point_segment_distance(p: Point, a: Point, b: Point) -> f64 {
+    let ab = b - a;
+    let len2 = ab.norm_squared();
+    if len2 == 0.0 {
+        return (p - a).norm();
+    }
+    let t = ((p - a).dot(&ab) / len2).clamp(0.0, 1.0);
+    (p - (a + ab * t)).norm()
+}
+
+/// Whether the segments [p1, q1] and [p2, q2] intersect (touching counts).
+pub fn segments_intersect(p1: Point, q1: Point, p2: Point, q2: Point) -> bool {
+    let d1 = (q2 - p2).perp(&(p1 - p2));
+    let d2 = (q2 - p2).perp(&(q1 - p2));
+    let d3 = (q1 - p1).perp(&(p2 - p1));
+    let d4 = (q1 - p1).perp(&(q2 - p1));
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
+        return true;
+    }
+    let on = |p: Point, a: Point, b: Point| point_segment_distance(p, a, b) < 1e-12;
+    on(p1, p2, q2) || on(q1, p2, q2) || on(p2, p1, q1) || on(q2, p1, q1)
+}
+
+/// Shortest distance between the segments [p1, q1] and [p2, q2] (0 when they intersect).
+pub fn segment_segment_distance(p1: Point, q1: Point, p2: Point, q2: Point) -> f64 {
+    if segments_intersect(p1, q1, p2, q2) {
+        return 0.0;
+    }
+    point_segment_distance(p1, p2, q2)
+        .min(point_segment_distance(q1, p2, q2))
+        .min(point_segment_distance(p2, p1, q1))
+        .min(point_segment_distance(q2, p1, q1))
+}
+
+/// Wraps an angle into [0, 2π).
+pub fn wrap_2pi(angle: f64) -> f64 {
+    let tau = std::f64::consts::TAU;
+    let wrapped = angle.rem_euclid(tau);
+    if wrapped >= tau {
+        0.0
+    } else {
+        wrapped
+    }
+}
+
+/// Wraps an angle into [-π, π).
+pub fn wrap_pi(angle: f64) -> f64 {
+    let pi = std::f64::consts::PI;
+    wrap_2pi(angle + pi) - pi
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    fn square() -> Polygon {
+        Polygon::new(vec![pt(0.0, 0.0), pt(10.0, 0.0), pt(10.0, 10.0), pt(0.0, 10.0)])
+            .expect("square")
+    }
+
+    #[test]
+    fn winding_number_inside_outside_both_orientations() {
+        let sq = square();
+        assert!(sq.contains(pt(5.0, 5.0)));
+        assert!(!sq.contains(pt(-1.0, 5.0)));
+        assert!(!sq.contains(pt(5.0, 10.5)));
+        let mut reversed: Vec<[f64; 2]> = sq.clone().into();
+        reversed.reverse();
+        let rev = Polygon::try_from(reversed).expect("reversed square");
+        assert!(rev.contains(pt(5.0, 5.0)));
+        assert_eq!(rev.winding_number(pt(5.0, 5.0)), -sq.winding_number(pt(5.0, 5.0)));
+    }
+
+    #[test]
+    fn concave_polygon_notch_is_outside() {
+        // A U shape: the notch between the arms is outside.
+        let u = Polygon::new(vec![
+            pt(0.0, 0.0),
+            pt(9.0, 0.0),
+            pt(9.0, 9.0),
+            pt(6.0, 9.0),
+            pt(6.0, 3.0),
+            pt(3.0, 3.0),
+            pt(3.0, 9.0),
+            pt(0.0, 9.0),
+        ])
+        .expect("u");
+        assert!(!u.contains(pt(4.5, 6.0)));
+        assert!(u.contains(pt(1.5, 6.0)));
+        assert!(u.contains(pt(4.5, 1.5)));
+        // The straight segment between the arms leaves the polygon.
+        assert!(!u.contains_segment(pt(1.5, 6.0), pt(7.5, 6.0), 0.0));
+        assert!(u.contains_segment(pt(1.5, 1.0), pt(7.5, 1.0), 0.5));
+        assert!(!u.contains_segment(pt(1.5, 1.0), pt(7.5, 1.0), 1.5));
+    }
+
+    #[test]
+    fn area_and_centroid() {
+        let sq = square();
+        assert!((sq.area() - 100.0).abs() < 1e-12);
+        assert!((sq.centroid() - pt(5.0, 5.0)).norm() < 1e-12);
+        assert_eq!(sq.bounds(), (pt(0.0, 0.0), pt(10.0, 10.0)));
+    }
+
+    #[test]
+    fn bad_polygons_are_refused() {
+        assert_eq!(
+            Polygon::new(vec![pt(0.0, 0.0), pt(1.0, 1.0)]),
+            Err(PolygonError::TooFewVertices(2))
+        );
+        assert_eq!(
+            Polygon::new(vec![pt(0.0, 0.0), pt(1.0, 1.0), pt(2.0, 2.0)]),
+            Err(PolygonError::Degenerate)
+        );
+        assert_eq!(
+            Polygon::new(vec![pt(0.0, 0.0), pt(f64::NAN, 1.0), pt(2.0, 0.0)]),
+            Err(PolygonError::NonFinite(1))
+        );
+    }
+
+    #[test]
+    fn segment_distances() {
+        assert_eq!(
+            segment_segment_distance(pt(0.0, 0.0), pt(2.0, 2.0), pt(0.0, 2.0), pt(2.0, 0.0)),
+            0.0
+        );
+        let d = segment_segment_distance(pt(0.0, 0.0), pt(10.0, 0.0), pt(3.0, 4.0), pt(7.0, 5.0));
+        assert!((d - 4.0).abs() < 1e-12);
+        let d = segment_segment_distance(pt(0.0, 0.0), pt(1.0, 0.0), pt(4.0, 4.0), pt(5.0, 5.0));
+        assert!((d - 5.0).abs() < 1e-12);
+        assert!((point_segment_distance(pt(0.0, 0.0), pt(3.0, 4.0), pt(3.0, 4.0)) - 5.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn angle_wrapping() {
+        assert!((wrap_2pi(-PI / 2.0) - 1.5 * PI).abs() < 1e-12);
+        assert!((wrap_2pi(5.0 * PI) - PI).abs() < 1e-12);
+        assert!((wrap_pi(PI) + PI).abs() < 1e-12);
+        assert!((wrap_pi(3.0 * PI / 2.0) + PI / 2.0).abs() < 1e-12);
+        for k in -20..20 {
+            let a = wrap_2pi(k as f64 * 0.7);
+            assert!((0.0..std::f64::consts::TAU).contains(&a));
+            let b = wrap_pi(k as f64 * 0.7);
+            assert!((-PI..PI).contains(&b));
+        }
+    }
+}

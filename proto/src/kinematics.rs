@@ -1,0 +1,348 @@
+//! Platform kinematics: eq. D-1 from (v, θ, ω) to the three turrets, and back from the turrets to the
+//! rigid-body twist the platform actually performs.
+//!
+//! Units: `v ∈ [0, 1]` is a fraction of the trunk speed limit; `ω ∈ [-1, 1]` is dimensionless too — ω = 1
+//! turns the platform so that a point 1 m from its centre moves at the trunk speed limit (the thesis
+//! multiplies every v_i of eq. D-1 by the same 17 mm/s). Turret speeds are mm/s, angles radians in the
+//! platform frame.
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::wrap_2pi;
+
+/// Polar position (R_i, α_i) of each turret in the platform frame (figure D-8).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TurretLayout {
+    /// Distance of each turret's steering axis from the platform centre, metres.
+    pub radius: [f64; 3],
+    /// Angle of each turret's position from the platform's x axis, radians.
+    pub angle: [f64; 3],
+}
+
+impl Default for TurretLayout {
+    /// The BA Systèmes platforms of 2015: R = 1.180 m, α = [-π/4, π/4, π].
+    fn default() -> Self {
+        use std::f64::consts::{FRAC_PI_4, PI};
+        TurretLayout {
+            radius: [1.180; 3],
+            angle: [-FRAC_PI_4, FRAC_PI_4, PI],
+        }
+    }
+}
+
+impl TurretLayout {
+    /// Cartesian position of turret `i` in the platform frame, metres.
+    pub fn position(&self, i: usize) -> (f64, f64) {
+        (
+            self.radius[i] * self.angle[i].cos(),
+            self.radius[i] * self.angle[i].sin(),
+        )
+    }
+}
+
+/// Speed limits of one platform.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedLimits {
+    /// Highest speed of the trunk (platform centre), mm/s: 1 m/min ≈ 16.5 mm/s for the trees.
+    #[serde(default = "SpeedLimits::default_trunk")]
+    pub trunk: f64,
+    /// Highest traction speed of any wheel, mm/s: 2 m/min ≈ 33.3 mm/s.
+    #[serde(default = "SpeedLimits::default_wheel")]
+    pub wheel: f64,
+}
+
+impl SpeedLimits {
+    fn default_trunk() -> f64 {
+        16.5
+    }
+    fn default_wheel() -> f64 {
+        33.3
+    }
+}
+
+impl Default for SpeedLimits {
+    fn default() -> Self {
+        SpeedLimits {
+            trunk: Self::default_trunk(),
+            wheel: Self::default_wheel(),
+        }
+    }
+}
+
+/// Below this traction speed (mm/s) a turret is considered still and keeps its orientation.
+pub const STILL_SPEED: f64 = 1e-3;
+
+/// Targets for the three turrets: traction speed (mm/s, ≥ 0) and orientation (radians, [0, 2π)).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TurretTargets {
+    /// Traction speed of each wheel, mm/s.
+    pub speed: [f64; 3],
+    /// Orientation of each wheel, radians, platform frame, [0, 2π).
+    pub orientation: [f64; 3],
+}
+
+/// Eq. D-1, scaled to physical units and limits.
+///
+/// Each turret's velocity is `v·(cos θ, sin θ) + ω·R_i·(−sin α_i, cos α_i)`, times the trunk limit. When a
+/// wheel would exceed the wheel limit, all three are scaled down by the same factor, which keeps the
+/// instantaneous centre of rotation unique and where eq. D-1 put it. A turret whose speed is negligible
+/// keeps its `previous` orientation instead of snapping to `atan2(0, 0)`.
+pub fn turret_targets(
+    v: f64,
+    theta: f64,
+    w: f64,
+    layout: &TurretLayout,
+    limits: &SpeedLimits,
+    previous: [f64; 3],
+) -> TurretTargets {
+    let mut vx = [0.0; 3];
+    let mut vy = [0.0; 3];
+    let mut fastest: f64 = 0.0;
+    for i in 0..3 {
+        vx[i] = (v * theta.cos() - w * layout.radius[i] * layout.angle[i].sin()) * limits.trunk;
+        vy[i] = (v * theta.sin() + w * layout.radius[i] * layout.angle[i].cos()) * limits.trunk;
+        fastest = fastest.max(vx[i].hypot(vy[i]));
+    }
+    let scale = if fastest > limits.wheel {
+        limits.wheel / fastest
+    } else {
+        1.0
+    };
+    let mut out = TurretTargets::default();
+    for i in 0..3 {
+        let speed = vx[i].hypot(vy[i]) * scale;
+        out.speed[i] = speed;
+        out.orientation[i] = if speed > STILL_SPEED {
+            wrap_2pi(vy[i].atan2(vx[i]))
+        } else {
+            wrap_2pi(previous[i])
+        };
+    }
+    out
+}
+
+/// A rigid-body velocity of the platform, in its own frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Twist {
+    /// Centre velocity along the platform's x axis, m/s.
+    pub vx: f64,
+    /// Centre velocity along the platform's y axis, m/s.
+    pub vy: f64,
+    /// Rotation rate, rad/s (counter-clockwise).
+    pub w: f64,
+}
+
+impl Twist {
+    /// Speed of the platform centre (the trunk), m/s.
+    pub fn centre_speed(&self) -> f64 {
+        self.vx.hypot(self.vy)
+    }
+}
+
+/// The rigid-body twist that best explains three wheel velocities (least squares).
+///
+/// Wheel `i` at (x_i, y_i) moving at `speed[i]` mm/s along `orientation[i]` gives two equations
+/// `u_x = vx − ω·y_i`, `u_y = vy + ω·x_i`; the six equations are solved for (vx, vy, ω) in the
+/// least-squares sense, so wheels that disagree (slewing, slipping) average out instead of tearing the
+/// platform apart.
+pub fn body_twist(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout) -> Twist {
+    let mut a = nalgebra::Matrix6x3::<f64>::zeros();
+    let mut b = nalgebra::Vector6::<f64>::zeros();
+    for i in 0..3 {
+        let (x, y) = layout.position(i);
+        let s = speed[i] / 1000.0;
+        a[(2 * i, 0)] = 1.0;
+        a[(2 * i, 2)] = -y;
+        b[2 * i] = s * orientation[i].cos();
+        a[(2 * i + 1, 1)] = 1.0;
+        a[(2 * i + 1, 2)] = x;
+        b[2 * i + 1] = s * orientation[i].sin();
+    }
+    let normal = a.transpose() * a;
+    let rhs = a.transpose() * b;
+    match normal.cholesky() {
+        Some(chol) => {
+            let x = chol.solve(&rhs);
+            Twist {
+                vx: x[0],
+                vy: x[1],
+                w: x[2],
+            }
+        }
+        // Only possible when every turret sits on the centre, which a site file cannot describe.
+        None => Twist::default(),
+    }
+}
+
+/// A platform pose in the site frame.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose {
+    /// Centre abscissa, metres.
+    pub x: f64,
+    /// Centre ordinate, metres.
+    pub y: f64,
+    /// Heading, radians.
+    pub a: f64,
+}
+
+impl Pose {
+    /// Moves the pose by a platform-frame twist held for `dt` seconds (midpoint heading).
+    pub fn advance(&self, twist: &Twist, dt: f64) -> Pose {
+        let mid = self.a + twist.w * dt / 2.0;
+        let (s, c) = mid.sin_cos();
+        Pose {
+            x: self.x + (c * twist.vx - s * twist.vy) * dt,
+            y: self.y + (s * twist.vx + c * twist.vy) * dt,
+            a: self.a + twist.w * dt,
+        }
+    }
+
+    /// Position of turret `i` in the site frame, metres.
+    pub fn turret_position(&self, layout: &TurretLayout, i: usize) -> (f64, f64) {
+        let (tx, ty) = layout.position(i);
+        let (s, c) = self.a.sin_cos();
+        (self.x + c * tx - s * ty, self.y + s * tx + c * ty)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() < 1e-9
+    }
+
+    #[test]
+    fn pure_translation_drives_every_wheel_alike() {
+        let t = turret_targets(
+            1.0,
+            FRAC_PI_2,
+            0.0,
+            &TurretLayout::default(),
+            &SpeedLimits::default(),
+            [0.0; 3],
+        );
+        for i in 0..3 {
+            assert!(close(t.speed[i], 16.5));
+            assert!(close(t.orientation[i], FRAC_PI_2));
+        }
+    }
+
+    #[test]
+    fn pure_rotation_is_tangent_to_the_circle() {
+        // ω = 0.5, R = 1.18: each wheel at 0.5·1.18·16.5 mm/s, perpendicular to its radius.
+        let layout = TurretLayout::default();
+        let t = turret_targets(0.0, 0.0, 0.5, &layout, &SpeedLimits::default(), [0.0; 3]);
+        for i in 0..3 {
+            assert!(close(t.speed[i], 0.5 * 1.18 * 16.5));
+            assert!(close(t.orientation[i], wrap_2pi(layout.angle[i] + FRAC_PI_2)));
+        }
+    }
+
+    #[test]
+    fn hand_computed_combined_motion() {
+        // v = 1, θ = 0, ω = 1, turret 0 at α = -π/4: vx = 1 + 1.18·sin(π/4), vy = 1.18·cos(π/4).
+        let layout = TurretLayout::default();
+        let limits = SpeedLimits {
+            trunk: 1.0,
+            wheel: 100.0,
+        };
+        let t = turret_targets(1.0, 0.0, 1.0, &layout, &limits, [0.0; 3]);
+        let vx = 1.0 + 1.18 * FRAC_PI_4.sin();
+        let vy = 1.18 * FRAC_PI_4.cos();
+        assert!(close(t.speed[0], vx.hypot(vy)));
+        assert!(close(t.orientation[0], vy.atan2(vx)));
+        // Turret 2 at α = π: vx = 1 - 0, vy = -1.18.
+        assert!(close(t.speed[2], 1.0_f64.hypot(1.18)));
+        assert!(close(t.orientation[2], wrap_2pi((-1.18_f64).atan2(1.0))));
+    }
+
+    #[test]
+    fn wheel_limit_scales_all_wheels_and_keeps_the_icr() {
+        let layout = TurretLayout::default();
+        let limits = SpeedLimits::default();
+        let t = turret_targets(1.0, 0.3, 1.0, &layout, &limits, [0.0; 3]);
+        let fastest = t.speed.iter().cloned().fold(0.0, f64::max);
+        assert!(close(fastest, limits.wheel));
+        // The twist recovered from the scaled wheels is the requested one, scaled.
+        let twist = body_twist(t.speed, t.orientation, &layout);
+        let unscaled = turret_targets(
+            1.0,
+            0.3,
+            1.0,
+            &layout,
+            &SpeedLimits {
+                trunk: 16.5,
+                wheel: 1e9,
+            },
+            [0.0; 3],
+        );
+        let full = body_twist(unscaled.speed, unscaled.orientation, &layout);
+        let k = twist.w / full.w;
+        assert!(k < 1.0);
+        assert!(close(twist.vx, full.vx * k) && close(twist.vy, full.vy * k));
+        assert!(twist.centre_speed() * 1000.0 <= limits.trunk + 1e-9);
+    }
+
+    #[test]
+    fn still_turrets_keep_their_orientation() {
+        let t = turret_targets(
+            0.0,
+            1.0,
+            0.0,
+            &TurretLayout::default(),
+            &SpeedLimits::default(),
+            [0.5, 1.0, 7.0],
+        );
+        assert_eq!(t.speed, [0.0; 3]);
+        assert!(close(t.orientation[0], 0.5));
+        assert!(close(t.orientation[2], 7.0 - 2.0 * PI));
+    }
+
+    #[test]
+    fn twist_inverts_eq_d1() {
+        let layout = TurretLayout::default();
+        let limits = SpeedLimits {
+            trunk: 10.0,
+            wheel: 1e9,
+        };
+        for &(v, th, w) in &[(0.7, 0.4, -0.3), (0.0, 0.0, 1.0), (1.0, -2.0, 0.0)] {
+            let t = turret_targets(v, th, w, &layout, &limits, [0.0; 3]);
+            let tw = body_twist(t.speed, t.orientation, &layout);
+            assert!(close(tw.vx, v * th.cos() * 0.01), "{tw:?}");
+            assert!(close(tw.vy, v * th.sin() * 0.01));
+            assert!(close(tw.w, w * 0.01));
+        }
+    }
+
+    #[test]
+    fn pose_advance_turns_and_moves() {
+        let p = Pose {
+            x: 0.0,
+            y: 0.0,
+            a: FRAC_PI_2,
+        };
+        let q = p.advance(
+            &Twist {
+                vx: 1.0,
+                vy: 0.0,
+                w: 0.0,
+            },
+            2.0,
+        );
+        assert!(close(q.x, 0.0) && close(q.y, 2.0));
+        let r = p.advance(
+            &Twist {
+                vx: 0.0,
+                vy: 0.0,
+                w: 0.5,
+            },
+            2.0,
+        );
+        assert!(close(r.a, FRAC_PI_2 + 1.0) && close(r.x, 0.0));
+    }
+}

@@ -1,0 +1,21 @@
+//! The transhumus wire contract, site configuration and shared math.
+//!
+//! This crate is what every module of the mesh agrees on. It owns no socket, no thread and no clock:
+//! it only says what the JSON on the bus means, what a site looks like, and how the platforms move.
+//!
+//! # Layout
+//! - [`wire`]: host ids, timestamps, the per-AGV state dictionary of annex 2 (code source 2-1), patch
+//!   validation, the pushed `[host, {patch}]` and published `{"<host>": state, "trajectory": name}` frames.
+//! - [`site`]: the typed site file (zones, AGVs, obstacles, translation-only regions) and the shipped sites.
+//! - [`geometry`]: polygons (winding-number inside test), segment distances.
+//! - [`kinematics`]: eq. D-1 (turret targets from (v, θ, ω)), speed scaling, the rigid-body twist that the
+//!   three turrets actually produce.
+//! - [`turret`]: what the AGV software does with the targets (slew limit, wheel reversal, stop, back, boost).
+
+pub mod geometry;
+pub mod kinematics;
+pub mod site;
+pub mod turret;
+pub mod wire;
+
+pub use wire::{AgvState, HostId, Patch, PatchError, Snapshot, Timestamp};

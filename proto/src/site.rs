@@ -1,0 +1,378 @@
+//! The typed site file: where the trees may go and how they may move.
+//!
+//! A site is a TOML file (every table `deny_unknown_fields`, so a typo is an error, not a silent default).
+//! Two sites ship inside the binaries: `venice-2015` and `mona-2017` (see `proto/sites/`). Anything else
+//! is read from a path.
+
+use std::collections::BTreeSet;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::{pt, Point, Polygon};
+use crate::kinematics::{Pose, SpeedLimits, TurretLayout};
+use crate::turret::SlewLimits;
+use crate::wire::HostId;
+
+/// The sites compiled into every binary, by name.
+pub const BUILTIN_SITES: &[(&str, &str)] = &[
+    ("venice-2015", include_str!("../sites/venice-2015.toml")),
+    ("mona-2017", include_str!("../sites/mona-2017.toml")),
+];
+
+/// A whole installation: zones, platforms, and the constants of motion.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Site {
+    /// Short identifier (`venice-2015`).
+    pub name: String,
+    /// One line for humans.
+    #[serde(default)]
+    pub description: String,
+    /// Side of a cell of the sap-flow and visit maps, metres.
+    #[serde(default = "default_grid")]
+    pub grid: f64,
+    /// Accepted range of raw probe values; anything outside is refused before reaching the bus.
+    #[serde(default = "default_probe_range")]
+    pub probe_range: [f64; 2],
+    /// Constants of motion generation shared by every AGV of the site.
+    #[serde(default)]
+    pub motion: Motion,
+    /// The areas the trees live in.
+    pub zones: Vec<Zone>,
+    /// The platforms.
+    pub agvs: Vec<AgvConfig>,
+    /// Permanent obstacles (goals and straight paths keep `motion.border_margin` from them).
+    #[serde(default)]
+    pub obstacles: Vec<Region>,
+    /// Regions where the platform may translate but not rotate (the MONA tennis court).
+    #[serde(default)]
+    pub translation_only: Vec<Region>,
+}
+
+fn default_grid() -> f64 {
+    1.0
+}
+
+fn default_probe_range() -> [f64; 2] {
+    [0.0, 50.0]
+}
+
+/// Constants of motion generation (algorithm D-3 and smoothing D.4.3). Times are in simulated seconds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Motion {
+    /// A goal closer than this is reached, metres.
+    pub goal_reached: f64,
+    /// Goals and straight paths keep at least this from the zone border and obstacles, metres.
+    pub border_margin: f64,
+    /// Two trees of one zone never come closer than this (centre to centre), metres.
+    pub separation: f64,
+    /// How many goals algorithm D-3 tries before waiting.
+    pub goal_tries: u32,
+    /// How long a tree waits in place when no goal was reachable, seconds.
+    pub wait: f64,
+    /// Largest change of v per second while smoothing (fraction of full speed per second).
+    pub ramp_v: f64,
+    /// Largest change of ω per second while smoothing.
+    pub ramp_w: f64,
+    /// Largest change of θ per second while smoothing, rad/s.
+    pub ramp_t: f64,
+    /// Rotation stops this far before a translation-only region, metres.
+    pub translation_margin: f64,
+    /// Turret slew limits on the AGV side.
+    pub slew: SlewLimits,
+    /// Traction acceleration of a wheel, mm/s² (simulator).
+    pub traction_accel: f64,
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Motion {
+            goal_reached: 1.0,
+            border_margin: 1.0,
+            separation: 5.0,
+            goal_tries: 10,
+            wait: 10.0,
+            ramp_v: 0.02,
+            ramp_w: 0.02,
+            ramp_t: 0.02,
+            translation_margin: 1.0,
+            slew: SlewLimits::default(),
+            traction_accel: 5.0,
+        }
+    }
+}
+
+/// An area where trees may go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Zone {
+    /// Identifier used by `agvs.zone`.
+    pub name: String,
+    /// Outline, metres, site frame.
+    pub polygon: Polygon,
+}
+
+/// A named polygonal region (obstacle, translation-only area).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Region {
+    /// For operators and logs.
+    pub name: String,
+    /// Outline, metres, site frame.
+    pub polygon: Polygon,
+}
+
+/// One platform.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AgvConfig {
+    /// Its id on the bus.
+    pub host: HostId,
+    /// For operators ("west esplanade tree").
+    #[serde(default)]
+    pub name: String,
+    /// The zone it lives in.
+    pub zone: String,
+    /// Where the simulator puts it at start: [x, y, a] (metres, metres, radians).
+    pub start: [f64; 3],
+    /// Turret positions.
+    #[serde(default)]
+    pub turrets: TurretLayout,
+    /// Speed limits.
+    #[serde(default)]
+    pub limits: SpeedLimits,
+    /// Circumradius of the octagonal tub, metres (dashboard outline, wheel-trace checks).
+    #[serde(default = "default_outline_radius")]
+    pub outline_radius: f64,
+}
+
+fn default_outline_radius() -> f64 {
+    1.5
+}
+
+impl AgvConfig {
+    /// The start pose.
+    pub fn start_pose(&self) -> Pose {
+        Pose {
+            x: self.start[0],
+            y: self.start[1],
+            a: self.start[2],
+        }
+    }
+
+    /// The octagonal outline at `pose`, site frame (flat sides facing the platform axes).
+    pub fn outline(&self, pose: &Pose) -> Vec<Point> {
+        (0..8)
+            .map(|k| {
+                let angle = pose.a + std::f64::consts::PI / 8.0 * (2 * k + 1) as f64;
+                pt(
+                    pose.x + self.outline_radius * angle.cos(),
+                    pose.y + self.outline_radius * angle.sin(),
+                )
+            })
+            .collect()
+    }
+}
+
+/// Why a site cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum SiteError {
+    /// The file could not be read.
+    #[error("cannot read site file {path}: {source}")]
+    Read {
+        /// The path given.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The TOML is malformed or has unknown/missing fields.
+    #[error("site {name}: {source}")]
+    Parse {
+        /// Site name or path.
+        name: String,
+        /// What the TOML parser said (with line and column).
+        source: Box<toml::de::Error>,
+    },
+    /// The site parses but is inconsistent.
+    #[error("site {name}: {reason}")]
+    Invalid {
+        /// Site name.
+        name: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// Neither a built-in name nor an existing file.
+    #[error("unknown site `{0}`: not a built-in site (venice-2015, mona-2017) nor a readable file")]
+    Unknown(String),
+}
+
+impl Site {
+    /// Parses and checks a site from TOML text; `origin` names it in error messages.
+    pub fn from_toml(text: &str, origin: &str) -> Result<Site, SiteError> {
+        let site: Site = toml::from_str(text).map_err(|source| SiteError::Parse {
+            name: origin.to_owned(),
+            source: Box::new(source),
+        })?;
+        site.check()?;
+        Ok(site)
+    }
+
+    /// A built-in site by name, or a site file by path.
+    pub fn load(name_or_path: &str) -> Result<Site, SiteError> {
+        if let Some((_, text)) = BUILTIN_SITES.iter().find(|(n, _)| *n == name_or_path) {
+            return Site::from_toml(text, name_or_path);
+        }
+        let path = Path::new(name_or_path);
+        if !path.exists() {
+            return Err(SiteError::Unknown(name_or_path.to_owned()));
+        }
+        let text = std::fs::read_to_string(path).map_err(|source| SiteError::Read {
+            path: name_or_path.to_owned(),
+            source,
+        })?;
+        Site::from_toml(&text, name_or_path)
+    }
+
+    fn invalid(&self, reason: String) -> SiteError {
+        SiteError::Invalid {
+            name: self.name.clone(),
+            reason,
+        }
+    }
+
+    fn check(&self) -> Result<(), SiteError> {
+        if !(self.grid.is_finite() && self.grid > 0.0) {
+            return Err(self.invalid(format!("grid must be a positive number of metres, got {}", self.grid)));
+        }
+        let [lo, hi] = self.probe_range;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(self.invalid(format!("probe_range must be [low, high] with low < high, got [{lo}, {hi}]")));
+        }
+        if self.zones.is_empty() {
+            return Err(self.invalid("a site needs at least one zone".into()));
+        }
+        let mut zone_names = BTreeSet::new();
+        for zone in &self.zones {
+            if !zone_names.insert(zone.name.as_str()) {
+                return Err(self.invalid(format!("zone `{}` is defined twice", zone.name)));
+            }
+        }
+        if self.agvs.is_empty() {
+            return Err(self.invalid("a site needs at least one AGV".into()));
+        }
+        let mut hosts = BTreeSet::new();
+        for agv in &self.agvs {
+            if !hosts.insert(agv.host) {
+                return Err(self.invalid(format!("host {} is defined twice", agv.host)));
+            }
+            let zone = self.zone(&agv.zone).ok_or_else(|| {
+                self.invalid(format!("AGV {} lives in zone `{}`, which is not defined", agv.host, agv.zone))
+            })?;
+            let start = agv.start_pose();
+            if !zone.polygon.contains(pt(start.x, start.y)) {
+                return Err(self.invalid(format!(
+                    "AGV {} starts at ({}, {}), outside its zone `{}`",
+                    agv.host, start.x, start.y, agv.zone
+                )));
+            }
+            if !(agv.limits.trunk > 0.0 && agv.limits.wheel >= agv.limits.trunk) {
+                return Err(self.invalid(format!(
+                    "AGV {}: limits need 0 < trunk <= wheel, got trunk {} wheel {}",
+                    agv.host, agv.limits.trunk, agv.limits.wheel
+                )));
+            }
+        }
+        let m = &self.motion;
+        for (name, value) in [
+            ("goal_reached", m.goal_reached),
+            ("wait", m.wait),
+            ("ramp_v", m.ramp_v),
+            ("ramp_w", m.ramp_w),
+            ("ramp_t", m.ramp_t),
+            ("slew.smooth", m.slew.smooth),
+            ("slew.max", m.slew.max),
+            ("traction_accel", m.traction_accel),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(self.invalid(format!("motion.{name} must be positive, got {value}")));
+            }
+        }
+        if m.goal_tries == 0 {
+            return Err(self.invalid("motion.goal_tries must be at least 1".into()));
+        }
+        Ok(())
+    }
+
+    /// The zone with this name.
+    pub fn zone(&self, name: &str) -> Option<&Zone> {
+        self.zones.iter().find(|z| z.name == name)
+    }
+
+    /// The configuration of this host.
+    pub fn agv(&self, host: HostId) -> Option<&AgvConfig> {
+        self.agvs.iter().find(|a| a.host == host)
+    }
+
+    /// The zone of this AGV (checked to exist when the site was loaded).
+    pub fn zone_of(&self, agv: &AgvConfig) -> &Zone {
+        self.zone(&agv.zone)
+            .unwrap_or_else(|| unreachable!("Site::check verified every AGV's zone"))
+    }
+
+    /// Every host id, in file order.
+    pub fn hosts(&self) -> Vec<HostId> {
+        self.agvs.iter().map(|a| a.host).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_sites_load_and_match_the_thesis() {
+        let venice = Site::load("venice-2015").expect("venice");
+        assert_eq!(venice.hosts(), vec![2, 3, 4]);
+        let esplanade = venice.zone("esplanade").expect("esplanade");
+        assert!((250.0..350.0).contains(&esplanade.polygon.area()));
+        let pavilion = venice.zone("pavilion").expect("pavilion");
+        assert!((40.0..60.0).contains(&pavilion.polygon.area()));
+        let on_esplanade: Vec<_> = venice.agvs.iter().filter(|a| a.zone == "esplanade").collect();
+        assert_eq!(on_esplanade.len(), 2);
+        let d = (on_esplanade[0].start_pose().x - on_esplanade[1].start_pose().x)
+            .hypot(on_esplanade[0].start_pose().y - on_esplanade[1].start_pose().y);
+        assert!(d > venice.motion.separation);
+
+        let mona = Site::load("mona-2017").expect("mona");
+        assert_eq!(mona.hosts(), vec![3]);
+        assert_eq!(mona.obstacles.len(), 2);
+        assert_eq!(mona.translation_only.len(), 1);
+        let zone = &mona.zones[0].polygon;
+        assert_eq!(zone.vertices().len(), 23);
+        for region in mona.obstacles.iter().chain(&mona.translation_only) {
+            for v in region.polygon.vertices() {
+                assert!(zone.contains(*v), "{} vertex {v:?} outside the zone", region.name);
+            }
+        }
+    }
+
+    #[test]
+    fn unknown_fields_and_inconsistencies_are_errors() {
+        let base = include_str!("../sites/venice-2015.toml");
+        let typo = base.replace("grid = 1.0", "gird = 1.0");
+        let err = Site::from_toml(&typo, "typo").expect_err("typo");
+        assert!(err.to_string().contains("gird"), "{err}");
+
+        let bad_zone = base.replace("zone = \"pavilion\"", "zone = \"garden\"");
+        let err = Site::from_toml(&bad_zone, "bad").expect_err("zone");
+        assert!(err.to_string().contains("garden"), "{err}");
+
+        let outside = base.replace("start = [-16.0, 5.0, 0.0]", "start = [100.0, 5.0, 0.0]");
+        let err = Site::from_toml(&outside, "outside").expect_err("start");
+        assert!(err.to_string().contains("outside its zone"), "{err}");
+
+        assert!(matches!(Site::load("no-such-site"), Err(SiteError::Unknown(_))));
+    }
+}
