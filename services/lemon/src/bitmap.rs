@@ -580,11 +580,12 @@ fn edt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
     }
 }
 
+/// Helpers shared by the unit tests of several modules.
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests_support {
     use super::*;
 
-    /// A 10 m x 6 m box room outline sampled every 2 cm.
+    /// Outline of a `w` x `h` box room sampled every 2 cm.
     pub(crate) fn box_points(w: f64, h: f64) -> Vec<Point> {
         let mut pts = Vec::new();
         let n = (w / 0.02) as usize;
@@ -601,6 +602,21 @@ mod tests {
         }
         pts
     }
+
+    /// Labelled box room with the default robot started at its centre.
+    pub(crate) fn box_room(w: f64, h: f64) -> (Bitmap, RobotConfig) {
+        let mut bm = Bitmap::from_points(&box_points(w, h), 0.05).unwrap();
+        bm.compute_fields();
+        let robot = RobotConfig::default();
+        bm.compute_reachable(&Pose::new(w / 2.0, h / 2.0, 0.0), &robot).unwrap();
+        (bm, robot)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tests_support::box_points;
+    use super::*;
 
     #[test]
     fn labels_of_box_room() {

@@ -3,4 +3,6 @@ pub mod bitmap;
 pub mod curves;
 pub mod error;
 pub mod geom;
+pub mod hough;
+pub mod lanes;
 pub mod robot;

@@ -1,0 +1,310 @@
+//! Hough transforms over BOUNDARY pixels (thesis algorithm C-1 and section C.3.2).
+//!
+//! The discretisation is derived from the robot and the map instead of being asked from
+//! the user: rho steps by one pixel, theta by the angle under which one pixel is seen over a
+//! wall worth following (four robot lengths); each peak is then refined by a total least
+//! squares fit over the pixels within the side-brush tolerance, so the final line angle is
+//! not limited by the accumulator resolution.
+
+use std::f64::consts::PI;
+
+/// A line in grid pixel coordinates: points p with p.x cos(theta) + p.y sin(theta) = rho.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HoughLine {
+    /// Signed distance from the grid origin (pixels).
+    pub rho: f64,
+    /// Normal angle in [0, pi) (rad).
+    pub theta: f64,
+    /// Number of pixels that voted for the accumulator cell (before refinement).
+    pub votes: u32,
+}
+
+/// Incremental line accumulator: pixels can be removed, which withdraws their votes.
+#[derive(Debug, Clone)]
+pub struct LineAccumulator {
+    n_theta: usize,
+    n_rho: usize,
+    rho_offset: f64,
+    cos_t: Vec<f64>,
+    sin_t: Vec<f64>,
+    acc: Vec<u32>,
+    dead: Vec<bool>,
+}
+
+impl LineAccumulator {
+    /// New empty accumulator for a `width` x `height` grid with `n_theta` angle bins.
+    pub fn new(width: usize, height: usize, n_theta: usize) -> Self {
+        let diag = ((width * width + height * height) as f64).sqrt().ceil();
+        let n_rho = 2 * diag as usize + 3;
+        let mut cos_t = Vec::with_capacity(n_theta);
+        let mut sin_t = Vec::with_capacity(n_theta);
+        for k in 0..n_theta {
+            let t = PI * k as f64 / n_theta as f64;
+            cos_t.push(t.cos());
+            sin_t.push(t.sin());
+        }
+        Self {
+            n_theta,
+            n_rho,
+            rho_offset: diag + 1.0,
+            cos_t,
+            sin_t,
+            acc: vec![0; n_theta * n_rho],
+            dead: vec![false; n_theta * n_rho],
+        }
+    }
+
+    /// Number of theta bins derived from a reference segment length in pixels: the angular
+    /// step is the angle under which two pixels are seen from that length.
+    pub fn theta_bins_for(reference_len_px: f64) -> usize {
+        let step = (2.0 / reference_len_px.max(4.0)).atan().clamp(0.25f64.to_radians(), 2f64.to_radians());
+        (PI / step).ceil() as usize
+    }
+
+    #[inline]
+    fn rho_index(&self, x: f64, y: f64, t: usize) -> usize {
+        ((x * self.cos_t[t] + y * self.sin_t[t]) + self.rho_offset).round() as usize
+    }
+
+    /// Adds (`sign` = 1) or withdraws (`sign` = -1) the votes of the pixel centre (x, y).
+    pub fn vote(&mut self, x: f64, y: f64, sign: i32) {
+        for t in 0..self.n_theta {
+            let r = self.rho_index(x, y, t);
+            let k = r * self.n_theta + t;
+            if sign > 0 {
+                self.acc[k] += 1;
+            } else {
+                self.acc[k] = self.acc[k].saturating_sub(1);
+            }
+        }
+    }
+
+    /// The live cell with the most votes.
+    pub fn best(&self) -> Option<HoughLine> {
+        let mut best: Option<(u32, usize)> = None;
+        for (k, (&v, &d)) in self.acc.iter().zip(&self.dead).enumerate() {
+            if !d && v > 0 && best.map(|b| v > b.0).unwrap_or(true) {
+                best = Some((v, k));
+            }
+        }
+        best.map(|(v, k)| {
+            let r = k / self.n_theta;
+            let t = k % self.n_theta;
+            HoughLine { rho: r as f64 - self.rho_offset, theta: PI * t as f64 / self.n_theta as f64, votes: v }
+        })
+    }
+
+    /// Excludes a cell (and its immediate rho neighbours) from later peaks.
+    pub fn kill(&mut self, line: &HoughLine) {
+        let t = ((line.theta / PI * self.n_theta as f64).round() as usize) % self.n_theta;
+        let r = (line.rho + self.rho_offset).round() as usize;
+        for rr in r.saturating_sub(1)..=(r + 1).min(self.n_rho - 1) {
+            self.dead[rr * self.n_theta + t] = true;
+        }
+    }
+}
+
+/// Refines a line by total least squares over the points within `tol` pixels of it
+/// (two rounds). Returns the refined line and the inlier count.
+pub fn refine_line(points: &[(f64, f64)], line: &HoughLine, tol: f64) -> (HoughLine, usize) {
+    let mut cur = *line;
+    let mut count = 0;
+    for _ in 0..2 {
+        let (c, s) = (cur.theta.cos(), cur.theta.sin());
+        let inl: Vec<&(f64, f64)> = points.iter().filter(|p| (p.0 * c + p.1 * s - cur.rho).abs() <= tol).collect();
+        count = inl.len();
+        if inl.len() < 3 {
+            return (cur, count);
+        }
+        let n = inl.len() as f64;
+        let mx = inl.iter().map(|p| p.0).sum::<f64>() / n;
+        let my = inl.iter().map(|p| p.1).sum::<f64>() / n;
+        let (mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0);
+        for p in &inl {
+            let dx = p.0 - mx;
+            let dy = p.1 - my;
+            sxx += dx * dx;
+            syy += dy * dy;
+            sxy += dx * dy;
+        }
+        // Direction of largest spread; the normal is perpendicular to it.
+        let dir = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+        let mut theta = dir + PI / 2.0;
+        theta = theta.rem_euclid(PI);
+        let rho = mx * theta.cos() + my * theta.sin();
+        // Do not let the fit wander to another line.
+        if (theta - line.theta).abs().min(PI - (theta - line.theta).abs()) > 5f64.to_radians() {
+            return (cur, count);
+        }
+        cur = HoughLine { rho, theta, votes: line.votes };
+    }
+    (cur, count)
+}
+
+/// A circle found by the circular Hough transform, in grid pixel coordinates.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HoughCircle {
+    /// Centre x (pixels).
+    pub cx: f64,
+    /// Centre y (pixels).
+    pub cy: f64,
+    /// Radius of the boundary-pixel ring (pixels).
+    pub radius: f64,
+    /// Fraction of the ring found in the boundary pixels.
+    pub support: f64,
+}
+
+/// Circular Hough transform for one operator-given radius (pixels): every point votes for
+/// the centres at that distance; peaks whose ring is at least half present are kept.
+pub fn find_circles(points: &[(f64, f64)], width: usize, height: usize, radius: f64) -> Vec<HoughCircle> {
+    if radius < 1.0 || points.is_empty() {
+        return Vec::new();
+    }
+    let mut acc = vec![0u16; width * height];
+    let n_ang = (2.0 * PI * radius).ceil().max(8.0) as usize * 2;
+    let ring: Vec<(f64, f64)> = (0..n_ang)
+        .map(|k| {
+            let a = 2.0 * PI * k as f64 / n_ang as f64;
+            (radius * a.cos(), radius * a.sin())
+        })
+        .collect();
+    let mut stamp = vec![u32::MAX; width * height];
+    for (pi, p) in points.iter().enumerate() {
+        for (dx, dy) in &ring {
+            let x = (p.0 + dx).floor();
+            let y = (p.1 + dy).floor();
+            if x < 0.0 || y < 0.0 || x >= width as f64 || y >= height as f64 {
+                continue;
+            }
+            let k = y as usize * width + x as usize;
+            // One vote per point and centre cell.
+            if stamp[k] != pi as u32 {
+                stamp[k] = pi as u32;
+                acc[k] = acc[k].saturating_add(1);
+            }
+        }
+    }
+    // Expected votes of a perfect ring: its perimeter in pixels.
+    let expected = 2.0 * PI * radius;
+    let threshold = (0.5 * expected).max(6.0) as u16;
+    let mut out = Vec::new();
+    // Presence grid of points to measure ring support.
+    let mut present = vec![false; width * height];
+    for p in points {
+        let (x, y) = (p.0.floor(), p.1.floor());
+        if x >= 0.0 && y >= 0.0 && (x as usize) < width && (y as usize) < height {
+            present[y as usize * width + x as usize] = true;
+        }
+    }
+    loop {
+        let Some((k, &v)) = acc.iter().enumerate().max_by_key(|(_, &v)| v) else {
+            break;
+        };
+        if v < threshold {
+            break;
+        }
+        let (ci, cj) = (k % width, k / width);
+        // Sub-pixel centre: vote-weighted mean over the 3x3 neighbourhood.
+        let (mut sx, mut sy, mut sw) = (0.0, 0.0, 0.0);
+        for jj in cj.saturating_sub(1)..=(cj + 1).min(height - 1) {
+            for ii in ci.saturating_sub(1)..=(ci + 1).min(width - 1) {
+                let w = acc[jj * width + ii] as f64;
+                sx += w * (ii as f64 + 0.5);
+                sy += w * (jj as f64 + 0.5);
+                sw += w;
+            }
+        }
+        let (cx, cy) = (sx / sw, sy / sw);
+        // Suppress the neighbourhood of this peak.
+        let rr = radius.ceil() as isize;
+        for dj in -rr..=rr {
+            for di in -rr..=rr {
+                let ii = ci as isize + di;
+                let jj = cj as isize + dj;
+                if ii >= 0 && jj >= 0 && (ii as usize) < width && (jj as usize) < height {
+                    acc[jj as usize * width + ii as usize] = 0;
+                }
+            }
+        }
+        // Ring support: share of ring samples with a point within one pixel.
+        let mut hit = 0;
+        for (dx, dy) in &ring {
+            let x = cx + dx;
+            let y = cy + dy;
+            let mut found = false;
+            'n: for oy in [-1.0, 0.0, 1.0] {
+                for ox in [-1.0, 0.0, 1.0] {
+                    let (xx, yy) = ((x + ox).floor(), (y + oy).floor());
+                    if xx >= 0.0 && yy >= 0.0 && (xx as usize) < width && (yy as usize) < height && present[yy as usize * width + xx as usize] {
+                        found = true;
+                        break 'n;
+                    }
+                }
+            }
+            if found {
+                hit += 1;
+            }
+        }
+        let support = hit as f64 / ring.len() as f64;
+        if support >= 0.6 {
+            out.push(HoughCircle { cx, cy, radius, support });
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finds_the_walls_of_a_synthetic_room() {
+        // Boundary of a 120 x 80 pixel room rotated by 20 degrees.
+        let a = 20f64.to_radians();
+        let mut pts = Vec::new();
+        let rot = |u: f64, v: f64| (60.0 + u * a.cos() - v * a.sin(), 20.0 + u * a.sin() + v * a.cos());
+        for k in 0..120 {
+            pts.push(rot(k as f64, 0.0));
+            pts.push(rot(k as f64, 80.0));
+        }
+        for k in 0..80 {
+            pts.push(rot(0.0, k as f64));
+            pts.push(rot(120.0, k as f64));
+        }
+        let pts: Vec<(f64, f64)> = pts.iter().map(|p| (p.0.floor() + 0.5, p.1.floor() + 0.5)).collect();
+        let mut acc = LineAccumulator::new(220, 200, LineAccumulator::theta_bins_for(80.0));
+        for p in &pts {
+            acc.vote(p.0, p.1, 1);
+        }
+        let best = acc.best().unwrap();
+        let (refined, n) = refine_line(&pts, &best, 1.5);
+        // The strongest line is one of the long walls, whose normal is at 110 degrees.
+        let expect = (a + PI / 2.0).rem_euclid(PI);
+        assert!((refined.theta - expect).abs() < 0.3f64.to_radians(), "theta {} vs {}", refined.theta, expect);
+        assert!(n >= 110, "inliers {n}");
+        // Withdrawing that wall's pixels leaves the other long wall on top.
+        let (c, s) = (refined.theta.cos(), refined.theta.sin());
+        for p in pts.iter().filter(|p| (p.0 * c + p.1 * s - refined.rho).abs() <= 1.5) {
+            acc.vote(p.0, p.1, -1);
+        }
+        let second = acc.best().unwrap();
+        let (second, _) = refine_line(&pts, &second, 1.5);
+        assert!((second.theta - expect).abs() < 0.5f64.to_radians());
+        assert!((second.rho - refined.rho).abs() > 70.0, "other wall is 80 px away");
+    }
+
+    #[test]
+    fn finds_a_pillar_but_not_a_wall() {
+        let mut pts = Vec::new();
+        for k in 0..60 {
+            let a = 2.0 * PI * k as f64 / 60.0;
+            pts.push(((40.0 + 7.0 * a.cos()).floor() + 0.5, (30.0 + 7.0 * a.sin()).floor() + 0.5));
+        }
+        for k in 0..100 {
+            pts.push((k as f64 + 0.5, 5.5));
+        }
+        let circles = find_circles(&pts, 100, 60, 7.0);
+        assert_eq!(circles.len(), 1, "{circles:?}");
+        assert!((circles[0].cx - 40.0).abs() < 1.0 && (circles[0].cy - 30.0).abs() < 1.0);
+    }
+}

@@ -1,0 +1,655 @@
+//! Wall lanes (thesis algorithm C-2 and annex 1) and surface lanes (section C.4).
+
+use crate::bitmap::{Bitmap, BOUNDARY, CENTER_OK, CLEANED, REACHABLE};
+use crate::geom::{wrap_angle, Point, Pose};
+use crate::hough::{find_circles, refine_line, HoughLine, LineAccumulator};
+use crate::robot::RobotConfig;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// What a lane cleans and with which brush.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LaneKind {
+    /// Along a straight wall, side brush out.
+    Wall,
+    /// Around a round pillar of known radius, side brush out.
+    Pillar,
+    /// Open surface, main brush only.
+    Surface,
+}
+
+/// Shape of a lane, in the map frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "shape", rename_all = "snake_case")]
+pub enum LaneShape {
+    /// Straight segment.
+    Line,
+    /// Clockwise arc around `center` with the robot centre at `radius`.
+    Arc {
+        /// Pillar centre.
+        center: Point,
+        /// Radius of the robot centre's circle (m).
+        radius: f64,
+    },
+}
+
+/// A cleaning lane: the robot-centre poses, at most half a pixel apart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Lane {
+    /// Kind of lane.
+    pub kind: LaneKind,
+    /// Geometry.
+    pub shape: LaneShape,
+    /// Robot-centre poses in driving order.
+    pub poses: Vec<Pose>,
+    /// True for a surface lane, which may be driven either way (the symmetric pair of C.4).
+    pub reversible: bool,
+    /// Cell of the surface decomposition the lane belongs to.
+    pub cell: Option<usize>,
+}
+
+impl Lane {
+    /// First pose.
+    pub fn start(&self) -> Pose {
+        self.poses[0]
+    }
+    /// Last pose.
+    pub fn end(&self) -> Pose {
+        self.poses[self.poses.len() - 1]
+    }
+    /// Driven length (m).
+    pub fn length(&self) -> f64 {
+        self.poses.windows(2).map(|w| w[0].point().dist(&w[1].point())).sum()
+    }
+    /// The symmetric lane: same strip driven the other way.
+    pub fn reversed(&self) -> Lane {
+        Lane {
+            kind: self.kind,
+            shape: self.shape,
+            poses: self.poses.iter().rev().map(|p| p.flipped()).collect(),
+            reversible: self.reversible,
+            cell: self.cell,
+        }
+    }
+}
+
+/// Start S and end E (grid metres) of the line rho = x cos(theta) + y sin(theta) across the
+/// grid rectangle [0, w] x [0, h] (annex 1, algorithm 1-2, written as a parametric clip so
+/// that the vertical, horizontal and oblique cases share one code path). `None` when the
+/// line misses the rectangle.
+pub fn find_extremities(rho: f64, theta: f64, w: f64, h: f64) -> Option<((f64, f64), (f64, f64))> {
+    let (s, c) = theta.sin_cos();
+    let (px, py) = (rho * c, rho * s);
+    let (dx, dy) = (-s, c);
+    let mut t0 = f64::NEG_INFINITY;
+    let mut t1 = f64::INFINITY;
+    for (p, d, lo, hi) in [(px, dx, 0.0, w), (py, dy, 0.0, h)] {
+        if d.abs() < 1e-12 {
+            if p < lo || p > hi {
+                return None;
+            }
+        } else {
+            let a = (lo - p) / d;
+            let b = (hi - p) / d;
+            t0 = t0.max(a.min(b));
+            t1 = t1.min(a.max(b));
+        }
+    }
+    if t1 <= t0 {
+        return None;
+    }
+    Some(((px + t0 * dx, py + t0 * dy), (px + t1 * dx, py + t1 * dy)))
+}
+
+/// Configurations along the line (annex 1, algorithm 1-1) in grid metres, every `step`
+/// metres, heading along the travel direction given by `sigma` (+1 or -1).
+pub fn line(rho: f64, theta: f64, sigma: i32, step: f64, w: f64, h: f64) -> Vec<(f64, f64, f64)> {
+    let Some((mut s, mut e)) = find_extremities(rho, theta, w, h) else {
+        return Vec::new();
+    };
+    if sigma < 0 {
+        std::mem::swap(&mut s, &mut e);
+    }
+    let len = (e.0 - s.0).hypot(e.1 - s.1);
+    let heading = (e.1 - s.1).atan2(e.0 - s.0);
+    let n = (len / step).floor() as usize;
+    (0..=n)
+        .map(|k| {
+            let t = k as f64 * step;
+            (s.0 + t * heading.cos(), s.1 + t * heading.sin(), heading)
+        })
+        .collect()
+}
+
+/// Counters of the wall-lane extraction.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct WallStats {
+    /// Reachable BOUNDARY pixels at the start.
+    pub boundary_pixels: usize,
+    /// Of which cleaned by wall and pillar lanes.
+    pub boundary_cleaned: usize,
+    /// Hough peaks examined.
+    pub hough_iterations: usize,
+    /// Number of theta bins used.
+    pub theta_bins: usize,
+    /// Circles accepted by the circular transform.
+    pub circles_found: usize,
+}
+
+/// Result of the wall stage.
+#[derive(Debug, Clone)]
+pub struct WallResult {
+    /// Wall and pillar lanes.
+    pub lanes: Vec<Lane>,
+    /// Direction (grid frame, rad) of the strongest Hough line, for the surface lanes.
+    pub dominant_local: f64,
+    /// Other distinct wall directions (grid frame), strongest first.
+    pub directions_local: Vec<f64>,
+    /// Counters.
+    pub stats: WallStats,
+}
+
+struct Remaining {
+    mask: Vec<bool>,
+    width: usize,
+}
+
+/// Geometric tolerances derived from the robot and the map.
+#[derive(Debug, Clone, Copy)]
+pub struct Tolerances {
+    /// Distance (m) from the side-brush tip within which a boundary pixel counts as cleaned.
+    pub brush_tol: f64,
+    /// Sampling step along lanes (m).
+    pub step: f64,
+    /// Longest stretch (m) without boundary that a wall lane may bridge.
+    pub gap: f64,
+    /// Shortest wall lane kept (m).
+    pub min_wall_len: f64,
+    /// Fewest votes for a Hough peak to be followed.
+    pub min_votes: u32,
+}
+
+impl Tolerances {
+    /// Derives every threshold from the robot geometry and the map resolution.
+    pub fn derive(robot: &RobotConfig, res: f64) -> Self {
+        let brush_tol = (robot.side_brush_reach / 2.0).max(1.5 * res);
+        Self {
+            brush_tol,
+            step: res / 2.0,
+            gap: robot.length,
+            min_wall_len: (robot.length / 4.0).max(4.0 * res),
+            min_votes: ((robot.length / 2.0) / res).ceil().max(5.0) as u32,
+        }
+    }
+}
+
+/// Extracts wall lanes from the reachable BOUNDARY pixels: pillars first for each operator
+/// radius (m), then Hough lines until no peak is worth following (algorithm C-2).
+pub fn wall_lanes(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    pillar_radii: &[f64],
+    progress: &mut dyn FnMut(f64),
+) -> WallResult {
+    let tol = Tolerances::derive(robot, bm.res);
+    let res = bm.res;
+    let mut rem = Remaining { mask: vec![false; bm.width * bm.height], width: bm.width };
+    let mut total = 0;
+    for j in 0..bm.height {
+        for i in 0..bm.width {
+            let l = bm.label(i, j);
+            if l & BOUNDARY != 0 && l & REACHABLE != 0 {
+                rem.mask[j * bm.width + i] = true;
+                total += 1;
+            }
+        }
+    }
+    let mut stats = WallStats { boundary_pixels: total, ..Default::default() };
+    let mut lanes = Vec::new();
+    let points_of = |rem: &Remaining| -> Vec<(f64, f64)> {
+        rem.mask
+            .iter()
+            .enumerate()
+            .filter(|(_, &m)| m)
+            .map(|(k, _)| ((k % rem.width) as f64 + 0.5, (k / rem.width) as f64 + 0.5))
+            .collect()
+    };
+    // Pillars.
+    for &r in pillar_radii {
+        let ring_px = r / res + 0.5;
+        let pts = points_of(&rem);
+        for c in find_circles(&pts, bm.width, bm.height, ring_px) {
+            stats.circles_found += 1;
+            let center = bm.to_world(c.cx * res, c.cy * res);
+            let ring = c.radius * res;
+            let rc = ring + robot.side_brush_offset();
+            if rc < robot.turning_radius {
+                continue;
+            }
+            let mut removed = Vec::new();
+            for lane in follow_arc(bm, robot, center, ring, rc, &tol, &mut rem, &mut removed) {
+                lanes.push(lane);
+            }
+            stats.boundary_cleaned += removed.len();
+        }
+    }
+    // Lines.
+    let theta_bins = LineAccumulator::theta_bins_for(4.0 * robot.length / res);
+    stats.theta_bins = theta_bins;
+    let mut acc = LineAccumulator::new(bm.width, bm.height, theta_bins);
+    let mut pts = points_of(&rem);
+    for p in &pts {
+        acc.vote(p.0, p.1, 1);
+    }
+    let mut dominant: Option<f64> = None;
+    let mut directions: Vec<(f64, usize)> = Vec::new();
+    let total_f = total.max(1) as f64;
+    let mut iterations = 0usize;
+    let max_iterations = 20 * (total / tol.min_votes as usize + 10);
+    while let Some(peak) = acc.best() {
+        if peak.votes < tol.min_votes || iterations >= max_iterations {
+            break;
+        }
+        iterations += 1;
+        let (refined, inliers) = refine_line(&pts, &peak, tol.brush_tol / res);
+        let mut removed = Vec::new();
+        let mut got = 0;
+        for sigma in [1, -1] {
+            for lane in follow_line(bm, robot, &refined, sigma, &tol, &mut rem, &mut removed) {
+                lanes.push(lane);
+                got += 1;
+            }
+        }
+        if got > 0 {
+            let dir = wrap_angle(refined.theta - PI / 2.0).rem_euclid(PI);
+            if dominant.is_none() {
+                dominant = Some(dir);
+            }
+            let cleaned = removed.len();
+            match directions.iter_mut().find(|(d, _)| {
+                let diff = (d.rem_euclid(PI) - dir).abs();
+                diff.min(PI - diff) < 5f64.to_radians()
+            }) {
+                Some(e) => e.1 += cleaned,
+                None => directions.push((dir, cleaned)),
+            }
+        }
+        if removed.is_empty() {
+            acc.kill(&peak);
+        } else {
+            for &(i, j) in &removed {
+                acc.vote(i as f64 + 0.5, j as f64 + 0.5, -1);
+            }
+            stats.boundary_cleaned += removed.len();
+            pts = points_of(&rem);
+        }
+        let _ = inliers;
+        progress(stats.boundary_cleaned as f64 / total_f);
+    }
+    stats.hough_iterations = iterations;
+    directions.sort_by(|a, b| b.1.cmp(&a.1));
+    WallResult {
+        lanes,
+        dominant_local: dominant.unwrap_or(0.0),
+        directions_local: directions.into_iter().map(|d| d.0).collect(),
+        stats,
+    }
+}
+
+/// Marks the remaining boundary pixels within `tol` of the brush tip; returns whether any.
+fn brush_hits(rem: &Remaining, height: usize, tip: (f64, f64), tol_px: f64) -> bool {
+    let r = tol_px.ceil() as isize;
+    let (ci, cj) = (tip.0.floor() as isize, tip.1.floor() as isize);
+    for dj in -r..=r {
+        for di in -r..=r {
+            let (i, j) = (ci + di, cj + dj);
+            if i < 0 || j < 0 || i as usize >= rem.width || j as usize >= height {
+                continue;
+            }
+            let (x, y) = (i as f64 + 0.5, j as f64 + 0.5);
+            if (x - tip.0).hypot(y - tip.1) <= tol_px && rem.mask[j as usize * rem.width + i as usize] {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+fn take_hits(rem: &mut Remaining, height: usize, tip: (f64, f64), tol_px: f64, removed: &mut Vec<(usize, usize)>) {
+    let r = tol_px.ceil() as isize;
+    let (ci, cj) = (tip.0.floor() as isize, tip.1.floor() as isize);
+    for dj in -r..=r {
+        for di in -r..=r {
+            let (i, j) = (ci + di, cj + dj);
+            if i < 0 || j < 0 || i as usize >= rem.width || j as usize >= height {
+                continue;
+            }
+            let (x, y) = (i as f64 + 0.5, j as f64 + 0.5);
+            let k = j as usize * rem.width + i as usize;
+            if (x - tip.0).hypot(y - tip.1) <= tol_px && rem.mask[k] {
+                rem.mask[k] = false;
+                removed.push((i as usize, j as usize));
+            }
+        }
+    }
+}
+
+/// A candidate station of a lane: robot-centre pose and side-brush tip (grid pixels).
+struct Station {
+    pose: Pose,
+    tip: (f64, f64),
+}
+
+/// Splits stations into lanes (algorithm C-2's `followLine` loop): a lane starts at a valid
+/// station that cleans boundary, may bridge collision-free stretches without boundary up
+/// to `tol.gap`, and ends at its last cleaning station.
+fn runs_to_lanes(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    stations: &[Station],
+    tol: &Tolerances,
+    rem: &mut Remaining,
+    removed: &mut Vec<(usize, usize)>,
+    kind: LaneKind,
+    shape: LaneShape,
+) -> Vec<Lane> {
+    let tol_px = tol.brush_tol / bm.res;
+    let gap_steps = (tol.gap / tol.step).ceil() as usize;
+    let mut lanes = Vec::new();
+    let mut start: Option<usize> = None;
+    let mut last_clean = 0usize;
+    let mut emit = |a: usize, b: usize, rem: &mut Remaining, removed: &mut Vec<(usize, usize)>, lanes: &mut Vec<Lane>| {
+        let len = (b - a) as f64 * tol.step;
+        if len < tol.min_wall_len {
+            return;
+        }
+        for st in &stations[a..=b] {
+            take_hits(rem, bm.height, st.tip, tol_px, removed);
+        }
+        lanes.push(Lane {
+            kind,
+            shape,
+            poses: stations[a..=b].iter().map(|s| s.pose).collect(),
+            reversible: false,
+            cell: None,
+        });
+    };
+    for (k, st) in stations.iter().enumerate() {
+        let valid = center_ok(bm, &st.pose) && bm.footprint_free(&st.pose, robot);
+        let cleans = valid && brush_hits(rem, bm.height, st.tip, tol_px);
+        match start {
+            None => {
+                if cleans {
+                    start = Some(k);
+                    last_clean = k;
+                }
+            }
+            Some(a) => {
+                if cleans {
+                    last_clean = k;
+                } else if !valid || k - last_clean > gap_steps {
+                    emit(a, last_clean, rem, removed, &mut lanes);
+                    start = None;
+                }
+            }
+        }
+    }
+    if let Some(a) = start {
+        emit(a, last_clean, rem, removed, &mut lanes);
+    }
+    lanes
+}
+
+fn center_ok(bm: &Bitmap, q: &Pose) -> bool {
+    match bm.world_to_pixel(&q.point()) {
+        Some((i, j)) => bm.label(i, j) & CENTER_OK != 0,
+        None => false,
+    }
+}
+
+/// `followLine` of algorithm C-2: drives along the line with the side brush (right-hand
+/// side) on it, in direction `sigma`, and keeps the collision-free portions that clean
+/// boundary pixels. Cleaned pixels are appended to `removed`.
+fn follow_line(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    l: &HoughLine,
+    sigma: i32,
+    tol: &Tolerances,
+    rem: &mut Remaining,
+    removed: &mut Vec<(usize, usize)>,
+) -> Vec<Lane> {
+    let res = bm.res;
+    let (w, h) = (bm.width as f64 * res, bm.height as f64 * res);
+    let off = robot.side_brush_offset();
+    let stations: Vec<Station> = line(l.rho * res, l.theta, sigma, tol.step, w, h)
+        .into_iter()
+        .map(|(u, v, hd)| {
+            // Brush tip on the line; the body is to its left.
+            let cu = u - off * hd.sin();
+            let cv = v + off * hd.cos();
+            let c = bm.to_world(cu, cv);
+            Station { pose: Pose::new(c.x, c.y, wrap_angle(hd + bm.angle)), tip: (u / res, v / res) }
+        })
+        .collect();
+    runs_to_lanes(bm, robot, &stations, tol, rem, removed, LaneKind::Wall, LaneShape::Line)
+}
+
+/// Drives clockwise around a pillar with the side brush on the ring of radius `ring`
+/// (centre at radius `rc`), keeping the valid arcs.
+#[allow(clippy::too_many_arguments)]
+fn follow_arc(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    center: Point,
+    ring: f64,
+    rc: f64,
+    tol: &Tolerances,
+    rem: &mut Remaining,
+    removed: &mut Vec<(usize, usize)>,
+) -> Vec<Lane> {
+    let res = bm.res;
+    let n = ((2.0 * PI * rc) / tol.step).ceil() as usize;
+    let make = |k: usize| {
+        // Clockwise: polar angle decreases; heading is polar angle - pi/2.
+        let a = -2.0 * PI * k as f64 / n as f64;
+        let c = Point::new(center.x + rc * a.cos(), center.y + rc * a.sin());
+        let tip = Point::new(center.x + ring * a.cos(), center.y + ring * a.sin());
+        let (tu, tv) = bm.to_local(&tip);
+        Station { pose: Pose::new(c.x, c.y, wrap_angle(a - PI / 2.0)), tip: (tu / res, tv / res) }
+    };
+    let all: Vec<Station> = (0..n).map(make).collect();
+    // Start the sweep at an invalid station so that arcs are not cut at angle 0.
+    let first_bad = all.iter().position(|s| !(center_ok(bm, &s.pose) && bm.footprint_free(&s.pose, robot)));
+    let stations: Vec<Station> = match first_bad {
+        None => (0..=n + n / 20).map(|k| make(k % n)).collect(),
+        Some(b) => (b..b + n).map(|k| make(k % n)).collect(),
+    };
+    let shape = LaneShape::Arc { center, radius: rc };
+    runs_to_lanes(bm, robot, &stations, tol, rem, removed, LaneKind::Pillar, shape)
+}
+
+/// Lateral band (left_min, left_max) swept by the brushes of a lane kind, to the left of the
+/// robot centre; `None` when no brush cleans.
+pub fn brush_band(kind: Option<LaneKind>, robot: &RobotConfig, res: f64) -> Option<(f64, f64)> {
+    let m = robot.main_brush_width / 2.0;
+    match kind {
+        Some(LaneKind::Wall) | Some(LaneKind::Pillar) => Some((-(robot.side_brush_offset() + res / 2.0), m)),
+        Some(LaneKind::Surface) => Some((-m, m)),
+        None => None,
+    }
+}
+
+/// Surface lanes parallel to `dir_local` (grid frame), spaced by the main brush width less
+/// one pixel of overlap, restricted to `mask` pixels when given. Pixels already flagged
+/// CLEANED (by earlier lanes) do not count as gain; lanes are trimmed to the stretches that
+/// clean something new, and the new lanes' pixels are flagged CLEANED.
+pub fn surface_lanes(bm: &mut Bitmap, robot: &RobotConfig, dir_local: f64, mask: Option<&[bool]>, mark: bool) -> Vec<Lane> {
+    let res = bm.res;
+    let step = res / 2.0;
+    let (w, h) = (bm.width as f64 * res, bm.height as f64 * res);
+    let spacing = (robot.main_brush_width - res).max(res);
+    let theta_n = dir_local + PI / 2.0;
+    let (ns, nc) = theta_n.sin_cos();
+    let proj: Vec<f64> = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)].iter().map(|(x, y)| x * nc + y * ns).collect();
+    let omin = proj.iter().cloned().fold(f64::MAX, f64::min);
+    let omax = proj.iter().cloned().fold(f64::MIN, f64::max);
+    let band = (-robot.main_brush_width / 2.0, robot.main_brush_width / 2.0);
+    let min_len = (robot.length / 2.0).max(4.0 * res);
+    let mut out = Vec::new();
+    let mut o = omin + spacing / 2.0;
+    while o < omax {
+        let pts = line(o, theta_n, 1, step, w, h);
+        o += spacing;
+        if pts.is_empty() {
+            continue;
+        }
+        let poses: Vec<Pose> = pts
+            .iter()
+            .map(|&(u, v, hd)| {
+                let c = bm.to_world(u, v);
+                Pose::new(c.x, c.y, wrap_angle(hd + bm.angle))
+            })
+            .collect();
+        let valid: Vec<bool> = poses
+            .iter()
+            .map(|q| {
+                let inside = match (mask, bm.world_to_pixel(&q.point())) {
+                    (Some(m), Some((i, j))) => m[bm.idx(i, j)],
+                    (None, Some(_)) => true,
+                    _ => false,
+                };
+                inside && center_ok(bm, q) && bm.footprint_free(q, robot)
+            })
+            .collect();
+        let mut k = 0;
+        while k < poses.len() {
+            if !valid[k] {
+                k += 1;
+                continue;
+            }
+            let a = k;
+            while k < poses.len() && valid[k] {
+                k += 1;
+            }
+            let run = &poses[a..k];
+            // Per-station gain, then split on long stretches of no gain.
+            let gains: Vec<bool> = run.iter().map(|q| band_has_new(bm, q, band)).collect();
+            let gap = (robot.length / step).ceil() as usize;
+            let mut s = 0;
+            while s < run.len() {
+                while s < run.len() && !gains[s] {
+                    s += 1;
+                }
+                if s >= run.len() {
+                    break;
+                }
+                let mut e = s;
+                let mut last = s;
+                while e < run.len() && e - last <= gap {
+                    if gains[e] {
+                        last = e;
+                    }
+                    e += 1;
+                }
+                if (last - s) as f64 * step >= min_len {
+                    let lane = Lane {
+                        kind: LaneKind::Surface,
+                        shape: LaneShape::Line,
+                        poses: run[s..=last].to_vec(),
+                        reversible: true,
+                        cell: None,
+                    };
+                    if mark {
+                        bm.sweep_band(&lane.poses, band.0, band.1, CLEANED, 0);
+                    }
+                    out.push(lane);
+                }
+                s = last + 1;
+            }
+        }
+    }
+    out
+}
+
+fn band_has_new(bm: &Bitmap, q: &Pose, band: (f64, f64)) -> bool {
+    let n = ((band.1 - band.0) / (bm.res * 0.5)).ceil() as usize;
+    (0..=n).any(|t| {
+        let lat = band.0 + (band.1 - band.0) * t as f64 / n as f64;
+        match bm.world_to_pixel(&q.local_to_world(0.0, lat)) {
+            Some((i, j)) => {
+                let l = bm.label(i, j);
+                l & REACHABLE != 0 && l & CLEANED == 0
+            }
+            None => false,
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bitmap::tests_support::box_room;
+
+    #[test]
+    fn extremities_cover_the_three_cases() {
+        // Vertical line x = 3 (theta = 0), horizontal y = 2 (theta = pi/2), oblique.
+        let (s, e) = find_extremities(3.0, 0.0, 10.0, 5.0).unwrap();
+        assert!((s.0 - 3.0).abs() < 1e-9 && (e.0 - 3.0).abs() < 1e-9);
+        assert!(((s.1 - e.1).abs() - 5.0).abs() < 1e-9);
+        let (s, e) = find_extremities(2.0, PI / 2.0, 10.0, 5.0).unwrap();
+        assert!(((s.0 - e.0).abs() - 10.0).abs() < 1e-9 && (s.1 - 2.0).abs() < 1e-9);
+        let t = PI / 4.0;
+        let (s, e) = find_extremities(2.0f64.sqrt(), t, 10.0, 5.0).unwrap();
+        // x + y = 2: from (2, 0) to (0, 2).
+        let mut ends = [s, e];
+        ends.sort_by(|a, b| a.0.total_cmp(&b.0));
+        assert!((ends[0].0).abs() < 1e-9 && (ends[0].1 - 2.0).abs() < 1e-9);
+        assert!((ends[1].0 - 2.0).abs() < 1e-9 && (ends[1].1).abs() < 1e-9);
+        assert!(find_extremities(20.0, 0.0, 10.0, 5.0).is_none());
+        let fwd = line(3.0, 0.0, 1, 0.5, 10.0, 5.0);
+        let back = line(3.0, 0.0, -1, 0.5, 10.0, 5.0);
+        assert_eq!(fwd.len(), 11);
+        assert!((fwd[0].1 - back[back.len() - 1].1).abs() < 1e-9);
+        assert!((wrap_angle(fwd[0].2 - back[0].2).abs() - PI).abs() < 1e-9);
+    }
+
+    #[test]
+    fn wall_lanes_follow_the_four_walls_of_a_box() {
+        let (bm, robot) = box_room(12.0, 8.0);
+        let res = wall_lanes(&bm, &robot, &[], &mut |_| {});
+        // Four walls, each swept by (at least) one long lane with the brush 0.5 m from it.
+        let long: Vec<&Lane> = res.lanes.iter().filter(|l| l.length() > 5.0).collect();
+        assert!(long.len() >= 4, "{} long lanes of {}", long.len(), res.lanes.len());
+        let cleaned = res.stats.boundary_cleaned as f64 / res.stats.boundary_pixels as f64;
+        assert!(cleaned > 0.8, "cleaned boundary share {cleaned}");
+        for l in &long {
+            let q = l.poses[l.poses.len() / 2];
+            let to_wall = q.x.min(12.0 - q.x).min(q.y).min(8.0 - q.y);
+            let off = robot.side_brush_offset();
+            assert!((to_wall - off).abs() < 0.1, "lane centre {to_wall} m from wall");
+            // Brush on the right: the wall is on the right of the heading.
+            let right = q.local_to_world(0.0, -off);
+            assert!(right.x.min(12.0 - right.x).min(right.y).min(8.0 - right.y) < 0.1);
+        }
+        // The dominant direction is along a long wall (x axis of the grid).
+        let d = res.dominant_local.rem_euclid(PI);
+        assert!(d.min(PI - d) < 1f64.to_radians(), "dominant {d}");
+    }
+
+    #[test]
+    fn surface_lanes_cover_a_box() {
+        let (mut bm, robot) = box_room(12.0, 8.0);
+        let lanes = surface_lanes(&mut bm, &robot, 0.0, None, true);
+        assert!(lanes.len() >= 11 && lanes.len() <= 16, "{} lanes", lanes.len());
+        for l in &lanes {
+            assert!(l.reversible);
+            assert!(l.length() > 8.0, "length {}", l.length());
+            let r = l.reversed();
+            assert_eq!(r.start().point(), l.end().point());
+        }
+        let share = bm.count(CLEANED | REACHABLE) as f64 / bm.count(REACHABLE) as f64;
+        assert!(share > 0.8, "main brush share {share}");
+    }
+}
