@@ -1,0 +1,25 @@
+//! transhumus-sim: stands in for the AGVs and the localisation system (thesis figure D-6 minus those
+//! two blocks, D.5.2), so the rest of the mesh runs unchanged against simulated platforms.
+//!
+//! It is not a trajectory generator (it only executes the targets `trajectory` publishes) and it does not
+//! model wheel slip, ground ruts or localisation latency.
+//!
+//! # Layout
+//! - [`platform`]: the pure model of one platform: the AGV software's orders
+//!   ([`transhumus_proto::turret::orders`]), turrets slewing at a bounded rate, wheels accelerating at a
+//!   bounded rate, and the pose integrated from the least-squares rigid twist of the three wheels.
+//! - [`simulator`]: every platform of a site keyed by host, the seeded pose noise, and the [`Reading`]s
+//!   turned into bus patches.
+//! - [`watchdog`]: the AGV-side order timeout, with the wall-clock time passed in.
+//! - [`service`]: the only part that touches the bus and the clock: the loop the `sim` binary runs.
+//!
+//! The first three are free of I/O, so a batch simulator can drive them in virtual time.
+
+pub mod platform;
+pub mod service;
+pub mod simulator;
+pub mod watchdog;
+
+pub use platform::{AgvCommand, AgvStatus, Platform, MAX_SUBSTEP};
+pub use simulator::{PoseNoise, Reading, SimError, Simulator, TimeScale};
+pub use watchdog::{Watchdog, ORDER_TIMEOUT};

@@ -1,0 +1,446 @@
+//! One simulated platform: three steerable, driven turrets under a rigid octagonal tub.
+//!
+//! Pure: the caller passes the command and the simulated time step; nothing here reads a clock.
+
+use std::fmt;
+
+use transhumus_proto::geometry::{wrap_2pi, wrap_pi};
+use transhumus_proto::kinematics::{body_twist, Pose, SpeedLimits, TurretLayout, Twist};
+use transhumus_proto::site::{AgvConfig, Motion};
+use transhumus_proto::turret::{orders, split_turns, OrderFlags, TurretOrders};
+use transhumus_proto::{AgvState, HostId};
+
+/// Longest simulated time integrated in one go, seconds; longer steps are cut into equal sub-steps.
+///
+/// It is the trajectory's period, so a run at `--speed 1` integrates exactly once per published state.
+pub const MAX_SUBSTEP: f64 = 0.1;
+
+/// What the AGV software of one platform is told to do: the trajectory's latest targets and flags.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AgvCommand {
+    /// Target traction speed of each turret (`vt`), mm/s, ≥ 0.
+    pub vt: [f64; 3],
+    /// Target orientation of each turret (`tt`), radians, platform frame.
+    pub tt: [f64; 3],
+    /// Operator flags `stop`, `smoothe`, `reverse`, `back`, `boost`.
+    pub flags: OrderFlags,
+    /// True when no fresh targets arrived recently: the AGV-side watchdog orders the wheels to stop.
+    pub stale: bool,
+}
+
+impl AgvCommand {
+    /// The command of a platform that never heard from the trajectory: nothing to do, watchdog tripped.
+    pub fn none() -> AgvCommand {
+        AgvCommand::from_state(&AgvState::new(0), true)
+    }
+
+    /// Reads targets and flags from a published AGV state.
+    pub fn from_state(state: &AgvState, stale: bool) -> AgvCommand {
+        AgvCommand {
+            vt: state.vt,
+            tt: state.tt,
+            flags: OrderFlags {
+                stop: state.stop,
+                smoothe: state.smoothe,
+                reverse: state.reverse,
+                back: state.back,
+                boost: state.boost,
+            },
+            stale,
+        }
+    }
+
+    /// The same targets and flags with the watchdog state replaced.
+    pub fn with_stale(self, stale: bool) -> AgvCommand {
+        AgvCommand { stale, ..self }
+    }
+}
+
+impl Default for AgvCommand {
+    fn default() -> Self {
+        AgvCommand::none()
+    }
+}
+
+/// What the AGV reports as its status line, decided by the last command it executed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AgvStatus {
+    /// Executing fresh targets.
+    Running,
+    /// The operator's `stop` flag is set.
+    Stopped,
+    /// No fresh targets for a while: the watchdog holds the wheels.
+    WaitingForOrders,
+}
+
+impl AgvStatus {
+    /// The text written in the `status` field.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AgvStatus::Running => "Running (simulated)",
+            AgvStatus::Stopped => "Stopped (operator)",
+            AgvStatus::WaitingForOrders => "Waiting for orders",
+        }
+    }
+
+    fn of(command: &AgvCommand) -> AgvStatus {
+        if command.stale {
+            AgvStatus::WaitingForOrders
+        } else if command.flags.stop {
+            AgvStatus::Stopped
+        } else {
+            AgvStatus::Running
+        }
+    }
+}
+
+impl fmt::Display for AgvStatus {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The true physical state of one platform and the last orders its software formed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Platform {
+    /// Its id on the bus.
+    pub host: HostId,
+    /// Where its turrets are (from the site file).
+    pub layout: TurretLayout,
+    /// Its speed limits; ordered traction is saturated at `limits.wheel`.
+    pub limits: SpeedLimits,
+    /// True pose of the centre, site frame (metres, metres, radians, heading unwrapped).
+    pub pose: Pose,
+    /// Cumulative orientation of each turret since power-on, radians, platform frame (unwrapped, so
+    /// whole turns can be counted).
+    pub orientation: [f64; 3],
+    /// Actual traction speed of each wheel, mm/s; negative when it rolls backwards along its orientation.
+    pub speed: [f64; 3],
+    /// Which turrets currently drive reversed (pointing at target + π).
+    pub reversed: [bool; 3],
+    /// The orders formed at the last step (`vc`, `tc`).
+    pub ordered: TurretOrders,
+    /// Status implied by the last command executed.
+    pub status: AgvStatus,
+}
+
+impl Platform {
+    /// A platform at rest at the start pose of its site entry, turrets at 0, no turn counted.
+    pub fn new(config: &AgvConfig) -> Platform {
+        Platform {
+            host: config.host,
+            layout: config.turrets,
+            limits: config.limits,
+            pose: config.start_pose(),
+            orientation: [0.0; 3],
+            speed: [0.0; 3],
+            reversed: [false; 3],
+            ordered: TurretOrders::default(),
+            status: AgvStatus::WaitingForOrders,
+        }
+    }
+
+    /// Measured orientation of each turret (`tm`), radians, [0, 2π).
+    pub fn measured_orientation(&self) -> [f64; 3] {
+        self.orientation.map(|a| split_turns(a).1)
+    }
+
+    /// Whole turns of each turret since power-on (`nt`), negative when turned clockwise.
+    pub fn turns(&self) -> [i64; 3] {
+        self.orientation.map(|a| split_turns(a).0)
+    }
+
+    /// The rigid-body twist the wheels produce right now (least squares over the three turrets).
+    pub fn twist(&self) -> Twist {
+        body_twist(self.speed, self.measured_orientation(), &self.layout)
+    }
+
+    /// Runs the platform for `dt` simulated seconds under a constant command.
+    ///
+    /// Cut into equal sub-steps of at most [`MAX_SUBSTEP`], so one call of 10 s and a hundred calls of
+    /// 0.1 s give the same result. A `dt` that is not a positive finite number does nothing.
+    pub fn advance(&mut self, command: &AgvCommand, motion: &Motion, dt: f64) {
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        // The tolerance keeps 0.3 / 0.1 = 2.9999999999999996 from becoming 4 sub-steps.
+        let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
+        let h = dt / n;
+        for _ in 0..n as u64 {
+            self.substep(command, motion, h);
+        }
+    }
+
+    /// One integration step: form the orders as the AGV software does, move the turrets and the wheels
+    /// toward them within their mechanical limits, then move the tub by the mean twist over the step.
+    fn substep(&mut self, command: &AgvCommand, motion: &Motion, dt: f64) {
+        let measured = self.measured_orientation();
+        let mut flags = command.flags;
+        flags.stop |= command.stale;
+        let targets = command.vt.map(|v| v.clamp(0.0, self.limits.wheel));
+        let ordered = orders(
+            targets,
+            command.tt,
+            measured,
+            self.reversed,
+            flags,
+            &motion.slew,
+            dt,
+        );
+        let before = self.twist();
+        let max_turn = motion.slew.max * dt;
+        let max_change = motion.traction_accel * dt;
+        for (i, current) in measured.iter().enumerate() {
+            let turn = wrap_pi(ordered.orientation[i] - current);
+            self.orientation[i] += turn.clamp(-max_turn, max_turn);
+            let wanted = ordered.speed[i].clamp(-self.limits.wheel, self.limits.wheel);
+            self.speed[i] += (wanted - self.speed[i]).clamp(-max_change, max_change);
+        }
+        let after = self.twist();
+        // body_twist is linear in the wheel velocity vectors, so the mean of the two twists is the twist
+        // of the mean wheel velocities over the step (trapezoidal rule).
+        let mean = Twist {
+            vx: (before.vx + after.vx) / 2.0,
+            vy: (before.vy + after.vy) / 2.0,
+            w: (before.w + after.w) / 2.0,
+        };
+        self.pose = self.pose.advance(&mean, dt);
+        self.reversed = ordered.reversed;
+        self.ordered = TurretOrders {
+            orientation: ordered.orientation.map(wrap_2pi),
+            ..ordered
+        };
+        self.status = AgvStatus::of(command);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::{FRAC_PI_2, PI, TAU};
+    use transhumus_proto::kinematics::turret_targets;
+    use transhumus_proto::site::Site;
+
+    fn venice() -> Site {
+        Site::load("venice-2015").expect("built-in site")
+    }
+
+    fn platform(site: &Site) -> Platform {
+        Platform::new(site.agv(2).expect("host 2 in venice"))
+    }
+
+    /// A command for (v, θ, ω) computed with eq. D-1, smoothing on.
+    fn command(p: &Platform, v: f64, theta: f64, w: f64) -> AgvCommand {
+        let t = turret_targets(v, theta, w, &p.layout, &p.limits, p.measured_orientation());
+        AgvCommand {
+            vt: t.speed,
+            tt: t.orientation,
+            stale: false,
+            ..AgvCommand::none()
+        }
+    }
+
+    fn run(p: &mut Platform, c: &AgvCommand, motion: &Motion, seconds: f64) {
+        let steps = (seconds / 0.1).round() as usize;
+        for _ in 0..steps {
+            p.advance(c, motion, 0.1);
+        }
+    }
+
+    #[test]
+    fn pure_translation_moves_straight_at_the_ordered_speed() {
+        let site = venice();
+        let mut p = platform(&site);
+        let c = command(&p, 1.0, FRAC_PI_2, 0.0);
+        // π/2 at 0.05 rad/s takes about 31 s; then the wheels accelerate to 16.5 mm/s.
+        run(&mut p, &c, &site.motion, 60.0);
+        let start = p.pose;
+        run(&mut p, &c, &site.motion, 100.0);
+        let (dx, dy) = (p.pose.x - start.x, p.pose.y - start.y);
+        // Heading 0, θ = π/2 in the platform frame: due north in the site frame.
+        assert!(dx.abs() < 1e-6, "drifted sideways by {dx}");
+        assert!((dy - 1.65).abs() < 1e-6, "moved {dy} m in 100 s");
+        assert!((p.pose.a - start.a).abs() < 1e-9);
+        assert!(p.speed.iter().all(|s| (s - 16.5).abs() < 1e-9));
+        assert_eq!(p.status, AgvStatus::Running);
+    }
+
+    #[test]
+    fn pure_rotation_turns_in_place() {
+        let site = venice();
+        let mut p = platform(&site);
+        let c = command(&p, 0.0, 0.0, 0.5);
+        run(&mut p, &c, &site.motion, 200.0);
+        let start = p.pose;
+        run(&mut p, &c, &site.motion, 100.0);
+        // ω = 0.5: a point 1 m away moves at half the trunk limit, so 0.5 · 16.5 mm/s per metre.
+        assert!((p.pose.a - start.a - 0.5 * 0.0165 * 100.0).abs() < 1e-6);
+        assert!((p.pose.x - start.x).hypot(p.pose.y - start.y) < 1e-6);
+        let from_site_start = (p.pose.x - 5.0).hypot(p.pose.y - 5.0);
+        assert!(
+            from_site_start < 0.05,
+            "centre wandered {from_site_start} m while aligning"
+        );
+    }
+
+    #[test]
+    fn one_long_step_equals_many_short_ones() {
+        let site = venice();
+        let mut once = platform(&site);
+        let c = command(&once, 0.8, 2.0, 0.3);
+        let mut often = once.clone();
+        once.advance(&c, &site.motion, 10.0);
+        for _ in 0..100 {
+            often.advance(&c, &site.motion, 0.1);
+        }
+        assert!((once.pose.x - often.pose.x).abs() < 1e-9);
+        assert!((once.pose.y - often.pose.y).abs() < 1e-9);
+        assert!((once.pose.a - often.pose.a).abs() < 1e-9);
+        assert_eq!(once.reversed, often.reversed);
+        // A step that is not a multiple of the sub-step stays close to the fine integration.
+        let mut odd = platform(&site);
+        for _ in 0..40 {
+            odd.advance(&c, &site.motion, 0.25);
+        }
+        assert!((odd.pose.x - once.pose.x).hypot(odd.pose.y - once.pose.y) < 1e-3);
+    }
+
+    #[test]
+    fn slew_never_exceeds_the_mechanical_limit() {
+        let site = venice();
+        let mut p = platform(&site);
+        let limit = site.motion.slew.max;
+        for (k, flags) in [
+            OrderFlags {
+                smoothe: false,
+                ..OrderFlags::default()
+            },
+            OrderFlags {
+                smoothe: true,
+                boost: true,
+                reverse: true,
+                ..OrderFlags::default()
+            },
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            for step in 0..300 {
+                let c = AgvCommand {
+                    vt: [10.0; 3],
+                    tt: [(step / 30 + k) as f64 * 2.5 % TAU; 3],
+                    flags,
+                    stale: false,
+                };
+                let before = p.orientation;
+                let dt = if step % 2 == 0 { 0.1 } else { 0.37 };
+                p.advance(&c, &site.motion, dt);
+                for (i, (now, then)) in p.orientation.iter().zip(before).enumerate() {
+                    let rate = (now - then).abs() / dt;
+                    assert!(rate <= limit + 1e-9, "turret {i} slewed at {rate} rad/s");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn stop_halts_and_back_moves_backwards() {
+        let site = venice();
+        let mut p = platform(&site);
+        let c = command(&p, 1.0, 0.0, 0.0);
+        run(&mut p, &c, &site.motion, 20.0);
+        assert!(p.twist().vx > 0.015);
+        let mut stop = c;
+        stop.flags.stop = true;
+        run(&mut p, &stop, &site.motion, 10.0);
+        assert_eq!(p.speed, [0.0; 3]);
+        assert_eq!(p.status, AgvStatus::Stopped);
+        let held = p.pose;
+        run(&mut p, &stop, &site.motion, 10.0);
+        assert_eq!(p.pose, held);
+
+        let mut back = c;
+        back.flags.back = true;
+        run(&mut p, &back, &site.motion, 20.0);
+        let t = p.twist();
+        assert!(t.vx < -0.015 && t.vy.abs() < 1e-9, "{t:?}");
+        assert!(p.pose.x < held.x - 0.2);
+    }
+
+    #[test]
+    fn stale_watchdog_stops_the_wheels() {
+        let site = venice();
+        let mut p = platform(&site);
+        let c = command(&p, 1.0, 0.0, 0.0);
+        run(&mut p, &c, &site.motion, 20.0);
+        run(&mut p, &c.with_stale(true), &site.motion, 10.0);
+        assert_eq!(p.speed, [0.0; 3]);
+        assert_eq!(p.ordered.speed, [0.0; 3]);
+        assert_eq!(p.status, AgvStatus::WaitingForOrders);
+    }
+
+    #[test]
+    fn whole_rotations_are_counted() {
+        let site = venice();
+        let mut p = platform(&site);
+        // Boost without reversal: every turret chases a target turning counter-clockwise at 0.2 rad/s.
+        let flags = OrderFlags {
+            smoothe: true,
+            boost: true,
+            ..OrderFlags::default()
+        };
+        let mut target = 0.0;
+        for _ in 0..1000 {
+            target += 0.2 * 0.1;
+            let c = AgvCommand {
+                vt: [1.0; 3],
+                tt: [wrap_2pi(target); 3],
+                flags,
+                stale: false,
+            };
+            p.advance(&c, &site.motion, 0.1);
+        }
+        // 20 rad = 3 whole turns and 1.15 rad.
+        for i in 0..3 {
+            assert!(
+                (p.orientation[i] - 20.0).abs() < 0.05,
+                "{}",
+                p.orientation[i]
+            );
+        }
+        assert_eq!(p.turns(), [3; 3]);
+        assert!(p
+            .measured_orientation()
+            .iter()
+            .all(|a| (a - (20.0 - 3.0 * TAU)).abs() < 0.05));
+        assert!(p.reversed.iter().all(|r| !r));
+    }
+
+    #[test]
+    fn reversal_drives_backwards_instead_of_turning_far() {
+        let site = venice();
+        let mut p = platform(&site);
+        let c = command(&p, 1.0, PI, 0.0);
+        run(&mut p, &c, &site.motion, 10.0);
+        assert_eq!(p.reversed, [true; 3]);
+        assert!(p.orientation.iter().all(|a| a.abs() < 1e-9));
+        assert!(p.twist().vx < -0.015);
+    }
+
+    #[test]
+    fn rogue_targets_are_saturated() {
+        let site = venice();
+        let mut p = platform(&site);
+        let c = AgvCommand {
+            vt: [1e9, -5.0, 1e9],
+            tt: [0.0; 3],
+            stale: false,
+            ..AgvCommand::none()
+        };
+        run(&mut p, &c, &site.motion, 60.0);
+        assert!(p.speed.iter().all(|s| s.abs() <= p.limits.wheel + 1e-9));
+        p.advance(&c, &site.motion, f64::NAN);
+        p.advance(&c, &site.motion, -1.0);
+        assert!(p.pose.x.is_finite());
+    }
+}
