@@ -80,7 +80,10 @@ impl Polygon {
     }
 
     fn signed_area(&self) -> f64 {
-        self.edges().map(|(a, b)| a.x * b.y - b.x * a.y).sum::<f64>() / 2.0
+        self.edges()
+            .map(|(a, b)| a.x * b.y - b.x * a.y)
+            .sum::<f64>()
+            / 2.0
     }
 
     /// Centroid of the enclosed area.
@@ -216,8 +219,13 @@ mod tests {
     use std::f64::consts::PI;
 
     fn square() -> Polygon {
-        Polygon::new(vec![pt(0.0, 0.0), pt(10.0, 0.0), pt(10.0, 10.0), pt(0.0, 10.0)])
-            .expect("square")
+        Polygon::new(vec![
+            pt(0.0, 0.0),
+            pt(10.0, 0.0),
+            pt(10.0, 10.0),
+            pt(0.0, 10.0),
+        ])
+        .expect("square")
     }
 
     #[test]
@@ -230,7 +238,10 @@ mod tests {
         reversed.reverse();
         let rev = Polygon::try_from(reversed).expect("reversed square");
         assert!(rev.contains(pt(5.0, 5.0)));
-        assert_eq!(rev.winding_number(pt(5.0, 5.0)), -sq.winding_number(pt(5.0, 5.0)));
+        assert_eq!(
+            rev.winding_number(pt(5.0, 5.0)),
+            -sq.winding_number(pt(5.0, 5.0))
+        );
     }
 
     #[test]
@@ -290,7 +301,9 @@ mod tests {
         assert!((d - 4.0).abs() < 1e-12);
         let d = segment_segment_distance(pt(0.0, 0.0), pt(1.0, 0.0), pt(4.0, 4.0), pt(5.0, 5.0));
         assert!((d - 5.0).abs() < 1e-12);
-        assert!((point_segment_distance(pt(0.0, 0.0), pt(3.0, 4.0), pt(3.0, 4.0)) - 5.0).abs() < 1e-12);
+        assert!(
+            (point_segment_distance(pt(0.0, 0.0), pt(3.0, 4.0), pt(3.0, 4.0)) - 5.0).abs() < 1e-12
+        );
     }
 
     #[test]

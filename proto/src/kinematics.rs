@@ -239,7 +239,10 @@ mod tests {
         let t = turret_targets(0.0, 0.0, 0.5, &layout, &SpeedLimits::default(), [0.0; 3]);
         for i in 0..3 {
             assert!(close(t.speed[i], 0.5 * 1.18 * 16.5));
-            assert!(close(t.orientation[i], wrap_2pi(layout.angle[i] + FRAC_PI_2)));
+            assert!(close(
+                t.orientation[i],
+                wrap_2pi(layout.angle[i] + FRAC_PI_2)
+            ));
         }
     }
 

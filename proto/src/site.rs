@@ -204,7 +204,9 @@ pub enum SiteError {
         reason: String,
     },
     /// Neither a built-in name nor an existing file.
-    #[error("unknown site `{0}`: not a built-in site (venice-2015, mona-2017) nor a readable file")]
+    #[error(
+        "unknown site `{0}`: not a built-in site (venice-2015, mona-2017) nor a readable file"
+    )]
     Unknown(String),
 }
 
@@ -244,11 +246,16 @@ impl Site {
 
     fn check(&self) -> Result<(), SiteError> {
         if !(self.grid.is_finite() && self.grid > 0.0) {
-            return Err(self.invalid(format!("grid must be a positive number of metres, got {}", self.grid)));
+            return Err(self.invalid(format!(
+                "grid must be a positive number of metres, got {}",
+                self.grid
+            )));
         }
         let [lo, hi] = self.probe_range;
         if !(lo.is_finite() && hi.is_finite() && lo < hi) {
-            return Err(self.invalid(format!("probe_range must be [low, high] with low < high, got [{lo}, {hi}]")));
+            return Err(self.invalid(format!(
+                "probe_range must be [low, high] with low < high, got [{lo}, {hi}]"
+            )));
         }
         if self.zones.is_empty() {
             return Err(self.invalid("a site needs at least one zone".into()));
@@ -268,7 +275,10 @@ impl Site {
                 return Err(self.invalid(format!("host {} is defined twice", agv.host)));
             }
             let zone = self.zone(&agv.zone).ok_or_else(|| {
-                self.invalid(format!("AGV {} lives in zone `{}`, which is not defined", agv.host, agv.zone))
+                self.invalid(format!(
+                    "AGV {} lives in zone `{}`, which is not defined",
+                    agv.host, agv.zone
+                ))
             })?;
             let start = agv.start_pose();
             if !zone.polygon.contains(pt(start.x, start.y)) {
@@ -339,7 +349,11 @@ mod tests {
         assert!((250.0..350.0).contains(&esplanade.polygon.area()));
         let pavilion = venice.zone("pavilion").expect("pavilion");
         assert!((40.0..60.0).contains(&pavilion.polygon.area()));
-        let on_esplanade: Vec<_> = venice.agvs.iter().filter(|a| a.zone == "esplanade").collect();
+        let on_esplanade: Vec<_> = venice
+            .agvs
+            .iter()
+            .filter(|a| a.zone == "esplanade")
+            .collect();
         assert_eq!(on_esplanade.len(), 2);
         let d = (on_esplanade[0].start_pose().x - on_esplanade[1].start_pose().x)
             .hypot(on_esplanade[0].start_pose().y - on_esplanade[1].start_pose().y);
@@ -353,7 +367,11 @@ mod tests {
         assert_eq!(zone.vertices().len(), 23);
         for region in mona.obstacles.iter().chain(&mona.translation_only) {
             for v in region.polygon.vertices() {
-                assert!(zone.contains(*v), "{} vertex {v:?} outside the zone", region.name);
+                assert!(
+                    zone.contains(*v),
+                    "{} vertex {v:?} outside the zone",
+                    region.name
+                );
             }
         }
     }
@@ -373,6 +391,9 @@ mod tests {
         let err = Site::from_toml(&outside, "outside").expect_err("start");
         assert!(err.to_string().contains("outside its zone"), "{err}");
 
-        assert!(matches!(Site::load("no-such-site"), Err(SiteError::Unknown(_))));
+        assert!(matches!(
+            Site::load("no-such-site"),
+            Err(SiteError::Unknown(_))
+        ));
     }
 }

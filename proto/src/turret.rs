@@ -194,7 +194,15 @@ mod tests {
     #[test]
     fn large_turn_reverses_the_wheel_instead() {
         // Target is π away from the wheel: reversing needs no turn at all.
-        let o = orders([10.0; 3], [PI; 3], [0.0; 3], [false; 3], ON, &SlewLimits::default(), 1.0);
+        let o = orders(
+            [10.0; 3],
+            [PI; 3],
+            [0.0; 3],
+            [false; 3],
+            ON,
+            &SlewLimits::default(),
+            1.0,
+        );
         assert_eq!(o.reversed, [true; 3]);
         assert!(o.orientation.iter().all(|a| a.abs() < 1e-12));
         assert!(o.speed.iter().all(|s| (*s + 10.0).abs() < 1e-9));
@@ -204,9 +212,25 @@ mod tests {
     fn reversal_has_hysteresis() {
         // Reversed wheel at 0 driving a target at π/2 + π... stays reversed until 2π/3 away.
         let limits = SlewLimits::default();
-        let o = orders([10.0; 3], [PI + 1.0; 3], [0.0; 3], [true; 3], ON, &limits, 1.0);
+        let o = orders(
+            [10.0; 3],
+            [PI + 1.0; 3],
+            [0.0; 3],
+            [true; 3],
+            ON,
+            &limits,
+            1.0,
+        );
         assert_eq!(o.reversed, [true; 3]);
-        let o = orders([10.0; 3], [PI + 2.2; 3], [0.0; 3], [true; 3], ON, &limits, 1.0);
+        let o = orders(
+            [10.0; 3],
+            [PI + 2.2; 3],
+            [0.0; 3],
+            [true; 3],
+            ON,
+            &limits,
+            1.0,
+        );
         assert_eq!(o.reversed, [false; 3]);
     }
 

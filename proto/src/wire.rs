@@ -522,14 +522,19 @@ mod tests {
     use serde_json::json;
 
     fn object(value: Value) -> Map<String, Value> {
-        value.as_object().cloned().expect("test literal is an object")
+        value
+            .as_object()
+            .cloned()
+            .expect("test literal is an object")
     }
 
     #[test]
     fn patch_merges_known_and_keeps_unknown_fields() {
         let mut state = AgvState::new(3);
         let applied = state
-            .apply(&object(json!({"x": 12.5, "stop": true, "my_plugin": {"k": [1, 2]}})))
+            .apply(&object(
+                json!({"x": 12.5, "stop": true, "my_plugin": {"k": [1, 2]}}),
+            ))
             .expect("valid patch");
         assert_eq!(applied, vec!["stop", "x"]);
         assert_eq!(state.x, 12.5);
@@ -557,7 +562,9 @@ mod tests {
         }
         assert!(state.apply(&object(json!({"stop": "yes"}))).is_err());
         assert!(state.apply(&object(json!({"nt": [1.5, 2, 3]}))).is_err());
-        assert!(state.apply(&object(json!({"last_seen_agv": "yesterday"}))).is_err());
+        assert!(state
+            .apply(&object(json!({"last_seen_agv": "yesterday"})))
+            .is_err());
         assert_eq!(state, before);
     }
 
@@ -611,7 +618,11 @@ mod tests {
             b"[3, {\"x\": NaN}]",
             b"\xff\xfe",
         ] {
-            assert!(decode_push(bad).is_err(), "{:?}", String::from_utf8_lossy(bad));
+            assert!(
+                decode_push(bad).is_err(),
+                "{:?}",
+                String::from_utf8_lossy(bad)
+            );
         }
     }
 

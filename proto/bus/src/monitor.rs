@@ -76,10 +76,12 @@ pub(crate) fn spawn_monitor(
         NEXT_MONITOR.fetch_add(1, Ordering::Relaxed)
     );
     let events = zmq::SocketEvent::ALL.to_raw() as i32;
-    socket.monitor(&address, events).map_err(|source| BusError::Zmq {
-        what: format!("monitor {} socket", role.name()),
-        source,
-    })?;
+    socket
+        .monitor(&address, events)
+        .map_err(|source| BusError::Zmq {
+            what: format!("monitor {} socket", role.name()),
+            source,
+        })?;
     let pair = context.socket(zmq::PAIR).map_err(|source| BusError::Zmq {
         what: "create monitor socket".into(),
         source,
@@ -135,19 +137,29 @@ fn watch(pair: zmq::Socket, role: Role, url: &str, figures: &Figures) {
             }
             E::DISCONNECTED => {
                 // Only connections that completed the handshake were counted as connected.
-                let was = figures
-                    .connected
-                    .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1));
+                let was =
+                    figures
+                        .connected
+                        .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1));
                 if was.is_ok() {
                     figures.disconnections.fetch_add(1, Ordering::Relaxed);
                 }
-                tracing::info!(socket, url, "peer disconnected (closed, timed out or sent an oversized message)");
+                tracing::info!(
+                    socket,
+                    url,
+                    "peer disconnected (closed, timed out or sent an oversized message)"
+                );
             }
             E::HANDSHAKE_FAILED_PROTOCOL | E::HANDSHAKE_FAILED_NO_DETAIL => {
                 tracing::warn!(socket, url, code = value, "dropped a connection that does not speak ZMTP (garbage, HTTP, or a malformed greeting)");
             }
             E::HANDSHAKE_FAILED_AUTH => {
-                tracing::warn!(socket, url, code = value, "dropped a connection that failed authentication");
+                tracing::warn!(
+                    socket,
+                    url,
+                    code = value,
+                    "dropped a connection that failed authentication"
+                );
             }
             E::ACCEPTED => tracing::debug!(socket, url, "accepted a TCP connection"),
             E::BIND_FAILED => tracing::error!(socket, url, errno = value, "bind failed"),

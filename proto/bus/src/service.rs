@@ -52,7 +52,12 @@ pub struct CommonArgs {
     #[arg(long, env = "TRANSHUMUS_MAX_MESSAGE_SIZE", default_value_t = DEFAULT_MAX_MESSAGE_SIZE)]
     pub max_message_size: i64,
     /// Log line format.
-    #[arg(long, env = "TRANSHUMUS_LOG_FORMAT", value_enum, default_value = "text")]
+    #[arg(
+        long,
+        env = "TRANSHUMUS_LOG_FORMAT",
+        value_enum,
+        default_value = "text"
+    )]
     pub log_format: LogFormat,
 }
 
@@ -99,7 +104,10 @@ impl CommonArgs {
 
 fn warn_every(last: &mut Option<Instant>, host: &str, reason: &str) {
     if last.is_none_or(|t| t.elapsed() > Duration::from_secs(5)) {
-        tracing::warn!(main = host, "cannot resolve the trajectory host `{host}` ({reason}); retrying");
+        tracing::warn!(
+            main = host,
+            "cannot resolve the trajectory host `{host}` ({reason}); retrying"
+        );
         *last = Some(Instant::now());
     }
 }

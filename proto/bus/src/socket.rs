@@ -155,14 +155,30 @@ impl Bus {
             .context
             .socket(kind)
             .map_err(zmq_err(format!("create {what} socket")))?;
-        let set = |r: zmq::Result<()>, opt: &str| r.map_err(zmq_err(format!("set {opt} on {what}")));
+        let set =
+            |r: zmq::Result<()>, opt: &str| r.map_err(zmq_err(format!("set {opt} on {what}")));
         set(socket.set_linger(millis(o.linger)), "linger")?;
         set(socket.set_maxmsgsize(o.max_message_size), "maxmsgsize")?;
-        set(socket.set_reconnect_ivl(millis(o.reconnect)), "reconnect_ivl")?;
-        set(socket.set_reconnect_ivl_max(millis(o.reconnect_max)), "reconnect_ivl_max")?;
-        set(socket.set_heartbeat_ivl(millis(o.heartbeat)), "heartbeat_ivl")?;
-        set(socket.set_heartbeat_timeout(millis(o.heartbeat_timeout)), "heartbeat_timeout")?;
-        set(socket.set_heartbeat_ttl(millis(o.heartbeat_timeout)), "heartbeat_ttl")?;
+        set(
+            socket.set_reconnect_ivl(millis(o.reconnect)),
+            "reconnect_ivl",
+        )?;
+        set(
+            socket.set_reconnect_ivl_max(millis(o.reconnect_max)),
+            "reconnect_ivl_max",
+        )?;
+        set(
+            socket.set_heartbeat_ivl(millis(o.heartbeat)),
+            "heartbeat_ivl",
+        )?;
+        set(
+            socket.set_heartbeat_timeout(millis(o.heartbeat_timeout)),
+            "heartbeat_timeout",
+        )?;
+        set(
+            socket.set_heartbeat_ttl(millis(o.heartbeat_timeout)),
+            "heartbeat_ttl",
+        )?;
         set(socket.set_handshake_ivl(2_000), "handshake_ivl")?;
         set(socket.set_tcp_keepalive(1), "tcp_keepalive")?;
         Ok(socket)
@@ -363,6 +379,3 @@ impl Hub {
         }
     }
 }
-
-
-

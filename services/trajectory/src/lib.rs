@@ -1,0 +1,21 @@
+//! `trajectory`: the central process of the mesh (annex 2, figure D-6).
+//!
+//! It binds a PULL socket (patches in) and a PUB socket (state out). Each period it drains the PULL
+//! socket, runs `inside → process_speed → smooth_speed → process_turrets` for every AGV and publishes the
+//! whole state. It is not a device driver and does not move anything itself: the simulator or the AGV
+//! driver turns its turret targets into motion.
+//!
+//! # Layout
+//! - [`goal`]: the zone grid, the sap-flow and visit maps, goal selection of algorithm D-3.
+//! - [`motion`]: eqs. D-2 and D-3, speed smoothing of D.4.3.
+//! - [`trajectory`]: the pure core [`Trajectory`]: patches in, `tick(dt)`, snapshot out, save/restore.
+//! - [`persist`]: the atomic state file.
+//! - [`service`]: the loop on real sockets and the wall clock.
+
+pub mod goal;
+pub mod motion;
+pub mod persist;
+pub mod service;
+pub mod trajectory;
+
+pub use trajectory::{Accepted, Rejection, SavedState, Strategy, Trajectory};

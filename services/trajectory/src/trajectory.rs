@@ -1,0 +1,801 @@
+//! The trajectory core (annex 2, code source 2-9; figure D-6): every AGV's state, the patches merged into
+//! it, and each period `inside → process_speed → smooth_speed → process_turrets`.
+//!
+//! Pure: no socket, no clock. Frames come in as bytes, time comes in as `dt` (simulated seconds), the
+//! published frame goes out as bytes.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use serde_json::{Map, Value};
+use transhumus_proto::geometry::{pt, Point, Polygon};
+use transhumus_proto::kinematics::turret_targets;
+use transhumus_proto::site::{AgvConfig, Site};
+use transhumus_proto::wire::{decode_push, FrameError, PatchError};
+use transhumus_proto::{AgvState, HostId, Snapshot};
+
+use crate::goal::{choose_goal, GoalKind, Memory, Surroundings, ZoneGrid};
+use crate::motion::{direction_to_goal, smooth, speeds_from_probes, Velocity};
+
+/// How goals are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Strategy {
+    /// Algorithm D-3: sun, shade and unexplored places remembered from the sap flow (default).
+    Sapflow,
+    /// Only operator destinations; the tree waits when it has none.
+    Destination,
+    /// A random reachable cell of the zone each time (seeded).
+    Random,
+}
+
+impl Strategy {
+    /// The name published as `"trajectory"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Strategy::Sapflow => "sapflow",
+            Strategy::Destination => "destination",
+            Strategy::Random => "random",
+        }
+    }
+}
+
+/// Why a pushed frame was refused. The state is untouched whenever one is returned.
+#[derive(Debug, thiserror::Error)]
+pub enum Rejection {
+    /// Not a `[host, {patch}]` frame.
+    #[error(transparent)]
+    Frame(#[from] FrameError),
+    /// The host id is not an AGV of this site.
+    #[error("unknown host {0}: not an AGV of this site")]
+    UnknownHost(HostId),
+    /// A known field had the wrong type or range.
+    #[error("host {host}: {error}")]
+    Patch {
+        /// The AGV addressed.
+        host: HostId,
+        /// What was wrong.
+        error: PatchError,
+    },
+    /// An operator destination outside the AGV's zone.
+    #[error("host {host}: destination [{x}, {y}] is outside its zone `{zone}`")]
+    DestinationOutside {
+        /// The AGV addressed.
+        host: HostId,
+        /// Requested abscissa.
+        x: f64,
+        /// Requested ordinate.
+        y: f64,
+        /// The AGV's zone.
+        zone: String,
+    },
+}
+
+impl Rejection {
+    /// A short stable key for rate-limited logging ("unknown-host", "patch:vt").
+    pub fn kind(&self) -> String {
+        match self {
+            Rejection::Frame(_) => "frame".into(),
+            Rejection::UnknownHost(h) => format!("unknown-host:{h}"),
+            Rejection::Patch { host, error } => match error {
+                PatchError::WrongType { field, .. } | PatchError::OutOfRange { field, .. } => {
+                    format!("patch:{host}:{field}")
+                }
+                PatchError::HostMismatch { .. } => format!("patch:{host}:host"),
+            },
+            Rejection::DestinationOutside { host, .. } => format!("destination:{host}"),
+        }
+    }
+}
+
+/// What an accepted patch asks of the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Accepted {
+    /// The AGV patched.
+    pub host: HostId,
+    /// A safety command (`stop`) was applied: publish now, not at the next period.
+    pub urgent: bool,
+}
+
+struct Agv {
+    config: AgvConfig,
+    zone: Polygon,
+    zone_name: String,
+    grid: ZoneGrid,
+    state: AgvState,
+    memory: Memory,
+    goal: Option<(Point, GoalKind)>,
+    machine_state: u8,
+    wait_until: Option<f64>,
+    waiting_since: Option<f64>,
+    hold_since: Option<f64>,
+}
+
+impl Agv {
+    fn position(&self) -> Point {
+        pt(self.state.x, self.state.y)
+    }
+}
+
+/// The central state of the mesh and the motion generation for every AGV of a site.
+pub struct Trajectory {
+    site: Site,
+    strategy: Strategy,
+    agvs: Vec<Agv>,
+    mission_time: f64,
+    rng: ChaCha8Rng,
+}
+
+/// Margin added to the separation before a tree holds still rather than closing in, metres.
+const HOLD_MARGIN: f64 = 0.5;
+
+impl Trajectory {
+    /// A trajectory for every AGV of `site`, each at its start pose, nothing remembered yet.
+    pub fn new(site: Site, strategy: Strategy, seed: u64) -> Trajectory {
+        let agvs = site
+            .agvs
+            .iter()
+            .map(|config| {
+                let zone = site.zone_of(config);
+                let obstacles: Vec<&Polygon> = site.obstacles.iter().map(|o| &o.polygon).collect();
+                let grid = ZoneGrid::new(
+                    &zone.polygon,
+                    &obstacles,
+                    site.grid,
+                    site.motion.border_margin,
+                );
+                let mut state = AgvState::new(config.host);
+                let start = config.start_pose();
+                (state.x, state.y, state.a) = (start.x, start.y, start.a);
+                state.destination = [start.x, start.y];
+                Agv {
+                    memory: Memory::new(&grid),
+                    config: config.clone(),
+                    zone: zone.polygon.clone(),
+                    zone_name: zone.name.clone(),
+                    grid,
+                    state,
+                    goal: None,
+                    machine_state: 1,
+                    wait_until: None,
+                    waiting_since: None,
+                    hold_since: None,
+                }
+            })
+            .collect();
+        Trajectory {
+            site,
+            strategy,
+            agvs,
+            mission_time: 0.0,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
+    }
+
+    /// The site this trajectory drives.
+    pub fn site(&self) -> &Site {
+        &self.site
+    }
+
+    /// The strategy in use.
+    pub fn strategy(&self) -> Strategy {
+        self.strategy
+    }
+
+    /// Simulated seconds since the mission began (kept across restarts through the state file).
+    pub fn mission_time(&self) -> f64 {
+        self.mission_time
+    }
+
+    /// The state of one AGV.
+    pub fn state(&self, host: HostId) -> Option<&AgvState> {
+        self.agvs
+            .iter()
+            .find(|a| a.config.host == host)
+            .map(|a| &a.state)
+    }
+
+    /// The remembered maps of one AGV.
+    pub fn memory(&self, host: HostId) -> Option<&Memory> {
+        self.agvs
+            .iter()
+            .find(|a| a.config.host == host)
+            .map(|a| &a.memory)
+    }
+
+    /// The zone grid of one AGV.
+    pub fn grid(&self, host: HostId) -> Option<&ZoneGrid> {
+        self.agvs
+            .iter()
+            .find(|a| a.config.host == host)
+            .map(|a| &a.grid)
+    }
+
+    /// Decodes and merges one pushed frame.
+    pub fn handle_frame(&mut self, frame: &[u8]) -> Result<Accepted, Rejection> {
+        let (host, patch) = decode_push(frame)?;
+        self.apply_patch(host, &patch)
+    }
+
+    /// Merges a patch into one AGV's state (all or nothing), applying operator commands at once.
+    pub fn apply_patch(
+        &mut self,
+        host: HostId,
+        patch: &Map<String, Value>,
+    ) -> Result<Accepted, Rejection> {
+        let agv = self
+            .agvs
+            .iter_mut()
+            .find(|a| a.config.host == host)
+            .ok_or(Rejection::UnknownHost(host))?;
+        if let Some(Value::Array(d)) = patch.get("destination") {
+            if let (Some(x), Some(y), 2) = (
+                d.first().and_then(Value::as_f64),
+                d.get(1).and_then(Value::as_f64),
+                d.len(),
+            ) {
+                if !agv.zone.contains(pt(x, y)) {
+                    return Err(Rejection::DestinationOutside {
+                        host,
+                        x,
+                        y,
+                        zone: agv.zone_name.clone(),
+                    });
+                }
+            }
+        }
+        let applied = agv
+            .state
+            .apply(patch)
+            .map_err(|error| Rejection::Patch { host, error })?;
+        if applied.contains(&"destination") {
+            let [x, y] = agv.state.destination;
+            agv.goal = Some((pt(x, y), GoalKind::Operator));
+            agv.wait_until = None;
+            agv.waiting_since = None;
+            agv.hold_since = None;
+        }
+        let urgent = applied.contains(&"stop");
+        if agv.state.stop {
+            halt(&mut agv.state);
+        }
+        Ok(Accepted { host, urgent })
+    }
+
+    /// One period of the central loop for every AGV, `dt` simulated seconds after the previous one.
+    pub fn tick(&mut self, dt: f64) {
+        self.mission_time += dt;
+        for i in 0..self.agvs.len() {
+            let others: Vec<(Point, Point)> = self
+                .agvs
+                .iter()
+                .enumerate()
+                .filter(|(j, other)| *j != i && other.config.zone == self.agvs[i].config.zone)
+                .map(|(_, other)| {
+                    let p = other.position();
+                    (p, other.goal.map_or(p, |(g, _)| g))
+                })
+                .collect();
+            let strategy = self.strategy;
+            let time = self.mission_time;
+            let agv = &mut self.agvs[i];
+            agv.state.inside = agv.zone.contains(agv.position());
+            process_speed(agv, &self.site, strategy, &others, time, &mut self.rng);
+            smooth_speed(agv, &self.site, dt);
+            process_turrets(agv);
+        }
+    }
+
+    /// The published frame: every AGV's full state plus the strategy's name.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            trajectory: self.strategy.name().to_owned(),
+            agvs: self
+                .agvs
+                .iter()
+                .map(|a| (a.config.host, a.state.clone()))
+                .collect(),
+        }
+    }
+
+    /// Everything worth keeping across a restart.
+    pub fn saved(&self) -> SavedState {
+        SavedState {
+            version: SAVED_VERSION,
+            site: self.site.name.clone(),
+            mission_time: self.mission_time,
+            agvs: self
+                .agvs
+                .iter()
+                .map(|a| SavedAgv {
+                    host: a.config.host,
+                    state: a.state.to_json(),
+                    memory: a.memory.clone(),
+                    goal: a.goal.map(|(g, k)| ([g.x, g.y], k)),
+                    machine_state: a.machine_state,
+                })
+                .collect(),
+        }
+    }
+
+    /// Restores a saved state; returns warnings for parts that could not be used (other site, changed
+    /// grid, unknown host), which are skipped rather than fatal.
+    pub fn restore(&mut self, saved: SavedState) -> Vec<String> {
+        let mut warnings = Vec::new();
+        if saved.site != self.site.name {
+            warnings.push(format!(
+                "state file is for site `{}`, not `{}`: ignored",
+                saved.site, self.site.name
+            ));
+            return warnings;
+        }
+        if saved.mission_time.is_finite() && saved.mission_time >= 0.0 {
+            self.mission_time = saved.mission_time;
+        }
+        for entry in saved.agvs {
+            let Some(agv) = self.agvs.iter_mut().find(|a| a.config.host == entry.host) else {
+                warnings.push(format!(
+                    "state file has host {} which is not in the site: ignored",
+                    entry.host
+                ));
+                continue;
+            };
+            match AgvState::from_json(entry.host, &entry.state) {
+                Ok(state) => agv.state = state,
+                Err(e) => warnings.push(format!("state of host {} not restored: {e}", entry.host)),
+            }
+            if entry.memory.fits(&agv.grid) {
+                agv.memory = entry.memory;
+            } else {
+                warnings.push(format!(
+                    "maps of host {} were recorded on another grid: not restored",
+                    entry.host
+                ));
+            }
+            agv.goal = entry.goal.map(|([x, y], k)| (pt(x, y), k));
+            agv.machine_state = entry.machine_state % 3;
+        }
+        warnings
+    }
+}
+
+/// Version of the state file format.
+pub const SAVED_VERSION: u32 = 1;
+
+/// The state file's content.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedState {
+    /// Format version.
+    pub version: u32,
+    /// Site name it belongs to.
+    pub site: String,
+    /// Mission time when saved.
+    pub mission_time: f64,
+    /// Per-AGV state.
+    pub agvs: Vec<SavedAgv>,
+}
+
+/// One AGV in the state file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedAgv {
+    /// Its id.
+    pub host: HostId,
+    /// Its full bus state.
+    pub state: Map<String, Value>,
+    /// Its maps.
+    pub memory: Memory,
+    /// The goal it was driving to.
+    pub goal: Option<([f64; 2], GoalKind)>,
+    /// The state machine's next value.
+    pub machine_state: u8,
+}
+
+fn halt(state: &mut AgvState) {
+    state.v = 0.0;
+    state.w = 0.0;
+    state.vg = 0.0;
+    state.wg = 0.0;
+    state.vt = [0.0; 3];
+}
+
+/// Chooses the goal and the goal speeds (vg, wg, tg) of one AGV for this period.
+fn process_speed(
+    agv: &mut Agv,
+    site: &Site,
+    strategy: Strategy,
+    others: &[(Point, Point)],
+    time: f64,
+    rng: &mut ChaCha8Rng,
+) {
+    let motion = &site.motion;
+    let position = agv.position();
+    let (s1_speed, s2_speed) = speeds_from_probes(agv.state.gm);
+    if agv.state.inside {
+        agv.memory
+            .record(&agv.grid, position, agv.state.gm[2], time);
+    }
+    if agv.state.stop {
+        halt(&mut agv.state);
+        return;
+    }
+    // Back inside first: the nearest valid cell, whatever the strategy.
+    if !agv.state.inside {
+        let nearest = (0..agv.grid.len())
+            .filter(|&c| agv.grid.candidate[c])
+            .min_by(|&a, &b| {
+                (agv.grid.centre(a) - position)
+                    .norm()
+                    .total_cmp(&(agv.grid.centre(b) - position).norm())
+            });
+        if let Some(cell) = nearest {
+            agv.goal = Some((agv.grid.centre(cell), GoalKind::Unexplored));
+        }
+    }
+    let reached = agv
+        .goal
+        .is_none_or(|(g, _)| (g - position).norm() < motion.goal_reached);
+    let waiting = agv.wait_until.is_some_and(|until| time < until);
+    if reached && !waiting {
+        agv.goal = None;
+        agv.wait_until = None;
+        let obstacles: Vec<&Polygon> = site.obstacles.iter().map(|o| &o.polygon).collect();
+        let around = Surroundings {
+            zone: &agv.zone,
+            obstacles: &obstacles,
+            others,
+            margin: motion.border_margin,
+            separation: motion.separation,
+        };
+        let chosen = match strategy {
+            Strategy::Sapflow => {
+                let (chosen, next) = choose_goal(
+                    &agv.memory,
+                    &agv.grid,
+                    &around,
+                    position,
+                    agv.machine_state,
+                    motion.goal_tries,
+                    motion.goal_reached,
+                );
+                agv.machine_state = next;
+                chosen.map(|c| (c.goal, c.kind))
+            }
+            Strategy::Random => {
+                let cells: Vec<usize> = (0..agv.grid.len())
+                    .filter(|&c| agv.grid.candidate[c])
+                    .collect();
+                (0..motion.goal_tries).find_map(|_| {
+                    if cells.is_empty() {
+                        return None;
+                    }
+                    let goal = agv.grid.centre(cells[rng.gen_range(0..cells.len())]);
+                    around
+                        .path_clear(position, goal)
+                        .then_some((goal, GoalKind::Random))
+                })
+            }
+            Strategy::Destination => None,
+        };
+        match chosen {
+            Some(goal) => {
+                agv.goal = Some(goal);
+                agv.waiting_since = None;
+            }
+            None => {
+                agv.wait_until = Some(time + motion.wait);
+                agv.waiting_since.get_or_insert(time);
+            }
+        }
+    }
+    let mut goal_v = s1_speed;
+    let mut goal_w = s2_speed;
+    let mut goal_t = agv.state.tg;
+    match agv.goal {
+        Some((goal, _)) if agv.wait_until.is_none() => {
+            goal_t = direction_to_goal(position, agv.state.a, goal);
+        }
+        // Lines 19–22: no reachable goal, wait in place, still turning with the probe.
+        _ => goal_v = 0.0,
+    }
+    // Never close in on another tree of the zone: hold, and look for another goal after a while.
+    let heading = agv.state.a + agv.state.t;
+    let closing = others.iter().any(|&(other, _)| {
+        let to_other = other - position;
+        to_other.norm() < motion.separation + HOLD_MARGIN
+            && to_other.dot(&pt(heading.cos(), heading.sin())) > 0.0
+    });
+    if closing && goal_v > 0.0 {
+        goal_v = 0.0;
+        let since = *agv.hold_since.get_or_insert(time);
+        if time - since > motion.wait {
+            agv.goal = None;
+            agv.hold_since = None;
+        }
+    } else {
+        agv.hold_since = None;
+    }
+    // No rotation in or near a translation-only region (the MONA tennis court).
+    let trunk = agv.config.limits.trunk / 1000.0;
+    let braking = agv.state.w.abs() / motion.ramp_w * agv.state.v.max(goal_v) * trunk;
+    let near_court = site.translation_only.iter().any(|r| {
+        r.polygon.contains(position)
+            || r.polygon.boundary_distance(position) < motion.translation_margin + braking
+    });
+    if near_court {
+        goal_w = 0.0;
+        if site
+            .translation_only
+            .iter()
+            .any(|r| r.polygon.contains(position))
+        {
+            agv.state.w = 0.0;
+        }
+    }
+    agv.state.vg = goal_v;
+    agv.state.wg = goal_w;
+    agv.state.tg = goal_t;
+    if let Some((goal, kind)) = agv.goal {
+        agv.state.goal = [goal.x, goal.y];
+        agv.state.state = kind.state();
+    }
+    agv.state.waiting = agv.waiting_since.map_or(0.0, |since| time - since);
+}
+
+fn smooth_speed(agv: &mut Agv, site: &Site, dt: f64) {
+    let s = &mut agv.state;
+    if s.stop {
+        return;
+    }
+    let goal = Velocity {
+        v: s.vg,
+        w: s.wg,
+        t: s.tg,
+    };
+    let next = if s.smoothe_speed {
+        smooth(
+            Velocity {
+                v: s.v,
+                w: s.w,
+                t: s.t,
+            },
+            goal,
+            &site.motion,
+            dt,
+        )
+    } else {
+        goal
+    };
+    (s.v, s.w, s.t) = (next.v, next.w, next.t);
+}
+
+fn process_turrets(agv: &mut Agv) {
+    let s = &mut agv.state;
+    let targets = turret_targets(s.v, s.t, s.w, &agv.config.turrets, &agv.config.limits, s.tt);
+    s.vt = targets.speed;
+    s.tt = targets.orientation;
+    if s.stop {
+        s.vt = [0.0; 3];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use transhumus_proto::kinematics::{body_twist, Pose};
+
+    fn venice() -> Trajectory {
+        Trajectory::new(
+            Site::load("venice-2015").expect("site"),
+            Strategy::Sapflow,
+            1,
+        )
+    }
+
+    /// Moves every AGV as an ideal platform would under its targets (turrets reach them at once).
+    fn ideal_move(t: &mut Trajectory, dt: f64) {
+        for agv in &mut t.agvs {
+            let twist = body_twist(agv.state.vt, agv.state.tt, &agv.config.turrets);
+            let pose = Pose {
+                x: agv.state.x,
+                y: agv.state.y,
+                a: agv.state.a,
+            }
+            .advance(&twist, dt);
+            (agv.state.x, agv.state.y, agv.state.a) = (pose.x, pose.y, pose.a);
+        }
+    }
+
+    #[test]
+    fn malformed_frames_are_rejected_without_touching_state() {
+        let mut t = venice();
+        let before = t.snapshot();
+        for frame in [
+            &b"garbage"[..],
+            b"[2]",
+            b"[2, {\"x\": \"far\"}]",
+            b"[2, {\"vt\": [1, 2]}]",
+            b"[99, {\"x\": 1}]",
+            b"[2, {\"destination\": [500, 500]}]",
+            b"[2, {\"x\": NaN}]",
+        ] {
+            assert!(
+                t.handle_frame(frame).is_err(),
+                "{}",
+                String::from_utf8_lossy(frame)
+            );
+        }
+        assert_eq!(t.snapshot(), before);
+        assert!(matches!(
+            t.handle_frame(b"[99, {}]"),
+            Err(Rejection::UnknownHost(99))
+        ));
+    }
+
+    #[test]
+    fn unknown_fields_are_kept_and_published() {
+        let mut t = venice();
+        t.handle_frame(br#"[3, {"plugin_temperature": 21.5}]"#)
+            .expect("accepted");
+        t.tick(0.1);
+        let text = String::from_utf8(t.snapshot().encode()).expect("utf-8");
+        assert!(text.contains("\"plugin_temperature\":21.5"));
+        assert!(text.contains("\"trajectory\":\"sapflow\""));
+    }
+
+    #[test]
+    fn stop_is_urgent_and_halts_at_once() {
+        let mut t = venice();
+        t.handle_frame(br#"[2, {"gm": [1.0, 0.7, 0.5]}]"#)
+            .expect("probes");
+        for _ in 0..200 {
+            t.tick(1.0);
+        }
+        assert!(t.state(2).expect("host").v > 0.1);
+        let accepted = t.handle_frame(br#"[2, {"stop": true}]"#).expect("stop");
+        assert!(accepted.urgent);
+        let s = t.state(2).expect("host");
+        assert_eq!((s.v, s.w, s.vt), (0.0, 0.0, [0.0; 3]));
+        t.tick(1.0);
+        assert_eq!(t.state(2).expect("host").vt, [0.0; 3]);
+        let other = t.handle_frame(br#"[2, {"x": 5.0}]"#).expect("pose");
+        assert!(!other.urgent);
+    }
+
+    #[test]
+    fn published_targets_satisfy_eq_d1() {
+        let mut t = venice();
+        t.handle_frame(br#"[4, {"gm": [0.8, 0.9, 0.5]}]"#)
+            .expect("probes");
+        for _ in 0..300 {
+            t.tick(1.0);
+        }
+        let s = t.state(4).expect("host");
+        let layout = &t.site.agv(4).expect("agv").turrets;
+        let limits = &t.site.agv(4).expect("agv").limits;
+        let expected = turret_targets(s.v, s.t, s.w, layout, limits, s.tt);
+        for i in 0..3 {
+            assert!((expected.speed[i] - s.vt[i]).abs() < 1e-9);
+            assert!((expected.orientation[i] - s.tt[i]).abs() < 1e-9);
+            assert!(s.vt[i] <= limits.wheel + 1e-9);
+        }
+    }
+
+    #[test]
+    fn operator_destination_becomes_the_goal_and_outside_is_refused() {
+        let mut t = venice();
+        t.handle_frame(br#"[4, {"destination": [-14.0, 6.0]}]"#)
+            .expect("inside the pavilion");
+        t.tick(0.1);
+        let s = t.state(4).expect("host");
+        assert_eq!(s.goal, [-14.0, 6.0]);
+        assert_eq!(s.state, GoalKind::Operator.state());
+        let err = t
+            .handle_frame(br#"[4, {"destination": [10.0, 6.0]}]"#)
+            .expect_err("esplanade");
+        assert!(
+            err.to_string().contains("outside its zone `pavilion`"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn a_simulated_day_keeps_trees_inside_apart_and_slow() {
+        let mut t = venice();
+        let site = t.site.clone();
+        let dt = 1.0;
+        let mut min_distance = f64::INFINITY;
+        let mut goals = 0;
+        let mut last_goal = [[0.0; 2]; 3];
+        for step in 0..(4 * 3600) {
+            // Probes drift slowly, as sap flow does over a day.
+            let phase = step as f64 / 600.0;
+            for (k, host) in [2u32, 3, 4].iter().enumerate() {
+                let gm = [
+                    0.5 + 0.5 * (phase + k as f64).sin(),
+                    0.5 + 0.4 * (phase * 0.7 + k as f64).cos(),
+                    0.5 + 0.5 * (phase * 0.3).sin(),
+                ];
+                let patch = transhumus_proto::Patch::new().with("gm", gm);
+                t.apply_patch(*host, &patch.0).expect("probes");
+            }
+            t.tick(dt);
+            ideal_move(&mut t, dt);
+            for (k, agv) in t.agvs.iter().enumerate() {
+                let s = &agv.state;
+                assert!(
+                    agv.zone.contains(pt(s.x, s.y)),
+                    "host {} left its zone at ({}, {})",
+                    s.host,
+                    s.x,
+                    s.y
+                );
+                assert!(s.v <= 1.0 && s.vt.iter().all(|v| *v <= agv.config.limits.wheel + 1e-9));
+                if s.goal != last_goal[k] {
+                    goals += 1;
+                    last_goal[k] = s.goal;
+                    assert!(
+                        agv.zone.contains(pt(s.goal[0], s.goal[1])),
+                        "goal outside the zone"
+                    );
+                }
+            }
+            let (a, b) = (t.state(2).expect("2"), t.state(3).expect("3"));
+            min_distance = min_distance.min((a.x - b.x).hypot(a.y - b.y));
+        }
+        assert!(goals > 6, "trees chose {goals} goals in 4 hours");
+        assert!(
+            min_distance >= site.motion.separation - 0.5,
+            "esplanade trees came within {min_distance} m"
+        );
+    }
+
+    #[test]
+    fn mona_never_rotates_on_the_tennis_court() {
+        let mut t = Trajectory::new(Site::load("mona-2017").expect("mona"), Strategy::Random, 7);
+        let court = t.site.translation_only[0].polygon.clone();
+        let mut on_court = 0;
+        for _ in 0..(6 * 3600) {
+            t.apply_patch(
+                3,
+                &transhumus_proto::Patch::new().with("gm", [0.9, 1.0, 0.5]).0,
+            )
+            .expect("probes");
+            t.tick(1.0);
+            ideal_move(&mut t, 1.0);
+            let s = t.state(3).expect("3");
+            if court.contains(pt(s.x, s.y)) {
+                on_court += 1;
+                assert_eq!(s.w, 0.0, "rotating on the court at ({}, {})", s.x, s.y);
+            }
+            for o in &t.site.obstacles {
+                assert!(!o.polygon.contains(pt(s.x, s.y)), "drove into {}", o.name);
+            }
+        }
+        assert!(
+            on_court > 0,
+            "the random walk never crossed the court; the test proves nothing"
+        );
+    }
+
+    #[test]
+    fn saved_state_round_trips_maps_and_state() {
+        let mut t = venice();
+        t.handle_frame(br#"[2, {"gm": [0.6, 0.5, 0.25], "stop": false, "plugin": 1}]"#)
+            .expect("ok");
+        for _ in 0..100 {
+            t.tick(1.0);
+            ideal_move(&mut t, 1.0);
+        }
+        let saved = t.saved();
+        let text = serde_json::to_string(&saved).expect("serialise");
+        let mut fresh = venice();
+        let warnings = fresh.restore(serde_json::from_str(&text).expect("parse"));
+        assert!(warnings.is_empty(), "{warnings:?}");
+        assert_eq!(fresh.memory(2), t.memory(2));
+        assert_eq!(fresh.state(2), t.state(2));
+        assert_eq!(fresh.mission_time(), t.mission_time());
+        let other_site =
+            Trajectory::new(Site::load("mona-2017").expect("mona"), Strategy::Sapflow, 1);
+        let mut mona = other_site;
+        assert_eq!(mona.restore(saved).len(), 1);
+    }
+}
