@@ -104,6 +104,8 @@ pub fn run(
             match subscriber.recv((next_tick - now).min(POLL)) {
                 Ok(Some(snapshot)) => inbox.receive(&snapshot, Instant::now()),
                 Ok(None) => {}
+                // A stop signal interrupts the poll (EINTR): not worth a warning.
+                Err(_) if shutdown.requested() => {}
                 Err(e) => {
                     warn_every(&mut warned, || {
                         tracing::warn!("ignored a published state: {e}")
