@@ -359,7 +359,7 @@ fn runs_to_lanes(
     let mut lanes = Vec::new();
     let mut start: Option<usize> = None;
     let mut last_clean = 0usize;
-    let mut emit = |a: usize, b: usize, rem: &mut Remaining, removed: &mut Vec<(usize, usize)>, lanes: &mut Vec<Lane>| {
+    let emit = |a: usize, b: usize, rem: &mut Remaining, removed: &mut Vec<(usize, usize)>, lanes: &mut Vec<Lane>| {
         let len = (b - a) as f64 * tol.step;
         if len < tol.min_wall_len {
             return;

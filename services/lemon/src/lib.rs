@@ -1,8 +1,265 @@
 //! LEMON: coverage path planning for a floor-cleaning robot (thesis chapter C, annex 1).
+//!
+//! Pipeline: [`bitmap::Bitmap`] labelling and distance transforms, wall lanes from Hough
+//! transforms ([`lanes::wall_lanes`]), surface lanes per cell ([`cells`]), ordering and
+//! links ([`planner`]), then the sampled path, metrics and pictures ([`output`]).
+//! The library does no I/O besides what the caller hands it and reads no clock: the
+//! computation time is measured by the caller and passed to [`output::PlanDocument`].
+
 pub mod bitmap;
+pub mod cells;
 pub mod curves;
 pub mod error;
 pub mod geom;
 pub mod hough;
+pub mod input;
 pub mod lanes;
+pub mod output;
+pub mod planner;
 pub mod robot;
+
+use bitmap::{Bitmap, ForbiddenZone, CENTER_OK, CLEANED, REACHABLE};
+use cells::CellInfo;
+use curves::Curve;
+pub use error::{LemonError, Result};
+use geom::{Point, Pose};
+use lanes::{brush_band, Lane, LaneKind, WallStats};
+use planner::{order_tasks, plan_link, CoarseGraph, CostModel, Link, Task};
+use robot::RobotConfig;
+
+
+
+/// Where the map comes from.
+#[derive(Debug, Clone)]
+pub enum MapSource {
+    /// Laser-style obstacle points (m) and the grid resolution (m per pixel).
+    Points {
+        /// Obstacle points.
+        points: Vec<Point>,
+        /// Pixel size (m).
+        resolution: f64,
+    },
+    /// Occupancy rows (top row first, `true` = obstacle) and the scale (m per pixel).
+    Occupancy {
+        /// Rows of the image.
+        rows: Vec<Vec<bool>>,
+        /// Pixel size (m).
+        scale: f64,
+    },
+}
+
+/// What to plan and with which robot.
+#[derive(Debug, Clone, Default)]
+pub struct PlanRequest {
+    /// Robot description.
+    pub robot: RobotConfig,
+    /// Start pose; when absent, the most open reachable place, heading along +x.
+    pub start: Option<Pose>,
+    /// Operator-given forbidden zones.
+    pub forbidden: Vec<ForbiddenZone>,
+    /// Operator-given radii (m) of round pillars for the circular Hough transform.
+    pub pillar_radii: Vec<f64>,
+    /// Sweep the whole surface in the dominant direction (the thesis' behaviour) instead of
+    /// choosing a direction per cell.
+    pub single_direction: bool,
+}
+
+/// Brush state along a piece of path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Brush {
+    /// Side brush out (main brush running too).
+    Side,
+    /// Main brush only.
+    Main,
+    /// No brush: transit.
+    None,
+}
+
+/// One piece of the final path.
+#[derive(Debug, Clone)]
+pub enum Piece {
+    /// A cleaning lane, in the direction driven.
+    Lane(Lane),
+    /// A link between two lanes.
+    Link {
+        /// Start pose.
+        from: Pose,
+        /// The link.
+        link: Link,
+    },
+}
+
+/// Progress report: stage name and fraction done within the stage.
+pub type ProgressFn<'a> = &'a mut dyn FnMut(&str, f64);
+
+/// The planner's result.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    /// Labelled bitmap (CLEANED = swept by the final path).
+    pub bitmap: Bitmap,
+    /// Robot used.
+    pub robot: RobotConfig,
+    /// Start pose.
+    pub start: Pose,
+    /// Path pieces in driving order.
+    pub pieces: Vec<Piece>,
+    /// Lanes that could not be linked and were left out.
+    pub dropped_lanes: usize,
+    /// Wall stage counters.
+    pub wall_stats: WallStats,
+    /// Surface cells.
+    pub cells: Vec<CellInfo>,
+    /// Dominant direction in the map frame (rad, modulo pi).
+    pub dominant_direction: f64,
+}
+
+/// Builds and labels the bitmap (obstacles, forbidden zones, BOUNDARY, distance fields).
+pub fn build_bitmap(source: &MapSource, forbidden: &[ForbiddenZone]) -> Result<Bitmap> {
+    let mut bm = match source {
+        MapSource::Points { points, resolution } => Bitmap::from_points(points, *resolution)?,
+        MapSource::Occupancy { rows, scale } => Bitmap::from_occupancy_rows(rows, *scale)?,
+    };
+    for z in forbidden {
+        bm.add_forbidden(z)?;
+    }
+    bm.compute_fields();
+    if bm.count(0) == bm.count(bitmap::OBSTACLE) {
+        return Err(LemonError::EmptyMap("no free pixel in the map".into()));
+    }
+    Ok(bm)
+}
+
+/// Most open place of the map, heading along +x of the map frame.
+pub fn default_start(bm: &Bitmap) -> Pose {
+    let (k, _) = bm.clearance.iter().enumerate().fold((0, -1.0f32), |b, (k, &c)| if c > b.1 { (k, c) } else { b });
+    let c = bm.pixel_center(k % bm.width, k / bm.width);
+    Pose::new(c.x, c.y, 0.0)
+}
+
+/// Runs the whole planner on a labelled bitmap.
+pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<Plan> {
+    let robot = req.robot.clone();
+    robot.validate()?;
+    for (k, r) in req.pillar_radii.iter().enumerate() {
+        if !(r.is_finite() && *r > 0.0) {
+            return Err(LemonError::InvalidParameter {
+                name: format!("pillar radius #{}", k + 1),
+                reason: format!("must be a positive number of metres, got {r}"),
+            });
+        }
+    }
+    let start = req.start.unwrap_or_else(|| default_start(&bm));
+    if !(start.x.is_finite() && start.y.is_finite() && start.theta.is_finite()) {
+        return Err(LemonError::InvalidParameter { name: "start".into(), reason: "must be three finite numbers".into() });
+    }
+    progress("reachability", 0.0);
+    bm.compute_reachable(&start, &robot)?;
+    if bm.count(REACHABLE) == 0 {
+        return Err(LemonError::EmptyMap("nothing reachable from the start pose".into()));
+    }
+    // Wall lanes.
+    let walls = lanes::wall_lanes(&bm, &robot, &req.pillar_radii, &mut |f| progress("wall lanes", f));
+    for l in &walls.lanes {
+        if let Some((a, b)) = brush_band(Some(l.kind), &robot, bm.res) {
+            bm.sweep_band(&l.poses, a, b, CLEANED, 0);
+        }
+    }
+    // Surface lanes.
+    progress("surface lanes", 0.0);
+    let (surface, cells) = if req.single_direction {
+        (lanes::surface_lanes(&mut bm, &robot, walls.dominant_local, None, true), Vec::new())
+    } else {
+        cells::cellular_surface_lanes(&mut bm, &robot, walls.dominant_local, &walls.directions_local)
+    };
+    progress("surface lanes", 1.0);
+    // Ordering: wall lanes first, then surface lanes (thesis C.5).
+    let mut graph = CoarseGraph::new(&bm, &robot);
+    let wall_tasks: Vec<Task> = walls.lanes.iter().map(|l| Task { start: l.start(), end: l.end(), reversible: false }).collect();
+    let surf_tasks: Vec<Task> = surface.iter().map(|l| Task { start: l.start(), end: l.end(), reversible: true }).collect();
+    let (wall_order, surf_order) = {
+        let mut model = CostModel::new(&bm, &mut graph, &robot);
+        let wo = order_tasks(&mut model, &start, &wall_tasks, &mut |f| progress("ordering wall lanes", f));
+        let last = wo.last().map(|&(k, _)| wall_tasks[k].end).unwrap_or(start);
+        let so = order_tasks(&mut model, &last, &surf_tasks, &mut |f| progress("ordering surface lanes", f));
+        (wo, so)
+    };
+    let mut sequence: Vec<Lane> = Vec::new();
+    for &(k, _) in &wall_order {
+        sequence.push(walls.lanes[k].clone());
+    }
+    for &(k, rev) in &surf_order {
+        sequence.push(if rev { surface[k].reversed() } else { surface[k].clone() });
+    }
+    // Links.
+    let mut pieces = Vec::new();
+    let mut cur = start;
+    let mut dropped = 0;
+    let n = sequence.len();
+    for (k, lane) in sequence.into_iter().enumerate() {
+        match plan_link(&bm, &robot, &mut graph, &cur, &lane.start()) {
+            Some(link) => {
+                if !link.curve.segs.is_empty() {
+                    pieces.push(Piece::Link { from: cur, link });
+                }
+                cur = lane.end();
+                pieces.push(Piece::Lane(lane));
+            }
+            None => dropped += 1,
+        }
+        if k % 8 == 0 {
+            progress("links", k as f64 / n.max(1) as f64);
+        }
+    }
+    progress("links", 1.0);
+    // Coverage of the final path only.
+    bm.clear_flag_everywhere(CLEANED);
+    for p in &pieces {
+        if let Piece::Lane(l) = p {
+            if let Some((a, b)) = brush_band(Some(l.kind), &robot, bm.res) {
+                bm.sweep_band(&l.poses, a, b, CLEANED, 0);
+            }
+        }
+    }
+    let _ = CENTER_OK;
+    Ok(Plan {
+        dominant_direction: (walls.dominant_local + bm.angle).rem_euclid(std::f64::consts::PI),
+        bitmap: bm,
+        robot,
+        start,
+        pieces,
+        dropped_lanes: dropped,
+        wall_stats: walls.stats,
+        cells,
+    })
+}
+
+impl Plan {
+    /// Brush state of a piece.
+    pub fn brush_of(piece: &Piece) -> Brush {
+        match piece {
+            Piece::Lane(l) => match l.kind {
+                LaneKind::Wall | LaneKind::Pillar => Brush::Side,
+                LaneKind::Surface => Brush::Main,
+            },
+            Piece::Link { .. } => Brush::None,
+        }
+    }
+
+    /// Share of REACHABLE pixels swept by a brush along the path.
+    pub fn coverage(&self) -> f64 {
+        let r = self.bitmap.count(REACHABLE);
+        if r == 0 {
+            return 0.0;
+        }
+        self.bitmap.count(REACHABLE | CLEANED) as f64 / r as f64
+    }
+
+    /// The link curves in order, with their start poses.
+    pub fn links(&self) -> impl Iterator<Item = (&Pose, &Curve)> {
+        self.pieces.iter().filter_map(|p| match p {
+            Piece::Link { from, link } => Some((from, &link.curve)),
+            _ => None,
+        })
+    }
+}

@@ -1,1 +1,261 @@
-fn main() {}
+//! `lemon`: command-line front end of the LEMON coverage path planner.
+
+use anyhow::Context;
+use clap::{Args, Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+use transhumus_lemon::bitmap::ForbiddenZone;
+use transhumus_lemon::geom::{Point, Pose};
+use transhumus_lemon::output::{plan_image, plan_svg, png_bytes, PlanDocument};
+use transhumus_lemon::robot::{DriveMode, RobotConfig};
+use transhumus_lemon::{build_bitmap, input, plan, LemonError, MapSource, PlanRequest};
+
+/// LEMON coverage path planner for a floor-cleaning robot.
+///
+/// Reads a map (laser obstacle points or a floor-plan image), finds the walls with Hough
+/// transforms, plans side-brush lanes along them and main-brush lanes over the surface,
+/// orders and links them with Reeds–Shepp/Dubins curves (hybrid A* around obstacles), and
+/// writes the plan as JSON with optional SVG/PNG pictures.
+///
+/// Exit codes: 0 success, 2 usage error, 65 bad input data, 66 input file missing or
+/// unreadable, 1 other failure (for example writing an output file).
+#[derive(Parser, Debug)]
+#[command(name = "lemon", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Plans a coverage path for one map.
+    Plan(PlanArgs),
+}
+
+#[derive(Args, Debug)]
+struct PlanArgs {
+    /// Obstacle point file: two numbers (metres) per line.
+    #[arg(long, conflicts_with = "image", required_unless_present = "image")]
+    points: Option<PathBuf>,
+    /// Grid resolution (metres per pixel) for --points.
+    #[arg(long, default_value_t = 0.05)]
+    resolution: f64,
+    /// Floor-plan image (white = free, black = obstacle); origin at its bottom-left corner.
+    #[arg(long)]
+    image: Option<PathBuf>,
+    /// Image scale in metres per pixel (required with --image).
+    #[arg(long, requires = "image")]
+    scale: Option<f64>,
+    /// Start pose "x,y,theta" (metres, radians); default: the most open reachable place.
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+    start: Option<Pose>,
+    /// Robot description file (TOML, or JSON when the name ends in .json).
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Forbidden zone, repeatable: "circle:x,y,r" or "polygon:x1,y1,x2,y2,x3,y3,...".
+    #[arg(long, value_parser = parse_zone, allow_hyphen_values = true)]
+    forbid: Vec<ForbiddenZone>,
+    /// Radius (m) of round pillars to detect with the circular Hough transform, repeatable.
+    #[arg(long = "pillar-radius")]
+    pillar_radius: Vec<f64>,
+    /// Sweep the whole surface along the dominant wall (the thesis' behaviour) instead of
+    /// choosing a direction per cell.
+    #[arg(long)]
+    single_direction: bool,
+    /// Differential-drive robot: reversing costs no stop at cusps.
+    #[arg(long)]
+    differential: bool,
+    /// Output plan (JSON).
+    #[arg(long)]
+    out: PathBuf,
+    /// Output picture (SVG) of labels, lanes and links.
+    #[arg(long)]
+    svg: Option<PathBuf>,
+    /// Output picture (PNG, grid frame) of labels and path.
+    #[arg(long)]
+    png: Option<PathBuf>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+fn parse_numbers(s: &str) -> Result<Vec<f64>, String> {
+    s.split(',')
+        .map(|t| {
+            let v: f64 = t.trim().parse().map_err(|_| format!("{t:?} is not a number"))?;
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(format!("{t} is not finite"))
+            }
+        })
+        .collect()
+}
+
+fn parse_pose(s: &str) -> Result<Pose, String> {
+    let v = parse_numbers(s)?;
+    if v.len() != 3 {
+        return Err(format!("expected x,y,theta, got {} numbers", v.len()));
+    }
+    Ok(Pose::new(v[0], v[1], v[2]))
+}
+
+fn parse_zone(s: &str) -> Result<ForbiddenZone, String> {
+    let (kind, rest) = s.split_once(':').ok_or("expected circle:x,y,r or polygon:x1,y1,...")?;
+    let v = parse_numbers(rest)?;
+    match kind {
+        "circle" if v.len() == 3 && v[2] > 0.0 => Ok(ForbiddenZone::Circle { center: Point::new(v[0], v[1]), radius: v[2] }),
+        "circle" => Err("circle needs x,y,r with r > 0".into()),
+        "polygon" if v.len() >= 6 && v.len() % 2 == 0 => Ok(ForbiddenZone::Polygon {
+            vertices: v.chunks(2).map(|c| Point::new(c[0], c[1])).collect(),
+        }),
+        "polygon" => Err("polygon needs at least three x,y vertices".into()),
+        other => Err(format!("unknown zone kind {other:?} (circle or polygon)")),
+    }
+}
+
+/// Failure classes mapped to exit codes.
+enum Failure {
+    Usage(anyhow::Error),
+    Data(anyhow::Error),
+    NoInput(anyhow::Error),
+    Other(anyhow::Error),
+}
+
+fn read_input(path: &Path) -> Result<Vec<u8>, Failure> {
+    std::fs::read(path).map_err(|e| Failure::NoInput(anyhow::anyhow!("cannot read {}: {e}", path.display())))
+}
+
+fn data(e: LemonError) -> Failure {
+    match e {
+        LemonError::InvalidParameter { .. } => Failure::Usage(e.into()),
+        other => Failure::Data(other.into()),
+    }
+}
+
+fn run(args: PlanArgs) -> Result<(), Failure> {
+    let t0 = Instant::now();
+    let mut robot = match &args.robot {
+        Some(p) => {
+            let text = String::from_utf8(read_input(p)?).map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
+            let json = p.extension().map(|e| e == "json").unwrap_or(false);
+            RobotConfig::from_str_any(&text, json).map_err(|e| Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display()))))?
+        }
+        None => RobotConfig::default(),
+    };
+    if args.differential {
+        robot.drive = DriveMode::Differential;
+    }
+    let source = if let Some(p) = &args.points {
+        let bytes = read_input(p)?;
+        let text = String::from_utf8(bytes).map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
+        let points = input::parse_points(&text).map_err(|e| Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display()))))?;
+        MapSource::Points { points, resolution: args.resolution }
+    } else if let Some(p) = &args.image {
+        let scale = args.scale.ok_or_else(|| Failure::Usage(anyhow::anyhow!("--image needs --scale M_PER_PX")))?;
+        let rows = input::decode_floor_plan(&read_input(p)?).map_err(|e| Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display()))))?;
+        MapSource::Occupancy { rows, scale }
+    } else {
+        return Err(Failure::Usage(anyhow::anyhow!("give --points FILE or --image FILE --scale M_PER_PX")));
+    };
+    let bm = build_bitmap(&source, &args.forbid).map_err(data)?;
+    tracing::info!(width = bm.width, height = bm.height, angle_deg = bm.angle.to_degrees(), "bitmap built");
+    let big = bm.width * bm.height > 400_000;
+    let bar = if big && !args.quiet {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{spinner} {elapsed_precise} [{bar:30}] {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        Some(b)
+    } else {
+        None
+    };
+    let req = PlanRequest {
+        robot,
+        start: args.start,
+        forbidden: args.forbid.clone(),
+        pillar_radii: args.pillar_radius.clone(),
+        single_direction: args.single_direction,
+    };
+    let mut last_stage = String::new();
+    let mut progress = |stage: &str, f: f64| {
+        if stage != last_stage {
+            tracing::debug!(stage, "stage");
+            last_stage = stage.to_string();
+        }
+        if let Some(b) = &bar {
+            b.set_message(stage.to_string());
+            b.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
+        }
+    };
+    let result = plan(bm, &req, &mut progress).map_err(data)?;
+    if let Some(b) = &bar {
+        b.finish_and_clear();
+    }
+    let elapsed = t0.elapsed().as_secs_f64();
+    let doc = PlanDocument::new(&result, Some(elapsed));
+    let m = &doc.metrics;
+    tracing::info!(
+        coverage = format!("{:.4}", m.coverage),
+        path_m = format!("{:.1}", m.path_length_m),
+        cusps = m.cusps,
+        time_s = format!("{:.0}", m.estimated_time_s),
+        computation_s = format!("{:.2}", elapsed),
+        "plan ready"
+    );
+    let json = serde_json::to_string(&doc).map_err(|e| Failure::Other(e.into()))?;
+    write(&args.out, json.as_bytes())?;
+    if let Some(p) = &args.svg {
+        write(p, plan_svg(&result).as_bytes())?;
+    }
+    if let Some(p) = &args.png {
+        write(p, &png_bytes(&plan_image(&result)))?;
+    }
+    println!("{}", serde_json::to_string_pretty(&doc.metrics).map_err(|e| Failure::Other(e.into()))?);
+    Ok(())
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
+    std::fs::write(path, bytes)
+        .with_context(|| format!("cannot write {}", path.display()))
+        .map_err(Failure::Other)
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            // Help and version go to stdout with success; real usage errors exit 2.
+            let _ = e.print();
+            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+        }
+    };
+    let Command::Plan(args) = cli.command;
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::Usage(e)) => {
+            eprintln!("lemon: usage error: {e:#}");
+            ExitCode::from(2)
+        }
+        Err(Failure::Data(e)) => {
+            eprintln!("lemon: bad input data: {e:#}");
+            ExitCode::from(65)
+        }
+        Err(Failure::NoInput(e)) => {
+            eprintln!("lemon: {e:#}");
+            ExitCode::from(66)
+        }
+        Err(Failure::Other(e)) => {
+            eprintln!("lemon: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,234 @@
+//! Decomposition of the surface into cells, each swept in its own direction (beyond the
+//! thesis, after its section C.8.2): the lanes of the dominant direction are grouped into
+//! boustrophedon cells (a cell ends where a lane line splits or merges), and each cell is
+//! re-swept along whichever candidate direction needs the least estimated time without
+//! losing coverage.
+
+use crate::bitmap::{Bitmap, CLEANED, REACHABLE};
+use crate::curves::{dubins, reeds_shepp};
+use crate::geom::Pose;
+use crate::lanes::{surface_lanes, Lane};
+use crate::robot::RobotConfig;
+use std::f64::consts::PI;
+
+/// Summary of one cell.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CellInfo {
+    /// Cell number.
+    pub id: usize,
+    /// Sweep direction chosen, in the map frame (rad, modulo pi).
+    pub direction: f64,
+    /// Lanes of the cell.
+    pub lanes: usize,
+    /// Estimated sweep time of the cell with the chosen direction (s).
+    pub estimated_time: f64,
+    /// Same with the dominant direction (s).
+    pub dominant_time: f64,
+}
+
+/// Groups lanes of one direction into boustrophedon cells: returns the cell index of each
+/// lane. Lanes are first sorted by their offset across the sweep direction.
+pub fn group_cells(lanes: &[Lane], dir: f64, spacing: f64) -> Vec<usize> {
+    let (s, c) = dir.sin_cos();
+    // (line index, along start, along end, lane index)
+    let mut items: Vec<(i64, f64, f64, usize)> = lanes
+        .iter()
+        .enumerate()
+        .map(|(k, l)| {
+            let a = l.start();
+            let b = l.end();
+            let off = -a.x * s + a.y * c;
+            let (u0, u1) = (a.x * c + a.y * s, b.x * c + b.y * s);
+            ((off / spacing).round() as i64, u0.min(u1), u0.max(u1), k)
+        })
+        .collect();
+    items.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    let mut cell_of = vec![usize::MAX; lanes.len()];
+    let mut n_cells = 0;
+    // Previous line's segments with their cell.
+    let mut prev: Vec<(f64, f64, usize)> = Vec::new();
+    let mut prev_line = i64::MIN;
+    let mut i = 0;
+    while i < items.len() {
+        let line = items[i].0;
+        let mut cur: Vec<(f64, f64, usize)> = Vec::new();
+        let mut j = i;
+        while j < items.len() && items[j].0 == line {
+            j += 1;
+        }
+        let adjacent = line == prev_line + 1;
+        for it in &items[i..j] {
+            let overl = |a: &(f64, f64, usize)| a.0 < it.2 && it.1 < a.1;
+            let ups: Vec<&(f64, f64, usize)> = if adjacent { prev.iter().filter(|p| overl(p)).collect() } else { Vec::new() };
+            // Unique overlap in both directions keeps the cell going.
+            let cell = if ups.len() == 1 {
+                let up = ups[0];
+                let downs = items[i..j].iter().filter(|o| up.0 < o.2 && o.1 < up.1).count();
+                if downs == 1 {
+                    up.2
+                } else {
+                    n_cells += 1;
+                    n_cells - 1
+                }
+            } else {
+                n_cells += 1;
+                n_cells - 1
+            };
+            cell_of[it.3] = cell;
+            cur.push((it.1, it.2, cell));
+        }
+        prev = cur;
+        prev_line = line;
+        i = j;
+    }
+    cell_of
+}
+
+fn turn_time(robot: &RobotConfig, spacing: f64) -> f64 {
+    let a = Pose::new(0.0, 0.0, 0.0);
+    let b = Pose::new(0.0, spacing, PI);
+    let du = dubins(&a, &b, robot.turning_radius).length() / robot.speed;
+    let rs = reeds_shepp(&a, &b, robot.turning_radius);
+    let rt = rs.length() / robot.speed + rs.cusps() as f64 * robot.effective_cusp_time();
+    du.min(rt)
+}
+
+fn sweep_time(lanes: &[Lane], robot: &RobotConfig, turn: f64) -> f64 {
+    lanes.iter().map(|l| l.length() / robot.speed).sum::<f64>() + turn * lanes.len() as f64
+}
+
+fn gain(bm: &Bitmap, lanes: &[Lane], band: (f64, f64)) -> usize {
+    let mut seen = std::collections::HashSet::new();
+    for l in lanes {
+        for q in l.poses.iter().step_by(2) {
+            let n = ((band.1 - band.0) / bm.res).ceil() as usize;
+            for t in 0..=n {
+                let lat = band.0 + (band.1 - band.0) * t as f64 / n as f64;
+                if let Some((i, j)) = bm.world_to_pixel(&q.local_to_world(0.0, lat)) {
+                    let lab = bm.label(i, j);
+                    if lab & REACHABLE != 0 && lab & CLEANED == 0 {
+                        seen.insert(bm.idx(i, j));
+                    }
+                }
+            }
+        }
+    }
+    seen.len()
+}
+
+/// Surface lanes with a per-cell sweep direction. `dominant_local` and `candidates_local`
+/// are directions in the grid frame. Marks the chosen lanes CLEANED.
+pub fn cellular_surface_lanes(
+    bm: &mut Bitmap,
+    robot: &RobotConfig,
+    dominant_local: f64,
+    candidates_local: &[f64],
+) -> (Vec<Lane>, Vec<CellInfo>) {
+    let spacing = (robot.main_brush_width - bm.res).max(bm.res);
+    let base = surface_lanes(bm, robot, dominant_local, None, false);
+    let dir_world = dominant_local + bm.angle;
+    let cell_of = group_cells(&base, dir_world, spacing);
+    let n_cells = cell_of.iter().copied().filter(|&c| c != usize::MAX).max().map(|m| m + 1).unwrap_or(0);
+    let turn = turn_time(robot, spacing);
+    let band = (-robot.main_brush_width / 2.0, robot.main_brush_width / 2.0);
+    let mut dirs: Vec<f64> = vec![dominant_local, dominant_local + PI / 2.0];
+    for &d in candidates_local.iter().take(4) {
+        let close = dirs.iter().any(|&e| {
+            let diff = (e - d).rem_euclid(PI);
+            diff.min(PI - diff) < 5f64.to_radians()
+        });
+        if !close {
+            dirs.push(d);
+        }
+    }
+    let mut out = Vec::new();
+    let mut infos = Vec::new();
+    for cell in 0..n_cells {
+        let members: Vec<&Lane> = base.iter().zip(&cell_of).filter(|(_, &c)| c == cell).map(|(l, _)| l).collect();
+        // Centre positions allowed in this cell: the strips between its lanes.
+        let mut mask = vec![false; bm.width * bm.height];
+        for l in &members {
+            for q in &l.poses {
+                let n = (spacing / bm.res).ceil() as usize * 2;
+                for t in 0..=n {
+                    let lat = -spacing / 2.0 - bm.res + (spacing + 2.0 * bm.res) * t as f64 / n as f64;
+                    if let Some((i, j)) = bm.world_to_pixel(&q.local_to_world(0.0, lat)) {
+                        mask[bm.idx(i, j)] = true;
+                    }
+                }
+            }
+        }
+        let owned: Vec<Lane> = members.iter().map(|l| (*l).clone()).collect();
+        let base_time = sweep_time(&owned, robot, turn);
+        let base_gain = gain(bm, &owned, band);
+        let mut best = (base_time, dominant_local, owned);
+        if members.len() >= 3 {
+            for &d in dirs.iter().skip(1) {
+                let cand = surface_lanes(bm, robot, d, Some(&mask), false);
+                if cand.is_empty() {
+                    continue;
+                }
+                let t = sweep_time(&cand, robot, turn);
+                if t < 0.9 * best.0 && gain(bm, &cand, band) as f64 >= 0.98 * base_gain as f64 {
+                    best = (t, d, cand);
+                }
+            }
+        }
+        let (t, d, lanes) = best;
+        infos.push(CellInfo {
+            id: cell,
+            direction: (d + bm.angle).rem_euclid(PI),
+            lanes: lanes.len(),
+            estimated_time: t,
+            dominant_time: base_time,
+        });
+        for mut l in lanes {
+            l.cell = Some(cell);
+            bm.sweep_band(&l.poses, band.0, band.1, CLEANED, 0);
+            out.push(l);
+        }
+    }
+    (out, infos)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::Point;
+    use crate::lanes::{LaneKind, LaneShape};
+
+    fn lane(y: f64, x0: f64, x1: f64) -> Lane {
+        Lane {
+            kind: LaneKind::Surface,
+            shape: LaneShape::Line,
+            poses: vec![Pose::new(x0, y, 0.0), Pose::new(x1, y, 0.0)],
+            reversible: true,
+            cell: None,
+        }
+    }
+
+    #[test]
+    fn split_around_an_obstacle_makes_cells() {
+        // Lines 0-2 full width, lines 3-5 split in two by an obstacle, lines 6-7 full.
+        let mut lanes = Vec::new();
+        for k in 0..3 {
+            lanes.push(lane(k as f64, 0.0, 10.0));
+        }
+        for k in 3..6 {
+            lanes.push(lane(k as f64, 0.0, 4.0));
+            lanes.push(lane(k as f64, 6.0, 10.0));
+        }
+        for k in 6..8 {
+            lanes.push(lane(k as f64, 0.0, 10.0));
+        }
+        let cells = group_cells(&lanes, 0.0, 1.0);
+        // Bottom, left, right, top.
+        let distinct: std::collections::HashSet<usize> = cells.iter().copied().collect();
+        assert_eq!(distinct.len(), 4, "{cells:?}");
+        assert_eq!(cells[0], cells[2]);
+        assert_eq!(cells[3], cells[5]);
+        assert_ne!(cells[3], cells[4]);
+        assert_ne!(cells[0], cells[12]);
+        let _ = Point::new(0.0, 0.0);
+    }
+}

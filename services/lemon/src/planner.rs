@@ -1,0 +1,639 @@
+//! Ordering of the lanes and the links between them (thesis sections C.5, C.6, C.8.3).
+//!
+//! Link costs are estimated with the Reeds–Shepp length, raised to a geodesic distance on a
+//! coarse grid of the reachable space, so that a lane behind a wall is known to be far.
+//! The order is built greedily from the start pose (wall lanes first, then surface lanes,
+//! as in the thesis) and improved by 2-opt, or-opt and direction flips. Links are the
+//! cheapest collision-free Dubins or Reeds–Shepp curve, else a deterministic hybrid A*.
+
+use crate::bitmap::{Bitmap, CENTER_OK};
+use crate::curves::{advance, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind};
+use crate::geom::{wrap_angle, Pose};
+use crate::robot::RobotConfig;
+use serde::Serialize;
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashMap};
+use std::f64::consts::PI;
+
+/// Coarse grid of the reachable space for geodesic distance estimates.
+pub struct CoarseGraph {
+    cell: f64,
+    cw: usize,
+    ch: usize,
+    px_per_cell: usize,
+    open: Vec<bool>,
+    // Edges: bit 0 = east, 1 = north, 2 = north-east, 3 = north-west.
+    edges: Vec<u8>,
+    cache: HashMap<usize, Vec<f32>>,
+}
+
+impl CoarseGraph {
+    /// Builds the graph with cells of about two robot widths.
+    pub fn new(bm: &Bitmap, robot: &RobotConfig) -> Self {
+        let px_per_cell = ((2.0 * robot.width) / bm.res).round().max(2.0) as usize;
+        let cw = bm.width.div_ceil(px_per_cell);
+        let ch = bm.height.div_ceil(px_per_cell);
+        let mut open = vec![false; cw * ch];
+        let ok = |i: usize, j: usize| i < bm.width && j < bm.height && bm.label(i, j) & CENTER_OK != 0;
+        for j in 0..bm.height {
+            for i in 0..bm.width {
+                if ok(i, j) {
+                    open[(j / px_per_cell) * cw + i / px_per_cell] = true;
+                }
+            }
+        }
+        let mut edges = vec![0u8; cw * ch];
+        for cj in 0..ch {
+            for ci in 0..cw {
+                let k = cj * cw + ci;
+                if !open[k] {
+                    continue;
+                }
+                // East edge: a CENTER_OK pixel pair across the shared column boundary.
+                if ci + 1 < cw && open[k + 1] {
+                    let i = (ci + 1) * px_per_cell;
+                    if (cj * px_per_cell..((cj + 1) * px_per_cell).min(bm.height)).any(|j| ok(i - 1, j) && ok(i, j)) {
+                        edges[k] |= 1;
+                    }
+                }
+                if cj + 1 < ch && open[k + cw] {
+                    let j = (cj + 1) * px_per_cell;
+                    if (ci * px_per_cell..((ci + 1) * px_per_cell).min(bm.width)).any(|i| ok(i, j - 1) && ok(i, j)) {
+                        edges[k] |= 2;
+                    }
+                }
+            }
+        }
+        // Diagonals where both orthogonal detours exist.
+        for cj in 0..ch.saturating_sub(1) {
+            for ci in 0..cw {
+                let k = cj * cw + ci;
+                if ci + 1 < cw {
+                    let a = edges[k] & 1 != 0 && edges[k + 1] & 2 != 0;
+                    let b = edges[k] & 2 != 0 && edges[k + cw] & 1 != 0;
+                    if a && b {
+                        edges[k] |= 4;
+                    }
+                }
+                if ci > 0 {
+                    let a = edges[k - 1] & 1 != 0 && edges[k - 1] & 2 != 0;
+                    let b = edges[k] & 2 != 0 && edges[k + cw - 1] & 1 != 0;
+                    if a && b {
+                        edges[k] |= 8;
+                    }
+                }
+            }
+        }
+        Self { cell: px_per_cell as f64 * bm.res, cw, ch, px_per_cell, open, edges, cache: HashMap::new() }
+    }
+
+    fn cell_of(&self, bm: &Bitmap, p: &Pose) -> Option<usize> {
+        let (i, j) = bm.world_to_pixel(&p.point())?;
+        Some((j / self.px_per_cell) * self.cw + i / self.px_per_cell)
+    }
+
+    fn dijkstra(&self, src: usize) -> Vec<f32> {
+        let mut d = vec![f64::INFINITY; self.cw * self.ch];
+        let mut heap = BinaryHeap::new();
+        d[src] = 0.0;
+        heap.push(HeapItem { cost: 0.0, idx: src });
+        let diag = self.cell * std::f64::consts::SQRT_2;
+        while let Some(HeapItem { cost, idx }) = heap.pop() {
+            if cost > d[idx] {
+                continue;
+            }
+            let (ci, cj) = (idx % self.cw, idx / self.cw);
+            let mut nb: [(usize, f64); 8] = [(usize::MAX, 0.0); 8];
+            let mut n = 0;
+            let e = self.edges[idx];
+            if e & 1 != 0 {
+                nb[n] = (idx + 1, self.cell);
+                n += 1;
+            }
+            if e & 2 != 0 {
+                nb[n] = (idx + self.cw, self.cell);
+                n += 1;
+            }
+            if e & 4 != 0 {
+                nb[n] = (idx + self.cw + 1, diag);
+                n += 1;
+            }
+            if e & 8 != 0 {
+                nb[n] = (idx + self.cw - 1, diag);
+                n += 1;
+            }
+            if ci > 0 && self.edges[idx - 1] & 1 != 0 {
+                nb[n] = (idx - 1, self.cell);
+                n += 1;
+            }
+            if cj > 0 && self.edges[idx - self.cw] & 2 != 0 {
+                nb[n] = (idx - self.cw, self.cell);
+                n += 1;
+            }
+            if cj > 0 && ci > 0 && self.edges[idx - self.cw - 1] & 4 != 0 {
+                nb[n] = (idx - self.cw - 1, diag);
+                n += 1;
+            }
+            if cj > 0 && ci + 1 < self.cw && self.edges[idx - self.cw + 1] & 8 != 0 {
+                nb[n] = (idx - self.cw + 1, diag);
+                n += 1;
+            }
+            for &(m, w) in &nb[..n] {
+                let c = cost + w;
+                if c < d[m] {
+                    d[m] = c;
+                    heap.push(HeapItem { cost: c, idx: m });
+                }
+            }
+        }
+        d.into_iter().map(|v| v as f32).collect()
+    }
+
+    /// Geodesic distance estimate (m) between two poses; infinite when disconnected.
+    pub fn distance(&mut self, bm: &Bitmap, a: &Pose, b: &Pose) -> f64 {
+        let (Some(ca), Some(cb)) = (self.cell_of(bm, a), self.cell_of(bm, b)) else {
+            return f64::INFINITY;
+        };
+        if ca == cb {
+            return 0.0;
+        }
+        if !self.open[ca] || !self.open[cb] {
+            return a.point().dist(&b.point());
+        }
+        let (src, dst) = if self.cache.contains_key(&cb) && !self.cache.contains_key(&ca) { (cb, ca) } else { (ca, cb) };
+        if !self.cache.contains_key(&src) {
+            let d = self.dijkstra(src);
+            self.cache.insert(src, d);
+        }
+        let d = self.cache[&src][dst] as f64;
+        // Cell-centre distances overestimate by up to a cell at each end.
+        (d - self.cell).max(0.0)
+    }
+}
+
+#[derive(PartialEq)]
+struct HeapItem {
+    cost: f64,
+    idx: usize,
+}
+impl Eq for HeapItem {}
+impl PartialOrd for HeapItem {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for HeapItem {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.cost.total_cmp(&self.cost).then_with(|| o.idx.cmp(&self.idx))
+    }
+}
+
+/// A lane as seen by the ordering: its end poses and whether it may be reversed.
+#[derive(Debug, Clone, Copy)]
+pub struct Task {
+    /// Start pose when driven forward.
+    pub start: Pose,
+    /// End pose when driven forward.
+    pub end: Pose,
+    /// True when the lane may be driven the other way.
+    pub reversible: bool,
+}
+
+impl Task {
+    fn ends(&self, rev: bool) -> (Pose, Pose) {
+        if rev {
+            (self.end.flipped(), self.start.flipped())
+        } else {
+            (self.start, self.end)
+        }
+    }
+}
+
+/// Symmetric link cost estimate (m): Reeds–Shepp length raised to the geodesic distance.
+pub struct CostModel<'a> {
+    bm: &'a Bitmap,
+    graph: &'a mut CoarseGraph,
+    radius: f64,
+}
+
+impl<'a> CostModel<'a> {
+    /// Creates the model.
+    pub fn new(bm: &'a Bitmap, graph: &'a mut CoarseGraph, robot: &RobotConfig) -> Self {
+        Self { bm, graph, radius: robot.turning_radius }
+    }
+    /// Estimated link length from `a` to `b` (m).
+    pub fn cost(&mut self, a: &Pose, b: &Pose) -> f64 {
+        let rs = reeds_shepp(a, b, self.radius).length();
+        let g = self.graph.distance(self.bm, a, b);
+        rs.max(g)
+    }
+}
+
+/// Orders `tasks` from `from`: greedy nearest neighbour then local search. Returns
+/// (task index, reversed) in driving order.
+pub fn order_tasks(model: &mut CostModel, from: &Pose, tasks: &[Task], progress: &mut dyn FnMut(f64)) -> Vec<(usize, bool)> {
+    let n = tasks.len();
+    let mut used = vec![false; n];
+    let mut tour = Vec::with_capacity(n);
+    let mut cur = *from;
+    for step in 0..n {
+        let mut best: Option<(f64, usize, bool)> = None;
+        for (k, t) in tasks.iter().enumerate() {
+            if used[k] {
+                continue;
+            }
+            for rev in [false, true] {
+                if rev && !t.reversible {
+                    continue;
+                }
+                let c = model.cost(&cur, &t.ends(rev).0);
+                if best.map(|b| c < b.0).unwrap_or(true) {
+                    best = Some((c, k, rev));
+                }
+            }
+        }
+        let Some((_, k, rev)) = best else { break };
+        used[k] = true;
+        tour.push((k, rev));
+        cur = tasks[k].ends(rev).1;
+        if step % 16 == 0 {
+            progress(0.5 * step as f64 / n.max(1) as f64);
+        }
+    }
+    improve(model, from, tasks, &mut tour, progress);
+    tour
+}
+
+/// Total estimated cost of a tour (m).
+pub fn tour_cost(model: &mut CostModel, from: &Pose, tasks: &[Task], tour: &[(usize, bool)]) -> f64 {
+    let mut cur = *from;
+    let mut c = 0.0;
+    for &(k, r) in tour {
+        let (s, e) = tasks[k].ends(r);
+        c += model.cost(&cur, &s);
+        cur = e;
+    }
+    c
+}
+
+fn improve(model: &mut CostModel, from: &Pose, tasks: &[Task], tour: &mut Vec<(usize, bool)>, progress: &mut dyn FnMut(f64)) {
+    let n = tour.len();
+    if n < 2 {
+        return;
+    }
+    let window = 40usize;
+    let end_of = |tour: &Vec<(usize, bool)>, i: usize| -> Option<Pose> {
+        if i == 0 {
+            Some(*from)
+        } else {
+            Some(tasks[tour[i - 1].0].ends(tour[i - 1].1).1)
+        }
+    };
+    for pass in 0..8 {
+        let mut improved = false;
+        // 2-opt on blocks of reversible lanes.
+        for i in 0..n {
+            if !tasks[tour[i].0].reversible {
+                continue;
+            }
+            let prev = end_of(tour, i).unwrap_or(*from);
+            let (si, _) = tasks[tour[i].0].ends(tour[i].1);
+            for j in i..(i + window).min(n) {
+                if !tasks[tour[j].0].reversible {
+                    break;
+                }
+                let (_, ej) = tasks[tour[j].0].ends(tour[j].1);
+                let next = if j + 1 < n { Some(tasks[tour[j + 1].0].ends(tour[j + 1].1).0) } else { None };
+                // After reversal the block starts with flipped j and ends with flipped i.
+                let new_s = ej.flipped();
+                let new_e = si.flipped();
+                let old = model.cost(&prev, &si) + next.map(|x| model.cost(&ej, &x)).unwrap_or(0.0);
+                let new = model.cost(&prev, &new_s) + next.map(|x| model.cost(&new_e, &x)).unwrap_or(0.0);
+                if new + 1e-6 < old {
+                    tour[i..=j].reverse();
+                    for t in tour[i..=j].iter_mut() {
+                        t.1 = !t.1;
+                    }
+                    improved = true;
+                    break;
+                }
+            }
+        }
+        // Or-opt: move one lane elsewhere within the window (either way when reversible).
+        let mut i = 0;
+        while i < n {
+            let (k, r) = tour[i];
+            let prev = end_of(tour, i).unwrap_or(*from);
+            let (s, e) = tasks[k].ends(r);
+            let next = if i + 1 < n { Some(tasks[tour[i + 1].0].ends(tour[i + 1].1).0) } else { None };
+            let removal_gain = model.cost(&prev, &s) + next.map(|x| model.cost(&e, &x)).unwrap_or(0.0)
+                - next.map(|x| model.cost(&prev, &x)).unwrap_or(0.0);
+            let mut best: Option<(f64, usize, bool)> = None;
+            let lo = i.saturating_sub(window);
+            let hi = (i + window).min(n);
+            for pos in lo..=hi {
+                // Insert before the element currently at `pos` (in the tour without i).
+                if pos == i || pos == i + 1 {
+                    continue;
+                }
+                let before = if pos == 0 { *from } else { tasks[tour[pos - 1].0].ends(tour[pos - 1].1).1 };
+                let after = if pos < n { Some(tasks[tour[pos].0].ends(tour[pos].1).0) } else { None };
+                for rr in [r, !r] {
+                    if rr != r && !tasks[k].reversible {
+                        continue;
+                    }
+                    let (s2, e2) = tasks[k].ends(rr);
+                    let add = model.cost(&before, &s2) + after.map(|x| model.cost(&e2, &x)).unwrap_or(0.0)
+                        - after.map(|x| model.cost(&before, &x)).unwrap_or(0.0);
+                    if add + 1e-6 < removal_gain && best.map(|b| add < b.0).unwrap_or(true) {
+                        best = Some((add, pos, rr));
+                    }
+                }
+            }
+            if let Some((_, pos, rr)) = best {
+                tour.remove(i);
+                let p = if pos > i { pos - 1 } else { pos };
+                tour.insert(p, (k, rr));
+                improved = true;
+            } else if tasks[k].reversible {
+                // Flip in place.
+                let (s2, e2) = tasks[k].ends(!r);
+                let old = model.cost(&prev, &s) + next.map(|x| model.cost(&e, &x)).unwrap_or(0.0);
+                let new = model.cost(&prev, &s2) + next.map(|x| model.cost(&e2, &x)).unwrap_or(0.0);
+                if new + 1e-6 < old {
+                    tour[i].1 = !r;
+                    improved = true;
+                }
+            }
+            i += 1;
+        }
+        progress(0.5 + 0.5 * (pass + 1) as f64 / 8.0);
+        if !improved {
+            break;
+        }
+    }
+}
+
+/// How a link was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LinkMethod {
+    /// Forward-only Dubins curve.
+    Dubins,
+    /// Reeds–Shepp curve.
+    ReedsShepp,
+    /// Hybrid A* search on the bitmap, ended by an analytic curve.
+    HybridAStar,
+}
+
+/// A collision-free connection between two poses.
+#[derive(Debug, Clone)]
+pub struct Link {
+    /// Motions from the start pose.
+    pub curve: Curve,
+    /// How it was found.
+    pub method: LinkMethod,
+}
+
+/// True when the robot can drive the curve from `a` without collision (checked every
+/// pixel of travel).
+pub fn curve_free(bm: &Bitmap, robot: &RobotConfig, a: &Pose, c: &Curve) -> bool {
+    c.sample(a, bm.res).iter().all(|(q, _)| bm.footprint_free(q, robot))
+}
+
+fn time_cost(c: &Curve, robot: &RobotConfig) -> f64 {
+    c.length() / robot.speed + c.cusps() as f64 * robot.effective_cusp_time()
+}
+
+/// Plans a link: cheapest collision-free direct curve (Dubins or Reeds–Shepp, by time with
+/// cusp stops), else hybrid A*. `None` when no link was found within the search budget.
+pub fn plan_link(bm: &Bitmap, robot: &RobotConfig, graph: &mut CoarseGraph, a: &Pose, b: &Pose) -> Option<Link> {
+    let r = robot.turning_radius;
+    if a.point().dist(&b.point()) < 1e-9 && wrap_angle(a.theta - b.theta).abs() < 1e-9 {
+        return Some(Link { curve: Curve { segs: Vec::new(), radius: r }, method: LinkMethod::ReedsShepp });
+    }
+    let mut cands: Vec<(f64, Curve, LinkMethod)> = Vec::new();
+    for c in dubins_all(a, b, r) {
+        cands.push((time_cost(&c, robot), c, LinkMethod::Dubins));
+    }
+    for c in reeds_shepp_all(a, b, r) {
+        cands.push((time_cost(&c, robot), c, LinkMethod::ReedsShepp));
+    }
+    cands.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let direct_len = cands.first().map(|c| c.1.length()).unwrap_or(0.0);
+    let geo = graph.distance(bm, a, b);
+    // Only try direct curves when the space between is plausibly open.
+    if geo <= 1.5 * direct_len + 2.0 * robot.width {
+        for (_, c, m) in cands.iter().take(8) {
+            if curve_free(bm, robot, a, c) {
+                return Some(Link { curve: c.clone(), method: *m });
+            }
+        }
+    }
+    hybrid_a_star(bm, robot, graph, a, b).map(|curve| Link { curve, method: LinkMethod::HybridAStar })
+}
+
+struct Node {
+    pose: Pose,
+    g: f64,
+    parent: usize,
+    seg: Option<CurveSeg>,
+    reverse: bool,
+}
+
+/// Deterministic hybrid A*: arcs of the turning radius and straight steps, forward and
+/// reverse, on a 3-D lattice (position cells of two pixels, 5 degree headings), guided by
+/// the coarse geodesic distance and closed by an analytic Reeds–Shepp/Dubins shot.
+pub fn hybrid_a_star(bm: &Bitmap, robot: &RobotConfig, graph: &mut CoarseGraph, a: &Pose, b: &Pose) -> Option<Curve> {
+    let r = robot.turning_radius;
+    let cell = (2.0 * bm.res).max(0.1);
+    let step = 1.5 * cell;
+    let n_head = 72;
+    let key = |q: &Pose| -> (i64, i64, i64) {
+        (
+            (q.x / cell).floor() as i64,
+            (q.y / cell).floor() as i64,
+            ((wrap_angle(q.theta) + PI) / (2.0 * PI / n_head as f64)).floor() as i64 % n_head,
+        )
+    };
+    let cusp_m = robot.effective_cusp_time() * robot.speed;
+    let geo_goal = |graph: &mut CoarseGraph, q: &Pose| graph.distance(bm, b, q);
+    let h = |graph: &mut CoarseGraph, q: &Pose| -> f64 { q.point().dist(&b.point()).max(geo_goal(graph, q)) };
+    let mut nodes: Vec<Node> = vec![Node { pose: *a, g: 0.0, parent: usize::MAX, seg: None, reverse: false }];
+    let mut best_g: HashMap<(i64, i64, i64), f64> = HashMap::new();
+    let mut heap = BinaryHeap::new();
+    let h0 = h(graph, a);
+    if !h0.is_finite() {
+        return None;
+    }
+    heap.push(HeapItem { cost: h0, idx: 0 });
+    let budget = 150_000usize;
+    let mut expansions = 0usize;
+    let motions: [(SegKind, f64); 6] = [
+        (SegKind::Straight, 1.0),
+        (SegKind::Left, 1.0),
+        (SegKind::Right, 1.0),
+        (SegKind::Straight, -1.0),
+        (SegKind::Left, -1.0),
+        (SegKind::Right, -1.0),
+    ];
+    let substeps = (step / bm.res).ceil() as usize;
+    while let Some(HeapItem { idx, .. }) = heap.pop() {
+        expansions += 1;
+        if expansions > budget {
+            return None;
+        }
+        let (q, g, rev) = (nodes[idx].pose, nodes[idx].g, nodes[idx].reverse);
+        let d_goal = q.point().dist(&b.point());
+        if d_goal < 8.0 || expansions % 20 == 0 {
+            // Analytic expansion.
+            let mut shots: Vec<Curve> = dubins_all(&q, b, r).into_iter().take(2).collect();
+            shots.extend(reeds_shepp_all(&q, b, r).into_iter().take(3));
+            shots.sort_by(|x, y| time_cost(x, robot).total_cmp(&time_cost(y, robot)));
+            for shot in shots {
+                if shot.length() < 3.0 * d_goal + 4.0 * r && curve_free(bm, robot, &q, &shot) {
+                    let mut segs = shot.segs.clone();
+                    let mut k = idx;
+                    let mut back = Vec::new();
+                    while k != usize::MAX {
+                        if let Some(s) = nodes[k].seg {
+                            back.push(s);
+                        }
+                        k = nodes[k].parent;
+                    }
+                    back.reverse();
+                    back.append(&mut segs);
+                    return Some(Curve { segs: merge_segs(back), radius: r });
+                }
+            }
+        }
+        for &(kind, dir) in &motions {
+            let s = step * dir;
+            let mut ok = true;
+            for t in 1..=substeps {
+                let qq = advance(&q, kind, s * t as f64 / substeps as f64, r);
+                if !bm.footprint_free(&qq, robot) {
+                    ok = false;
+                    break;
+                }
+            }
+            if !ok {
+                continue;
+            }
+            let nq = advance(&q, kind, s, r);
+            let is_rev = dir < 0.0;
+            let mut ng = g + step * if is_rev { 1.1 } else { 1.0 } + if kind == SegKind::Straight { 0.0 } else { 0.01 };
+            if idx != 0 && is_rev != rev {
+                ng += cusp_m + 0.2;
+            }
+            let kk = key(&nq);
+            if best_g.get(&kk).map(|&bg| ng >= bg - 1e-9).unwrap_or(false) {
+                continue;
+            }
+            best_g.insert(kk, ng);
+            let hn = h(graph, &nq);
+            if !hn.is_finite() {
+                continue;
+            }
+            nodes.push(Node { pose: nq, g: ng, parent: idx, seg: Some(CurveSeg { kind, length: s }), reverse: is_rev });
+            heap.push(HeapItem { cost: ng + hn, idx: nodes.len() - 1 });
+        }
+    }
+    None
+}
+
+fn merge_segs(segs: Vec<CurveSeg>) -> Vec<CurveSeg> {
+    let mut out: Vec<CurveSeg> = Vec::with_capacity(segs.len());
+    for s in segs {
+        if s.length.abs() < 1e-12 {
+            continue;
+        }
+        if let Some(last) = out.last_mut() {
+            if last.kind == s.kind && (last.length < 0.0) == (s.length < 0.0) {
+                last.length += s.length;
+                continue;
+            }
+        }
+        out.push(s);
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bitmap::tests_support::box_points;
+    use crate::geom::Point;
+
+    fn split_room() -> (Bitmap, RobotConfig) {
+        // 20 m x 10 m room with a wall at x = 10 from y = 0 to y = 8 (gap of 2 m at the top).
+        let mut pts = box_points(20.0, 10.0);
+        for k in 0..400 {
+            pts.push(Point::new(10.0, k as f64 * 0.02));
+        }
+        let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
+        bm.compute_fields();
+        let robot = RobotConfig::default();
+        bm.compute_reachable(&Pose::new(3.0, 3.0, 0.0), &robot).unwrap();
+        (bm, robot)
+    }
+
+    #[test]
+    fn geodesic_goes_around_the_wall() {
+        let (bm, robot) = split_room();
+        let mut g = CoarseGraph::new(&bm, &robot);
+        let a = Pose::new(8.5, 2.0, 0.0);
+        let b = Pose::new(11.5, 2.0, 0.0);
+        let d = g.distance(&bm, &a, &b);
+        // Up to the gap (about 7 m), across, and down: well above the 3 m straight line.
+        assert!(d > 10.0 && d < 20.0, "geodesic {d}");
+    }
+
+    #[test]
+    fn link_behind_a_wall_is_found_and_collision_free() {
+        let (bm, robot) = split_room();
+        let mut g = CoarseGraph::new(&bm, &robot);
+        let a = Pose::new(8.5, 2.0, PI / 2.0);
+        let b = Pose::new(11.5, 2.0, -PI / 2.0);
+        let link = plan_link(&bm, &robot, &mut g, &a, &b).expect("a link exists through the gap");
+        assert_eq!(link.method, LinkMethod::HybridAStar);
+        let end = link.curve.end(&a);
+        assert!(end.point().dist(&b.point()) < 1e-6, "{end:?}");
+        assert!(curve_free(&bm, &robot, &a, &link.curve));
+        assert!(link.curve.length() > 12.0);
+    }
+
+    #[test]
+    fn direct_link_in_open_space_prefers_no_cusp() {
+        let (bm, robot) = split_room();
+        let mut g = CoarseGraph::new(&bm, &robot);
+        let a = Pose::new(3.0, 3.0, 0.0);
+        let b = Pose::new(3.0, 4.2, PI);
+        let link = plan_link(&bm, &robot, &mut g, &a, &b).unwrap();
+        assert_ne!(link.method, LinkMethod::HybridAStar);
+        assert_eq!(link.curve.cusps(), 0);
+    }
+
+    #[test]
+    fn ordering_beats_the_input_order() {
+        let (bm, robot) = split_room();
+        let mut g = CoarseGraph::new(&bm, &robot);
+        let mut model = CostModel::new(&bm, &mut g, &robot);
+        // Ten parallel lanes given in a scrambled order.
+        let ys = [1.0, 5.0, 2.0, 7.0, 3.0, 6.0, 4.0, 8.0, 1.5, 4.5];
+        let tasks: Vec<Task> = ys
+            .iter()
+            .map(|&y| Task { start: Pose::new(1.0, y, 0.0), end: Pose::new(8.0, y, 0.0), reversible: true })
+            .collect();
+        let from = Pose::new(1.0, 0.8, 0.0);
+        let naive: Vec<(usize, bool)> = (0..tasks.len()).map(|k| (k, false)).collect();
+        let c0 = tour_cost(&mut model, &from, &tasks, &naive);
+        let tour = order_tasks(&mut model, &from, &tasks, &mut |_| {});
+        let c1 = tour_cost(&mut model, &from, &tasks, &tour);
+        assert_eq!(tour.len(), tasks.len());
+        let mut seen: Vec<usize> = tour.iter().map(|t| t.0).collect();
+        seen.sort();
+        assert_eq!(seen, (0..tasks.len()).collect::<Vec<_>>());
+        assert!(c1 < 0.5 * c0, "ordered {c1} vs naive {c0}");
+    }
+}
