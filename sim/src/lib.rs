@@ -12,9 +12,11 @@
 //!   turned into bus patches.
 //! - [`watchdog`]: the AGV-side order timeout, with the wall-clock time passed in.
 //! - [`service`]: the only part that touches the bus and the clock: the loop the `sim` binary runs.
+//! - [`cli`]: the binary's flags and how they become a [`Simulator`] and a [`service::Config`].
 //!
 //! The first three are free of I/O, so a batch simulator can drive them in virtual time.
 
+pub mod cli;
 pub mod platform;
 pub mod service;
 pub mod simulator;
