@@ -1,0 +1,69 @@
+//! `is-up`: pushes `is_up` for every AGV of the site, from the freshness of its `last_seen_agv`.
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Parser;
+use tracing::{error, info, warn};
+use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_is_up::cli::Cli;
+use transhumus_is_up::Watch;
+use transhumus_proto::site::Site;
+use transhumus_proto::Patch;
+
+/// Longest wait for a state before the watch is re-evaluated (bounds the latency of a false).
+const POLL: Duration = Duration::from_millis(50);
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_tracing(cli.bus.log_format);
+    match run(&cli) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            error!("{e:#}");
+            ExitCode::from(exit::FAILURE)
+        }
+    }
+}
+
+fn run(cli: &Cli) -> anyhow::Result<u8> {
+    let shutdown = Shutdown::install().context("install signal handlers")?;
+    let hosts = if cli.hosts.is_empty() {
+        match Site::load(&cli.site) {
+            Ok(site) => site.hosts(),
+            Err(e) => {
+                error!("{e}");
+                return Ok(exit::CONFIG);
+            }
+        }
+    } else {
+        cli.hosts.clone()
+    };
+    let Some(bus) = cli.bus.connect(&shutdown) else {
+        return Ok(exit::OK);
+    };
+    let (pusher, subscriber) = (bus.pusher()?, bus.subscriber()?);
+    info!(?hosts, timeout = ?cli.timeout, period = ?cli.period, "watching");
+    let mut watch = Watch::new(&hosts, cli.timeout, cli.period);
+    let mut previous = std::collections::BTreeMap::new();
+    while !shutdown.requested() {
+        match subscriber.recv(POLL.min(cli.period)) {
+            Ok(Some(snapshot)) => watch.observe(&snapshot, Instant::now()),
+            Ok(None) => {}
+            Err(e) => warn!("unreadable state from the trajectory: {e}"),
+        }
+        for (host, up) in watch.due(Instant::now()) {
+            if previous.insert(host, up) != Some(up) {
+                info!(host, is_up = up, "is_up changed");
+            }
+            if let Err(e) = pusher.send(host, &Patch::new().with("is_up", up)) {
+                warn!(host, "is_up not pushed: {e}");
+            }
+        }
+    }
+    info!("stopping");
+    drop((pusher, subscriber));
+    drop(bus);
+    Ok(exit::OK)
+}

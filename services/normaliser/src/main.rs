@@ -1,0 +1,71 @@
+//! `normaliser`: pushes gmi, gma and gm for every AGV from the granier values it reads on the bus.
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use clap::Parser;
+use tracing::{debug, error, info, warn};
+use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_normaliser::cli::Cli;
+use transhumus_normaliser::Tracker;
+use transhumus_proto::site::Site;
+
+/// Longest wait for a state before the periodic push is reconsidered.
+const POLL: Duration = Duration::from_millis(100);
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_tracing(cli.bus.log_format);
+    match run(&cli) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            error!("{e:#}");
+            ExitCode::from(exit::FAILURE)
+        }
+    }
+}
+
+fn run(cli: &Cli) -> anyhow::Result<u8> {
+    let shutdown = Shutdown::install().context("install signal handlers")?;
+    let hosts = if cli.hosts.is_empty() {
+        match Site::load(&cli.site) {
+            Ok(site) => site.hosts(),
+            Err(e) => {
+                error!("{e}");
+                return Ok(exit::CONFIG);
+            }
+        }
+    } else {
+        cli.hosts.clone()
+    };
+    let Some(bus) = cli.bus.connect(&shutdown) else {
+        return Ok(exit::OK);
+    };
+    let (pusher, subscriber) = (bus.pusher()?, bus.subscriber()?);
+    info!(?hosts, min_range = cli.min_range, period = ?cli.period, "normalising");
+    let mut tracker = Tracker::new(&hosts, cli.min_range, cli.period);
+    while !shutdown.requested() {
+        let mut out = match subscriber.recv(POLL.min(cli.period)) {
+            Ok(Some(snapshot)) => tracker.observe(&snapshot),
+            Ok(None) => Vec::new(),
+            Err(e) => {
+                warn!("unreadable state from the trajectory: {e}");
+                Vec::new()
+            }
+        };
+        for (host, values) in &out {
+            debug!(host, gm = ?values.gm, "new reading");
+        }
+        out.extend(tracker.periodic(Instant::now()));
+        for (host, values) in out {
+            if let Err(e) = pusher.send(host, &values.patch()) {
+                warn!(host, "gm not pushed: {e}");
+            }
+        }
+    }
+    info!("stopping");
+    drop((pusher, subscriber));
+    drop(bus);
+    Ok(exit::OK)
+}
