@@ -374,6 +374,8 @@ agv_state! {
     goal: [f64; 2] = [0.0, 0.0];
     /// Seconds the AGV has been waiting because no goal was reachable (0 when moving).
     waiting: f64 = 0.0;
+    /// Fraction of its zone's goal cells the tree has visited, [0, 1] (written by `trajectory`).
+    explored: f64 = 0.0, range 0.0..=1.0;
 }
 
 impl AgvState {

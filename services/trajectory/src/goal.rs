@@ -150,6 +150,18 @@ impl Memory {
         }
     }
 
+    /// Fraction of the grid's candidate cells visited at least once.
+    pub fn explored(&self, grid: &ZoneGrid) -> f64 {
+        let candidates = grid.candidate.iter().filter(|c| **c).count();
+        if candidates == 0 {
+            return 0.0;
+        }
+        let visited = (0..grid.len())
+            .filter(|&i| grid.candidate[i] && self.visited[i].is_some())
+            .count();
+        visited as f64 / candidates as f64
+    }
+
     /// Candidate cells ordered best first for `kind` (ties broken by distance: farthest first, then
     /// index, so the choice is deterministic). `None` when the kind has no data yet.
     pub fn ranked(&self, grid: &ZoneGrid, kind: GoalKind, from: Point) -> Option<Vec<usize>> {

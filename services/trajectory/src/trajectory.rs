@@ -538,6 +538,7 @@ fn process_speed(
         agv.state.state = kind.state();
     }
     agv.state.waiting = agv.waiting_since.map_or(0.0, |since| time - since);
+    agv.state.explored = agv.memory.explored(&agv.grid);
 }
 
 fn smooth_speed(agv: &mut Agv, site: &Site, dt: f64) {

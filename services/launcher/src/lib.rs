@@ -1,0 +1,414 @@
+//! `transhumus`: the embedded default. Starts a whole simulated mesh on this machine as separate
+//! processes (trajectory, sim, one Granier replay per tree, normaliser, is-up, and the dashboard bridge
+//! when it is built), restarts a child that crashes, and stops everything on Ctrl-C.
+//!
+//! It is a supervisor for a laptop or a demo, not a deployment tool: on site each service runs under
+//! systemd or Docker on its own machine.
+//!
+//! # Layout
+//! - [`plan`]: which processes a site needs, with their flags (pure, unit-tested).
+//! - [`Backoff`]: how long to wait before restarting a child that exited (pure).
+//! - [`supervise`]: spawning, log prefixing, restarts and shutdown.
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use transhumus_bus::Shutdown;
+use transhumus_proto::site::Site;
+
+/// The sap-flow log the simulated Biennale replays (shipped in `data/sapflow/`, see data/README.md).
+pub const EMBEDDED_SAPFLOW_LOG: &str =
+    include_str!("../../../data/sapflow/hyytiala-2016-07-25_31.log");
+
+/// One process to run.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ChildSpec {
+    /// Short name used in log prefixes (`granier-2`).
+    pub name: String,
+    /// Binary name, looked up beside the launcher's own executable.
+    pub program: String,
+    /// Arguments.
+    pub args: Vec<String>,
+}
+
+/// What the mesh is made of.
+#[derive(Debug, Clone)]
+pub struct MeshConfig {
+    /// Site name or path.
+    pub site: String,
+    /// Simulated seconds per wall second, for every child that has a clock of motion.
+    pub speed: f64,
+    /// Address the trajectory binds.
+    pub bind: String,
+    /// Host the modules connect to.
+    pub main: String,
+    /// PULL port.
+    pub pull_port: u16,
+    /// PUB port.
+    pub pub_port: u16,
+    /// Trajectory strategy.
+    pub strategy: String,
+    /// State file of the trajectory.
+    pub state_file: PathBuf,
+    /// The sap-flow log replayed by every tree.
+    pub sapflow_log: PathBuf,
+    /// Dashboard address (`ws-bridge --listen`), when the bridge is part of the mesh.
+    pub dashboard: Option<String>,
+}
+
+/// Recorded days between two replayed trees' start offsets, so each tree lives a different day.
+pub const REPLAY_OFFSET_DAYS: usize = 2;
+
+/// The processes of a simulated mesh for `site`, in start order (trajectory first).
+pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
+    let bus = vec![
+        "--main".to_owned(),
+        config.main.clone(),
+        "--pull-port".to_owned(),
+        config.pull_port.to_string(),
+        "--pub-port".to_owned(),
+        config.pub_port.to_string(),
+    ];
+    let speed = config.speed.to_string();
+    let with_bus = |mut args: Vec<String>| {
+        args.extend(bus.iter().cloned());
+        args
+    };
+    let mut children = vec![ChildSpec {
+        name: "trajectory".into(),
+        program: "trajectory".into(),
+        args: vec![
+            "--site".into(),
+            config.site.clone(),
+            "--strategy".into(),
+            config.strategy.clone(),
+            "--bind".into(),
+            config.bind.clone(),
+            "--pull-port".into(),
+            config.pull_port.to_string(),
+            "--pub-port".into(),
+            config.pub_port.to_string(),
+            "--speed".into(),
+            speed.clone(),
+            "--state-file".into(),
+            config.state_file.display().to_string(),
+        ],
+    }];
+    children.push(ChildSpec {
+        name: "sim".into(),
+        program: "sim".into(),
+        args: with_bus(vec![
+            "--site".into(),
+            config.site.clone(),
+            "--speed".into(),
+            speed.clone(),
+        ]),
+    });
+    for (k, host) in site.hosts().into_iter().enumerate() {
+        children.push(ChildSpec {
+            name: format!("granier-{host}"),
+            program: "granier".into(),
+            args: with_bus(vec![
+                "replay".into(),
+                "--host".into(),
+                host.to_string(),
+                "--log".into(),
+                config.sapflow_log.display().to_string(),
+                "--speed".into(),
+                speed.clone(),
+                "--loop".into(),
+                "--first-now".into(),
+                "--start-offset".into(),
+                format!("{}d", REPLAY_OFFSET_DAYS * k),
+            ]),
+        });
+    }
+    children.push(ChildSpec {
+        name: "normaliser".into(),
+        program: "normaliser".into(),
+        args: with_bus(vec!["--site".into(), config.site.clone()]),
+    });
+    children.push(ChildSpec {
+        name: "is-up".into(),
+        program: "is-up".into(),
+        args: with_bus(vec!["--site".into(), config.site.clone()]),
+    });
+    if let Some(listen) = &config.dashboard {
+        children.push(ChildSpec {
+            name: "ws-bridge".into(),
+            program: "ws-bridge".into(),
+            args: with_bus(vec![
+                "--site".into(),
+                config.site.clone(),
+                "--listen".into(),
+                listen.clone(),
+            ]),
+        });
+    }
+    children
+}
+
+/// Restart delays: 0.5 s after the first exit, doubling up to 30 s; reset once a child ran for a minute.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Backoff {
+    failures: u32,
+}
+
+impl Backoff {
+    /// Longest wait between restarts.
+    pub const MAX: Duration = Duration::from_secs(30);
+    /// A child that ran at least this long is considered healthy again.
+    pub const HEALTHY: Duration = Duration::from_secs(60);
+
+    /// No failure yet.
+    pub fn new() -> Backoff {
+        Backoff { failures: 0 }
+    }
+
+    /// Records an exit after running `ran`, and returns how long to wait before restarting.
+    pub fn exited(&mut self, ran: Duration) -> Duration {
+        if ran >= Self::HEALTHY {
+            self.failures = 0;
+        }
+        let delay = Duration::from_millis(500) * 2u32.saturating_pow(self.failures.min(10));
+        self.failures += 1;
+        delay.min(Self::MAX)
+    }
+}
+
+impl Default for Backoff {
+    fn default() -> Self {
+        Backoff::new()
+    }
+}
+
+/// Where the sibling binaries are: the launcher's own directory.
+pub fn bin_dir() -> std::io::Result<PathBuf> {
+    let exe = std::env::current_exe()?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+}
+
+struct Running {
+    spec: ChildSpec,
+    child: Option<Child>,
+    started: Instant,
+    backoff: Backoff,
+    restart_at: Option<Instant>,
+}
+
+fn spawn(dir: &Path, spec: &ChildSpec) -> std::io::Result<Child> {
+    let mut child = Command::new(dir.join(&spec.program))
+        .args(&spec.args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    for stream in [
+        child
+            .stdout
+            .take()
+            .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+        child
+            .stderr
+            .take()
+            .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+    ]
+    .into_iter()
+    .flatten()
+    {
+        let name = spec.name.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stream).lines().map_while(Result::ok) {
+                eprintln!("[{name:>11}] {line}");
+            }
+        });
+    }
+    Ok(child)
+}
+
+fn terminate(child: &mut Child) {
+    // SIGTERM lets each service save and flush; the caller escalates to SIGKILL after a grace period.
+    let _ = Command::new("kill")
+        .arg("-TERM")
+        .arg(child.id().to_string())
+        .status();
+}
+
+/// Starts every child, restarts the ones that exit (with [`Backoff`]), and on `shutdown` stops them all
+/// (SIGTERM, then SIGKILL after `grace`). Returns the number of restarts.
+pub fn supervise(
+    dir: &Path,
+    specs: Vec<ChildSpec>,
+    shutdown: &Shutdown,
+    grace: Duration,
+) -> std::io::Result<u64> {
+    let mut running = Vec::with_capacity(specs.len());
+    for spec in specs {
+        let child = spawn(dir, &spec).map_err(|e| {
+            std::io::Error::new(
+                e.kind(),
+                format!(
+                    "cannot start {} ({}): {e}",
+                    spec.name,
+                    dir.join(&spec.program).display()
+                ),
+            )
+        })?;
+        tracing::info!(name = %spec.name, pid = child.id(), "started {} {}", spec.program, spec.args.join(" "));
+        running.push(Running {
+            spec,
+            child: Some(child),
+            started: Instant::now(),
+            backoff: Backoff::new(),
+            restart_at: None,
+        });
+        // Let the trajectory bind before the others dial (they would reconnect anyway).
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut restarts = 0;
+    while !shutdown.sleep(Duration::from_millis(200)) {
+        for r in &mut running {
+            if let Some(child) = &mut r.child {
+                if let Ok(Some(status)) = child.try_wait() {
+                    let delay = r.backoff.exited(r.started.elapsed());
+                    tracing::warn!(name = %r.spec.name, %status, "child exited; restarting in {:.1} s", delay.as_secs_f64());
+                    r.child = None;
+                    r.restart_at = Some(Instant::now() + delay);
+                }
+            } else if r.restart_at.is_some_and(|t| Instant::now() >= t) {
+                match spawn(dir, &r.spec) {
+                    Ok(child) => {
+                        tracing::info!(name = %r.spec.name, pid = child.id(), "restarted");
+                        r.child = Some(child);
+                        r.started = Instant::now();
+                        r.restart_at = None;
+                        restarts += 1;
+                    }
+                    Err(e) => {
+                        let delay = r.backoff.exited(Duration::ZERO);
+                        tracing::error!(name = %r.spec.name, "restart failed: {e}; next try in {:.1} s", delay.as_secs_f64());
+                        r.restart_at = Some(Instant::now() + delay);
+                    }
+                }
+            }
+        }
+    }
+    tracing::info!("stopping every child");
+    // Stop the inputs first and the trajectory last, so it saves the freshest state.
+    for r in running.iter_mut().rev() {
+        if let Some(child) = &mut r.child {
+            terminate(child);
+        }
+    }
+    let deadline = Instant::now() + grace;
+    for r in running.iter_mut().rev() {
+        if let Some(child) = &mut r.child {
+            while Instant::now() < deadline {
+                if let Ok(Some(_)) = child.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            if let Ok(None) = child.try_wait() {
+                tracing::warn!(name = %r.spec.name, "did not stop in time; killing");
+                let _ = child.kill();
+            }
+            let _ = child.wait();
+        }
+    }
+    Ok(restarts)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn config() -> MeshConfig {
+        MeshConfig {
+            site: "venice-2015".into(),
+            speed: 10.0,
+            bind: "127.0.0.1".into(),
+            main: "127.0.0.1".into(),
+            pull_port: 1337,
+            pub_port: 1338,
+            strategy: "sapflow".into(),
+            state_file: "run/state.json".into(),
+            sapflow_log: "run/sapflow.log".into(),
+            dashboard: None,
+        }
+    }
+
+    #[test]
+    fn venice_plan_has_every_module_and_one_replay_per_tree() {
+        let site = Site::load("venice-2015").expect("site");
+        let plan = plan(&config(), &site);
+        let names: Vec<&str> = plan.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "trajectory",
+                "sim",
+                "granier-2",
+                "granier-3",
+                "granier-4",
+                "normaliser",
+                "is-up"
+            ]
+        );
+        let offsets: Vec<&String> = plan
+            .iter()
+            .filter(|c| c.program == "granier")
+            .map(|c| {
+                &c.args[c
+                    .args
+                    .iter()
+                    .position(|a| a == "--start-offset")
+                    .expect("offset")
+                    + 1]
+            })
+            .collect();
+        assert_eq!(offsets, ["0d", "2d", "4d"]);
+        for child in &plan[1..] {
+            assert!(
+                child.args.windows(2).any(|w| w == ["--pull-port", "1337"]),
+                "{}",
+                child.name
+            );
+        }
+        let with_dashboard = MeshConfig {
+            dashboard: Some("127.0.0.1:8080".into()),
+            ..config()
+        };
+        assert_eq!(
+            super::plan(&with_dashboard, &site)
+                .last()
+                .expect("child")
+                .name,
+            "ws-bridge"
+        );
+    }
+
+    #[test]
+    fn backoff_doubles_caps_and_resets() {
+        let mut b = Backoff::new();
+        assert_eq!(b.exited(Duration::from_secs(1)), Duration::from_millis(500));
+        assert_eq!(b.exited(Duration::from_secs(1)), Duration::from_secs(1));
+        assert_eq!(b.exited(Duration::from_secs(1)), Duration::from_secs(2));
+        for _ in 0..10 {
+            b.exited(Duration::ZERO);
+        }
+        assert_eq!(b.exited(Duration::ZERO), Backoff::MAX);
+        assert_eq!(
+            b.exited(Duration::from_secs(120)),
+            Duration::from_millis(500)
+        );
+    }
+
+    #[test]
+    fn embedded_log_is_the_shipped_week() {
+        assert_eq!(EMBEDDED_SAPFLOW_LOG.lines().count(), 1008);
+        assert!(EMBEDDED_SAPFLOW_LOG.starts_with("25-07-16;00:00:00;"));
+    }
+}
