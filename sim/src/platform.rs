@@ -443,4 +443,66 @@ mod tests {
         p.advance(&c, &site.motion, -1.0);
         assert!(p.pose.x.is_finite());
     }
+
+    fn any_command() -> impl proptest::strategy::Strategy<Value = AgvCommand> {
+        use proptest::prelude::*;
+        (
+            proptest::array::uniform3(-10.0f64..60.0),
+            proptest::array::uniform3(-10.0f64..10.0),
+            proptest::array::uniform5(any::<bool>()),
+            any::<bool>(),
+        )
+            .prop_map(|(vt, tt, f, stale)| AgvCommand {
+                vt,
+                tt,
+                flags: OrderFlags {
+                    stop: f[0],
+                    smoothe: f[1],
+                    reverse: f[2],
+                    back: f[3],
+                    boost: f[4],
+                },
+                stale,
+            })
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn any_command_respects_the_mechanical_limits(
+            commands in proptest::collection::vec(any_command(), 1..20),
+            dt in 0.01f64..3.0,
+        ) {
+            let site = venice();
+            let mut p = platform(&site);
+            for c in &commands {
+                let before = p.clone();
+                p.advance(c, &site.motion, dt);
+                for i in 0..3 {
+                    let turn = (p.orientation[i] - before.orientation[i]).abs();
+                    proptest::prop_assert!(turn <= site.motion.slew.max * dt + 1e-9);
+                    let accel = (p.speed[i] - before.speed[i]).abs();
+                    proptest::prop_assert!(accel <= site.motion.traction_accel * dt + 1e-9);
+                    proptest::prop_assert!(p.speed[i].abs() <= p.limits.wheel + 1e-9);
+                    if c.stale || c.flags.stop {
+                        proptest::prop_assert_eq!(p.ordered.speed[i], 0.0);
+                    }
+                }
+                proptest::prop_assert!(p.pose.x.is_finite() && p.pose.y.is_finite() && p.pose.a.is_finite());
+            }
+        }
+
+        #[test]
+        fn stepping_is_independent_of_how_time_is_cut(c in any_command(), n in 1u32..60) {
+            let site = venice();
+            let mut once = platform(&site);
+            let mut often = once.clone();
+            once.advance(&c, &site.motion, f64::from(n) * MAX_SUBSTEP);
+            for _ in 0..n {
+                often.advance(&c, &site.motion, MAX_SUBSTEP);
+            }
+            proptest::prop_assert!((once.pose.x - often.pose.x).abs() < 1e-9);
+            proptest::prop_assert!((once.pose.y - often.pose.y).abs() < 1e-9);
+            proptest::prop_assert!((once.pose.a - often.pose.a).abs() < 1e-9);
+        }
+    }
 }
