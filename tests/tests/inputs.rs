@@ -16,7 +16,10 @@ fn pushes(hub: &Hub, timeout: Duration, enough: usize) -> Vec<(HostId, Map<Strin
     let end = Instant::now() + timeout;
     let mut out = Vec::new();
     while out.len() < enough && Instant::now() < end {
-        if !hub.wait_input(Duration::from_millis(50)).expect("poll pull") {
+        if !hub
+            .wait_input(Duration::from_millis(50))
+            .expect("poll pull")
+        {
             continue;
         }
         while let Some(frame) = hub.try_recv().expect("receive") {
@@ -61,12 +64,17 @@ fn granier_of(patch: &Map<String, Value>) -> [f64; 3] {
 #[test]
 fn granier_replay_pushes_the_first_rows_in_order() {
     let log = shared_data().join("sapflow/hyytiala-2016-07-25_31.log");
-    let text = std::fs::read_to_string(&log).expect("shared sap-flow log (SMEAR II, Hyytiälä, CC BY 4.0)");
+    let text =
+        std::fs::read_to_string(&log).expect("shared sap-flow log (SMEAR II, Hyytiälä, CC BY 4.0)");
     let expected: Vec<[f64; 3]> = text
         .lines()
         .take(5)
         .map(|line| {
-            let f: Vec<f64> = line.split(';').skip(2).map(|x| x.parse().expect("number")).collect();
+            let f: Vec<f64> = line
+                .split(';')
+                .skip(2)
+                .map(|x| x.parse().expect("number"))
+                .collect();
             [f[0], f[1], f[2]]
         })
         .collect();
@@ -76,7 +84,20 @@ fn granier_replay_pushes_the_first_rows_in_order() {
     // 6000×: ten recorded minutes are 0.1 s.
     let _granier = Proc::start(
         "granier",
-        &args(&["replay", "--host", "3", "--log", &log, "--speed", "6000", "--first-now"], pull, publish),
+        &args(
+            &[
+                "replay",
+                "--host",
+                "3",
+                "--log",
+                &log,
+                "--speed",
+                "6000",
+                "--first-now",
+            ],
+            pull,
+            publish,
+        ),
     );
     let got = pushes(&hub, Duration::from_secs(10), 5);
     assert!(got.len() >= 5, "only {} pushes", got.len());
@@ -108,16 +129,36 @@ fn granier_replay_skips_bad_and_out_of_range_lines() {
     let path = log.display().to_string();
     let mut granier = Proc::start(
         "granier",
-        &args(&["replay", "--host", "2", "--log", &path, "--speed", "6000", "--first-now"], pull, publish),
+        &args(
+            &[
+                "replay",
+                "--host",
+                "2",
+                "--log",
+                &path,
+                "--speed",
+                "6000",
+                "--first-now",
+            ],
+            pull,
+            publish,
+        ),
     );
-    assert_eq!(granier.wait_exit(Duration::from_secs(10)), Some(0), "ends after the last line");
+    assert_eq!(
+        granier.wait_exit(Duration::from_secs(10)),
+        Some(0),
+        "ends after the last line"
+    );
     let got = pushes(&hub, Duration::from_secs(2), 3);
     let values: Vec<[f64; 3]> = got.iter().map(|(_, p)| granier_of(p)).collect();
     assert_eq!(values, vec![[6.1, 5.1, 5.0], [6.5, 5.5, 5.0]]);
 
     // A log without one valid line is bad data.
     std::fs::write(&log, "garbage\n25-07-16;00:00:00;60;1;1\n").expect("write log");
-    let mut granier = Proc::start("granier", &args(&["replay", "--host", "2", "--log", &path], pull, publish));
+    let mut granier = Proc::start(
+        "granier",
+        &args(&["replay", "--host", "2", "--log", &path], pull, publish),
+    );
     assert_eq!(granier.wait_exit(Duration::from_secs(10)), Some(65));
     assert!(pushes(&hub, Duration::from_millis(300), 1).is_empty());
     let _ = std::fs::remove_dir_all(&dir);
@@ -156,7 +197,10 @@ fn normaliser_scales_to_the_unit_interval_and_resumes_after_a_restart() {
     for (reading, want_gm) in [(4.0, 0.5), (6.0, 1.0), (5.0, 0.5)] {
         let snapshot = with_granier(3, [reading; 3], gmi, gma);
         let patch = play_until(&hub, &snapshot, Duration::from_secs(10), |host, p| {
-            host == 3 && p.get("gm").is_some() && gm_of(p, "gma")[0] >= reading && gm_of(p, "gmi")[0] <= reading
+            host == 3
+                && p.get("gm").is_some()
+                && gm_of(p, "gma")[0] >= reading
+                && gm_of(p, "gmi")[0] <= reading
                 && (gm_of(p, "gm")[0] - want_gm).abs() < 1e-9
         })
         .unwrap_or_else(|| panic!("no gm {want_gm} for reading {reading}"));
@@ -172,8 +216,10 @@ fn normaliser_scales_to_the_unit_interval_and_resumes_after_a_restart() {
     // A new normaliser reads gmi/gma back from the bus and continues from them.
     let _normaliser = Proc::start("normaliser", &flags);
     let snapshot = with_granier(3, [5.5; 3], [4.0; 3], [6.0; 3]);
-    let patch = play_until(&hub, &snapshot, Duration::from_secs(10), |host, p| host == 3 && p.get("gm").is_some())
-        .expect("the restarted normaliser pushes");
+    let patch = play_until(&hub, &snapshot, Duration::from_secs(10), |host, p| {
+        host == 3 && p.get("gm").is_some()
+    })
+    .expect("the restarted normaliser pushes");
     assert_eq!(Value::Object(patch.clone())["gmi"], json!([4.0, 4.0, 4.0]));
     assert_eq!(Value::Object(patch.clone())["gma"], json!([6.0, 6.0, 6.0]));
     assert_eq!(gm_of(&patch, "gm"), vec![0.75; 3]);
@@ -188,7 +234,11 @@ fn is_up_follows_changes_of_last_seen_not_the_clock() {
     let snapshot_at = |tick: u64| {
         let mut state = AgvState::new(3);
         let (seconds, tenths) = (tick / 10, tick % 10);
-        let text = format!("2001-01-01 00:{:02}:{:02}.{tenths}", seconds / 60, seconds % 60);
+        let text = format!(
+            "2001-01-01 00:{:02}:{:02}.{tenths}",
+            seconds / 60,
+            seconds % 60
+        );
         state.last_seen_agv = Timestamp::parse(&text).expect("valid timestamp");
         let mut s = Snapshot::default();
         s.agvs.insert(3, state);
@@ -213,7 +263,16 @@ fn is_up_follows_changes_of_last_seen_not_the_clock() {
         h == 3 && p.get("is_up") == Some(&Value::Bool(false))
     });
     let after = frozen_at.elapsed();
-    assert!(went_down.is_some(), "is_up stayed true with a frozen timestamp");
-    assert!(after >= Duration::from_millis(1_500), "went down too early: {after:?}");
-    assert!(after <= Duration::from_millis(2_600), "went down too late: {after:?}");
+    assert!(
+        went_down.is_some(),
+        "is_up stayed true with a frozen timestamp"
+    );
+    assert!(
+        after >= Duration::from_millis(1_500),
+        "went down too early: {after:?}"
+    );
+    assert!(
+        after <= Duration::from_millis(2_600),
+        "went down too late: {after:?}"
+    );
 }
