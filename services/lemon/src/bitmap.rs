@@ -202,6 +202,16 @@ impl Bitmap {
         j * self.width + i
     }
 
+    /// Cosine of the grid angle.
+    pub fn cos_angle(&self) -> f64 {
+        self.cos_a
+    }
+
+    /// Sine of the grid angle.
+    pub fn sin_angle(&self) -> f64 {
+        self.sin_a
+    }
+
     /// Labels of pixel (i, j).
     #[inline]
     pub fn label(&self, i: usize, j: usize) -> u8 {

@@ -104,12 +104,13 @@ impl LineAccumulator {
     }
 }
 
-/// Refines a line by total least squares over the points within `tol` pixels of it
-/// (two rounds). Returns the refined line and the inlier count.
-pub fn refine_line(points: &[(f64, f64)], line: &HoughLine, tol: f64) -> (HoughLine, usize) {
+/// Refines a line by total least squares over the points within a band around it, the
+/// band narrowing from three times `tol` to `tol` pixels over four rounds. Returns the
+/// refined line and the final inlier count.
+pub fn refine_line(points: &[(f64, f64)], line: &HoughLine, tol0: f64) -> (HoughLine, usize) {
     let mut cur = *line;
     let mut count = 0;
-    for _ in 0..2 {
+    for tol in [3.0 * tol0, 2.0 * tol0, tol0, tol0] {
         let (c, s) = (cur.theta.cos(), cur.theta.sin());
         let inl: Vec<&(f64, f64)> = points.iter().filter(|p| (p.0 * c + p.1 * s - cur.rho).abs() <= tol).collect();
         count = inl.len();

@@ -364,8 +364,18 @@ fn runs_to_lanes(
         if len < tol.min_wall_len {
             return;
         }
+        // Everything the brushes sweep, from just beyond the tip to the main brush's far
+        // edge, is cleaned: those pixels must not seed a parallel duplicate lane.
+        let inward = (robot.side_brush_offset() + robot.main_brush_width / 2.0) / bm.res;
         for st in &stations[a..=b] {
-            take_hits(rem, bm.height, st.tip, tol_px, removed);
+            let (s, c) = st.pose.theta.sin_cos();
+            // Unit vector from the tip towards the body, in grid pixels.
+            let (dx, dy) = (-(s * bm.cos_angle() - c * bm.sin_angle()), c * bm.cos_angle() + s * bm.sin_angle());
+            let n = (inward / 0.5).ceil() as usize;
+            for t in 0..=n {
+                let d = inward * t as f64 / n as f64;
+                take_hits(rem, bm.height, (st.tip.0 + d * dx, st.tip.1 + d * dy), tol_px, removed);
+            }
         }
         lanes.push(Lane {
             kind,

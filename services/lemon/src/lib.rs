@@ -195,17 +195,28 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
     let mut pieces = Vec::new();
     let mut cur = start;
     let mut dropped = 0;
+    // Motions driven so far that can be retraced (reset after a pillar arc).
+    let mut history: Vec<curves::CurveSeg> = Vec::new();
     let n = sequence.len();
+    let straight_len = |l: &Lane| if l.shape == lanes::LaneShape::Line { Some(l.length()) } else { None };
     for (k, lane) in sequence.into_iter().enumerate() {
-        match plan_link(&bm, &robot, &mut graph, &cur, &lane.start()) {
+        match plan_link(&bm, &robot, &mut graph, &cur, &lane.start(), &history, straight_len(&lane)) {
             Some(link) => {
                 if !link.curve.segs.is_empty() {
+                    history.extend(link.curve.segs.iter().copied());
                     pieces.push(Piece::Link { from: cur, link });
                 }
                 cur = lane.end();
+                match straight_len(&lane) {
+                    Some(l) => history.push(curves::CurveSeg { kind: curves::SegKind::Straight, length: l }),
+                    None => history.clear(),
+                }
                 pieces.push(Piece::Lane(lane));
             }
-            None => dropped += 1,
+            None => {
+                tracing::debug!(from = ?cur, to = ?lane.start(), kind = ?lane.kind, "no link found, lane dropped");
+                dropped += 1;
+            }
         }
         if k % 8 == 0 {
             progress("links", k as f64 / n.max(1) as f64);

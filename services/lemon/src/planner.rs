@@ -7,7 +7,7 @@
 //! cheapest collision-free Dubins or Reeds–Shepp curve, else a deterministic hybrid A*.
 
 use crate::bitmap::{Bitmap, CENTER_OK};
-use crate::curves::{advance, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind};
+use crate::curves::{advance, dubins, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind};
 use crate::geom::{wrap_angle, Pose};
 use crate::robot::RobotConfig;
 use serde::Serialize;
@@ -209,23 +209,32 @@ impl Task {
     }
 }
 
-/// Symmetric link cost estimate (m): Reeds–Shepp length raised to the geodesic distance.
+/// Link cost estimate in metres of driving: the cheaper of the Dubins curve and the
+/// Reeds–Shepp curve with its cusp stops converted to distance, raised to the geodesic
+/// distance. It is unchanged when a block of lanes is reversed and flipped (both curve
+/// families are invariant under time reversal with flipped headings), which keeps 2-opt
+/// moves exact.
 pub struct CostModel<'a> {
     bm: &'a Bitmap,
     graph: &'a mut CoarseGraph,
     radius: f64,
+    cusp_m: f64,
 }
 
 impl<'a> CostModel<'a> {
     /// Creates the model.
     pub fn new(bm: &'a Bitmap, graph: &'a mut CoarseGraph, robot: &RobotConfig) -> Self {
-        Self { bm, graph, radius: robot.turning_radius }
+        Self { bm, graph, radius: robot.turning_radius, cusp_m: robot.effective_cusp_time() * robot.speed }
     }
-    /// Estimated link length from `a` to `b` (m).
+    /// Estimated link cost from `a` to `b` (m).
     pub fn cost(&mut self, a: &Pose, b: &Pose) -> f64 {
-        let rs = reeds_shepp(a, b, self.radius).length();
+        let rs = reeds_shepp(a, b, self.radius);
+        let mut c = rs.length() + rs.cusps() as f64 * self.cusp_m;
+        if rs.cusps() > 0 && self.cusp_m > 0.0 {
+            c = c.min(dubins(a, b, self.radius).length());
+        }
         let g = self.graph.distance(self.bm, a, b);
-        rs.max(g)
+        c.max(g)
     }
 }
 
@@ -405,9 +414,79 @@ fn time_cost(c: &Curve, robot: &RobotConfig) -> f64 {
     c.length() / robot.speed + c.cusps() as f64 * robot.effective_cusp_time()
 }
 
+/// Motions that drive `history` (motions in driving order, all arcs of the turning radius
+/// or straight) backwards over its last `d` metres: the robot retraces its own free path.
+pub fn retrace(history: &[CurveSeg], d: f64) -> Vec<CurveSeg> {
+    let mut out = Vec::new();
+    let mut left = d;
+    for seg in history.iter().rev() {
+        if left <= 1e-9 {
+            break;
+        }
+        let l = seg.length.abs().min(left);
+        out.push(CurveSeg { kind: seg.kind, length: -l * seg.length.signum() });
+        left -= l;
+    }
+    out
+}
+
 /// Plans a link: cheapest collision-free direct curve (Dubins or Reeds–Shepp, by time with
-/// cusp stops), else hybrid A*. `None` when no link was found within the search budget.
-pub fn plan_link(bm: &Bitmap, robot: &RobotConfig, graph: &mut CoarseGraph, a: &Pose, b: &Pose) -> Option<Link> {
+/// cusp stops), else hybrid A*. When that fails, the robot may first retrace part of the
+/// path it has driven (`history`, known to be free) and/or reach the next lane further
+/// along it (`next_straight`: its length when straight) and back into its start: a wall
+/// lane can end in a slot too tight to turn in. `None` when nothing was found.
+pub fn plan_link(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    graph: &mut CoarseGraph,
+    a: &Pose,
+    b: &Pose,
+    history: &[CurveSeg],
+    next_straight: Option<f64>,
+) -> Option<Link> {
+    if let Some(l) = plan_link_direct(bm, robot, graph, a, b, 150_000) {
+        return Some(l);
+    }
+    let r = robot.turning_radius;
+    let driven: f64 = history.iter().map(|s| s.length.abs()).sum();
+    let escapes: Vec<f64> =
+        std::iter::once(0.0).chain([0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0].into_iter().filter(|&d| d <= driven + 1e-9)).collect();
+    let entries: Vec<f64> = std::iter::once(0.0)
+        .chain([0.5, 1.0, 2.0, 4.0].into_iter().filter(|&d| next_straight.map(|l| d <= l + 1e-9).unwrap_or(false)))
+        .collect();
+    let mut options: Vec<(f64, f64)> = Vec::new();
+    for &e in &escapes {
+        for &n in &entries {
+            if e > 0.0 || n > 0.0 {
+                options.push((e, n));
+            }
+        }
+    }
+    options.sort_by(|x, y| (x.0 + x.1).total_cmp(&(y.0 + y.1)));
+    for (e, n) in options {
+        let back = retrace(history, e);
+        let a2 = Curve { segs: back.clone(), radius: r }.end(a);
+        let b2 = advance(b, SegKind::Straight, n, r);
+        if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, &b2, 30_000) {
+            let mut segs = back;
+            segs.extend(mid.curve.segs);
+            if n > 0.0 {
+                segs.push(CurveSeg { kind: SegKind::Straight, length: -n });
+            }
+            return Some(Link { curve: Curve { segs: merge_segs(segs), radius: r }, method: mid.method });
+        }
+    }
+    None
+}
+
+fn plan_link_direct(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    graph: &mut CoarseGraph,
+    a: &Pose,
+    b: &Pose,
+    budget: usize,
+) -> Option<Link> {
     let r = robot.turning_radius;
     if a.point().dist(&b.point()) < 1e-9 && wrap_angle(a.theta - b.theta).abs() < 1e-9 {
         return Some(Link { curve: Curve { segs: Vec::new(), radius: r }, method: LinkMethod::ReedsShepp });
@@ -430,7 +509,7 @@ pub fn plan_link(bm: &Bitmap, robot: &RobotConfig, graph: &mut CoarseGraph, a: &
             }
         }
     }
-    hybrid_a_star(bm, robot, graph, a, b).map(|curve| Link { curve, method: LinkMethod::HybridAStar })
+    hybrid_a_star(bm, robot, graph, a, b, budget).map(|curve| Link { curve, method: LinkMethod::HybridAStar })
 }
 
 struct Node {
@@ -444,7 +523,14 @@ struct Node {
 /// Deterministic hybrid A*: arcs of the turning radius and straight steps, forward and
 /// reverse, on a 3-D lattice (position cells of two pixels, 5 degree headings), guided by
 /// the coarse geodesic distance and closed by an analytic Reeds–Shepp/Dubins shot.
-pub fn hybrid_a_star(bm: &Bitmap, robot: &RobotConfig, graph: &mut CoarseGraph, a: &Pose, b: &Pose) -> Option<Curve> {
+pub fn hybrid_a_star(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    graph: &mut CoarseGraph,
+    a: &Pose,
+    b: &Pose,
+    budget: usize,
+) -> Option<Curve> {
     let r = robot.turning_radius;
     let cell = (2.0 * bm.res).max(0.1);
     let step = 1.5 * cell;
@@ -467,7 +553,6 @@ pub fn hybrid_a_star(bm: &Bitmap, robot: &RobotConfig, graph: &mut CoarseGraph, 
         return None;
     }
     heap.push(HeapItem { cost: h0, idx: 0 });
-    let budget = 150_000usize;
     let mut expansions = 0usize;
     let motions: [(SegKind, f64); 6] = [
         (SegKind::Straight, 1.0),
@@ -595,7 +680,7 @@ mod tests {
         let mut g = CoarseGraph::new(&bm, &robot);
         let a = Pose::new(8.5, 2.0, PI / 2.0);
         let b = Pose::new(11.5, 2.0, -PI / 2.0);
-        let link = plan_link(&bm, &robot, &mut g, &a, &b).expect("a link exists through the gap");
+        let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None).expect("a link exists through the gap");
         assert_eq!(link.method, LinkMethod::HybridAStar);
         let end = link.curve.end(&a);
         assert!(end.point().dist(&b.point()) < 1e-6, "{end:?}");
@@ -609,7 +694,7 @@ mod tests {
         let mut g = CoarseGraph::new(&bm, &robot);
         let a = Pose::new(3.0, 3.0, 0.0);
         let b = Pose::new(3.0, 4.2, PI);
-        let link = plan_link(&bm, &robot, &mut g, &a, &b).unwrap();
+        let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None).unwrap();
         assert_ne!(link.method, LinkMethod::HybridAStar);
         assert_eq!(link.curve.cusps(), 0);
     }
