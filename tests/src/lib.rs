@@ -102,6 +102,24 @@ impl Proc {
         }
     }
 
+    /// Starts `name` with its stderr (the tracing log) written to `log`, for tests that read the log.
+    pub fn start_logged(name: &str, args: &[String], log: &std::path::Path) -> Proc {
+        let file =
+            std::fs::File::create(log).unwrap_or_else(|e| panic!("create {}: {e}", log.display()));
+        let child = Command::new(bin(name))
+            .args(args)
+            .env("RUST_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(file)
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {name}: {e}"));
+        Proc {
+            child,
+            name: name.to_owned(),
+        }
+    }
+
     /// Process id.
     pub fn pid(&self) -> u32 {
         self.child.id()
@@ -147,6 +165,46 @@ impl Drop for Proc {
         let _ = self.child.kill();
         let _ = self.child.wait();
     }
+}
+
+/// Arguments of a `trajectory` on 127.0.0.1 with these ports and state file (`None`: no state file).
+pub fn trajectory_args(
+    pull: u16,
+    publish: u16,
+    state_file: Option<&std::path::Path>,
+    extra: &[&str],
+) -> Vec<String> {
+    let mut args: Vec<String> = vec![
+        "--bind".into(),
+        "127.0.0.1".into(),
+        "--pull-port".into(),
+        pull.to_string(),
+        "--pub-port".into(),
+        publish.to_string(),
+    ];
+    match state_file {
+        Some(path) => args.extend(["--state-file".to_owned(), path.display().to_string()]),
+        None => args.push("--no-state".into()),
+    }
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+/// Reads published states until one satisfies `check` or `timeout` passes.
+pub fn wait_state(
+    sub: &transhumus_bus::Subscriber,
+    timeout: Duration,
+    mut check: impl FnMut(&transhumus_proto::Snapshot) -> bool,
+) -> Option<transhumus_proto::Snapshot> {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if let Ok(Some(snapshot)) = sub.recv(Duration::from_millis(100)) {
+            if check(&snapshot) {
+                return Some(snapshot);
+            }
+        }
+    }
+    None
 }
 
 /// Polls `check` every 20 ms until it returns `Some` or `timeout` passes.

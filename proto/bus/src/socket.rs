@@ -48,7 +48,7 @@ impl Default for BusOptions {
         BusOptions {
             max_message_size: DEFAULT_MAX_MESSAGE_SIZE,
             push_queue: 10_000,
-            publish_queue: 64,
+            publish_queue: 8,
             pull_queue: 100_000,
             linger: Duration::from_millis(1_000),
             reconnect: Duration::from_millis(100),
@@ -265,7 +265,7 @@ impl Pusher {
     pub fn send_raw(&self, frame: &[u8]) -> Result<(), BusError> {
         match self.socket.send(frame, zmq::DONTWAIT) {
             Ok(()) => Ok(()),
-            Err(zmq::Error::EAGAIN) => {
+            Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => {
                 self.dropped.fetch_add(1, Ordering::Relaxed);
                 Err(BusError::QueueFull)
             }
@@ -302,16 +302,24 @@ impl Subscriber {
     /// Waits up to `timeout` for the next published frame; `None` when nothing arrived.
     pub fn recv_raw(&self, timeout: Duration) -> Result<Option<Vec<u8>>, BusError> {
         let timeout_ms = i64::try_from(timeout.as_millis()).unwrap_or(i64::MAX);
-        let ready = self
-            .socket
-            .poll(zmq::POLLIN, timeout_ms)
-            .map_err(zmq_err("poll sub"))?;
+        let ready = match self.socket.poll(zmq::POLLIN, timeout_ms) {
+            Ok(n) => n,
+            // A signal (SIGTERM, SIGINT) interrupted the wait: nothing arrived, let the caller look at
+            // its shutdown flag.
+            Err(zmq::Error::EINTR) => return Ok(None),
+            Err(source) => {
+                return Err(BusError::Zmq {
+                    what: "poll sub".into(),
+                    source,
+                })
+            }
+        };
         if ready == 0 {
             return Ok(None);
         }
         match self.socket.recv_bytes(zmq::DONTWAIT) {
             Ok(bytes) => Ok(Some(bytes)),
-            Err(zmq::Error::EAGAIN) => Ok(None),
+            Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => Ok(None),
             Err(source) => Err(BusError::Zmq {
                 what: "receive on sub".into(),
                 source,
@@ -349,18 +357,22 @@ impl Hub {
     /// Waits up to `timeout` for pushed input; true when at least one frame is ready.
     pub fn wait_input(&self, timeout: Duration) -> Result<bool, BusError> {
         let timeout_ms = i64::try_from(timeout.as_millis()).unwrap_or(i64::MAX);
-        let ready = self
-            .pull
-            .poll(zmq::POLLIN, timeout_ms)
-            .map_err(zmq_err("poll pull"))?;
-        Ok(ready > 0)
+        match self.pull.poll(zmq::POLLIN, timeout_ms) {
+            Ok(n) => Ok(n > 0),
+            // Interrupted by a signal: report no input so the loop checks its shutdown flag.
+            Err(zmq::Error::EINTR) => Ok(false),
+            Err(source) => Err(BusError::Zmq {
+                what: "poll pull".into(),
+                source,
+            }),
+        }
     }
 
     /// Takes one pushed frame if one is ready, without waiting.
     pub fn try_recv(&self) -> Result<Option<Vec<u8>>, BusError> {
         match self.pull.recv_bytes(zmq::DONTWAIT) {
             Ok(bytes) => Ok(Some(bytes)),
-            Err(zmq::Error::EAGAIN) => Ok(None),
+            Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => Ok(None),
             Err(source) => Err(BusError::Zmq {
                 what: "receive on pull".into(),
                 source,
@@ -371,7 +383,7 @@ impl Hub {
     /// Publishes a frame to every subscriber. Never blocks: a subscriber whose queue is full misses it.
     pub fn publish(&self, frame: &[u8]) -> Result<(), BusError> {
         match self.publish.send(frame, zmq::DONTWAIT) {
-            Ok(()) | Err(zmq::Error::EAGAIN) => Ok(()),
+            Ok(()) | Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => Ok(()),
             Err(source) => Err(BusError::Zmq {
                 what: "publish".into(),
                 source,
