@@ -276,3 +276,30 @@ fn is_up_follows_changes_of_last_seen_not_the_clock() {
         "went down too late: {after:?}"
     );
 }
+
+#[test]
+fn granier_random_walks_in_range_and_stops_on_sigterm() {
+    let (pull, publish) = free_ports();
+    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    // 250×: a step every 0.1 s.
+    let mut granier = Proc::start(
+        "granier",
+        &args(
+            &["random", "--host", "4", "--speed", "250", "--seed", "7"],
+            pull,
+            publish,
+        ),
+    );
+    let got = pushes(&hub, Duration::from_secs(10), 3);
+    assert!(got.len() >= 3, "only {} pushes", got.len());
+    for (host, patch) in &got {
+        assert_eq!(*host, 4);
+        assert!(granier_of(patch).iter().all(|v| (0.0..=5.0).contains(v)));
+    }
+    granier.signal("TERM");
+    assert_eq!(
+        granier.wait_exit(Duration::from_secs(5)),
+        Some(0),
+        "clean stop on SIGTERM"
+    );
+}

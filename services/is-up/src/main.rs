@@ -51,6 +51,8 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
         match subscriber.recv(POLL.min(cli.period)) {
             Ok(Some(snapshot)) => watch.observe(&snapshot, Instant::now()),
             Ok(None) => {}
+            // A stop signal interrupts the poll (EINTR): not worth a warning.
+            Err(_) if shutdown.requested() => {}
             Err(e) => warn!("unreadable state from the trajectory: {e}"),
         }
         for (host, up) in watch.due(Instant::now()) {

@@ -50,7 +50,10 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
             Ok(Some(snapshot)) => tracker.observe(&snapshot),
             Ok(None) => Vec::new(),
             Err(e) => {
-                warn!("unreadable state from the trajectory: {e}");
+                // A stop signal interrupts the poll (EINTR): not worth a warning.
+                if !shutdown.requested() {
+                    warn!("unreadable state from the trajectory: {e}");
+                }
                 Vec::new()
             }
         };

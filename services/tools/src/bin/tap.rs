@@ -66,7 +66,10 @@ fn run(cli: &TapCli) -> anyhow::Result<u8> {
                 continue;
             }
             Err(e) => {
-                warn!("unreadable state: {e}");
+                // A stop signal interrupts the poll (EINTR): not worth a warning.
+                if !shutdown.requested() {
+                    warn!("unreadable state: {e}");
+                }
                 continue;
             }
         };
