@@ -138,13 +138,15 @@ impl Proc {
     /// Waits up to `timeout` for the process to exit; its exit code, or `None` if still running.
     pub fn wait_exit(&mut self, timeout: Duration) -> Option<i32> {
         let end = Instant::now() + timeout;
-        while Instant::now() < end {
+        loop {
             if let Ok(Some(status)) = self.child.try_wait() {
                 return Some(status.code().unwrap_or(-1));
             }
+            if Instant::now() >= end {
+                return None;
+            }
             std::thread::sleep(Duration::from_millis(20));
         }
-        None
     }
 
     /// Resident memory of the process, kilobytes (from /proc).

@@ -74,7 +74,9 @@ impl Rejection {
     /// A short stable key for rate-limited logging ("unknown-host", "patch:vt").
     pub fn kind(&self) -> String {
         match self {
-            Rejection::Frame(_) => "frame".into(),
+            Rejection::Frame(FrameError::NotJson(_)) => "frame:json".into(),
+            Rejection::Frame(FrameError::WrongShape(_)) => "frame:shape".into(),
+            Rejection::Frame(FrameError::BadHost(_)) => "frame:host".into(),
             Rejection::UnknownHost(h) => format!("unknown-host:{h}"),
             Rejection::Patch { host, error } => match error {
                 PatchError::WrongType { field, .. } | PatchError::OutOfRange { field, .. } => {

@@ -1,0 +1,245 @@
+//! The real `trajectory` binary on loopback: malformed input, the pyzmq client, the state file across
+//! kills and restarts, graceful stop.
+
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use transhumus_proto::Patch;
+use transhumus_tests::{bin, free_ports, test_bus, trajectory_args, wait_state, Proc};
+
+fn states_per_second(sub: &transhumus_bus::Subscriber) -> usize {
+    let start = Instant::now();
+    let mut count = 0;
+    while start.elapsed() < Duration::from_secs(1) {
+        if sub
+            .recv(Duration::from_millis(200))
+            .expect("recv")
+            .is_some()
+        {
+            count += 1;
+        }
+    }
+    count
+}
+
+#[test]
+fn malformed_frames_are_rejected_logged_and_do_not_disturb_the_loop() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let log = dir.path().join("trajectory.log");
+    let (pull, publish) = free_ports();
+    let mut trajectory = Proc::start_logged(
+        "trajectory",
+        &trajectory_args(pull, publish, None, &[]),
+        &log,
+    );
+    let bus = test_bus(pull, publish);
+    let sub = bus.subscriber().expect("subscriber");
+    let pusher = bus.pusher().expect("pusher");
+    let before = wait_state(&sub, Duration::from_secs(5), |_| true).expect("first state");
+    let start_pose = (before.agvs[&2].x, before.agvs[&2].y);
+
+    let ten_megabytes = format!("[2, {{\"x\": 1, \"pad\": \"{}\"}}]", "z".repeat(10 << 20));
+    let frames: Vec<&[u8]> = vec![
+        b"this is not json",
+        b"{\"2\": {\"x\": 1}}",
+        b"[2]",
+        b"[\"two\", {\"x\": 1}]",
+        b"[2, {\"x\": \"far away\"}]",
+        b"[2, {\"vt\": [1, 2]}]",
+        b"[2, {\"x\": NaN}]",
+        b"[2, {\"stop\": 1}]",
+        b"[77, {\"x\": 1}]",
+        b"[2, {\"destination\": [500, 500]}]",
+        ten_megabytes.as_bytes(),
+    ];
+    for frame in frames {
+        pusher.send_raw(frame).expect("queue");
+    }
+    // The loop keeps its period and the state is untouched.
+    let rate = states_per_second(&sub);
+    assert!(rate >= 8, "{rate} states/s while rejecting");
+    let after = wait_state(&sub, Duration::from_secs(5), |_| true).expect("state");
+    assert_eq!((after.agvs[&2].x, after.agvs[&2].y), start_pose);
+    assert!(!after.agvs[&2].stop);
+    // And a good patch from the same pusher still goes through.
+    let good = wait_state(&sub, Duration::from_secs(8), |s| {
+        let _ = pusher.send(2, &Patch::new().with("x", 6.5));
+        s.agvs[&2].x == 6.5
+    });
+    assert!(
+        good.is_some(),
+        "a valid patch was not merged after the bad ones"
+    );
+
+    trajectory.signal("TERM");
+    assert_eq!(
+        trajectory.wait_exit(Duration::from_secs(5)),
+        Some(0),
+        "graceful stop exits 0"
+    );
+    let text = std::fs::read_to_string(&log).expect("log");
+    for expected in [
+        "frame is not JSON",
+        "frame must be a JSON array",
+        "host id must be a non-negative integer",
+        "field `x` must be a finite number, got \"far away\"",
+        "field `vt` must be an array of 3 finite numbers",
+        "field `stop` must be a boolean",
+        "unknown host 77",
+        "destination [500, 500] is outside its zone `esplanade`",
+        "host=2",
+    ] {
+        assert!(text.contains(expected), "log lacks `{expected}`:\n{text}");
+    }
+}
+
+#[test]
+fn the_python_client_round_trips() {
+    let (pull, publish) = free_ports();
+    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../proto/examples/client.py");
+    let output = Command::new("python3")
+        .arg(&script)
+        .args([
+            "--pull-port",
+            &pull.to_string(),
+            "--pub-port",
+            &publish.to_string(),
+        ])
+        .args([
+            "--host",
+            "3",
+            "--field",
+            "python_note",
+            "--value",
+            "{\"from\": \"pyzmq\"}",
+        ])
+        .output()
+        .expect("run python3 (pyzmq must be installed: pip install pyzmq)");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "python client failed: {stdout}\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert!(
+        stdout.contains("\"python_note\": {\"from\": \"pyzmq\"}"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("\"trajectory\": \"sapflow\""), "{stdout}");
+}
+
+#[test]
+fn maps_and_state_survive_a_kill_and_a_restart() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let state_file = dir.path().join("venice.state.json");
+    let (pull, publish) = free_ports();
+    let args = trajectory_args(pull, publish, Some(&state_file), &["--save-every", "0.2"]);
+    let mut trajectory = Proc::start("trajectory", &args);
+    let bus = test_bus(pull, publish);
+    let sub = bus.subscriber().expect("subscriber");
+    let pusher = bus.pusher().expect("pusher");
+    // Walk tree 2 over a few cells of the esplanade, with its probes, and stop tree 3.
+    for (k, (x, y)) in [(4.5, 4.5), (6.5, 4.5), (8.5, 4.5), (8.5, 6.5), (6.5, 6.5)]
+        .into_iter()
+        .enumerate()
+    {
+        let patch = Patch::new()
+            .with("x", x)
+            .with("y", y)
+            .with("gm", [0.4, 0.5, 0.1 * k as f64]);
+        let seen = wait_state(&sub, Duration::from_secs(5), |s| {
+            let _ = pusher.send(2, &patch);
+            s.agvs[&2].x == x && s.agvs[&2].y == y
+        });
+        assert!(seen.is_some(), "pose {x},{y} never published");
+        std::thread::sleep(Duration::from_millis(150));
+    }
+    let _ = pusher.send(3, &Patch::new().with("stop", true));
+    let before = wait_state(&sub, Duration::from_secs(5), |s| {
+        s.agvs[&3].stop && s.agvs[&2].explored > 0.0
+    })
+    .expect("explored and stop published");
+    let explored = before.agvs[&2].explored;
+    assert!(explored > 0.0);
+    std::thread::sleep(Duration::from_millis(600));
+
+    trajectory.signal("KILL");
+    trajectory
+        .wait_exit(Duration::from_secs(2))
+        .expect("killed");
+    let _again = Proc::start("trajectory", &args);
+    let after = wait_state(&sub, Duration::from_secs(5), |_| true).expect("state after restart");
+    let tree = &after.agvs[&2];
+    assert!(
+        tree.explored >= explored,
+        "maps lost: explored {} < {explored}",
+        tree.explored
+    );
+    assert!(
+        after.agvs[&3].stop,
+        "an operator stop must survive a restart"
+    );
+    assert!(
+        (tree.x - 6.5).abs() < 1.0 && (tree.y - 6.5).abs() < 1.0,
+        "pose lost: {} {}",
+        tree.x,
+        tree.y
+    );
+}
+
+#[test]
+fn a_corrupt_state_file_is_kept_aside_and_the_trajectory_starts() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let state_file = dir.path().join("venice.state.json");
+    std::fs::write(&state_file, b"{ this is half a state file").expect("write");
+    let (pull, publish) = free_ports();
+    let _trajectory = Proc::start(
+        "trajectory",
+        &trajectory_args(pull, publish, Some(&state_file), &[]),
+    );
+    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+    assert!(wait_state(&sub, Duration::from_secs(5), |_| true).is_some());
+    assert!(
+        state_file.with_extension("corrupt").exists(),
+        "the corrupt file was not kept aside"
+    );
+}
+
+#[test]
+fn help_explains_and_bad_flags_fail_with_usage_code() {
+    let help = Command::new(bin("trajectory"))
+        .arg("--help")
+        .output()
+        .expect("run");
+    assert!(help.status.success());
+    let text = String::from_utf8_lossy(&help.stdout);
+    for word in [
+        "PULL",
+        "PUB",
+        "--site",
+        "--strategy",
+        "--state-file",
+        "--speed",
+    ] {
+        assert!(text.contains(word), "--help lacks {word}");
+    }
+    let bad = Command::new(bin("trajectory"))
+        .args(["--period", "-1"])
+        .output()
+        .expect("run");
+    assert_eq!(bad.status.code(), Some(2));
+    let (pull, publish) = free_ports();
+    let unknown_site = Command::new(bin("trajectory"))
+        .args(trajectory_args(
+            pull,
+            publish,
+            None,
+            &["--site", "atlantis"],
+        ))
+        .output()
+        .expect("run");
+    assert_eq!(unknown_site.status.code(), Some(78));
+    assert!(String::from_utf8_lossy(&unknown_site.stderr).contains("unknown site `atlantis`"));
+}
