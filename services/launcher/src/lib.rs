@@ -58,8 +58,10 @@ pub struct MeshConfig {
     pub dashboard: Option<String>,
 }
 
-/// Recorded days between two replayed trees' start offsets, so each tree lives a different day.
-pub const REPLAY_OFFSET_DAYS: usize = 2;
+/// Recorded hours between two replayed trees' start offsets, so each tree lives a different day.
+pub const REPLAY_OFFSET_HOURS: usize = 48;
+/// Every replay starts at 08:00 of its day, when sap flow starts to rise (the log begins at midnight).
+pub const REPLAY_FIRST_HOUR: usize = 8;
 
 /// The processes of a simulated mesh for `site`, in start order (trajectory first).
 pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
@@ -121,7 +123,7 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
                 "--loop".into(),
                 "--first-now".into(),
                 "--start-offset".into(),
-                format!("{}d", REPLAY_OFFSET_DAYS * k),
+                format!("{}h", REPLAY_FIRST_HOUR + REPLAY_OFFSET_HOURS * k),
             ]),
         });
     }
@@ -369,7 +371,7 @@ mod tests {
                     + 1]
             })
             .collect();
-        assert_eq!(offsets, ["0d", "2d", "4d"]);
+        assert_eq!(offsets, ["8h", "56h", "104h"]);
         for child in &plan[1..] {
             assert!(
                 child.args.windows(2).any(|w| w == ["--pull-port", "1337"]),
