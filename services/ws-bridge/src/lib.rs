@@ -1,0 +1,1 @@
+//! transhumus-ws-bridge (under construction).

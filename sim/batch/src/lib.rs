@@ -1,0 +1,1 @@
+//! transhumus-batch (under construction).
