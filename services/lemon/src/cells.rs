@@ -60,11 +60,14 @@ pub fn group_cells(lanes: &[Lane], dir: f64, spacing: f64) -> Vec<usize> {
         for it in &items[i..j] {
             let overl = |a: &(f64, f64, usize)| a.0 < it.2 && it.1 < a.1;
             let ups: Vec<&(f64, f64, usize)> = if adjacent { prev.iter().filter(|p| overl(p)).collect() } else { Vec::new() };
-            // Unique overlap in both directions keeps the cell going.
+            // Unique overlap in both directions keeps the cell going, unless the extent
+            // changes sharply (the shape of the area changes, so may its best direction).
             let cell = if ups.len() == 1 {
                 let up = ups[0];
                 let downs = items[i..j].iter().filter(|o| up.0 < o.2 && o.1 < up.1).count();
-                if downs == 1 {
+                let overlap = up.1.min(it.2) - up.0.max(it.1);
+                let longest = (up.1 - up.0).max(it.2 - it.1);
+                if downs == 1 && overlap >= 0.6 * longest {
                     up.2
                 } else {
                     n_cells += 1;
@@ -147,8 +150,16 @@ pub fn cellular_surface_lanes(
         let members: Vec<&Lane> = base.iter().zip(&cell_of).filter(|(_, &c)| c == cell).map(|(l, _)| l).collect();
         // Centre positions allowed in this cell: the strips between its lanes.
         let mut mask = vec![false; bm.width * bm.height];
+        let ext = (robot.length / 2.0 / (bm.res / 2.0)).ceil() as i64;
         for l in &members {
-            for q in &l.poses {
+            // The lane extended at both ends by half a body length.
+            let (a, b) = (l.start(), l.end());
+            let step = bm.res / 2.0;
+            let ahead: Vec<Pose> = (1..=ext)
+                .map(|k| crate::curves::advance(&b, crate::curves::SegKind::Straight, k as f64 * step, 1.0))
+                .chain((1..=ext).map(|k| crate::curves::advance(&a, crate::curves::SegKind::Straight, -(k as f64) * step, 1.0)))
+                .collect();
+            for q in l.poses.iter().chain(ahead.iter()) {
                 let n = (spacing / bm.res).ceil() as usize * 2;
                 for t in 0..=n {
                     let lat = -spacing / 2.0 - bm.res + (spacing + 2.0 * bm.res) * t as f64 / n as f64;
@@ -169,7 +180,7 @@ pub fn cellular_surface_lanes(
                     continue;
                 }
                 let t = sweep_time(&cand, robot, turn);
-                if t < 0.9 * best.0 && gain(bm, &cand, band) as f64 >= 0.98 * base_gain as f64 {
+                if t < 0.9 * best.0 && gain(bm, &cand, band) as f64 >= 0.95 * base_gain as f64 {
                     best = (t, d, cand);
                 }
             }
@@ -229,6 +240,12 @@ mod tests {
         assert_eq!(cells[3], cells[5]);
         assert_ne!(cells[3], cells[4]);
         assert_ne!(cells[0], cells[12]);
+        // A sharp change of extent also starts a cell.
+        let lanes = vec![lane(0.0, 0.0, 10.0), lane(1.0, 0.0, 10.0), lane(2.0, 0.0, 3.0), lane(3.0, 0.0, 3.0)];
+        let cells = group_cells(&lanes, 0.0, 1.0);
+        assert_eq!(cells[0], cells[1]);
+        assert_eq!(cells[2], cells[3]);
+        assert_ne!(cells[1], cells[2]);
         let _ = Point::new(0.0, 0.0);
     }
 }

@@ -130,10 +130,61 @@ pub fn build_bitmap(source: &MapSource, forbidden: &[ForbiddenZone]) -> Result<B
     Ok(bm)
 }
 
-/// Most open place of the map, heading along +x of the map frame.
+/// Most open place of the map, heading along +x of the map frame, preferring places the
+/// robot cannot reach from the grid's border: with a point cloud, the enclosing rectangle
+/// also holds the outside of a non-convex area (the inner corner of an L, say).
 pub fn default_start(bm: &Bitmap) -> Pose {
-    let (k, _) = bm.clearance.iter().enumerate().fold((0, -1.0f32), |b, (k, &c)| if c > b.1 { (k, c) } else { b });
-    let c = bm.pixel_center(k % bm.width, k / bm.width);
+    let (w, h) = (bm.width, bm.height);
+    let margin = 0.3f32.max(2.0 * bm.res as f32);
+    let open = |k: usize| bm.clearance[k] >= margin;
+    let mut outside = vec![false; w * h];
+    let mut stack = Vec::new();
+    // Seeds: open pixels near the frame whose nearest obstacle is the frame itself.
+    for j in 0..h {
+        for i in 0..w {
+            let k = j * w + i;
+            let to_frame = (i.min(j).min(w - 1 - i).min(h - 1 - j)) as f64 * bm.res;
+            let c = bm.clearance[k] as f64;
+            if open(k) && to_frame <= margin as f64 + 2.0 * bm.res && (c - to_frame).abs() < 0.5 * bm.res {
+                outside[k] = true;
+                stack.push(k);
+            }
+        }
+    }
+    while let Some(k) = stack.pop() {
+        let (i, j) = (k % w, k / w);
+        let mut nb = Vec::with_capacity(4);
+        if i > 0 {
+            nb.push(k - 1);
+        }
+        if i + 1 < w {
+            nb.push(k + 1);
+        }
+        if j > 0 {
+            nb.push(k - w);
+        }
+        if j + 1 < h {
+            nb.push(k + w);
+        }
+        for m in nb {
+            if !outside[m] && open(m) {
+                outside[m] = true;
+                stack.push(m);
+            }
+        }
+    }
+    let best = |inside_only: bool| {
+        bm.clearance
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| !inside_only || !outside[*k])
+            .fold(None, |b: Option<(usize, f32)>, (k, &c)| if b.map(|b| c > b.1).unwrap_or(true) { Some((k, c)) } else { b })
+    };
+    let k = match best(true) {
+        Some((k, c)) if c as f64 >= 0.5 => k,
+        _ => best(false).map(|b| b.0).unwrap_or(0),
+    };
+    let c = bm.pixel_center(k % w, k / w);
     Pose::new(c.x, c.y, 0.0)
 }
 

@@ -449,29 +449,52 @@ pub fn plan_link(
     }
     let r = robot.turning_radius;
     let driven: f64 = history.iter().map(|s| s.length.abs()).sum();
-    let escapes: Vec<f64> =
-        std::iter::once(0.0).chain([0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0].into_iter().filter(|&d| d <= driven + 1e-9)).collect();
-    let entries: Vec<f64> = std::iter::once(0.0)
-        .chain([0.5, 1.0, 2.0, 4.0].into_iter().filter(|&d| next_straight.map(|l| d <= l + 1e-9).unwrap_or(false)))
-        .collect();
-    let mut options: Vec<(f64, f64)> = Vec::new();
-    for &e in &escapes {
-        for &n in &entries {
-            if e > 0.0 || n > 0.0 {
-                options.push((e, n));
+    // Escapes: retrace the driven path (always free) or drive on straight ahead.
+    let mut escapes: Vec<(f64, Vec<CurveSeg>)> = vec![(0.0, Vec::new())];
+    for d in [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0] {
+        if d <= driven + 1e-9 {
+            escapes.push((d, retrace(history, d)));
+        }
+    }
+    for d in [0.5, 1.0, 2.0] {
+        let fwd = vec![CurveSeg { kind: SegKind::Straight, length: d }];
+        if curve_free(bm, robot, a, &Curve { segs: fwd.clone(), radius: r }) {
+            escapes.push((d, fwd));
+        }
+    }
+    // Entries: overshoot along the next lane and back into its start, or come in straight
+    // along the lane's line from behind its start.
+    let mut entries: Vec<(f64, f64)> = vec![(0.0, 0.0)];
+    for d in [0.5, 1.0, 2.0, 4.0] {
+        if next_straight.map(|l| d <= l + 1e-9).unwrap_or(false) {
+            entries.push((d, d));
+        }
+        let behind = advance(b, SegKind::Straight, -d, r);
+        let seg = Curve { segs: vec![CurveSeg { kind: SegKind::Straight, length: d }], radius: r };
+        if curve_free(bm, robot, &behind, &seg) {
+            entries.push((d, -d));
+        }
+    }
+    let mut options: Vec<(f64, usize, usize)> = Vec::new();
+    for (ei, e) in escapes.iter().enumerate() {
+        for (ni, n) in entries.iter().enumerate() {
+            if ei > 0 || ni > 0 {
+                options.push((e.0 + n.0, ei, ni));
             }
         }
     }
-    options.sort_by(|x, y| (x.0 + x.1).total_cmp(&(y.0 + y.1)));
-    for (e, n) in options {
-        let back = retrace(history, e);
+    options.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
+    for (_, ei, ni) in options.into_iter().take(40) {
+        let back = &escapes[ei].1;
         let a2 = Curve { segs: back.clone(), radius: r }.end(a);
-        let b2 = advance(b, SegKind::Straight, n, r);
-        if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, &b2, 30_000) {
-            let mut segs = back;
+        let shift = entries[ni].1;
+        // Positive shift: past the start along the lane; negative: behind it.
+        let b2 = advance(b, SegKind::Straight, shift, r);
+        if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, &b2, 15_000) {
+            let mut segs = back.clone();
             segs.extend(mid.curve.segs);
-            if n > 0.0 {
-                segs.push(CurveSeg { kind: SegKind::Straight, length: -n });
+            if shift != 0.0 {
+                segs.push(CurveSeg { kind: SegKind::Straight, length: -shift });
             }
             return Some(Link { curve: Curve { segs: merge_segs(segs), radius: r }, method: mid.method });
         }
@@ -570,7 +593,7 @@ pub fn hybrid_a_star(
         }
         let (q, g, rev) = (nodes[idx].pose, nodes[idx].g, nodes[idx].reverse);
         let d_goal = q.point().dist(&b.point());
-        if d_goal < 8.0 || expansions % 20 == 0 {
+        if (d_goal < 8.0 && expansions % 3 == 1) || expansions % 20 == 0 {
             // Analytic expansion.
             let mut shots: Vec<Curve> = dubins_all(&q, b, r).into_iter().take(2).collect();
             shots.extend(reeds_shepp_all(&q, b, r).into_iter().take(3));
