@@ -68,6 +68,8 @@ pub trait WireValue: Sized + Clone + PartialEq {
     fn within(&self, _lo: f64, _hi: f64) -> bool {
         true
     }
+    /// JSON Schema of the value.
+    fn schema() -> Value;
 }
 
 impl WireValue for bool {
@@ -77,6 +79,9 @@ impl WireValue for bool {
     }
     fn to_wire(&self) -> Value {
         Value::Bool(*self)
+    }
+    fn schema() -> Value {
+        serde_json::json!({"type": "boolean"})
     }
 }
 
@@ -93,6 +98,9 @@ impl WireValue for f64 {
     fn within(&self, lo: f64, hi: f64) -> bool {
         (lo..=hi).contains(self)
     }
+    fn schema() -> Value {
+        serde_json::json!({"type": "number"})
+    }
 }
 
 impl WireValue for i64 {
@@ -106,6 +114,9 @@ impl WireValue for i64 {
     fn within(&self, lo: f64, hi: f64) -> bool {
         (lo..=hi).contains(&(*self as f64))
     }
+    fn schema() -> Value {
+        serde_json::json!({"type": "integer"})
+    }
 }
 
 impl WireValue for String {
@@ -116,6 +127,9 @@ impl WireValue for String {
     fn to_wire(&self) -> Value {
         Value::String(self.clone())
     }
+    fn schema() -> Value {
+        serde_json::json!({"type": "string"})
+    }
 }
 
 impl WireValue for Timestamp {
@@ -125,6 +139,12 @@ impl WireValue for Timestamp {
     }
     fn to_wire(&self) -> Value {
         Value::String(self.to_string())
+    }
+    fn schema() -> Value {
+        serde_json::json!({
+            "type": "string",
+            "pattern": "^[0-9]{4}-[0-9]{2}-[0-9]{2} [0-9]{2}:[0-9]{2}:[0-9]{2}(\\.[0-9]{1,9})?$"
+        })
     }
 }
 
@@ -148,6 +168,14 @@ macro_rules! fixed_array {
             }
             fn within(&self, lo: f64, hi: f64) -> bool {
                 self.iter().all(|x| x.within(lo, hi))
+            }
+            fn schema() -> Value {
+                serde_json::json!({
+                    "type": "array",
+                    "items": <$elem as WireValue>::schema(),
+                    "minItems": $n,
+                    "maxItems": $n
+                })
             }
         }
     };
@@ -224,6 +252,28 @@ macro_rules! agv_state {
 
         /// The names of the fields [`AgvState`] knows, in wire order (without `host`).
         pub const KNOWN_FIELDS: &[&str] = &[$(stringify!($name)),*];
+
+        /// JSON Schema properties of every known field (type, range, description).
+        fn field_schemas() -> Map<String, Value> {
+            let mut out = Map::new();
+            $( {
+                let mut schema = <$ty as WireValue>::schema();
+                let doc: &str = concat!($($doc),*);
+                schema["description"] = Value::String(doc.trim().to_owned());
+                $(
+                    let (lo, hi): (f64, f64) = ($lo, $hi);
+                    if schema["type"] == "array" {
+                        schema["items"]["minimum"] = Value::from(lo);
+                        schema["items"]["maximum"] = Value::from(hi);
+                    } else {
+                        schema["minimum"] = Value::from(lo);
+                        schema["maximum"] = Value::from(hi);
+                    }
+                )?
+                out.insert(stringify!($name).to_owned(), schema);
+            } )*
+            out
+        }
 
         /// One validated value of a patch, ready to be assigned.
         #[derive(Debug, Clone)]
@@ -385,6 +435,55 @@ impl AgvState {
         state.apply(object)?;
         Ok(state)
     }
+}
+
+/// The JSON Schema (draft 2020-12) of both frames and of the per-AGV state, generated from the Rust types
+/// so it cannot drift from what the trajectory accepts. Kept in `proto/schema/transhumus.schema.json`.
+pub fn json_schema() -> Value {
+    let mut state_properties = field_schemas();
+    state_properties.insert(
+        "host".to_owned(),
+        serde_json::json!({"type": "integer", "minimum": 0, "description": "The AGV's id (read-only: a patch may repeat it, not change it)."}),
+    );
+    serde_json::json!({
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": "transhumus.schema.json",
+        "title": "transhumus bus frames",
+        "description": "One ZeroMQ frame of UTF-8 JSON. Pushed to the trajectory's PULL socket: a patch. Published on its PUB socket: the state of every AGV.",
+        "oneOf": [{"$ref": "#/$defs/push"}, {"$ref": "#/$defs/published"}],
+        "$defs": {
+            "push": {
+                "description": "[host_id, {patch}]: fields merged into that AGV's state (shallow update). Known fields must match their types or the whole patch is refused; unknown fields are kept and republished.",
+                "type": "array",
+                "prefixItems": [
+                    {"type": "integer", "minimum": 0, "maximum": 4294967295_u64},
+                    {"$ref": "#/$defs/patch"}
+                ],
+                "minItems": 2,
+                "maxItems": 2
+            },
+            "patch": {
+                "type": "object",
+                "properties": state_properties.clone(),
+                "additionalProperties": true
+            },
+            "state": {
+                "description": "The full state of one AGV, as published.",
+                "type": "object",
+                "properties": state_properties,
+                "required": ["host"],
+                "additionalProperties": true
+            },
+            "published": {
+                "description": "{\"<host_id>\": state, ..., \"trajectory\": \"<strategy name>\"}, published every period.",
+                "type": "object",
+                "properties": {"trajectory": {"type": "string", "description": "Strategy name: sapflow, destination or random."}},
+                "patternProperties": {"^[0-9]+$": {"$ref": "#/$defs/state"}},
+                "required": ["trajectory"],
+                "additionalProperties": false
+            }
+        }
+    })
 }
 
 /// A patch under construction: a JSON object of fields to merge into one AGV's state.
@@ -644,6 +743,30 @@ mod tests {
         assert!(text.contains("\"2\":{"));
         assert!(text.contains("\"trajectory\":\"sapflow\""));
         assert_eq!(Snapshot::decode(&bytes).expect("decode"), snapshot);
+    }
+
+    #[test]
+    fn schema_file_is_current() {
+        let path =
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schema/transhumus.schema.json");
+        let generated = serde_json::to_string_pretty(&json_schema()).expect("schema") + "\n";
+        if std::env::var_os("TRANSHUMUS_WRITE_SCHEMA").is_some() {
+            std::fs::write(&path, &generated).expect("write schema");
+        }
+        let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            on_disk == generated,
+            "proto/schema/transhumus.schema.json is stale: run TRANSHUMUS_WRITE_SCHEMA=1 cargo test -p transhumus-proto"
+        );
+        let schema = json_schema();
+        assert_eq!(schema["$defs"]["state"]["properties"]["vt"]["maxItems"], 3);
+        assert_eq!(
+            schema["$defs"]["state"]["properties"]["gm"]["items"]["maximum"],
+            1.0
+        );
+        assert!(schema["$defs"]["state"]["properties"]["x"]["description"]
+            .as_str()
+            .is_some_and(|d| d.contains("metres")));
     }
 
     proptest::proptest! {

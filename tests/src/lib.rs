@@ -11,14 +11,17 @@ use std::time::{Duration, Instant};
 
 use transhumus_bus::{Bus, BusOptions, Endpoints};
 
-/// The directory holding the workspace's binaries (`target/debug` for `cargo test`).
+/// The directory holding the workspace's binaries (`target/debug` for `cargo test`, `target/release`
+/// for the release bench binaries).
 pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
-    // target/debug/deps/<test> -> target/debug
-    exe.parent()
-        .and_then(|deps| deps.parent())
-        .map(PathBuf::from)
-        .expect("test executable lives in target/<profile>/deps")
+    let dir = exe.parent().expect("executable has a folder");
+    // Tests live in target/<profile>/deps/, bench binaries in target/<profile>/.
+    if dir.ends_with("deps") {
+        dir.parent().map(PathBuf::from).expect("deps has a parent")
+    } else {
+        dir.to_path_buf()
+    }
 }
 
 /// Path of a workspace binary, panicking with a useful message when it was not built.

@@ -41,6 +41,9 @@ pub struct BusOptions {
     pub heartbeat: Duration,
     /// A connection whose peer answered no heartbeat for this long is dropped and re-dialled.
     pub heartbeat_timeout: Duration,
+    /// libzmq I/O threads of the context (the trajectory uses 2 so a flood of pushes does not delay
+    /// publishing).
+    pub io_threads: i32,
 }
 
 impl Default for BusOptions {
@@ -55,6 +58,7 @@ impl Default for BusOptions {
             reconnect_max: Duration::from_millis(500),
             heartbeat: Duration::from_millis(500),
             heartbeat_timeout: Duration::from_millis(1_500),
+            io_threads: 1,
         }
     }
 }
@@ -142,8 +146,13 @@ pub struct Bus {
 impl Bus {
     /// A bus reaching the trajectory at `endpoints`.
     pub fn new(endpoints: Endpoints, options: BusOptions) -> Bus {
+        let context = zmq::Context::new();
+        if options.io_threads > 1 {
+            // Only fails for a negative count, which the field's users never pass.
+            let _ = context.set_io_threads(options.io_threads);
+        }
         Bus {
-            context: zmq::Context::new(),
+            context,
             options,
             endpoints,
         }

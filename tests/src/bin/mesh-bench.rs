@@ -1,0 +1,202 @@
+//! `mesh-bench`: measures the core mesh's speed and footprint on loopback, against the real release
+//! binaries. Results go to stdout as a Markdown table for BENCHMARKS.md.
+//!
+//! Run: `cargo build --release --workspace --bins && target/release/mesh-bench`
+//!
+//! 1. Throughput: pushers blast small patches at the trajectory for a few seconds; how many it absorbed
+//!    and how regular its 0.1 s publish period stayed meanwhile.
+//! 2. Push→publish latency of an ordinary patch (uniform over one period by design) and of `stop`
+//!    (published at once).
+//! 3. Resident memory and CPU of each idle service over 10 s.
+
+use std::time::{Duration, Instant};
+
+use transhumus_bus::Pusher;
+use transhumus_proto::Patch;
+use transhumus_tests::{bus_args, free_ports, test_bus, trajectory_args, wait_state, Proc};
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let index = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[index]
+}
+
+fn cpu_ticks(pid: u32) -> u64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // Fields after the command name (which is in parentheses): utime is 14th, stime 15th overall.
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: u64 = fields.get(11).and_then(|v| v.parse().ok()).unwrap_or(0);
+    let stime: u64 = fields.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
+    utime + stime
+}
+
+/// Pushes small patches for `seconds` (at most `rate` per second if given, else as fast as possible),
+/// keeps the pushers open until the trajectory merged everything, and reports the absorbed rate and the
+/// publish period observed meanwhile.
+fn throughput(pushers: usize, rate: Option<f64>, seconds: f64) {
+    let (pull, publish) = free_ports();
+    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+    wait_state(&sub, Duration::from_secs(5), |_| true).expect("trajectory up");
+    let begin = Instant::now();
+    let stop_at = begin + Duration::from_secs_f64(seconds);
+    let per_pusher = rate.map(|r| r / pushers as f64);
+    let senders: Vec<_> = (0..pushers)
+        .map(|k| {
+            std::thread::spawn(move || {
+                let bus = test_bus(pull, publish);
+                let pusher: Pusher = bus.pusher().expect("pusher");
+                let field = format!("bench_{k}");
+                let mut n: i64 = 0;
+                let start = Instant::now();
+                while Instant::now() < stop_at {
+                    for _ in 0..1000 {
+                        if pusher.send(2, &Patch::new().with(&field, n + 1)).is_ok() {
+                            n += 1;
+                        }
+                    }
+                    if let Some(r) = per_pusher {
+                        let due = Duration::from_secs_f64(n as f64 / r);
+                        if let Some(wait) = due.checked_sub(start.elapsed()) {
+                            std::thread::sleep(wait);
+                        }
+                    }
+                }
+                // Keep the socket open (returned) until everything was merged.
+                (field, n, bus, pusher)
+            })
+        })
+        .collect();
+    let mut arrivals = Vec::new();
+    while Instant::now() < stop_at {
+        if let Ok(Some(_)) = sub.recv(Duration::from_millis(200)) {
+            arrivals.push(begin.elapsed().as_secs_f64());
+        }
+    }
+    let results: Vec<_> = senders
+        .into_iter()
+        .map(|t| t.join().expect("sender"))
+        .collect();
+    let sent: i64 = results.iter().map(|r| r.1).sum();
+    let merged = wait_state(&sub, Duration::from_secs(30), |s| {
+        results.iter().all(|(field, n, _, _)| {
+            s.agvs[&2].extra.get(field).and_then(|v| v.as_i64()) == Some(*n)
+        })
+    });
+    let took = begin.elapsed().as_secs_f64();
+    let mut gaps: Vec<f64> = arrivals
+        .windows(2)
+        .map(|w| (w[1] - w[0]) * 1000.0)
+        .collect();
+    gaps.sort_by(f64::total_cmp);
+    let mean = gaps.iter().sum::<f64>() / gaps.len().max(1) as f64;
+    let within = gaps.iter().filter(|g| (**g - 100.0).abs() <= 2.0).count() as f64
+        / gaps.len().max(1) as f64;
+    let label = match rate {
+        Some(r) => format!("{:.0} k patches/s offered", r / 1000.0),
+        None => "as fast as possible".to_owned(),
+    };
+    println!(
+        "| throughput, {pushers} pusher(s), {label} | {:.0} patches/s absorbed ({} merged{}) | period mean {:.2} ms, {:.0} % of periods within ±2 ms, p1 {:.2} ms, p99 {:.2} ms |",
+        sent as f64 / took,
+        sent,
+        if merged.is_some() { "" } else { ", NOT all merged" },
+        mean,
+        within * 100.0,
+        percentile(&gaps, 0.01),
+        percentile(&gaps, 0.99),
+    );
+}
+
+fn latency(samples: usize) {
+    let (pull, publish) = free_ports();
+    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let bus = test_bus(pull, publish);
+    let sub = bus.subscriber().expect("subscriber");
+    let pusher = bus.pusher().expect("pusher");
+    wait_state(&sub, Duration::from_secs(5), |_| true).expect("trajectory up");
+    let mut plain = Vec::new();
+    let mut stop = Vec::new();
+    for k in 0..samples {
+        // A random phase relative to the period.
+        std::thread::sleep(Duration::from_micros(13_000 + (k as u64 * 7_919) % 50_000));
+        let sent = Instant::now();
+        pusher
+            .send(3, &Patch::new().with("probe", k as i64))
+            .expect("send");
+        if wait_state(&sub, Duration::from_secs(2), |s| {
+            s.agvs[&3].extra.get("probe").and_then(|v| v.as_i64()) == Some(k as i64)
+        })
+        .is_some()
+        {
+            plain.push(sent.elapsed().as_secs_f64() * 1000.0);
+        }
+        let wanted = k % 2 == 0;
+        let sent = Instant::now();
+        pusher
+            .send(3, &Patch::new().with("stop", wanted))
+            .expect("send");
+        if wait_state(&sub, Duration::from_secs(2), |s| s.agvs[&3].stop == wanted).is_some() {
+            stop.push(sent.elapsed().as_secs_f64() * 1000.0);
+        }
+    }
+    plain.sort_by(f64::total_cmp);
+    stop.sort_by(f64::total_cmp);
+    println!(
+        "| push→publish, ordinary patch ({} samples) | p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms | target p99 ≤ 101 ms |",
+        plain.len(),
+        percentile(&plain, 0.5),
+        percentile(&plain, 0.99),
+        plain.last().copied().unwrap_or(f64::NAN)
+    );
+    println!(
+        "| push→publish, `stop` ({} samples) | p50 {:.2} ms, p99 {:.2} ms, max {:.2} ms | target ≤ 5 ms |",
+        stop.len(),
+        percentile(&stop, 0.5),
+        percentile(&stop, 0.99),
+        stop.last().copied().unwrap_or(f64::NAN)
+    );
+}
+
+fn idle_footprint(seconds: u64) {
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let log = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../data/sapflow/hyytiala-2016-07-25_31.log");
+    let mut granier = vec!["replay".to_owned()];
+    granier.extend(bus.iter().cloned());
+    granier.extend(["--host", "2", "--log", &log.display().to_string()].map(String::from));
+    let procs = vec![
+        Proc::start("trajectory", &trajectory_args(pull, publish, None, &[])),
+        Proc::start("sim", &bus),
+        Proc::start("granier", &granier),
+        Proc::start("normaliser", &bus),
+        Proc::start("is-up", &bus),
+    ];
+    std::thread::sleep(Duration::from_secs(2));
+    let before: Vec<u64> = procs.iter().map(|p| cpu_ticks(p.pid())).collect();
+    std::thread::sleep(Duration::from_secs(seconds));
+    let ticks_per_second = 100.0; // USER_HZ on Linux
+    for (p, b) in procs.iter().zip(before) {
+        let cpu = (cpu_ticks(p.pid()) - b) as f64 / ticks_per_second / seconds as f64 * 100.0;
+        println!(
+            "| idle `{}` | {:.1} MB RSS | {:.2} % CPU over {seconds} s |",
+            p.name,
+            p.rss_kb() as f64 / 1024.0,
+            cpu
+        );
+    }
+}
+
+fn main() {
+    println!("| measurement | result | notes |");
+    println!("|---|---|---|");
+    throughput(1, Some(550_000.0), 5.0);
+    throughput(1, None, 5.0);
+    throughput(2, None, 5.0);
+    latency(200);
+    idle_footprint(10);
+}
