@@ -1,1 +1,28 @@
-//! transhumus-ws-bridge (under construction).
+//! transhumus-ws-bridge: the operator dashboard's server (thesis D.5.1, code source 2-16 rewritten).
+//!
+//! It serves the page of `web/` (compiled in), subscribes to the trajectory's PUB socket and pushes
+//! operator commands to its PULL socket. Each page gets the site geometry and constants once, then the
+//! recent history, then the state of every AGV at the configured rate; what a page sends is a command,
+//! checked by a pure function before anything is pushed. It is not a trajectory strategy and keeps no
+//! state on disk: the stop flags that must survive it live in the trajectory's state.
+//!
+//! # Layout
+//! - [`command`]: the browser's commands, parsed and checked (operator fields, zones, token).
+//! - [`history`]: the bounded, decimated recent traces and probe values per AGV.
+//! - [`bridge`]: the shared state (newest snapshot, history, held stops) and the messages to pages.
+//! - [`server`]: the axum router (static files, `/ws`, `/api/*`, `/healthz`) and `serve`.
+//! - [`busio`]: the blocking subscriber and pusher threads (with the fail-safe stop re-push).
+//! - [`cli`]: the binary's flags.
+//! - [`webdriver`]: a tiny std-only WebDriver client used by the browser tests in `tests/`.
+
+pub mod bridge;
+pub mod busio;
+pub mod cli;
+pub mod command;
+pub mod history;
+pub mod server;
+pub mod webdriver;
+
+pub use bridge::{Bridge, BridgeConfig};
+pub use command::{parse_command, Command, Refusal, Token};
+pub use server::{router, serve, Assets};

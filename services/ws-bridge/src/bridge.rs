@@ -1,0 +1,454 @@
+//! The bridge's shared state: the newest published state, the recent history, the held stops, and
+//! what is said to browsers.
+//!
+//! No socket and no async here: the subscriber thread calls [`Bridge::observe`], each websocket session
+//! calls the `*_message` methods and [`Bridge::handle`], and the pusher thread drains the outbox and asks
+//! [`Bridge::held`] what to push again. Patches leave through a channel so tests can read them.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Sender;
+use std::sync::{Mutex, MutexGuard};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use serde_json::{json, Value};
+use tracing::{info, warn};
+use transhumus_proto::kinematics::Pose;
+use transhumus_proto::site::Site;
+use transhumus_proto::wire::{HostId, Patch, Snapshot, Timestamp};
+
+use crate::command::{parse_command, request_id, Command, Token};
+use crate::history::{Decimation, History};
+
+/// Default state rate to browsers, Hz.
+pub const DEFAULT_RATE: f64 = 10.0;
+/// Default history horizon, hours.
+pub const DEFAULT_HISTORY_HOURS: f64 = 4.0;
+/// Default period of the fail-safe stop re-push.
+pub const DEFAULT_HOLD_PERIOD: Duration = Duration::from_secs(1);
+/// Default waiting time after which the page raises a deadlock alert, seconds.
+pub const DEFAULT_DEADLOCK_WAIT: f64 = 120.0;
+/// Default age after which data is shown as stale and a frozen pose raises "localisation lost", seconds.
+pub const DEFAULT_STALE_AFTER: f64 = 3.0;
+
+/// Everything a bridge is configured with.
+#[derive(Debug, Clone)]
+pub struct BridgeConfig {
+    /// The site served to pages and used to check commands.
+    pub site: Site,
+    /// Operator token; `None` makes the dashboard view-only.
+    pub token: Option<Token>,
+    /// States per second sent to each page.
+    pub rate: f64,
+    /// History thinning and horizon.
+    pub decimation: Decimation,
+    /// How often held stops are pushed again.
+    pub hold_period: Duration,
+    /// Alert threshold for `waiting`, seconds.
+    pub deadlock_wait: f64,
+    /// Age after which data is stale, seconds.
+    pub stale_after: f64,
+}
+
+impl BridgeConfig {
+    /// A configuration with the defaults for `site`.
+    pub fn new(site: Site, token: Option<Token>) -> BridgeConfig {
+        BridgeConfig {
+            site,
+            token,
+            rate: DEFAULT_RATE,
+            decimation: Decimation::for_hours(DEFAULT_HISTORY_HOURS),
+            hold_period: DEFAULT_HOLD_PERIOD,
+            deadlock_wait: DEFAULT_DEADLOCK_WAIT,
+            stale_after: DEFAULT_STALE_AFTER,
+        }
+    }
+
+    /// Time between two states sent to a page.
+    pub fn period(&self) -> Duration {
+        Duration::from_secs_f64(1.0 / self.rate.clamp(0.1, 100.0))
+    }
+}
+
+/// The mutable part, behind one lock (held only for copies, never across I/O).
+#[derive(Debug)]
+struct Inner {
+    latest: Option<Snapshot>,
+    received: Option<Instant>,
+    history: History,
+    held: BTreeSet<HostId>,
+    /// Whether the stop flags on the bus were adopted as held stops (done once, on the first state).
+    adopted: bool,
+    /// Per host: the last `last_seen_agv` seen and when (bridge clock) it changed.
+    seen: BTreeMap<HostId, (Timestamp, Instant)>,
+}
+
+/// The shared state of one bridge.
+#[derive(Debug)]
+pub struct Bridge {
+    config: BridgeConfig,
+    site_message: Value,
+    inner: Mutex<Inner>,
+    outbox: Mutex<Sender<(HostId, Patch)>>,
+    bus_connected: AtomicBool,
+}
+
+/// Seconds since the Unix epoch on the bridge's clock.
+pub fn wall_seconds() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+impl Bridge {
+    /// A bridge whose patches go to `outbox`.
+    pub fn new(config: BridgeConfig, outbox: Sender<(HostId, Patch)>) -> Bridge {
+        let site_message = site_message(&config);
+        Bridge {
+            inner: Mutex::new(Inner {
+                latest: None,
+                received: None,
+                history: History::new(config.decimation),
+                held: BTreeSet::new(),
+                adopted: false,
+                seen: BTreeMap::new(),
+            }),
+            config,
+            site_message,
+            outbox: Mutex::new(outbox),
+            bus_connected: AtomicBool::new(false),
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &BridgeConfig {
+        &self.config
+    }
+
+    fn lock(&self) -> MutexGuard<'_, Inner> {
+        // A panic while holding the lock leaves plain data behind; keep serving it.
+        self.inner
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Takes a published state seen at `now` (bridge clock).
+    pub fn observe(&self, snapshot: Snapshot, now: Instant, wall: f64) {
+        let mut inner = self.lock();
+        for state in snapshot.agvs.values() {
+            inner.history.record(state, wall);
+            let changed = inner
+                .seen
+                .get(&state.host)
+                .is_none_or(|(t, _)| *t != state.last_seen_agv);
+            if changed {
+                inner.seen.insert(state.host, (state.last_seen_agv, now));
+            }
+        }
+        if !inner.adopted {
+            // A restarted bridge keeps holding the stops it (or another bridge) had set: the trajectory
+            // kept `stop=true` in its state, and the bus says so.
+            inner.adopted = true;
+            let stopped: Vec<HostId> = snapshot
+                .agvs
+                .values()
+                .filter(|s| s.stop)
+                .map(|s| s.host)
+                .collect();
+            if !stopped.is_empty() {
+                info!(?stopped, "holding the stops found on the bus");
+            }
+            inner.held.extend(stopped);
+        }
+        inner.latest = Some(snapshot);
+        inner.received = Some(now);
+    }
+
+    /// Records whether the subscriber is connected to the trajectory.
+    pub fn set_bus_connected(&self, connected: bool) {
+        self.bus_connected.store(connected, Ordering::Relaxed);
+    }
+
+    /// The hosts whose stop is held (pushed again every hold period).
+    pub fn held(&self) -> Vec<HostId> {
+        self.lock().held.iter().copied().collect()
+    }
+
+    /// The `{"type":"site"}` message: geometry and constants, sent once on connect.
+    pub fn site_message(&self) -> &Value {
+        &self.site_message
+    }
+
+    /// The `{"type":"history"}` message, sent once on connect.
+    pub fn history_message(&self) -> Value {
+        self.lock().history.message()
+    }
+
+    /// The `{"type":"state"}` message at `now`.
+    pub fn state_message(&self, now: Instant, wall: f64) -> Value {
+        let inner = self.lock();
+        let mut agvs = serde_json::Map::new();
+        if let Some(snapshot) = &inner.latest {
+            for (host, state) in &snapshot.agvs {
+                let mut object = state.to_json();
+                let seen_age = inner
+                    .seen
+                    .get(host)
+                    .filter(|(t, _)| *t != Timestamp::EPOCH)
+                    .map(|(_, at)| now.duration_since(*at).as_secs_f64());
+                object.insert("seen_age".into(), json!(seen_age));
+                agvs.insert(host.to_string(), Value::Object(object));
+            }
+        }
+        json!({
+            "type": "state",
+            "time": wall,
+            "age": inner.received.map(|t| now.duration_since(t).as_secs_f64()),
+            "bus": self.bus_connected.load(Ordering::Relaxed),
+            "trajectory": inner.latest.as_ref().map(|s| s.trajectory.clone()),
+            "held": inner.held.iter().collect::<Vec<_>>(),
+            "agvs": agvs,
+        })
+    }
+
+    /// Handles one browser message from `peer`: the reply to send back to that browser.
+    ///
+    /// An accepted command updates the held stops and queues its patches; a refused one changes nothing.
+    pub fn handle(&self, text: &str, peer: &str) -> Value {
+        let id = request_id(text);
+        let command = match parse_command(text, &self.config.site, self.config.token.as_ref()) {
+            Ok(command) => command,
+            Err(refusal) => {
+                if refusal.is_access() {
+                    warn!(peer, "refused command: {refusal}");
+                } else {
+                    info!(peer, "refused command: {refusal}");
+                }
+                return json!({"type": "error", "id": id, "message": refusal.to_string()});
+            }
+        };
+        let patches = command.patches(&self.config.site);
+        {
+            let mut inner = self.lock();
+            for (host, patch) in &patches {
+                match patch.0.get("stop").and_then(Value::as_bool) {
+                    Some(true) => {
+                        inner.held.insert(*host);
+                    }
+                    Some(false) => {
+                        inner.held.remove(host);
+                    }
+                    None => {}
+                }
+            }
+        }
+        let outbox = self
+            .outbox
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        for (host, patch) in &patches {
+            let fields = Value::Object(patch.0.clone()).to_string();
+            if patch.0.get("stop") == Some(&Value::Bool(false)) {
+                info!(peer, host, "operator resume: {fields}");
+            } else {
+                info!(peer, host, "operator command: {fields}");
+            }
+            if outbox.send((*host, patch.clone())).is_err() {
+                warn!(host, "pusher gone: command not forwarded");
+                return json!({"type": "error", "id": id, "message": "the bridge cannot reach the bus"});
+            }
+        }
+        let (kind, host, set) = match &command {
+            Command::Set { host, patch } => {
+                ("command", json!(host), Value::Object(patch.0.clone()))
+            }
+            Command::StopAll => ("stop_all", Value::Null, json!({"stop": true})),
+            Command::ResumeAll => ("resume_all", Value::Null, json!({"stop": false})),
+        };
+        json!({"type": "ack", "id": id, "command": kind, "host": host, "set": set})
+    }
+
+    /// A small JSON for `/healthz`.
+    pub fn health(&self, now: Instant) -> Value {
+        let inner = self.lock();
+        json!({
+            "ok": true,
+            "site": self.config.site.name,
+            "bus": self.bus_connected.load(Ordering::Relaxed),
+            "state_age": inner.received.map(|t| now.duration_since(t).as_secs_f64()),
+            "held": inner.held.iter().collect::<Vec<_>>(),
+            "view_only": self.config.token.is_none(),
+        })
+    }
+}
+
+/// Builds the site message: the site file as JSON plus what the page needs precomputed.
+fn site_message(config: &BridgeConfig) -> Value {
+    let site = &config.site;
+    let mut message = serde_json::to_value(site).unwrap_or_else(|_| json!({}));
+    if let Some(object) = message.as_object_mut() {
+        object.insert("type".into(), json!("site"));
+        let agvs: Vec<Value> = site
+            .agvs
+            .iter()
+            .map(|agv| {
+                let mut value = serde_json::to_value(agv).unwrap_or_else(|_| json!({}));
+                let outline: Vec<[f64; 2]> = agv
+                    .outline(&Pose::default())
+                    .iter()
+                    .map(|p| [p.x, p.y])
+                    .collect();
+                let turrets: Vec<[f64; 2]> = (0..3)
+                    .map(|i| {
+                        let (x, y) = agv.turrets.position(i);
+                        [x, y]
+                    })
+                    .collect();
+                if let Some(v) = value.as_object_mut() {
+                    v.insert("outline".into(), json!(outline));
+                    v.insert("turret_positions".into(), json!(turrets));
+                }
+                value
+            })
+            .collect();
+        object.insert("agvs".into(), Value::Array(agvs));
+        object.insert(
+            "dashboard".into(),
+            json!({
+                "rate": config.rate,
+                "history_hours": config.decimation.horizon / 3600.0,
+                "history_min_distance": config.decimation.min_distance,
+                "history_max_interval": config.decimation.max_interval,
+                "deadlock_wait": config.deadlock_wait,
+                "stale_after": config.stale_after,
+                "view_only": config.token.is_none(),
+            }),
+        );
+    }
+    message
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::mpsc;
+    use transhumus_proto::wire::AgvState;
+
+    fn bridge() -> (Bridge, mpsc::Receiver<(HostId, Patch)>) {
+        let (tx, rx) = mpsc::channel();
+        let site = Site::load("venice-2015").expect("site");
+        (
+            Bridge::new(BridgeConfig::new(site, Token::new("t")), tx),
+            rx,
+        )
+    }
+
+    fn snapshot(stops: &[(HostId, bool)]) -> Snapshot {
+        let mut s = Snapshot {
+            trajectory: "sapflow".into(),
+            ..Snapshot::default()
+        };
+        for (host, stop) in stops {
+            let mut a = AgvState::new(*host);
+            a.stop = *stop;
+            a.x = 1.0;
+            s.agvs.insert(*host, a);
+        }
+        s
+    }
+
+    #[test]
+    fn site_message_has_geometry_and_constants() {
+        let (b, _rx) = bridge();
+        let m = b.site_message();
+        assert_eq!(m["type"], "site");
+        assert_eq!(m["name"], "venice-2015");
+        assert!(m["zones"][0]["polygon"].as_array().expect("polygon").len() >= 3);
+        assert_eq!(
+            m["agvs"][0]["outline"].as_array().expect("outline").len(),
+            8
+        );
+        assert_eq!(
+            m["agvs"][0]["turret_positions"]
+                .as_array()
+                .expect("turrets")
+                .len(),
+            3
+        );
+        assert!(m["agvs"][0]["limits"]["trunk"].is_number());
+        assert_eq!(m["dashboard"]["rate"], 10.0);
+        assert_eq!(m["dashboard"]["view_only"], false);
+    }
+
+    #[test]
+    fn stops_are_held_until_an_explicit_resume() {
+        let (b, rx) = bridge();
+        let reply = b.handle(
+            r#"{"type":"command","id":1,"host":3,"token":"t","set":{"stop":true}}"#,
+            "test",
+        );
+        assert_eq!(reply["type"], "ack", "{reply}");
+        assert_eq!(reply["id"], 1);
+        assert_eq!(b.held(), vec![3]);
+        let (host, patch) = rx.try_recv().expect("forwarded");
+        assert_eq!((host, patch.0["stop"].clone()), (3, json!(true)));
+        b.handle(r#"{"type":"stop_all","token":"t"}"#, "test");
+        assert_eq!(b.held(), vec![2, 3, 4]);
+        b.handle(
+            r#"{"type":"command","host":2,"token":"t","set":{"stop":false}}"#,
+            "test",
+        );
+        assert_eq!(b.held(), vec![3, 4]);
+        b.handle(r#"{"type":"resume_all","token":"t"}"#, "test");
+        assert!(b.held().is_empty());
+        assert_eq!(rx.try_iter().count(), 3 + 1 + 3);
+    }
+
+    #[test]
+    fn refused_commands_forward_nothing_and_hold_nothing() {
+        let (b, rx) = bridge();
+        for text in [
+            r#"{"type":"stop_all"}"#,
+            r#"{"type":"stop_all","token":"wrong"}"#,
+            r#"{"type":"command","host":3,"token":"t","set":{"x":1}}"#,
+            "{",
+        ] {
+            let reply = b.handle(text, "test");
+            assert_eq!(reply["type"], "error", "{text}");
+            assert!(reply["message"].as_str().is_some_and(|m| !m.is_empty()));
+        }
+        assert!(rx.try_recv().is_err());
+        assert!(b.held().is_empty());
+    }
+
+    #[test]
+    fn a_restarted_bridge_adopts_the_stops_on_the_bus_once() {
+        let (b, _rx) = bridge();
+        let now = Instant::now();
+        b.observe(snapshot(&[(2, false), (3, true), (4, true)]), now, 10.0);
+        assert_eq!(b.held(), vec![3, 4]);
+        // Later states do not add stops set by others, nor drop held ones.
+        b.observe(snapshot(&[(2, true), (3, false), (4, true)]), now, 11.0);
+        assert_eq!(b.held(), vec![3, 4]);
+    }
+
+    #[test]
+    fn state_message_carries_every_agv_and_the_age() {
+        let (b, _rx) = bridge();
+        let t0 = Instant::now();
+        let empty = b.state_message(t0, 0.0);
+        assert_eq!(empty["age"], Value::Null);
+        b.observe(snapshot(&[(2, false), (3, false)]), t0, 5.0);
+        let m = b.state_message(t0 + Duration::from_millis(1500), 6.5);
+        assert_eq!(m["type"], "state");
+        assert_eq!(m["trajectory"], "sapflow");
+        assert_eq!(m["agvs"]["2"]["x"], 1.0);
+        assert!((m["age"].as_f64().expect("age") - 1.5).abs() < 1e-9);
+        // Never seen (epoch): no seen age.
+        assert_eq!(m["agvs"]["3"]["seen_age"], Value::Null);
+        assert_eq!(
+            b.history_message()["agvs"]["2"].as_array().map(Vec::len),
+            Some(1)
+        );
+    }
+}

@@ -1,0 +1,487 @@
+//! What a browser may ask for, parsed and checked before anything reaches the bus.
+//!
+//! A pure function of the message text, the site and the configured token: [`parse_command`] either
+//! returns a [`Command`] whose patches are safe to push, or a [`Refusal`] naming what was wrong. Nothing is
+//! forwarded on a refusal, and a refusal never changes the bridge's state.
+
+use serde_json::{Map, Value};
+use transhumus_proto::geometry::pt;
+use transhumus_proto::site::Site;
+use transhumus_proto::wire::{preview, HostId, Patch};
+
+/// The boolean fields an operator may set (the trajectory's operator fields, thesis D.5.1).
+pub const OPERATOR_BOOLS: &[&str] = &[
+    "stop",
+    "boost",
+    "smoothe",
+    "smoothe_speed",
+    "reverse",
+    "back",
+];
+
+/// The one non-boolean operator field: a new goal `[x, y]`, metres, site frame, inside the AGV's zone.
+pub const DESTINATION: &str = "destination";
+
+/// Longest command accepted from a browser, bytes (a command is a few hundred bytes).
+pub const MAX_COMMAND_BYTES: usize = 4096;
+
+/// The operator token the bridge was started with.
+///
+/// Compared in constant time so the time a refusal takes says nothing about how much of it was right.
+#[derive(Clone)]
+pub struct Token(String);
+
+impl Token {
+    /// A token; `None` for an empty one (an empty token would let anybody steer).
+    pub fn new(text: &str) -> Option<Token> {
+        let text = text.trim();
+        (!text.is_empty()).then(|| Token(text.to_owned()))
+    }
+
+    /// Whether `candidate` is this token, in time that depends only on the lengths.
+    pub fn matches(&self, candidate: &str) -> bool {
+        constant_time_eq(self.0.as_bytes(), candidate.as_bytes())
+    }
+}
+
+impl std::fmt::Debug for Token {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Token(<hidden>)")
+    }
+}
+
+/// Byte equality whose running time does not depend on where the first difference is.
+pub fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    let mut diff = u8::from(a.len() != b.len());
+    for i in 0..a.len().max(b.len()) {
+        let x = a.get(i).copied().unwrap_or(0);
+        let y = b.get(i).copied().unwrap_or(0xff);
+        diff |= x ^ y;
+    }
+    diff == 0
+}
+
+/// A checked operator command.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// Set operator fields of one AGV.
+    Set {
+        /// The AGV, known to the site.
+        host: HostId,
+        /// Only operator fields, typed and in range.
+        patch: Patch,
+    },
+    /// Stop every AGV of the site (and hold the stop).
+    StopAll,
+    /// Release every held stop and set `stop=false` on every AGV.
+    ResumeAll,
+}
+
+impl Command {
+    /// The patches to push for this command, in order.
+    pub fn patches(&self, site: &Site) -> Vec<(HostId, Patch)> {
+        match self {
+            Command::Set { host, patch } => vec![(*host, patch.clone())],
+            Command::StopAll => site
+                .hosts()
+                .into_iter()
+                .map(|h| (h, Patch::new().with("stop", true)))
+                .collect(),
+            Command::ResumeAll => site
+                .hosts()
+                .into_iter()
+                .map(|h| (h, Patch::new().with("stop", false)))
+                .collect(),
+        }
+    }
+}
+
+/// Why a browser message was refused. The message is sent back to that browser.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Refusal {
+    /// Longer than [`MAX_COMMAND_BYTES`].
+    #[error("command is {0} bytes, more than the {MAX_COMMAND_BYTES} accepted")]
+    TooLong(usize),
+    /// Not JSON at all.
+    #[error("command is not JSON: {0}")]
+    NotJson(String),
+    /// JSON, but not an object.
+    #[error("command must be a JSON object, got {0}")]
+    NotObject(String),
+    /// `type` missing or unknown.
+    #[error("unknown command type {0} (expected \"command\", \"stop_all\" or \"resume_all\")")]
+    UnknownType(String),
+    /// A key of the envelope that this command type does not take.
+    #[error("unexpected key `{0}` in the command")]
+    UnexpectedKey(String),
+    /// The bridge was started without `--token`: it is view-only.
+    #[error("this bridge is view-only: no operator token is configured (start it with --token)")]
+    ViewOnly,
+    /// No `token` in the command.
+    #[error("an operator token is required for commands")]
+    MissingToken,
+    /// The token does not match.
+    #[error("wrong operator token")]
+    WrongToken,
+    /// `host` missing or not a non-negative integer.
+    #[error("`host` must be the integer id of an AGV, got {0}")]
+    BadHost(String),
+    /// `host` is not an AGV of this site.
+    #[error("unknown host {host} (this site has {known:?})")]
+    UnknownHost {
+        /// The id asked for.
+        host: u64,
+        /// The site's hosts.
+        known: Vec<HostId>,
+    },
+    /// `set` missing, not an object, or empty.
+    #[error("`set` must be a non-empty object of operator fields, got {0}")]
+    BadSet(String),
+    /// A field an operator may not set.
+    #[error("field `{0}` is not an operator field (allowed: stop, boost, smoothe, smoothe_speed, reverse, back, destination)")]
+    NotOperatorField(String),
+    /// An operator field of the wrong type.
+    #[error("field `{field}` must be {expected}, got {got}")]
+    WrongType {
+        /// The field.
+        field: String,
+        /// What it must hold.
+        expected: &'static str,
+        /// What was sent, shortened.
+        got: String,
+    },
+    /// A destination outside the AGV's zone.
+    #[error("destination [{x}, {y}] is outside zone `{zone}` of AGV {host}")]
+    OutsideZone {
+        /// The AGV.
+        host: HostId,
+        /// Its zone.
+        zone: String,
+        /// Abscissa asked for, metres.
+        x: f64,
+        /// Ordinate asked for, metres.
+        y: f64,
+    },
+}
+
+impl Refusal {
+    /// Whether the refusal is about the token (logged as an access attempt).
+    pub fn is_access(&self) -> bool {
+        matches!(
+            self,
+            Refusal::ViewOnly | Refusal::MissingToken | Refusal::WrongToken
+        )
+    }
+}
+
+/// The client's optional correlation id (`"id"`), echoed in the reply; any JSON number or string.
+pub fn request_id(text: &str) -> Value {
+    serde_json::from_str::<Value>(text)
+        .ok()
+        .and_then(|v| v.get("id").cloned())
+        .filter(|id| id.is_number() || id.is_string())
+        .unwrap_or(Value::Null)
+}
+
+/// Parses and checks one browser message against the site and the configured token.
+pub fn parse_command(text: &str, site: &Site, token: Option<&Token>) -> Result<Command, Refusal> {
+    if text.len() > MAX_COMMAND_BYTES {
+        return Err(Refusal::TooLong(text.len()));
+    }
+    let value: Value = serde_json::from_str(text).map_err(|e| Refusal::NotJson(e.to_string()))?;
+    let Value::Object(object) = value else {
+        return Err(Refusal::NotObject(preview(&value)));
+    };
+    let kind = match object.get("type") {
+        Some(Value::String(kind)) => kind.as_str(),
+        Some(other) => return Err(Refusal::UnknownType(preview(other))),
+        None => return Err(Refusal::UnknownType("(missing)".into())),
+    };
+    let allowed: &[&str] = match kind {
+        "command" => &["type", "id", "token", "host", "set"],
+        "stop_all" | "resume_all" => &["type", "id", "token"],
+        other => return Err(Refusal::UnknownType(format!("\"{other}\""))),
+    };
+    if let Some(key) = object.keys().find(|k| !allowed.contains(&k.as_str())) {
+        return Err(Refusal::UnexpectedKey(key.clone()));
+    }
+    check_token(&object, token)?;
+    match kind {
+        "stop_all" => Ok(Command::StopAll),
+        "resume_all" => Ok(Command::ResumeAll),
+        _ => {
+            let host = check_host(&object, site)?;
+            let patch = check_set(&object, site, host)?;
+            Ok(Command::Set { host, patch })
+        }
+    }
+}
+
+fn check_token(object: &Map<String, Value>, token: Option<&Token>) -> Result<(), Refusal> {
+    let Some(token) = token else {
+        return Err(Refusal::ViewOnly);
+    };
+    match object.get("token") {
+        None | Some(Value::Null) => Err(Refusal::MissingToken),
+        Some(Value::String(s)) if s.is_empty() => Err(Refusal::MissingToken),
+        Some(Value::String(s)) if token.matches(s) => Ok(()),
+        Some(_) => Err(Refusal::WrongToken),
+    }
+}
+
+fn check_host(object: &Map<String, Value>, site: &Site) -> Result<HostId, Refusal> {
+    let value = object.get("host").unwrap_or(&Value::Null);
+    let host = value
+        .as_u64()
+        .ok_or_else(|| Refusal::BadHost(preview(value)))?;
+    HostId::try_from(host)
+        .ok()
+        .filter(|h| site.agv(*h).is_some())
+        .ok_or_else(|| Refusal::UnknownHost {
+            host,
+            known: site.hosts(),
+        })
+}
+
+fn check_set(object: &Map<String, Value>, site: &Site, host: HostId) -> Result<Patch, Refusal> {
+    let set = match object.get("set") {
+        Some(Value::Object(set)) if !set.is_empty() => set,
+        Some(other) => return Err(Refusal::BadSet(preview(other))),
+        None => return Err(Refusal::BadSet("(missing)".into())),
+    };
+    let mut patch = Patch::new();
+    for (field, value) in set {
+        if OPERATOR_BOOLS.contains(&field.as_str()) {
+            let flag = value.as_bool().ok_or_else(|| Refusal::WrongType {
+                field: field.clone(),
+                expected: "a boolean",
+                got: preview(value),
+            })?;
+            patch.set(field, flag);
+        } else if field == DESTINATION {
+            patch.set(field, check_destination(value, site, host)?);
+        } else {
+            return Err(Refusal::NotOperatorField(field.clone()));
+        }
+    }
+    Ok(patch)
+}
+
+fn check_destination(value: &Value, site: &Site, host: HostId) -> Result<[f64; 2], Refusal> {
+    let wrong = || Refusal::WrongType {
+        field: DESTINATION.into(),
+        expected: "an array [x, y] of 2 finite numbers (metres)",
+        got: preview(value),
+    };
+    let items = value
+        .as_array()
+        .filter(|a| a.len() == 2)
+        .ok_or_else(wrong)?;
+    let x = items[0]
+        .as_f64()
+        .filter(|x| x.is_finite())
+        .ok_or_else(wrong)?;
+    let y = items[1]
+        .as_f64()
+        .filter(|y| y.is_finite())
+        .ok_or_else(wrong)?;
+    // The host was checked against the site just before.
+    let Some(agv) = site.agv(host) else {
+        return Err(Refusal::UnknownHost {
+            host: u64::from(host),
+            known: site.hosts(),
+        });
+    };
+    let zone = site.zone_of(agv);
+    if !zone.polygon.contains(pt(x, y)) {
+        return Err(Refusal::OutsideZone {
+            host,
+            zone: zone.name.clone(),
+            x,
+            y,
+        });
+    }
+    Ok([x, y])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn venice() -> Site {
+        Site::load("venice-2015").expect("built-in site")
+    }
+
+    fn token() -> Token {
+        Token::new("s3cret").expect("non-empty")
+    }
+
+    fn parse(value: Value) -> Result<Command, Refusal> {
+        parse_command(&value.to_string(), &venice(), Some(&token()))
+    }
+
+    fn inside_point(site: &Site, host: HostId) -> [f64; 2] {
+        let agv = site.agv(host).expect("host");
+        [agv.start[0], agv.start[1]]
+    }
+
+    #[test]
+    fn accepts_operator_fields() {
+        let cmd = parse(
+            json!({"type": "command", "host": 3, "token": "s3cret", "id": 7,
+            "set": {"stop": true, "boost": false, "smoothe": true, "smoothe_speed": false,
+                    "reverse": true, "back": false}}),
+        )
+        .expect("valid");
+        let Command::Set { host, patch } = cmd else {
+            panic!("not a set")
+        };
+        assert_eq!(host, 3);
+        assert_eq!(patch.0.len(), 6);
+        assert_eq!(patch.0["stop"], json!(true));
+    }
+
+    #[test]
+    fn destination_must_be_inside_that_agvs_zone() {
+        let site = venice();
+        let [x, y] = inside_point(&site, 2);
+        let ok = parse(json!({"type": "command", "host": 2, "token": "s3cret",
+            "set": {"destination": [x, y]}}))
+        .expect("inside");
+        assert_eq!(
+            ok,
+            Command::Set {
+                host: 2,
+                patch: Patch::new().with("destination", [x, y])
+            }
+        );
+        // A point of another AGV's zone is outside this one's.
+        let other = site
+            .agvs
+            .iter()
+            .find(|a| a.zone != site.agv(2).expect("2").zone)
+            .expect("a second zone");
+        let err = parse(json!({"type": "command", "host": 2, "token": "s3cret",
+            "set": {"destination": [other.start[0], other.start[1]]}}))
+        .expect_err("outside");
+        assert!(matches!(err, Refusal::OutsideZone { host: 2, .. }), "{err}");
+        for bad in [
+            json!([1.0]),
+            json!("1,2"),
+            json!([1.0, "2"]),
+            json!([1.0, 2.0, 3.0]),
+            json!(null),
+        ] {
+            let err = parse(json!({"type": "command", "host": 2, "token": "s3cret",
+                "set": {"destination": bad}}))
+            .expect_err("bad destination");
+            assert!(err.to_string().contains("destination"), "{err}");
+        }
+    }
+
+    #[test]
+    fn refuses_everything_else_naming_what_was_wrong() {
+        let cases: Vec<(String, &str)> = vec![
+            ("not json".into(), "not JSON"),
+            ("[1, 2]".into(), "JSON object"),
+            (json!({"host": 3}).to_string(), "(missing)"),
+            (json!({"type": "reboot", "token": "s3cret"}).to_string(), "reboot"),
+            (json!({"type": "command", "token": "s3cret", "host": 3, "set": {"x": 1.0}}).to_string(), "`x`"),
+            (json!({"type": "command", "token": "s3cret", "host": 3, "set": {"gm": [1, 1, 1]}}).to_string(), "`gm`"),
+            (json!({"type": "command", "token": "s3cret", "host": 3, "set": {"stop": "yes"}}).to_string(), "`stop` must be a boolean"),
+            (json!({"type": "command", "token": "s3cret", "host": 3, "set": {"stop": 1}}).to_string(), "`stop` must be a boolean"),
+            (json!({"type": "command", "token": "s3cret", "host": 3, "set": {}}).to_string(), "non-empty"),
+            (json!({"type": "command", "token": "s3cret", "host": 3}).to_string(), "`set`"),
+            (json!({"type": "command", "token": "s3cret", "host": 9, "set": {"stop": true}}).to_string(), "unknown host 9"),
+            (json!({"type": "command", "token": "s3cret", "host": "3", "set": {"stop": true}}).to_string(), "`host`"),
+            (json!({"type": "command", "token": "s3cret", "host": -3, "set": {"stop": true}}).to_string(), "`host`"),
+            (json!({"type": "command", "token": "s3cret", "host": 3, "set": {"stop": true}, "extra": 1}).to_string(), "`extra`"),
+            (json!({"type": "stop_all", "token": "s3cret", "host": 3}).to_string(), "`host`"),
+            ("x".repeat(MAX_COMMAND_BYTES + 1), "bytes"),
+        ];
+        for (text, needle) in cases {
+            let err = parse_command(&text, &venice(), Some(&token())).expect_err(&text);
+            assert!(err.to_string().contains(needle), "{text}: {err}");
+        }
+    }
+
+    #[test]
+    fn token_is_required_and_checked() {
+        let site = venice();
+        let cmd = |token: Value| json!({"type": "stop_all", "token": token}).to_string();
+        assert_eq!(
+            parse_command(&cmd(json!("s3cret")), &site, Some(&token())),
+            Ok(Command::StopAll)
+        );
+        assert_eq!(
+            parse_command(
+                r#"{"type":"resume_all","token":"s3cret"}"#,
+                &site,
+                Some(&token())
+            ),
+            Ok(Command::ResumeAll)
+        );
+        assert_eq!(
+            parse_command(&cmd(json!("s3cre")), &site, Some(&token())),
+            Err(Refusal::WrongToken)
+        );
+        assert_eq!(
+            parse_command(&cmd(json!("s3cretx")), &site, Some(&token())),
+            Err(Refusal::WrongToken)
+        );
+        assert_eq!(
+            parse_command(&cmd(json!(42)), &site, Some(&token())),
+            Err(Refusal::WrongToken)
+        );
+        assert_eq!(
+            parse_command(&cmd(json!("")), &site, Some(&token())),
+            Err(Refusal::MissingToken)
+        );
+        assert_eq!(
+            parse_command(r#"{"type":"stop_all"}"#, &site, Some(&token())),
+            Err(Refusal::MissingToken)
+        );
+        // Without a configured token the bridge is view-only, whatever the browser sends.
+        assert_eq!(
+            parse_command(&cmd(json!("s3cret")), &site, None),
+            Err(Refusal::ViewOnly)
+        );
+        assert!(Refusal::WrongToken.is_access());
+        // The token is checked before the host, so probing hosts needs the token.
+        let probe = json!({"type": "command", "host": 99, "set": {"stop": true}}).to_string();
+        assert_eq!(
+            parse_command(&probe, &site, Some(&token())),
+            Err(Refusal::MissingToken)
+        );
+    }
+
+    #[test]
+    fn constant_time_eq_is_equality() {
+        assert!(constant_time_eq(b"abc", b"abc"));
+        assert!(!constant_time_eq(b"abc", b"abd"));
+        assert!(!constant_time_eq(b"abc", b"ab"));
+        assert!(!constant_time_eq(b"", b"a"));
+        assert!(constant_time_eq(b"", b""));
+        assert!(Token::new("  ").is_none());
+        assert_eq!(format!("{:?}", token()), "Token(<hidden>)");
+    }
+
+    #[test]
+    fn fleet_commands_expand_to_every_host() {
+        let site = venice();
+        let stops = Command::StopAll.patches(&site);
+        assert_eq!(stops.len(), site.agvs.len());
+        assert!(stops.iter().all(|(_, p)| p.0["stop"] == json!(true)));
+        let resumes = Command::ResumeAll.patches(&site);
+        assert!(resumes.iter().all(|(_, p)| p.0["stop"] == json!(false)));
+    }
+
+    #[test]
+    fn request_id_is_echoed_only_when_simple() {
+        assert_eq!(request_id(r#"{"id": 5}"#), json!(5));
+        assert_eq!(request_id(r#"{"id": "a"}"#), json!("a"));
+        assert_eq!(request_id(r#"{"id": {"x": 1}}"#), Value::Null);
+        assert_eq!(request_id("garbage"), Value::Null);
+    }
+}

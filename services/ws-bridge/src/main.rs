@@ -1,0 +1,81 @@
+//! `ws-bridge`: the operator dashboard (web page + websocket) over the trajectory's bus.
+
+use std::process::ExitCode;
+use std::sync::{mpsc, Arc};
+
+use anyhow::Context;
+use clap::Parser;
+use tracing::{error, info};
+use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_proto::site::Site;
+use transhumus_ws_bridge::busio::{run_pusher, run_subscriber};
+use transhumus_ws_bridge::cli::Cli;
+use transhumus_ws_bridge::{router, serve, Assets, Bridge};
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_tracing(cli.bus.log_format);
+    match run(&cli) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            error!("{e:#}");
+            ExitCode::from(exit::FAILURE)
+        }
+    }
+}
+
+fn run(cli: &Cli) -> anyhow::Result<u8> {
+    let site = match Site::load(&cli.site) {
+        Ok(site) => site,
+        Err(e) => {
+            error!("{e}");
+            return Ok(exit::CONFIG);
+        }
+    };
+    let shutdown = Shutdown::install().context("install signal handlers")?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("start the async runtime")?;
+    let listener = match runtime.block_on(tokio::net::TcpListener::bind(cli.listen)) {
+        Ok(listener) => listener,
+        Err(e) => {
+            error!(listen = %cli.listen, "cannot listen: {e}");
+            return Ok(exit::UNAVAILABLE);
+        }
+    };
+    let Some(bus) = cli.bus.connect(&shutdown) else {
+        return Ok(exit::OK);
+    };
+    let (pusher, subscriber) = (bus.pusher()?, bus.subscriber()?);
+    let (outbox, queued) = mpsc::channel();
+    let bridge = Arc::new(Bridge::new(cli.config(site), outbox));
+    let threads = [
+        std::thread::spawn({
+            let (bridge, shutdown) = (bridge.clone(), shutdown.clone());
+            move || run_subscriber(subscriber, bridge, shutdown)
+        }),
+        std::thread::spawn({
+            let (bridge, shutdown) = (bridge.clone(), shutdown.clone());
+            move || run_pusher(pusher, queued, bridge, shutdown)
+        }),
+    ];
+    let assets = cli.web_dir.clone().map_or(Assets::Embedded, Assets::Dir);
+    let address = listener.local_addr().context("listening address")?;
+    info!(
+        site = %bridge.config().site.name,
+        view_only = bridge.config().token.is_none(),
+        "dashboard on http://{address}/"
+    );
+    let app = router(bridge, assets, shutdown.clone());
+    let served = runtime.block_on(serve(listener, app, shutdown.clone()));
+    shutdown.trigger();
+    for thread in threads {
+        let _ = thread.join();
+    }
+    drop(bus);
+    served.context("serve the dashboard")?;
+    info!("stopped");
+    Ok(exit::OK)
+}
