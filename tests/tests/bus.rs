@@ -32,7 +32,7 @@ fn counter(snapshot: &transhumus_proto::Snapshot, host: u32) -> i64 {
         .unwrap_or(-1)
 }
 
-/// 1. A module started before the trajectory neither blocks nor fails; it connects when it appears.
+/// Property 1: A module started before the trajectory neither blocks nor fails; it connects when it appears.
 #[test]
 fn module_started_first_connects_when_the_trajectory_appears() {
     let (pull, publish) = free_ports();
@@ -64,7 +64,7 @@ fn module_started_first_connects_when_the_trajectory_appears() {
     assert!(sub.connected() && pusher.connected());
 }
 
-/// 2. When the trajectory restarts, pushers and subscribers deliver again within 2 s by themselves.
+/// Property 2: When the trajectory restarts, pushers and subscribers deliver again within 2 s by themselves.
 #[test]
 fn pushers_and_subscribers_recover_within_two_seconds_of_a_restart() {
     let (pull, publish) = free_ports();
@@ -106,7 +106,7 @@ fn pushers_and_subscribers_recover_within_two_seconds_of_a_restart() {
     );
 }
 
-/// 3. A subscriber that stops reading neither blocks the trajectory nor makes its memory grow: its queue
+/// Property 3: A subscriber that stops reading neither blocks the trajectory nor makes its memory grow: its queue
 /// holds a few states at most, and since it no longer answers heartbeats it is dropped.
 #[test]
 fn a_stalled_subscriber_is_bounded_and_blocks_nobody() {
@@ -209,7 +209,7 @@ fn closed_by_peer(stream: &mut TcpStream, timeout: Duration) -> bool {
     false
 }
 
-/// 4. Garbage, an HTTP request, a frame header announcing a terabyte, or an oversized message never crash
+/// Property 4: Garbage, an HTTP request, a frame header announcing a terabyte, or an oversized message never crash
 /// or stall the trajectory: the connection is dropped and the loop goes on.
 #[test]
 fn hostile_bytes_are_dropped_and_the_loop_goes_on() {
@@ -291,7 +291,7 @@ fn hostile_bytes_are_dropped_and_the_loop_goes_on() {
     );
 }
 
-/// 5. A clean shutdown delivers what was accepted for sending (bounded linger).
+/// Property 5: A clean shutdown delivers what was accepted for sending (bounded linger).
 #[test]
 fn closing_a_pusher_delivers_what_it_queued() {
     let (pull, publish) = free_ports();
@@ -314,7 +314,7 @@ fn closing_a_pusher_delivers_what_it_queued() {
     assert!(last.is_some(), "messages queued before close were lost");
 }
 
-/// 6. Dead peers are detected by heartbeats: a frozen trajectory (SIGSTOP keeps its TCP connections
+/// Property 6: Dead peers are detected by heartbeats: a frozen trajectory (SIGSTOP keeps its TCP connections
 /// open, the half-open case) is noticed by its peers, which resume when it comes back.
 #[test]
 fn heartbeats_detect_a_frozen_trajectory() {

@@ -65,7 +65,7 @@ pub const REPLAY_FIRST_HOUR: usize = 8;
 
 /// The processes of a simulated mesh for `site`, in start order (trajectory first).
 pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
-    let bus = vec![
+    let bus = [
         "--main".to_owned(),
         config.main.clone(),
         "--pull-port".to_owned(),

@@ -137,7 +137,7 @@ pub fn run(
                 }
             }
             drained += 1;
-            if drained % 256 == 0 && Instant::now() >= next_tick {
+            if drained.is_multiple_of(256) && Instant::now() >= next_tick {
                 break;
             }
         }

@@ -169,7 +169,7 @@ fn idle_footprint(seconds: u64) {
     let mut granier = vec!["replay".to_owned()];
     granier.extend(bus.iter().cloned());
     granier.extend(["--host", "2", "--log", &log.display().to_string()].map(String::from));
-    let procs = vec![
+    let procs = [
         Proc::start("trajectory", &trajectory_args(pull, publish, None, &[])),
         Proc::start("sim", &bus),
         Proc::start("granier", &granier),
