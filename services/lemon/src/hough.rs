@@ -105,12 +105,20 @@ impl LineAccumulator {
 }
 
 /// Refines a line by total least squares over the points within a band around it, the
-/// band narrowing from three times `tol` to `tol` pixels over four rounds. Returns the
-/// refined line and the final inlier count.
+/// band narrowing from three times `tol` to `tol` pixels; each round lets the band reach
+/// further along a long wall, so rounds go on until the inlier set stops growing (at most
+/// twelve). Returns the refined line and the final inlier count.
 pub fn refine_line(points: &[(f64, f64)], line: &HoughLine, tol0: f64) -> (HoughLine, usize) {
     let mut cur = *line;
     let mut count = 0;
-    for tol in [3.0 * tol0, 2.0 * tol0, tol0, tol0] {
+    let mut prev_count = usize::MAX;
+    let bands = [3.0, 3.0, 2.0, 2.0, 1.5, 1.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0];
+    for (round, f) in bands.iter().enumerate() {
+        let tol = f * tol0;
+        if round >= 8 && count == prev_count {
+            break;
+        }
+        prev_count = count;
         let (c, s) = (cur.theta.cos(), cur.theta.sin());
         let inl: Vec<&(f64, f64)> = points.iter().filter(|p| (p.0 * c + p.1 * s - cur.rho).abs() <= tol).collect();
         count = inl.len();

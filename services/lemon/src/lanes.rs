@@ -223,7 +223,8 @@ pub fn wall_lanes(
             stats.circles_found += 1;
             let center = bm.to_world(c.cx * res, c.cy * res);
             let ring = c.radius * res;
-            let rc = ring + robot.side_brush_offset();
+            // Tip on the pillar surface, half a pixel inside the boundary ring.
+            let rc = ring - res / 2.0 + robot.side_brush_offset();
             if rc < robot.turning_radius {
                 continue;
             }
@@ -257,6 +258,12 @@ pub fn wall_lanes(
         let mut got = 0;
         for sigma in [1, -1] {
             for lane in follow_line(bm, robot, &refined, sigma, &tol, &mut rem, &mut removed) {
+                // A lane running beside an earlier one, a few centimetres closer to a noisy
+                // wall, would sweep the same strip again from a slot too tight to reach:
+                // its pixels are withdrawn but the lane is not kept.
+                if lanes.iter().any(|e| duplicates(e, &lane, 2.0 * tol.brush_tol + bm.res)) {
+                    continue;
+                }
                 lanes.push(lane);
                 got += 1;
             }
@@ -297,7 +304,32 @@ pub fn wall_lanes(
     }
 }
 
-/// Marks the remaining boundary pixels within `tol` of the brush tip; returns whether any.
+/// True when straight lane `new` runs along straight lane `old`, same way, within `lateral`
+/// metres, over at least half of its length.
+fn duplicates(old: &Lane, new: &Lane, lateral: f64) -> bool {
+    if old.shape != LaneShape::Line || new.shape != LaneShape::Line {
+        return false;
+    }
+    let (a, b) = (old.start(), old.end());
+    if wrap_angle(a.theta - new.start().theta).abs() > 3f64.to_radians() {
+        return false;
+    }
+    let len = a.point().dist(&b.point());
+    if len < 1e-9 {
+        return false;
+    }
+    let (dx, dy) = ((b.x - a.x) / len, (b.y - a.y) / len);
+    let proj = |p: &Pose| ((p.x - a.x) * dx + (p.y - a.y) * dy, -(p.x - a.x) * dy + (p.y - a.y) * dx);
+    let (s0, l0) = proj(&new.start());
+    let (s1, l1) = proj(&new.end());
+    if l0.abs() > lateral || l1.abs() > lateral {
+        return false;
+    }
+    let overlap = s0.max(s1).min(len) - s0.min(s1).max(0.0);
+    overlap >= 0.5 * (s1 - s0).abs()
+}
+
+/// True when a remaining boundary pixel lies within `tol_px` of the brush tip.
 fn brush_hits(rem: &Remaining, height: usize, tip: (f64, f64), tol_px: f64) -> bool {
     let r = tol_px.ceil() as isize;
     let (ci, cj) = (tip.0.floor() as isize, tip.1.floor() as isize);
@@ -432,11 +464,12 @@ fn follow_line(
 ) -> Vec<Lane> {
     let res = bm.res;
     let (w, h) = (bm.width as f64 * res, bm.height as f64 * res);
-    let off = robot.side_brush_offset();
+    // The line runs through boundary pixel centres; the wall surface is half a pixel
+    // further right, and that is where the brush tip goes. The body is to its left.
+    let off = robot.side_brush_offset() - res / 2.0;
     let stations: Vec<Station> = line(l.rho * res, l.theta, sigma, tol.step, w, h)
         .into_iter()
         .map(|(u, v, hd)| {
-            // Brush tip on the line; the body is to its left.
             let cu = u - off * hd.sin();
             let cv = v + off * hd.cos();
             let c = bm.to_world(cu, cv);

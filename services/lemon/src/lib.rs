@@ -250,7 +250,13 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
     let mut history: Vec<curves::CurveSeg> = Vec::new();
     let n = sequence.len();
     let straight_len = |l: &Lane| if l.shape == lanes::LaneShape::Line { Some(l.length()) } else { None };
-    for (k, lane) in sequence.into_iter().enumerate() {
+    // Lanes that could not be linked are retried once from where the path ends later.
+    let mut deferred: Vec<Lane> = Vec::new();
+    let mut queue: std::collections::VecDeque<Lane> = sequence.into_iter().collect();
+    let mut retry_round = false;
+    let mut k = 0;
+    while let Some(lane) = queue.pop_front() {
+        k += 1;
         match plan_link(&bm, &robot, &mut graph, &cur, &lane.start(), &history, straight_len(&lane)) {
             Some(link) => {
                 if !link.curve.segs.is_empty() {
@@ -264,10 +270,15 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
                 }
                 pieces.push(Piece::Lane(lane));
             }
+            None if !retry_round => deferred.push(lane),
             None => {
                 tracing::debug!(from = ?cur, to = ?lane.start(), kind = ?lane.kind, "no link found, lane dropped");
                 dropped += 1;
             }
+        }
+        if queue.is_empty() && !retry_round {
+            retry_round = true;
+            queue.extend(deferred.drain(..));
         }
         if k % 8 == 0 {
             progress("links", k as f64 / n.max(1) as f64);

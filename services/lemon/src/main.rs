@@ -182,7 +182,7 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
     let mut last_stage = String::new();
     let mut progress = |stage: &str, f: f64| {
         if stage != last_stage {
-            tracing::debug!(stage, "stage");
+            tracing::debug!(stage, elapsed_s = t0.elapsed().as_secs_f64(), "stage started");
             last_stage = stage.to_string();
         }
         if let Some(b) = &bar {

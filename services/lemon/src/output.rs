@@ -133,7 +133,7 @@ pub struct Metrics {
     pub dropped_lanes: usize,
     /// Links planned by hybrid A*.
     pub hybrid_a_star_links: usize,
-    /// Share of reachable BOUNDARY pixels cleaned by wall or pillar lanes.
+    /// Share of reachable BOUNDARY pixels swept by the final path.
     pub boundary_cleaned_share: f64,
     /// Hough peaks examined.
     pub hough_iterations: usize,
@@ -310,10 +310,13 @@ impl PlanDocument {
             surface_lanes: n_surf,
             dropped_lanes: plan.dropped_lanes,
             hybrid_a_star_links: n_astar,
-            boundary_cleaned_share: if plan.wall_stats.boundary_pixels > 0 {
-                plan.wall_stats.boundary_cleaned as f64 / plan.wall_stats.boundary_pixels as f64
-            } else {
-                0.0
+            boundary_cleaned_share: {
+                let all = bm.count(BOUNDARY | REACHABLE);
+                if all > 0 {
+                    bm.count(BOUNDARY | REACHABLE | CLEANED) as f64 / all as f64
+                } else {
+                    0.0
+                }
             },
             hough_iterations: plan.wall_stats.hough_iterations,
             hough_theta_bins: plan.wall_stats.theta_bins,

@@ -444,7 +444,7 @@ pub fn plan_link(
     history: &[CurveSeg],
     next_straight: Option<f64>,
 ) -> Option<Link> {
-    if let Some(l) = plan_link_direct(bm, robot, graph, a, b, 150_000) {
+    if let Some(l) = plan_link_direct(bm, robot, graph, a, b, 60_000) {
         return Some(l);
     }
     let r = robot.turning_radius;
@@ -484,13 +484,13 @@ pub fn plan_link(
         }
     }
     options.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
-    for (_, ei, ni) in options.into_iter().take(40) {
+    for (_, ei, ni) in options.into_iter().take(16) {
         let back = &escapes[ei].1;
         let a2 = Curve { segs: back.clone(), radius: r }.end(a);
         let shift = entries[ni].1;
         // Positive shift: past the start along the lane; negative: behind it.
         let b2 = advance(b, SegKind::Straight, shift, r);
-        if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, &b2, 15_000) {
+        if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, &b2, 25_000) {
             let mut segs = back.clone();
             segs.extend(mid.curve.segs);
             if shift != 0.0 {
@@ -567,7 +567,10 @@ pub fn hybrid_a_star(
     };
     let cusp_m = robot.effective_cusp_time() * robot.speed;
     let geo_goal = |graph: &mut CoarseGraph, q: &Pose| graph.distance(bm, b, q);
-    let h = |graph: &mut CoarseGraph, q: &Pose| -> f64 { q.point().dist(&b.point()).max(geo_goal(graph, q)) };
+    // Weighted A*: far goals get a greedier search (weight up to 2), near ones stay close
+    // to optimal.
+    let weight = 1.0 + (a.point().dist(&b.point()) / 20.0).min(1.0);
+    let h = |graph: &mut CoarseGraph, q: &Pose| -> f64 { weight * q.point().dist(&b.point()).max(geo_goal(graph, q)) };
     let mut nodes: Vec<Node> = vec![Node { pose: *a, g: 0.0, parent: usize::MAX, seg: None, reverse: false }];
     let mut best_g: HashMap<(i64, i64, i64), f64> = HashMap::new();
     let mut heap = BinaryHeap::new();
