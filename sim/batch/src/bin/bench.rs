@@ -1,0 +1,63 @@
+//! `sim-batch-bench`: wall time of the lockstep loop (no outputs written), for BENCHMARKS.md.
+//!
+//! `sim-batch-bench [--days N] [--log FILE] [--figures]`: one Venice day for three trees by default,
+//! `--days 174` for the season. Prints the wall time per day and the speed-up over real time. Build with
+//! `--release`.
+
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Parser;
+use transhumus_batch::cli::RunArgs;
+use transhumus_batch::{Exhibition, Overrides, Summary};
+
+/// Times a batch run without writing its outputs.
+#[derive(Debug, Parser)]
+struct Bench {
+    /// The run (as `sim-batch run`); --days defaults to 1.
+    #[command(flatten)]
+    run: RunArgs,
+    /// Also time the summary and the four figures (SVG + PNG, in memory).
+    #[arg(long)]
+    figures: bool,
+}
+
+fn main() -> anyhow::Result<()> {
+    let mut bench = Bench::parse();
+    bench.run.days.get_or_insert(1);
+    let config = bench
+        .run
+        .config(&Overrides::default())
+        .context("invalid run")?;
+    let source = bench.run.source(&config.site).context("invalid source")?;
+    let trees = config.site.agvs.len();
+    let started = Instant::now();
+    let mut run = Exhibition::new(config, source).context("cannot start")?;
+    run.run();
+    let wall = started.elapsed().as_secs_f64();
+    let days = run.days_done();
+    println!(
+        "{days} day(s), {trees} trees, {} steps: {wall:.3} s wall, {:.3} s per day, {:.0}x real time",
+        run.ticks(),
+        wall / days as f64,
+        run.elapsed() / wall
+    );
+    if bench.figures {
+        let started = Instant::now();
+        let summary = Summary::of(&run);
+        let mut bytes = summary.to_json().len();
+        for figure in [
+            transhumus_batch::figures::paths(&run),
+            transhumus_batch::figures::wheels(&run),
+            transhumus_batch::figures::coverage(&run),
+            transhumus_batch::figures::sapflow(&run),
+        ] {
+            bytes += figure.svg().len() + figure.png().len();
+        }
+        println!(
+            "summary and figures: {:.3} s ({bytes} bytes)",
+            started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}

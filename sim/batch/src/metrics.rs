@@ -1,0 +1,415 @@
+//! Accumulators fed once per step with what happened: distances, speeds, slews, exits, cusps, waits.
+//!
+//! Pure: every observation carries its own simulated time; nothing here knows about days or files.
+
+use std::f64::consts::PI;
+
+use serde::Serialize;
+use transhumus_proto::geometry::{wrap_pi, Point, Polygon};
+use transhumus_trajectory::motion::CUSP_ANGLE;
+
+/// What one tree did during one step, as measured on the simulated platform and read from the
+/// trajectory's published state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TreeSample {
+    /// True centre (the trunk), metres, site frame.
+    pub centre: Point,
+    /// True heading, radians, unwrapped.
+    pub heading: f64,
+    /// True position of each wheel, metres, site frame.
+    pub wheels: [Point; 3],
+    /// Cumulative (unwrapped) turret orientations, radians, platform frame.
+    pub orientation: [f64; 3],
+    /// Which wheels drive reversed.
+    pub reversed: [bool; 3],
+    /// Smoothed direction of motion `t` published by the trajectory, radians, platform frame.
+    pub direction: f64,
+    /// Smoothed angular speed `w` published by the trajectory, [-1, 1].
+    pub commanded_w: f64,
+    /// `waiting` published by the trajectory: seconds without a reachable goal (0 when moving).
+    pub waiting: f64,
+}
+
+/// The operator alert a dashboard raises on a tree stuck waiting: fires once per wait that reaches
+/// `after` seconds (the mesh has no alert of its own yet; this is the rule the batch checks against).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OperatorAlert {
+    /// Seconds of `waiting` before the operators are alerted.
+    pub after: f64,
+}
+
+impl OperatorAlert {
+    /// Whether a tree published with this `waiting` should be on the operators' screen.
+    pub fn fires(&self, waiting: f64) -> bool {
+        waiting >= self.after
+    }
+}
+
+/// Deadlock waits of one tree: episodes of `waiting > 0`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Deadlocks {
+    /// Number of waits.
+    pub count: u64,
+    /// Longest wait, seconds.
+    pub longest_s: f64,
+    /// Time spent waiting, seconds.
+    pub total_s: f64,
+    /// Operator alerts fired.
+    pub alerts: u64,
+    /// Waits longer than the alert threshold during which no alert fired (must stay 0).
+    pub unalerted: u64,
+    #[serde(skip)]
+    current: Option<Episode>,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct Episode {
+    length: f64,
+    alerted: bool,
+}
+
+impl Deadlocks {
+    /// Takes one step of `dt` seconds ending with this `waiting` value.
+    pub fn observe(&mut self, waiting: f64, dt: f64, alert: &OperatorAlert) {
+        if waiting > 0.0 {
+            let episode = self.current.get_or_insert_with(|| {
+                self.count += 1;
+                Episode::default()
+            });
+            episode.length = waiting;
+            self.total_s += dt;
+            if !episode.alerted && alert.fires(waiting) {
+                episode.alerted = true;
+                self.alerts += 1;
+            }
+            self.longest_s = self.longest_s.max(waiting);
+        } else {
+            self.close(alert);
+        }
+    }
+
+    /// Ends the current wait, if any (at the end of a run too).
+    pub fn close(&mut self, alert: &OperatorAlert) {
+        if let Some(episode) = self.current.take() {
+            if episode.length > alert.after && !episode.alerted {
+                self.unalerted += 1;
+            }
+        }
+    }
+}
+
+/// Everything measured on one tree over a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TreeMetrics {
+    /// Distance driven by the trunk, metres.
+    pub distance: f64,
+    /// Distance rolled by each wheel, metres.
+    pub wheel_distance: [f64; 3],
+    /// Highest trunk speed over one step, m/s.
+    pub max_speed: f64,
+    /// Highest turret slew over one step, rad/s.
+    pub max_slew: f64,
+    /// Times the trunk left its zone.
+    pub trunk_exits: u64,
+    /// Seconds the trunk spent outside its zone.
+    pub trunk_outside_s: f64,
+    /// Times each wheel left the zone.
+    pub wheel_exits: [u64; 3],
+    /// Direction reversals of the trunk (a jump of `t` larger than 2π/3: D.4.3 cusps).
+    pub cusps: u64,
+    /// Wheel reversals (a turret switching to or from driving reversed).
+    pub wheel_reversals: u64,
+    /// Deadlock waits.
+    pub deadlocks: Deadlocks,
+    /// Rotation of the tub while its centre was in a translation-only region, radians.
+    pub rotation_translation_only: f64,
+    /// Largest |w| published while the centre was in a translation-only region.
+    pub max_w_translation_only: f64,
+    /// Seconds spent in translation-only regions.
+    pub translation_only_s: f64,
+    last: Option<TreeSample>,
+    outside: bool,
+    wheel_outside: [bool; 3],
+}
+
+impl TreeMetrics {
+    /// Nothing measured yet.
+    pub fn new() -> TreeMetrics {
+        TreeMetrics {
+            distance: 0.0,
+            wheel_distance: [0.0; 3],
+            max_speed: 0.0,
+            max_slew: 0.0,
+            trunk_exits: 0,
+            trunk_outside_s: 0.0,
+            wheel_exits: [0; 3],
+            cusps: 0,
+            wheel_reversals: 0,
+            deadlocks: Deadlocks::default(),
+            rotation_translation_only: 0.0,
+            max_w_translation_only: 0.0,
+            translation_only_s: 0.0,
+            last: None,
+            outside: false,
+            wheel_outside: [false; 3],
+        }
+    }
+
+    /// Takes the state at the end of a step of `dt` seconds.
+    pub fn observe(
+        &mut self,
+        sample: &TreeSample,
+        dt: f64,
+        zone: &Polygon,
+        translation_only: &[&Polygon],
+        alert: &OperatorAlert,
+    ) {
+        if let Some(last) = self.last {
+            let moved = (sample.centre - last.centre).norm();
+            self.distance += moved;
+            if dt > 0.0 {
+                self.max_speed = self.max_speed.max(moved / dt);
+            }
+            for i in 0..3 {
+                self.wheel_distance[i] += (sample.wheels[i] - last.wheels[i]).norm();
+                if dt > 0.0 {
+                    let slew = (sample.orientation[i] - last.orientation[i]).abs() / dt;
+                    self.max_slew = self.max_slew.max(slew);
+                }
+                if sample.reversed[i] != last.reversed[i] {
+                    self.wheel_reversals += 1;
+                }
+            }
+            if wrap_pi(sample.direction - last.direction).abs() > CUSP_ANGLE.min(PI) {
+                self.cusps += 1;
+            }
+            if translation_only.iter().any(|r| r.contains(sample.centre)) {
+                self.rotation_translation_only += (sample.heading - last.heading).abs();
+                self.translation_only_s += dt;
+            }
+        }
+        if translation_only.iter().any(|r| r.contains(sample.centre)) {
+            self.max_w_translation_only = self.max_w_translation_only.max(sample.commanded_w.abs());
+        }
+        let outside = !zone.contains(sample.centre);
+        if outside {
+            self.trunk_outside_s += dt;
+            if !self.outside {
+                self.trunk_exits += 1;
+            }
+        }
+        self.outside = outside;
+        for i in 0..3 {
+            let out = !zone.contains(sample.wheels[i]);
+            if out && !self.wheel_outside[i] {
+                self.wheel_exits[i] += 1;
+            }
+            self.wheel_outside[i] = out;
+        }
+        self.deadlocks.observe(sample.waiting, dt, alert);
+        self.last = Some(*sample);
+    }
+}
+
+impl Default for TreeMetrics {
+    fn default() -> Self {
+        TreeMetrics::new()
+    }
+}
+
+/// Cells of one zone's grid visited by any of its trees, reset every day.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DailyCoverage {
+    today: Vec<bool>,
+    candidates: Vec<bool>,
+    /// Fraction of the candidate cells visited on each finished day.
+    pub per_day: Vec<f64>,
+}
+
+impl DailyCoverage {
+    /// Coverage over a grid whose goal cells are `candidates`.
+    pub fn new(candidates: Vec<bool>) -> DailyCoverage {
+        DailyCoverage {
+            today: vec![false; candidates.len()],
+            candidates,
+            per_day: Vec::new(),
+        }
+    }
+
+    /// Marks a cell visited today.
+    pub fn visit(&mut self, cell: usize) {
+        if let Some(v) = self.today.get_mut(cell) {
+            *v = true;
+        }
+    }
+
+    /// Fraction of the candidate cells visited so far today.
+    pub fn fraction_today(&self) -> f64 {
+        let total = self.candidates.iter().filter(|c| **c).count();
+        if total == 0 {
+            return 0.0;
+        }
+        let seen = self
+            .today
+            .iter()
+            .zip(&self.candidates)
+            .filter(|(v, c)| **v && **c)
+            .count();
+        seen as f64 / total as f64
+    }
+
+    /// Closes the day: records its fraction and starts a new one.
+    pub fn end_day(&mut self) {
+        self.per_day.push(self.fraction_today());
+        self.today.iter_mut().for_each(|v| *v = false);
+    }
+}
+
+/// The closest two trees of one zone came.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Closest {
+    /// The two hosts.
+    pub pair: (u32, u32),
+    /// Minimum centre-to-centre distance, metres.
+    pub distance: f64,
+}
+
+impl Closest {
+    /// A pair never observed yet.
+    pub fn new(pair: (u32, u32)) -> Closest {
+        Closest {
+            pair,
+            distance: f64::INFINITY,
+        }
+    }
+
+    /// Takes the two centres at the end of a step.
+    pub fn observe(&mut self, a: Point, b: Point) {
+        self.distance = self.distance.min((a - b).norm());
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use transhumus_proto::geometry::pt;
+
+    fn square() -> Polygon {
+        Polygon::new(vec![
+            pt(0.0, 0.0),
+            pt(10.0, 0.0),
+            pt(10.0, 10.0),
+            pt(0.0, 10.0),
+        ])
+        .expect("square")
+    }
+
+    fn at(x: f64, y: f64) -> TreeSample {
+        TreeSample {
+            centre: pt(x, y),
+            heading: 0.0,
+            wheels: [pt(x + 1.0, y), pt(x, y + 1.0), pt(x - 1.0, y)],
+            orientation: [0.0; 3],
+            reversed: [false; 3],
+            direction: 0.0,
+            commanded_w: 0.0,
+            waiting: 0.0,
+        }
+    }
+
+    const ALERT: OperatorAlert = OperatorAlert { after: 100.0 };
+
+    #[test]
+    fn distance_speed_exits_and_cusps() {
+        let zone = square();
+        let mut m = TreeMetrics::new();
+        m.observe(&at(8.0, 5.0), 1.0, &zone, &[], &ALERT);
+        m.observe(&at(8.5, 5.0), 1.0, &zone, &[], &ALERT);
+        let mut s = at(9.5, 5.0);
+        s.direction = PI;
+        s.orientation = [0.1, 0.0, -0.2];
+        s.reversed = [true, false, false];
+        m.observe(&s, 2.0, &zone, &[], &ALERT);
+        assert!((m.distance - 1.5).abs() < 1e-12);
+        assert!((m.max_speed - 0.5).abs() < 1e-12);
+        assert!((m.max_slew - 0.1).abs() < 1e-12);
+        assert_eq!(m.cusps, 1);
+        assert_eq!(m.wheel_reversals, 1);
+        // Wheel 0 (x + 1) left at x = 9.5; the trunk did not.
+        assert_eq!(m.wheel_exits, [1, 0, 0]);
+        assert_eq!(m.trunk_exits, 0);
+        m.observe(&at(10.5, 5.0), 1.0, &zone, &[], &ALERT);
+        m.observe(&at(10.6, 5.0), 1.0, &zone, &[], &ALERT);
+        m.observe(&at(9.0, 5.0), 1.0, &zone, &[], &ALERT);
+        m.observe(&at(10.5, 5.0), 1.0, &zone, &[], &ALERT);
+        assert_eq!(m.trunk_exits, 2, "each crossing counted once");
+        assert_eq!(m.trunk_outside_s, 3.0);
+        assert_eq!(m.wheel_exits[0], 1, "wheel 0 never came back in");
+    }
+
+    #[test]
+    fn deadlocks_and_the_operator_alert() {
+        let mut d = Deadlocks::default();
+        for waiting in [0.0, 1.0, 2.0, 3.0, 0.0] {
+            d.observe(waiting, 1.0, &ALERT);
+        }
+        assert_eq!(
+            (d.count, d.longest_s, d.total_s, d.alerts),
+            (1, 3.0, 3.0, 0)
+        );
+        for step in 1..=150 {
+            d.observe(step as f64, 1.0, &ALERT);
+        }
+        d.close(&ALERT);
+        assert_eq!(
+            (d.count, d.longest_s, d.alerts, d.unalerted),
+            (2, 150.0, 1, 0)
+        );
+        // An alert that never fires leaves the long wait unalerted.
+        let never = OperatorAlert {
+            after: f64::INFINITY,
+        };
+        let mut quiet = Deadlocks::default();
+        quiet.observe(500.0, 1.0, &never);
+        quiet.close(&OperatorAlert { after: 100.0 });
+        assert_eq!(quiet.unalerted, 1);
+    }
+
+    #[test]
+    fn rotation_in_translation_only_regions() {
+        let zone = square();
+        let court = Polygon::new(vec![pt(0.0, 0.0), pt(5.0, 0.0), pt(5.0, 5.0), pt(0.0, 5.0)])
+            .expect("court");
+        let mut m = TreeMetrics::new();
+        let mut s = at(2.0, 2.0);
+        m.observe(&s, 1.0, &zone, &[&court], &ALERT);
+        s.heading = 0.01;
+        s.commanded_w = -0.2;
+        m.observe(&s, 1.0, &zone, &[&court], &ALERT);
+        s.centre = pt(7.0, 7.0);
+        s.heading = 1.0;
+        m.observe(&s, 1.0, &zone, &[&court], &ALERT);
+        assert!((m.rotation_translation_only - 0.01).abs() < 1e-12);
+        assert_eq!(m.max_w_translation_only, 0.2);
+    }
+
+    #[test]
+    fn coverage_per_day_and_closest_pair() {
+        let mut c = DailyCoverage::new(vec![true, true, false, true]);
+        c.visit(0);
+        c.visit(2);
+        c.visit(99);
+        assert!((c.fraction_today() - 1.0 / 3.0).abs() < 1e-12);
+        c.end_day();
+        c.visit(1);
+        c.visit(3);
+        c.visit(0);
+        c.end_day();
+        assert_eq!(c.per_day.len(), 2);
+        assert!((c.per_day[1] - 1.0).abs() < 1e-12);
+        let mut closest = Closest::new((2, 3));
+        closest.observe(pt(0.0, 0.0), pt(3.0, 4.0));
+        closest.observe(pt(0.0, 0.0), pt(6.0, 8.0));
+        assert_eq!(closest.distance, 5.0);
+    }
+}
