@@ -131,6 +131,56 @@ fn the_python_client_round_trips() {
 }
 
 #[test]
+fn published_and_pushed_frames_match_the_json_schema() {
+    let (pull, publish) = free_ports();
+    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let bus = test_bus(pull, publish);
+    let sub = bus.subscriber().expect("subscriber");
+    let pusher = bus.pusher().expect("pusher");
+    let _ = pusher.send(
+        2,
+        &Patch::new()
+            .with("stop", true)
+            .with("destination", [6.0, 6.0]),
+    );
+    wait_state(&sub, Duration::from_secs(5), |s| s.agvs[&2].stop).expect("state");
+    let frame = loop {
+        if let Some(raw) = sub.recv_raw(Duration::from_secs(1)).expect("recv") {
+            break String::from_utf8(raw).expect("utf-8");
+        }
+    };
+    let pushed = String::from_utf8(transhumus_proto::wire::encode_push(
+        2,
+        &Patch::new().with("x", 1.0),
+    ))
+    .expect("utf-8");
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../proto/examples/validate.py");
+    let mut child = Command::new("python3")
+        .arg(&script)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("run python3 (jsonschema must be installed: pip install jsonschema)");
+    {
+        use std::io::Write;
+        let stdin = child.stdin.as_mut().expect("stdin");
+        writeln!(stdin, "{frame}").expect("write");
+        writeln!(stdin, "{pushed}").expect("write");
+        writeln!(stdin, "[2, {{\"vt\": [1, 2]}}]").expect("write");
+    }
+    let output = child.wait_with_output().expect("validator");
+    let text = String::from_utf8_lossy(&output.stdout);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3, "{text}");
+    assert_eq!(lines[0], "line 1: valid", "published frame: {text}");
+    assert_eq!(lines[1], "line 2: valid", "pushed frame: {text}");
+    assert!(
+        lines[2].starts_with("line 3: invalid"),
+        "a wrong patch must not validate: {text}"
+    );
+}
+
+#[test]
 fn maps_and_state_survive_a_kill_and_a_restart() {
     let dir = tempfile::tempdir().expect("tempdir");
     let state_file = dir.path().join("venice.state.json");

@@ -1,0 +1,251 @@
+//! The real `sim-batch` binary on short exhibitions: the output files, the specification's invariants
+//! read back from `summary.json`, byte-identical reruns, and `compare`.
+//!
+//! Run alone with `cargo build -p transhumus-batch && cargo test -p transhumus-tests --test batch`.
+//! Debug builds simulate about 1000× real time, so the runs are a few opening hours long; the whole
+//! season is the benchmark's job (sim/batch/BENCHMARKS.md).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use serde_json::Value;
+use transhumus_tests::bin;
+
+/// The files every run writes.
+const FILES: &[&str] = &[
+    "summary.json",
+    "summary.txt",
+    "paths.svg",
+    "paths.png",
+    "wheels.svg",
+    "wheels.png",
+    "coverage.svg",
+    "coverage.png",
+    "sapflow.svg",
+    "sapflow.png",
+];
+
+/// The shipped sap-flow week.
+fn sapflow_log() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/sapflow/hyytiala-2016-07-25_31.log")
+}
+
+/// Runs `sim-batch` with `args`, asserting success; returns stdout.
+fn sim_batch(args: &[&str]) -> String {
+    let output = Command::new(bin("sim-batch"))
+        .args(args)
+        .env("RUST_LOG", "warn")
+        .output()
+        .expect("start sim-batch");
+    assert!(
+        output.status.success(),
+        "sim-batch {args:?} failed: {}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    String::from_utf8(output.stdout).expect("utf-8 output")
+}
+
+fn summary(dir: &Path) -> Value {
+    let text = std::fs::read_to_string(dir.join("summary.json")).expect("summary.json");
+    serde_json::from_str(&text).expect("summary.json is JSON")
+}
+
+fn f(v: &Value, key: &str) -> f64 {
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{key} is a number in {v}"))
+}
+
+/// The invariants of the specification, checked on the numbers (not only on the summary's own flags).
+fn check_invariants(s: &Value) {
+    assert_eq!(
+        s["rejected_patches"], 0,
+        "the cores agree on the bus contract"
+    );
+    let trees = s["trees"].as_array().expect("trees");
+    assert!(!trees.is_empty());
+    for t in trees {
+        let host = &t["host"];
+        assert_eq!(t["trunk_exits"], 0, "tree {host}: trunk left its zone");
+        assert!(
+            f(t, "max_trunk_speed_m_per_min") <= 1.0,
+            "tree {host}: trunk faster than 1 m/min: {t}"
+        );
+        assert!(
+            f(t, "max_slew_rad_s") <= f(t, "slew_limit_rad_s") + 1e-6,
+            "tree {host}: turret slew over its limit: {t}"
+        );
+        assert_eq!(
+            f(t, "max_w_translation_only"),
+            0.0,
+            "tree {host}: rotation ordered in a translation-only region"
+        );
+        assert!(
+            f(t, "rotation_translation_only_rad") <= 1e-6 * f(t, "translation_only_s").max(1.0),
+            "tree {host}: the tub rotated in a translation-only region: {t}"
+        );
+        if f(t, "deadlock_longest_s") > f(s, "alert_after_s") {
+            assert!(f(t, "alerts") >= 1.0, "tree {host}: long wait, no alert");
+        }
+        assert_eq!(
+            t["unalerted_waits"], 0,
+            "tree {host}: a long wait raised no alert"
+        );
+        assert!(f(t, "distance_m") > 1.0, "tree {host} hardly moved: {t}");
+    }
+    for pair in s["pairs"].as_array().expect("pairs") {
+        assert!(
+            f(pair, "min_distance_m") >= 5.0,
+            "trees {} came within 5 m",
+            pair["hosts"]
+        );
+    }
+    let flags = s["invariants"].as_object().expect("invariants");
+    assert!(flags.values().all(|v| v == &Value::Bool(true)), "{flags:?}");
+}
+
+#[test]
+fn a_short_venice_exhibition_holds_the_invariants_and_reruns_identically() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let (a, b) = (tmp.path().join("a"), tmp.path().join("b"));
+    let log = sapflow_log();
+    let args = |out: &Path| {
+        vec![
+            "run".to_owned(),
+            "--days".into(),
+            "3".into(),
+            "--hours".into(),
+            "2".into(),
+            "--log".into(),
+            log.display().to_string(),
+            "--alert-after".into(),
+            "120".into(),
+            "--out".into(),
+            out.display().to_string(),
+        ]
+    };
+    let run = |out: &Path| {
+        let a: Vec<String> = args(out);
+        sim_batch(&a.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let table = run(&a);
+    assert!(table.contains("invariant: separation"), "{table}");
+    for file in FILES {
+        let len = std::fs::metadata(a.join(file))
+            .unwrap_or_else(|e| panic!("{file}: {e}"))
+            .len();
+        assert!(len > 100, "{file} is only {len} bytes");
+    }
+    let s = summary(&a);
+    assert_eq!(s["site"], "venice-2015");
+    assert_eq!(s["days"], 3);
+    assert_eq!(s["from"], "2015-05-05");
+    // 5, 6 and 7 May 2015: Tuesday to Thursday.
+    assert_eq!(s["to"], "2015-05-07");
+    assert_eq!(f(&s, "simulated_s"), 3.0 * 7_200.0);
+    assert_eq!(s["trees"].as_array().map(Vec::len), Some(3));
+    for zone in s["zones"].as_array().expect("zones") {
+        let per_day = zone["visited_per_day"].as_array().expect("per day");
+        assert_eq!(per_day.len(), 3);
+        assert!(per_day
+            .iter()
+            .all(|v| (0.0..=1.0).contains(&v.as_f64().unwrap_or(-1.0))));
+    }
+    check_invariants(&s);
+    let png = std::fs::read(a.join("wheels.png")).expect("png");
+    assert_eq!(&png[1..4], b"PNG");
+    let svg = std::fs::read_to_string(a.join("paths.svg")).expect("svg");
+    assert!(svg.starts_with("<svg") && svg.contains("<polyline"));
+
+    // Same inputs, same seed: byte-identical outputs.
+    run(&b);
+    for file in FILES {
+        let (x, y) = (
+            std::fs::read(a.join(file)).expect("a"),
+            std::fs::read(b.join(file)).expect("b"),
+        );
+        assert!(x == y, "{file} differs between two identical runs");
+    }
+}
+
+#[test]
+fn mona_never_rotates_on_the_tennis_court() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("mona");
+    let out_text = out.display().to_string();
+    sim_batch(&[
+        "run",
+        "--site",
+        "mona-2017",
+        "--strategy",
+        "random",
+        "--days",
+        "2",
+        "--hours",
+        "3",
+        "--seed",
+        "7",
+        "--out",
+        &out_text,
+    ]);
+    let s = summary(&out);
+    check_invariants(&s);
+    let tree = &s["trees"][0];
+    assert!(
+        f(tree, "translation_only_s") > 600.0,
+        "the tree hardly crossed the court; the test proves nothing: {tree}"
+    );
+}
+
+#[test]
+fn random_source_seeds_and_compare_side_by_side() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let run = |seed: &str, name: &str| {
+        let out = tmp.path().join(name);
+        let out_text = out.display().to_string();
+        sim_batch(&[
+            "run", "--days", "1", "--hours", "0.5", "--seed", seed, "--out", &out_text,
+        ]);
+        std::fs::read(out.join("summary.json")).expect("summary")
+    };
+    let (one, again, other) = (run("3", "one"), run("3", "again"), run("4", "other"));
+    assert_eq!(one, again, "same seed, same summary");
+    assert_ne!(one, other, "another seed, another walk");
+
+    let table = sim_batch(&[
+        "compare",
+        "--days",
+        "1",
+        "--hours",
+        "0.5",
+        "-a",
+        "speed-limit=8",
+        "-b",
+        "",
+    ]);
+    let header = table.lines().next().expect("header");
+    assert!(header.contains('A') && header.contains('B'), "{table}");
+    let parameters = table
+        .lines()
+        .find(|l| l.starts_with("parameters"))
+        .expect("parameters row");
+    assert!(
+        parameters.contains("speed-limit=8") && parameters.contains("site defaults"),
+        "{parameters}"
+    );
+    assert!(
+        parameters.contains('*'),
+        "differing rows are marked: {parameters}"
+    );
+}
+
+#[test]
+fn bad_flags_fail_with_a_message() {
+    let output = Command::new(bin("sim-batch"))
+        .args(["run", "--from", "2016-01-01", "--out", "/nonexistent/never"])
+        .output()
+        .expect("start sim-batch");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(stderr.contains("2016-01-01"), "{stderr}");
+}

@@ -1,0 +1,434 @@
+//! The operator dashboard in a real headless Chromium, against the simulated mesh as real processes:
+//! trajectory, sim, Granier replays, normaliser, is-up and ws-bridge on loopback.
+//!
+//! Needs Debian's `chromium` and `chromium-driver` (`apt-get install -y chromium chromium-driver`); the
+//! test fails, saying so, when they are missing. Screenshots go to `target/dashboard-screenshots/`.
+
+// The WebDriver client lives in the bridge crate (std + serde_json only) so no new dependency is needed.
+#[path = "../../services/ws-bridge/src/webdriver.rs"]
+#[allow(dead_code)]
+mod webdriver;
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+use transhumus_proto::site::Site;
+use transhumus_tests::{
+    bin_dir, bus_args, eventually, free_port, free_ports, test_bus, trajectory_args, wait_state,
+    Proc,
+};
+use webdriver::Session;
+
+const SPEED: &str = "20";
+const TOKEN: &str = "test-operator-token";
+
+fn tool(env: &str, default: &str) -> String {
+    let path = std::env::var(env).unwrap_or_else(|_| default.to_owned());
+    assert!(
+        Path::new(&path).exists(),
+        "{path} not found: the dashboard browser tests need Debian's chromium and chromedriver \
+         (`apt-get install -y chromium chromium-driver`), or set {env}"
+    );
+    path
+}
+
+fn with(mut args: Vec<String>, extra: &[&str]) -> Vec<String> {
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+fn screenshot_dir() -> PathBuf {
+    // target/debug -> target/dashboard-screenshots
+    let dir = bin_dir()
+        .parent()
+        .map(|t| t.join("dashboard-screenshots"))
+        .unwrap_or_else(|| PathBuf::from("dashboard-screenshots"));
+    std::fs::create_dir_all(&dir).expect("create the screenshot folder");
+    dir
+}
+
+fn bridge(pull: u16, publish: u16, port: u16) -> Proc {
+    Proc::start(
+        "ws-bridge",
+        &with(
+            bus_args(pull, publish),
+            &[
+                "--site",
+                "venice-2015",
+                "--listen",
+                &format!("127.0.0.1:{port}"),
+                "--token",
+                TOKEN,
+                "--stale",
+                "2",
+            ],
+        ),
+    )
+}
+
+/// Polls a page expression (a `return ...;` script) until it is truthy; its last value.
+fn wait_js(session: &Session, script: &str, timeout: Duration, what: &str) -> Value {
+    let mut last = Value::Null;
+    let found = eventually(timeout, || match session.execute(script, vec![]) {
+        Ok(v) => {
+            let truthy = !(v.is_null() || v == json!(false) || v == json!(0) || v == json!(""));
+            last = v.clone();
+            truthy.then_some(v)
+        }
+        Err(e) => {
+            last = json!(e.to_string());
+            None
+        }
+    });
+    found.unwrap_or_else(|| panic!("{what}: still not true after {timeout:?} (last value {last})"))
+}
+
+fn save_screenshot(session: &Session, name: &str) -> PathBuf {
+    let png = session.screenshot().expect("screenshot");
+    assert!(png.starts_with(b"\x89PNG"), "screenshot is not a PNG");
+    let path = screenshot_dir().join(name);
+    std::fs::write(&path, png).expect("write screenshot");
+    eprintln!("screenshot: {}", path.display());
+    path
+}
+
+/// A command sent from the page's origin on a fresh websocket, as a script could; the first reply.
+fn raw_command(session: &Session, command: Value) -> Value {
+    let script = r#"
+        const [command, done] = arguments;
+        const ws = new WebSocket(`ws://${location.host}/ws`);
+        ws.onopen = () => ws.send(JSON.stringify(command));
+        ws.onmessage = (e) => {
+            const m = JSON.parse(e.data);
+            if (m.type === "error" || m.type === "ack") { ws.close(); done(m); }
+        };
+        setTimeout(() => done(null), 8000);
+    "#;
+    session
+        .execute_async(script, vec![command])
+        .expect("raw websocket command")
+}
+
+#[test]
+fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
+    let chromium = tool("CHROMIUM", "/usr/bin/chromium");
+    let chromedriver = tool("CHROMEDRIVER", "/usr/bin/chromedriver");
+    let site = Site::load("venice-2015").expect("site");
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let mut trajectory = Proc::start(
+        "trajectory",
+        &trajectory_args(pull, publish, None, &["--speed", SPEED]),
+    );
+    let sim = Proc::start(
+        "sim",
+        &with(bus.clone(), &["--speed", SPEED, "--seed", "3"]),
+    );
+    let log = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../data/sapflow/hyytiala-2016-07-25_31.log")
+        .display()
+        .to_string();
+    let _granier: Vec<Proc> = [("2", "8h"), ("3", "56h"), ("4", "104h")]
+        .into_iter()
+        .map(|(host, offset)| {
+            let mut args = vec!["replay".to_owned()];
+            args.extend(bus.iter().cloned());
+            args.extend(
+                [
+                    "--host",
+                    host,
+                    "--log",
+                    &log,
+                    "--speed",
+                    "3000",
+                    "--loop",
+                    "--first-now",
+                    "--start-offset",
+                    offset,
+                ]
+                .map(String::from),
+            );
+            Proc::start("granier", &args)
+        })
+        .collect();
+    let _normaliser = Proc::start("normaliser", &with(bus.clone(), &["--period", "0.2"]));
+    let _is_up = Proc::start("is-up", &bus);
+    let web_port = free_port();
+    let mut ws_bridge = bridge(pull, publish, web_port);
+    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+
+    let driver_port = free_port();
+    let _driver = Proc {
+        child: std::process::Command::new(&chromedriver)
+            .arg(format!("--port={driver_port}"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {chromedriver}: {e}")),
+        name: "chromedriver".into(),
+    };
+    let driver: SocketAddr = format!("127.0.0.1:{driver_port}").parse().expect("addr");
+    eventually(Duration::from_secs(20), || {
+        webdriver::request(driver, "GET", "/status", None)
+            .ok()
+            .filter(|v| v["ready"] == json!(true))
+    })
+    .expect("chromedriver never became ready");
+    let profile = tempfile::tempdir().expect("profile dir");
+    let args: Vec<String> = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--disable-background-networking",
+        "--no-first-run",
+        "--disable-component-update",
+        "--disable-sync",
+        "--window-size=1366,900",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([format!("--user-data-dir={}", profile.path().display())])
+    .collect();
+    let session = Session::chromium(driver, &chromium, &args).expect("open a chromium session");
+    session
+        .goto(&format!("http://127.0.0.1:{web_port}/"))
+        .expect("open the dashboard");
+
+    // 1. Every AGV is drawn at the pose published on the bus.
+    wait_js(
+        &session,
+        "const m = window.dashboard && window.dashboard.model; \
+         return m && m.connection === 'connected' && Object.keys(m.agvs).length === 3 \
+           && Object.values(m.agvs).every(a => a.is_up);",
+        Duration::from_secs(30),
+        "the page shows three connected, up AGVs",
+    );
+    let snapshot =
+        wait_state(&sub, Duration::from_secs(5), |s| s.agvs.len() == 3).expect("bus state");
+    let drawn = session
+        .execute(
+            "return [...document.querySelectorAll('g.agv')].map(g => { \
+               const r = g.querySelector('.outline').getBoundingClientRect(); \
+               const x = +g.dataset.x, y = +g.dataset.y; \
+               const [sx, sy] = window.dashboard.toScreen(x, y); \
+               return {host: +g.dataset.host, x, y, cx: r.left + r.width / 2, cy: r.top + r.height / 2, sx, sy}; });",
+            vec![],
+        )
+        .expect("read the drawn AGVs");
+    let drawn = drawn.as_array().expect("array");
+    assert_eq!(drawn.len(), site.agvs.len(), "AGVs drawn: {drawn:?}");
+    for d in drawn {
+        let host = d["host"].as_u64().expect("host") as u32;
+        let bus_state = &snapshot.agvs[&host];
+        let (x, y) = (d["x"].as_f64().expect("x"), d["y"].as_f64().expect("y"));
+        let off = (x - bus_state.x).hypot(y - bus_state.y);
+        assert!(
+            off < 0.5,
+            "AGV {host} drawn at ({x}, {y}), bus says ({}, {})",
+            bus_state.x,
+            bus_state.y
+        );
+        // The octagon is drawn where the map puts that pose on screen (within a few pixels).
+        let px = (d["cx"].as_f64().unwrap_or(0.0) - d["sx"].as_f64().unwrap_or(1e9))
+            .hypot(d["cy"].as_f64().unwrap_or(0.0) - d["sy"].as_f64().unwrap_or(1e9));
+        assert!(
+            px < 6.0,
+            "AGV {host} outline is {px:.1} px from its pose on screen: {d}"
+        );
+    }
+
+    // 2. Without the token the controls are disabled, and a command is refused with nothing on the bus.
+    let stop3 = session
+        .find("#agv-3 button[data-field='stop']")
+        .expect("stop button");
+    assert!(
+        !session.enabled(&stop3).expect("enabled"),
+        "stop enabled without a token"
+    );
+    let reply = raw_command(
+        &session,
+        json!({"type": "command", "host": 2, "set": {"boost": true}}),
+    );
+    assert_eq!(reply["type"], "error", "{reply}");
+    assert!(
+        reply["message"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("token"),
+        "{reply}"
+    );
+    let reply = raw_command(
+        &session,
+        json!({"type": "command", "host": 2, "token": "guess", "set": {"boost": true}}),
+    );
+    assert_eq!(reply["message"], "wrong operator token", "{reply}");
+    let reply = raw_command(
+        &session,
+        json!({"type": "command", "host": 2, "token": TOKEN, "set": {"x": 100.0}}),
+    );
+    assert!(
+        reply["message"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("not an operator field"),
+        "{reply}"
+    );
+    let boosted = wait_state(&sub, Duration::from_millis(1500), |s| {
+        s.agvs[&2].boost || s.agvs[&2].x > 90.0
+    });
+    assert!(boosted.is_none(), "a refused command reached the bus");
+
+    // 3. The token is entered once; tapping stop sets `stop` on the bus.
+    session
+        .click(&session.find("#token-button").expect("token button"))
+        .expect("open token dialog");
+    let input = session.find("#token-input").expect("token input");
+    session.send_keys(&input, TOKEN).expect("type the token");
+    session
+        .click(&session.find("#token-save").expect("save"))
+        .expect("save token");
+    wait_js(
+        &session,
+        "return !document.querySelector(\"#agv-3 button[data-field='stop']\").disabled;",
+        Duration::from_secs(5),
+        "the stop button is enabled with the token",
+    );
+    assert_eq!(
+        session
+            .execute(
+                "return localStorage.getItem('transhumus.operatorToken');",
+                vec![]
+            )
+            .expect("ls"),
+        json!(TOKEN)
+    );
+    session.click(&stop3).expect("tap stop");
+    wait_state(&sub, Duration::from_secs(5), |s| s.agvs[&3].stop)
+        .expect("stop never reached the bus");
+    wait_js(
+        &session,
+        "return document.querySelector(\"#agv-3 button[data-field='stop']\").getAttribute('aria-pressed') === 'true';",
+        Duration::from_secs(5),
+        "the stop button shows the stop",
+    );
+
+    // 4. A tap on the map (with a confirmation) sets the selected AGV's destination.
+    session
+        .click(&session.find("#agv-2 .select").expect("select 2"))
+        .expect("select AGV 2");
+    let agv2 = site.agv(2).expect("AGV 2");
+    let target = [agv2.start[0] + 2.0, agv2.start[1] + 1.0];
+    assert!(site
+        .zone_of(agv2)
+        .polygon
+        .contains(transhumus_proto::geometry::pt(target[0], target[1])));
+    let screen = session
+        .execute(
+            "return window.dashboard.toScreen(arguments[0], arguments[1]);",
+            vec![json!(target[0]), json!(target[1])],
+        )
+        .expect("to screen");
+    let (sx, sy) = (
+        screen[0].as_f64().expect("sx"),
+        screen[1].as_f64().expect("sy"),
+    );
+    session.tap_at(sx, sy, "mouse").expect("tap the map");
+    wait_js(
+        &session,
+        "return document.querySelector('#confirm').open;",
+        Duration::from_secs(3),
+        "the confirmation opens",
+    );
+    save_screenshot(&session, "dashboard-confirm.png");
+    session
+        .click(&session.find("#confirm-ok").expect("confirm"))
+        .expect("confirm");
+    let moved = wait_state(&sub, Duration::from_secs(5), |s| {
+        let d = s.agvs[&2].destination;
+        (d[0] - target[0]).hypot(d[1] - target[1]) < 0.3
+    });
+    assert!(
+        moved.is_some(),
+        "the destination tapped never reached the bus"
+    );
+
+    // Let traces and the sap-flow charts fill a little, then keep a picture of the page.
+    std::thread::sleep(Duration::from_secs(4));
+    let shot = save_screenshot(&session, "dashboard.png");
+    assert!(std::fs::metadata(&shot).map(|m| m.len()).unwrap_or(0) > 10_000);
+
+    // 5. The fail-safe stop: a trajectory restarted without its state gets the held stop back. A field
+    // only the old trajectory knows tells its states from the new one's.
+    let pusher = test_bus(pull, publish).pusher().expect("pusher");
+    pusher
+        .send(2, &transhumus_proto::Patch::new().with("old_trajectory", true))
+        .expect("mark");
+    wait_state(&sub, Duration::from_secs(5), |s| s.agvs[&2].extra.contains_key("old_trajectory"))
+        .expect("marker on the bus");
+    trajectory.signal("KILL");
+    let _ = trajectory.wait_exit(Duration::from_secs(5));
+    let restarted = Instant::now();
+    let _trajectory2 = Proc::start(
+        "trajectory",
+        &trajectory_args(pull, publish, None, &["--speed", SPEED]),
+    );
+    let fresh = |s: &transhumus_proto::Snapshot| {
+        s.agvs.get(&2).is_some_and(|a| !a.extra.contains_key("old_trajectory"))
+    };
+    wait_state(&sub, Duration::from_secs(10), fresh).expect("the restarted trajectory publishes");
+    let held = wait_state(&sub, Duration::from_secs(5), |s| {
+        fresh(s) && s.agvs.get(&3).is_some_and(|a| a.stop) && s.agvs.get(&4).is_some_and(|a| !a.stop)
+    });
+    assert!(held.is_some(), "the held stop was not pushed again to the restarted trajectory");
+    eprintln!("held stop back on the bus {:?} after the trajectory restart", restarted.elapsed());
+
+    // 6. After the bridge restarts, the page reconnects by itself and the stop is still held.
+    drop(ws_bridge);
+    wait_js(
+        &session,
+        "return window.dashboard.model.connection !== 'connected';",
+        Duration::from_secs(5),
+        "the page notices the bridge is gone",
+    );
+    assert!(
+        session
+            .execute(
+                "return document.querySelector('#stop-all').disabled;",
+                vec![]
+            )
+            .expect("stop-all")
+            == json!(true),
+        "controls stay enabled while disconnected"
+    );
+    ws_bridge = bridge(pull, publish, web_port);
+    wait_js(
+        &session,
+        "return window.dashboard.model.connection === 'connected';",
+        Duration::from_secs(30),
+        "the page reconnects to the restarted bridge",
+    );
+    wait_js(
+        &session,
+        "return window.dashboard.model.held.includes(3);",
+        Duration::from_secs(30),
+        "the page reconnects and the restarted bridge holds the stop found on the bus",
+    );
+
+    // 7. Killing the simulator (the AGVs) raises an alert that stays until acknowledged.
+    drop(sim);
+    let alert = wait_js(
+        &session,
+        "const a = document.querySelector('#alerts .alert[data-kind=\"not_up\"]'); return a && a.textContent;",
+        Duration::from_secs(15),
+        "an alert appears when the AGVs stop reporting",
+    );
+    assert!(
+        alert.as_str().unwrap_or_default().contains("not seen"),
+        "{alert}"
+    );
+    save_screenshot(&session, "dashboard-alert.png");
+    drop(ws_bridge);
+}
