@@ -331,16 +331,23 @@ impl Bitmap {
         }
     }
 
-    /// True when the robot footprint at `q` covers no obstacle pixel centre and lies inside
-    /// the grid. Uses the distance field to decide most cases without scanning pixels.
+    /// True when the robot footprint at `q`, grown by a 2 mm planning margin, covers no
+    /// obstacle pixel centre and lies inside the grid.
     pub fn footprint_free(&self, q: &Pose, robot: &RobotConfig) -> bool {
+        self.footprint_free_with_margin(q, robot, 0.002)
+    }
+
+    /// True when the robot footprint at `q`, grown by `margin` metres on every side, covers
+    /// no obstacle pixel centre and lies inside the grid. Uses the distance field to decide
+    /// most cases without scanning pixels.
+    pub fn footprint_free_with_margin(&self, q: &Pose, robot: &RobotConfig, margin: f64) -> bool {
         let Some((ci, cj)) = self.world_to_pixel(&q.point()) else {
             return false;
         };
         let c = self.clearance[self.idx(ci, cj)] as f64;
         let slack = self.res * std::f64::consts::FRAC_1_SQRT_2;
-        let half_w = robot.width / 2.0;
-        let half_l = robot.length / 2.0;
+        let half_w = robot.width / 2.0 + margin;
+        let half_l = robot.length / 2.0 + margin;
         let circum = half_w.hypot(half_l);
         if c - slack > circum {
             return true;

@@ -239,7 +239,8 @@ mod tests {
         assert_eq!(cells[0], cells[2]);
         assert_eq!(cells[3], cells[5]);
         assert_ne!(cells[3], cells[4]);
-        assert_ne!(cells[0], cells[12]);
+        assert_ne!(cells[0], cells[9]);
+        assert_eq!(cells[9], cells[10]);
         // A sharp change of extent also starts a cell.
         let lanes = vec![lane(0.0, 0.0, 10.0), lane(1.0, 0.0, 10.0), lane(2.0, 0.0, 3.0), lane(3.0, 0.0, 3.0)];
         let cells = group_cells(&lanes, 0.0, 1.0);

@@ -182,7 +182,27 @@ pub fn piece_samples(piece: &Piece, step: f64) -> Vec<(Pose, bool)> {
             let mut acc = 0.0;
             for w in l.poses.windows(2) {
                 let d = w[0].point().dist(&w[1].point());
-                if acc + d > step + 1e-9 {
+                if d > step {
+                    // Sparse lane poses (coarse maps): interpolate along the chord.
+                    if out.last().map(|o| o.0 != w[0]).unwrap_or(true) {
+                        out.push((w[0], false));
+                    }
+                    let n = (d / step).ceil() as usize;
+                    let dth = crate::geom::wrap_angle(w[1].theta - w[0].theta);
+                    for k in 1..n {
+                        let t = k as f64 / n as f64;
+                        out.push((
+                            Pose::new(
+                                w[0].x + t * (w[1].x - w[0].x),
+                                w[0].y + t * (w[1].y - w[0].y),
+                                crate::geom::wrap_angle(w[0].theta + t * dth),
+                            ),
+                            false,
+                        ));
+                    }
+                    out.push((w[1], false));
+                    acc = 0.0;
+                } else if acc + d > step + 1e-9 {
                     // Keep the previous pose so spacing stays under `step`.
                     if out.last().map(|o| o.0 != w[0]).unwrap_or(true) {
                         out.push((w[0], false));

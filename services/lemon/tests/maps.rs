@@ -1,0 +1,134 @@
+//! End-to-end planning on the shared maps and on a Fields2Cover-style rectangle.
+
+use std::path::PathBuf;
+use transhumus_lemon::bitmap::{Bitmap, REACHABLE};
+use transhumus_lemon::geom::{Point, Pose};
+use transhumus_lemon::output::PlanDocument;
+use transhumus_lemon::robot::RobotConfig;
+use transhumus_lemon::{build_bitmap, input, plan, MapSource, Plan, PlanRequest};
+
+fn maps_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/maps")
+}
+
+fn read_map(name: &str) -> Option<String> {
+    let p = maps_dir().join(name);
+    match std::fs::read_to_string(&p) {
+        Ok(t) => Some(t),
+        Err(_) => {
+            println!("skipping: shared map {} is absent", p.display());
+            None
+        }
+    }
+}
+
+/// Every path sample is collision-free, samples are at most 5 cm apart, and the document
+/// serialises.
+fn check_path(plan: &Plan) -> PlanDocument {
+    let doc = PlanDocument::new(plan, None);
+    assert!(!doc.path.is_empty());
+    for w in doc.path.windows(2) {
+        let d = (w[0].0 - w[1].0).hypot(w[0].1 - w[1].1);
+        assert!(d <= 0.05 + 2e-4, "samples {d} m apart");
+    }
+    for (k, s) in doc.path.iter().enumerate().step_by(3) {
+        let q = Pose::new(s.0, s.1, s.2);
+        assert!(plan.bitmap.footprint_free_with_margin(&q, &plan.robot, 0.0), "sample {k} {q:?} collides");
+    }
+    let json = serde_json::to_string(&doc).unwrap();
+    assert!(json.contains("\"path\""));
+    doc
+}
+
+#[test]
+fn room_pillars_is_covered() {
+    let Some(text) = read_map("room_pillars.points.txt") else { return };
+    let pts = input::parse_points(&text).unwrap();
+    let bm = build_bitmap(&MapSource::Points { points: pts, resolution: 0.05 }, &[]).unwrap();
+    let req = PlanRequest { pillar_radii: vec![0.3], start: Some(Pose::new(3.0, 3.0, 0.0)), ..Default::default() };
+    let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
+    let doc = check_path(&plan);
+    let m = &doc.metrics;
+    println!("room_pillars: {m:?}");
+    assert!(m.coverage >= 0.95, "coverage {}", m.coverage);
+    assert_eq!(m.dropped_lanes, 0);
+    assert_eq!(m.circles_found, 2, "two pillars of radius 0.3 m");
+    assert!(m.pillar_lanes >= 2);
+    // The reachable area is close to the map's free area (241 m² in maps.csv; the point
+    // cloud marks only wall surfaces, so a little more is free here).
+    assert!(m.reachable_area_m2 > 230.0 && m.reachable_area_m2 < 260.0, "{}", m.reachable_area_m2);
+}
+
+/// Obstacle rows of a floor plan, downsampled by `f` (a block is an obstacle if any of its
+/// pixels is).
+fn downsample(rows: &[Vec<bool>], f: usize) -> Vec<Vec<bool>> {
+    let h = rows.len() / f;
+    let w = rows[0].len() / f;
+    (0..h).map(|j| (0..w).map(|i| (0..f).any(|dj| (0..f).any(|di| rows[j * f + dj][i * f + di]))).collect()).collect()
+}
+
+#[test]
+fn big_nonconvex_reaches_the_other_half() {
+    let p = maps_dir().join("big_nonconvex.png");
+    let Ok(bytes) = std::fs::read(&p) else {
+        println!("skipping: shared map {} is absent", p.display());
+        return;
+    };
+    // Downsampled to 0.2 m per pixel to keep the debug-build test short; the full-size map
+    // is exercised by the benchmark.
+    let rows = downsample(&input::decode_floor_plan(&bytes).unwrap(), 4);
+    let bm = build_bitmap(&MapSource::Occupancy { rows, scale: 0.2 }, &[]).unwrap();
+    let req = PlanRequest { start: Some(Pose::new(20.0, 20.0, 0.0)), ..Default::default() };
+    let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
+    let doc = check_path(&plan);
+    println!("big_nonconvex (0.2 m/px): {:?}", doc.metrics);
+    // The wall is at x = 100 m: the path must clean the right half too.
+    let right = doc.path.iter().filter(|s| s.0 > 105.0).count();
+    assert!(right > doc.path.len() / 3, "only {right} of {} samples in the right half", doc.path.len());
+    assert!(doc.metrics.coverage >= 0.95, "coverage {}", doc.metrics.coverage);
+    assert_eq!(doc.metrics.dropped_lanes, 0);
+}
+
+fn rectangle_points(w: f64, h: f64) -> Vec<Point> {
+    let mut pts = Vec::new();
+    let n = (w / 0.02) as usize;
+    for k in 0..=n {
+        pts.push(Point::new(k as f64 * 0.02, 0.0));
+        pts.push(Point::new(k as f64 * 0.02, h));
+    }
+    let n = (h / 0.02) as usize;
+    for k in 0..=n {
+        pts.push(Point::new(0.0, k as f64 * 0.02));
+        pts.push(Point::new(w, k as f64 * 0.02));
+    }
+    pts
+}
+
+/// Fields2Cover 2.1.0 (README of the shared data): 50 m x 30 m, width 0.8 m, radius 0.5 m:
+/// 31 lanes, 1475.4 m with Dubins turns, coverage 0.988 counting three 0.8 m headland rings
+/// that its path length does not include (driving them adds about 451 m).
+#[test]
+fn fields2cover_rectangle_comparison() {
+    let robot = RobotConfig {
+        width: 0.8,
+        length: 1.0,
+        turning_radius: 0.5,
+        main_brush_width: 0.8,
+        side_brush_reach: 0.1,
+        ..Default::default()
+    };
+    let bm: Bitmap = build_bitmap(&MapSource::Points { points: rectangle_points(50.0, 30.0), resolution: 0.05 }, &[]).unwrap();
+    let req = PlanRequest { robot, start: Some(Pose::new(25.0, 15.0, 0.0)), ..Default::default() };
+    let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
+    let doc = check_path(&plan);
+    let m = &doc.metrics;
+    println!("fields2cover rectangle: {m:?}");
+    let reach = plan.bitmap.count(REACHABLE) as f64 * 0.0025;
+    assert!((reach - 1500.0).abs() < 10.0, "reachable {reach}");
+    assert!(m.coverage >= 0.988, "coverage {} below Fields2Cover's 0.988", m.coverage);
+    // Lanes run along the long side.
+    assert!(m.surface_lanes >= 31 && m.surface_lanes <= 42, "{} surface lanes", m.surface_lanes);
+    // Full-coverage driving distance of Fields2Cover: 1475.4 m + rings (about 451 m).
+    let f2c_full = 1475.4 + 451.2;
+    assert!(m.path_length_m < 1.15 * f2c_full, "path {} m", m.path_length_m);
+}
