@@ -1,0 +1,1 @@
+//! transhumus-agv-driver (under construction).

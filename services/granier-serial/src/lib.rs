@@ -1,0 +1,1 @@
+//! transhumus-granier-serial (under construction).

@@ -1,0 +1,1 @@
+//! transhumus-uwb (under construction).

@@ -1,0 +1,1 @@
+//! transhumus-agv-emulator (under construction).

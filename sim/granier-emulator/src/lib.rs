@@ -1,0 +1,1 @@
+//! transhumus-granier-emulator (under construction).

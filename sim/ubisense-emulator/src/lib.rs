@@ -1,0 +1,1 @@
+//! transhumus-ubisense-emulator (under construction).
