@@ -12,8 +12,11 @@ export function drawSapflow(canvas, points, hours, now) {
   ctx.setTransform(dpr, 0, 0, dpr, 0, 0);
   ctx.clearRect(0, 0, w, h);
   ctx.font = "11px system-ui, sans-serif";
-  const t1 = now, t0 = now - Math.max(hours, 0.01) * 3600;
+  const t1 = now;
+  let t0 = now - Math.max(hours, 0.01) * 3600;
   const visible = points.filter((p) => p[0] >= t0);
+  // A young history fills the width instead of hugging the right edge.
+  if (visible.length) t0 = Math.min(visible[0][0], t1 - 60);
   ctx.fillStyle = "#6b6f68";
   if (visible.length < 2) {
     ctx.fillText("sap flow: waiting for data", 8, h / 2);

@@ -364,10 +364,15 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     // only the old trajectory knows tells its states from the new one's.
     let pusher = test_bus(pull, publish).pusher().expect("pusher");
     pusher
-        .send(2, &transhumus_proto::Patch::new().with("old_trajectory", true))
+        .send(
+            2,
+            &transhumus_proto::Patch::new().with("old_trajectory", true),
+        )
         .expect("mark");
-    wait_state(&sub, Duration::from_secs(5), |s| s.agvs[&2].extra.contains_key("old_trajectory"))
-        .expect("marker on the bus");
+    wait_state(&sub, Duration::from_secs(5), |s| {
+        s.agvs[&2].extra.contains_key("old_trajectory")
+    })
+    .expect("marker on the bus");
     trajectory.signal("KILL");
     let _ = trajectory.wait_exit(Duration::from_secs(5));
     let restarted = Instant::now();
@@ -376,14 +381,24 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
         &trajectory_args(pull, publish, None, &["--speed", SPEED]),
     );
     let fresh = |s: &transhumus_proto::Snapshot| {
-        s.agvs.get(&2).is_some_and(|a| !a.extra.contains_key("old_trajectory"))
+        s.agvs
+            .get(&2)
+            .is_some_and(|a| !a.extra.contains_key("old_trajectory"))
     };
     wait_state(&sub, Duration::from_secs(10), fresh).expect("the restarted trajectory publishes");
     let held = wait_state(&sub, Duration::from_secs(5), |s| {
-        fresh(s) && s.agvs.get(&3).is_some_and(|a| a.stop) && s.agvs.get(&4).is_some_and(|a| !a.stop)
+        fresh(s)
+            && s.agvs.get(&3).is_some_and(|a| a.stop)
+            && s.agvs.get(&4).is_some_and(|a| !a.stop)
     });
-    assert!(held.is_some(), "the held stop was not pushed again to the restarted trajectory");
-    eprintln!("held stop back on the bus {:?} after the trajectory restart", restarted.elapsed());
+    assert!(
+        held.is_some(),
+        "the held stop was not pushed again to the restarted trajectory"
+    );
+    eprintln!(
+        "held stop back on the bus {:?} after the trajectory restart",
+        restarted.elapsed()
+    );
 
     // 6. After the bridge restarts, the page reconnects by itself and the stop is still held.
     drop(ws_bridge);

@@ -72,22 +72,12 @@ pub fn request(
     );
     stream.write_all(head.as_bytes())?;
     stream.write_all(body.as_bytes())?;
-    let mut raw = Vec::new();
-    stream.read_to_end(&mut raw)?;
-    let split = raw
-        .windows(4)
-        .position(|w| w == b"\r\n\r\n")
-        .ok_or_else(|| WebDriverError::Protocol("no end of headers".into()))?;
-    let headers = String::from_utf8_lossy(&raw[..split]).to_ascii_lowercase();
+    let (headers, payload) = read_response(&mut stream)?;
     let status: u16 = headers
         .split_whitespace()
         .nth(1)
         .and_then(|s| s.parse().ok())
         .ok_or_else(|| WebDriverError::Protocol("no status line".into()))?;
-    let mut payload = raw[split + 4..].to_vec();
-    if headers.contains("transfer-encoding: chunked") {
-        payload = dechunk(&payload)?;
-    }
     let answer: Value = serde_json::from_slice(&payload).map_err(|e| {
         WebDriverError::Protocol(format!(
             "answer is not JSON ({e}): {}",
@@ -103,6 +93,53 @@ pub fn request(
         });
     }
     Ok(value)
+}
+
+/// Reads one response: lower-cased headers and the body (by Content-Length, chunks, or to the end;
+/// chromedriver keeps the connection open whatever `Connection: close` says).
+fn read_response(stream: &mut TcpStream) -> Result<(String, Vec<u8>), WebDriverError> {
+    let mut raw = Vec::new();
+    let mut buf = [0u8; 16384];
+    let split = loop {
+        if let Some(i) = raw.windows(4).position(|w| w == b"\r\n\r\n") {
+            break i;
+        }
+        let n = stream.read(&mut buf)?;
+        if n == 0 {
+            return Err(WebDriverError::Protocol(
+                "connection closed before the headers".into(),
+            ));
+        }
+        raw.extend_from_slice(&buf[..n]);
+    };
+    let headers = String::from_utf8_lossy(&raw[..split]).to_ascii_lowercase();
+    let mut body = raw[split + 4..].to_vec();
+    let length = headers
+        .lines()
+        .find_map(|l| l.strip_prefix("content-length:"))
+        .and_then(|v| v.trim().parse::<usize>().ok());
+    if let Some(length) = length {
+        while body.len() < length {
+            let n = stream.read(&mut buf)?;
+            if n == 0 {
+                break;
+            }
+            body.extend_from_slice(&buf[..n]);
+        }
+        body.truncate(length);
+    } else if headers.contains("transfer-encoding: chunked") {
+        while !body.ends_with(b"0\r\n\r\n") {
+            let n = stream.read(&mut buf)?;
+            if n == 0 {
+                break;
+            }
+            body.extend_from_slice(&buf[..n]);
+        }
+        body = dechunk(&body)?;
+    } else {
+        stream.read_to_end(&mut body)?;
+    }
+    Ok((headers, body))
 }
 
 fn dechunk(mut data: &[u8]) -> Result<Vec<u8>, WebDriverError> {
