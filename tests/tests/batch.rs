@@ -115,7 +115,7 @@ fn a_short_venice_exhibition_holds_the_invariants_and_reruns_identically() {
             "--days".into(),
             "3".into(),
             "--hours".into(),
-            "2".into(),
+            "1.5".into(),
             "--log".into(),
             log.display().to_string(),
             "--alert-after".into(),
@@ -142,7 +142,7 @@ fn a_short_venice_exhibition_holds_the_invariants_and_reruns_identically() {
     assert_eq!(s["from"], "2015-05-05");
     // 5, 6 and 7 May 2015: Tuesday to Thursday.
     assert_eq!(s["to"], "2015-05-07");
-    assert_eq!(f(&s, "simulated_s"), 3.0 * 7_200.0);
+    assert_eq!(f(&s, "simulated_s"), 3.0 * 5_400.0);
     assert_eq!(s["trees"].as_array().map(Vec::len), Some(3));
     for zone in s["zones"].as_array().expect("zones") {
         let per_day = zone["visited_per_day"].as_array().expect("per day");
