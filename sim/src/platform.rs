@@ -187,6 +187,29 @@ impl Platform {
             &motion.slew,
             dt,
         );
+        self.actuate(&ordered, motion, dt);
+        self.status = AgvStatus::of(command);
+    }
+
+    /// Runs the platform for `dt` simulated seconds under raw turret orders, as an AGV controller receiving
+    /// them over its own protocol executes them (no trajectory targets, no flags: the orders are final).
+    ///
+    /// Same sub-stepping and mechanical limits as [`Platform::advance`]; `status` is left untouched.
+    pub fn advance_orders(&mut self, ordered: &TurretOrders, motion: &Motion, dt: f64) {
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
+        let h = dt / n;
+        for _ in 0..n as u64 {
+            self.actuate(ordered, motion, h);
+        }
+    }
+
+    /// Moves the turrets and the wheels toward `ordered` within their mechanical limits, then moves the
+    /// tub by the mean twist over the step.
+    fn actuate(&mut self, ordered: &TurretOrders, motion: &Motion, dt: f64) {
+        let measured = self.measured_orientation();
         let before = self.twist();
         let max_turn = motion.slew.max * dt;
         let max_change = motion.traction_accel * dt;
@@ -208,9 +231,8 @@ impl Platform {
         self.reversed = ordered.reversed;
         self.ordered = TurretOrders {
             orientation: ordered.orientation.map(wrap_2pi),
-            ..ordered
+            ..*ordered
         };
-        self.status = AgvStatus::of(command);
     }
 }
 
@@ -425,6 +447,23 @@ mod tests {
         assert_eq!(p.reversed, [true; 3]);
         assert!(p.orientation.iter().all(|a| a.abs() < 1e-9));
         assert!(p.twist().vx < -0.015);
+    }
+
+    #[test]
+    fn raw_orders_drive_the_wheels_including_negative_traction() {
+        let site = venice();
+        let mut p = platform(&site);
+        let ordered = TurretOrders {
+            speed: [-10.0; 3],
+            orientation: [0.0; 3],
+            reversed: [true; 3],
+        };
+        for _ in 0..100 {
+            p.advance_orders(&ordered, &site.motion, 0.1);
+        }
+        assert!(p.speed.iter().all(|s| (s + 10.0).abs() < 1e-9));
+        assert!(p.twist().vx < -0.009, "{:?}", p.twist());
+        assert_eq!(p.reversed, [true; 3]);
     }
 
     #[test]
