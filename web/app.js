@@ -326,8 +326,8 @@ function evaluateAlerts(m, dash) {
     const f = (model.frozen[h] ||= { x: s.x, y: s.y, since: performance.now() });
     const driving = s.vm.some((v) => Math.abs(v) > 1);
     if (Math.hypot(s.x - f.x, s.y - f.y) > 1e-4 || !driving) model.frozen[h] = { x: s.x, y: s.y, since: performance.now() };
-    else if (s.is_up && performance.now() - f.since > dash.stale_after * 1000)
-      conditions.push([h, "localisation", `AGV ${h} localisation lost: pose frozen while driving`]);
+    else if (s.is_up && performance.now() - f.since > Math.max(10, 3 * dash.stale_after) * 1000)
+      conditions.push([h, "localisation", `AGV ${h} pose frozen while its wheels turn (localisation lost, or stuck)`]);
   }
   const nowActive = new Set();
   for (const [host, kind, text] of conditions) {

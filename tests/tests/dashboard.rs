@@ -445,5 +445,9 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
         "{alert}"
     );
     save_screenshot(&session, "dashboard-alert.png");
+    // The same page on a tablet held upright.
+    session.set_window_size(800, 1280).expect("portrait window");
+    std::thread::sleep(Duration::from_millis(500));
+    save_screenshot(&session, "dashboard-portrait.png");
     drop(ws_bridge);
 }

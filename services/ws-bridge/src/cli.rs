@@ -47,8 +47,8 @@ pub struct Cli {
     /// A tree waiting longer than this raises a deadlock alert, seconds.
     #[arg(long, env = "TRANSHUMUS_DASHBOARD_DEADLOCK_WAIT", default_value_t = DEFAULT_DEADLOCK_WAIT, value_parser = parse_positive)]
     pub deadlock_wait: f64,
-    /// Data older than this is greyed out, and a pose frozen this long while moving raises
-    /// "localisation lost", seconds.
+    /// Data older than this is greyed out, seconds (a pose frozen for 3× this, at least 10 s, while the
+    /// wheels turn raises "localisation lost").
     #[arg(long, env = "TRANSHUMUS_DASHBOARD_STALE", default_value_t = DEFAULT_STALE_AFTER, value_parser = parse_positive)]
     pub stale: f64,
     /// Serve the page from this folder instead of the copy compiled in (for editing web/ live).
