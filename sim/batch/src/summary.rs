@@ -433,3 +433,79 @@ pub fn side_by_side(a: &Summary, b: &Summary) -> String {
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calendar::Calendar;
+    use crate::exhibition::RunConfig;
+    use crate::metrics::OperatorAlert;
+    use crate::sapflow::{RandomProbes, SapflowSource};
+    use transhumus_granier::ProbeRange;
+    use transhumus_proto::site::Site;
+    use transhumus_trajectory::Strategy;
+
+    /// Two opening days of six minutes on Venice, random probes.
+    fn tiny(overrides: Overrides) -> Summary {
+        let mut site = Site::load("venice-2015").expect("site");
+        overrides.apply(&mut site);
+        let calendar = Calendar::venice_2015().with_hours(0.1).expect("hours");
+        let config = RunConfig {
+            days: calendar.days(Some(2)),
+            seconds_open: calendar.seconds_open,
+            site,
+            overrides,
+            dt: 1.0,
+            seed: 5,
+            strategy: Strategy::Sapflow,
+            alert: OperatorAlert { after: 600.0 },
+            trace_step: 0.05,
+        };
+        let range = ProbeRange::new(0.0, 5.0).expect("range");
+        let source = SapflowSource::Random(RandomProbes::new(3, range, 5));
+        let mut run = Exhibition::new(config, source).expect("run");
+        assert_eq!(run.total_ticks(), 720);
+        run.run();
+        Summary::of(&run)
+    }
+
+    #[test]
+    fn a_tiny_run_is_summarised_deterministically() {
+        let s = tiny(Overrides::default());
+        assert_eq!((s.days, s.steps, s.simulated_s), (2, 720, 720.0));
+        assert_eq!(
+            (s.from.as_str(), s.to.as_str()),
+            ("2015-05-05", "2015-05-06")
+        );
+        assert_eq!(s.trees.len(), 3);
+        assert!(s.trees.iter().all(|t| t.distance_m > 0.5), "{:?}", s.trees);
+        assert_eq!(s.zones.len(), 2);
+        assert!(s.zones.iter().all(|z| z.visited_per_day.len() == 2));
+        assert_eq!(s.pairs.len(), 1, "only the esplanade has two trees");
+        assert_eq!(s.rejected_patches, 0);
+        assert!(s.invariants.all(), "{:?}", s.invariants);
+        assert_eq!(s.to_json(), tiny(Overrides::default()).to_json());
+        assert!(s.table().contains("invariant: separation"));
+    }
+
+    #[test]
+    fn compare_marks_the_rows_that_differ() {
+        let slow = Overrides {
+            speed_limit: Some(8.0),
+            ..Overrides::default()
+        };
+        let (a, b) = (tiny(slow), tiny(Overrides::default()));
+        assert!(a.trees[0].distance_m < b.trees[0].distance_m);
+        let table = side_by_side(&a, &b);
+        let row = |label: &str| {
+            table
+                .lines()
+                .find(|l| l.starts_with(label))
+                .unwrap_or_else(|| panic!("{label} in {table}"))
+                .to_owned()
+        };
+        assert!(row("parameters").contains('*'));
+        assert!(row("site ").contains("venice-2015"));
+        assert!(!row("site ").contains('*'));
+    }
+}

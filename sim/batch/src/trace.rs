@@ -4,7 +4,7 @@ use transhumus_proto::geometry::{pt, Point};
 
 /// Most points a trace keeps; past this the step doubles and the trace is thinned, so a whole season
 /// stays a few megabytes whatever its length.
-pub const MAX_POINTS: usize = 200_000;
+pub const MAX_POINTS: usize = 50_000;
 
 /// A polyline of one moving point (a trunk or a wheel).
 #[derive(Debug, Clone, PartialEq)]
