@@ -22,6 +22,17 @@ use transhumus_proto::site::Site;
 pub const EMBEDDED_SAPFLOW_LOG: &str =
     include_str!("../../../data/sapflow/hyytiala-2016-07-25_31.log");
 
+/// The packages whose binaries the simulated mesh runs (built by `cargo run -p transhumus`).
+pub const MESH_PACKAGES: &[&str] = &[
+    "transhumus-trajectory",
+    "transhumus-sim",
+    "transhumus-granier",
+    "transhumus-normaliser",
+    "transhumus-is-up",
+    "transhumus-tools",
+    "transhumus-ws-bridge",
+];
+
 /// One process to run.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ChildSpec {
@@ -56,6 +67,8 @@ pub struct MeshConfig {
     pub sapflow_log: PathBuf,
     /// Dashboard address (`ws-bridge --listen`), when the bridge is part of the mesh.
     pub dashboard: Option<String>,
+    /// Operator token the dashboard requires for commands.
+    pub operator_token: String,
 }
 
 /// Recorded hours between two replayed trees' start offsets, so each tree lives a different day.
@@ -150,6 +163,19 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
         });
     }
     children
+}
+
+/// A fresh operator token for a demo run: eight lower-case letters and digits from the system's random
+/// source (easy to type on a tablet).
+pub fn random_token() -> std::io::Result<String> {
+    use std::io::Read;
+    const ALPHABET: &[u8] = b"abcdefghijkmnpqrstuvwxyz23456789";
+    let mut bytes = [0u8; 8];
+    std::fs::File::open("/dev/urandom")?.read_exact(&mut bytes)?;
+    Ok(bytes
+        .iter()
+        .map(|b| ALPHABET[*b as usize % ALPHABET.len()] as char)
+        .collect())
 }
 
 /// Restart delays: 0.5 s after the first exit, doubling up to 30 s; reset once a child ran for a minute.
@@ -339,6 +365,7 @@ mod tests {
             state_file: "run/state.json".into(),
             sapflow_log: "run/sapflow.log".into(),
             dashboard: None,
+            operator_token: "secret".into(),
         }
     }
 
@@ -390,6 +417,17 @@ mod tests {
                 .name,
             "ws-bridge"
         );
+    }
+
+    #[test]
+    fn tokens_are_typeable_and_differ() {
+        let a = random_token().expect("token");
+        let b = random_token().expect("token");
+        assert_eq!(a.len(), 8);
+        assert!(a
+            .chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit()));
+        assert_ne!(a, b);
     }
 
     #[test]

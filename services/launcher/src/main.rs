@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use transhumus::{bin_dir, plan, supervise, MeshConfig, EMBEDDED_SAPFLOW_LOG};
+use transhumus::{bin_dir, plan, random_token, supervise, MeshConfig, EMBEDDED_SAPFLOW_LOG};
 use transhumus_bus::{exit, init_tracing, LogFormat, Shutdown};
 use transhumus_proto::site::Site;
 
@@ -37,6 +37,10 @@ struct Args {
     /// Dashboard address (ws-bridge), used when the ws-bridge binary is present.
     #[arg(long, default_value = "127.0.0.1:8080")]
     dashboard: String,
+    /// Operator token the dashboard asks for before accepting commands (default: a fresh random one,
+    /// printed at start).
+    #[arg(long, env = "TRANSHUMUS_OPERATOR_TOKEN")]
+    operator_token: Option<String>,
     /// Folder for the state file and the replayed log.
     #[arg(long, default_value = "transhumus-run")]
     run_dir: PathBuf,
@@ -71,7 +75,10 @@ fn build_siblings(dir: &std::path::Path) -> anyhow::Result<()> {
     };
     let release = dir.ends_with("release");
     let mut cmd = Command::new(cargo);
-    cmd.args(["build", "--workspace", "--bins"]);
+    cmd.args(["build", "--bins"]);
+    for package in transhumus::MESH_PACKAGES {
+        cmd.args(["-p", package]);
+    }
     if release {
         cmd.arg("--release");
     }
@@ -113,6 +120,15 @@ fn launch(args: Args) -> Result<(), (u8, anyhow::Error)> {
         .join("ws-bridge")
         .exists()
         .then(|| args.dashboard.clone());
+    let operator_token = match args.operator_token.clone() {
+        Some(token) => token,
+        None => random_token().map_err(|e| {
+            (
+                exit::FAILURE,
+                anyhow::Error::from(e).context("draw an operator token"),
+            )
+        })?,
+    };
     let config = MeshConfig {
         site: args.site.clone(),
         speed: args.speed,
@@ -128,6 +144,7 @@ fn launch(args: Args) -> Result<(), (u8, anyhow::Error)> {
         state_file: args.run_dir.join(format!("{}.state.json", site.name)),
         sapflow_log,
         dashboard: dashboard.clone(),
+        operator_token: operator_token.clone(),
     };
     let children = plan(&config, &site);
     let shutdown = Shutdown::install().map_err(|e| (exit::FAILURE, e.into()))?;
@@ -140,7 +157,7 @@ fn launch(args: Args) -> Result<(), (u8, anyhow::Error)> {
         config.main, args.pull_port, config.main, args.pub_port
     );
     match &dashboard {
-        Some(addr) => println!("  dashboard: http://{addr}/"),
+        Some(addr) => println!("  dashboard: http://{addr}/   operator token: {operator_token}"),
         None => println!("  dashboard: not built (no ws-bridge binary); watch with `tap`"),
     }
     println!("  state file: {}", config.state_file.display());
