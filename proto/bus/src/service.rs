@@ -112,6 +112,23 @@ fn warn_every(last: &mut Option<Instant>, host: &str, reason: &str) {
     }
 }
 
+/// The body of every binary's `main`: installs tracing, runs `body`, logs its error (with its context
+/// chain) and turns the outcome into the process exit code. `body` returns the code of a handled
+/// outcome (`exit::OK`, `exit::CONFIG`, ...); an `Err` exits with `exit::FAILURE`.
+pub fn main_with(
+    format: LogFormat,
+    body: impl FnOnce() -> anyhow::Result<u8>,
+) -> std::process::ExitCode {
+    init_tracing(format);
+    match body() {
+        Ok(code) => std::process::ExitCode::from(code),
+        Err(e) => {
+            tracing::error!("{e:#}");
+            std::process::ExitCode::from(exit::FAILURE)
+        }
+    }
+}
+
 /// Installs the `tracing` subscriber once, in `main`. `RUST_LOG` filters (default `info`).
 pub fn init_tracing(format: LogFormat) {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
