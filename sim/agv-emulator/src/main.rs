@@ -1,0 +1,107 @@
+//! `agv-emulator`: an AGV controller on a TCP port (see the crate docs and README.md).
+
+use std::net::TcpListener;
+use std::process::ExitCode;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use clap::Parser;
+use transhumus_agv_emulator::cli::Args;
+use transhumus_agv_emulator::controller::Emulator;
+use transhumus_agv_emulator::server::{run, Config, LinkFaults, Shared};
+use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_proto::site::Site;
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    init_tracing(args.bus.log_format);
+    let (init_time, speed) = match (args.init_time(), args.speed()) {
+        (Ok(i), Ok(s)) => (i, s),
+        (Err(e), _) | (_, Err(e)) => {
+            tracing::error!("{e}");
+            return ExitCode::from(exit::CONFIG);
+        }
+    };
+    let site = match Site::load(&args.site) {
+        Ok(site) => site,
+        Err(e) => {
+            tracing::error!("cannot load the site: {e}");
+            return ExitCode::from(exit::CONFIG);
+        }
+    };
+    let Some(agv) = site.agv(args.host) else {
+        tracing::error!(
+            "host {} is not an AGV of site {} (its AGVs are {:?})",
+            args.host,
+            site.name,
+            site.hosts()
+        );
+        return ExitCode::from(exit::CONFIG);
+    };
+    let init_until = (!init_time.is_zero()).then(|| Instant::now() + init_time);
+    let mut emulator = Emulator::new(agv, &site.motion, init_until);
+    for fault in &args.faults {
+        emulator.set_fault(*fault, true);
+    }
+    let listen = |address, what: &str| {
+        TcpListener::bind(address)
+            .map_err(|e| tracing::error!("cannot listen on {address} ({what}): {e}"))
+    };
+    let Ok(listener) = listen(args.listen, "controller") else {
+        return ExitCode::from(exit::UNAVAILABLE);
+    };
+    let control = match args.control.map(|a| listen(a, "control")).transpose() {
+        Ok(control) => control,
+        Err(()) => return ExitCode::from(exit::UNAVAILABLE),
+    };
+    let shutdown = match Shutdown::install() {
+        Ok(shutdown) => shutdown,
+        Err(e) => {
+            tracing::error!("cannot install signal handlers: {e}");
+            return ExitCode::from(exit::FAILURE);
+        }
+    };
+    let bus = if args.pose_to_bus {
+        match args.bus.connect(&shutdown) {
+            Some(bus) => Some(bus),
+            None => return ExitCode::from(exit::OK),
+        }
+    } else {
+        None
+    };
+    tracing::info!(
+        host = args.host,
+        listen = %args.listen,
+        control = ?args.control,
+        faults = ?args.faults,
+        pose_to_bus = args.pose_to_bus,
+        "agv-emulator starting"
+    );
+    let shared = Shared {
+        emulator,
+        link: LinkFaults {
+            slow: Duration::from_millis(args.slow_ms),
+            ..LinkFaults::default()
+        },
+        generation: 0,
+        connections: 0,
+    };
+    let config = Config {
+        host: args.host,
+        speed,
+    };
+    match run(
+        config,
+        Arc::new(Mutex::new(shared)),
+        listener,
+        control,
+        bus,
+        &shutdown,
+    ) {
+        Ok(()) => ExitCode::from(exit::OK),
+        Err(e) => {
+            tracing::error!("emulator failure: {e}");
+            ExitCode::from(exit::FAILURE)
+        }
+    }
+}
