@@ -1,0 +1,64 @@
+//! `ubisense-emulator`: the Ubisense module's feed for `uwb` (see the crate docs and README.md).
+
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::Parser;
+use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_proto::site::Site;
+use transhumus_ubisense_emulator::cli::{Args, Source};
+use transhumus_ubisense_emulator::service::{run, Poses};
+use transhumus_ubisense_emulator::Scene;
+use transhumus_uwb::UwbConfig;
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    init_tracing(args.bus.log_format);
+    match start(&args) {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            tracing::error!("{e:#}");
+            ExitCode::from(exit::CONFIG)
+        }
+    }
+}
+
+fn start(args: &Args) -> anyhow::Result<u8> {
+    let site = Site::load(&args.site).context("load the site")?;
+    let hosts = if args.hosts.is_empty() {
+        site.hosts()
+    } else {
+        args.hosts.clone()
+    };
+    let config = match &args.config {
+        Some(path) => UwbConfig::load(path)?,
+        None => UwbConfig::default_for(&hosts)?,
+    };
+    let shutdown = Shutdown::install().context("install signal handlers")?;
+    let poses = match args.source {
+        Source::Script => {
+            let starts = hosts
+                .iter()
+                .map(|h| {
+                    site.agv(*h)
+                        .map(|a| (*h, a.start_pose()))
+                        .with_context(|| format!("host {h} is not an AGV of the site"))
+                })
+                .collect::<anyhow::Result<_>>()?;
+            Poses::Script(starts, args.script_radius, args.script_speed)
+        }
+        Source::Bus => {
+            let Some(bus) = args.bus.connect(&shutdown) else {
+                return Ok(exit::OK);
+            };
+            Poses::Bus(
+                bus.subscriber().context("subscribe to the trajectory")?,
+                hosts.clone(),
+            )
+        }
+    };
+    tracing::info!(connect = %args.connect, source = ?args.source, ?hosts, faults = ?args.faults(), "ubisense-emulator starting");
+    let scene = Scene::new(config, args.faults(), args.seed);
+    run(args.connect, scene, poses, args.round_period(), &shutdown);
+    Ok(exit::OK)
+}
