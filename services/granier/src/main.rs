@@ -6,7 +6,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{debug, error, info, warn};
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{exit, main_with, Shutdown};
 use transhumus_granier::cli::{Cli, Source};
 use transhumus_granier::run::{prepare_replay, run_random, run_replay, RANDOM_PERIOD};
 use transhumus_granier::schedule::scaled;
@@ -15,14 +15,7 @@ use transhumus_proto::Patch;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_tracing(cli.common().bus.log_format);
-    match run(&cli) {
-        Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            error!("{e:#}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    main_with(cli.common().bus.log_format, || run(&cli))
 }
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {

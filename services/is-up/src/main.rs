@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{error, info, warn};
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{exit, main_with, Shutdown};
 use transhumus_is_up::cli::Cli;
 use transhumus_is_up::Watch;
 use transhumus_proto::site::Site;
@@ -17,14 +17,7 @@ const POLL: Duration = Duration::from_millis(50);
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_tracing(cli.bus.log_format);
-    match run(&cli) {
-        Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            error!("{e:#}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    main_with(cli.bus.log_format, || run(&cli))
 }
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {

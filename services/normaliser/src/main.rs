@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{debug, error, info, warn};
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{exit, main_with, Shutdown};
 use transhumus_normaliser::cli::Cli;
 use transhumus_normaliser::Tracker;
 use transhumus_proto::site::Site;
@@ -16,14 +16,7 @@ const POLL: Duration = Duration::from_millis(100);
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_tracing(cli.bus.log_format);
-    match run(&cli) {
-        Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            error!("{e:#}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    main_with(cli.bus.log_format, || run(&cli))
 }
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {

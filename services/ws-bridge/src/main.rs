@@ -6,7 +6,7 @@ use std::sync::{mpsc, Arc};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{error, info};
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{exit, main_with, Shutdown};
 use transhumus_proto::site::Site;
 use transhumus_ws_bridge::busio::{run_pusher, run_subscriber};
 use transhumus_ws_bridge::cli::Cli;
@@ -14,14 +14,7 @@ use transhumus_ws_bridge::{router, serve, Assets, Bridge};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_tracing(cli.bus.log_format);
-    match run(&cli) {
-        Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            error!("{e:#}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    main_with(cli.bus.log_format, || run(&cli))
 }
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {

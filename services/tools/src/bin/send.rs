@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{error, info, warn};
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{exit, main_with, Shutdown};
 use transhumus_tools::cli::SendCli;
 use transhumus_tools::patch::{build_patch, check, echoed};
 
@@ -17,14 +17,7 @@ const ECHO_WAIT: Duration = Duration::from_secs(5);
 
 fn main() -> ExitCode {
     let cli = SendCli::parse();
-    init_tracing(cli.bus.log_format);
-    match run(&cli) {
-        Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            error!("{e:#}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    main_with(cli.bus.log_format, || run(&cli))
 }
 
 fn run(cli: &SendCli) -> anyhow::Result<u8> {

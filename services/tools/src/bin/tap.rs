@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{error, warn};
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{exit, main_with, Shutdown};
 use transhumus_tools::cli::TapCli;
 use transhumus_tools::view::Selection;
 
@@ -16,14 +16,7 @@ const SILENCE: Duration = Duration::from_secs(5);
 
 fn main() -> ExitCode {
     let cli = TapCli::parse();
-    init_tracing(cli.bus.log_format);
-    match run(&cli) {
-        Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            error!("{e:#}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    main_with(cli.bus.log_format, || run(&cli))
 }
 
 fn run(cli: &TapCli) -> anyhow::Result<u8> {
