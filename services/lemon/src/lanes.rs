@@ -223,8 +223,7 @@ pub fn wall_lanes(
             stats.circles_found += 1;
             let center = bm.to_world(c.cx * res, c.cy * res);
             let ring = c.radius * res;
-            // Tip on the pillar surface, half a pixel inside the boundary ring.
-            let rc = ring - res / 2.0 + robot.side_brush_offset();
+            let rc = ring + robot.side_brush_offset();
             if rc < robot.turning_radius {
                 continue;
             }
@@ -464,9 +463,10 @@ fn follow_line(
 ) -> Vec<Lane> {
     let res = bm.res;
     let (w, h) = (bm.width as f64 * res, bm.height as f64 * res);
-    // The line runs through boundary pixel centres; the wall surface is half a pixel
-    // further right, and that is where the brush tip goes. The body is to its left.
-    let off = robot.side_brush_offset() - res / 2.0;
+    // Brush tip on the line through boundary pixel centres, body to its left. (Putting
+    // the tip half a pixel further, on the wall surface, would bring the body so close that
+    // single noisy obstacle pixels split the lanes.)
+    let off = robot.side_brush_offset();
     let stations: Vec<Station> = line(l.rho * res, l.theta, sigma, tol.step, w, h)
         .into_iter()
         .map(|(u, v, hd)| {
@@ -514,11 +514,13 @@ fn follow_arc(
 }
 
 /// Lateral band (left_min, left_max) swept by the brushes of a lane kind, to the left of the
-/// robot centre; `None` when no brush cleans.
+/// robot centre, for a map of resolution `res`; `None` when no brush cleans.
 pub fn brush_band(kind: Option<LaneKind>, robot: &RobotConfig, res: f64) -> Option<(f64, f64)> {
     let m = robot.main_brush_width / 2.0;
     match kind {
-        Some(LaneKind::Wall) | Some(LaneKind::Pillar) => Some((-(robot.side_brush_offset() + res / 2.0), m)),
+        // The side strip is counted up to one pixel beyond the tip line, which absorbs the
+        // pixelisation of the wall (boundary pixels straddle the fitted line).
+        Some(LaneKind::Wall) | Some(LaneKind::Pillar) => Some((-(robot.side_brush_offset() + res), m)),
         Some(LaneKind::Surface) => Some((-m, m)),
         None => None,
     }

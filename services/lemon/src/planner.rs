@@ -449,6 +449,27 @@ pub fn plan_link(
     }
     let r = robot.turning_radius;
     let driven: f64 = history.iter().map(|s| s.length.abs()).sum();
+    // First resort: retrace the driven path back to the nearest place open enough to turn
+    // in, then search with the full budget.
+    let open_clear = (robot.width / 2.0).hypot(robot.length / 2.0) + 0.1;
+    let back_all = retrace(history, driven.min(200.0));
+    let back_curve = Curve { segs: back_all.clone(), radius: r };
+    let mut walked = 0.0;
+    let mut prev = *a;
+    for (q, _) in back_curve.sample(a, 0.1) {
+        walked += prev.point().dist(&q.point());
+        prev = q;
+        if walked > 0.05 && bm.clearance_at(&q.point()) >= open_clear {
+            let back = retrace(history, walked);
+            let a2 = Curve { segs: back.clone(), radius: r }.end(a);
+            if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, b, 60_000) {
+                let mut segs = back;
+                segs.extend(mid.curve.segs);
+                return Some(Link { curve: Curve { segs: merge_segs(segs), radius: r }, method: mid.method });
+            }
+            break;
+        }
+    }
     // Escapes: retrace the driven path (always free) or drive on straight ahead.
     let mut escapes: Vec<(f64, Vec<CurveSeg>)> = vec![(0.0, Vec::new())];
     for d in [0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0] {
