@@ -17,10 +17,17 @@ fn peak_rss_mib() -> Option<f64> {
 }
 
 fn main() {
-    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/maps");
-    let runs: usize = std::env::var("LEMON_BENCH_RUNS").ok().and_then(|v| v.parse().ok()).unwrap_or(3);
+    let dir =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/maps");
+    let runs: usize = std::env::var("LEMON_BENCH_RUNS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(3);
     let only = std::env::var("LEMON_BENCH_INPUT").ok();
-    for (label, file) in [("points", "big_nonconvex.points.txt"), ("image", "big_nonconvex.png")] {
+    for (label, file) in [
+        ("points", "big_nonconvex.points.txt"),
+        ("image", "big_nonconvex.png"),
+    ] {
         if only.as_deref().map(|o| o != label).unwrap_or(false) {
             continue;
         }
@@ -34,10 +41,17 @@ fn main() {
         for _ in 0..runs {
             let t0 = Instant::now();
             let source = if label == "points" {
-                let pts = input::parse_points(std::str::from_utf8(&bytes).expect("utf-8")).expect("points");
-                MapSource::Points { points: pts, resolution: 0.05 }
+                let pts = input::parse_points(std::str::from_utf8(&bytes).expect("utf-8"))
+                    .expect("points");
+                MapSource::Points {
+                    points: pts,
+                    resolution: 0.05,
+                }
             } else {
-                MapSource::Occupancy { rows: input::decode_floor_plan(&bytes).expect("png"), scale: 0.05 }
+                MapSource::Occupancy {
+                    rows: input::decode_floor_plan(&bytes).expect("png"),
+                    scale: 0.05,
+                }
             };
             let bm = build_bitmap(&source, &[]).expect("bitmap");
             let p = plan(bm, &PlanRequest::default(), &mut |_, _| {}).expect("plan");

@@ -65,9 +65,13 @@ impl Bitmap {
         if width == 0 || height == 0 {
             return Err(LemonError::EmptyMap("the map has no extent".into()));
         }
-        let n = width.checked_mul(height).unwrap_or(usize::MAX);
+        let n = width.saturating_mul(height);
         if n > MAX_PIXELS {
-            return Err(LemonError::MapTooLarge { width, height, limit: MAX_PIXELS });
+            return Err(LemonError::MapTooLarge {
+                width,
+                height,
+                limit: MAX_PIXELS,
+            });
         }
         let (sin_a, cos_a) = angle.sin_cos();
         Ok(Self {
@@ -164,7 +168,11 @@ impl Bitmap {
     pub fn add_forbidden(&mut self, zone: &ForbiddenZone) -> Result<()> {
         match zone {
             ForbiddenZone::Circle { center, radius } => {
-                if !(radius.is_finite() && *radius > 0.0 && center.x.is_finite() && center.y.is_finite()) {
+                if !(radius.is_finite()
+                    && *radius > 0.0
+                    && center.x.is_finite()
+                    && center.y.is_finite())
+                {
                     return Err(LemonError::InvalidParameter {
                         name: "forbid circle".into(),
                         reason: "centre must be finite and radius positive".into(),
@@ -173,7 +181,11 @@ impl Bitmap {
                 self.fill_where(|p| p.dist(center) <= *radius);
             }
             ForbiddenZone::Polygon { vertices } => {
-                if vertices.len() < 3 || vertices.iter().any(|v| !v.x.is_finite() || !v.y.is_finite()) {
+                if vertices.len() < 3
+                    || vertices
+                        .iter()
+                        .any(|v| !v.x.is_finite() || !v.y.is_finite())
+                {
                     return Err(LemonError::InvalidParameter {
                         name: "forbid polygon".into(),
                         reason: "needs at least three finite vertices".into(),
@@ -242,7 +254,10 @@ impl Bitmap {
     pub fn to_local(&self, p: &Point) -> (f64, f64) {
         let dx = p.x - self.origin.x;
         let dy = p.y - self.origin.y;
-        (dx * self.cos_a + dy * self.sin_a, -dx * self.sin_a + dy * self.cos_a)
+        (
+            dx * self.cos_a + dy * self.sin_a,
+            -dx * self.sin_a + dy * self.cos_a,
+        )
     }
 
     /// Grid-frame coordinates (m) expressed in the map frame.
@@ -280,7 +295,12 @@ impl Bitmap {
     pub fn corners(&self) -> [Point; 4] {
         let w = self.width as f64 * self.res;
         let h = self.height as f64 * self.res;
-        [self.to_world(0.0, 0.0), self.to_world(w, 0.0), self.to_world(w, h), self.to_world(0.0, h)]
+        [
+            self.to_world(0.0, 0.0),
+            self.to_world(w, 0.0),
+            self.to_world(w, h),
+            self.to_world(0.0, h),
+        ]
     }
 
     /// True when the pixel is not an obstacle.
@@ -404,13 +424,21 @@ impl Bitmap {
     /// footprint collides.
     pub fn compute_reachable(&mut self, start: &Pose, robot: &RobotConfig) -> Result<()> {
         if !self.footprint_free(start, robot) {
-            return Err(LemonError::StartInCollision { x: start.x, y: start.y, theta: start.theta });
+            return Err(LemonError::StartInCollision {
+                x: start.x,
+                y: start.y,
+                theta: start.theta,
+            });
         }
         self.clear_flag_everywhere(CENTER_OK | REACHABLE);
         let (w, h) = (self.width, self.height);
         let half_w = robot.width / 2.0;
         let Some((si, sj)) = self.world_to_pixel(&start.point()) else {
-            return Err(LemonError::StartInCollision { x: start.x, y: start.y, theta: start.theta });
+            return Err(LemonError::StartInCollision {
+                x: start.x,
+                y: start.y,
+                theta: start.theta,
+            });
         };
         let ok = |bm: &Bitmap, k: usize| bm.clearance[k] as f64 >= half_w;
         let mut stack = vec![(si, sj)];
@@ -478,7 +506,14 @@ impl Bitmap {
     /// the left of the centre, negative to the right) along consecutive poses, which must be
     /// at most half a pixel apart. Returns how many pixels holding `count_mask` were newly
     /// flagged.
-    pub fn sweep_band(&mut self, poses: &[Pose], left_min: f64, left_max: f64, flag: u8, count_mask: u8) -> usize {
+    pub fn sweep_band(
+        &mut self,
+        poses: &[Pose],
+        left_min: f64,
+        left_max: f64,
+        flag: u8,
+        count_mask: u8,
+    ) -> usize {
         let mut newly = 0;
         let step = self.res * 0.5;
         let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
@@ -625,7 +660,8 @@ pub(crate) mod tests_support {
         let mut bm = Bitmap::from_points(&box_points(w, h), 0.05).unwrap();
         bm.compute_fields();
         let robot = RobotConfig::default();
-        bm.compute_reachable(&Pose::new(w / 2.0, h / 2.0, 0.0), &robot).unwrap();
+        bm.compute_reachable(&Pose::new(w / 2.0, h / 2.0, 0.0), &robot)
+            .unwrap();
         (bm, robot)
     }
 }
@@ -649,7 +685,8 @@ mod tests {
         let near_wall = bm.world_to_pixel(&Point::new(5.0, 0.06)).unwrap();
         assert_ne!(bm.label(near_wall.0, near_wall.1) & BOUNDARY, 0);
         let robot = RobotConfig::default();
-        bm.compute_reachable(&Pose::new(5.0, 3.0, 0.0), &robot).unwrap();
+        bm.compute_reachable(&Pose::new(5.0, 3.0, 0.0), &robot)
+            .unwrap();
         let reach = bm.count(REACHABLE) as f64 * 0.05 * 0.05;
         // Nearly the whole interior is cleanable (corners lose a little).
         assert!(reach > 57.0 && reach < 60.5, "reachable area {reach}");
@@ -659,16 +696,26 @@ mod tests {
     fn start_in_collision_is_an_error() {
         let mut bm = Bitmap::from_points(&box_points(10.0, 6.0), 0.05).unwrap();
         bm.compute_fields();
-        let err = bm.compute_reachable(&Pose::new(0.1, 3.0, 0.0), &RobotConfig::default()).unwrap_err();
+        let err = bm
+            .compute_reachable(&Pose::new(0.1, 3.0, 0.0), &RobotConfig::default())
+            .unwrap_err();
         assert!(matches!(err, LemonError::StartInCollision { .. }));
     }
 
     #[test]
     fn forbidden_circle_and_polygon() {
         let mut bm = Bitmap::from_points(&box_points(10.0, 6.0), 0.05).unwrap();
-        bm.add_forbidden(&ForbiddenZone::Circle { center: Point::new(3.0, 3.0), radius: 0.5 }).unwrap();
+        bm.add_forbidden(&ForbiddenZone::Circle {
+            center: Point::new(3.0, 3.0),
+            radius: 0.5,
+        })
+        .unwrap();
         bm.add_forbidden(&ForbiddenZone::Polygon {
-            vertices: vec![Point::new(6.0, 1.0), Point::new(7.0, 1.0), Point::new(7.0, 2.0)],
+            vertices: vec![
+                Point::new(6.0, 1.0),
+                Point::new(7.0, 1.0),
+                Point::new(7.0, 2.0),
+            ],
         })
         .unwrap();
         let (i, j) = bm.world_to_pixel(&Point::new(3.2, 3.1)).unwrap();
@@ -678,7 +725,10 @@ mod tests {
         let (i, j) = bm.world_to_pixel(&Point::new(6.1, 1.9)).unwrap();
         assert!(bm.is_free(i, j));
         assert!(bm
-            .add_forbidden(&ForbiddenZone::Circle { center: Point::new(0.0, 0.0), radius: f64::NAN })
+            .add_forbidden(&ForbiddenZone::Circle {
+                center: Point::new(0.0, 0.0),
+                radius: f64::NAN
+            })
             .is_err());
     }
 
@@ -720,7 +770,7 @@ mod tests {
         assert!(bm.footprint_free(&Pose::new(5.0, 0.45, 0.0), &robot));
         assert!(!bm.footprint_free(&Pose::new(5.0, 0.30, 0.0), &robot));
         // Turned across the wall, the 0.5 m half length collides at 0.45 m.
-        assert!(!bm.footprint_free(&Pose::new(5.0, 0.45, 1.5707963), &robot));
+        assert!(!bm.footprint_free(&Pose::new(5.0, 0.45, std::f64::consts::FRAC_PI_2), &robot));
         assert!(!bm.footprint_free(&Pose::new(-3.0, 3.0, 0.0), &robot));
     }
 }

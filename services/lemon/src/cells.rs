@@ -59,12 +59,19 @@ pub fn group_cells(lanes: &[Lane], dir: f64, spacing: f64) -> Vec<usize> {
         let adjacent = line == prev_line + 1;
         for it in &items[i..j] {
             let overl = |a: &(f64, f64, usize)| a.0 < it.2 && it.1 < a.1;
-            let ups: Vec<&(f64, f64, usize)> = if adjacent { prev.iter().filter(|p| overl(p)).collect() } else { Vec::new() };
+            let ups: Vec<&(f64, f64, usize)> = if adjacent {
+                prev.iter().filter(|p| overl(p)).collect()
+            } else {
+                Vec::new()
+            };
             // Unique overlap in both directions keeps the cell going, unless the extent
             // changes sharply (the shape of the area changes, so may its best direction).
             let cell = if ups.len() == 1 {
                 let up = ups[0];
-                let downs = items[i..j].iter().filter(|o| up.0 < o.2 && o.1 < up.1).count();
+                let downs = items[i..j]
+                    .iter()
+                    .filter(|o| up.0 < o.2 && o.1 < up.1)
+                    .count();
                 let overlap = up.1.min(it.2) - up.0.max(it.1);
                 let longest = (up.1 - up.0).max(it.2 - it.1);
                 if downs == 1 && overlap >= 0.6 * longest {
@@ -131,7 +138,13 @@ pub fn cellular_surface_lanes(
     let base = surface_lanes(bm, robot, dominant_local, None, false);
     let dir_world = dominant_local + bm.angle;
     let cell_of = group_cells(&base, dir_world, spacing);
-    let n_cells = cell_of.iter().copied().filter(|&c| c != usize::MAX).max().map(|m| m + 1).unwrap_or(0);
+    let n_cells = cell_of
+        .iter()
+        .copied()
+        .filter(|&c| c != usize::MAX)
+        .max()
+        .map(|m| m + 1)
+        .unwrap_or(0);
     let turn = turn_time(robot, spacing);
     let band = (-robot.main_brush_width / 2.0, robot.main_brush_width / 2.0);
     let mut dirs: Vec<f64> = vec![dominant_local, dominant_local + PI / 2.0];
@@ -147,7 +160,12 @@ pub fn cellular_surface_lanes(
     let mut out = Vec::new();
     let mut infos = Vec::new();
     for cell in 0..n_cells {
-        let members: Vec<&Lane> = base.iter().zip(&cell_of).filter(|(_, &c)| c == cell).map(|(l, _)| l).collect();
+        let members: Vec<&Lane> = base
+            .iter()
+            .zip(&cell_of)
+            .filter(|(_, &c)| c == cell)
+            .map(|(l, _)| l)
+            .collect();
         // Centre positions allowed in this cell: the strips between its lanes.
         let mut mask = vec![false; bm.width * bm.height];
         let ext = (robot.length / 2.0 / (bm.res / 2.0)).ceil() as i64;
@@ -156,13 +174,28 @@ pub fn cellular_surface_lanes(
             let (a, b) = (l.start(), l.end());
             let step = bm.res / 2.0;
             let ahead: Vec<Pose> = (1..=ext)
-                .map(|k| crate::curves::advance(&b, crate::curves::SegKind::Straight, k as f64 * step, 1.0))
-                .chain((1..=ext).map(|k| crate::curves::advance(&a, crate::curves::SegKind::Straight, -(k as f64) * step, 1.0)))
+                .map(|k| {
+                    crate::curves::advance(
+                        &b,
+                        crate::curves::SegKind::Straight,
+                        k as f64 * step,
+                        1.0,
+                    )
+                })
+                .chain((1..=ext).map(|k| {
+                    crate::curves::advance(
+                        &a,
+                        crate::curves::SegKind::Straight,
+                        -(k as f64) * step,
+                        1.0,
+                    )
+                }))
                 .collect();
             for q in l.poses.iter().chain(ahead.iter()) {
                 let n = (spacing / bm.res).ceil() as usize * 2;
                 for t in 0..=n {
-                    let lat = -spacing / 2.0 - bm.res + (spacing + 2.0 * bm.res) * t as f64 / n as f64;
+                    let lat =
+                        -spacing / 2.0 - bm.res + (spacing + 2.0 * bm.res) * t as f64 / n as f64;
                     if let Some((i, j)) = bm.world_to_pixel(&q.local_to_world(0.0, lat)) {
                         mask[bm.idx(i, j)] = true;
                     }
@@ -242,7 +275,12 @@ mod tests {
         assert_ne!(cells[0], cells[9]);
         assert_eq!(cells[9], cells[10]);
         // A sharp change of extent also starts a cell.
-        let lanes = vec![lane(0.0, 0.0, 10.0), lane(1.0, 0.0, 10.0), lane(2.0, 0.0, 3.0), lane(3.0, 0.0, 3.0)];
+        let lanes = vec![
+            lane(0.0, 0.0, 10.0),
+            lane(1.0, 0.0, 10.0),
+            lane(2.0, 0.0, 3.0),
+            lane(3.0, 0.0, 3.0),
+        ];
         let cells = group_cells(&lanes, 0.0, 1.0);
         assert_eq!(cells[0], cells[1]);
         assert_eq!(cells[2], cells[3]);

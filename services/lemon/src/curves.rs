@@ -47,7 +47,12 @@ impl Curve {
 
     /// Number of changes of driving direction.
     pub fn cusps(&self) -> usize {
-        let dirs: Vec<bool> = self.segs.iter().filter(|s| s.length.abs() > 1e-9).map(|s| s.length < 0.0).collect();
+        let dirs: Vec<bool> = self
+            .segs
+            .iter()
+            .filter(|s| s.length.abs() > 1e-9)
+            .map(|s| s.length < 0.0)
+            .collect();
         dirs.windows(2).filter(|w| w[0] != w[1]).count()
     }
 
@@ -85,7 +90,10 @@ impl Curve {
     /// Poses at most `step` metres apart along the curve, both ends included, each with its
     /// reverse flag.
     pub fn sample(&self, start: &Pose, step: f64) -> Vec<(Pose, bool)> {
-        let mut out = vec![(*start, self.segs.first().map(|s| s.length < 0.0).unwrap_or(false))];
+        let mut out = vec![(
+            *start,
+            self.segs.first().map(|s| s.length < 0.0).unwrap_or(false),
+        )];
         let mut q = *start;
         for seg in &self.segs {
             let l = seg.length.abs();
@@ -109,7 +117,11 @@ pub fn advance(q: &Pose, kind: SegKind, s: f64, r: f64) -> Pose {
     match kind {
         SegKind::Straight => Pose::new(q.x + s * q.theta.cos(), q.y + s * q.theta.sin(), q.theta),
         SegKind::Left | SegKind::Right => {
-            let k = if kind == SegKind::Left { 1.0 / r } else { -1.0 / r };
+            let k = if kind == SegKind::Left {
+                1.0 / r
+            } else {
+                -1.0 / r
+            };
             let th = q.theta + k * s;
             Pose::new(
                 q.x + (th.sin() - q.theta.sin()) / k,
@@ -141,7 +153,11 @@ fn tau_omega(u: f64, v: f64, xi: f64, eta: f64, phi: f64) -> (f64, f64) {
     let b = u.cos() - delta.cos() - 1.0;
     let t1 = (eta * a - xi * b).atan2(xi * a + eta * b);
     let t2 = 2.0 * (delta.cos() - v.cos() - u.cos()) + 3.0;
-    let tau = if t2 < 0.0 { mod2pi_sym(t1 + PI) } else { mod2pi_sym(t1) };
+    let tau = if t2 < 0.0 {
+        mod2pi_sym(t1 + PI)
+    } else {
+        mod2pi_sym(t1)
+    };
     let omega = mod2pi_sym(tau - u + v - phi);
     (tau, omega)
 }
@@ -281,7 +297,12 @@ fn rs_candidates(x: f64, y: f64, phi: f64) -> Vec<Vec<(SegKind, f64)>> {
         let w: Vec<(SegKind, f64)> = kinds
             .iter()
             .zip(lens)
-            .map(|(&k, &l)| (if reflect { flip(k) } else { k }, if timeflip { -l } else { l }))
+            .map(|(&k, &l)| {
+                (
+                    if reflect { flip(k) } else { k },
+                    if timeflip { -l } else { l },
+                )
+            })
             .collect();
         out.push(w);
     };
@@ -359,7 +380,11 @@ fn normalise(a: &Pose, b: &Pose, r: f64) -> (f64, f64, f64) {
     let dx = b.x - a.x;
     let dy = b.y - a.y;
     let (s, c) = a.theta.sin_cos();
-    ((c * dx + s * dy) / r, (-s * dx + c * dy) / r, b.theta - a.theta)
+    (
+        (c * dx + s * dy) / r,
+        (-s * dx + c * dy) / r,
+        b.theta - a.theta,
+    )
 }
 
 fn to_curve(word: &[(SegKind, f64)], r: f64) -> Curve {
@@ -367,7 +392,10 @@ fn to_curve(word: &[(SegKind, f64)], r: f64) -> Curve {
         segs: word
             .iter()
             .filter(|(_, l)| l.abs() > 1e-12)
-            .map(|&(kind, l)| CurveSeg { kind, length: l * r })
+            .map(|&(kind, l)| CurveSeg {
+                kind,
+                length: l * r,
+            })
             .collect(),
         radius: r,
     }
@@ -390,7 +418,10 @@ pub fn reeds_shepp(a: &Pose, b: &Pose, r: f64) -> Curve {
     let best = words.iter().min_by(|p, q| len(p).total_cmp(&len(q)));
     match best {
         Some(w) => to_curve(w, r),
-        None => Curve { segs: Vec::new(), radius: r },
+        None => Curve {
+            segs: Vec::new(),
+            radius: r,
+        },
     }
 }
 
@@ -411,19 +442,30 @@ pub fn dubins_all(a: &Pose, b: &Pose, r: f64) -> Vec<Curve> {
     let c_ab = (al - be).cos();
     let mut words: Vec<[(SegKind, f64); 3]> = Vec::new();
     if d < 1e-10 && (al - be).abs() < 1e-10 {
-        return vec![Curve { segs: Vec::new(), radius: r }];
+        return vec![Curve {
+            segs: Vec::new(),
+            radius: r,
+        }];
     }
     // LSL
     let p2 = 2.0 + d * d - 2.0 * c_ab + 2.0 * d * (sa - sb);
     if p2 >= 0.0 {
         let t1 = (cb - ca).atan2(d + sa - sb);
-        words.push([(L, mod2pi_pos(t1 - al)), (S, p2.sqrt()), (L, mod2pi_pos(be - t1))]);
+        words.push([
+            (L, mod2pi_pos(t1 - al)),
+            (S, p2.sqrt()),
+            (L, mod2pi_pos(be - t1)),
+        ]);
     }
     // RSR
     let p2 = 2.0 + d * d - 2.0 * c_ab + 2.0 * d * (sb - sa);
     if p2 >= 0.0 {
         let t1 = (ca - cb).atan2(d - sa + sb);
-        words.push([(R, mod2pi_pos(al - t1)), (S, p2.sqrt()), (R, mod2pi_pos(t1 - be))]);
+        words.push([
+            (R, mod2pi_pos(al - t1)),
+            (S, p2.sqrt()),
+            (R, mod2pi_pos(t1 - be)),
+        ]);
     }
     // LSR
     let p2 = -2.0 + d * d + 2.0 * c_ab + 2.0 * d * (sa + sb);
@@ -464,7 +506,10 @@ pub fn dubins_all(a: &Pose, b: &Pose, r: f64) -> Vec<Curve> {
 
 /// Shortest Dubins curve (forward only) from `a` to `b` with turning radius `r`.
 pub fn dubins(a: &Pose, b: &Pose, r: f64) -> Curve {
-    dubins_all(a, b, r).into_iter().next().unwrap_or(Curve { segs: Vec::new(), radius: r })
+    dubins_all(a, b, r).into_iter().next().unwrap_or(Curve {
+        segs: Vec::new(),
+        radius: r,
+    })
 }
 
 #[cfg(test)]
@@ -473,7 +518,9 @@ mod tests {
     use proptest::prelude::*;
 
     fn close(a: &Pose, b: &Pose) -> bool {
-        (a.x - b.x).abs() < 1e-7 && (a.y - b.y).abs() < 1e-7 && wrap_angle(a.theta - b.theta).abs() < 1e-7
+        (a.x - b.x).abs() < 1e-7
+            && (a.y - b.y).abs() < 1e-7
+            && wrap_angle(a.theta - b.theta).abs() < 1e-7
     }
 
     #[test]

@@ -74,7 +74,8 @@ pub fn convex_hull(points: &[Point]) -> Vec<Point> {
     if p.len() < 3 {
         return p;
     }
-    let cross = |o: &Point, a: &Point, b: &Point| (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x);
+    let cross =
+        |o: &Point, a: &Point, b: &Point| (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x);
     let mut hull: Vec<Point> = Vec::with_capacity(2 * p.len());
     for pt in p.iter() {
         while hull.len() >= 2 && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], pt) <= 0.0 {
@@ -84,7 +85,8 @@ pub fn convex_hull(points: &[Point]) -> Vec<Point> {
     }
     let lower = hull.len() + 1;
     for pt in p.iter().rev().skip(1) {
-        while hull.len() >= lower && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], pt) <= 0.0 {
+        while hull.len() >= lower && cross(&hull[hull.len() - 2], &hull[hull.len() - 1], pt) <= 0.0
+        {
             hull.pop();
         }
         hull.push(*pt);
@@ -213,13 +215,18 @@ mod tests {
         for i in 0..=100 {
             for &v in &[0.0, 2.0] {
                 let u = i as f64 * 0.1;
-                pts.push(Point::new(u * a.cos() - v * a.sin() + 5.0, u * a.sin() + v * a.cos() - 3.0));
+                pts.push(Point::new(
+                    u * a.cos() - v * a.sin() + 5.0,
+                    u * a.sin() + v * a.cos() - 3.0,
+                ));
             }
         }
         let r = min_area_rect(&pts);
         assert!((r.width - 10.0).abs() < 1e-9, "width {}", r.width);
         assert!((r.height - 2.0).abs() < 1e-9, "height {}", r.height);
-        assert!((wrap_angle(r.angle - a)).abs() < 1e-9 || (wrap_angle(r.angle - a - PI)).abs() < 1e-9);
+        assert!(
+            (wrap_angle(r.angle - a)).abs() < 1e-9 || (wrap_angle(r.angle - a - PI)).abs() < 1e-9
+        );
         // Every point is inside the rectangle.
         let (s, c) = r.angle.sin_cos();
         for p in &pts {
@@ -233,7 +240,12 @@ mod tests {
 
     #[test]
     fn polygon_membership() {
-        let sq = [Point::new(0.0, 0.0), Point::new(2.0, 0.0), Point::new(2.0, 2.0), Point::new(0.0, 2.0)];
+        let sq = [
+            Point::new(0.0, 0.0),
+            Point::new(2.0, 0.0),
+            Point::new(2.0, 2.0),
+            Point::new(0.0, 2.0),
+        ];
         assert!(point_in_polygon(&Point::new(1.0, 1.0), &sq));
         assert!(!point_in_polygon(&Point::new(3.0, 1.0), &sq));
     }

@@ -57,7 +57,9 @@ impl LineAccumulator {
     /// Number of theta bins derived from a reference segment length in pixels: the angular
     /// step is the angle under which two pixels are seen from that length.
     pub fn theta_bins_for(reference_len_px: f64) -> usize {
-        let step = (2.0 / reference_len_px.max(4.0)).atan().clamp(0.25f64.to_radians(), 2f64.to_radians());
+        let step = (2.0 / reference_len_px.max(4.0))
+            .atan()
+            .clamp(0.25f64.to_radians(), 2f64.to_radians());
         (PI / step).ceil() as usize
     }
 
@@ -90,7 +92,11 @@ impl LineAccumulator {
         best.map(|(v, k)| {
             let r = k / self.n_theta;
             let t = k % self.n_theta;
-            HoughLine { rho: r as f64 - self.rho_offset, theta: PI * t as f64 / self.n_theta as f64, votes: v }
+            HoughLine {
+                rho: r as f64 - self.rho_offset,
+                theta: PI * t as f64 / self.n_theta as f64,
+                votes: v,
+            }
         })
     }
 
@@ -120,7 +126,10 @@ pub fn refine_line(points: &[(f64, f64)], line: &HoughLine, tol0: f64) -> (Hough
         }
         prev_count = count;
         let (c, s) = (cur.theta.cos(), cur.theta.sin());
-        let inl: Vec<&(f64, f64)> = points.iter().filter(|p| (p.0 * c + p.1 * s - cur.rho).abs() <= tol).collect();
+        let inl: Vec<&(f64, f64)> = points
+            .iter()
+            .filter(|p| (p.0 * c + p.1 * s - cur.rho).abs() <= tol)
+            .collect();
         count = inl.len();
         if inl.len() < 3 {
             return (cur, count);
@@ -142,10 +151,18 @@ pub fn refine_line(points: &[(f64, f64)], line: &HoughLine, tol0: f64) -> (Hough
         theta = theta.rem_euclid(PI);
         let rho = mx * theta.cos() + my * theta.sin();
         // Do not let the fit wander to another line.
-        if (theta - line.theta).abs().min(PI - (theta - line.theta).abs()) > 5f64.to_radians() {
+        if (theta - line.theta)
+            .abs()
+            .min(PI - (theta - line.theta).abs())
+            > 5f64.to_radians()
+        {
             return (cur, count);
         }
-        cur = HoughLine { rho, theta, votes: line.votes };
+        cur = HoughLine {
+            rho,
+            theta,
+            votes: line.votes,
+        };
     }
     (cur, count)
 }
@@ -165,7 +182,12 @@ pub struct HoughCircle {
 
 /// Circular Hough transform for one operator-given radius (pixels): every point votes for
 /// the centres at that distance; peaks whose ring is at least half present are kept.
-pub fn find_circles(points: &[(f64, f64)], width: usize, height: usize, radius: f64) -> Vec<HoughCircle> {
+pub fn find_circles(
+    points: &[(f64, f64)],
+    width: usize,
+    height: usize,
+    radius: f64,
+) -> Vec<HoughCircle> {
     if radius < 1.0 || points.is_empty() {
         return Vec::new();
     }
@@ -205,10 +227,7 @@ pub fn find_circles(points: &[(f64, f64)], width: usize, height: usize, radius: 
             present[y as usize * width + x as usize] = true;
         }
     }
-    loop {
-        let Some((k, &v)) = acc.iter().enumerate().max_by_key(|(_, &v)| v) else {
-            break;
-        };
+    while let Some((k, &v)) = acc.iter().enumerate().max_by_key(|(_, &v)| v) {
         if v < threshold {
             break;
         }
@@ -244,7 +263,12 @@ pub fn find_circles(points: &[(f64, f64)], width: usize, height: usize, radius: 
             'n: for oy in [-1.0, 0.0, 1.0] {
                 for ox in [-1.0, 0.0, 1.0] {
                     let (xx, yy) = ((x + ox).floor(), (y + oy).floor());
-                    if xx >= 0.0 && yy >= 0.0 && (xx as usize) < width && (yy as usize) < height && present[yy as usize * width + xx as usize] {
+                    if xx >= 0.0
+                        && yy >= 0.0
+                        && (xx as usize) < width
+                        && (yy as usize) < height
+                        && present[yy as usize * width + xx as usize]
+                    {
                         found = true;
                         break 'n;
                     }
@@ -256,7 +280,12 @@ pub fn find_circles(points: &[(f64, f64)], width: usize, height: usize, radius: 
         }
         let support = hit as f64 / ring.len() as f64;
         if support >= 0.6 {
-            out.push(HoughCircle { cx, cy, radius, support });
+            out.push(HoughCircle {
+                cx,
+                cy,
+                radius,
+                support,
+            });
         }
     }
     out
@@ -271,7 +300,12 @@ mod tests {
         // Boundary of a 120 x 80 pixel room rotated by 20 degrees.
         let a = 20f64.to_radians();
         let mut pts = Vec::new();
-        let rot = |u: f64, v: f64| (60.0 + u * a.cos() - v * a.sin(), 20.0 + u * a.sin() + v * a.cos());
+        let rot = |u: f64, v: f64| {
+            (
+                60.0 + u * a.cos() - v * a.sin(),
+                20.0 + u * a.sin() + v * a.cos(),
+            )
+        };
         for k in 0..120 {
             pts.push(rot(k as f64, 0.0));
             pts.push(rot(k as f64, 80.0));
@@ -280,7 +314,10 @@ mod tests {
             pts.push(rot(0.0, k as f64));
             pts.push(rot(120.0, k as f64));
         }
-        let pts: Vec<(f64, f64)> = pts.iter().map(|p| (p.0.floor() + 0.5, p.1.floor() + 0.5)).collect();
+        let pts: Vec<(f64, f64)> = pts
+            .iter()
+            .map(|p| (p.0.floor() + 0.5, p.1.floor() + 0.5))
+            .collect();
         let mut acc = LineAccumulator::new(220, 200, LineAccumulator::theta_bins_for(80.0));
         for p in &pts {
             acc.vote(p.0, p.1, 1);
@@ -289,17 +326,28 @@ mod tests {
         let (refined, n) = refine_line(&pts, &best, 1.5);
         // The strongest line is one of the long walls, whose normal is at 110 degrees.
         let expect = (a + PI / 2.0).rem_euclid(PI);
-        assert!((refined.theta - expect).abs() < 0.3f64.to_radians(), "theta {} vs {}", refined.theta, expect);
+        assert!(
+            (refined.theta - expect).abs() < 0.3f64.to_radians(),
+            "theta {} vs {}",
+            refined.theta,
+            expect
+        );
         assert!(n >= 110, "inliers {n}");
         // Withdrawing that wall's pixels leaves the other long wall on top.
         let (c, s) = (refined.theta.cos(), refined.theta.sin());
-        for p in pts.iter().filter(|p| (p.0 * c + p.1 * s - refined.rho).abs() <= 1.5) {
+        for p in pts
+            .iter()
+            .filter(|p| (p.0 * c + p.1 * s - refined.rho).abs() <= 1.5)
+        {
             acc.vote(p.0, p.1, -1);
         }
         let second = acc.best().unwrap();
         let (second, _) = refine_line(&pts, &second, 1.5);
         assert!((second.theta - expect).abs() < 0.5f64.to_radians());
-        assert!((second.rho - refined.rho).abs() > 70.0, "other wall is 80 px away");
+        assert!(
+            (second.rho - refined.rho).abs() > 70.0,
+            "other wall is 80 px away"
+        );
     }
 
     #[test]
@@ -307,7 +355,10 @@ mod tests {
         let mut pts = Vec::new();
         for k in 0..60 {
             let a = 2.0 * PI * k as f64 / 60.0;
-            pts.push(((40.0 + 7.0 * a.cos()).floor() + 0.5, (30.0 + 7.0 * a.sin()).floor() + 0.5));
+            pts.push((
+                (40.0 + 7.0 * a.cos()).floor() + 0.5,
+                (30.0 + 7.0 * a.sin()).floor() + 0.5,
+            ));
         }
         for k in 0..100 {
             pts.push((k as f64 + 0.5, 5.5));

@@ -12,11 +12,18 @@ pub fn parse_points(text: &str) -> Result<Vec<Point>> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let fields: Vec<&str> = line.split(|c: char| c.is_whitespace() || c == ',' || c == ';').filter(|s| !s.is_empty()).collect();
+        let fields: Vec<&str> = line
+            .split(|c: char| c.is_whitespace() || c == ',' || c == ';')
+            .filter(|s| !s.is_empty())
+            .collect();
         if fields.len() != 2 {
             return Err(LemonError::BadPointLine {
                 line: n + 1,
-                reason: format!("expected two numbers, found {} fields in {:?}", fields.len(), truncate(line)),
+                reason: format!(
+                    "expected two numbers, found {} fields in {:?}",
+                    fields.len(),
+                    truncate(line)
+                ),
             });
         }
         let mut xy = [0.0; 2];
@@ -26,14 +33,19 @@ pub fn parse_points(text: &str) -> Result<Vec<Point>> {
                 reason: format!("{:?} is not a number", truncate(f)),
             })?;
             if !v.is_finite() {
-                return Err(LemonError::BadPointLine { line: n + 1, reason: format!("{f} is not a finite number") });
+                return Err(LemonError::BadPointLine {
+                    line: n + 1,
+                    reason: format!("{f} is not a finite number"),
+                });
             }
             xy[k] = v;
         }
         pts.push(Point::new(xy[0], xy[1]));
     }
     if pts.is_empty() {
-        return Err(LemonError::EmptyMap("the points file holds no obstacle point".into()));
+        return Err(LemonError::EmptyMap(
+            "the points file holds no obstacle point".into(),
+        ));
     }
     Ok(pts)
 }
@@ -77,7 +89,10 @@ mod tests {
         let e = parse_points("1 2\n3 x\n").unwrap_err();
         assert!(e.to_string().contains("line 2"), "{e}");
         let e = parse_points("1 2\n3 4 5\n").unwrap_err();
-        assert!(e.to_string().contains("line 2") && e.to_string().contains("three") == false, "{e}");
+        assert!(
+            e.to_string().contains("line 2") && e.to_string().contains("3 fields"),
+            "{e}"
+        );
         let e = parse_points("NaN 2\n").unwrap_err();
         assert!(e.to_string().contains("line 1"), "{e}");
         assert!(parse_points("\n# nothing\n").is_err());

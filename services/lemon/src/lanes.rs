@@ -60,7 +60,10 @@ impl Lane {
     }
     /// Driven length (m).
     pub fn length(&self) -> f64 {
-        self.poses.windows(2).map(|w| w[0].point().dist(&w[1].point())).sum()
+        self.poses
+            .windows(2)
+            .map(|w| w[0].point().dist(&w[1].point()))
+            .sum()
     }
     /// The symmetric lane: same strip driven the other way.
     pub fn reversed(&self) -> Lane {
@@ -194,7 +197,10 @@ pub fn wall_lanes(
 ) -> WallResult {
     let tol = Tolerances::derive(robot, bm.res);
     let res = bm.res;
-    let mut rem = Remaining { mask: vec![false; bm.width * bm.height], width: bm.width };
+    let mut rem = Remaining {
+        mask: vec![false; bm.width * bm.height],
+        width: bm.width,
+    };
     let mut total = 0;
     for j in 0..bm.height {
         for i in 0..bm.width {
@@ -205,7 +211,10 @@ pub fn wall_lanes(
             }
         }
     }
-    let mut stats = WallStats { boundary_pixels: total, ..Default::default() };
+    let mut stats = WallStats {
+        boundary_pixels: total,
+        ..Default::default()
+    };
     let mut lanes = Vec::new();
     let points_of = |rem: &Remaining| -> Vec<(f64, f64)> {
         rem.mask
@@ -260,7 +269,10 @@ pub fn wall_lanes(
                 // A lane running beside an earlier one, a few centimetres closer to a noisy
                 // wall, would sweep the same strip again from a slot too tight to reach:
                 // its pixels are withdrawn but the lane is not kept.
-                if lanes.iter().any(|e| duplicates(e, &lane, 2.0 * tol.brush_tol + bm.res)) {
+                if lanes
+                    .iter()
+                    .any(|e| duplicates(e, &lane, 2.0 * tol.brush_tol + bm.res))
+                {
                     continue;
                 }
                 lanes.push(lane);
@@ -294,7 +306,7 @@ pub fn wall_lanes(
         progress(stats.boundary_cleaned as f64 / total_f);
     }
     stats.hough_iterations = iterations;
-    directions.sort_by(|a, b| b.1.cmp(&a.1));
+    directions.sort_by_key(|d| std::cmp::Reverse(d.1));
     WallResult {
         lanes,
         dominant_local: dominant.unwrap_or(0.0),
@@ -318,7 +330,12 @@ fn duplicates(old: &Lane, new: &Lane, lateral: f64) -> bool {
         return false;
     }
     let (dx, dy) = ((b.x - a.x) / len, (b.y - a.y) / len);
-    let proj = |p: &Pose| ((p.x - a.x) * dx + (p.y - a.y) * dy, -(p.x - a.x) * dy + (p.y - a.y) * dx);
+    let proj = |p: &Pose| {
+        (
+            (p.x - a.x) * dx + (p.y - a.y) * dy,
+            -(p.x - a.x) * dy + (p.y - a.y) * dx,
+        )
+    };
     let (s0, l0) = proj(&new.start());
     let (s1, l1) = proj(&new.end());
     if l0.abs() > lateral || l1.abs() > lateral {
@@ -339,7 +356,9 @@ fn brush_hits(rem: &Remaining, height: usize, tip: (f64, f64), tol_px: f64) -> b
                 continue;
             }
             let (x, y) = (i as f64 + 0.5, j as f64 + 0.5);
-            if (x - tip.0).hypot(y - tip.1) <= tol_px && rem.mask[j as usize * rem.width + i as usize] {
+            if (x - tip.0).hypot(y - tip.1) <= tol_px
+                && rem.mask[j as usize * rem.width + i as usize]
+            {
                 return true;
             }
         }
@@ -347,7 +366,13 @@ fn brush_hits(rem: &Remaining, height: usize, tip: (f64, f64), tol_px: f64) -> b
     false
 }
 
-fn take_hits(rem: &mut Remaining, height: usize, tip: (f64, f64), tol_px: f64, removed: &mut Vec<(usize, usize)>) {
+fn take_hits(
+    rem: &mut Remaining,
+    height: usize,
+    tip: (f64, f64),
+    tol_px: f64,
+    removed: &mut Vec<(usize, usize)>,
+) {
     let r = tol_px.ceil() as isize;
     let (ci, cj) = (tip.0.floor() as isize, tip.1.floor() as isize);
     for dj in -r..=r {
@@ -375,6 +400,7 @@ struct Station {
 /// Splits stations into lanes (algorithm C-2's `followLine` loop): a lane starts at a valid
 /// station that cleans boundary, may bridge collision-free stretches without boundary up
 /// to `tol.gap`, and ends at its last cleaning station.
+#[allow(clippy::too_many_arguments)]
 fn runs_to_lanes(
     bm: &Bitmap,
     robot: &RobotConfig,
@@ -390,7 +416,11 @@ fn runs_to_lanes(
     let mut lanes = Vec::new();
     let mut start: Option<usize> = None;
     let mut last_clean = 0usize;
-    let emit = |a: usize, b: usize, rem: &mut Remaining, removed: &mut Vec<(usize, usize)>, lanes: &mut Vec<Lane>| {
+    let emit = |a: usize,
+                b: usize,
+                rem: &mut Remaining,
+                removed: &mut Vec<(usize, usize)>,
+                lanes: &mut Vec<Lane>| {
         let len = (b - a) as f64 * tol.step;
         if len < tol.min_wall_len {
             return;
@@ -401,11 +431,20 @@ fn runs_to_lanes(
         for st in &stations[a..=b] {
             let (s, c) = st.pose.theta.sin_cos();
             // Unit vector from the tip towards the body, in grid pixels.
-            let (dx, dy) = (-(s * bm.cos_angle() - c * bm.sin_angle()), c * bm.cos_angle() + s * bm.sin_angle());
+            let (dx, dy) = (
+                -(s * bm.cos_angle() - c * bm.sin_angle()),
+                c * bm.cos_angle() + s * bm.sin_angle(),
+            );
             let n = (inward / 0.5).ceil() as usize;
             for t in 0..=n {
                 let d = inward * t as f64 / n as f64;
-                take_hits(rem, bm.height, (st.tip.0 + d * dx, st.tip.1 + d * dy), tol_px, removed);
+                take_hits(
+                    rem,
+                    bm.height,
+                    (st.tip.0 + d * dx, st.tip.1 + d * dy),
+                    tol_px,
+                    removed,
+                );
             }
         }
         lanes.push(Lane {
@@ -473,10 +512,22 @@ fn follow_line(
             let cu = u - off * hd.sin();
             let cv = v + off * hd.cos();
             let c = bm.to_world(cu, cv);
-            Station { pose: Pose::new(c.x, c.y, wrap_angle(hd + bm.angle)), tip: (u / res, v / res) }
+            Station {
+                pose: Pose::new(c.x, c.y, wrap_angle(hd + bm.angle)),
+                tip: (u / res, v / res),
+            }
         })
         .collect();
-    runs_to_lanes(bm, robot, &stations, tol, rem, removed, LaneKind::Wall, LaneShape::Line)
+    runs_to_lanes(
+        bm,
+        robot,
+        &stations,
+        tol,
+        rem,
+        removed,
+        LaneKind::Wall,
+        LaneShape::Line,
+    )
 }
 
 /// Drives clockwise around a pillar with the side brush on the ring of radius `ring`
@@ -500,17 +551,31 @@ fn follow_arc(
         let c = Point::new(center.x + rc * a.cos(), center.y + rc * a.sin());
         let tip = Point::new(center.x + ring * a.cos(), center.y + ring * a.sin());
         let (tu, tv) = bm.to_local(&tip);
-        Station { pose: Pose::new(c.x, c.y, wrap_angle(a - PI / 2.0)), tip: (tu / res, tv / res) }
+        Station {
+            pose: Pose::new(c.x, c.y, wrap_angle(a - PI / 2.0)),
+            tip: (tu / res, tv / res),
+        }
     };
     let all: Vec<Station> = (0..n).map(make).collect();
     // Start the sweep at an invalid station so that arcs are not cut at angle 0.
-    let first_bad = all.iter().position(|s| !(center_ok(bm, &s.pose) && bm.footprint_free(&s.pose, robot)));
+    let first_bad = all
+        .iter()
+        .position(|s| !(center_ok(bm, &s.pose) && bm.footprint_free(&s.pose, robot)));
     let stations: Vec<Station> = match first_bad {
         None => (0..=n + n / 20).map(|k| make(k % n)).collect(),
         Some(b) => (b..b + n).map(|k| make(k % n)).collect(),
     };
     let shape = LaneShape::Arc { center, radius: rc };
-    runs_to_lanes(bm, robot, &stations, tol, rem, removed, LaneKind::Pillar, shape)
+    runs_to_lanes(
+        bm,
+        robot,
+        &stations,
+        tol,
+        rem,
+        removed,
+        LaneKind::Pillar,
+        shape,
+    )
 }
 
 /// Lateral band (left_min, left_max) swept by the brushes of a lane kind, to the left of the
@@ -520,7 +585,9 @@ pub fn brush_band(kind: Option<LaneKind>, robot: &RobotConfig, res: f64) -> Opti
     match kind {
         // The side strip is counted up to one pixel beyond the tip line, which absorbs the
         // pixelisation of the wall (boundary pixels straddle the fitted line).
-        Some(LaneKind::Wall) | Some(LaneKind::Pillar) => Some((-(robot.side_brush_offset() + res), m)),
+        Some(LaneKind::Wall) | Some(LaneKind::Pillar) => {
+            Some((-(robot.side_brush_offset() + res), m))
+        }
         Some(LaneKind::Surface) => Some((-m, m)),
         None => None,
     }
@@ -530,14 +597,23 @@ pub fn brush_band(kind: Option<LaneKind>, robot: &RobotConfig, res: f64) -> Opti
 /// one pixel of overlap, restricted to `mask` pixels when given. Pixels already flagged
 /// CLEANED (by earlier lanes) do not count as gain; lanes are trimmed to the stretches that
 /// clean something new, and the new lanes' pixels are flagged CLEANED.
-pub fn surface_lanes(bm: &mut Bitmap, robot: &RobotConfig, dir_local: f64, mask: Option<&[bool]>, mark: bool) -> Vec<Lane> {
+pub fn surface_lanes(
+    bm: &mut Bitmap,
+    robot: &RobotConfig,
+    dir_local: f64,
+    mask: Option<&[bool]>,
+    mark: bool,
+) -> Vec<Lane> {
     let res = bm.res;
     let step = res / 2.0;
     let (w, h) = (bm.width as f64 * res, bm.height as f64 * res);
     let spacing = (robot.main_brush_width - res).max(res);
     let theta_n = dir_local + PI / 2.0;
     let (ns, nc) = theta_n.sin_cos();
-    let proj: Vec<f64> = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)].iter().map(|(x, y)| x * nc + y * ns).collect();
+    let proj: Vec<f64> = [(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)]
+        .iter()
+        .map(|(x, y)| x * nc + y * ns)
+        .collect();
     let omin = proj.iter().cloned().fold(f64::MAX, f64::min);
     let omax = proj.iter().cloned().fold(f64::MIN, f64::max);
     let band = (-robot.main_brush_width / 2.0, robot.main_brush_width / 2.0);
@@ -666,14 +742,22 @@ mod tests {
         let res = wall_lanes(&bm, &robot, &[], &mut |_| {});
         // Four walls, each swept by (at least) one long lane with the brush 0.5 m from it.
         let long: Vec<&Lane> = res.lanes.iter().filter(|l| l.length() > 5.0).collect();
-        assert!(long.len() >= 4, "{} long lanes of {}", long.len(), res.lanes.len());
+        assert!(
+            long.len() >= 4,
+            "{} long lanes of {}",
+            long.len(),
+            res.lanes.len()
+        );
         let cleaned = res.stats.boundary_cleaned as f64 / res.stats.boundary_pixels as f64;
         assert!(cleaned > 0.8, "cleaned boundary share {cleaned}");
         for l in &long {
             let q = l.poses[l.poses.len() / 2];
             let to_wall = q.x.min(12.0 - q.x).min(q.y).min(8.0 - q.y);
             let off = robot.side_brush_offset();
-            assert!((to_wall - off).abs() < 0.1, "lane centre {to_wall} m from wall");
+            assert!(
+                (to_wall - off).abs() < 0.1,
+                "lane centre {to_wall} m from wall"
+            );
             // Brush on the right: the wall is on the right of the heading.
             let right = q.local_to_world(0.0, -off);
             assert!(right.x.min(12.0 - right.x).min(right.y).min(8.0 - right.y) < 0.1);
@@ -687,7 +771,11 @@ mod tests {
     fn surface_lanes_cover_a_box() {
         let (mut bm, robot) = box_room(12.0, 8.0);
         let lanes = surface_lanes(&mut bm, &robot, 0.0, None, true);
-        assert!(lanes.len() >= 11 && lanes.len() <= 16, "{} lanes", lanes.len());
+        assert!(
+            lanes.len() >= 11 && lanes.len() <= 16,
+            "{} lanes",
+            lanes.len()
+        );
         for l in &lanes {
             assert!(l.reversible);
             assert!(l.length() > 8.0, "length {}", l.length());

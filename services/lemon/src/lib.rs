@@ -27,8 +27,6 @@ use lanes::{brush_band, Lane, LaneKind, WallStats};
 use planner::{order_tasks, plan_link, CoarseGraph, CostModel, Link, Task};
 use robot::RobotConfig;
 
-
-
 /// Where the map comes from.
 #[derive(Debug, Clone)]
 pub enum MapSource {
@@ -145,7 +143,10 @@ pub fn default_start(bm: &Bitmap) -> Pose {
             let k = j * w + i;
             let to_frame = (i.min(j).min(w - 1 - i).min(h - 1 - j)) as f64 * bm.res;
             let c = bm.clearance[k] as f64;
-            if open(k) && to_frame <= margin as f64 + 2.0 * bm.res && (c - to_frame).abs() < 0.5 * bm.res {
+            if open(k)
+                && to_frame <= margin as f64 + 2.0 * bm.res
+                && (c - to_frame).abs() < 0.5 * bm.res
+            {
                 outside[k] = true;
                 stack.push(k);
             }
@@ -178,7 +179,13 @@ pub fn default_start(bm: &Bitmap) -> Pose {
             .iter()
             .enumerate()
             .filter(|(k, _)| !inside_only || !outside[*k])
-            .fold(None, |b: Option<(usize, f32)>, (k, &c)| if b.map(|b| c > b.1).unwrap_or(true) { Some((k, c)) } else { b })
+            .fold(None, |b: Option<(usize, f32)>, (k, &c)| {
+                if b.map(|b| c > b.1).unwrap_or(true) {
+                    Some((k, c))
+                } else {
+                    b
+                }
+            })
     };
     let k = match best(true) {
         Some((k, c)) if c as f64 >= 0.5 => k,
@@ -202,15 +209,22 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
     }
     let start = req.start.unwrap_or_else(|| default_start(&bm));
     if !(start.x.is_finite() && start.y.is_finite() && start.theta.is_finite()) {
-        return Err(LemonError::InvalidParameter { name: "start".into(), reason: "must be three finite numbers".into() });
+        return Err(LemonError::InvalidParameter {
+            name: "start".into(),
+            reason: "must be three finite numbers".into(),
+        });
     }
     progress("reachability", 0.0);
     bm.compute_reachable(&start, &robot)?;
     if bm.count(REACHABLE) == 0 {
-        return Err(LemonError::EmptyMap("nothing reachable from the start pose".into()));
+        return Err(LemonError::EmptyMap(
+            "nothing reachable from the start pose".into(),
+        ));
     }
     // Wall lanes.
-    let walls = lanes::wall_lanes(&bm, &robot, &req.pillar_radii, &mut |f| progress("wall lanes", f));
+    let walls = lanes::wall_lanes(&bm, &robot, &req.pillar_radii, &mut |f| {
+        progress("wall lanes", f)
+    });
     for l in &walls.lanes {
         if let Some((a, b)) = brush_band(Some(l.kind), &robot, bm.res) {
             bm.sweep_band(&l.poses, a, b, CLEANED, 0);
@@ -219,20 +233,47 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
     // Surface lanes.
     progress("surface lanes", 0.0);
     let (surface, cells) = if req.single_direction {
-        (lanes::surface_lanes(&mut bm, &robot, walls.dominant_local, None, true), Vec::new())
+        (
+            lanes::surface_lanes(&mut bm, &robot, walls.dominant_local, None, true),
+            Vec::new(),
+        )
     } else {
-        cells::cellular_surface_lanes(&mut bm, &robot, walls.dominant_local, &walls.directions_local)
+        cells::cellular_surface_lanes(
+            &mut bm,
+            &robot,
+            walls.dominant_local,
+            &walls.directions_local,
+        )
     };
     progress("surface lanes", 1.0);
     // Ordering: wall lanes first, then surface lanes (thesis C.5).
     let mut graph = CoarseGraph::new(&bm, &robot);
-    let wall_tasks: Vec<Task> = walls.lanes.iter().map(|l| Task { start: l.start(), end: l.end(), reversible: false }).collect();
-    let surf_tasks: Vec<Task> = surface.iter().map(|l| Task { start: l.start(), end: l.end(), reversible: true }).collect();
+    let wall_tasks: Vec<Task> = walls
+        .lanes
+        .iter()
+        .map(|l| Task {
+            start: l.start(),
+            end: l.end(),
+            reversible: false,
+        })
+        .collect();
+    let surf_tasks: Vec<Task> = surface
+        .iter()
+        .map(|l| Task {
+            start: l.start(),
+            end: l.end(),
+            reversible: true,
+        })
+        .collect();
     let (wall_order, surf_order) = {
         let mut model = CostModel::new(&bm, &mut graph, &robot);
-        let wo = order_tasks(&mut model, &start, &wall_tasks, &mut |f| progress("ordering wall lanes", f));
+        let wo = order_tasks(&mut model, &start, &wall_tasks, &mut |f| {
+            progress("ordering wall lanes", f)
+        });
         let last = wo.last().map(|&(k, _)| wall_tasks[k].end).unwrap_or(start);
-        let so = order_tasks(&mut model, &last, &surf_tasks, &mut |f| progress("ordering surface lanes", f));
+        let so = order_tasks(&mut model, &last, &surf_tasks, &mut |f| {
+            progress("ordering surface lanes", f)
+        });
         (wo, so)
     };
     let mut sequence: Vec<Lane> = Vec::new();
@@ -240,7 +281,11 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
         sequence.push(walls.lanes[k].clone());
     }
     for &(k, rev) in &surf_order {
-        sequence.push(if rev { surface[k].reversed() } else { surface[k].clone() });
+        sequence.push(if rev {
+            surface[k].reversed()
+        } else {
+            surface[k].clone()
+        });
     }
     // Links.
     let mut pieces = Vec::new();
@@ -249,7 +294,13 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
     // Motions driven so far that can be retraced (reset after a pillar arc).
     let mut history: Vec<curves::CurveSeg> = Vec::new();
     let n = sequence.len();
-    let straight_len = |l: &Lane| if l.shape == lanes::LaneShape::Line { Some(l.length()) } else { None };
+    let straight_len = |l: &Lane| {
+        if l.shape == lanes::LaneShape::Line {
+            Some(l.length())
+        } else {
+            None
+        }
+    };
     // Lanes that could not be linked are retried once from where the path ends later.
     let mut deferred: Vec<Lane> = Vec::new();
     let mut queue: std::collections::VecDeque<Lane> = sequence.into_iter().collect();
@@ -257,7 +308,15 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
     let mut k = 0;
     while let Some(lane) = queue.pop_front() {
         k += 1;
-        match plan_link(&bm, &robot, &mut graph, &cur, &lane.start(), &history, straight_len(&lane)) {
+        match plan_link(
+            &bm,
+            &robot,
+            &mut graph,
+            &cur,
+            &lane.start(),
+            &history,
+            straight_len(&lane),
+        ) {
             Some(link) => {
                 if !link.curve.segs.is_empty() {
                     history.extend(link.curve.segs.iter().copied());
@@ -265,7 +324,10 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
                 }
                 cur = lane.end();
                 match straight_len(&lane) {
-                    Some(l) => history.push(curves::CurveSeg { kind: curves::SegKind::Straight, length: l }),
+                    Some(l) => history.push(curves::CurveSeg {
+                        kind: curves::SegKind::Straight,
+                        length: l,
+                    }),
                     None => history.clear(),
                 }
                 pieces.push(Piece::Lane(lane));

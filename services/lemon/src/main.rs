@@ -83,7 +83,10 @@ struct PlanArgs {
 fn parse_numbers(s: &str) -> Result<Vec<f64>, String> {
     s.split(',')
         .map(|t| {
-            let v: f64 = t.trim().parse().map_err(|_| format!("{t:?} is not a number"))?;
+            let v: f64 = t
+                .trim()
+                .parse()
+                .map_err(|_| format!("{t:?} is not a number"))?;
             if v.is_finite() {
                 Ok(v)
             } else {
@@ -102,10 +105,15 @@ fn parse_pose(s: &str) -> Result<Pose, String> {
 }
 
 fn parse_zone(s: &str) -> Result<ForbiddenZone, String> {
-    let (kind, rest) = s.split_once(':').ok_or("expected circle:x,y,r or polygon:x1,y1,...")?;
+    let (kind, rest) = s
+        .split_once(':')
+        .ok_or("expected circle:x,y,r or polygon:x1,y1,...")?;
     let v = parse_numbers(rest)?;
     match kind {
-        "circle" if v.len() == 3 && v[2] > 0.0 => Ok(ForbiddenZone::Circle { center: Point::new(v[0], v[1]), radius: v[2] }),
+        "circle" if v.len() == 3 && v[2] > 0.0 => Ok(ForbiddenZone::Circle {
+            center: Point::new(v[0], v[1]),
+            radius: v[2],
+        }),
         "circle" => Err("circle needs x,y,r with r > 0".into()),
         "polygon" if v.len() >= 6 && v.len() % 2 == 0 => Ok(ForbiddenZone::Polygon {
             vertices: v.chunks(2).map(|c| Point::new(c[0], c[1])).collect(),
@@ -124,7 +132,8 @@ enum Failure {
 }
 
 fn read_input(path: &Path) -> Result<Vec<u8>, Failure> {
-    std::fs::read(path).map_err(|e| Failure::NoInput(anyhow::anyhow!("cannot read {}: {e}", path.display())))
+    std::fs::read(path)
+        .map_err(|e| Failure::NoInput(anyhow::anyhow!("cannot read {}: {e}", path.display())))
 }
 
 fn data(e: LemonError) -> Failure {
@@ -138,9 +147,12 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
     let t0 = Instant::now();
     let mut robot = match &args.robot {
         Some(p) => {
-            let text = String::from_utf8(read_input(p)?).map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
+            let text = String::from_utf8(read_input(p)?)
+                .map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
             let json = p.extension().map(|e| e == "json").unwrap_or(false);
-            RobotConfig::from_str_any(&text, json).map_err(|e| Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display()))))?
+            RobotConfig::from_str_any(&text, json).map_err(|e| {
+                Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display())))
+            })?
         }
         None => RobotConfig::default(),
     };
@@ -149,18 +161,35 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
     }
     let source = if let Some(p) = &args.points {
         let bytes = read_input(p)?;
-        let text = String::from_utf8(bytes).map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
-        let points = input::parse_points(&text).map_err(|e| Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display()))))?;
-        MapSource::Points { points, resolution: args.resolution }
+        let text = String::from_utf8(bytes)
+            .map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
+        let points = input::parse_points(&text).map_err(|e| {
+            Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display())))
+        })?;
+        MapSource::Points {
+            points,
+            resolution: args.resolution,
+        }
     } else if let Some(p) = &args.image {
-        let scale = args.scale.ok_or_else(|| Failure::Usage(anyhow::anyhow!("--image needs --scale M_PER_PX")))?;
-        let rows = input::decode_floor_plan(&read_input(p)?).map_err(|e| Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display()))))?;
+        let scale = args
+            .scale
+            .ok_or_else(|| Failure::Usage(anyhow::anyhow!("--image needs --scale M_PER_PX")))?;
+        let rows = input::decode_floor_plan(&read_input(p)?).map_err(|e| {
+            Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display())))
+        })?;
         MapSource::Occupancy { rows, scale }
     } else {
-        return Err(Failure::Usage(anyhow::anyhow!("give --points FILE or --image FILE --scale M_PER_PX")));
+        return Err(Failure::Usage(anyhow::anyhow!(
+            "give --points FILE or --image FILE --scale M_PER_PX"
+        )));
     };
     let bm = build_bitmap(&source, &args.forbid).map_err(data)?;
-    tracing::info!(width = bm.width, height = bm.height, angle_deg = bm.angle.to_degrees(), "bitmap built");
+    tracing::info!(
+        width = bm.width,
+        height = bm.height,
+        angle_deg = bm.angle.to_degrees(),
+        "bitmap built"
+    );
     let big = bm.width * bm.height > 400_000;
     let bar = if big && !args.quiet {
         let b = indicatif::ProgressBar::new(1000);
@@ -182,7 +211,11 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
     let mut last_stage = String::new();
     let mut progress = |stage: &str, f: f64| {
         if stage != last_stage {
-            tracing::debug!(stage, elapsed_s = t0.elapsed().as_secs_f64(), "stage started");
+            tracing::debug!(
+                stage,
+                elapsed_s = t0.elapsed().as_secs_f64(),
+                "stage started"
+            );
             last_stage = stage.to_string();
         }
         if let Some(b) = &bar {
@@ -213,7 +246,10 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
     if let Some(p) = &args.png {
         write(p, &png_bytes(&plan_image(&result)))?;
     }
-    println!("{}", serde_json::to_string_pretty(&doc.metrics).map_err(|e| Failure::Other(e.into()))?);
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&doc.metrics).map_err(|e| Failure::Other(e.into()))?
+    );
     Ok(())
 }
 
@@ -226,7 +262,8 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_writer(std::io::stderr)
         .init();
@@ -235,7 +272,11 @@ fn main() -> ExitCode {
         Err(e) => {
             // Help and version go to stdout with success; real usage errors exit 2.
             let _ = e.print();
-            return if e.use_stderr() { ExitCode::from(2) } else { ExitCode::SUCCESS };
+            return if e.use_stderr() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::SUCCESS
+            };
         }
     };
     let Command::Plan(args) = cli.command;

@@ -315,7 +315,11 @@ impl PlanDocument {
         let free = bm.labels().iter().filter(|&&l| l & OBSTACLE == 0).count();
         let total_len = lane_len + link_len;
         let metrics = Metrics {
-            coverage: if reach > 0 { cleaned as f64 / reach as f64 } else { 0.0 },
+            coverage: if reach > 0 {
+                cleaned as f64 / reach as f64
+            } else {
+                0.0
+            },
             reachable_area_m2: reach as f64 * px,
             free_area_m2: free as f64 * px,
             cleaned_area_m2: cleaned as f64 * px,
@@ -377,7 +381,11 @@ fn label_color(bm: &Bitmap, i: usize, j: usize) -> [u8; 3] {
         return [170, 30, 30];
     }
     if l & BOUNDARY != 0 {
-        return if l & CLEANED != 0 { [110, 140, 255] } else { [30, 50, 200] };
+        return if l & CLEANED != 0 {
+            [110, 140, 255]
+        } else {
+            [30, 50, 200]
+        };
     }
     if l & REACHABLE == 0 {
         return [205, 205, 205];
@@ -386,7 +394,11 @@ fn label_color(bm: &Bitmap, i: usize, j: usize) -> [u8; 3] {
     let d = bm.manhattan.get(bm.idx(i, j)).copied().unwrap_or(0) as f64;
     let t = (d / 40.0).min(1.0);
     if l & CLEANED != 0 {
-        [(200.0 - 120.0 * t) as u8, (250.0 - 60.0 * t) as u8, (200.0 - 120.0 * t) as u8]
+        [
+            (200.0 - 120.0 * t) as u8,
+            (250.0 - 60.0 * t) as u8,
+            (200.0 - 120.0 * t) as u8,
+        ]
     } else {
         [255, 165, 40]
     }
@@ -397,7 +409,11 @@ pub fn label_image(bm: &Bitmap) -> image::RgbImage {
     let mut img = image::RgbImage::new(bm.width as u32, bm.height as u32);
     for j in 0..bm.height {
         for i in 0..bm.width {
-            img.put_pixel(i as u32, (bm.height - 1 - j) as u32, image::Rgb(label_color(bm, i, j)));
+            img.put_pixel(
+                i as u32,
+                (bm.height - 1 - j) as u32,
+                image::Rgb(label_color(bm, i, j)),
+            );
         }
     }
     img
@@ -440,8 +456,16 @@ fn base64(data: &[u8]) -> String {
         let n = ((b[0] as u32) << 16) | ((b[1] as u32) << 8) | b[2] as u32;
         s.push(T[(n >> 18) as usize & 63] as char);
         s.push(T[(n >> 12) as usize & 63] as char);
-        s.push(if c.len() > 1 { T[(n >> 6) as usize & 63] as char } else { '=' });
-        s.push(if c.len() > 2 { T[n as usize & 63] as char } else { '=' });
+        s.push(if c.len() > 1 {
+            T[(n >> 6) as usize & 63] as char
+        } else {
+            '='
+        });
+        s.push(if c.len() > 2 {
+            T[n as usize & 63] as char
+        } else {
+            '='
+        });
     }
     s
 }
@@ -488,9 +512,18 @@ pub fn plan_svg(plan: &Plan) -> String {
         };
         let mut d = String::new();
         for (k, q) in pts.iter().enumerate() {
-            let _ = write!(d, "{}{:.3},{:.3}", if k == 0 { "M" } else { " L" }, q.x, q.y);
+            let _ = write!(
+                d,
+                "{}{:.3},{:.3}",
+                if k == 0 { "M" } else { " L" },
+                q.x,
+                q.y
+            );
         }
-        let _ = writeln!(s, r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="{width}"{dash}/>"#);
+        let _ = writeln!(
+            s,
+            r#"<path d="{d}" fill="none" stroke="{color}" stroke-width="{width}"{dash}/>"#
+        );
     }
     let st = plan.start;
     let tip = st.local_to_world(0.6, 0.0);

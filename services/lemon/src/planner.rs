@@ -7,7 +7,9 @@
 //! cheapest collision-free Dubins or Reeds–Shepp curve, else a deterministic hybrid A*.
 
 use crate::bitmap::{Bitmap, CENTER_OK};
-use crate::curves::{advance, dubins, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind};
+use crate::curves::{
+    advance, dubins, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind,
+};
 use crate::geom::{wrap_angle, Pose};
 use crate::robot::RobotConfig;
 use serde::Serialize;
@@ -34,7 +36,8 @@ impl CoarseGraph {
         let cw = bm.width.div_ceil(px_per_cell);
         let ch = bm.height.div_ceil(px_per_cell);
         let mut open = vec![false; cw * ch];
-        let ok = |i: usize, j: usize| i < bm.width && j < bm.height && bm.label(i, j) & CENTER_OK != 0;
+        let ok =
+            |i: usize, j: usize| i < bm.width && j < bm.height && bm.label(i, j) & CENTER_OK != 0;
         for j in 0..bm.height {
             for i in 0..bm.width {
                 if ok(i, j) {
@@ -52,13 +55,17 @@ impl CoarseGraph {
                 // East edge: a CENTER_OK pixel pair across the shared column boundary.
                 if ci + 1 < cw && open[k + 1] {
                     let i = (ci + 1) * px_per_cell;
-                    if (cj * px_per_cell..((cj + 1) * px_per_cell).min(bm.height)).any(|j| ok(i - 1, j) && ok(i, j)) {
+                    if (cj * px_per_cell..((cj + 1) * px_per_cell).min(bm.height))
+                        .any(|j| ok(i - 1, j) && ok(i, j))
+                    {
                         edges[k] |= 1;
                     }
                 }
                 if cj + 1 < ch && open[k + cw] {
                     let j = (cj + 1) * px_per_cell;
-                    if (ci * px_per_cell..((ci + 1) * px_per_cell).min(bm.width)).any(|i| ok(i, j - 1) && ok(i, j)) {
+                    if (ci * px_per_cell..((ci + 1) * px_per_cell).min(bm.width))
+                        .any(|i| ok(i, j - 1) && ok(i, j))
+                    {
                         edges[k] |= 2;
                     }
                 }
@@ -84,7 +91,15 @@ impl CoarseGraph {
                 }
             }
         }
-        Self { cell: px_per_cell as f64 * bm.res, cw, ch, px_per_cell, open, edges, cache: HashMap::new() }
+        Self {
+            cell: px_per_cell as f64 * bm.res,
+            cw,
+            ch,
+            px_per_cell,
+            open,
+            edges,
+            cache: HashMap::new(),
+        }
     }
 
     fn cell_of(&self, bm: &Bitmap, p: &Pose) -> Option<usize> {
@@ -96,7 +111,10 @@ impl CoarseGraph {
         let mut d = vec![f64::INFINITY; self.cw * self.ch];
         let mut heap = BinaryHeap::new();
         d[src] = 0.0;
-        heap.push(HeapItem { cost: 0.0, idx: src });
+        heap.push(HeapItem {
+            cost: 0.0,
+            idx: src,
+        });
         let diag = self.cell * std::f64::consts::SQRT_2;
         while let Some(HeapItem { cost, idx }) = heap.pop() {
             if cost > d[idx] {
@@ -160,7 +178,11 @@ impl CoarseGraph {
         if !self.open[ca] || !self.open[cb] {
             return a.point().dist(&b.point());
         }
-        let (src, dst) = if self.cache.contains_key(&cb) && !self.cache.contains_key(&ca) { (cb, ca) } else { (ca, cb) };
+        let (src, dst) = if self.cache.contains_key(&cb) && !self.cache.contains_key(&ca) {
+            (cb, ca)
+        } else {
+            (ca, cb)
+        };
         if !self.cache.contains_key(&src) {
             let d = self.dijkstra(src);
             self.cache.insert(src, d);
@@ -184,7 +206,9 @@ impl PartialOrd for HeapItem {
 }
 impl Ord for HeapItem {
     fn cmp(&self, o: &Self) -> Ordering {
-        o.cost.total_cmp(&self.cost).then_with(|| o.idx.cmp(&self.idx))
+        o.cost
+            .total_cmp(&self.cost)
+            .then_with(|| o.idx.cmp(&self.idx))
     }
 }
 
@@ -224,7 +248,12 @@ pub struct CostModel<'a> {
 impl<'a> CostModel<'a> {
     /// Creates the model.
     pub fn new(bm: &'a Bitmap, graph: &'a mut CoarseGraph, robot: &RobotConfig) -> Self {
-        Self { bm, graph, radius: robot.turning_radius, cusp_m: robot.effective_cusp_time() * robot.speed }
+        Self {
+            bm,
+            graph,
+            radius: robot.turning_radius,
+            cusp_m: robot.effective_cusp_time() * robot.speed,
+        }
     }
     /// Estimated link cost from `a` to `b` (m).
     pub fn cost(&mut self, a: &Pose, b: &Pose) -> f64 {
@@ -240,7 +269,12 @@ impl<'a> CostModel<'a> {
 
 /// Orders `tasks` from `from`: greedy nearest neighbour then local search. Returns
 /// (task index, reversed) in driving order.
-pub fn order_tasks(model: &mut CostModel, from: &Pose, tasks: &[Task], progress: &mut dyn FnMut(f64)) -> Vec<(usize, bool)> {
+pub fn order_tasks(
+    model: &mut CostModel,
+    from: &Pose,
+    tasks: &[Task],
+    progress: &mut dyn FnMut(f64),
+) -> Vec<(usize, bool)> {
     let n = tasks.len();
     let mut used = vec![false; n];
     let mut tour = Vec::with_capacity(n);
@@ -274,7 +308,12 @@ pub fn order_tasks(model: &mut CostModel, from: &Pose, tasks: &[Task], progress:
 }
 
 /// Total estimated cost of a tour (m).
-pub fn tour_cost(model: &mut CostModel, from: &Pose, tasks: &[Task], tour: &[(usize, bool)]) -> f64 {
+pub fn tour_cost(
+    model: &mut CostModel,
+    from: &Pose,
+    tasks: &[Task],
+    tour: &[(usize, bool)],
+) -> f64 {
     let mut cur = *from;
     let mut c = 0.0;
     for &(k, r) in tour {
@@ -285,7 +324,13 @@ pub fn tour_cost(model: &mut CostModel, from: &Pose, tasks: &[Task], tour: &[(us
     c
 }
 
-fn improve(model: &mut CostModel, from: &Pose, tasks: &[Task], tour: &mut Vec<(usize, bool)>, progress: &mut dyn FnMut(f64)) {
+fn improve(
+    model: &mut CostModel,
+    from: &Pose,
+    tasks: &[Task],
+    tour: &mut Vec<(usize, bool)>,
+    progress: &mut dyn FnMut(f64),
+) {
     let n = tour.len();
     if n < 2 {
         return;
@@ -312,12 +357,17 @@ fn improve(model: &mut CostModel, from: &Pose, tasks: &[Task], tour: &mut Vec<(u
                     break;
                 }
                 let (_, ej) = tasks[tour[j].0].ends(tour[j].1);
-                let next = if j + 1 < n { Some(tasks[tour[j + 1].0].ends(tour[j + 1].1).0) } else { None };
+                let next = if j + 1 < n {
+                    Some(tasks[tour[j + 1].0].ends(tour[j + 1].1).0)
+                } else {
+                    None
+                };
                 // After reversal the block starts with flipped j and ends with flipped i.
                 let new_s = ej.flipped();
                 let new_e = si.flipped();
                 let old = model.cost(&prev, &si) + next.map(|x| model.cost(&ej, &x)).unwrap_or(0.0);
-                let new = model.cost(&prev, &new_s) + next.map(|x| model.cost(&new_e, &x)).unwrap_or(0.0);
+                let new =
+                    model.cost(&prev, &new_s) + next.map(|x| model.cost(&new_e, &x)).unwrap_or(0.0);
                 if new + 1e-6 < old {
                     tour[i..=j].reverse();
                     for t in tour[i..=j].iter_mut() {
@@ -334,8 +384,13 @@ fn improve(model: &mut CostModel, from: &Pose, tasks: &[Task], tour: &mut Vec<(u
             let (k, r) = tour[i];
             let prev = end_of(tour, i).unwrap_or(*from);
             let (s, e) = tasks[k].ends(r);
-            let next = if i + 1 < n { Some(tasks[tour[i + 1].0].ends(tour[i + 1].1).0) } else { None };
-            let removal_gain = model.cost(&prev, &s) + next.map(|x| model.cost(&e, &x)).unwrap_or(0.0)
+            let next = if i + 1 < n {
+                Some(tasks[tour[i + 1].0].ends(tour[i + 1].1).0)
+            } else {
+                None
+            };
+            let removal_gain = model.cost(&prev, &s)
+                + next.map(|x| model.cost(&e, &x)).unwrap_or(0.0)
                 - next.map(|x| model.cost(&prev, &x)).unwrap_or(0.0);
             let mut best: Option<(f64, usize, bool)> = None;
             let lo = i.saturating_sub(window);
@@ -345,14 +400,23 @@ fn improve(model: &mut CostModel, from: &Pose, tasks: &[Task], tour: &mut Vec<(u
                 if pos == i || pos == i + 1 {
                     continue;
                 }
-                let before = if pos == 0 { *from } else { tasks[tour[pos - 1].0].ends(tour[pos - 1].1).1 };
-                let after = if pos < n { Some(tasks[tour[pos].0].ends(tour[pos].1).0) } else { None };
+                let before = if pos == 0 {
+                    *from
+                } else {
+                    tasks[tour[pos - 1].0].ends(tour[pos - 1].1).1
+                };
+                let after = if pos < n {
+                    Some(tasks[tour[pos].0].ends(tour[pos].1).0)
+                } else {
+                    None
+                };
                 for rr in [r, !r] {
                     if rr != r && !tasks[k].reversible {
                         continue;
                     }
                     let (s2, e2) = tasks[k].ends(rr);
-                    let add = model.cost(&before, &s2) + after.map(|x| model.cost(&e2, &x)).unwrap_or(0.0)
+                    let add = model.cost(&before, &s2)
+                        + after.map(|x| model.cost(&e2, &x)).unwrap_or(0.0)
                         - after.map(|x| model.cost(&before, &x)).unwrap_or(0.0);
                     if add + 1e-6 < removal_gain && best.map(|b| add < b.0).unwrap_or(true) {
                         best = Some((add, pos, rr));
@@ -407,7 +471,9 @@ pub struct Link {
 /// True when the robot can drive the curve from `a` without collision (checked every
 /// pixel of travel).
 pub fn curve_free(bm: &Bitmap, robot: &RobotConfig, a: &Pose, c: &Curve) -> bool {
-    c.sample(a, bm.res).iter().all(|(q, _)| bm.footprint_free(q, robot))
+    c.sample(a, bm.res)
+        .iter()
+        .all(|(q, _)| bm.footprint_free(q, robot))
 }
 
 fn time_cost(c: &Curve, robot: &RobotConfig) -> f64 {
@@ -424,7 +490,10 @@ pub fn retrace(history: &[CurveSeg], d: f64) -> Vec<CurveSeg> {
             break;
         }
         let l = seg.length.abs().min(left);
-        out.push(CurveSeg { kind: seg.kind, length: -l * seg.length.signum() });
+        out.push(CurveSeg {
+            kind: seg.kind,
+            length: -l * seg.length.signum(),
+        });
         left -= l;
     }
     out
@@ -453,7 +522,10 @@ pub fn plan_link(
     // in, then search with the full budget.
     let open_clear = (robot.width / 2.0).hypot(robot.length / 2.0) + 0.1;
     let back_all = retrace(history, driven.min(200.0));
-    let back_curve = Curve { segs: back_all.clone(), radius: r };
+    let back_curve = Curve {
+        segs: back_all.clone(),
+        radius: r,
+    };
     let mut walked = 0.0;
     let mut prev = *a;
     for (q, _) in back_curve.sample(a, 0.1) {
@@ -461,11 +533,21 @@ pub fn plan_link(
         prev = q;
         if walked > 0.05 && bm.clearance_at(&q.point()) >= open_clear {
             let back = retrace(history, walked);
-            let a2 = Curve { segs: back.clone(), radius: r }.end(a);
+            let a2 = Curve {
+                segs: back.clone(),
+                radius: r,
+            }
+            .end(a);
             if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, b, 60_000) {
                 let mut segs = back;
                 segs.extend(mid.curve.segs);
-                return Some(Link { curve: Curve { segs: merge_segs(segs), radius: r }, method: mid.method });
+                return Some(Link {
+                    curve: Curve {
+                        segs: merge_segs(segs),
+                        radius: r,
+                    },
+                    method: mid.method,
+                });
             }
             break;
         }
@@ -478,8 +560,19 @@ pub fn plan_link(
         }
     }
     for d in [0.5, 1.0, 2.0] {
-        let fwd = vec![CurveSeg { kind: SegKind::Straight, length: d }];
-        if curve_free(bm, robot, a, &Curve { segs: fwd.clone(), radius: r }) {
+        let fwd = vec![CurveSeg {
+            kind: SegKind::Straight,
+            length: d,
+        }];
+        if curve_free(
+            bm,
+            robot,
+            a,
+            &Curve {
+                segs: fwd.clone(),
+                radius: r,
+            },
+        ) {
             escapes.push((d, fwd));
         }
     }
@@ -491,7 +584,13 @@ pub fn plan_link(
             entries.push((d, d));
         }
         let behind = advance(b, SegKind::Straight, -d, r);
-        let seg = Curve { segs: vec![CurveSeg { kind: SegKind::Straight, length: d }], radius: r };
+        let seg = Curve {
+            segs: vec![CurveSeg {
+                kind: SegKind::Straight,
+                length: d,
+            }],
+            radius: r,
+        };
         if curve_free(bm, robot, &behind, &seg) {
             entries.push((d, -d));
         }
@@ -507,7 +606,11 @@ pub fn plan_link(
     options.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
     for (_, ei, ni) in options.into_iter().take(16) {
         let back = &escapes[ei].1;
-        let a2 = Curve { segs: back.clone(), radius: r }.end(a);
+        let a2 = Curve {
+            segs: back.clone(),
+            radius: r,
+        }
+        .end(a);
         let shift = entries[ni].1;
         // Positive shift: past the start along the lane; negative: behind it.
         let b2 = advance(b, SegKind::Straight, shift, r);
@@ -515,9 +618,18 @@ pub fn plan_link(
             let mut segs = back.clone();
             segs.extend(mid.curve.segs);
             if shift != 0.0 {
-                segs.push(CurveSeg { kind: SegKind::Straight, length: -shift });
+                segs.push(CurveSeg {
+                    kind: SegKind::Straight,
+                    length: -shift,
+                });
             }
-            return Some(Link { curve: Curve { segs: merge_segs(segs), radius: r }, method: mid.method });
+            return Some(Link {
+                curve: Curve {
+                    segs: merge_segs(segs),
+                    radius: r,
+                },
+                method: mid.method,
+            });
         }
     }
     None
@@ -533,7 +645,13 @@ fn plan_link_direct(
 ) -> Option<Link> {
     let r = robot.turning_radius;
     if a.point().dist(&b.point()) < 1e-9 && wrap_angle(a.theta - b.theta).abs() < 1e-9 {
-        return Some(Link { curve: Curve { segs: Vec::new(), radius: r }, method: LinkMethod::ReedsShepp });
+        return Some(Link {
+            curve: Curve {
+                segs: Vec::new(),
+                radius: r,
+            },
+            method: LinkMethod::ReedsShepp,
+        });
     }
     let mut cands: Vec<(f64, Curve, LinkMethod)> = Vec::new();
     for c in dubins_all(a, b, r) {
@@ -549,11 +667,17 @@ fn plan_link_direct(
     if geo <= 1.5 * direct_len + 2.0 * robot.width {
         for (_, c, m) in cands.iter().take(8) {
             if curve_free(bm, robot, a, c) {
-                return Some(Link { curve: c.clone(), method: *m });
+                return Some(Link {
+                    curve: c.clone(),
+                    method: *m,
+                });
             }
         }
     }
-    hybrid_a_star(bm, robot, graph, a, b, budget).map(|curve| Link { curve, method: LinkMethod::HybridAStar })
+    hybrid_a_star(bm, robot, graph, a, b, budget).map(|curve| Link {
+        curve,
+        method: LinkMethod::HybridAStar,
+    })
 }
 
 struct Node {
@@ -591,8 +715,16 @@ pub fn hybrid_a_star(
     // Weighted A*: far goals get a greedier search (weight up to 2), near ones stay close
     // to optimal.
     let weight = 1.0 + (a.point().dist(&b.point()) / 20.0).min(1.0);
-    let h = |graph: &mut CoarseGraph, q: &Pose| -> f64 { weight * q.point().dist(&b.point()).max(geo_goal(graph, q)) };
-    let mut nodes: Vec<Node> = vec![Node { pose: *a, g: 0.0, parent: usize::MAX, seg: None, reverse: false }];
+    let h = |graph: &mut CoarseGraph, q: &Pose| -> f64 {
+        weight * q.point().dist(&b.point()).max(geo_goal(graph, q))
+    };
+    let mut nodes: Vec<Node> = vec![Node {
+        pose: *a,
+        g: 0.0,
+        parent: usize::MAX,
+        seg: None,
+        reverse: false,
+    }];
     let mut best_g: HashMap<(i64, i64, i64), f64> = HashMap::new();
     let mut heap = BinaryHeap::new();
     let h0 = h(graph, a);
@@ -635,7 +767,10 @@ pub fn hybrid_a_star(
                     }
                     back.reverse();
                     back.append(&mut segs);
-                    return Some(Curve { segs: merge_segs(back), radius: r });
+                    return Some(Curve {
+                        segs: merge_segs(back),
+                        radius: r,
+                    });
                 }
             }
         }
@@ -654,7 +789,9 @@ pub fn hybrid_a_star(
             }
             let nq = advance(&q, kind, s, r);
             let is_rev = dir < 0.0;
-            let mut ng = g + step * if is_rev { 1.1 } else { 1.0 } + if kind == SegKind::Straight { 0.0 } else { 0.01 };
+            let mut ng = g
+                + step * if is_rev { 1.1 } else { 1.0 }
+                + if kind == SegKind::Straight { 0.0 } else { 0.01 };
             if idx != 0 && is_rev != rev {
                 ng += cusp_m + 0.2;
             }
@@ -667,8 +804,17 @@ pub fn hybrid_a_star(
             if !hn.is_finite() {
                 continue;
             }
-            nodes.push(Node { pose: nq, g: ng, parent: idx, seg: Some(CurveSeg { kind, length: s }), reverse: is_rev });
-            heap.push(HeapItem { cost: ng + hn, idx: nodes.len() - 1 });
+            nodes.push(Node {
+                pose: nq,
+                g: ng,
+                parent: idx,
+                seg: Some(CurveSeg { kind, length: s }),
+                reverse: is_rev,
+            });
+            heap.push(HeapItem {
+                cost: ng + hn,
+                idx: nodes.len() - 1,
+            });
         }
     }
     None
@@ -706,7 +852,8 @@ mod tests {
         let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
         bm.compute_fields();
         let robot = RobotConfig::default();
-        bm.compute_reachable(&Pose::new(3.0, 3.0, 0.0), &robot).unwrap();
+        bm.compute_reachable(&Pose::new(3.0, 3.0, 0.0), &robot)
+            .unwrap();
         (bm, robot)
     }
 
@@ -727,7 +874,8 @@ mod tests {
         let mut g = CoarseGraph::new(&bm, &robot);
         let a = Pose::new(8.5, 2.0, PI / 2.0);
         let b = Pose::new(11.5, 2.0, -PI / 2.0);
-        let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None).expect("a link exists through the gap");
+        let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None)
+            .expect("a link exists through the gap");
         assert_eq!(link.method, LinkMethod::HybridAStar);
         let end = link.curve.end(&a);
         assert!(end.point().dist(&b.point()) < 1e-6, "{end:?}");
@@ -755,7 +903,11 @@ mod tests {
         let ys = [1.0, 5.0, 2.0, 7.0, 3.0, 6.0, 4.0, 8.0, 1.5, 4.5];
         let tasks: Vec<Task> = ys
             .iter()
-            .map(|&y| Task { start: Pose::new(1.0, y, 0.0), end: Pose::new(8.0, y, 0.0), reversible: true })
+            .map(|&y| Task {
+                start: Pose::new(1.0, y, 0.0),
+                end: Pose::new(8.0, y, 0.0),
+                reversible: true,
+            })
             .collect();
         let from = Pose::new(1.0, 0.8, 0.0);
         let naive: Vec<(usize, bool)> = (0..tasks.len()).map(|k| (k, false)).collect();

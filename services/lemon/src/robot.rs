@@ -91,7 +91,10 @@ impl RobotConfig {
         if !self.side_brush_reach.is_finite() || self.side_brush_reach < 0.0 {
             return Err(LemonError::InvalidParameter {
                 name: "side_brush_reach".into(),
-                reason: format!("must be a finite number >= 0, got {}", self.side_brush_reach),
+                reason: format!(
+                    "must be a finite number >= 0, got {}",
+                    self.side_brush_reach
+                ),
             });
         }
         if !self.cusp_time.is_finite() || self.cusp_time < 0.0 {

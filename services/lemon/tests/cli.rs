@@ -46,7 +46,11 @@ fn plans_a_room_and_writes_outputs() {
         .arg(&png)
         .output()
         .unwrap();
-    assert!(st.status.success(), "{}", String::from_utf8_lossy(&st.stderr));
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
     let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
     assert!(doc["path"].as_array().unwrap().len() > 100);
     assert_eq!(doc["robot"]["config"]["width"], 0.6);
@@ -69,22 +73,51 @@ fn exit_codes() {
     // Bad data: a malformed line, reported with its number.
     let bad = tmp("bad.txt");
     std::fs::write(&bad, "1 2\n3 4\nfive 6\n").unwrap();
-    let st = lemon().args(["plan", "--points"]).arg(&bad).args(["--out"]).arg(tmp("o.json")).output().unwrap();
+    let st = lemon()
+        .args(["plan", "--points"])
+        .arg(&bad)
+        .args(["--out"])
+        .arg(tmp("o.json"))
+        .output()
+        .unwrap();
     assert_eq!(st.status.code(), Some(65));
     assert!(String::from_utf8_lossy(&st.stderr).contains("line 3"));
     // Start pose inside a wall.
     let pts = tmp("room2.txt");
     box_room(&pts);
-    let st = lemon().args(["plan", "--points"]).arg(&pts).args(["--start", "0,3,0", "--out"]).arg(tmp("o2.json")).output().unwrap();
+    let st = lemon()
+        .args(["plan", "--points"])
+        .arg(&pts)
+        .args(["--start", "0,3,0", "--out"])
+        .arg(tmp("o2.json"))
+        .output()
+        .unwrap();
     assert_eq!(st.status.code(), Some(65));
     assert!(String::from_utf8_lossy(&st.stderr).contains("start pose"));
     // Unknown robot field.
     let robot = tmp("bad_robot.toml");
     std::fs::write(&robot, "wheelbase = 1.0\n").unwrap();
-    let st = lemon().args(["plan", "--points"]).arg(&pts).arg("--robot").arg(&robot).args(["--out"]).arg(tmp("o3.json")).output().unwrap();
+    let st = lemon()
+        .args(["plan", "--points"])
+        .arg(&pts)
+        .arg("--robot")
+        .arg(&robot)
+        .args(["--out"])
+        .arg(tmp("o3.json"))
+        .output()
+        .unwrap();
     assert_eq!(st.status.code(), Some(65));
     assert!(String::from_utf8_lossy(&st.stderr).contains("wheelbase"));
     // Missing input file.
-    let st = lemon().args(["plan", "--points", "/nonexistent/lemon.txt", "--out", "o.json"]).output().unwrap();
+    let st = lemon()
+        .args([
+            "plan",
+            "--points",
+            "/nonexistent/lemon.txt",
+            "--out",
+            "o.json",
+        ])
+        .output()
+        .unwrap();
     assert_eq!(st.status.code(), Some(66));
 }

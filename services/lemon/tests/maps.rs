@@ -33,7 +33,10 @@ fn check_path(plan: &Plan) -> PlanDocument {
     }
     for (k, s) in doc.path.iter().enumerate().step_by(3) {
         let q = Pose::new(s.0, s.1, s.2);
-        assert!(plan.bitmap.footprint_free_with_margin(&q, &plan.robot, 0.0), "sample {k} {q:?} collides");
+        assert!(
+            plan.bitmap.footprint_free_with_margin(&q, &plan.robot, 0.0),
+            "sample {k} {q:?} collides"
+        );
     }
     let json = serde_json::to_string(&doc).unwrap();
     assert!(json.contains("\"path\""));
@@ -42,10 +45,23 @@ fn check_path(plan: &Plan) -> PlanDocument {
 
 #[test]
 fn room_pillars_is_covered() {
-    let Some(text) = read_map("room_pillars.points.txt") else { return };
+    let Some(text) = read_map("room_pillars.points.txt") else {
+        return;
+    };
     let pts = input::parse_points(&text).unwrap();
-    let bm = build_bitmap(&MapSource::Points { points: pts, resolution: 0.05 }, &[]).unwrap();
-    let req = PlanRequest { pillar_radii: vec![0.3], start: Some(Pose::new(3.0, 3.0, 0.0)), ..Default::default() };
+    let bm = build_bitmap(
+        &MapSource::Points {
+            points: pts,
+            resolution: 0.05,
+        },
+        &[],
+    )
+    .unwrap();
+    let req = PlanRequest {
+        pillar_radii: vec![0.3],
+        start: Some(Pose::new(3.0, 3.0, 0.0)),
+        ..Default::default()
+    };
     let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
     let doc = check_path(&plan);
     let m = &doc.metrics;
@@ -56,7 +72,11 @@ fn room_pillars_is_covered() {
     assert!(m.pillar_lanes >= 2);
     // The reachable area is close to the map's free area (241 m² in maps.csv; the point
     // cloud marks only wall surfaces, so a little more is free here).
-    assert!(m.reachable_area_m2 > 230.0 && m.reachable_area_m2 < 260.0, "{}", m.reachable_area_m2);
+    assert!(
+        m.reachable_area_m2 > 230.0 && m.reachable_area_m2 < 260.0,
+        "{}",
+        m.reachable_area_m2
+    );
 }
 
 /// Obstacle rows of a floor plan, downsampled by `f` (a block is an obstacle if any of its
@@ -64,7 +84,13 @@ fn room_pillars_is_covered() {
 fn downsample(rows: &[Vec<bool>], f: usize) -> Vec<Vec<bool>> {
     let h = rows.len() / f;
     let w = rows[0].len() / f;
-    (0..h).map(|j| (0..w).map(|i| (0..f).any(|dj| (0..f).any(|di| rows[j * f + dj][i * f + di]))).collect()).collect()
+    (0..h)
+        .map(|j| {
+            (0..w)
+                .map(|i| (0..f).any(|dj| (0..f).any(|di| rows[j * f + dj][i * f + di])))
+                .collect()
+        })
+        .collect()
 }
 
 #[test]
@@ -78,14 +104,25 @@ fn big_nonconvex_reaches_the_other_half() {
     // is exercised by the benchmark.
     let rows = downsample(&input::decode_floor_plan(&bytes).unwrap(), 4);
     let bm = build_bitmap(&MapSource::Occupancy { rows, scale: 0.2 }, &[]).unwrap();
-    let req = PlanRequest { start: Some(Pose::new(20.0, 20.0, 0.0)), ..Default::default() };
+    let req = PlanRequest {
+        start: Some(Pose::new(20.0, 20.0, 0.0)),
+        ..Default::default()
+    };
     let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
     let doc = check_path(&plan);
     println!("big_nonconvex (0.2 m/px): {:?}", doc.metrics);
     // The wall is at x = 100 m: the path must clean the right half too.
     let right = doc.path.iter().filter(|s| s.0 > 105.0).count();
-    assert!(right > doc.path.len() / 3, "only {right} of {} samples in the right half", doc.path.len());
-    assert!(doc.metrics.coverage >= 0.95, "coverage {}", doc.metrics.coverage);
+    assert!(
+        right > doc.path.len() / 3,
+        "only {right} of {} samples in the right half",
+        doc.path.len()
+    );
+    assert!(
+        doc.metrics.coverage >= 0.95,
+        "coverage {}",
+        doc.metrics.coverage
+    );
     assert_eq!(doc.metrics.dropped_lanes, 0);
 }
 
@@ -117,18 +154,41 @@ fn fields2cover_rectangle_comparison() {
         side_brush_reach: 0.1,
         ..Default::default()
     };
-    let bm: Bitmap = build_bitmap(&MapSource::Points { points: rectangle_points(50.0, 30.0), resolution: 0.05 }, &[]).unwrap();
-    let req = PlanRequest { robot, start: Some(Pose::new(25.0, 15.0, 0.0)), ..Default::default() };
+    let bm: Bitmap = build_bitmap(
+        &MapSource::Points {
+            points: rectangle_points(50.0, 30.0),
+            resolution: 0.05,
+        },
+        &[],
+    )
+    .unwrap();
+    let req = PlanRequest {
+        robot,
+        start: Some(Pose::new(25.0, 15.0, 0.0)),
+        ..Default::default()
+    };
     let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
     let doc = check_path(&plan);
     let m = &doc.metrics;
     println!("fields2cover rectangle: {m:?}");
     let reach = plan.bitmap.count(REACHABLE) as f64 * 0.0025;
     assert!((reach - 1500.0).abs() < 10.0, "reachable {reach}");
-    assert!(m.coverage >= 0.988, "coverage {} below Fields2Cover's 0.988", m.coverage);
+    assert!(
+        m.coverage >= 0.988,
+        "coverage {} below Fields2Cover's 0.988",
+        m.coverage
+    );
     // Lanes run along the long side.
-    assert!(m.surface_lanes >= 31 && m.surface_lanes <= 42, "{} surface lanes", m.surface_lanes);
+    assert!(
+        m.surface_lanes >= 31 && m.surface_lanes <= 42,
+        "{} surface lanes",
+        m.surface_lanes
+    );
     // Full-coverage driving distance of Fields2Cover: 1475.4 m + rings (about 451 m).
     let f2c_full = 1475.4 + 451.2;
-    assert!(m.path_length_m < 1.15 * f2c_full, "path {} m", m.path_length_m);
+    assert!(
+        m.path_length_m < 1.15 * f2c_full,
+        "path {} m",
+        m.path_length_m
+    );
 }

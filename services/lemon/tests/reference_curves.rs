@@ -6,7 +6,8 @@ use transhumus_lemon::geom::Pose;
 
 #[test]
 fn lengths_match_reference_csv() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/curves/rs_dubins_reference.csv");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data/curves/rs_dubins_reference.csv");
     let Ok(text) = std::fs::read_to_string(&path) else {
         println!("skipping: reference file {} is absent", path.display());
         return;
@@ -14,7 +15,10 @@ fn lengths_match_reference_csv() {
     let mut n = 0;
     let (mut worst_rs, mut worst_du) = (0.0f64, 0.0f64);
     for (i, line) in text.lines().enumerate().skip(1) {
-        let v: Vec<f64> = line.split(',').map(|s| s.trim().parse().expect("number")).collect();
+        let v: Vec<f64> = line
+            .split(',')
+            .map(|s| s.trim().parse().expect("number"))
+            .collect();
         assert_eq!(v.len(), 9, "line {}", i + 1);
         let a = Pose::new(v[0], v[1], v[2]);
         let b = Pose::new(v[3], v[4], v[5]);
@@ -22,10 +26,22 @@ fn lengths_match_reference_csv() {
         let du = dubins(&a, &b, v[6]).length();
         worst_rs = worst_rs.max((rs - v[7]).abs());
         worst_du = worst_du.max((du - v[8]).abs());
-        assert!((rs - v[7]).abs() < 1e-6, "line {}: reeds-shepp {rs} vs {}", i + 1, v[7]);
-        assert!((du - v[8]).abs() < 1e-6, "line {}: dubins {du} vs {}", i + 1, v[8]);
+        assert!(
+            (rs - v[7]).abs() < 1e-6,
+            "line {}: reeds-shepp {rs} vs {}",
+            i + 1,
+            v[7]
+        );
+        assert!(
+            (du - v[8]).abs() < 1e-6,
+            "line {}: dubins {du} vs {}",
+            i + 1,
+            v[8]
+        );
         n += 1;
     }
     assert_eq!(n, 1000);
-    println!("1000 pairs: worst reeds-shepp error {worst_rs:e} m, worst dubins error {worst_du:e} m");
+    println!(
+        "1000 pairs: worst reeds-shepp error {worst_rs:e} m, worst dubins error {worst_du:e} m"
+    );
 }
