@@ -1,0 +1,181 @@
+//! The serial adapter: open the device (again and again if it goes away), cut lines, log them, push.
+
+use std::fs::{File, OpenOptions};
+use std::io::{ErrorKind, Write};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use transhumus_bus::Shutdown;
+use transhumus_granier::ProbeRange;
+use transhumus_proto::wire::N_PROBES;
+
+use crate::line::{out_of_range, parse_serial_line, LineSplitter, Piece, SerialError};
+
+/// Baud rate of the Granier logger.
+pub const BAUD: u32 = 38_400;
+
+/// Delay between two attempts to open the device.
+const REOPEN: Duration = Duration::from_secs(1);
+
+/// Read timeout on the port (how often the shutdown flag is looked at).
+const READ_TIMEOUT: Duration = Duration::from_millis(200);
+
+/// How the service runs.
+#[derive(Debug, Clone)]
+pub struct Config {
+    /// The serial device (`/dev/ttyUSB0`, or a pty / symlink in tests).
+    pub device: PathBuf,
+    /// Baud rate.
+    pub baud: u32,
+    /// Values outside are not pushed.
+    pub range: ProbeRange,
+    /// The day's log in the replay format (appended).
+    pub log: PathBuf,
+}
+
+/// Counters of what was read.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Counters {
+    /// Valid lines (logged).
+    pub valid: u64,
+    /// Samples pushed (valid and in range).
+    pub pushed: u64,
+    /// Lines skipped because their date did not parse.
+    pub bad_date: u64,
+    /// Lines skipped for another malformation (fields, numbers, length).
+    pub malformed: u64,
+    /// Valid lines not pushed because a value was out of range.
+    pub out_of_range: u64,
+    /// Times the device was (re)opened.
+    pub opened: u64,
+}
+
+impl Counters {
+    /// Lines skipped for any reason (not pushed).
+    pub fn skipped(&self) -> u64 {
+        self.bad_date + self.malformed + self.out_of_range
+    }
+}
+
+/// Runs until `shutdown`; `push` gets every in-range sample and the counters.
+pub fn run(
+    config: &Config,
+    shutdown: &Shutdown,
+    mut push: impl FnMut([f64; N_PROBES], &Counters),
+) -> std::io::Result<Counters> {
+    let mut log = open_log(&config.log)?;
+    let mut counters = Counters::default();
+    let mut splitter = LineSplitter::new();
+    let mut buf = [0u8; 1024];
+    let mut warned_missing = false;
+    while !shutdown.requested() {
+        let device = config.device.display().to_string();
+        let mut port = match serialport::new(&device, config.baud)
+            .timeout(READ_TIMEOUT)
+            .open()
+        {
+            Ok(port) => {
+                counters.opened += 1;
+                warned_missing = false;
+                tracing::info!(device, baud = config.baud, "probe logger connected");
+                port
+            }
+            Err(e) => {
+                if !warned_missing {
+                    tracing::warn!(
+                        device,
+                        "cannot open the probe logger ({e}); retrying every {REOPEN:?}"
+                    );
+                    warned_missing = true;
+                }
+                shutdown.sleep(REOPEN);
+                continue;
+            }
+        };
+        splitter.reset();
+        while !shutdown.requested() {
+            let n = match port.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => n,
+                Err(e)
+                    if matches!(
+                        e.kind(),
+                        ErrorKind::TimedOut | ErrorKind::WouldBlock | ErrorKind::Interrupted
+                    ) =>
+                {
+                    continue
+                }
+                Err(e) => {
+                    tracing::warn!(
+                        device,
+                        "probe logger lost ({e}); waiting for it to come back"
+                    );
+                    break;
+                }
+            };
+            for piece in splitter.push(&buf[..n]) {
+                handle(piece, config, &mut log, &mut counters, &mut push);
+            }
+        }
+        // A read error or hang-up: the device was unplugged. Wait before reopening.
+        shutdown.sleep(REOPEN);
+    }
+    Ok(counters)
+}
+
+fn handle(
+    piece: Piece,
+    config: &Config,
+    log: &mut File,
+    counters: &mut Counters,
+    push: &mut impl FnMut([f64; N_PROBES], &Counters),
+) {
+    let line = match piece {
+        Piece::Line(line) => line,
+        Piece::TooLong => {
+            counters.malformed += 1;
+            tracing::warn!(
+                skipped = counters.skipped(),
+                "line skipped: {}",
+                SerialError::TooLong
+            );
+            return;
+        }
+    };
+    let sample = match parse_serial_line(&line) {
+        Ok(Some(sample)) => sample,
+        Ok(None) => return,
+        Err(e) => {
+            match e {
+                SerialError::BadDate(_) => counters.bad_date += 1,
+                _ => counters.malformed += 1,
+            }
+            tracing::warn!(skipped = counters.skipped(), line = %line.escape_debug(), "line skipped: {e}");
+            return;
+        }
+    };
+    counters.valid += 1;
+    if let Err(e) = writeln!(log, "{}", sample.replay_line).and_then(|()| log.flush()) {
+        tracing::warn!(log = %config.log.display(), "cannot append to the day's log: {e}");
+    }
+    if let Some((probe, value)) = out_of_range(&sample.sample, &config.range) {
+        counters.out_of_range += 1;
+        tracing::warn!(
+            probe,
+            value,
+            min = config.range.min(),
+            max = config.range.max(),
+            "value outside the probe range: not pushed"
+        );
+        return;
+    }
+    counters.pushed += 1;
+    push(sample.sample.values, counters);
+}
+
+fn open_log(path: &Path) -> std::io::Result<File> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    OpenOptions::new().create(true).append(true).open(path)
+}
