@@ -6,6 +6,8 @@
 //! is that input's), `LEMON_BENCH_RUNS` sets the number of runs (default 3).
 
 use std::time::Instant;
+use transhumus_lemon::bitmap::BOUNDARY;
+use transhumus_lemon::hough::LineAccumulator;
 use transhumus_lemon::output::PlanDocument;
 use transhumus_lemon::{build_bitmap, input, plan, MapSource, PlanRequest};
 
@@ -60,6 +62,9 @@ fn main() {
             last = Some(PlanDocument::new(&p, Some(dt)).metrics);
         }
         times.sort_by(f64::total_cmp);
+        if label == "image" {
+            hough_only(&bytes);
+        }
         let m = last.expect("at least one run");
         println!(
             "big_nonconvex [{label}]: median {:.2} s (min {:.2}, max {:.2}, {} runs); coverage {:.4}, path {:.0} m, \
@@ -79,4 +84,37 @@ fn main() {
             peak_rss_mib().unwrap_or(f64::NAN)
         );
     }
+}
+
+/// One full line Hough transform (1 pixel, 1 degree, as OpenCV's reference figure) over
+/// every BOUNDARY pixel of the map, plus one peak search.
+fn hough_only(png: &[u8]) {
+    let source = MapSource::Occupancy {
+        rows: input::decode_floor_plan(png).expect("png"),
+        scale: 0.05,
+    };
+    let bm = build_bitmap(&source, &[]).expect("bitmap");
+    let pts: Vec<(f64, f64)> = (0..bm.height)
+        .flat_map(|j| (0..bm.width).map(move |i| (i, j)))
+        .filter(|&(i, j)| bm.label(i, j) & BOUNDARY != 0)
+        .map(|(i, j)| (i as f64 + 0.5, j as f64 + 0.5))
+        .collect();
+    let mut best = f64::MAX;
+    for _ in 0..5 {
+        let t0 = Instant::now();
+        let mut acc = LineAccumulator::new(bm.width, bm.height, 180);
+        for p in &pts {
+            acc.vote(p.0, p.1, 1);
+        }
+        let peak = acc.best();
+        best = best.min(t0.elapsed().as_secs_f64());
+        assert!(peak.is_some());
+    }
+    println!(
+        "hough only: {} x {} px, {} boundary pixels, 180 theta bins: best of 5 {:.1} ms (vote + peak search)",
+        bm.width,
+        bm.height,
+        pts.len(),
+        best * 1e3
+    );
 }

@@ -180,8 +180,10 @@ pub struct HoughCircle {
     pub support: f64,
 }
 
-/// Circular Hough transform for one operator-given radius (pixels): every point votes for
-/// the centres at that distance; peaks whose ring is at least half present are kept.
+/// Circular Hough transform for one operator-given radius (pixels): every point votes once
+/// for each centre at that distance give or take one pixel (drawn or scanned pillars come
+/// out a pixel larger or smaller); peaks whose ring, at the best-fitting radius of that
+/// band, is at least 60 % present are kept.
 pub fn find_circles(
     points: &[(f64, f64)],
     width: usize,
@@ -200,8 +202,16 @@ pub fn find_circles(
         })
         .collect();
     let mut stamp = vec![u32::MAX; width * height];
+    let rings: Vec<Vec<(f64, f64)>> = [-1.0, -0.5, 0.0, 0.5, 1.0]
+        .iter()
+        .map(|dr| {
+            ring.iter()
+                .map(|(x, y)| (x * (radius + dr) / radius, y * (radius + dr) / radius))
+                .collect()
+        })
+        .collect();
     for (pi, p) in points.iter().enumerate() {
-        for (dx, dy) in &ring {
+        for (dx, dy) in rings.iter().flatten() {
             let x = (p.0 + dx).floor();
             let y = (p.1 + dy).floor();
             if x < 0.0 || y < 0.0 || x >= width as f64 || y >= height as f64 {
@@ -254,37 +264,44 @@ pub fn find_circles(
                 }
             }
         }
-        // Ring support: share of ring samples with a point within one pixel.
-        let mut hit = 0;
-        for (dx, dy) in &ring {
-            let x = cx + dx;
-            let y = cy + dy;
-            let mut found = false;
-            'n: for oy in [-1.0, 0.0, 1.0] {
-                for ox in [-1.0, 0.0, 1.0] {
-                    let (xx, yy) = ((x + ox).floor(), (y + oy).floor());
-                    if xx >= 0.0
-                        && yy >= 0.0
-                        && (xx as usize) < width
-                        && (yy as usize) < height
-                        && present[yy as usize * width + xx as usize]
-                    {
-                        found = true;
-                        break 'n;
+        // Ring support: share of ring samples with a point within one pixel, at the best
+        // radius of the band.
+        let mut best = (0.0, radius);
+        for (k, dr) in [-1.0, -0.5, 0.0, 0.5, 1.0].iter().enumerate() {
+            let mut hit = 0;
+            for (dx, dy) in &rings[k] {
+                let x = cx + dx;
+                let y = cy + dy;
+                let mut found = false;
+                'n: for oy in [-1.0, 0.0, 1.0] {
+                    for ox in [-1.0, 0.0, 1.0] {
+                        let (xx, yy) = ((x + ox).floor(), (y + oy).floor());
+                        if xx >= 0.0
+                            && yy >= 0.0
+                            && (xx as usize) < width
+                            && (yy as usize) < height
+                            && present[yy as usize * width + xx as usize]
+                        {
+                            found = true;
+                            break 'n;
+                        }
                     }
                 }
+                if found {
+                    hit += 1;
+                }
             }
-            if found {
-                hit += 1;
+            let support = hit as f64 / ring.len() as f64;
+            if support > best.0 + 1e-9 {
+                best = (support, radius + dr);
             }
         }
-        let support = hit as f64 / ring.len() as f64;
-        if support >= 0.6 {
+        if best.0 >= 0.6 {
             out.push(HoughCircle {
                 cx,
                 cy,
-                radius,
-                support,
+                radius: best.1,
+                support: best.0,
             });
         }
     }
@@ -366,5 +383,11 @@ mod tests {
         let circles = find_circles(&pts, 100, 60, 7.0);
         assert_eq!(circles.len(), 1, "{circles:?}");
         assert!((circles[0].cx - 40.0).abs() < 1.0 && (circles[0].cy - 30.0).abs() < 1.0);
+        // A pillar drawn a pixel larger than the operator's radius is still found.
+        let circles = find_circles(&pts, 100, 60, 6.0);
+        assert_eq!(circles.len(), 1, "{circles:?}");
+        assert!((circles[0].radius - 7.0).abs() <= 0.5, "{circles:?}");
+        // A radius far from the real one finds nothing.
+        assert!(find_circles(&pts, 100, 60, 12.0).is_empty());
     }
 }

@@ -229,6 +229,12 @@ pub fn wall_lanes(
         let ring_px = r / res + 0.5;
         let pts = points_of(&rem);
         for c in find_circles(&pts, bm.width, bm.height, ring_px) {
+            // A pillar's inside cannot be reachable floor (it is solid, or a hollow ring of
+            // laser points): this rejects rings fitted into room corners and the like.
+            let (ci, cj) = (c.cx.floor() as usize, c.cy.floor() as usize);
+            if ci < bm.width && cj < bm.height && bm.label(ci, cj) & REACHABLE != 0 {
+                continue;
+            }
             stats.circles_found += 1;
             let center = bm.to_world(c.cx * res, c.cy * res);
             let ring = c.radius * res;
