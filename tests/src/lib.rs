@@ -230,3 +230,41 @@ pub fn eventually<T>(timeout: Duration, mut check: impl FnMut() -> Option<T>) ->
 pub fn shared_data() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
 }
+
+/// Checks a binary's command line: `--help` succeeds and mentions each of `words`, `--version` works,
+/// and an unknown flag is a usage error (exit code 2) with a message on stderr.
+///
+/// Every crate with binaries calls this from a `tests/cli.rs` with `env!("CARGO_BIN_EXE_<name>")`,
+/// which also makes `cargo test --workspace` build those binaries for the workspace-level tests.
+pub fn check_cli(exe: &str, words: &[&str]) {
+    let help = Command::new(exe)
+        .arg("--help")
+        .output()
+        .unwrap_or_else(|e| panic!("run {exe}: {e}"));
+    assert!(help.status.success(), "{exe} --help failed");
+    let text = String::from_utf8_lossy(&help.stdout);
+    for word in words {
+        assert!(
+            text.contains(word),
+            "{exe} --help does not mention `{word}`:\n{text}"
+        );
+    }
+    let version = Command::new(exe)
+        .arg("--version")
+        .output()
+        .unwrap_or_else(|e| panic!("run {exe}: {e}"));
+    assert!(version.status.success(), "{exe} --version failed");
+    let bad = Command::new(exe)
+        .arg("--no-such-flag")
+        .output()
+        .unwrap_or_else(|e| panic!("run {exe}: {e}"));
+    assert_eq!(
+        bad.status.code(),
+        Some(2),
+        "{exe} with an unknown flag must exit 2"
+    );
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("--no-such-flag"),
+        "{exe} must name the unknown flag"
+    );
+}

@@ -14,7 +14,7 @@ use transhumus_proto::site::Site;
 /// sap-flow week per tree, normaliser, is-up, and the dashboard bridge when it is built. Each is a
 /// separate process; a child that crashes is restarted; Ctrl-C stops them all.
 #[derive(Parser, Debug)]
-#[command(version, about, long_about = None)]
+#[command(version)]
 struct Args {
     /// Site: a built-in name (venice-2015, mona-2017) or a site TOML file.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]

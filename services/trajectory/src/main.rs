@@ -15,7 +15,7 @@ use transhumus_trajectory::{persist, Strategy, Trajectory};
 /// `[host, {patch}]` into the AGVs' state, runs the motion strategy each period and publishes
 /// `{"<host>": state, ..., "trajectory": name}`. Maps and state survive restarts in the state file.
 #[derive(Parser, Debug)]
-#[command(version, about, long_about = None)]
+#[command(version)]
 struct Args {
     /// Site: a built-in name (venice-2015, mona-2017) or a path to a site TOML file.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]

@@ -13,6 +13,7 @@ use transhumus_batch::{Exhibition, Overrides, Summary};
 
 /// Times a batch run without writing its outputs.
 #[derive(Debug, Parser)]
+#[command(version)]
 struct Bench {
     /// The run (as `sim-batch run`); --days defaults to 1.
     #[command(flatten)]
