@@ -100,6 +100,9 @@ pub struct Counters {
     pub refused: u64,
     /// Name of the last valid command received.
     pub last_command: Option<&'static str>,
+    /// Name of the last order obeyed (`setSpeedAndPosition`, `setSpeedAndPositionCalibration` or
+    /// `stop`): what the wheels are doing.
+    pub last_order: Option<&'static str>,
 }
 
 /// One emulated controller and its platform.
@@ -209,6 +212,7 @@ impl Emulator {
             },
             Command::Stop => {
                 self.counters.stops += 1;
+                self.counters.last_order = Some(command.name());
                 self.last_order = Some(now);
                 self.hold();
                 b"-".to_vec()
@@ -222,6 +226,7 @@ impl Emulator {
                     return self.refuse(ErrorCode::TooHigh);
                 }
                 self.counters.orders += 1;
+                self.counters.last_order = Some(command.name());
                 self.last_order = Some(now);
                 self.orders = TurretOrders {
                     speed: o.speed,

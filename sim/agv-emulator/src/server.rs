@@ -314,6 +314,7 @@ pub fn state_json(shared: &Shared, now: Instant) -> serde_json::Value {
         "ordered_speed": e.orders().speed,
         "ordered_orientation": e.orders().orientation,
         "last_command": c.last_command,
+        "last_order": c.last_order,
         "orders": c.orders,
         "stops": c.stops,
         "refused": c.refused,
