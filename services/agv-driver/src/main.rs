@@ -2,19 +2,23 @@
 
 use std::process::ExitCode;
 
+use anyhow::Context;
 use clap::Parser;
 use transhumus_agv_driver::cli::Args;
 use transhumus_agv_driver::service::run;
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{exit, main_with, Shutdown};
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_tracing(args.bus.log_format);
+    main_with(args.bus.log_format, || body(&args))
+}
+
+fn body(args: &Args) -> anyhow::Result<u8> {
     let config = match args.config() {
         Ok(config) => config,
         Err(e) => {
             tracing::error!("cannot start the driver: {e}");
-            return ExitCode::from(exit::CONFIG);
+            return Ok(exit::CONFIG);
         }
     };
     tracing::info!(
@@ -27,21 +31,15 @@ fn main() -> ExitCode {
         main = args.bus.main,
         "agv-driver starting"
     );
-    let shutdown = match Shutdown::install() {
-        Ok(shutdown) => shutdown,
-        Err(e) => {
-            tracing::error!("cannot install signal handlers: {e}");
-            return ExitCode::from(exit::FAILURE);
-        }
-    };
+    let shutdown = Shutdown::install().context("install signal handlers")?;
     let Some(bus) = args.bus.connect(&shutdown) else {
-        return ExitCode::from(exit::OK);
+        return Ok(exit::OK);
     };
     match run(&config, &bus, &shutdown) {
-        Ok(()) => ExitCode::from(exit::OK),
+        Ok(()) => Ok(exit::OK),
         Err(e) => {
             tracing::error!("bus failure: {e}");
-            ExitCode::from(exit::UNAVAILABLE)
+            Ok(exit::UNAVAILABLE)
         }
     }
 }

@@ -5,28 +5,32 @@ use std::process::ExitCode;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use anyhow::Context;
 use clap::Parser;
 use transhumus_agv_emulator::cli::Args;
 use transhumus_agv_emulator::controller::Emulator;
 use transhumus_agv_emulator::server::{run, Config, LinkFaults, Shared};
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{exit, main_with, Shutdown};
 use transhumus_proto::site::Site;
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_tracing(args.bus.log_format);
+    main_with(args.bus.log_format, || body(&args))
+}
+
+fn body(args: &Args) -> anyhow::Result<u8> {
     let (init_time, speed) = match (args.init_time(), args.speed()) {
         (Ok(i), Ok(s)) => (i, s),
         (Err(e), _) | (_, Err(e)) => {
             tracing::error!("{e}");
-            return ExitCode::from(exit::CONFIG);
+            return Ok(exit::CONFIG);
         }
     };
     let site = match Site::load(&args.site) {
         Ok(site) => site,
         Err(e) => {
             tracing::error!("cannot load the site: {e}");
-            return ExitCode::from(exit::CONFIG);
+            return Ok(exit::CONFIG);
         }
     };
     let Some(agv) = site.agv(args.host) else {
@@ -36,7 +40,7 @@ fn main() -> ExitCode {
             site.name,
             site.hosts()
         );
-        return ExitCode::from(exit::CONFIG);
+        return Ok(exit::CONFIG);
     };
     let init_until = (!init_time.is_zero()).then(|| Instant::now() + init_time);
     let mut emulator = Emulator::new(agv, &site.motion, init_until);
@@ -48,23 +52,17 @@ fn main() -> ExitCode {
             .map_err(|e| tracing::error!("cannot listen on {address} ({what}): {e}"))
     };
     let Ok(listener) = listen(args.listen, "controller") else {
-        return ExitCode::from(exit::UNAVAILABLE);
+        return Ok(exit::UNAVAILABLE);
     };
     let control = match args.control.map(|a| listen(a, "control")).transpose() {
         Ok(control) => control,
-        Err(()) => return ExitCode::from(exit::UNAVAILABLE),
+        Err(()) => return Ok(exit::UNAVAILABLE),
     };
-    let shutdown = match Shutdown::install() {
-        Ok(shutdown) => shutdown,
-        Err(e) => {
-            tracing::error!("cannot install signal handlers: {e}");
-            return ExitCode::from(exit::FAILURE);
-        }
-    };
+    let shutdown = Shutdown::install().context("install signal handlers")?;
     let bus = if args.pose_to_bus {
         match args.bus.connect(&shutdown) {
             Some(bus) => Some(bus),
-            None => return ExitCode::from(exit::OK),
+            None => return Ok(exit::OK),
         }
     } else {
         None
@@ -90,18 +88,14 @@ fn main() -> ExitCode {
         host: args.host,
         speed,
     };
-    match run(
+    run(
         config,
         Arc::new(Mutex::new(shared)),
         listener,
         control,
         bus,
         &shutdown,
-    ) {
-        Ok(()) => ExitCode::from(exit::OK),
-        Err(e) => {
-            tracing::error!("emulator failure: {e}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    )
+    .context("emulator failure")?;
+    Ok(exit::OK)
 }
