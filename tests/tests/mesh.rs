@@ -136,7 +136,7 @@ fn a_simulated_day_runs_end_to_end() {
     );
     let took = killed.elapsed();
     assert!(
-        took <= Duration::from_millis(2_600),
+        took <= Duration::from_millis(2_000),
         "is_up turned false only after {took:?}"
     );
 }

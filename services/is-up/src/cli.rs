@@ -24,7 +24,9 @@ pub struct Cli {
     #[arg(long, env = "TRANSHUMUS_HOSTS", value_delimiter = ',')]
     pub hosts: Vec<HostId>,
     /// An AGV whose last_seen_agv did not change for this long is down (seconds, or 500ms, 2s).
-    #[arg(long, env = "TRANSHUMUS_IS_UP_TIMEOUT", default_value = "2", value_parser = parse_seconds)]
+    /// The default, 1.7 s, leaves 0.3 s for the bus (the state reaching is-up, is_up reaching the
+    /// published state), so operators see is_up false within 2 s of the AGV's last report.
+    #[arg(long, env = "TRANSHUMUS_IS_UP_TIMEOUT", default_value = "1.7", value_parser = parse_seconds)]
     pub timeout: Duration,
     /// Every host's is_up is pushed this often, and at once when it changes (seconds, or 200ms).
     #[arg(long, env = "TRANSHUMUS_IS_UP_PERIOD", default_value = "0.2", value_parser = parse_seconds)]
@@ -60,7 +62,7 @@ mod tests {
             Cli::try_parse_from(["is-up", "--hosts", "2,4", "--period", "100ms"]).expect("valid");
         assert_eq!(cli.hosts, vec![2, 4]);
         assert_eq!(cli.period, Duration::from_millis(100));
-        assert_eq!(cli.timeout, Duration::from_secs(2));
+        assert_eq!(cli.timeout, Duration::from_millis(1700));
     }
 
     #[test]

@@ -82,7 +82,8 @@ pub fn save_state(trajectory: &Trajectory, config: &LoopConfig) {
 /// Runs the central loop until `shutdown`, then saves the state one last time.
 ///
 /// Every period: the frames that arrived are merged (all of them, however many), the strategy runs, and
-/// the state is published. A `stop` is published as soon as it is merged, not at the next period.
+/// the state is published. A `stop` or a change of `is_up` is published as soon as it is merged, not at
+/// the next period.
 pub fn run(
     trajectory: &mut Trajectory,
     hub: &Hub,
@@ -124,10 +125,12 @@ pub fn run(
                     if accepted.urgent {
                         hub.publish(&trajectory.snapshot().encode())?;
                         stats.urgent += 1;
+                        let state = trajectory.state(accepted.host);
                         tracing::info!(
                             host = accepted.host,
-                            stop = trajectory.state(accepted.host).is_some_and(|s| s.stop),
-                            "operator stop command published"
+                            stop = state.is_some_and(|s| s.stop),
+                            is_up = state.is_some_and(|s| s.is_up),
+                            "safety change published at once"
                         );
                     }
                 }

@@ -94,7 +94,7 @@ impl Rejection {
 pub struct Accepted {
     /// The AGV patched.
     pub host: HostId,
-    /// A safety command (`stop`) was applied: publish now, not at the next period.
+    /// A safety command (`stop`) or a change of `is_up` was applied: publish now, not at the next period.
     pub urgent: bool,
 }
 
@@ -245,6 +245,7 @@ impl Trajectory {
                 }
             }
         }
+        let was_up = agv.state.is_up;
         let applied = agv
             .state
             .apply(patch)
@@ -256,7 +257,8 @@ impl Trajectory {
             agv.waiting_since = None;
             agv.hold_since = None;
         }
-        let urgent = applied.contains(&"stop");
+        // Safety news goes out at once: an operator stop, or an AGV going silent (or coming back).
+        let urgent = applied.contains(&"stop") || agv.state.is_up != was_up;
         if agv.state.stop {
             halt(&mut agv.state);
         }
@@ -661,6 +663,16 @@ mod tests {
         assert_eq!(t.state(2).expect("host").vt, [0.0; 3]);
         let other = t.handle_frame(br#"[2, {"x": 5.0}]"#).expect("pose");
         assert!(!other.urgent);
+        assert!(
+            t.handle_frame(br#"[2, {"is_up": true}]"#)
+                .expect("up")
+                .urgent
+        );
+        assert!(
+            !t.handle_frame(br#"[2, {"is_up": true}]"#)
+                .expect("still up")
+                .urgent
+        );
     }
 
     #[test]
