@@ -53,7 +53,8 @@ pub struct PlanRequest {
     pub robot: RobotConfig,
     /// Start pose; when absent, the most open reachable place, heading along +x.
     pub start: Option<Pose>,
-    /// Operator-given forbidden zones.
+    /// Operator-given forbidden zones (discs are also swept around like pillars). They must
+    /// already be in the bitmap given to [`plan`] (see [`build_bitmap`]).
     pub forbidden: Vec<ForbiddenZone>,
     /// Operator-given radii (m) of round pillars for the circular Hough transform.
     pub pillar_radii: Vec<f64>,
@@ -222,9 +223,16 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
         ));
     }
     // Wall lanes.
-    let walls = lanes::wall_lanes(&bm, &robot, &req.pillar_radii, &mut |f| {
-        progress("wall lanes", f)
-    });
+    // Forbidden discs are swept around like pillars: their radius is known exactly.
+    let mut radii = req.pillar_radii.clone();
+    for z in &req.forbidden {
+        if let ForbiddenZone::Circle { radius, .. } = z {
+            if !radii.iter().any(|r| (r - radius).abs() < bm.res) {
+                radii.push(*radius);
+            }
+        }
+    }
+    let walls = lanes::wall_lanes(&bm, &robot, &radii, &mut |f| progress("wall lanes", f));
     for l in &walls.lanes {
         if let Some((a, b)) = brush_band(Some(l.kind), &robot, bm.res) {
             bm.sweep_band(&l.poses, a, b, CLEANED, 0);

@@ -18,6 +18,9 @@ use transhumus_lemon::{build_bitmap, input, plan, LemonError, MapSource, PlanReq
 /// orders and links them with Reeds–Shepp/Dubins curves (hybrid A* around obstacles), and
 /// writes the plan as JSON with optional SVG/PNG pictures.
 ///
+/// Example: lemon plan --points room.points.txt --pillar-radius 0.3 --out plan.json
+/// --svg plan.svg
+///
 /// Exit codes: 0 success, 2 usage error, 65 bad input data, 66 input file missing or
 /// unreadable, 1 other failure (for example writing an output file).
 #[derive(Parser, Debug)]

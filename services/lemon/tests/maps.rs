@@ -192,3 +192,70 @@ fn fields2cover_rectangle_comparison() {
         m.path_length_m
     );
 }
+
+/// Deterministic pseudo-random rooms with an inner block and a forbidden disc: planning
+/// succeeds from a random free start, every sample is collision-free, nothing is dropped.
+#[test]
+fn random_rooms_plan_safely() {
+    let mut seed: u64 = 0x5eed_1e40;
+    let mut rnd = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for case in 0..4 {
+        let (w, h) = (6.0 + 6.0 * rnd(), 5.0 + 4.0 * rnd());
+        let mut pts = rectangle_points(w, h);
+        // An inner block of 1 m x 1 m somewhere in the middle third.
+        let (bx, by) = (w / 3.0 + rnd() * w / 3.0, h / 3.0 + rnd() * h / 3.0);
+        for k in 0..=50 {
+            let t = k as f64 * 0.02;
+            pts.extend([
+                Point::new(bx + t, by),
+                Point::new(bx + t, by + 1.0),
+                Point::new(bx, by + t),
+                Point::new(bx + 1.0, by + t),
+            ]);
+        }
+        let zone = transhumus_lemon::bitmap::ForbiddenZone::Circle {
+            center: Point::new(1.2, h - 1.2),
+            radius: 0.4,
+        };
+        let bm = build_bitmap(
+            &MapSource::Points {
+                points: pts,
+                resolution: 0.05,
+            },
+            std::slice::from_ref(&zone),
+        )
+        .unwrap();
+        let start = Pose::new(1.2, 1.2, rnd() * 6.0 - 3.0);
+        let req = PlanRequest {
+            start: Some(start),
+            forbidden: vec![zone],
+            ..Default::default()
+        };
+        let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
+        let doc = check_path(&plan);
+        println!(
+            "case {case}: {w:.1} x {h:.1} m, block at ({bx:.1}, {by:.1}): {:?}",
+            doc.metrics
+        );
+        assert_eq!(doc.metrics.dropped_lanes, 0, "case {case}");
+        // The forbidden disc 1.2 m from a corner leaves a pocket no lane reaches (the disc
+        // is no wall to follow), hence a lower bound than on the shared maps.
+        assert!(
+            doc.metrics.coverage > 0.85,
+            "case {case}: coverage {}",
+            doc.metrics.coverage
+        );
+        // The forbidden disc is never entered by the robot centre.
+        assert!(
+            doc.path
+                .iter()
+                .all(|s| (s.0 - 1.2).hypot(s.1 - (h - 1.2)) > 0.4),
+            "case {case}"
+        );
+    }
+}
