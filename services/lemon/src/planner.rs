@@ -167,6 +167,47 @@ impl CoarseGraph {
         d.into_iter().map(|v| v as f32).collect()
     }
 
+    /// True when a 4-connected walk along the straight line between the two cells crosses
+    /// only cell boundaries that the robot centre can cross: the geodesic is then the
+    /// straight distance, and no Dijkstra search is needed.
+    fn line_of_sight(&self, ca: usize, cb: usize) -> bool {
+        let (mut x, mut y) = ((ca % self.cw) as i64, (ca / self.cw) as i64);
+        let (x1, y1) = ((cb % self.cw) as i64, (cb / self.cw) as i64);
+        let (dx, dy) = ((x1 - x).abs(), (y1 - y).abs());
+        let (sx, sy) = ((x1 - x).signum(), (y1 - y).signum());
+        // Error term of a 4-connected line walk.
+        let mut err = dx - dy;
+        let cw = self.cw as i64;
+        while (x, y) != (x1, y1) {
+            let k = (y * cw + x) as usize;
+            if 2 * err > -dy && (2 * err >= dx || x != x1) && x != x1 {
+                // Step in x.
+                let ok = if sx > 0 {
+                    self.edges[k] & 1 != 0
+                } else {
+                    self.edges[k - 1] & 1 != 0
+                };
+                if !ok {
+                    return false;
+                }
+                err -= dy;
+                x += sx;
+            } else {
+                let ok = if sy > 0 {
+                    self.edges[k] & 2 != 0
+                } else {
+                    self.edges[k - self.cw] & 2 != 0
+                };
+                if !ok {
+                    return false;
+                }
+                err += dx;
+                y += sy;
+            }
+        }
+        true
+    }
+
     /// Geodesic distance estimate (m) between two poses; infinite when disconnected.
     pub fn distance(&mut self, bm: &Bitmap, a: &Pose, b: &Pose) -> f64 {
         let (Some(ca), Some(cb)) = (self.cell_of(bm, a), self.cell_of(bm, b)) else {
@@ -176,6 +217,9 @@ impl CoarseGraph {
             return 0.0;
         }
         if !self.open[ca] || !self.open[cb] {
+            return a.point().dist(&b.point());
+        }
+        if self.line_of_sight(ca, cb) {
             return a.point().dist(&b.point());
         }
         let (src, dst) = if self.cache.contains_key(&cb) && !self.cache.contains_key(&ca) {
@@ -280,7 +324,9 @@ pub fn order_tasks(
     let mut tour = Vec::with_capacity(n);
     let mut cur = *from;
     for step in 0..n {
-        let mut best: Option<(f64, usize, bool)> = None;
+        // Candidates by straight distance, a lower bound of the cost: stop as soon as it
+        // exceeds the best cost found.
+        let mut cands: Vec<(f64, usize, bool)> = Vec::new();
         for (k, t) in tasks.iter().enumerate() {
             if used[k] {
                 continue;
@@ -289,10 +335,18 @@ pub fn order_tasks(
                 if rev && !t.reversible {
                     continue;
                 }
-                let c = model.cost(&cur, &t.ends(rev).0);
-                if best.map(|b| c < b.0).unwrap_or(true) {
-                    best = Some((c, k, rev));
-                }
+                cands.push((cur.point().dist(&t.ends(rev).0.point()), k, rev));
+            }
+        }
+        cands.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut best: Option<(f64, usize, bool)> = None;
+        for &(lb, k, rev) in &cands {
+            if best.map(|b| lb >= b.0).unwrap_or(false) {
+                break;
+            }
+            let c = model.cost(&cur, &tasks[k].ends(rev).0);
+            if best.map(|b| c < b.0).unwrap_or(true) {
+                best = Some((c, k, rev));
             }
         }
         let Some((_, k, rev)) = best else { break };
