@@ -180,7 +180,7 @@ impl CoarseGraph {
         let cw = self.cw as i64;
         while (x, y) != (x1, y1) {
             let k = (y * cw + x) as usize;
-            if 2 * err > -dy && (2 * err >= dx || x != x1) && x != x1 {
+            if x != x1 && (y == y1 || 2 * err > -dy) {
                 // Step in x.
                 let ok = if sx > 0 {
                     self.edges[k] & 1 != 0
@@ -920,6 +920,10 @@ mod tests {
         let d = g.distance(&bm, &a, &b);
         // Up to the gap (about 7 m), across, and down: well above the 3 m straight line.
         assert!(d > 10.0 && d < 20.0, "geodesic {d}");
+        // In open space the estimate is the straight distance (line of sight).
+        let c = Pose::new(2.0, 1.5, 0.0);
+        let e = Pose::new(8.0, 6.5, 0.0);
+        assert!((g.distance(&bm, &c, &e) - c.point().dist(&e.point())).abs() < 1e-9);
     }
 
     #[test]
