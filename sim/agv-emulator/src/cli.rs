@@ -50,6 +50,11 @@ pub struct Args {
     /// `sim` or the localisation would. Never on site, where `uwb` publishes the pose.
     #[arg(long)]
     pub pose_to_bus: bool,
+    /// With --pose-to-bus: prefix of the pushed pose fields. Empty (default) pushes `x, y, a`;
+    /// `truth_` pushes `truth_x, truth_y, truth_a`, the ground truth `ubisense-emulator --truth-prefix
+    /// truth_` turns into tag records, so the pose reaches the trajectory only through `uwb`.
+    #[arg(long, default_value = "")]
+    pub pose_prefix: String,
     /// Bus endpoints (used only with --pose-to-bus) and logging.
     #[command(flatten)]
     pub bus: CommonArgs,

@@ -87,6 +87,7 @@ fn body(args: &Args) -> anyhow::Result<u8> {
     let config = Config {
         host: args.host,
         speed,
+        pose_prefix: args.pose_prefix.clone(),
     };
     run(
         config,

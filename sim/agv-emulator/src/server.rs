@@ -55,12 +55,14 @@ fn lock(handle: &Handle) -> MutexGuard<'_, Shared> {
 }
 
 /// How the emulator runs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Config {
     /// The AGV it emulates (for the pose pusher).
     pub host: HostId,
     /// Simulated seconds per wall second for the kinematics (the watchdog stays on the wall clock).
     pub speed: f64,
+    /// Prefix of the pushed pose fields (`""` for `x, y, a`, `"truth_"` for the ground truth).
+    pub pose_prefix: String,
 }
 
 /// Runs until `shutdown`: serves the controller on `listener`, the control channel on `control`, and
@@ -94,7 +96,7 @@ pub fn run(
     if let Some(bus) = bus {
         let (handle, shutdown) = (handle.clone(), shutdown.clone());
         threads.push(thread::spawn(move || {
-            push_pose(config.host, &bus, &handle, &shutdown)
+            push_pose(config.host, &config.pose_prefix, &bus, &handle, &shutdown)
         }));
     }
     accept_loop(&listener, shutdown, |stream| {
@@ -134,7 +136,7 @@ fn physics(handle: &Handle, speed: f64, shutdown: &Shutdown) {
     }
 }
 
-fn push_pose(host: HostId, bus: &Bus, handle: &Handle, shutdown: &Shutdown) {
+fn push_pose(host: HostId, prefix: &str, bus: &Bus, handle: &Handle, shutdown: &Shutdown) {
     let pusher = match bus.pusher() {
         Ok(p) => p,
         Err(e) => {
@@ -145,9 +147,9 @@ fn push_pose(host: HostId, bus: &Bus, handle: &Handle, shutdown: &Shutdown) {
     while !shutdown.sleep(POSE_PERIOD) {
         let pose = lock(handle).emulator.platform().pose;
         let patch = Patch::new()
-            .with("x", pose.x)
-            .with("y", pose.y)
-            .with("a", pose.a);
+            .with(&format!("{prefix}x"), pose.x)
+            .with(&format!("{prefix}y"), pose.y)
+            .with(&format!("{prefix}a"), pose.a);
         if let Err(e) = pusher.send(host, &patch) {
             tracing::debug!("pose not pushed: {e}");
         }

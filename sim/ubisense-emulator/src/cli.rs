@@ -22,6 +22,11 @@ pub struct Args {
     /// Where the true poses come from.
     #[arg(long, value_enum, default_value = "bus")]
     pub source: Source,
+    /// With `--source bus`: prefix of the true pose fields. Empty (default) reads `x, y, a`;
+    /// `truth_` reads `truth_x, truth_y, truth_a` as pushed by `agv-emulator --pose-to-bus
+    /// --pose-prefix truth_`, so `uwb` can publish `x, y, a` itself.
+    #[arg(long, default_value = "")]
+    pub truth_prefix: String,
     /// Site (built-in name or file): start poses of the scripted path, hosts by default.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]
     pub site: String,

@@ -54,6 +54,7 @@ fn start(args: &Args) -> anyhow::Result<u8> {
             Poses::Bus(
                 bus.subscriber().context("subscribe to the trajectory")?,
                 hosts.clone(),
+                args.truth_prefix.clone(),
             )
         }
     };

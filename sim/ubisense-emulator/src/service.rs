@@ -17,10 +17,34 @@ const RECONNECT: Duration = Duration::from_millis(500);
 
 /// Where the poses come from, resolved.
 pub enum Poses {
-    /// The latest published `x, y, a` of each host.
-    Bus(Subscriber, Vec<HostId>),
+    /// The latest published pose of each host: `<prefix>x, <prefix>y, <prefix>a` (prefix empty for
+    /// the state's own `x, y, a`).
+    Bus(Subscriber, Vec<HostId>, String),
     /// The scripted circle from each start pose: radius (m) and speed (m/s).
     Script(BTreeMap<HostId, Pose>, f64, f64),
+}
+
+/// The true pose of one AGV in a published state: its own `x, y, a`, or the `<prefix>x, <prefix>y,
+/// <prefix>a` fields a ground-truth source added (`None` while they are missing or not numbers).
+pub fn true_pose(state: &transhumus_proto::AgvState, prefix: &str) -> Option<Pose> {
+    if prefix.is_empty() {
+        return Some(Pose {
+            x: state.x,
+            y: state.y,
+            a: state.a,
+        });
+    }
+    let field = |name: &str| {
+        state
+            .extra
+            .get(&format!("{prefix}{name}"))
+            .and_then(|v| v.as_f64())
+    };
+    Some(Pose {
+        x: field("x")?,
+        y: field("y")?,
+        a: field("a")?,
+    })
 }
 
 /// Runs until `shutdown`: connects to `to`, streams rounds every `period`.
@@ -39,18 +63,13 @@ pub fn run(
     while !shutdown.requested() {
         let wait = next.saturating_duration_since(Instant::now());
         match &mut poses {
-            Poses::Bus(sub, hosts) => {
+            Poses::Bus(sub, hosts, prefix) => {
                 if let Ok(Some(snapshot)) = sub.recv(wait.min(Duration::from_millis(20))) {
                     for host in hosts.iter() {
-                        if let Some(s) = snapshot.agvs.get(host) {
-                            truth.insert(
-                                *host,
-                                Pose {
-                                    x: s.x,
-                                    y: s.y,
-                                    a: s.a,
-                                },
-                            );
+                        if let Some(pose) =
+                            snapshot.agvs.get(host).and_then(|s| true_pose(s, prefix))
+                        {
+                            truth.insert(*host, pose);
                         }
                     }
                 }

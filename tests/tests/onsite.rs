@@ -1,0 +1,221 @@
+//! The on-site configuration with no `sim` at all: the real drivers against the three device emulators.
+//!
+//! trajectory → agv-driver → (TCP ASCII) → agv-emulator, which moves the platform and pushes only its
+//! ground truth (`truth_x/y/a`); ubisense-emulator turns that truth into UTF-16LE tag records for `uwb`,
+//! which fits and fuses them and pushes `x, y, a`; granier-emulator writes probe lines into a
+//! pseudo-terminal that `granier-serial` reads. So the pose reaches the trajectory only through the
+//! Ubisense path and the probes only through the tty.
+
+use std::time::{Duration, Instant};
+
+use transhumus_proto::geometry::pt;
+use transhumus_proto::site::Site;
+use transhumus_tests::{
+    bus_args, eventually, free_port, free_ports, test_bus, trajectory_args, Proc,
+};
+
+const HOST: u32 = 3;
+/// Simulated seconds per wall second for the motion (trajectory, controller kinematics, odometry).
+const SPEED: &str = "10";
+
+fn sapflow_log() -> String {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../data/sapflow/hyytiala-2016-07-25_31.log")
+        .display()
+        .to_string()
+}
+
+fn args(bus: &[String], extra: &[&str]) -> Vec<String> {
+    let mut all: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+    all.extend(bus.iter().cloned());
+    all
+}
+
+fn truth(state: &transhumus_proto::AgvState) -> Option<(f64, f64)> {
+    let field = |name: &str| state.extra.get(name).and_then(|v| v.as_f64());
+    Some((field("truth_x")?, field("truth_y")?))
+}
+
+#[test]
+fn the_real_drivers_run_the_tree_against_the_device_emulators() {
+    let site = Site::load("mona-2017").expect("site");
+    let start = site.agv(HOST).expect("host").start_pose();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let mona = ["--site", "mona-2017"];
+
+    let _trajectory = Proc::start(
+        "trajectory",
+        &trajectory_args(
+            pull,
+            publish,
+            None,
+            &["--site", "mona-2017", "--speed", SPEED],
+        ),
+    );
+    let agv_port = free_port();
+    let _controller = Proc::start(
+        "agv-emulator",
+        &args(
+            &bus,
+            &[
+                "--listen",
+                &format!("127.0.0.1:{agv_port}"),
+                "--site",
+                "mona-2017",
+                "--host",
+                "3",
+                "--pose-to-bus",
+                "--pose-prefix",
+                "truth_",
+                "--speed",
+                SPEED,
+            ],
+        ),
+    );
+    let _driver = Proc::start(
+        "agv-driver",
+        &args(
+            &bus,
+            &[
+                "--host",
+                "3",
+                "--agv",
+                &format!("127.0.0.1:{agv_port}"),
+                "--site",
+                "mona-2017",
+            ],
+        ),
+    );
+    let uwb_port = free_port();
+    let _uwb = Proc::start(
+        "uwb",
+        &args(
+            &bus,
+            &[
+                "--site",
+                "mona-2017",
+                "--listen",
+                &format!("127.0.0.1:{uwb_port}"),
+                "--output",
+                "pose",
+            ],
+        ),
+    );
+    let _ubisense = Proc::start(
+        "ubisense-emulator",
+        &args(
+            &bus,
+            &[
+                "--connect",
+                &format!("127.0.0.1:{uwb_port}"),
+                "--site",
+                "mona-2017",
+                "--source",
+                "bus",
+                "--truth-prefix",
+                "truth_",
+                "--noise",
+                "0.03",
+                "--seed",
+                "7",
+            ],
+        ),
+    );
+    let link = dir.path().join("ttyUSB0");
+    let _logger = Proc::start(
+        "granier-emulator",
+        &[
+            "--log",
+            &sapflow_log(),
+            "--link",
+            &link.display().to_string(),
+            "--interval",
+            "0.2",
+            "--loop",
+        ]
+        .map(String::from),
+    );
+    assert!(
+        eventually(Duration::from_secs(10), || link.exists().then_some(())).is_some(),
+        "no pty"
+    );
+    let _serial = Proc::start(
+        "granier-serial",
+        &args(
+            &bus,
+            &[
+                "--host",
+                "3",
+                "--device",
+                &link.display().to_string(),
+                "--log-dir",
+                &dir.path().display().to_string(),
+            ],
+        ),
+    );
+    let _normaliser = Proc::start(
+        "normaliser",
+        &args(&bus, &["--site", "mona-2017", "--period", "0.2"]),
+    );
+    let _is_up = Proc::start("is-up", &args(&bus, &mona));
+
+    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+    let zone = &site.zone_of(site.agv(HOST).expect("host")).polygon;
+    let mut worst_error: f64 = 0.0;
+    let mut samples = 0;
+    let mut moved: f64 = 0.0;
+    let mut probes = false;
+    let mut running = false;
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < deadline {
+        let Ok(Some(snapshot)) = sub.recv(Duration::from_millis(200)) else {
+            continue;
+        };
+        let Some(s) = snapshot.agvs.get(&HOST) else {
+            continue;
+        };
+        assert!(
+            zone.contains(pt(s.x, s.y)),
+            "the tree left its zone at ({}, {})",
+            s.x,
+            s.y
+        );
+        probes |= s.granier.iter().all(|g| *g > 3.0);
+        running |= s.status == "Running" && s.is_up;
+        let loc_ok = s
+            .extra
+            .get("loc_quality")
+            .and_then(|q| q.as_f64())
+            .is_some_and(|q| q > 0.3);
+        if let (Some((tx, ty)), true) = (truth(s), loc_ok) {
+            // The published pose is uwb's fused estimate of the platform the emulator really moves.
+            worst_error = worst_error.max((s.x - tx).hypot(s.y - ty));
+            samples += 1;
+            moved = moved.max((s.x - start.x).hypot(s.y - start.y));
+        }
+        if probes && running && samples > 50 && moved > 1.0 {
+            break;
+        }
+    }
+    assert!(probes, "probe values never came through the tty to the bus");
+    assert!(
+        running,
+        "the AGV never reported Running and up through agv-driver"
+    );
+    assert!(samples > 50, "only {samples} localised states");
+    assert!(
+        moved > 0.15,
+        "the tree moved only {moved:.3} m through the real drivers"
+    );
+    assert!(
+        worst_error < 0.3,
+        "the fused pose was {worst_error:.3} m from the truth"
+    );
+    let logged = std::fs::read_dir(dir.path())
+        .expect("log dir")
+        .filter_map(Result::ok)
+        .any(|e| e.file_name().to_string_lossy().starts_with("granier-"));
+    assert!(logged, "granier-serial wrote no replay-format log");
+}
