@@ -1,0 +1,1 @@
+//! transhumus-offroad (under construction).
