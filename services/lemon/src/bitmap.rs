@@ -693,6 +693,45 @@ mod tests {
     }
 
     #[test]
+    fn grid_follows_a_rotated_room() {
+        // A 10 m x 4 m room rotated by 30 degrees: the least-area rectangle is the room's
+        // own, far smaller than the axis-aligned box.
+        let a = 30f64.to_radians();
+        let pts: Vec<Point> = box_points(10.0, 4.0)
+            .iter()
+            .map(|p| Point::new(p.x * a.cos() - p.y * a.sin(), p.x * a.sin() + p.y * a.cos()))
+            .collect();
+        let bm = Bitmap::from_points(&pts, 0.05).unwrap();
+        let d = (bm.angle - a).rem_euclid(std::f64::consts::FRAC_PI_2);
+        assert!(
+            d.min(std::f64::consts::FRAC_PI_2 - d) < 1e-6,
+            "angle {}",
+            bm.angle
+        );
+        let area = bm.width as f64 * bm.height as f64 * 0.0025;
+        // Axis-aligned, it would be 10.7 m x 8.5 m = 90 m².
+        assert!(area < 10.5 * 4.5, "grid area {area}");
+        // Every point falls in an obstacle pixel.
+        for p in pts.iter().step_by(37) {
+            let (i, j) = bm.world_to_pixel(p).unwrap();
+            assert!(!bm.is_free(i, j));
+        }
+    }
+
+    #[test]
+    fn sweeping_a_band_counts_new_pixels_once() {
+        let (mut bm, _) = super::tests_support::box_room(10.0, 6.0);
+        let poses: Vec<Pose> = (0..=40)
+            .map(|k| Pose::new(3.0 + k as f64 * 0.025, 3.0, 0.0))
+            .collect();
+        let n = bm.sweep_band(&poses, -0.3, 0.3, CLEANED, REACHABLE);
+        // About 1.0 m x 0.6 m of 5 cm pixels.
+        assert!((230..=275).contains(&n), "{n} pixels");
+        assert_eq!(bm.sweep_band(&poses, -0.3, 0.3, CLEANED, REACHABLE), 0);
+        assert_eq!(bm.count(CLEANED), n);
+    }
+
+    #[test]
     fn start_in_collision_is_an_error() {
         let mut bm = Bitmap::from_points(&box_points(10.0, 6.0), 0.05).unwrap();
         bm.compute_fields();
