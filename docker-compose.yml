@@ -1,0 +1,125 @@
+# The simulated Biennale (venice-2015: three trees, two zones), every service in its own container:
+#
+#   docker compose up --build        (Compose v2)      or      docker-compose up --build   (1.29)
+#   open http://localhost:8080/
+#
+# Settings (environment or a .env file beside this file):
+#   TRANSHUMUS_SPEED           simulated seconds per wall second (default 10; 1 = the real pace)
+#   TRANSHUMUS_OPERATOR_TOKEN  token the dashboard's commands need (default: none, view-only)
+#   TRANSHUMUS_DASHBOARD_PORT  host port of the dashboard (default 8080)
+#   TRANSHUMUS_IMAGE           image name (default transhumus:latest)
+#   TRANSHUMUS_TARGET          Dockerfile target: runtime (build from source, default) or runtime-prebuilt
+#   RUST_IMAGE, RUNTIME_IMAGE  base images (default rust:1-bookworm, debian:bookworm-slim)
+# Other set-ups are override files in docker/ (replay.yml: a chosen logged day at a chosen speed;
+# site.yml: the real drivers instead of the simulator) - see docker/README.md.
+# Watch the bus:   docker compose run --rm tap      (the `tools` profile)
+# State file and probe logs are in the named volumes `state` and `probe-logs`: `down` then `up` keeps
+# the sap-flow maps; `down -v` forgets them.
+
+x-module: &module
+  image: ${TRANSHUMUS_IMAGE:-transhumus:latest}
+  restart: unless-stopped
+  environment: &module-env
+    TRANSHUMUS_MAIN: trajectory
+    TRANSHUMUS_SITE: ${TRANSHUMUS_SITE:-venice-2015}
+    TRANSHUMUS_LOG_FORMAT: ${TRANSHUMUS_LOG_FORMAT:-text}
+    RUST_LOG: ${RUST_LOG:-info}
+  networks: [mesh]
+  depends_on: [trajectory]
+  logging: &logging
+    driver: json-file
+    options: { max-size: "10m", max-file: "3" }
+  # Healthy while this container receives the trajectory's state (the bus is reachable from it).
+  healthcheck: &bus-health
+    test: ["CMD", "timeout", "8", "tap", "--count", "1"]
+    interval: 30s
+    timeout: 10s
+    start_period: 20s
+    retries: 3
+
+services:
+  trajectory:
+    <<: *module
+    build:
+      context: .
+      target: ${TRANSHUMUS_TARGET:-runtime}
+      args:
+        RUST_IMAGE: ${RUST_IMAGE:-rust:1-bookworm}
+        RUNTIME_IMAGE: ${RUNTIME_IMAGE:-debian:bookworm-slim}
+    command: >-
+      trajectory --bind * --speed ${TRANSHUMUS_SPEED:-10}
+      --state-file /var/lib/transhumus/venice.json
+    depends_on: []
+    volumes:
+      - state:/var/lib/transhumus
+    healthcheck:
+      <<: *bus-health
+      test: ["CMD", "timeout", "8", "tap", "--main", "127.0.0.1", "--count", "1"]
+      interval: 15s
+      start_period: 10s
+
+  sim:
+    <<: *module
+    command: sim --speed ${TRANSHUMUS_SPEED:-10}
+
+  # Three Granier replays of the shipped real week (data/sapflow/), one per tree, each starting on a
+  # different day so the trees do not move in step (as the `transhumus` launcher does).
+  granier-2:
+    <<: *module
+    command: &replay >-
+      granier replay --host 2 --log /usr/share/transhumus/data/sapflow/hyytiala-2016-07-25_31.log
+      --speed ${TRANSHUMUS_SPEED:-10} --loop --first-now --start-offset 8h
+  granier-3:
+    <<: *module
+    command: >-
+      granier replay --host 3 --log /usr/share/transhumus/data/sapflow/hyytiala-2016-07-25_31.log
+      --speed ${TRANSHUMUS_SPEED:-10} --loop --first-now --start-offset 56h
+  granier-4:
+    <<: *module
+    command: >-
+      granier replay --host 4 --log /usr/share/transhumus/data/sapflow/hyytiala-2016-07-25_31.log
+      --speed ${TRANSHUMUS_SPEED:-10} --loop --first-now --start-offset 104h
+
+  normaliser:
+    <<: *module
+    command: normaliser
+
+  is-up:
+    <<: *module
+    command: is-up
+
+  ws-bridge:
+    <<: *module
+    command: ws-bridge --listen 0.0.0.0:8080
+    environment:
+      <<: *module-env
+      TRANSHUMUS_OPERATOR_TOKEN: ${TRANSHUMUS_OPERATOR_TOKEN:-}
+    ports:
+      - "${TRANSHUMUS_DASHBOARD_PORT:-8080}:8080"
+    # Healthy while /healthz answers and the bridge receives the bus.
+    healthcheck:
+      <<: *bus-health
+      test:
+        - CMD
+        - bash
+        - -c
+        - >-
+          exec 3<>/dev/tcp/127.0.0.1/8080 &&
+          printf 'GET /healthz HTTP/1.0\r\nHost: localhost\r\n\r\n' >&3 &&
+          timeout 5 cat <&3 | grep -q '"bus":true'
+      interval: 15s
+
+  # `docker compose run --rm tap` prints the trees once a second (add --json, --host 2 ...).
+  tap:
+    <<: *module
+    profiles: [tools]
+    restart: "no"
+    command: tap
+    healthcheck: { disable: true }
+
+networks:
+  mesh: {}
+
+volumes:
+  state: {}
+  probe-logs: {}
