@@ -803,7 +803,7 @@ pub fn hybrid_a_star(
         }
         let (q, g, rev) = (nodes[idx].pose, nodes[idx].g, nodes[idx].reverse);
         let d_goal = q.point().dist(&b.point());
-        if (d_goal < 8.0 && expansions % 3 == 1) || expansions % 20 == 0 {
+        if (d_goal < 8.0 && expansions % 3 == 1) || expansions.is_multiple_of(20) {
             // Analytic expansion.
             let mut shots: Vec<Curve> = dubins_all(&q, b, r).into_iter().take(2).collect();
             shots.extend(reeds_shepp_all(&q, b, r).into_iter().take(3));
