@@ -502,6 +502,13 @@ impl Patch {
         self
     }
 
+    /// Adds a field holding any JSON: a module's own field (known fields are still checked by the
+    /// trajectory when it merges the patch).
+    pub fn with_json(mut self, field: &str, value: Value) -> Patch {
+        self.0.insert(field.to_owned(), value);
+        self
+    }
+
     /// Adds a field in place.
     pub fn set(&mut self, field: &str, value: impl WireValue) {
         self.0.insert(field.to_owned(), value.to_wire());
