@@ -67,6 +67,7 @@ export class SiteMap {
     for (const r of site.obstacles || []) el("polygon", { class: "obstacle", points: pointsAttr(r.polygon) }, obstacles);
     const translation = layer("translation");
     for (const r of site.translation_only || []) el("polygon", { class: "translation-only", points: pointsAttr(r.polygon) }, translation);
+    this.planLayer = layer("plans");
     this.traceLayer = layer("traces");
     this.wheelLayer = layer("wheel-traces");
     this.goalLayer = layer("goals");
@@ -103,6 +104,8 @@ export class SiteMap {
   addAgv(agv, index) {
     const colour = colourOf(index);
     const trace = el("polyline", { class: "trace", stroke: colour }, this.traceLayer);
+    // A coverage plan answered by lemon-service (the `plan` field), drawn once per plan id.
+    const plan = el("polyline", { class: "plan-path", stroke: colour, "data-host": agv.host }, this.planLayer);
     const wheels = [0, 1, 2].map(() => el("polyline", { class: "wheel-trace", stroke: colour }, this.wheelLayer));
     const goal = el("g", { class: "goal-marker", "data-host": agv.host }, this.goalLayer);
     const goalLine = el("line", { class: "goal-line", stroke: colour }, goal);
@@ -120,7 +123,7 @@ export class SiteMap {
       };
     });
     const label = this.label(g, 0, 0, `${agv.host}`, "agv-label");
-    this.agvs.set(agv.host, { agv, colour, trace, wheels, goal, goalLine, goalMark, g, body, vectors, label, points: [] });
+    this.agvs.set(agv.host, { agv, colour, trace, plan, planId: null, wheels, goal, goalLine, goalMark, g, body, vectors, label, points: [] });
   }
 
   // Replace a tree's trace with history points [t, x, y, a, ...].
@@ -185,6 +188,13 @@ export class SiteMap {
       set(v.measured, s.tm[i], s.vm[i]);
       set(v.ordered, s.tc[i], s.vc[i]);
     });
+    const plan = s.plan && s.plan.status === "done" && Array.isArray(s.plan.path) ? s.plan : null;
+    const planId = plan ? plan.id : null;
+    if (planId !== item.planId) {
+      item.planId = planId;
+      item.plan.setAttribute("points", plan ? pointsAttr(plan.path.map((p) => [p[0], p[1]])) : "");
+      item.plan.dataset.samples = plan ? plan.path.length : 0;
+    }
     const hasGoal = s.state !== -1;
     item.goal.style.display = hasGoal ? "" : "none";
     if (hasGoal) {

@@ -451,3 +451,131 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     save_screenshot(&session, "dashboard-portrait.png");
     drop(ws_bridge);
 }
+
+/// Obstacle points every 5 cm along the walls of a room with corners `(x0, y0)`, `(x1, y1)`.
+fn room_points(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<[f64; 2]> {
+    let mut points = Vec::new();
+    let steps = |len: f64| (len / 0.05).round() as usize;
+    for i in 0..=steps(x1 - x0) {
+        let x = x0 + i as f64 * 0.05;
+        points.extend([[x, y0], [x, y1]]);
+    }
+    for j in 0..=steps(y1 - y0) {
+        let y = y0 + j as f64 * 0.05;
+        points.extend([[x0, y], [x1, y]]);
+    }
+    points
+}
+
+#[test]
+fn a_coverage_plan_from_lemon_service_is_drawn_on_the_map() {
+    let chromium = tool("CHROMIUM", "/usr/bin/chromium");
+    let chromedriver = tool("CHROMEDRIVER", "/usr/bin/chromedriver");
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let _trajectory = Proc::start(
+        "trajectory",
+        &trajectory_args(pull, publish, None, &["--strategy", "destination"]),
+    );
+    let plans = tempfile::tempdir().expect("plan dir");
+    let _lemon = Proc::start(
+        "lemon-service",
+        &with(
+            bus.clone(),
+            &[
+                "--hosts",
+                "4",
+                "--out-dir",
+                &plans.path().display().to_string(),
+            ],
+        ),
+    );
+    let web_port = free_port();
+    let _ws_bridge = bridge(pull, publish, web_port);
+    let bus_client = test_bus(pull, publish);
+    let pusher = bus_client.pusher().expect("pusher");
+    let sub = bus_client.subscriber().expect("subscriber");
+    // Plan the pavilion room of tree 4 (-20..-12 × 2..8.3 m).
+    let request = json!({"id": 11, "points": room_points(-20.0, 2.0, -12.0, 8.3), "start": [-16.0, 5.0, 0.0]});
+    let answered = transhumus_tests::wait_state(&sub, Duration::from_secs(60), |s| {
+        let _ = pusher.send(
+            4,
+            &transhumus_proto::Patch::new().with_json("plan_request", request.clone()),
+        );
+        s.agvs[&4]
+            .extra
+            .get("plan")
+            .is_some_and(|p| p["id"] == 11 && p["status"] == "done")
+    })
+    .expect("lemon-service never answered");
+    let samples = answered.agvs[&4].extra["plan"]["path"]
+        .as_array()
+        .map_or(0, Vec::len);
+    assert!(samples > 10, "plan has {samples} samples");
+
+    let driver_port = free_port();
+    let _driver = Proc {
+        child: std::process::Command::new(&chromedriver)
+            .arg(format!("--port={driver_port}"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {chromedriver}: {e}")),
+        name: "chromedriver".into(),
+    };
+    let driver: SocketAddr = format!("127.0.0.1:{driver_port}").parse().expect("addr");
+    eventually(Duration::from_secs(20), || {
+        webdriver::request(driver, "GET", "/status", None)
+            .ok()
+            .filter(|v| v["ready"] == json!(true))
+    })
+    .expect("chromedriver never became ready");
+    let profile = tempfile::tempdir().expect("profile dir");
+    let args: Vec<String> = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--disable-background-networking",
+        "--no-first-run",
+        "--disable-component-update",
+        "--disable-sync",
+        "--window-size=1366,900",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([format!("--user-data-dir={}", profile.path().display())])
+    .collect();
+    let session = Session::chromium(driver, &chromium, &args).expect("open a chromium session");
+    session
+        .goto(&format!("http://127.0.0.1:{web_port}/"))
+        .expect("open the dashboard");
+    let drawn = wait_js(
+        &session,
+        r#"const p = document.querySelector('.plan-path[data-host="4"]');
+           return p && p.points.numberOfItems > 10 ? p.points.numberOfItems : 0;"#,
+        Duration::from_secs(20),
+        "the plan is drawn",
+    );
+    assert_eq!(
+        drawn.as_u64(),
+        Some(samples as u64),
+        "every bus sample of the plan is drawn"
+    );
+    // Every drawn point lies in the pavilion room.
+    let outside = session
+        .execute(
+            r#"const p = document.querySelector('.plan-path[data-host="4"]');
+               let n = 0;
+               for (let i = 0; i < p.points.numberOfItems; i++) {
+                 const q = p.points.getItem(i);
+                 if (q.x < -20 || q.x > -12 || q.y < 2 || q.y > 8.3) n++;
+               }
+               return n;"#,
+            vec![],
+        )
+        .expect("count");
+    assert_eq!(outside, json!(0));
+    save_screenshot(&session, "dashboard-plan.png");
+    let _ = session.quit();
+}
