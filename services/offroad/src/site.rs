@@ -1,0 +1,222 @@
+//! The site file: the room, its forbidden areas, the pianos and every tuning constant.
+
+use crate::drive::{DriveGeometry, Pose};
+use crate::field::SlopeGains;
+use serde::Deserialize;
+use std::path::Path;
+use transhumus_proto::geometry::Polygon;
+
+/// The site of the 2014 exhibition, compiled in (plausible geometry, not a survey).
+pub const ABATTOIRS_2014: &str = include_str!("../sites/abattoirs-2014.toml");
+
+/// Why a site file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum SiteError {
+    /// The file could not be read.
+    #[error("site file {path}: {source}")]
+    Read {
+        /// The file.
+        path: String,
+        /// Why.
+        source: std::io::Error,
+    },
+    /// Not valid TOML for a site, or an unknown field.
+    #[error("site file: {0}")]
+    Syntax(#[from] toml::de::Error),
+    /// A value that makes no sense.
+    #[error("site file: {0}")]
+    Invalid(String),
+}
+
+/// A forbidden area (the staircase): a constant repulsive potential the pianos must never enter.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForbiddenArea {
+    /// Name in logs and the summary.
+    pub name: String,
+    /// Outline, metres, site frame.
+    pub outline: Polygon,
+}
+
+/// A piano and where it starts.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PianoSite {
+    /// Name in logs and the summary.
+    pub name: String,
+    /// Start position of O, metres.
+    pub x_m: f64,
+    /// Start position of O, metres.
+    pub y_m: f64,
+    /// Start heading of the piano's x axis (keyboard → tail), degrees counter-clockwise from +x.
+    pub heading_deg: f64,
+    /// This piano's wind target is the common one turned by this angle around the room's centre,
+    /// degrees (so that the three pianos do not all chase the same point).
+    pub wind_offset_deg: f64,
+}
+
+impl PianoSite {
+    /// The start pose.
+    pub fn start_pose(&self) -> Pose {
+        Pose::new(self.x_m, self.y_m, self.heading_deg.to_radians())
+    }
+}
+
+/// The norms ‖P_i‖ and the rules that make potentials out of the wind, the pianos and visitors.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BehaviourTuning {
+    /// ‖P‖ of the walls (repulsive, constant): lower means more (gentle) wall contacts.
+    pub wall_strength: f64,
+    /// ‖P‖ of each forbidden area (repulsive, constant).
+    pub forbidden_strength: f64,
+    /// ‖P‖ of another piano in ordinary times (attractive or repulsive on the wind's schedule).
+    pub piano_strength: f64,
+    /// ‖P‖ of another piano just after a shock between the two (repulsive).
+    pub shock_strength: f64,
+    /// Seconds the strong mutual repulsion lasts after a shock.
+    pub shock_duration_s: f64,
+    /// Metres of wind run (∫ wind speed dt) between two flips of a pair of pianos' polarity.
+    pub piano_flip_wind_run_m: f64,
+    /// ‖P‖ of the wind target per m/s of wind speed (attractive).
+    pub wind_strength_per_m_s: f64,
+    /// Metres from the room's centre to the wind target, downwind.
+    pub wind_target_radius_m: f64,
+    /// A gust is a wind acceleration above this, m/s²: it designates a visitor.
+    pub gust_acceleration_m_s2: f64,
+    /// A designated visitor attracts when the wind is at least this fast, m/s, else repels.
+    pub visitor_attract_above_m_s: f64,
+    /// ‖P‖ of a designated visitor.
+    pub visitor_strength: f64,
+    /// Seconds a designation lasts.
+    pub visitor_hold_s: f64,
+    /// Direction of north in the site frame, degrees counter-clockwise from +x.
+    pub north_deg: f64,
+}
+
+/// Safety limits applied after eq. B-3, beyond the original installation.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyLimits {
+    /// Bound on |v| + |ω|·‖O tail tip‖, m/s: no point of the piano goes faster.
+    pub tail_tip_speed_m_s: f64,
+    /// Bound on each wheel's angular speed, rad/s.
+    pub wheel_speed_rad_s: f64,
+    /// Below this clearance to a wall, forbidden area or piano the speed bound shrinks, metres.
+    pub slow_distance_m: f64,
+    /// Below this distance to a visitor the speed bound shrinks, metres.
+    pub visitor_slow_distance_m: f64,
+    /// The speed bound never shrinks below this fraction (so gentle contacts stay possible).
+    pub min_speed_fraction: f64,
+    /// A command is refused if it would bring the outline closer than this to a wall or piano,
+    /// metres (unless it increases a clearance already below it).
+    pub min_clearance_m: f64,
+    /// A command is refused if it would bring the outline closer than this to a forbidden area.
+    pub forbidden_margin_m: f64,
+    /// A pose older than this stops the piano, seconds.
+    pub pose_max_age_s: f64,
+}
+
+/// A whole site file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Site {
+    /// Site name.
+    pub name: String,
+    /// The room's walls, metres, site frame.
+    pub room: Polygon,
+    /// Areas the pianos must never enter.
+    #[serde(default)]
+    pub forbidden: Vec<ForbiddenArea>,
+    /// r and l of eq. B-1 (the same for every piano).
+    pub drive: DriveGeometry,
+    /// K_v, K_ω, ε of eq. B-3.
+    pub gains: SlopeGains,
+    /// Safety limits.
+    pub limits: SafetyLimits,
+    /// Potential norms and wind rules.
+    pub behaviour: BehaviourTuning,
+    /// The pianos.
+    pub pianos: Vec<PianoSite>,
+}
+
+impl Site {
+    /// Parses and checks a site file's text.
+    pub fn from_toml(text: &str) -> Result<Site, SiteError> {
+        let site: Site = toml::from_str(text)?;
+        site.check()?;
+        Ok(site)
+    }
+
+    /// Reads and checks a site file.
+    pub fn load(path: &Path) -> Result<Site, SiteError> {
+        let text = std::fs::read_to_string(path).map_err(|source| SiteError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Site::from_toml(&text)
+    }
+
+    /// The compiled-in `abattoirs-2014` site.
+    pub fn abattoirs_2014() -> Site {
+        // The file is part of the crate and tested below.
+        Site::from_toml(ABATTOIRS_2014).expect("the compiled-in site is valid")
+    }
+
+    fn check(&self) -> Result<(), SiteError> {
+        let invalid = |what: &str| Err(SiteError::Invalid(what.to_string()));
+        let positive = [
+            ("drive.wheel_radius_m", self.drive.wheel_radius_m),
+            ("drive.axle_length_m", self.drive.axle_length_m),
+            ("gains.epsilon_m", self.gains.epsilon_m),
+            ("limits.tail_tip_speed_m_s", self.limits.tail_tip_speed_m_s),
+            ("limits.wheel_speed_rad_s", self.limits.wheel_speed_rad_s),
+            ("limits.slow_distance_m", self.limits.slow_distance_m),
+            (
+                "limits.visitor_slow_distance_m",
+                self.limits.visitor_slow_distance_m,
+            ),
+            ("limits.pose_max_age_s", self.limits.pose_max_age_s),
+            (
+                "behaviour.piano_flip_wind_run_m",
+                self.behaviour.piano_flip_wind_run_m,
+            ),
+        ];
+        for (name, value) in positive {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(SiteError::Invalid(format!(
+                    "{name} must be > 0, got {value}"
+                )));
+            }
+        }
+        if !(0.0..=1.0).contains(&self.limits.min_speed_fraction) {
+            return invalid("limits.min_speed_fraction must be in [0, 1]");
+        }
+        if self.pianos.is_empty() {
+            return invalid("a site needs at least one piano");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_abattoirs_site_parses() {
+        let site = Site::abattoirs_2014();
+        assert_eq!(site.name, "abattoirs-2014");
+        assert_eq!(site.pianos.len(), 3);
+        assert_eq!(site.forbidden.len(), 1);
+    }
+
+    #[test]
+    fn unknown_fields_and_bad_values_are_refused() {
+        let extra = format!("{ABATTOIRS_2014}\nsurprise = 1\n");
+        assert!(matches!(Site::from_toml(&extra), Err(SiteError::Syntax(_))));
+        let bad = ABATTOIRS_2014.replace("wheel_radius_m = 0.1", "wheel_radius_m = 0.0");
+        let error = Site::from_toml(&bad).expect_err("zero radius");
+        assert!(error.to_string().contains("wheel_radius_m"), "{error}");
+    }
+}
