@@ -18,6 +18,7 @@ use crate::wire::HostId;
 pub const BUILTIN_SITES: &[(&str, &str)] = &[
     ("venice-2015", include_str!("../sites/venice-2015.toml")),
     ("mona-2017", include_str!("../sites/mona-2017.toml")),
+    ("lemon-demo", include_str!("../sites/lemon-demo.toml")),
 ];
 
 /// A whole installation: zones, platforms, and the constants of motion.
@@ -359,6 +360,8 @@ mod tests {
             .hypot(on_esplanade[0].start_pose().y - on_esplanade[1].start_pose().y);
         assert!(d > venice.motion.separation);
 
+        let lemon = Site::load("lemon-demo").expect("lemon");
+        assert_eq!(lemon.hosts(), vec![10]);
         let mona = Site::load("mona-2017").expect("mona");
         assert_eq!(mona.hosts(), vec![3]);
         assert_eq!(mona.obstacles.len(), 2);

@@ -16,7 +16,7 @@ use crate::simulator::{PoseNoise, SimError, Simulator, TimeScale};
 #[derive(Debug, Clone, Parser)]
 #[command(name = "sim", version)]
 pub struct Args {
-    /// Site to simulate: a built-in name (venice-2015, mona-2017) or the path of a site file.
+    /// Site to simulate: a built-in name (venice-2015, mona-2017, lemon-demo) or the path of a site file.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]
     pub site: String,
     /// Hosts to simulate, comma-separated (default: every AGV of the site).

@@ -28,7 +28,7 @@ pub struct Args {
     /// Address of the AGV controller (IP:port).
     #[arg(long, env = "TRANSHUMUS_AGV_ADDRESS", default_value = DEFAULT_AGV_ADDRESS)]
     pub agv: SocketAddr,
-    /// Site: a built-in name (venice-2015, mona-2017) or the path of a site file (slew and wheel limits).
+    /// Site: a built-in name (venice-2015, mona-2017, lemon-demo) or the path of a site file (slew and wheel limits).
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]
     pub site: String,
     /// Time between two cycles (seconds, or 200ms).

@@ -17,7 +17,7 @@ pub struct Cli {
     /// Bus endpoints and log format.
     #[command(flatten)]
     pub bus: CommonArgs,
-    /// Site whose AGVs are watched: a built-in name (venice-2015, mona-2017) or a TOML file.
+    /// Site whose AGVs are watched: a built-in name (venice-2015, mona-2017, lemon-demo) or a TOML file.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]
     pub site: String,
     /// Watch these hosts instead of the site's (comma-separated ids).

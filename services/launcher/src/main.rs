@@ -16,7 +16,7 @@ use transhumus_proto::site::Site;
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
-    /// Site: a built-in name (venice-2015, mona-2017) or a site TOML file.
+    /// Site: a built-in name (venice-2015, mona-2017, lemon-demo) or a site TOML file.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]
     site: String,
     /// Simulated seconds per wall second (1 = the real, barely perceptible pace of the trees).

@@ -17,7 +17,7 @@ use transhumus_trajectory::{persist, Strategy, Trajectory};
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
-    /// Site: a built-in name (venice-2015, mona-2017) or a path to a site TOML file.
+    /// Site: a built-in name (venice-2015, mona-2017, lemon-demo) or a path to a site TOML file.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]
     site: String,
     /// How goals are chosen: sapflow (algorithm D-3), destination (operator goals only), random.

@@ -27,7 +27,7 @@ pub struct Args {
     /// Address of the line-based control channel (fault injection, state); none when absent.
     #[arg(long, env = "TRANSHUMUS_AGV_EMULATOR_CONTROL")]
     pub control: Option<SocketAddr>,
-    /// Site: a built-in name (venice-2015, mona-2017) or the path of a site file.
+    /// Site: a built-in name (venice-2015, mona-2017, lemon-demo) or the path of a site file.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]
     pub site: String,
     /// The AGV emulated (start pose, turret layout and limits from the site).

@@ -64,7 +64,7 @@ pub enum Command {
 /// What both subcommands share: the site, the days, the sap flow, the step.
 #[derive(Debug, Clone, Args)]
 pub struct RunArgs {
-    /// Built-in site name (venice-2015, mona-2017) or path of a site file.
+    /// Built-in site name (venice-2015, mona-2017, lemon-demo) or path of a site file.
     #[arg(long, default_value = "venice-2015")]
     pub site: String,
     /// Number of opening days to simulate (default: to the end of the exhibition).
