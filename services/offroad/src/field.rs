@@ -1,9 +1,9 @@
 //! The potential field: eq. B-2 (the field) and eq. B-3 (the piano's command from its slopes).
 
 use crate::drive::{BodyVelocity, Pose};
-use crate::footprint::{boundary_distance, winding_contains};
+use crate::footprint::Ring;
 use serde::{Deserialize, Serialize};
-use transhumus_proto::geometry::{Point, Polygon};
+use transhumus_proto::geometry::Point;
 
 /// Whether a potential attracts (s_i = +1) or repels (s_i = −1) the pianos.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -39,9 +39,9 @@ pub enum SourceShape {
     /// A point (a visitor, the wind's target): Euclidean distance.
     Point(Point),
     /// The boundary of a polygon (the room's walls): distance to the nearest wall, from inside.
-    Boundary(Polygon),
+    Boundary(Ring),
     /// A solid polygon (the staircase, another piano): 0 inside, distance to the boundary outside.
-    Area(Polygon),
+    Area(Ring),
 }
 
 impl SourceShape {
@@ -49,9 +49,9 @@ impl SourceShape {
     pub fn distance(&self, p: Point) -> f64 {
         match self {
             SourceShape::Point(q) => (p.x - q.x).hypot(p.y - q.y),
-            SourceShape::Boundary(polygon) => boundary_distance(polygon.vertices(), p),
-            SourceShape::Area(polygon) if winding_contains(polygon.vertices(), p) => 0.0,
-            SourceShape::Area(polygon) => boundary_distance(polygon.vertices(), p),
+            SourceShape::Boundary(ring) => ring.boundary_distance(p),
+            SourceShape::Area(ring) if ring.contains(p) => 0.0,
+            SourceShape::Area(ring) => ring.boundary_distance(p),
         }
     }
 }
@@ -115,7 +115,7 @@ pub fn slope_command(potentials: &[Potential], pose: &Pose, gains: &SlopeGains) 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use transhumus_proto::geometry::pt;
+    use transhumus_proto::geometry::{pt, Polygon};
 
     fn point_source(x: f64, y: f64, strength: f64, polarity: Polarity) -> Potential {
         Potential {
@@ -170,7 +170,7 @@ mod tests {
         ])
         .expect("a square");
         let field = [Potential {
-            shape: SourceShape::Boundary(room),
+            shape: SourceShape::Boundary(Ring::from(&room)),
             strength: 5.0,
             polarity: Polarity::Repulsive,
         }];

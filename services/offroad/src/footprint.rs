@@ -38,8 +38,8 @@ pub struct Footprint {
 /// A placed outline with a circle that holds it (for cheap far-away tests).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outline {
-    /// Vertices, site frame.
-    pub vertices: Vec<Point>,
+    /// The outline, site frame.
+    pub ring: Ring,
     /// Centre of the enclosing circle, site frame.
     pub centre: Point,
     /// Radius of the enclosing circle, metres.
@@ -105,8 +105,15 @@ impl Footprint {
 
     /// The outline and its enclosing circle in the site frame for `pose`.
     pub fn outline(&self, pose: &Pose) -> Outline {
+        let (c, s) = (pose.heading.cos(), pose.heading.sin());
         Outline {
-            vertices: self.placed(pose),
+            ring: Ring {
+                xy: self
+                    .local
+                    .iter()
+                    .map(|p| [pose.x + c * p.x - s * p.y, pose.y + s * p.x + c * p.y])
+                    .collect(),
+            },
             centre: pose.to_site(self.circle_centre),
             radius: self.circle_radius,
         }
@@ -119,13 +126,54 @@ impl Footprint {
     }
 }
 
-// The helpers below use plain f64 arithmetic: they run millions of times in a simulation and the
-// workspace's tests run in debug builds, where nalgebra's generic operations are slow.
+// The helpers below use plain `[f64; 2]` arithmetic: they run millions of times in a simulation
+// and the workspace's tests run in debug builds, where nalgebra's accessors are slow.
 
-/// Distance from (px, py) to the segment [(ax, ay), (bx, by)].
-fn segment_distance(px: f64, py: f64, a: Point, b: Point) -> f64 {
-    let (abx, aby) = (b.x - a.x, b.y - a.y);
-    let (apx, apy) = (px - a.x, py - a.y);
+type Xy = [f64; 2];
+
+fn xy(p: Point) -> Xy {
+    [p.x, p.y]
+}
+
+/// A closed outline as plain coordinates, metres, site frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ring {
+    xy: Vec<Xy>,
+}
+
+impl Ring {
+    /// The outline through `points`, in order.
+    pub fn from_points(points: &[Point]) -> Ring {
+        Ring {
+            xy: points.iter().map(|p| xy(*p)).collect(),
+        }
+    }
+
+    /// The vertices as points.
+    pub fn points(&self) -> Vec<Point> {
+        self.xy.iter().map(|[x, y]| pt(*x, *y)).collect()
+    }
+
+    /// Whether `p` is inside (winding number).
+    pub fn contains(&self, p: Point) -> bool {
+        winding_contains(&self.xy, xy(p))
+    }
+
+    /// Distance from `p` to the boundary, metres.
+    pub fn boundary_distance(&self, p: Point) -> f64 {
+        boundary_distance(&self.xy, xy(p))
+    }
+}
+
+impl From<&Polygon> for Ring {
+    fn from(polygon: &Polygon) -> Ring {
+        Ring::from_points(polygon.vertices())
+    }
+}
+
+fn segment_distance(p: Xy, a: Xy, b: Xy) -> f64 {
+    let (abx, aby) = (b[0] - a[0], b[1] - a[1]);
+    let (apx, apy) = (p[0] - a[0], p[1] - a[1]);
     let len2 = abx * abx + aby * aby;
     let t = if len2 > 0.0 {
         ((apx * abx + apy * aby) / len2).clamp(0.0, 1.0)
@@ -136,41 +184,41 @@ fn segment_distance(px: f64, py: f64, a: Point, b: Point) -> f64 {
     (dx * dx + dy * dy).sqrt()
 }
 
-/// Distance from `p` to the closed outline `vertices`' boundary.
-pub fn boundary_distance(vertices: &[Point], p: Point) -> f64 {
-    let n = vertices.len();
+fn boundary_distance(vertices: &[Xy], p: Xy) -> f64 {
     let mut best = f64::INFINITY;
-    for i in 0..n {
-        best = best.min(segment_distance(
-            p.x,
-            p.y,
-            vertices[i],
-            vertices[(i + 1) % n],
-        ));
+    let mut previous = vertices[vertices.len() - 1];
+    for &vertex in vertices {
+        let d = segment_distance(p, previous, vertex);
+        if d < best {
+            best = d;
+        }
+        previous = vertex;
     }
     best
 }
 
-/// Whether `p` is inside the closed outline `vertices` (winding number).
-pub fn winding_contains(vertices: &[Point], p: Point) -> bool {
-    let n = vertices.len();
+fn winding_contains(vertices: &[Xy], p: Xy) -> bool {
     let mut winding = 0i32;
-    for i in 0..n {
-        let (a, b) = (vertices[i], vertices[(i + 1) % n]);
-        let side = (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x);
-        if a.y <= p.y && b.y > p.y && side > 0.0 {
-            winding += 1;
-        } else if a.y > p.y && b.y <= p.y && side < 0.0 {
+    let mut a = vertices[vertices.len() - 1];
+    for &b in vertices {
+        if a[1] <= p[1] {
+            if b[1] > p[1] && (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) > 0.0 {
+                winding += 1;
+            }
+        } else if b[1] <= p[1]
+            && (b[0] - a[0]) * (p[1] - a[1]) - (b[1] - a[1]) * (p[0] - a[0]) < 0.0
+        {
             winding -= 1;
         }
+        a = b;
     }
     winding != 0
 }
 
 /// Smallest vertex-to-edge distance between two outlines, both ways (equal to their distance when
 /// they do not cross; cheap: no segment–segment tests).
-fn vertex_edge_distance(a: &[Point], b: &[Point]) -> f64 {
-    let one_way = |from: &[Point], to: &[Point]| {
+fn vertex_edge_distance(a: &[Xy], b: &[Xy]) -> f64 {
+    let one_way = |from: &[Xy], to: &[Xy]| {
         from.iter()
             .map(|p| boundary_distance(to, *p))
             .fold(f64::INFINITY, f64::min)
@@ -178,56 +226,52 @@ fn vertex_edge_distance(a: &[Point], b: &[Point]) -> f64 {
     one_way(a, b).min(one_way(b, a))
 }
 
-/// How far the outline `vertices` (site frame) stays inside `outer`, metres: 0 when a vertex is
-/// outside or a corner of `outer` pokes into the outline (the room and its walls).
-pub fn inside_clearance(outer: &Polygon, vertices: &[Point]) -> f64 {
-    if vertices
-        .iter()
-        .any(|p| !winding_contains(outer.vertices(), *p))
-        || outer
-            .vertices()
-            .iter()
-            .any(|q| winding_contains(vertices, *q))
+/// How far the outline `inner` stays inside `outer`, metres: 0 when a vertex is outside or a
+/// corner of `outer` pokes into `inner` (the room and its walls).
+pub fn inside_clearance(outer: &Ring, inner: &Ring) -> f64 {
+    if inner.xy.iter().any(|p| !winding_contains(&outer.xy, *p))
+        || outer.xy.iter().any(|q| winding_contains(&inner.xy, *q))
     {
         return 0.0;
     }
-    vertex_edge_distance(vertices, outer.vertices())
+    vertex_edge_distance(&inner.xy, &outer.xy)
 }
 
-/// Distance between the outline `a` and the polygon `b`, metres, 0 when one has a vertex in the
-/// other (they overlap or touch).
-pub fn polygon_clearance(a: &[Point], b: &[Point]) -> f64 {
-    if a.iter().any(|p| winding_contains(b, *p)) || b.iter().any(|q| winding_contains(a, *q)) {
+/// Distance between two outlines, metres, 0 when one has a vertex in the other (overlap, touch).
+pub fn polygon_clearance(a: &Ring, b: &Ring) -> f64 {
+    if a.xy.iter().any(|p| winding_contains(&b.xy, *p))
+        || b.xy.iter().any(|q| winding_contains(&a.xy, *q))
+    {
         return 0.0;
     }
-    vertex_edge_distance(a, b)
+    vertex_edge_distance(&a.xy, &b.xy)
 }
 
 /// Distance from the point `p` to the outline `a`, metres, 0 inside.
-pub fn point_clearance(a: &[Point], p: Point) -> f64 {
-    if winding_contains(a, p) {
+pub fn point_clearance(a: &Ring, p: Point) -> f64 {
+    if a.contains(p) {
         return 0.0;
     }
-    boundary_distance(a, p)
+    a.boundary_distance(p)
 }
 
 /// Like [`inside_clearance`], but any value at or above `exact_below` may be replaced by a cheaper
 /// lower bound (still ≥ `exact_below`).
-pub fn inside_clearance_near(outer: &Polygon, outline: &Outline, exact_below: f64) -> f64 {
-    let far = boundary_distance(outer.vertices(), outline.centre) - outline.radius;
-    if far >= exact_below && winding_contains(outer.vertices(), outline.centre) {
+pub fn inside_clearance_near(outer: &Ring, outline: &Outline, exact_below: f64) -> f64 {
+    let far = outer.boundary_distance(outline.centre) - outline.radius;
+    if far >= exact_below && outer.contains(outline.centre) {
         return far;
     }
-    inside_clearance(outer, &outline.vertices)
+    inside_clearance(outer, &outline.ring)
 }
 
-/// Like [`polygon_clearance`] for a fixed polygon, with the same far-away shortcut.
-pub fn polygon_clearance_near(outline: &Outline, area: &[Point], exact_below: f64) -> f64 {
-    let far = boundary_distance(area, outline.centre) - outline.radius;
-    if far >= exact_below && !winding_contains(area, outline.centre) {
+/// Like [`polygon_clearance`] for a fixed area, with the same far-away shortcut.
+pub fn polygon_clearance_near(outline: &Outline, area: &Ring, exact_below: f64) -> f64 {
+    let far = area.boundary_distance(outline.centre) - outline.radius;
+    if far >= exact_below && !area.contains(outline.centre) {
         return far;
     }
-    polygon_clearance(&outline.vertices, area)
+    polygon_clearance(&outline.ring, area)
 }
 
 /// Like [`polygon_clearance`] between two outlines, with the far-away shortcut.
@@ -236,7 +280,7 @@ pub fn outline_clearance_near(a: &Outline, b: &Outline, exact_below: f64) -> f64
     if far >= exact_below {
         return far;
     }
-    polygon_clearance(&a.vertices, &b.vertices)
+    polygon_clearance(&a.ring, &b.ring)
 }
 
 /// Like [`point_clearance`], with the far-away shortcut.
@@ -245,7 +289,7 @@ pub fn point_clearance_near(outline: &Outline, p: Point, exact_below: f64) -> f6
     if far >= exact_below {
         return far;
     }
-    point_clearance(&outline.vertices, p)
+    point_clearance(&outline.ring, p)
 }
 
 #[cfg(test)]
@@ -269,25 +313,19 @@ mod tests {
 
     #[test]
     fn clearances() {
-        let room = Polygon::new(vec![
-            pt(0.0, 0.0),
-            pt(10.0, 0.0),
-            pt(10.0, 10.0),
-            pt(0.0, 10.0),
-        ])
-        .expect("square");
+        let room = Ring::from_points(&[pt(0.0, 0.0), pt(10.0, 0.0), pt(10.0, 10.0), pt(0.0, 10.0)]);
         let piano = Footprint::grand_piano();
-        let middle = piano.placed(&Pose::new(5.0, 5.0, 0.0));
+        let middle = piano.outline(&Pose::new(5.0, 5.0, 0.0)).ring;
         assert!((inside_clearance(&room, &middle) - (10.0 - 5.0 - 2.08)).abs() < 1e-9);
-        let outside = piano.placed(&Pose::new(9.0, 5.0, 0.0));
+        let outside = piano.outline(&Pose::new(9.0, 5.0, 0.0)).ring;
         assert_eq!(inside_clearance(&room, &outside), 0.0);
-        let stairs = Polygon::new(vec![pt(8.0, 4.0), pt(9.0, 4.0), pt(9.0, 6.0), pt(8.0, 6.0)])
-            .expect("square");
-        assert!((polygon_clearance(&middle, stairs.vertices()) - (8.0 - 7.08)).abs() < 1e-9);
-        assert_eq!(polygon_clearance(&outside, stairs.vertices()), 0.0);
+        let stairs = Ring::from_points(&[pt(8.0, 4.0), pt(9.0, 4.0), pt(9.0, 6.0), pt(8.0, 6.0)]);
+        assert!((polygon_clearance(&middle, &stairs) - (8.0 - 7.08)).abs() < 1e-9);
+        assert_eq!(polygon_clearance(&outside, &stairs), 0.0);
         let placed = piano.outline(&Pose::new(5.0, 5.0, 0.0));
         assert!(placed
-            .vertices
+            .ring
+            .points()
             .iter()
             .all(|p| (p - placed.centre).norm() <= placed.radius + 1e-12));
         assert_eq!(
@@ -295,9 +333,6 @@ mod tests {
             inside_clearance(&room, &middle)
         );
         assert!(inside_clearance_near(&room, &placed, 0.5) >= 0.5);
-        assert_eq!(
-            polygon_clearance_near(&placed, stairs.vertices(), 10.0),
-            8.0 - 7.08
-        );
+        assert_eq!(polygon_clearance_near(&placed, &stairs, 10.0), 8.0 - 7.08);
     }
 }

@@ -5,11 +5,11 @@ use crate::drive::{BodyVelocity, Pose, WheelSpeeds};
 use crate::field::{slope_command, Polarity, Potential, SourceShape};
 use crate::footprint::{
     inside_clearance_near, outline_clearance_near, point_clearance_near, polygon_clearance_near,
-    Footprint, Outline,
+    Footprint, Outline, Ring,
 };
 use crate::site::{SafetyLimits, Site};
 use crate::wind::WindSample;
-use transhumus_proto::geometry::{pt, Point, Polygon};
+use transhumus_proto::geometry::{pt, Point};
 
 /// What the planner knows of one piano.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -69,6 +69,8 @@ struct Designation {
 #[derive(Debug, Clone)]
 pub struct Planner {
     site: Site,
+    room: Ring,
+    forbidden: Vec<Ring>,
     footprint: Footprint,
     /// Metres of wind run since the start (∫ speed dt): the pianos' polarity schedule.
     wind_run_m: f64,
@@ -103,6 +105,12 @@ impl Planner {
     pub fn new(site: Site) -> Planner {
         let n = site.pianos.len();
         Planner {
+            room: Ring::from(&site.room),
+            forbidden: site
+                .forbidden
+                .iter()
+                .map(|a| Ring::from(&a.outline))
+                .collect(),
             site,
             footprint: Footprint::grand_piano(),
             wind_run_m: 0.0,
@@ -207,13 +215,13 @@ impl Planner {
     pub fn potentials_for(&self, index: usize, input: &PlannerInput<'_>) -> Vec<Potential> {
         let behaviour = &self.site.behaviour;
         let mut potentials = vec![Potential {
-            shape: SourceShape::Boundary(self.site.room.clone()),
+            shape: SourceShape::Boundary(self.room.clone()),
             strength: behaviour.wall_strength,
             polarity: Polarity::Repulsive,
         }];
-        for area in &self.site.forbidden {
+        for area in &self.forbidden {
             potentials.push(Potential {
-                shape: SourceShape::Area(area.outline.clone()),
+                shape: SourceShape::Area(area.clone()),
                 strength: behaviour.forbidden_strength,
                 polarity: Polarity::Repulsive,
             });
@@ -238,7 +246,7 @@ impl Planner {
                 (behaviour.piano_strength, self.pair_polarity(index, other))
             };
             potentials.push(Potential {
-                shape: SourceShape::Area(self.footprint.polygon(&observation.pose)),
+                shape: SourceShape::Area(self.footprint.outline(&observation.pose).ring),
                 strength,
                 polarity,
             });
@@ -281,8 +289,8 @@ impl Planner {
                     .map(|(_, outline)| outline)
                     .collect();
                 let surroundings = Surroundings {
-                    room: &self.site.room,
-                    forbidden: self.site.forbidden.iter().map(|a| &a.outline).collect(),
+                    room: &self.room,
+                    forbidden: self.forbidden.iter().collect(),
                     other_pianos: others,
                     visitors: input.visitors.iter().map(|v| v.position).collect(),
                 };
@@ -308,9 +316,9 @@ impl Planner {
 #[derive(Debug, Clone)]
 pub struct Surroundings<'a> {
     /// The walls.
-    pub room: &'a Polygon,
+    pub room: &'a Ring,
     /// The forbidden areas.
-    pub forbidden: Vec<&'a Polygon>,
+    pub forbidden: Vec<&'a Ring>,
     /// The other pianos' outlines, site frame.
     pub other_pianos: Vec<&'a Outline>,
     /// The visitors.
@@ -347,7 +355,7 @@ pub fn clearances(
         forbidden: surroundings
             .forbidden
             .iter()
-            .map(|area| polygon_clearance_near(outline, area.vertices(), exact_below))
+            .map(|area| polygon_clearance_near(outline, area, exact_below))
             .fold(f64::INFINITY, f64::min),
         visitor: surroundings
             .visitors
@@ -511,8 +519,9 @@ mod tests {
             pose_at_s: 0.0,
         };
         let outlines = [];
+        let room = Ring::from(&site.room);
         let far = Surroundings {
-            room: &site.room,
+            room: &room,
             forbidden: vec![],
             other_pianos: outlines.to_vec(),
             visitors: vec![],
@@ -540,9 +549,15 @@ mod tests {
             pose: Pose::new(20.615, 13.0, 0.0),
             pose_at_s: 0.0,
         };
+        let room = Ring::from(&site.room);
+        let stairs: Vec<Ring> = site
+            .forbidden
+            .iter()
+            .map(|a| Ring::from(&a.outline))
+            .collect();
         let surroundings = Surroundings {
-            room: &site.room,
-            forbidden: site.forbidden.iter().map(|a| &a.outline).collect(),
+            room: &room,
+            forbidden: stairs.iter().collect(),
             other_pianos: vec![],
             visitors: vec![],
         };

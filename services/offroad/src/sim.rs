@@ -5,7 +5,7 @@
 
 use crate::drive::Pose;
 use crate::footprint::{
-    inside_clearance_near, outline_clearance_near, polygon_clearance_near, Outline,
+    inside_clearance_near, outline_clearance_near, polygon_clearance_near, Outline, Ring,
 };
 use crate::planner::{PianoObservation, Planner, PlannerInput, Restraint, Visitor};
 use crate::site::Site;
@@ -88,6 +88,12 @@ pub fn simulate(site: &Site, wind: &mut dyn WindSource, options: &SimOptions) ->
     let footprint = planner.footprint().clone();
     let tip_local = footprint.tail_tip();
     let n = site.pianos.len();
+    let room = Ring::from(&site.room);
+    let forbidden: Vec<Ring> = site
+        .forbidden
+        .iter()
+        .map(|a| Ring::from(&a.outline))
+        .collect();
     let mut poses: Vec<Pose> = site.pianos.iter().map(|p| p.start_pose()).collect();
     let mut pianos: Vec<PianoSummary> = site
         .pianos
@@ -150,7 +156,7 @@ pub fn simulate(site: &Site, wind: &mut dyn WindSource, options: &SimOptions) ->
         let outlines: Vec<Outline> = poses.iter().map(|p| footprint.outline(p)).collect();
         for (index, outline) in outlines.iter().enumerate() {
             let summary = &mut pianos[index];
-            let walls = inside_clearance_near(&site.room, outline, CONTACT_GAP_M);
+            let walls = inside_clearance_near(&room, outline, CONTACT_GAP_M);
             if walls <= 0.0 {
                 summary.room_exits += 1;
             }
@@ -159,9 +165,10 @@ pub fn simulate(site: &Site, wind: &mut dyn WindSource, options: &SimOptions) ->
                 summary.wall_contacts += 1;
             }
             wall_contact[index] = touching;
-            if site.forbidden.iter().any(|area| {
-                polygon_clearance_near(outline, area.outline.vertices(), CONTACT_GAP_M) <= 0.0
-            }) {
+            if forbidden
+                .iter()
+                .any(|area| polygon_clearance_near(outline, area, CONTACT_GAP_M) <= 0.0)
+            {
                 summary.forbidden_entries += 1;
             }
         }
