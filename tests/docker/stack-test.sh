@@ -102,8 +102,22 @@ ws="ws://127.0.0.1:$TRANSHUMUS_DASHBOARD_PORT/ws"
 python3 tests/docker/ws_watch.py "$ws" moved 120 >"$work/before.json" || fail "not every tree moved"
 log "every tree moved: $(python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["agvs"]; print(", ".join("%s: (%.2f, %.2f) explored %.4f" % (h, s["x"], s["y"], s["explored"]) for h,s in sorted(d.items())))' "$work/before.json")"
 
-# The state file is rewritten every 10 s (--save-every): wait past one save after this baseline, so the
-# file holds at least the explored fractions we compare with after the crash.
+# Every container's health check must pass (the first runs one interval, 15-30 s, after the start);
+# meanwhile the trees explore, so the baseline taken after it is well above a fresh map's.
+for _ in $(seq 90); do
+    unhealthy=""
+    for s in $services; do
+        h="$(docker inspect --format '{{.State.Health.Status}}' "$(cid "$s")")"
+        [ "$h" = healthy ] || unhealthy="$unhealthy $s:$h"
+    done
+    [ -z "$unhealthy" ] && break
+    sleep 1
+done
+[ -z "$unhealthy" ] || fail "health checks not passing:$unhealthy"
+log "every container is healthy"
+# The state file is rewritten every 10 s (--save-every): take the baseline, then wait past one save, so
+# the file holds at least the explored fractions we compare with after the crash.
+python3 tests/docker/ws_watch.py "$ws" moved 30 >"$work/before.json" || fail "states stopped"
 sleep 11
 traj="$(cid trajectory)"
 docker exec "$traj" test -s /var/lib/transhumus/venice.json || fail "no state file in the volume"
