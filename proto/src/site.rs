@@ -332,6 +332,15 @@ impl Site {
             .unwrap_or_else(|| unreachable!("Site::check verified every AGV's zone"))
     }
 
+    /// The hosts a module serves: `explicit` when given (`--hosts`), else every AGV of the site.
+    pub fn hosts_or(explicit: &[HostId], name_or_path: &str) -> Result<Vec<HostId>, SiteError> {
+        if explicit.is_empty() {
+            Ok(Site::load(name_or_path)?.hosts())
+        } else {
+            Ok(explicit.to_vec())
+        }
+    }
+
     /// Every host id, in file order.
     pub fn hosts(&self) -> Vec<HostId> {
         self.agvs.iter().map(|a| a.host).collect()

@@ -25,6 +25,25 @@ pub mod exit {
     pub const CONFIG: u8 = 78;
 }
 
+/// Parses a positive duration flag written as seconds (`0.2`, `3s`) or milliseconds (`30ms`), for
+/// clap's `value_parser`.
+pub fn parse_seconds(text: &str) -> Result<Duration, String> {
+    let t = text.trim();
+    let (number, scale) = match t.strip_suffix("ms") {
+        Some(n) => (n, 1e-3),
+        None => (t.strip_suffix('s').unwrap_or(t), 1.0),
+    };
+    number
+        .trim()
+        .parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .and_then(|x| Duration::try_from_secs_f64(x * scale).ok())
+        .ok_or_else(|| {
+            format!("`{text}` is not a positive duration (seconds or milliseconds: 0.2, 3s, 30ms)")
+        })
+}
+
 /// How log lines are written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum LogFormat {
@@ -141,6 +160,22 @@ pub fn init_tracing(format: LogFormat) {
     match format {
         LogFormat::Text => builder.init(),
         LogFormat::Json => builder.json().init(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations_parse_and_refuse_nonsense() {
+        assert_eq!(parse_seconds("250ms"), Ok(Duration::from_millis(250)));
+        assert_eq!(parse_seconds("2"), Ok(Duration::from_secs(2)));
+        assert_eq!(parse_seconds(" 0.5s "), Ok(Duration::from_millis(500)));
+        for bad in ["0", "-1", "abc", "NaN", "inf", "", "1e400", "5 min"] {
+            let err = parse_seconds(bad).expect_err(bad);
+            assert!(err.contains("positive duration"), "{err}");
+        }
     }
 }
 

@@ -119,21 +119,7 @@ impl Args {
     }
 }
 
-/// Parses a positive duration written as seconds (`0.2`, `3s`) or milliseconds (`30ms`).
-pub fn parse_seconds(text: &str) -> Result<Duration, String> {
-    let t = text.trim();
-    let (number, scale) = match t.strip_suffix("ms") {
-        Some(n) => (n, 1e-3),
-        None => (t.strip_suffix('s').unwrap_or(t), 1.0),
-    };
-    number
-        .trim()
-        .parse::<f64>()
-        .ok()
-        .filter(|x| x.is_finite() && *x > 0.0)
-        .and_then(|x| Duration::try_from_secs_f64(x * scale).ok())
-        .ok_or_else(|| format!("expected a positive duration (0.2, 3s, 30ms), got {text:?}"))
-}
+pub use transhumus_bus::parse_seconds;
 
 #[cfg(test)]
 mod tests {

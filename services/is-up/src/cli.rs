@@ -33,22 +33,7 @@ pub struct Cli {
     pub period: Duration,
 }
 
-/// Parses a positive duration written as seconds (`0.2`, `2s`) or milliseconds (`200ms`).
-pub fn parse_seconds(text: &str) -> Result<Duration, String> {
-    let t = text.trim();
-    let (number, scale) = if let Some(n) = t.strip_suffix("ms") {
-        (n, 1e-3)
-    } else {
-        (t.strip_suffix('s').unwrap_or(t), 1.0)
-    };
-    match number.trim().parse::<f64>() {
-        Ok(x) if x > 0.0 => Duration::try_from_secs_f64(x * scale)
-            .map_err(|_| format!("`{text}` is too large a duration")),
-        _ => Err(format!(
-            "`{text}` is not a positive duration (seconds, e.g. 0.2, 2s or 200ms)"
-        )),
-    }
-}
+pub use transhumus_bus::parse_seconds;
 
 #[cfg(test)]
 mod tests {

@@ -22,16 +22,12 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {
     let shutdown = Shutdown::install().context("install signal handlers")?;
-    let hosts = if cli.hosts.is_empty() {
-        match Site::load(&cli.site) {
-            Ok(site) => site.hosts(),
-            Err(e) => {
-                error!("{e}");
-                return Ok(exit::CONFIG);
-            }
+    let hosts = match Site::hosts_or(&cli.hosts, &cli.site) {
+        Ok(hosts) => hosts,
+        Err(e) => {
+            error!("{e}");
+            return Ok(exit::CONFIG);
         }
-    } else {
-        cli.hosts.clone()
     };
     let Some(bus) = cli.bus.connect(&shutdown) else {
         return Ok(exit::OK);

@@ -110,15 +110,7 @@ impl Args {
     }
 }
 
-/// Parses a positive number of seconds.
-pub fn parse_seconds(text: &str) -> Result<Duration, String> {
-    text.trim()
-        .parse::<f64>()
-        .ok()
-        .and_then(|s| Duration::try_from_secs_f64(s).ok())
-        .filter(|d| !d.is_zero())
-        .ok_or_else(|| format!("expected a positive number of seconds, got {text}"))
-}
+pub use transhumus_bus::parse_seconds;
 
 /// Parses a time scale: a finite number > 0.
 pub fn parse_speed(text: &str) -> Result<f64, String> {

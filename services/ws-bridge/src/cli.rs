@@ -91,10 +91,7 @@ fn parse_hours(text: &str) -> Result<f64, String> {
     }
 }
 
-fn parse_seconds(text: &str) -> Result<Duration, String> {
-    let x = parse_positive(text)?;
-    Duration::try_from_secs_f64(x).map_err(|_| format!("`{text}` is too large a duration"))
-}
+use transhumus_bus::parse_seconds;
 
 #[cfg(test)]
 mod tests {
