@@ -111,6 +111,56 @@ fn raw_command(session: &Session, command: Value) -> Value {
         .expect("raw websocket command")
 }
 
+/// A headless Chromium driven through chromedriver, both killed when dropped.
+struct Browser {
+    session: Session,
+    _driver: Proc,
+    _profile: tempfile::TempDir,
+}
+
+/// Starts chromedriver on a free loopback port and opens a Chromium session on a fresh profile.
+fn open_browser(chromium: &str, chromedriver: &str) -> Browser {
+    let driver_port = free_port();
+    let driver_proc = Proc {
+        child: std::process::Command::new(chromedriver)
+            .arg(format!("--port={driver_port}"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| panic!("start {chromedriver}: {e}")),
+        name: "chromedriver".into(),
+    };
+    let driver: SocketAddr = format!("127.0.0.1:{driver_port}").parse().expect("addr");
+    eventually(Duration::from_secs(20), || {
+        webdriver::request(driver, "GET", "/status", None)
+            .ok()
+            .filter(|v| v["ready"] == json!(true))
+    })
+    .expect("chromedriver never became ready");
+    let profile = tempfile::tempdir().expect("profile dir");
+    let args: Vec<String> = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--disable-background-networking",
+        "--no-first-run",
+        "--disable-component-update",
+        "--disable-sync",
+        "--window-size=1366,900",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([format!("--user-data-dir={}", profile.path().display())])
+    .collect();
+    let session = Session::chromium(driver, chromium, &args).expect("open a chromium session");
+    Browser {
+        session,
+        _driver: driver_proc,
+        _profile: profile,
+    }
+}
+
 #[test]
 fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     let chromium = tool("CHROMIUM", "/usr/bin/chromium");
@@ -159,47 +209,15 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     let mut ws_bridge = bridge(pull, publish, web_port);
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
 
-    let driver_port = free_port();
-    let _driver = Proc {
-        child: std::process::Command::new(&chromedriver)
-            .arg(format!("--port={driver_port}"))
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .unwrap_or_else(|e| panic!("start {chromedriver}: {e}")),
-        name: "chromedriver".into(),
-    };
-    let driver: SocketAddr = format!("127.0.0.1:{driver_port}").parse().expect("addr");
-    eventually(Duration::from_secs(20), || {
-        webdriver::request(driver, "GET", "/status", None)
-            .ok()
-            .filter(|v| v["ready"] == json!(true))
-    })
-    .expect("chromedriver never became ready");
-    let profile = tempfile::tempdir().expect("profile dir");
-    let args: Vec<String> = [
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-dev-shm-usage",
-        "--disable-background-networking",
-        "--no-first-run",
-        "--disable-component-update",
-        "--disable-sync",
-        "--window-size=1366,900",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .chain([format!("--user-data-dir={}", profile.path().display())])
-    .collect();
-    let session = Session::chromium(driver, &chromium, &args).expect("open a chromium session");
+    let browser = open_browser(&chromium, &chromedriver);
+    let session = &browser.session;
     session
         .goto(&format!("http://127.0.0.1:{web_port}/"))
         .expect("open the dashboard");
 
     // 1. Every AGV is drawn at the pose published on the bus.
     wait_js(
-        &session,
+        session,
         "const m = window.dashboard && window.dashboard.model; \
          return m && m.connection === 'connected' && Object.keys(m.agvs).length === 3 \
            && Object.values(m.agvs).every(a => a.is_up);",
@@ -249,7 +267,7 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
         "stop enabled without a token"
     );
     let reply = raw_command(
-        &session,
+        session,
         json!({"type": "command", "host": 2, "set": {"boost": true}}),
     );
     assert_eq!(reply["type"], "error", "{reply}");
@@ -261,12 +279,12 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
         "{reply}"
     );
     let reply = raw_command(
-        &session,
+        session,
         json!({"type": "command", "host": 2, "token": "guess", "set": {"boost": true}}),
     );
     assert_eq!(reply["message"], "wrong operator token", "{reply}");
     let reply = raw_command(
-        &session,
+        session,
         json!({"type": "command", "host": 2, "token": TOKEN, "set": {"x": 100.0}}),
     );
     assert!(
@@ -291,7 +309,7 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
         .click(&session.find("#token-save").expect("save"))
         .expect("save token");
     wait_js(
-        &session,
+        session,
         "return !document.querySelector(\"#agv-3 button[data-field='stop']\").disabled;",
         Duration::from_secs(5),
         "the stop button is enabled with the token",
@@ -309,7 +327,7 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     wait_state(&sub, Duration::from_secs(5), |s| s.agvs[&3].stop)
         .expect("stop never reached the bus");
     wait_js(
-        &session,
+        session,
         "return document.querySelector(\"#agv-3 button[data-field='stop']\").getAttribute('aria-pressed') === 'true';",
         Duration::from_secs(5),
         "the stop button shows the stop",
@@ -337,12 +355,12 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     );
     session.tap_at(sx, sy, "mouse").expect("tap the map");
     wait_js(
-        &session,
+        session,
         "return document.querySelector('#confirm').open;",
         Duration::from_secs(3),
         "the confirmation opens",
     );
-    save_screenshot(&session, "dashboard-confirm.png");
+    save_screenshot(session, "dashboard-confirm.png");
     session
         .click(&session.find("#confirm-ok").expect("confirm"))
         .expect("confirm");
@@ -357,7 +375,7 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
 
     // Let traces and the sap-flow charts fill a little, then keep a picture of the page.
     std::thread::sleep(Duration::from_secs(4));
-    let shot = save_screenshot(&session, "dashboard.png");
+    let shot = save_screenshot(session, "dashboard.png");
     assert!(std::fs::metadata(&shot).map(|m| m.len()).unwrap_or(0) > 10_000);
 
     // 5. The fail-safe stop: a trajectory restarted without its state gets the held stop back. A field
@@ -403,7 +421,7 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     // 6. After the bridge restarts, the page reconnects by itself and the stop is still held.
     drop(ws_bridge);
     wait_js(
-        &session,
+        session,
         "return window.dashboard.model.connection !== 'connected';",
         Duration::from_secs(5),
         "the page notices the bridge is gone",
@@ -420,13 +438,13 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     );
     ws_bridge = bridge(pull, publish, web_port);
     wait_js(
-        &session,
+        session,
         "return window.dashboard.model.connection === 'connected';",
         Duration::from_secs(30),
         "the page reconnects to the restarted bridge",
     );
     wait_js(
-        &session,
+        session,
         "return window.dashboard.model.held.includes(3);",
         Duration::from_secs(30),
         "the page reconnects and the restarted bridge holds the stop found on the bus",
@@ -435,7 +453,7 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     // 7. Killing the simulator (the AGVs) raises an alert that stays until acknowledged.
     drop(sim);
     let alert = wait_js(
-        &session,
+        session,
         "const a = document.querySelector('#alerts .alert[data-kind=\"not_up\"]'); return a && a.textContent;",
         Duration::from_secs(15),
         "an alert appears when the AGVs stop reporting",
@@ -444,11 +462,11 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
         alert.as_str().unwrap_or_default().contains("not seen"),
         "{alert}"
     );
-    save_screenshot(&session, "dashboard-alert.png");
+    save_screenshot(session, "dashboard-alert.png");
     // The same page on a tablet held upright.
     session.set_window_size(800, 1280).expect("portrait window");
     std::thread::sleep(Duration::from_millis(500));
-    save_screenshot(&session, "dashboard-portrait.png");
+    save_screenshot(session, "dashboard-portrait.png");
     drop(ws_bridge);
 }
 
@@ -513,45 +531,13 @@ fn a_coverage_plan_from_lemon_service_is_drawn_on_the_map() {
         .map_or(0, Vec::len);
     assert!(samples > 10, "plan has {samples} samples");
 
-    let driver_port = free_port();
-    let _driver = Proc {
-        child: std::process::Command::new(&chromedriver)
-            .arg(format!("--port={driver_port}"))
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .unwrap_or_else(|e| panic!("start {chromedriver}: {e}")),
-        name: "chromedriver".into(),
-    };
-    let driver: SocketAddr = format!("127.0.0.1:{driver_port}").parse().expect("addr");
-    eventually(Duration::from_secs(20), || {
-        webdriver::request(driver, "GET", "/status", None)
-            .ok()
-            .filter(|v| v["ready"] == json!(true))
-    })
-    .expect("chromedriver never became ready");
-    let profile = tempfile::tempdir().expect("profile dir");
-    let args: Vec<String> = [
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-dev-shm-usage",
-        "--disable-background-networking",
-        "--no-first-run",
-        "--disable-component-update",
-        "--disable-sync",
-        "--window-size=1366,900",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .chain([format!("--user-data-dir={}", profile.path().display())])
-    .collect();
-    let session = Session::chromium(driver, &chromium, &args).expect("open a chromium session");
+    let browser = open_browser(&chromium, &chromedriver);
+    let session = &browser.session;
     session
         .goto(&format!("http://127.0.0.1:{web_port}/"))
         .expect("open the dashboard");
     let drawn = wait_js(
-        &session,
+        session,
         r#"const p = document.querySelector('.plan-path[data-host="4"]');
            return p && p.points.numberOfItems > 10 ? p.points.numberOfItems : 0;"#,
         Duration::from_secs(20),
@@ -576,6 +562,6 @@ fn a_coverage_plan_from_lemon_service_is_drawn_on_the_map() {
         )
         .expect("count");
     assert_eq!(outside, json!(0));
-    save_screenshot(&session, "dashboard-plan.png");
+    save_screenshot(session, "dashboard-plan.png");
     let _ = session.quit();
 }
