@@ -212,6 +212,18 @@ pub fn wait_state(
     None
 }
 
+/// How many states `sub` receives during `window` (the publish rate, measured from outside).
+pub fn count_states(sub: &transhumus_bus::Subscriber, window: Duration) -> usize {
+    let start = Instant::now();
+    let mut count = 0;
+    while start.elapsed() < window {
+        if let Ok(Some(_)) = sub.recv(Duration::from_millis(200)) {
+            count += 1;
+        }
+    }
+    count
+}
+
 /// Polls `check` every 20 ms until it returns `Some` or `timeout` passes.
 pub fn eventually<T>(timeout: Duration, mut check: impl FnMut() -> Option<T>) -> Option<T> {
     let end = Instant::now() + timeout;

@@ -8,7 +8,9 @@ use std::time::{Duration, Instant};
 
 use serde_json::json;
 use transhumus_proto::Patch;
-use transhumus_tests::{eventually, free_ports, test_bus, trajectory_args, wait_state, Proc};
+use transhumus_tests::{
+    count_states, eventually, free_ports, test_bus, trajectory_args, wait_state, Proc,
+};
 
 fn has(
     snapshot: &transhumus_proto::Snapshot,
@@ -139,17 +141,7 @@ fn a_stalled_subscriber_is_bounded_and_blocks_nobody() {
         .contains_key("ballast"))
     .is_some());
     let rss_before = trajectory.rss_kb();
-    let start = Instant::now();
-    let mut received = 0;
-    while start.elapsed() < Duration::from_secs(8) {
-        if healthy
-            .recv(Duration::from_millis(200))
-            .expect("recv")
-            .is_some()
-        {
-            received += 1;
-        }
-    }
+    let received = count_states(&healthy, Duration::from_secs(8));
     let rss_after = trajectory.rss_kb();
     // 64 MB were produced for the stalled peer; the queue keeps a handful of states at most.
     assert!(
@@ -272,17 +264,7 @@ fn hostile_bytes_are_dropped_and_the_loop_goes_on() {
     assert!(after.elapsed() < Duration::from_secs(8));
 
     // Still publishing at its period.
-    let start = Instant::now();
-    let mut count = 0;
-    while start.elapsed() < Duration::from_secs(1) {
-        if sub
-            .recv(Duration::from_millis(200))
-            .expect("recv")
-            .is_some()
-        {
-            count += 1;
-        }
-    }
+    let count = count_states(&sub, Duration::from_secs(1));
     assert!(count >= 7, "only {count} states in 1 s after the attacks");
     assert_eq!(
         trajectory.wait_exit(Duration::from_millis(10)),

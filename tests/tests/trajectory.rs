@@ -3,25 +3,12 @@
 
 use std::path::PathBuf;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use transhumus_proto::Patch;
-use transhumus_tests::{bin, free_ports, test_bus, trajectory_args, wait_state, Proc};
-
-fn states_per_second(sub: &transhumus_bus::Subscriber) -> usize {
-    let start = Instant::now();
-    let mut count = 0;
-    while start.elapsed() < Duration::from_secs(1) {
-        if sub
-            .recv(Duration::from_millis(200))
-            .expect("recv")
-            .is_some()
-        {
-            count += 1;
-        }
-    }
-    count
-}
+use transhumus_tests::{
+    bin, count_states, free_ports, test_bus, trajectory_args, wait_state, Proc,
+};
 
 #[test]
 fn malformed_frames_are_rejected_logged_and_do_not_disturb_the_loop() {
@@ -57,7 +44,7 @@ fn malformed_frames_are_rejected_logged_and_do_not_disturb_the_loop() {
         pusher.send_raw(frame).expect("queue");
     }
     // The loop keeps its period and the state is untouched.
-    let rate = states_per_second(&sub);
+    let rate = count_states(&sub, Duration::from_secs(1));
     assert!(rate >= 8, "{rate} states/s while rejecting");
     let after = wait_state(&sub, Duration::from_secs(5), |_| true).expect("state");
     assert_eq!((after.agvs[&2].x, after.agvs[&2].y), start_pose);
