@@ -117,6 +117,14 @@ fn a_stalled_subscriber_is_bounded_and_blocks_nobody() {
     let bus = test_bus(pull, publish);
     let pusher = bus.pusher().expect("pusher");
     let healthy = bus.subscriber().expect("subscriber");
+    // The trajectory is up (bound) before the raw peer dials it.
+    assert!(
+        healthy
+            .recv(Duration::from_secs(5))
+            .expect("recv")
+            .is_some(),
+        "trajectory never published"
+    );
     // Each published state carries ~800 kB: 8 MB/s at 10 Hz towards a peer that never reads.
     let ballast = "x".repeat(800_000);
     pusher
