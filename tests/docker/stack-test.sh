@@ -132,8 +132,10 @@ for _ in $(seq 60); do
     sleep 0.5
 done
 [ "$restarts" = "$((restarts0 + 1)) true" ] || fail "trajectory not restarted (restart count, running: $restarts)"
-for _ in $(seq 20); do dc logs --no-color trajectory 2>&1 | grep -q 'state restored' && break; sleep 0.5; done
-dc logs --no-color trajectory 2>&1 | grep -q 'state restored' || fail "the restarted trajectory did not restore its state file"
+# (grep without -q reads all of its input: with pipefail, -q's early exit would SIGPIPE `logs` and fail.)
+restored() { dc logs --no-color trajectory 2>&1 | grep 'state restored' >/dev/null; }
+for _ in $(seq 20); do restored && break; sleep 0.5; done
+restored || fail "the restarted trajectory did not restore its state file"
 log "trajectory restarted by Docker (unless-stopped)"
 
 python3 tests/docker/ws_watch.py "$ws" fresh 120 "$work/before.json" >"$work/after.json" \
