@@ -163,8 +163,7 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
 
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
     let zone = &site.zone_of(site.agv(HOST).expect("host")).polygon;
-    let mut worst_error: f64 = 0.0;
-    let mut samples = 0;
+    let mut errors: Vec<f64> = Vec::new();
     let mut moved: f64 = 0.0;
     let mut probes = false;
     let mut running = false;
@@ -191,11 +190,10 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
             .is_some_and(|q| q > 0.3);
         if let (Some((tx, ty)), true) = (truth(s), loc_ok) {
             // The published pose is uwb's fused estimate of the platform the emulator really moves.
-            worst_error = worst_error.max((s.x - tx).hypot(s.y - ty));
-            samples += 1;
+            errors.push((s.x - tx).hypot(s.y - ty));
             moved = moved.max((s.x - start.x).hypot(s.y - start.y));
         }
-        if probes && running && samples > 50 && moved > 1.0 {
+        if probes && running && errors.len() > 50 && moved > 1.0 {
             break;
         }
     }
@@ -204,14 +202,27 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
         running,
         "the AGV never reported Running and up through agv-driver"
     );
-    assert!(samples > 50, "only {samples} localised states");
+    assert!(errors.len() > 50, "only {} localised states", errors.len());
     assert!(
-        moved > 0.15,
+        moved > 1.0,
         "the tree moved only {moved:.3} m through the real drivers"
     );
+    // The fused pose trails the moving truth by the feed's and the filter's delay (the tree moves
+    // 0.17 m/s at 10x), so the bound is on the typical error, with a looser one on the worst.
+    errors.sort_by(f64::total_cmp);
+    let p90 = errors[errors.len() * 9 / 10];
+    let worst = errors[errors.len() - 1];
+    eprintln!(
+        "fused pose error over {} states: p90 {p90:.3} m, worst {worst:.3} m",
+        errors.len()
+    );
     assert!(
-        worst_error < 0.3,
-        "the fused pose was {worst_error:.3} m from the truth"
+        p90 < 0.2,
+        "the fused pose was {p90:.3} m from the truth (90th percentile)"
+    );
+    assert!(
+        worst < 0.6,
+        "the fused pose was {worst:.3} m from the truth at worst"
     );
     let logged = std::fs::read_dir(dir.path())
         .expect("log dir")
