@@ -159,6 +159,8 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
                 config.site.clone(),
                 "--listen".into(),
                 listen.clone(),
+                "--token".into(),
+                config.operator_token.clone(),
             ]),
         });
     }
