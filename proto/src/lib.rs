@@ -6,6 +6,8 @@
 //! # Layout
 //! - [`wire`]: host ids, timestamps, the per-AGV state dictionary of annex 2 (code source 2-1), patch
 //!   validation, the pushed `[host, {patch}]` and published `{"<host>": state, "trajectory": name}` frames.
+//! - [`room`]: the state shared by a whole site (wind, visitors, planner views), pushed as
+//!   `["room", {patch}]` and published under `"room"`.
 //! - [`site`]: the typed site file (zones, AGVs, obstacles, translation-only regions) and the shipped sites.
 //! - [`geometry`]: polygons (winding-number inside test), segment distances.
 //! - [`kinematics`]: eq. D-1 (turret targets from (v, θ, ω)), speed scaling, the rigid-body twist that the
@@ -14,6 +16,7 @@
 
 pub mod geometry;
 pub mod kinematics;
+pub mod room;
 pub mod site;
 pub mod turret;
 pub mod wire;

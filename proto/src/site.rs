@@ -19,6 +19,10 @@ pub const BUILTIN_SITES: &[(&str, &str)] = &[
     ("venice-2015", include_str!("../sites/venice-2015.toml")),
     ("mona-2017", include_str!("../sites/mona-2017.toml")),
     ("lemon-demo", include_str!("../sites/lemon-demo.toml")),
+    (
+        "abattoirs-2014",
+        include_str!("../sites/abattoirs-2014.toml"),
+    ),
 ];
 
 /// A whole installation: zones, platforms, and the constants of motion.
@@ -39,9 +43,11 @@ pub struct Site {
     /// Constants of motion generation shared by every AGV of the site.
     #[serde(default)]
     pub motion: Motion,
-    /// The areas the trees live in.
+    /// The areas the trees live in (none on an *offroad*-only site).
+    #[serde(default)]
     pub zones: Vec<Zone>,
-    /// The platforms.
+    /// The platforms the trajectory drives (none on an *offroad*-only site).
+    #[serde(default)]
     pub agvs: Vec<AgvConfig>,
     /// Permanent obstacles (goals and straight paths keep `motion.border_margin` from them).
     #[serde(default)]
@@ -49,6 +55,11 @@ pub struct Site {
     /// Regions where the platform may translate but not rotate (the MONA tennis court).
     #[serde(default)]
     pub translation_only: Vec<Region>,
+    /// The *offroad* room (thesis chapter B): walls, forbidden areas, pianos and the planner's
+    /// constants, typed and checked by the `transhumus-offroad` crate. This crate only reads the
+    /// pianos' host ids: the trajectory routes their state without driving them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offroad: Option<toml::Table>,
 }
 
 fn default_grid() -> f64 {
@@ -206,7 +217,7 @@ pub enum SiteError {
     },
     /// Neither a built-in name nor an existing file.
     #[error(
-        "unknown site `{0}`: not a built-in site (venice-2015, mona-2017) nor a readable file"
+        "unknown site `{0}`: not a built-in site (venice-2015, mona-2017, lemon-demo, abattoirs-2014) nor a readable file"
     )]
     Unknown(String),
 }
@@ -258,7 +269,8 @@ impl Site {
                 "probe_range must be [low, high] with low < high, got [{lo}, {hi}]"
             )));
         }
-        if self.zones.is_empty() {
+        let pianos = self.read_piano_hosts()?;
+        if self.zones.is_empty() && pianos.is_empty() {
             return Err(self.invalid("a site needs at least one zone".into()));
         }
         let mut zone_names = BTreeSet::new();
@@ -267,10 +279,10 @@ impl Site {
                 return Err(self.invalid(format!("zone `{}` is defined twice", zone.name)));
             }
         }
-        if self.agvs.is_empty() {
+        if self.agvs.is_empty() && pianos.is_empty() {
             return Err(self.invalid("a site needs at least one AGV".into()));
         }
-        let mut hosts = BTreeSet::new();
+        let mut hosts: BTreeSet<HostId> = pianos.iter().copied().collect();
         for agv in &self.agvs {
             if !hosts.insert(agv.host) {
                 return Err(self.invalid(format!("host {} is defined twice", agv.host)));
@@ -332,18 +344,58 @@ impl Site {
             .unwrap_or_else(|| unreachable!("Site::check verified every AGV's zone"))
     }
 
-    /// The hosts a module serves: `explicit` when given (`--hosts`), else every AGV of the site.
+    /// The hosts a module serves: `explicit` when given (`--hosts`), else every host of the site
+    /// (trees and pianos).
     pub fn hosts_or(explicit: &[HostId], name_or_path: &str) -> Result<Vec<HostId>, SiteError> {
         if explicit.is_empty() {
-            Ok(Site::load(name_or_path)?.hosts())
+            Ok(Site::load(name_or_path)?.all_hosts())
         } else {
             Ok(explicit.to_vec())
         }
     }
 
-    /// Every host id, in file order.
+    /// Every AGV the trajectory drives (the trees), in file order.
     pub fn hosts(&self) -> Vec<HostId> {
         self.agvs.iter().map(|a| a.host).collect()
+    }
+
+    /// The *offroad* pianos' host ids, in file order (checked when the site was loaded).
+    pub fn piano_hosts(&self) -> Vec<HostId> {
+        self.read_piano_hosts().unwrap_or_default()
+    }
+
+    /// Every host on the bus: the trees, then the pianos.
+    pub fn all_hosts(&self) -> Vec<HostId> {
+        let mut hosts = self.hosts();
+        hosts.extend(self.piano_hosts());
+        hosts
+    }
+
+    /// Reads `offroad.pianos[].host`, checking each is a distinct host id.
+    fn read_piano_hosts(&self) -> Result<Vec<HostId>, SiteError> {
+        let Some(offroad) = &self.offroad else {
+            return Ok(Vec::new());
+        };
+        let Some(toml::Value::Array(pianos)) = offroad.get("pianos") else {
+            return Err(self.invalid("offroad.pianos must list at least one piano".into()));
+        };
+        let mut hosts = Vec::with_capacity(pianos.len());
+        for (index, piano) in pianos.iter().enumerate() {
+            let host = piano
+                .get("host")
+                .and_then(toml::Value::as_integer)
+                .and_then(|h| HostId::try_from(h).ok())
+                .ok_or_else(|| {
+                    self.invalid(format!(
+                        "offroad.pianos[{index}].host must be a non-negative integer host id"
+                    ))
+                })?;
+            if hosts.contains(&host) {
+                return Err(self.invalid(format!("host {host} is defined twice")));
+            }
+            hosts.push(host);
+        }
+        Ok(hosts)
     }
 }
 
@@ -369,6 +421,10 @@ mod tests {
             .hypot(on_esplanade[0].start_pose().y - on_esplanade[1].start_pose().y);
         assert!(d > venice.motion.separation);
 
+        let abattoirs = Site::load("abattoirs-2014").expect("abattoirs");
+        assert_eq!(abattoirs.hosts(), Vec::<HostId>::new());
+        assert_eq!(abattoirs.piano_hosts(), vec![21, 22, 23]);
+        assert_eq!(venice.all_hosts(), vec![2, 3, 4]);
         let lemon = Site::load("lemon-demo").expect("lemon");
         assert_eq!(lemon.hosts(), vec![10]);
         let mona = Site::load("mona-2017").expect("mona");

@@ -14,6 +14,8 @@ use std::fmt;
 use chrono::NaiveDateTime;
 use serde_json::{Map, Value};
 
+use crate::room::{RoomState, ROOM_KEY};
+
 /// Identifier of one AGV on the bus (an integer; Venice 2015 used 2, 3 and 4, MONA 2017 used 3).
 pub type HostId = u32;
 
@@ -70,6 +72,35 @@ pub trait WireValue: Sized + Clone + PartialEq {
     }
     /// JSON Schema of the value.
     fn schema() -> Value;
+    /// True when the field must be left out of the published state (an optional field not set).
+    fn is_absent(&self) -> bool {
+        false
+    }
+}
+
+/// An optional field: absent from the published state until some module sets it, `null` clears it.
+/// Used for the fields only some kinds of host carry (the differential-drive pianos of *offroad*).
+impl<T: WireValue> WireValue for Option<T> {
+    const EXPECTED: &'static str = T::EXPECTED;
+    fn from_wire(value: &Value) -> Option<Self> {
+        if value.is_null() {
+            Some(None)
+        } else {
+            T::from_wire(value).map(Some)
+        }
+    }
+    fn to_wire(&self) -> Value {
+        self.as_ref().map_or(Value::Null, WireValue::to_wire)
+    }
+    fn within(&self, lo: f64, hi: f64) -> bool {
+        self.as_ref().is_none_or(|v| v.within(lo, hi))
+    }
+    fn schema() -> Value {
+        serde_json::json!({"oneOf": [T::schema(), {"type": "null"}]})
+    }
+    fn is_absent(&self) -> bool {
+        self.is_none()
+    }
 }
 
 impl WireValue for bool {
@@ -211,6 +242,16 @@ pub enum PatchError {
         /// The JSON that was sent, shortened.
         got: String,
     },
+    /// A room field ([`crate::room`]) was malformed or out of range.
+    #[error("room field `{field}` {reason}; got {got}")]
+    Room {
+        /// The offending room field (`wind`, `visitors`).
+        field: String,
+        /// What was wrong with it.
+        reason: String,
+        /// The JSON that was sent, shortened.
+        got: String,
+    },
     /// The patch tried to change `host`, which is the AGV's identity.
     #[error("field `host` is the AGV's identity and cannot be changed (patch says {got}, AGV is {host})")]
     HostMismatch {
@@ -296,7 +337,9 @@ macro_rules! agv_state {
                     out.insert(key.clone(), value.clone());
                 }
                 out.insert("host".to_owned(), Value::from(self.host));
-                $( out.insert(stringify!($name).to_owned(), self.$name.to_wire()); )*
+                $( if !self.$name.is_absent() {
+                    out.insert(stringify!($name).to_owned(), self.$name.to_wire());
+                } )*
                 out
             }
 
@@ -426,6 +469,21 @@ agv_state! {
     waiting: f64 = 0.0;
     /// Fraction of its zone's goal cells the tree has visited, [0, 1] (written by `trajectory`).
     explored: f64 = 0.0, range 0.0..=1.0;
+    /// Differential-drive hosts (offroad pianos) only: wheel speeds ordered, rad/s, [left, right]
+    /// (eq. B-1), written by `offroad`. Absent on trees.
+    wheels: Option<[f64; 2]> = None;
+    /// Differential-drive hosts only: velocity of the reference point O ordered, [v m/s, ω rad/s],
+    /// after the safety layer (eq. B-3), written by `offroad`.
+    drive: Option<[f64; 2]> = None;
+    /// Differential-drive hosts only: when `offroad` computed `wheels`, on its clock. A receiver that
+    /// sees it unchanged for a second stops the wheels (the planner is gone).
+    orders_at: Option<Timestamp> = None;
+    /// Differential-drive hosts only: why the order is smaller than eq. B-3 asked (`none`,
+    /// `speed_bound`, `clearance`, `blocked`, `stale_pose`, `operator_stop`).
+    restraint: Option<String> = None;
+    /// Differential-drive hosts only: shocks felt since the counter started (accelerometer on the
+    /// piano, or a contact in the simulator); the planner reacts to each increase.
+    shocks: Option<i64> = None;
 }
 
 impl AgvState {
@@ -450,8 +508,19 @@ pub fn json_schema() -> Value {
         "$id": "transhumus.schema.json",
         "title": "transhumus bus frames",
         "description": "One ZeroMQ frame of UTF-8 JSON. Pushed to the trajectory's PULL socket: a patch. Published on its PUB socket: the state of every AGV.",
-        "oneOf": [{"$ref": "#/$defs/push"}, {"$ref": "#/$defs/published"}],
+        "oneOf": [{"$ref": "#/$defs/push"}, {"$ref": "#/$defs/room_push"}, {"$ref": "#/$defs/published"}],
         "$defs": {
+            "room_push": {
+                "description": "[\"room\", {patch}]: fields merged into the room shared by the site (wind, visitors, planner views).",
+                "type": "array",
+                "prefixItems": [
+                    {"const": "room"},
+                    {"$ref": "#/$defs/room"}
+                ],
+                "minItems": 2,
+                "maxItems": 2
+            },
+            "room": RoomState::schema(),
             "push": {
                 "description": "[host_id, {patch}]: fields merged into that AGV's state (shallow update). Known fields must match their types or the whole patch is refused; unknown fields are kept and republished.",
                 "type": "array",
@@ -477,7 +546,10 @@ pub fn json_schema() -> Value {
             "published": {
                 "description": "{\"<host_id>\": state, ..., \"trajectory\": \"<strategy name>\"}, published every period.",
                 "type": "object",
-                "properties": {"trajectory": {"type": "string", "description": "Strategy name: sapflow, destination or random."}},
+                "properties": {
+                    "trajectory": {"type": "string", "description": "Strategy name: sapflow, destination or random."},
+                    "room": {"$ref": "#/$defs/room"}
+                },
                 "patternProperties": {"^[0-9]+$": {"$ref": "#/$defs/state"}},
                 "required": ["trajectory"],
                 "additionalProperties": false
@@ -529,9 +601,48 @@ pub enum FrameError {
     /// The JSON is not the `[host_id, {patch}]` pair.
     #[error("frame must be a JSON array [host_id, {{patch}}], got {0}")]
     WrongShape(String),
-    /// The first element is not a non-negative integer that fits a host id.
-    #[error("host id must be a non-negative integer, got {0}")]
+    /// The first element is not a non-negative integer that fits a host id (nor `"room"`).
+    #[error("host id must be a non-negative integer (or \"room\"), got {0}")]
     BadHost(String),
+}
+
+/// Whom a pushed frame is addressed to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Target {
+    /// One host's state: `[host_id, {patch}]`.
+    Host(HostId),
+    /// The room shared by the site: `["room", {patch}]` (see [`crate::room`]).
+    Room,
+}
+
+/// Encodes a pushed room frame `["room", {patch}]`.
+pub fn encode_room_push(patch: &Patch) -> Vec<u8> {
+    serde_json::to_vec(&(crate::room::ROOM_KEY, &patch.0)).unwrap_or_default()
+}
+
+/// Decodes any pushed frame: to a host or to the room.
+pub fn decode_frame(bytes: &[u8]) -> Result<(Target, Map<String, Value>), FrameError> {
+    let value: Value = serde_json::from_slice(bytes)?;
+    let Value::Array(mut items) = value else {
+        return Err(FrameError::WrongShape(preview(&value)));
+    };
+    if items.len() != 2 || !items[1].is_object() {
+        return Err(FrameError::WrongShape(preview(&Value::Array(items))));
+    }
+    let target = if items[0].as_str() == Some(crate::room::ROOM_KEY) {
+        Target::Room
+    } else {
+        Target::Host(
+            items[0]
+                .as_u64()
+                .and_then(|h| HostId::try_from(h).ok())
+                .ok_or_else(|| FrameError::BadHost(preview(&items[0])))?,
+        )
+    };
+    let Some(Value::Object(patch)) = items.pop() else {
+        unreachable!("checked above that the second element is an object")
+    };
+    Ok((target, patch))
 }
 
 /// Encodes a pushed frame `[host, {patch}]`.
@@ -540,23 +651,16 @@ pub fn encode_push(host: HostId, patch: &Patch) -> Vec<u8> {
     serde_json::to_vec(&(host, &patch.0)).unwrap_or_default()
 }
 
-/// Decodes a pushed frame into its host id and patch object.
+/// Decodes a pushed frame addressed to a host into its host id and patch object (a room frame is
+/// refused here; see [`decode_frame`] for both).
 pub fn decode_push(bytes: &[u8]) -> Result<(HostId, Map<String, Value>), FrameError> {
-    let value: Value = serde_json::from_slice(bytes)?;
-    let Value::Array(mut items) = value else {
-        return Err(FrameError::WrongShape(preview(&value)));
-    };
-    if items.len() != 2 || !items[1].is_object() {
-        return Err(FrameError::WrongShape(preview(&Value::Array(items))));
+    match decode_frame(bytes)? {
+        (Target::Host(host), patch) => Ok((host, patch)),
+        (Target::Room, _) => Err(FrameError::BadHost(format!(
+            "\"{}\" (a room frame where a host frame was expected)",
+            crate::room::ROOM_KEY
+        ))),
     }
-    let host = items[0]
-        .as_u64()
-        .and_then(|h| HostId::try_from(h).ok())
-        .ok_or_else(|| FrameError::BadHost(preview(&items[0])))?;
-    let Some(Value::Object(patch)) = items.pop() else {
-        unreachable!("checked above that the second element is an object")
-    };
-    Ok((host, patch))
 }
 
 /// One published state of the whole mesh: every AGV's full state and the strategy's name.
@@ -566,6 +670,8 @@ pub struct Snapshot {
     pub trajectory: String,
     /// Every AGV's state, by host id.
     pub agvs: BTreeMap<HostId, AgvState>,
+    /// The room shared by the site (wind, visitors, planner views); left out of the frame when empty.
+    pub room: RoomState,
 }
 
 /// Why a published frame could not be read.
@@ -577,6 +683,9 @@ pub enum SnapshotError {
     /// The JSON is not an object.
     #[error("published frame must be a JSON object, got {0}")]
     NotObject(String),
+    /// The room entry is malformed.
+    #[error("room: {0}")]
+    BadRoom(PatchError),
     /// An AGV's state has a known field of the wrong type.
     #[error("state of host {host}: {source}")]
     BadState {
@@ -594,6 +703,9 @@ impl Snapshot {
         for (host, state) in &self.agvs {
             out.insert(host.to_string(), Value::Object(state.to_json()));
         }
+        if !self.room.is_empty() {
+            out.insert(ROOM_KEY.to_owned(), Value::Object(self.room.to_json()));
+        }
         out.insert(
             "trajectory".to_owned(),
             Value::String(self.trajectory.clone()),
@@ -601,7 +713,8 @@ impl Snapshot {
         serde_json::to_vec(&Value::Object(out)).unwrap_or_default()
     }
 
-    /// Decodes a published frame. Keys that are not decimal host ids (other than `trajectory`) are ignored.
+    /// Decodes a published frame. Keys that are not decimal host ids (other than `trajectory` and
+    /// `room`) are ignored.
     pub fn decode(bytes: &[u8]) -> Result<Snapshot, SnapshotError> {
         let value: Value = serde_json::from_slice(bytes)?;
         let Value::Object(object) = value else {
@@ -611,6 +724,12 @@ impl Snapshot {
         for (key, value) in &object {
             if key == "trajectory" {
                 snapshot.trajectory = value.as_str().unwrap_or_default().to_owned();
+                continue;
+            }
+            if key == ROOM_KEY {
+                if let Value::Object(room) = value {
+                    snapshot.room = RoomState::from_json(room).map_err(SnapshotError::BadRoom)?;
+                }
                 continue;
             }
             let (Ok(host), Value::Object(state)) = (key.parse::<HostId>(), value) else {
@@ -732,6 +851,44 @@ mod tests {
                 String::from_utf8_lossy(bad)
             );
         }
+    }
+
+    #[test]
+    fn room_frames_and_optional_fields() {
+        let patch = Patch::new().with_json(
+            "visitors",
+            json!({"at": "2014-06-01 10:00:00", "points": []}),
+        );
+        let bytes = encode_room_push(&patch);
+        assert_eq!(
+            String::from_utf8_lossy(&bytes),
+            r#"["room",{"visitors":{"at":"2014-06-01 10:00:00","points":[]}}]"#
+        );
+        let (target, decoded) = decode_frame(&bytes).expect("room frame");
+        assert_eq!((target, Patch(decoded)), (Target::Room, patch));
+        assert!(decode_push(&bytes).is_err(), "a host frame was expected");
+        assert!(decode_frame(br#"["hall", {}]"#).is_err());
+        assert_eq!(
+            decode_frame(br#"[7, {}]"#).expect("host").0,
+            Target::Host(7)
+        );
+
+        let mut state = AgvState::new(21);
+        assert!(!state.to_json().contains_key("wheels"));
+        state
+            .apply(&object(json!({"wheels": [0.5, -0.5], "shocks": 2})))
+            .expect("piano fields");
+        assert_eq!(state.wheels, Some([0.5, -0.5]));
+        assert_eq!(state.to_json()["shocks"], json!(2));
+        assert!(state.apply(&object(json!({"wheels": [0.5]}))).is_err());
+        state
+            .apply(&object(json!({"wheels": null})))
+            .expect("null clears");
+        assert_eq!(state.wheels, None);
+        assert_eq!(
+            AgvState::from_json(21, &state.to_json()).expect("round trip"),
+            state
+        );
     }
 
     #[test]

@@ -11,7 +11,7 @@
 //! - [`drive`]: poses, eq. B-1 (wheels ↔ body velocity), the speed of any point, arc integration;
 //! - [`footprint`]: the grand piano's outline and polygon clearances;
 //! - [`wind`]: wind samples, the replay and serial line formats, replay and gusty sources;
-//! - [`site`]: the site file (`sites/abattoirs-2014.toml` is compiled in);
+//! - [`site`]: the `[offroad]` table of a site file (`abattoirs-2014` is built into transhumus-proto);
 //! - [`planner`]: the behaviour rules and the safety layer, one order per piano per step;
 //! - [`sim`]: virtual-time simulation (kinematics, contacts, shocks), summary and SVG.
 

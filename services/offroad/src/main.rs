@@ -23,9 +23,9 @@ struct Cli {
     /// Virtual seconds per step (also the planner's period).
     #[arg(long, default_value_t = 0.5)]
     step: f64,
-    /// Site file (TOML); default: the compiled-in abattoirs-2014.
-    #[arg(long)]
-    site: Option<PathBuf>,
+    /// Site: a built-in name or a site file (TOML) with an `[offroad]` table.
+    #[arg(long, env = "TRANSHUMUS_SITE", default_value = "abattoirs-2014")]
+    site: String,
     /// Wind source.
     #[arg(long, value_enum, default_value_t = WindKind::Gusty)]
     wind: WindKind,
@@ -65,15 +65,12 @@ fn main() -> ExitCode {
         eprintln!("offroad-sim: --hours and --step must be positive");
         return ExitCode::from(exit::USAGE);
     }
-    let site = match &cli.site {
-        Some(path) => match Site::load(path) {
-            Ok(site) => site,
-            Err(error) => {
-                tracing::error!("{error}");
-                return ExitCode::from(exit::CONFIG);
-            }
-        },
-        None => Site::abattoirs_2014(),
+    let site = match Site::load(&cli.site) {
+        Ok(site) => site,
+        Err(error) => {
+            tracing::error!("{error}");
+            return ExitCode::from(exit::CONFIG);
+        }
     };
     let mut wind: Box<dyn WindSource> = match cli.wind {
         WindKind::Gusty => Box::new(GustyWind::new(cli.seed, cli.mean_wind)),

@@ -1,13 +1,16 @@
-//! The site file: the room, its forbidden areas, the pianos and every tuning constant.
+//! The `[offroad]` table of a site file: the room, its forbidden areas, the pianos and every
+//! tuning constant. The file itself is a transhumus site (`transhumus_proto::site`), so the
+//! trajectory, the simulator and the dashboard read the same one; `abattoirs-2014` is built in.
 
 use crate::drive::{DriveGeometry, Pose};
 use crate::field::SlopeGains;
 use serde::Deserialize;
-use std::path::Path;
 use transhumus_proto::geometry::Polygon;
+use transhumus_proto::site::Site as ProtoSite;
+use transhumus_proto::HostId;
 
-/// The site of the 2014 exhibition, compiled in (plausible geometry, not a survey).
-pub const ABATTOIRS_2014: &str = include_str!("../sites/abattoirs-2014.toml");
+/// The name of the built-in site of the 2014 exhibition (plausible geometry, not a survey).
+pub const ABATTOIRS_2014: &str = "abattoirs-2014";
 
 /// Why a site file cannot be used.
 #[derive(Debug, thiserror::Error)]
@@ -20,9 +23,20 @@ pub enum SiteError {
         /// Why.
         source: std::io::Error,
     },
-    /// Not valid TOML for a site, or an unknown field.
-    #[error("site file: {0}")]
-    Syntax(#[from] toml::de::Error),
+    /// Not a transhumus site (unknown name, unreadable file, malformed TOML).
+    #[error(transparent)]
+    Site(#[from] transhumus_proto::site::SiteError),
+    /// The site has no `[offroad]` table.
+    #[error("site {0} has no [offroad] table: it is not an offroad site")]
+    NotOffroad(String),
+    /// Not valid TOML for the `[offroad]` table, or an unknown field.
+    #[error("site {site}, [offroad] table: {source}")]
+    Syntax {
+        /// The site's name.
+        site: String,
+        /// What the TOML reader said.
+        source: toml::de::Error,
+    },
     /// A value that makes no sense.
     #[error("site file: {0}")]
     Invalid(String),
@@ -42,6 +56,8 @@ pub struct ForbiddenArea {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PianoSite {
+    /// Its id on the bus.
+    pub host: HostId,
     /// Name in logs and the summary.
     pub name: String,
     /// Start position of O, metres.
@@ -121,7 +137,8 @@ pub struct SafetyLimits {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Site {
-    /// Site name.
+    /// Site name (the enclosing site file's).
+    #[serde(skip)]
     pub name: String,
     /// The room's walls, metres, site frame.
     pub room: Polygon,
@@ -141,26 +158,43 @@ pub struct Site {
 }
 
 impl Site {
-    /// Parses and checks a site file's text.
-    pub fn from_toml(text: &str) -> Result<Site, SiteError> {
-        let site: Site = toml::from_str(text)?;
-        site.check()?;
-        Ok(site)
+    /// The `[offroad]` table of a transhumus site, parsed and checked.
+    pub fn from_site(site: &ProtoSite) -> Result<Site, SiteError> {
+        let table = site
+            .offroad
+            .clone()
+            .ok_or_else(|| SiteError::NotOffroad(site.name.clone()))?;
+        let mut offroad: Site =
+            toml::Value::Table(table)
+                .try_into()
+                .map_err(|source| SiteError::Syntax {
+                    site: site.name.clone(),
+                    source,
+                })?;
+        offroad.name = site.name.clone();
+        offroad.check()?;
+        Ok(offroad)
     }
 
-    /// Reads and checks a site file.
-    pub fn load(path: &Path) -> Result<Site, SiteError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SiteError::Read {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Site::from_toml(&text)
+    /// A built-in site by name or a site file by path, which must have an `[offroad]` table.
+    pub fn load(name_or_path: &str) -> Result<Site, SiteError> {
+        Site::from_site(&ProtoSite::load(name_or_path)?)
     }
 
-    /// The compiled-in `abattoirs-2014` site.
+    /// Parses a whole site file's text (`origin` names it in errors).
+    pub fn from_toml(text: &str, origin: &str) -> Result<Site, SiteError> {
+        Site::from_site(&ProtoSite::from_toml(text, origin)?)
+    }
+
+    /// The built-in `abattoirs-2014` site.
     pub fn abattoirs_2014() -> Site {
-        // The file is part of the crate and tested below.
-        Site::from_toml(ABATTOIRS_2014).expect("the compiled-in site is valid")
+        // The file is compiled into transhumus-proto and tested below.
+        Site::load(ABATTOIRS_2014).expect("the built-in site is valid")
+    }
+
+    /// The index of the piano with this host id.
+    pub fn piano_index(&self, host: HostId) -> Option<usize> {
+        self.pianos.iter().position(|p| p.host == host)
     }
 
     fn check(&self) -> Result<(), SiteError> {
@@ -213,10 +247,25 @@ mod tests {
 
     #[test]
     fn unknown_fields_and_bad_values_are_refused() {
-        let extra = format!("{ABATTOIRS_2014}\nsurprise = 1\n");
-        assert!(matches!(Site::from_toml(&extra), Err(SiteError::Syntax(_))));
-        let bad = ABATTOIRS_2014.replace("wheel_radius_m = 0.1", "wheel_radius_m = 0.0");
-        let error = Site::from_toml(&bad).expect_err("zero radius");
+        let text = transhumus_proto::site::BUILTIN_SITES
+            .iter()
+            .find(|(name, _)| *name == ABATTOIRS_2014)
+            .map(|(_, text)| *text)
+            .expect("built in");
+        let extra = text.replace("[offroad.gains]", "[offroad.gains]\nsurprise = 1");
+        let error = Site::from_toml(&extra, "extra").expect_err("unknown field");
+        assert!(matches!(error, SiteError::Syntax { .. }), "{error}");
+        assert!(error.to_string().contains("surprise"), "{error}");
+        let bad = text.replace("wheel_radius_m = 0.1", "wheel_radius_m = 0.0");
+        let error = Site::from_toml(&bad, "bad").expect_err("zero radius");
         assert!(error.to_string().contains("wheel_radius_m"), "{error}");
+        let twice = text.replace("host = 22", "host = 21");
+        let error = Site::from_toml(&twice, "twice").expect_err("same host");
+        assert!(error.to_string().contains("host 21"), "{error}");
+        assert!(matches!(
+            Site::load("venice-2015"),
+            Err(SiteError::NotOffroad(_))
+        ));
+        assert_eq!(Site::abattoirs_2014().piano_index(22), Some(1));
     }
 }

@@ -162,7 +162,7 @@ fn serve(args: Args) -> Result<(), (u8, anyhow::Error)> {
         publish = args.pub_port,
         period = args.period,
         speed = args.speed,
-        hosts = ?trajectory.site().hosts(),
+        hosts = ?trajectory.site().all_hosts(),
         "trajectory running"
     );
     let stats =

@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use transhumus_bus::{BusError, Hub, Shutdown};
+use transhumus_proto::wire::Target;
 
 use crate::persist;
 use crate::trajectory::{Rejection, Trajectory};
@@ -60,6 +61,9 @@ impl RejectLog {
                     tracing::warn!(host, suppressed, "rejected patch: {rejection}")
                 }
                 Rejection::Frame(_) => tracing::warn!(suppressed, "rejected frame: {rejection}"),
+                Rejection::Room(_) => {
+                    tracing::warn!(suppressed, "rejected room patch: {rejection}")
+                }
             }
         } else {
             entry.1 += 1;
@@ -122,12 +126,12 @@ pub fn run(
             match trajectory.handle_frame(&frame) {
                 Ok(accepted) => {
                     stats.accepted += 1;
-                    if accepted.urgent {
+                    if let (true, Target::Host(host)) = (accepted.urgent, accepted.target) {
                         hub.publish(&trajectory.snapshot().encode())?;
                         stats.urgent += 1;
-                        let state = trajectory.state(accepted.host);
+                        let state = trajectory.state(host);
                         tracing::info!(
-                            host = accepted.host,
+                            host,
                             stop = state.is_some_and(|s| s.stop),
                             is_up = state.is_some_and(|s| s.is_up),
                             "safety change published at once"

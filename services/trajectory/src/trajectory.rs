@@ -10,8 +10,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use transhumus_proto::geometry::{pt, Point, Polygon};
 use transhumus_proto::kinematics::turret_targets;
+use transhumus_proto::room::RoomState;
 use transhumus_proto::site::{AgvConfig, Site};
-use transhumus_proto::wire::{decode_push, FrameError, PatchError};
+use transhumus_proto::wire::{decode_frame, FrameError, PatchError, Target};
 use transhumus_proto::{AgvState, HostId, Snapshot};
 
 use crate::goal::{choose_goal, GoalKind, Memory, Surroundings, ZoneGrid};
@@ -45,9 +46,12 @@ pub enum Rejection {
     /// Not a `[host, {patch}]` frame.
     #[error(transparent)]
     Frame(#[from] FrameError),
-    /// The host id is not an AGV of this site.
+    /// The host id is not an AGV (nor a piano) of this site.
     #[error("unknown host {0}: not an AGV of this site")]
     UnknownHost(HostId),
+    /// A room field had the wrong shape or range.
+    #[error("room: {0}")]
+    Room(PatchError),
     /// A known field had the wrong type or range.
     #[error("host {host}: {error}")]
     Patch {
@@ -83,6 +87,11 @@ impl Rejection {
                     format!("patch:{host}:{field}")
                 }
                 PatchError::HostMismatch { .. } => format!("patch:{host}:host"),
+                PatchError::Room { field, .. } => format!("patch:{host}:{field}"),
+            },
+            Rejection::Room(error) => match error {
+                PatchError::Room { field, .. } => format!("room:{field}"),
+                _ => "room".into(),
             },
             Rejection::DestinationOutside { host, .. } => format!("destination:{host}"),
         }
@@ -92,8 +101,8 @@ impl Rejection {
 /// What an accepted patch asks of the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Accepted {
-    /// The AGV patched.
-    pub host: HostId,
+    /// The host (or the room) patched.
+    pub target: Target,
     /// A safety command (`stop`) or a change of `is_up` was applied: publish now, not at the next period.
     pub urgent: bool,
 }
@@ -123,6 +132,10 @@ pub struct Trajectory {
     site: Site,
     strategy: Strategy,
     agvs: Vec<Agv>,
+    /// Hosts whose state is routed but not driven: the *offroad* pianos (driven by `offroad`).
+    passive: Vec<AgvState>,
+    /// The room shared by the site (wind, visitors, planner views).
+    room: RoomState,
     mission_time: f64,
     rng: ChaCha8Rng,
 }
@@ -164,10 +177,13 @@ impl Trajectory {
                 }
             })
             .collect();
+        let passive = site.piano_hosts().into_iter().map(AgvState::new).collect();
         Trajectory {
             site,
             strategy,
             agvs,
+            passive,
+            room: RoomState::default(),
             mission_time: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed),
         }
@@ -188,12 +204,18 @@ impl Trajectory {
         self.mission_time
     }
 
-    /// The state of one AGV.
+    /// The state of one AGV (or piano).
     pub fn state(&self, host: HostId) -> Option<&AgvState> {
         self.agvs
             .iter()
             .find(|a| a.config.host == host)
             .map(|a| &a.state)
+            .or_else(|| self.passive.iter().find(|s| s.host == host))
+    }
+
+    /// The room shared by the site.
+    pub fn room(&self) -> &RoomState {
+        &self.room
     }
 
     /// The remembered maps of one AGV.
@@ -212,10 +234,43 @@ impl Trajectory {
             .map(|a| &a.grid)
     }
 
-    /// Decodes and merges one pushed frame.
+    /// Decodes and merges one pushed frame (to a host or to the room).
     pub fn handle_frame(&mut self, frame: &[u8]) -> Result<Accepted, Rejection> {
-        let (host, patch) = decode_push(frame)?;
-        self.apply_patch(host, &patch)
+        match decode_frame(frame)? {
+            (Target::Host(host), patch) => self.apply_patch(host, &patch),
+            (Target::Room, patch) => {
+                self.room.apply(&patch).map_err(Rejection::Room)?;
+                Ok(Accepted {
+                    target: Target::Room,
+                    urgent: false,
+                })
+            }
+        }
+    }
+
+    /// Merges a patch into a passive host (a piano): no goal, no motion; a stop zeroes its wheel
+    /// orders at once so the published frame never carries motion for a stopped piano.
+    fn apply_passive_patch(
+        &mut self,
+        host: HostId,
+        patch: &Map<String, Value>,
+    ) -> Result<Accepted, Rejection> {
+        let state = self
+            .passive
+            .iter_mut()
+            .find(|s| s.host == host)
+            .ok_or(Rejection::UnknownHost(host))?;
+        let was_up = state.is_up;
+        let applied = state
+            .apply(patch)
+            .map_err(|error| Rejection::Patch { host, error })?;
+        if state.stop {
+            halt_wheels(state);
+        }
+        Ok(Accepted {
+            target: Target::Host(host),
+            urgent: applied.contains(&"stop") || state.is_up != was_up,
+        })
     }
 
     /// Merges a patch into one AGV's state (all or nothing), applying operator commands at once.
@@ -224,11 +279,9 @@ impl Trajectory {
         host: HostId,
         patch: &Map<String, Value>,
     ) -> Result<Accepted, Rejection> {
-        let agv = self
-            .agvs
-            .iter_mut()
-            .find(|a| a.config.host == host)
-            .ok_or(Rejection::UnknownHost(host))?;
+        let Some(agv) = self.agvs.iter_mut().find(|a| a.config.host == host) else {
+            return self.apply_passive_patch(host, patch);
+        };
         if let Some(Value::Array(d)) = patch.get("destination") {
             if let (Some(x), Some(y), 2) = (
                 d.first().and_then(Value::as_f64),
@@ -262,7 +315,10 @@ impl Trajectory {
         if agv.state.stop {
             halt(&mut agv.state);
         }
-        Ok(Accepted { host, urgent })
+        Ok(Accepted {
+            target: Target::Host(host),
+            urgent,
+        })
     }
 
     /// One period of the central loop for every AGV, `dt` simulated seconds after the previous one.
@@ -297,7 +353,9 @@ impl Trajectory {
                 .agvs
                 .iter()
                 .map(|a| (a.config.host, a.state.clone()))
+                .chain(self.passive.iter().map(|s| (s.host, s.clone())))
                 .collect(),
+            room: self.room.clone(),
         }
     }
 
@@ -391,6 +449,15 @@ pub struct SavedAgv {
     pub goal: Option<([f64; 2], GoalKind)>,
     /// The state machine's next value.
     pub machine_state: u8,
+}
+
+/// Zeroes a piano's wheel orders (when it has any).
+fn halt_wheels(state: &mut AgvState) {
+    for order in [&mut state.wheels, &mut state.drive] {
+        if order.is_some() {
+            *order = Some([0.0, 0.0]);
+        }
+    }
 }
 
 fn halt(state: &mut AgvState) {
@@ -633,6 +700,68 @@ mod tests {
             t.handle_frame(b"[99, {}]"),
             Err(Rejection::UnknownHost(99))
         ));
+    }
+
+    #[test]
+    fn pianos_are_routed_not_driven_and_the_room_is_published() {
+        let mut t = Trajectory::new(
+            Site::load("abattoirs-2014").expect("site"),
+            Strategy::Sapflow,
+            1,
+        );
+        let accepted = t
+            .handle_frame(
+                br#"[21, {"x": 5.0, "y": 4.0, "wheels": [1.5, 2.0], "drive": [0.175, 0.033]}]"#,
+            )
+            .expect("a piano host is accepted");
+        assert_eq!(accepted.target, Target::Host(21));
+        assert!(!accepted.urgent);
+        t.tick(0.1);
+        let piano = t.state(21).expect("piano");
+        assert_eq!((piano.x, piano.wheels), (5.0, Some([1.5, 2.0])));
+        assert!(matches!(
+            t.handle_frame(br#"[21, {"wheels": [1.0]}]"#),
+            Err(Rejection::Patch { host: 21, .. })
+        ));
+        assert!(matches!(
+            t.handle_frame(br#"[2, {"x": 1.0}]"#),
+            Err(Rejection::UnknownHost(2))
+        ));
+        let stop = t
+            .handle_frame(br#"[21, {"stop": true}]"#)
+            .expect("stop accepted");
+        assert!(stop.urgent);
+        let piano = t.state(21).expect("piano");
+        assert_eq!(
+            (piano.wheels, piano.drive),
+            (Some([0.0, 0.0]), Some([0.0, 0.0]))
+        );
+        // A planner that has not caught up with the stop cannot put motion back on the frame.
+        t.handle_frame(br#"[21, {"wheels": [1.5, 2.0]}]"#)
+            .expect("accepted");
+        assert_eq!(t.state(21).expect("piano").wheels, Some([0.0, 0.0]));
+
+        t.handle_frame(br#"["room", {"wind": {"speed_m_s": 4.0, "direction_deg": 90.0, "acceleration_m_s2": 0.1, "at": "2014-06-01 10:00:00.000000"}}]"#)
+            .expect("room patch");
+        let error = t
+            .handle_frame(br#"["room", {"wind": {"speed_m_s": 99.0}}]"#)
+            .expect_err("malformed wind");
+        assert!(error.to_string().contains("wind"), "{error}");
+        assert_eq!(error.kind(), "room:wind");
+        let frame = t.snapshot().encode();
+        let decoded = Snapshot::decode(&frame).expect("decode");
+        assert_eq!(decoded.room.wind.expect("wind").speed_m_s, 4.0);
+        assert_eq!(
+            decoded.agvs.keys().copied().collect::<Vec<_>>(),
+            vec![21, 22, 23]
+        );
+        // Trees have no wheel fields on the wire; Venice frames carry no room until one is pushed.
+        let venice = venice().snapshot().encode();
+        let text = String::from_utf8(venice).expect("utf-8");
+        assert!(
+            !text.contains("wheels") && !text.contains("\"room\""),
+            "{text}"
+        );
     }
 
     #[test]
