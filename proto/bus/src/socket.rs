@@ -270,6 +270,11 @@ impl Pusher {
         self.send_raw(&encode_push(host, patch))
     }
 
+    /// Pushes `["room", {patch}]`: fields of the room shared by the site (wind, visitors, planner views).
+    pub fn send_room(&self, patch: &Patch) -> Result<(), BusError> {
+        self.send_raw(&transhumus_proto::wire::encode_room_push(patch))
+    }
+
     /// Pushes an already encoded frame (tools and tests).
     pub fn send_raw(&self, frame: &[u8]) -> Result<(), BusError> {
         match self.socket.send(frame, zmq::DONTWAIT) {
