@@ -8,7 +8,8 @@
 #
 # Base images are build arguments, so a machine without a registry can use local ones
 # (docker/make-base-image.sh makes RUNTIME_IMAGE with debootstrap):
-#   RUST_IMAGE     builder with cargo >= 1.87 and a C++ compiler (libzmq is built by zmq-sys)
+#   RUST_IMAGE     builder with cargo >= 1.87 and a C++ compiler (libzmq is built by zmq-sys);
+#                  without a registry, docker/make-rust-image.sh makes one from the host's toolchain
 #   RUNTIME_IMAGE  a Debian bookworm (glibc + libstdc++ are all the binaries need)
 #
 # Stage order matters for the legacy builder (docker-compose 1.29, DOCKER_BUILDKIT=0), which builds
@@ -64,11 +65,12 @@ RUN set -eu; \
     cargo build --locked --profile "${CARGO_PROFILE}" --bins \
         -p transhumus-trajectory -p transhumus-sim -p transhumus-granier -p transhumus-normaliser \
         -p transhumus-is-up -p transhumus-ws-bridge -p transhumus-tools -p transhumus-agv-driver \
-        -p transhumus-uwb -p transhumus-granier-serial; \
+        -p transhumus-uwb -p transhumus-granier-serial -p transhumus-lemon-service; \
     dir="target/${CARGO_PROFILE}"; \
     if [ "${CARGO_PROFILE}" = dev ]; then dir=target/debug; fi; \
     mkdir -p /out; \
-    for b in trajectory sim granier normaliser is-up ws-bridge tap send agv-driver uwb granier-serial; do \
+    for b in trajectory sim granier normaliser is-up ws-bridge tap send agv-driver uwb granier-serial \
+             lemon-service; do \
         install -m 0755 "$dir/$b" /out/; \
     done
 
