@@ -3,6 +3,7 @@
 
 import { SiteMap, insidePolygon, colourOf } from "./map.js";
 import { drawSapflow } from "./chart.js";
+import { OffroadView, pianoState } from "./offroad.js";
 
 const TOKEN_KEY = "transhumus.operatorToken";
 const GOAL_STATES = { "-1": "no goal yet", 0: "seeking unexplored", 1: "seeking sun", 2: "seeking shade", 3: "operator destination", 4: "random" };
@@ -26,6 +27,8 @@ window.dashboard = { model, map: null, toScreen: (x, y) => map.toScreen(x, y) };
 
 const map = new SiteMap($("#map"), { onTap: onMapTap });
 window.dashboard.map = map;
+// Only used on a site with an [offroad] table (pianos); tree sites never touch it.
+let offroad = null;
 
 // ---------- connection ----------
 let socket = null;
@@ -83,8 +86,21 @@ function setSite(site) {
   $("#site-name").textContent = `${site.name}${site.description ? " — " + site.description : ""}`;
   if (same) return;
   map.setSite(site);
+  if (site.offroad) {
+    offroad ||= new OffroadView(map, $("#map-wrap"), { colourOf, onSelectField });
+    map.onView = () => offroad.draw();
+    offroad.setSite(site);
+    window.dashboard.offroad = offroad;
+    $("#map-hint").textContent = "Pianos follow the potential field: use Stop on a panel to stop one.";
+  }
+  document.body.classList.toggle("offroad", !!site.offroad);
   buildPanels(site);
+  if (site.offroad) buildPianoPanels(site);
   if (model.selected === null && site.agvs.length) select(site.agvs[0].host);
+}
+
+function onSelectField(host) {
+  for (const [h, p] of pianoPanels) p.classList.toggle("selected", h === host);
 }
 
 function setHistory(h) {
@@ -94,6 +110,7 @@ function setHistory(h) {
     model.history[agv.host] = points;
     map.setTrace(agv.host, points);
   }
+  if (offroad && model.site.offroad) for (const p of model.site.offroad.pianos) offroad.setTrace(p.host, h.agvs[p.host] || []);
 }
 
 function setState(m) {
@@ -109,6 +126,13 @@ function setState(m) {
     recordPoint(agv.host, s, m.time);
     map.update(agv.host, s, { stale: stale || !s.is_up, selected: model.selected === agv.host });
     updatePanel(agv, s, stale);
+  }
+  if (offroad && model.site.offroad) {
+    offroad.update(m, { stale });
+    for (const piano of model.site.offroad.pianos) {
+      const s = m.agvs[piano.host];
+      if (s) updatePianoPanel(piano, s, stale);
+    }
   }
   evaluateAlerts(m, dash);
   refreshControls();
@@ -168,6 +192,75 @@ function buildPanels(site) {
     root.appendChild(p);
     panels.set(agv.host, p);
   });
+}
+
+// ---------- piano panels (offroad site) ----------
+const pianoPanels = new Map();
+
+function buildPianoPanels(site) {
+  const root = $("#agvs");
+  pianoPanels.clear();
+  site.offroad.pianos.forEach((piano, index) => {
+    const p = document.createElement("article");
+    p.className = "agv-panel piano-panel";
+    p.id = `agv-${piano.host}`;
+    p.dataset.host = piano.host;
+    p.innerHTML = `
+      <header><span class="swatch" style="background:${colourOf(index)}"></span>
+        <h3>${escapeHtml(piano.name)} · piano ${piano.host} <span class="state-chip muted"></span></h3>
+        <button class="small select">Show field</button></header>
+      <dl class="fields"></dl>
+      <div class="controls"></div>`;
+    p.querySelector(".select").addEventListener("click", () => offroad && offroad.selectField(piano.host));
+    const b = document.createElement("button");
+    b.dataset.field = "stop";
+    b.className = "stop";
+    b.textContent = "Stop";
+    b.disabled = true;
+    b.addEventListener("click", () => toggle(piano.host, "stop"));
+    p.querySelector(".controls").appendChild(b);
+    root.appendChild(p);
+    pianoPanels.set(piano.host, p);
+  });
+  onSelectField(offroad ? offroad.fieldHost : null);
+}
+
+const PIANO_STATES = { ok: "moving freely", down: "not seen", stop: "stopped", restrained: "restrained" };
+
+function updatePianoPanel(piano, s, stale) {
+  const p = pianoPanels.get(piano.host);
+  if (!p) return;
+  p.classList.toggle("stale", stale || !s.is_up);
+  const state = pianoState(s);
+  p.dataset.state = state;
+  p.querySelector(".state-chip").textContent = `(${PIANO_STATES[state]})`;
+  const pair = (v, d) => (Array.isArray(v) && v.length === 2 ? `${fmt(v[0], d)} / ${fmt(v[1], d)}` : "–");
+  const seen = s.seen_age === null || s.seen_age === undefined ? "never" : `${fmt(s.seen_age, 1)} s ago`;
+  const ordersAge = offroad?.pianos.get(piano.host)?.ordersAge;
+  const orders = s.orders_at ? `${s.orders_at.slice(11, 19)}${ordersAge > 1 ? ` — unchanged for ${fmt(ordersAge, 0)} s` : ""}` : "none yet";
+  const restraint = s.restraint ?? "–";
+  const rows = [
+    ["pose", `x ${fmt(s.x)} m, y ${fmt(s.y)} m, ${deg(s.a)}`],
+    ["wheels L / R", `${pair(s.wheels, 2)} rad/s`],
+    ["drive v / ω", Array.isArray(s.drive) ? `${fmt(s.drive[0], 2)} m/s / ${fmt(s.drive[1], 2)} rad/s` : "–"],
+    ["restraint", restraint, ["blocked", "stale_pose", "operator_stop"].includes(restraint)],
+    ["shocks", s.shocks ?? "–"],
+    ["is up", s.is_up ? "yes" : "NO", !s.is_up],
+    ["anomaly", s.anomaly ? "YES" : "no", !!s.anomaly],
+    ["status", s.status],
+    ["orders", orders, ordersAge > 1 && !!s.orders_at],
+    ["last seen", seen],
+  ];
+  const dl = p.querySelector(".fields");
+  dl.replaceChildren(...rows.flatMap(([k, v, bad]) => {
+    const dt = document.createElement("dt"); dt.textContent = k;
+    const dd = document.createElement("dd"); dd.textContent = v; dd.dataset.field = k;
+    if (bad) dd.className = "flag-bad";
+    return [dt, dd];
+  }));
+  const b = p.querySelector('button[data-field="stop"]');
+  b.setAttribute("aria-pressed", String(!!s.stop));
+  b.textContent = s.stop ? "Stopped — Resume" : "Stop";
 }
 
 function select(host) {
@@ -244,7 +337,9 @@ function toggle(host, field) {
   const s = model.agvs[host];
   if (!s) return;
   const value = !s[field];
-  send({ type: "command", host, set: { [field]: value } }, `AGV ${host}: ${field} ${value ? "on" : "off"}`);
+  const piano = model.site.offroad?.pianos.find((p) => p.host === host);
+  const who = piano ? `Piano ${host} (${piano.name})` : `AGV ${host}`;
+  send({ type: "command", host, set: { [field]: value } }, `${who}: ${field} ${value ? "on" : "off"}`);
 }
 
 function onAck(m) {
@@ -261,6 +356,10 @@ function onError(m) {
 
 function onMapTap(point) {
   if (!model.site) return;
+  if (model.site.offroad && !model.site.zones.length) {
+    toast("Pianos take no destination: they follow the potential field (use Stop on a panel)", true);
+    return;
+  }
   const zone = model.site.zones.find((z) => insidePolygon(point, z.polygon));
   if (!zone) { toast("That point is outside every zone", true); return; }
   const inZone = model.site.agvs.filter((a) => a.zone === zone.name);
@@ -283,7 +382,9 @@ function onMapTap(point) {
 
 $("#stop-all").addEventListener("click", () => send({ type: "stop_all" }, "stop all"));
 $("#resume-all").addEventListener("click", () => {
-  $("#confirm-text").textContent = "Resume every tree? They will start moving again.";
+  $("#confirm-text").textContent = model.site?.offroad && !model.site.agvs.length
+    ? "Resume every piano? They will start moving again."
+    : "Resume every tree? They will start moving again.";
   const dialog = $("#confirm");
   dialog.onclose = () => { if (dialog.returnValue === "ok") send({ type: "resume_all" }, "resume all"); };
   dialog.returnValue = "";
@@ -329,6 +430,7 @@ function evaluateAlerts(m, dash) {
     else if (s.is_up && performance.now() - f.since > Math.max(10, 3 * dash.stale_after) * 1000)
       conditions.push([h, "localisation", `AGV ${h} pose frozen while its wheels turn (localisation lost, or stuck)`]);
   }
+  if (offroad && model.site.offroad) conditions.push(...offroad.alertConditions(m));
   const nowActive = new Set();
   for (const [host, kind, text] of conditions) {
     const key = `${host}:${kind}`;

@@ -52,7 +52,8 @@ export class SiteMap {
     this.site = site;
     this.world.replaceChildren();
     this.agvs.clear();
-    const all = site.zones.flatMap((z) => z.polygon);
+    // An offroad site (pianos) has a room and no zones.
+    const all = site.zones.flatMap((z) => z.polygon).concat(site.offroad ? site.offroad.room : []);
     const xs = all.map((p) => p[0]), ys = all.map((p) => p[1]);
     this.bounds = { x0: Math.min(...xs), x1: Math.max(...xs), y0: Math.min(...ys), y1: Math.max(...ys) };
     this.drawGrid();
@@ -216,6 +217,7 @@ export class SiteMap {
   apply() {
     const { tx, ty, s } = this.view;
     this.world.setAttribute("transform", `translate(${tx} ${ty}) scale(${s} ${-s})`);
+    if (this.onView) this.onView(this.view);
   }
 
   fit() {

@@ -1,5 +1,6 @@
 //! The operator dashboard in a real headless Chromium, against the simulated mesh as real processes:
-//! trajectory, sim, Granier replays, normaliser, is-up and ws-bridge on loopback.
+//! trajectory, sim, Granier replays, normaliser, is-up and ws-bridge on loopback; and an *offroad*
+//! site (abattoirs-2014) whose pianos, room and planner view the test pushes as sim and offroad would.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` (`apt-get install -y chromium chromium-driver`); the
 //! test fails, saying so, when they are missing. Screenshots go to `target/dashboard-screenshots/`.
@@ -50,13 +51,17 @@ fn screenshot_dir() -> PathBuf {
 }
 
 fn bridge(pull: u16, publish: u16, port: u16) -> Proc {
+    bridge_on("venice-2015", pull, publish, port)
+}
+
+fn bridge_on(site: &str, pull: u16, publish: u16, port: u16) -> Proc {
     Proc::start(
         "ws-bridge",
         &with(
             bus_args(pull, publish),
             &[
                 "--site",
-                "venice-2015",
+                site,
                 "--listen",
                 &format!("127.0.0.1:{port}"),
                 "--token",
@@ -563,5 +568,337 @@ fn a_coverage_plan_from_lemon_service_is_drawn_on_the_map() {
         .expect("count");
     assert_eq!(outside, json!(0));
     save_screenshot(session, "dashboard-plan.png");
+    let _ = session.quit();
+}
+
+/// The grand-piano outline of `transhumus-offroad` (piano frame), as `offroad` publishes it.
+const PIANO_OUTLINE: [[f64; 2]; 14] = [
+    [-0.25, -0.75],
+    [0.35, -0.75],
+    [0.70, -0.70],
+    [1.00, -0.56],
+    [1.30, -0.36],
+    [1.60, -0.16],
+    [1.85, 0.04],
+    [2.00, 0.24],
+    [2.08, 0.45],
+    [2.05, 0.62],
+    [1.95, 0.72],
+    [1.80, 0.75],
+    [0.40, 0.75],
+    [-0.25, 0.75],
+];
+
+/// Poses pushed for the three pianos of abattoirs-2014: (host, x, y, a).
+const PIANO_POSES: [(u32, f64, f64, f64); 3] = [
+    (21, 6.0, 4.5, 0.3),
+    (22, 15.0, 8.0, 1.6),
+    (23, 21.0, 5.0, 3.0),
+];
+
+/// A small heat map of the L-shaped room (30 × 16 m, cells of 2 m, null in the cut-out corner): walls
+/// repulsive, an attractive bump at `(ax, ay)`.
+fn field_grid(ax: f64, ay: f64) -> Value {
+    let (x0, y0, step, nx, ny) = (0.0, 0.0, 2.0, 15usize, 8usize);
+    let mut values = Vec::with_capacity(nx * ny);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for j in 0..ny {
+        for i in 0..nx {
+            let (x, y) = (x0 + (i as f64 + 0.5) * step, y0 + (j as f64 + 0.5) * step);
+            if x < 8.0 && y > 12.0 {
+                values.push(Value::Null);
+                continue;
+            }
+            let wall = x.min(30.0 - x).min(y).min(16.0 - y);
+            let c = -4.0 / (wall + 1.0) + 10.0 / ((x - ax).hypot(y - ay) + 1.0);
+            lo = lo.min(c);
+            hi = hi.max(c);
+            values.push(json!(c));
+        }
+    }
+    json!({"x0": x0, "y0": y0, "step": step, "nx": nx, "ny": ny, "values": values, "min": lo, "max": hi})
+}
+
+/// Pushes, every 200 ms until `stop`, what sim, offroad and a tracker would: the pianos' poses and
+/// orders, a room wind (while `wind` holds), visitors and the planner's view.
+fn feed_offroad(
+    pull: u16,
+    publish: u16,
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    wind: std::sync::Arc<std::sync::atomic::AtomicBool>,
+) -> std::thread::JoinHandle<()> {
+    use std::sync::atomic::Ordering;
+    use transhumus_proto::wire::Timestamp;
+    std::thread::spawn(move || {
+        let pusher = test_bus(pull, publish).pusher().expect("pusher");
+        let fields = json!({"21": field_grid(20.0, 6.0), "22": field_grid(4.0, 4.0), "23": field_grid(14.0, 14.0)});
+        let mut tick = 0u64;
+        while !stop.load(Ordering::Relaxed) {
+            let now = Timestamp::now_local().to_string();
+            for (host, x, y, a) in PIANO_POSES {
+                let (restraint, anomaly, up) = match host {
+                    21 => ("none", false, true),
+                    22 => ("blocked", true, true),
+                    _ => ("speed_bound", false, false),
+                };
+                let patch = transhumus_proto::Patch::new()
+                    .with_json("x", json!(x))
+                    .with_json("y", json!(y))
+                    .with_json("a", json!(a))
+                    .with_json("last_seen_agv", json!(now))
+                    .with_json("is_up", json!(up))
+                    .with_json("status", json!("Running"))
+                    .with_json("anomaly", json!(anomaly))
+                    .with_json("shocks", json!(host - 20))
+                    .with_json("wheels", json!([1.25, 1.75]))
+                    .with_json("drive", json!([0.15, 0.33]))
+                    .with_json("orders_at", json!(now))
+                    .with_json("restraint", json!(restraint));
+                let _ = pusher.send(host, &patch);
+            }
+            let mut room = transhumus_proto::Patch::new()
+                .with_json(
+                    "visitors",
+                    json!({"at": now, "points": [
+                        {"id": 7, "x": 10.0, "y": 3.0}, {"id": 8, "x": 18.5, "y": 11.0}, {"id": 9, "x": 3.0, "y": 9.0}]}),
+                )
+                .with_json(
+                    "offroad",
+                    json!({"at": now, "outline": PIANO_OUTLINE, "wind_run_m": 12.5,
+                           "designated_visitor": 8, "potentials": {}, "fields": fields}),
+                );
+            if wind.load(Ordering::Relaxed) {
+                room = room.with_json(
+                    "wind",
+                    json!({"speed_m_s": 3.4, "direction_deg": 271.0,
+                           "acceleration_m_s2": 0.1 * (tick % 3) as f64, "at": now}),
+                );
+            }
+            let _ = pusher.send_room(&room);
+            tick += 1;
+            std::thread::sleep(Duration::from_millis(200));
+        }
+    })
+}
+
+#[test]
+fn an_offroad_site_shows_pianos_visitors_field_and_wind_in_chromium() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let chromium = tool("CHROMIUM", "/usr/bin/chromium");
+    let chromedriver = tool("CHROMEDRIVER", "/usr/bin/chromedriver");
+    let (pull, publish) = free_ports();
+    let _trajectory = Proc::start(
+        "trajectory",
+        &trajectory_args(pull, publish, None, &["--site", "abattoirs-2014"]),
+    );
+    let web_port = free_port();
+    let _ws_bridge = bridge_on("abattoirs-2014", pull, publish, web_port);
+    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+    let (stop, wind) = (
+        Arc::new(AtomicBool::new(false)),
+        Arc::new(AtomicBool::new(true)),
+    );
+    let feeder = feed_offroad(pull, publish, stop.clone(), wind.clone());
+    wait_state(&sub, Duration::from_secs(15), |s| {
+        s.agvs.get(&21).is_some_and(|a| a.is_up) && s.room.wind.is_some()
+    })
+    .expect("the trajectory publishes the pushed pianos and room");
+
+    let browser = open_browser(&chromium, &chromedriver);
+    let session = &browser.session;
+    session
+        .goto(&format!("http://127.0.0.1:{web_port}/"))
+        .expect("open the dashboard");
+
+    // 1. The three pianos, by name, at the pushed poses, with the outline of room.offroad and their state.
+    wait_js(
+        session,
+        "const m = window.dashboard && window.dashboard.model; \
+         return m && m.connection === 'connected' && m.agvs['21'] && m.agvs['21'].is_up \
+           && document.querySelectorAll('g.piano').length === 3;",
+        Duration::from_secs(20),
+        "the page shows the pianos",
+    );
+    let pianos = wait_js(
+        session,
+        "const ps = [...document.querySelectorAll('g.piano')].map(g => ({host: +g.dataset.host, \
+           name: g.querySelector('.piano-label').textContent, x: +g.dataset.x, y: +g.dataset.y, a: +g.dataset.a, \
+           state: g.dataset.state, vertices: g.querySelector('.piano-outline').points.numberOfItems})); \
+         return ps.every(p => p.vertices === 14) && ps.find(p => p.host === 22).state === 'restrained' ? ps : null;",
+        Duration::from_secs(10),
+        "pianos drawn with their published outline and state",
+    );
+    let pianos = pianos.as_array().expect("array");
+    let names = [
+        (21, "pleyel", "ok"),
+        (22, "erard", "restrained"),
+        (23, "gaveau", "down"),
+    ];
+    for (host, name, state) in names {
+        let p = pianos
+            .iter()
+            .find(|p| p["host"] == json!(host))
+            .unwrap_or_else(|| panic!("piano {host} not drawn: {pianos:?}"));
+        assert_eq!(p["name"], json!(name), "{p}");
+        assert_eq!(p["state"], json!(state), "{p}");
+        let (_, x, y, a) = PIANO_POSES.iter().find(|t| t.0 == host).expect("pose");
+        let off = (p["x"].as_f64().unwrap_or(1e9) - x).hypot(p["y"].as_f64().unwrap_or(1e9) - y);
+        assert!(off < 1e-6, "piano {host} drawn at {p}, pushed ({x}, {y})");
+        assert!((p["a"].as_f64().unwrap_or(1e9) - a).abs() < 1e-6, "{p}");
+    }
+    // The room walls and the staircase.
+    let room = session
+        .execute(
+            "return [document.querySelector('.room-walls').points.numberOfItems, \
+                     document.querySelector('.forbidden').dataset.name];",
+            vec![],
+        )
+        .expect("room");
+    assert_eq!(room, json!([6, "staircase"]));
+
+    // 2. The visitors with their ids.
+    let visitors = wait_js(
+        session,
+        "const v = [...document.querySelectorAll('g.visitor')].map(g => g.textContent.trim()); \
+         return v.length === 3 ? v : null;",
+        Duration::from_secs(5),
+        "three visitors drawn",
+    );
+    assert_eq!(visitors, json!(["7", "8", "9"]));
+
+    // 3. The heat map: non-background pixels; another piano's field paints differently.
+    let pixels = "const c = document.getElementById('heatmap'); \
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data; \
+        let n = 0, h = 0; for (let i = 3; i < d.length; i += 4) if (d[i]) { n++; h = (h * 31 + d[i - 3] + 7 * d[i - 1]) % 1000003; } \
+        return n > 1000 ? [n, h, document.getElementById('field-min').textContent] : null;";
+    let first = wait_js(
+        session,
+        pixels,
+        Duration::from_secs(10),
+        "the heat map is painted",
+    );
+    assert!(
+        first[2].as_str().unwrap_or_default().starts_with("min -"),
+        "legend min: {first}"
+    );
+    session
+        .execute(
+            "const s = document.getElementById('field-host'); s.value = '22'; \
+             s.dispatchEvent(new Event('change')); return s.options.length;",
+            vec![],
+        )
+        .expect("select piano 22");
+    let second = wait_js(
+        session,
+        &format!(
+            "const r = (() => {{ {pixels} }})(); return r && r[1] !== {} ? r : null;",
+            first[1]
+        ),
+        Duration::from_secs(5),
+        "the selected piano's field is painted",
+    );
+    assert!(second[0].as_u64().unwrap_or(0) > 1000, "{second}");
+
+    // 4. The wind with the pushed speed; alerts for the piano not up and the piano with an anomaly.
+    let speed = wait_js(
+        session,
+        "const w = document.getElementById('wind'); \
+         return w && w.dataset.state === 'fresh' ? document.getElementById('wind-speed').textContent : null;",
+        Duration::from_secs(5),
+        "the wind is shown",
+    );
+    assert_eq!(speed, json!("3.4 m/s"));
+    for (kind, host) in [("not_up", 23), ("anomaly", 22)] {
+        wait_js(
+            session,
+            &format!("return !!document.querySelector('#alerts .alert[data-kind=\"{kind}\"][data-host=\"{host}\"]');"),
+            Duration::from_secs(5),
+            &format!("a {kind} alert for piano {host}"),
+        );
+    }
+    // The panel line of a piano.
+    let panel = session
+        .execute(
+            "const p = document.getElementById('agv-21'); \
+             return [...p.querySelectorAll('dd')].map(d => d.dataset.field + '=' + d.textContent).join('|');",
+            vec![],
+        )
+        .expect("panel");
+    let panel = panel.as_str().unwrap_or_default();
+    for needle in [
+        "wheels L / R=1.25 / 1.75 rad/s",
+        "drive v / ω=0.15 m/s / 0.33 rad/s",
+        "restraint=none",
+        "shocks=1",
+        "is up=yes",
+    ] {
+        assert!(panel.contains(needle), "`{needle}` not in {panel}");
+    }
+
+    // 5. A destination for a piano is refused with a message, nothing reaches the bus.
+    let reply = raw_command(
+        session,
+        json!({"type": "command", "host": 21, "token": TOKEN, "set": {"destination": [6.0, 5.0]}}),
+    );
+    assert_eq!(reply["type"], "error", "{reply}");
+    assert!(
+        reply["message"]
+            .as_str()
+            .unwrap_or_default()
+            .contains("makes no sense for piano 21"),
+        "{reply}"
+    );
+    let moved = wait_state(&sub, Duration::from_millis(800), |s| {
+        s.agvs[&21].destination != [0.0, 0.0]
+    });
+    assert!(moved.is_none(), "a refused destination reached the bus");
+
+    // 6. Stop for one piano from its panel: `stop` on the bus, its wheel orders zeroed, drawn red.
+    session
+        .click(&session.find("#token-button").expect("token button"))
+        .expect("open token dialog");
+    let input = session.find("#token-input").expect("token input");
+    session.send_keys(&input, TOKEN).expect("type the token");
+    session
+        .click(&session.find("#token-save").expect("save"))
+        .expect("save token");
+    let stop21 = session
+        .find("#agv-21 button[data-field='stop']")
+        .expect("stop button of piano 21");
+    wait_js(
+        session,
+        "return !document.querySelector(\"#agv-21 button[data-field='stop']\").disabled;",
+        Duration::from_secs(5),
+        "the piano's stop button is enabled with the token",
+    );
+    session.click(&stop21).expect("tap stop");
+    let stopped = wait_state(&sub, Duration::from_secs(5), |s| {
+        s.agvs[&21].stop && s.agvs[&21].wheels == Some([0.0, 0.0])
+    })
+    .expect("the piano's stop never reached the bus");
+    assert!(!stopped.agvs[&22].stop && !stopped.agvs[&23].stop);
+    wait_js(
+        session,
+        "return document.querySelector('g.piano[data-host=\"21\"]').dataset.state === 'stop' \
+           && window.dashboard.model.held.includes(21);",
+        Duration::from_secs(5),
+        "the stopped piano is drawn red and its stop held",
+    );
+    save_screenshot(session, "dashboard-offroad.png");
+
+    // 7. The wind stops updating: stale on the page's clock after 5 s, with an alert.
+    wind.store(false, Ordering::Relaxed);
+    wait_js(
+        session,
+        "return document.getElementById('wind').dataset.state === 'stale' \
+           && !!document.querySelector('#alerts .alert[data-kind=\"wind_stale\"]');",
+        Duration::from_secs(10),
+        "the wind goes stale with an alert",
+    );
+    let shot = save_screenshot(session, "dashboard-offroad-stale-wind.png");
+    assert!(std::fs::metadata(&shot).map(|m| m.len()).unwrap_or(0) > 10_000);
+    stop.store(true, Ordering::Relaxed);
+    let _ = feeder.join();
     let _ = session.quit();
 }

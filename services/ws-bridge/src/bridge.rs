@@ -19,6 +19,7 @@ use transhumus_proto::wire::{HostId, Patch, Snapshot, Timestamp};
 
 use crate::command::{parse_command, request_id, Command, Token};
 use crate::history::{Decimation, History};
+use crate::offroad;
 
 /// Default state rate to browsers, Hz.
 pub const DEFAULT_RATE: f64 = 10.0;
@@ -81,7 +82,14 @@ struct Inner {
     adopted: bool,
     /// Per host: the last `last_seen_agv` seen and when (bridge clock) it changed.
     seen: BTreeMap<HostId, (Timestamp, Instant)>,
+    /// The last `room.offroad.fields` seen and its version (bumped at each change), so a page gets
+    /// the heat maps only when they changed rather than at every state.
+    fields: (u64, Option<Value>),
 }
+
+/// Which version of `room.offroad.fields` a page has already received (one per websocket session).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FieldsSent(Option<u64>);
 
 /// The shared state of one bridge.
 #[derive(Debug)]
@@ -112,6 +120,7 @@ impl Bridge {
                 held: BTreeSet::new(),
                 adopted: false,
                 seen: BTreeMap::new(),
+                fields: (0, None),
             }),
             config,
             site_message,
@@ -160,6 +169,15 @@ impl Bridge {
             }
             inner.held.extend(stopped);
         }
+        let fields = snapshot
+            .room
+            .extra
+            .get("offroad")
+            .and_then(|o| o.get("fields"));
+        if fields != inner.fields.1.as_ref() {
+            let version = inner.fields.0 + 1;
+            inner.fields = (version, fields.cloned());
+        }
         inner.latest = Some(snapshot);
         inner.received = Some(now);
     }
@@ -184,8 +202,19 @@ impl Bridge {
         self.lock().history.message()
     }
 
-    /// The `{"type":"state"}` message at `now`.
+    /// The `{"type":"state"}` message at `now`, complete (`room.offroad.fields` included).
     pub fn state_message(&self, now: Instant, wall: f64) -> Value {
+        self.state_message_for(now, wall, None)
+    }
+
+    /// The `{"type":"state"}` message at `now` for a page that already holds the heat maps `sent`:
+    /// `room.offroad.fields` is left out unless they changed since (then `sent` is updated).
+    /// `room.offroad.fields_version` always says which version is current.
+    pub fn session_state_message(&self, now: Instant, wall: f64, sent: &mut FieldsSent) -> Value {
+        self.state_message_for(now, wall, Some(sent))
+    }
+
+    fn state_message_for(&self, now: Instant, wall: f64, sent: Option<&mut FieldsSent>) -> Value {
         let inner = self.lock();
         let mut agvs = serde_json::Map::new();
         if let Some(snapshot) = &inner.latest {
@@ -200,7 +229,7 @@ impl Bridge {
                 agvs.insert(host.to_string(), Value::Object(object));
             }
         }
-        json!({
+        let mut message = json!({
             "type": "state",
             "time": wall,
             "age": inner.received.map(|t| now.duration_since(t).as_secs_f64()),
@@ -208,7 +237,25 @@ impl Bridge {
             "trajectory": inner.latest.as_ref().map(|s| s.trajectory.clone()),
             "held": inner.held.iter().collect::<Vec<_>>(),
             "agvs": agvs,
-        })
+        });
+        // The room (wind, visitors, the planner's view) only once something was pushed to it, so the
+        // state of a tree site is unchanged.
+        if let Some(snapshot) = inner.latest.as_ref().filter(|s| !s.room.is_empty()) {
+            let mut room = snapshot.room.to_json();
+            if let Some(Value::Object(view)) = room.get_mut("offroad") {
+                let version = inner.fields.0;
+                view.insert("fields_version".into(), json!(version));
+                if let Some(sent) = sent {
+                    if sent.0 == Some(version) {
+                        view.remove("fields");
+                    } else {
+                        *sent = FieldsSent(Some(version));
+                    }
+                }
+            }
+            message["room"] = Value::Object(room);
+        }
+        message
     }
 
     /// Handles one browser message from `peer`: the reply to send back to that browser.
@@ -312,6 +359,16 @@ fn site_message(config: &BridgeConfig) -> Value {
             })
             .collect();
         object.insert("agvs".into(), Value::Array(agvs));
+        // The raw [offroad] table becomes what the page draws (room, forbidden areas, pianos).
+        if let Some(table) = offroad::table_of(site) {
+            let view = offroad::site_view(&table).unwrap_or_else(|e| {
+                warn!("the site's [offroad] table cannot be drawn: {e}");
+                json!({"error": e.to_string(), "room": [], "forbidden": [], "pianos": [],
+                       "outline": offroad::FALLBACK_OUTLINE, "north_deg": offroad::DEFAULT_NORTH_DEG,
+                       "table": table})
+            });
+            object.insert("offroad".into(), view);
+        }
         object.insert(
             "dashboard".into(),
             json!({
@@ -450,5 +507,92 @@ mod tests {
             b.history_message()["agvs"]["2"].as_array().map(Vec::len),
             Some(1)
         );
+    }
+
+    #[test]
+    fn an_offroad_site_sends_its_room_and_pianos_and_the_room_state() {
+        let (tx, rx) = mpsc::channel();
+        let site = Site::load("abattoirs-2014").expect("site");
+        let b = Bridge::new(BridgeConfig::new(site, Token::new("t")), tx);
+        let m = b.site_message();
+        assert_eq!(m["agvs"], json!([]));
+        assert_eq!(m["offroad"]["room"].as_array().map(Vec::len), Some(6));
+        assert_eq!(m["offroad"]["forbidden"][0]["name"], "staircase");
+        assert_eq!(m["offroad"]["pianos"][2]["name"], "gaveau");
+        // A tree site has no offroad key and its state no room.
+        let (venice, _rx) = bridge();
+        assert!(venice.site_message().get("offroad").is_none());
+        venice.observe(snapshot(&[(2, false)]), Instant::now(), 1.0);
+        assert!(venice
+            .state_message(Instant::now(), 1.0)
+            .get("room")
+            .is_none());
+
+        let t0 = Instant::now();
+        let mut s = snapshot(&[(21, false), (22, true)]);
+        let fields = json!({"21": {"x0": 0.0, "y0": 0.0, "step": 1.0, "nx": 2, "ny": 1, "values": [1.0, null], "min": 1.0, "max": 1.0}});
+        s.room
+            .apply(
+                json!({"offroad": {"at": "2014-06-01 10:00:00.000000", "fields": fields.clone()},
+                       "visitors": {"at": "2014-06-01 10:00:00.000000", "points": [{"id": 1, "x": 2.0, "y": 3.0}]}})
+                .as_object()
+                .expect("object"),
+            )
+            .expect("room patch");
+        b.observe(s.clone(), t0, 5.0);
+        assert_eq!(b.held(), vec![22], "piano stops on the bus are held too");
+        let full = b.state_message(t0, 5.0);
+        assert_eq!(full["room"]["offroad"]["fields"], fields);
+        assert_eq!(full["room"]["visitors"]["points"][0]["id"], 1);
+        let mut sent = FieldsSent::default();
+        let first = b.session_state_message(t0, 5.0, &mut sent);
+        assert_eq!(first["room"]["offroad"]["fields"], fields);
+        let version = first["room"]["offroad"]["fields_version"].clone();
+        // The same fields again: left out, the rest of the room still there.
+        b.observe(s.clone(), t0, 5.1);
+        let second = b.session_state_message(t0, 5.1, &mut sent);
+        assert!(
+            second["room"]["offroad"].get("fields").is_none(),
+            "{second}"
+        );
+        assert_eq!(second["room"]["offroad"]["fields_version"], version);
+        assert_eq!(
+            second["room"]["offroad"]["at"],
+            "2014-06-01 10:00:00.000000"
+        );
+        // New fields: sent once more, with a new version.
+        let mut changed = s.clone();
+        changed
+            .room
+            .apply(
+                json!({"offroad": {"fields": {"21": {"values": [2.0]}}}})
+                    .as_object()
+                    .expect("o"),
+            )
+            .expect("patch");
+        b.observe(changed, t0, 5.2);
+        let third = b.session_state_message(t0, 5.2, &mut sent);
+        assert_eq!(
+            third["room"]["offroad"]["fields"]["21"]["values"],
+            json!([2.0])
+        );
+        assert_ne!(third["room"]["offroad"]["fields_version"], version);
+        // Pianos are commanded like trees (stop), and stop_all reaches them.
+        let reply = b.handle(r#"{"type":"stop_all","token":"t"}"#, "test");
+        assert_eq!(reply["type"], "ack");
+        assert_eq!(b.held(), vec![21, 22, 23]);
+        assert_eq!(rx.try_iter().count(), 3);
+        let reply = b.handle(
+            r#"{"type":"command","host":21,"token":"t","set":{"destination":[5,4]}}"#,
+            "test",
+        );
+        assert_eq!(reply["type"], "error");
+        assert!(
+            reply["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("piano 21")),
+            "{reply}"
+        );
+        assert!(rx.try_recv().is_err());
     }
 }

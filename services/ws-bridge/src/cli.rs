@@ -26,7 +26,7 @@ pub struct Cli {
     /// Bus endpoints and log format.
     #[command(flatten)]
     pub bus: CommonArgs,
-    /// Site shown and used to check destinations: a built-in name (venice-2015, mona-2017, lemon-demo) or a TOML file.
+    /// Site shown and used to check destinations: a built-in name (venice-2015, mona-2017, lemon-demo, abattoirs-2014) or a TOML file.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]
     pub site: String,
     /// Address the dashboard listens on (HTTP and websocket).

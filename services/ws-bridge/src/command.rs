@@ -9,6 +9,8 @@ use transhumus_proto::geometry::pt;
 use transhumus_proto::site::Site;
 use transhumus_proto::wire::{preview, HostId, Patch};
 
+use crate::offroad::{is_piano, piano_name};
+
 /// The boolean fields an operator may set (the trajectory's operator fields, thesis D.5.1).
 pub const OPERATOR_BOOLS: &[&str] = &[
     "stop",
@@ -71,9 +73,9 @@ pub enum Command {
         /// Only operator fields, typed and in range.
         patch: Patch,
     },
-    /// Stop every AGV of the site (and hold the stop).
+    /// Stop every AGV and piano of the site (and hold the stop).
     StopAll,
-    /// Release every held stop and set `stop=false` on every AGV.
+    /// Release every held stop and set `stop=false` on every AGV and piano.
     ResumeAll,
 }
 
@@ -83,12 +85,12 @@ impl Command {
         match self {
             Command::Set { host, patch } => vec![(*host, patch.clone())],
             Command::StopAll => site
-                .hosts()
+                .all_hosts()
                 .into_iter()
                 .map(|h| (h, Patch::new().with("stop", true)))
                 .collect(),
             Command::ResumeAll => site
-                .hosts()
+                .all_hosts()
                 .into_iter()
                 .map(|h| (h, Patch::new().with("stop", false)))
                 .collect(),
@@ -126,13 +128,31 @@ pub enum Refusal {
     /// `host` missing or not a non-negative integer.
     #[error("`host` must be the integer id of an AGV, got {0}")]
     BadHost(String),
-    /// `host` is not an AGV of this site.
+    /// `host` is not an AGV (nor a piano) of this site.
     #[error("unknown host {host} (this site has {known:?})")]
     UnknownHost {
         /// The id asked for.
         host: u64,
-        /// The site's hosts.
+        /// The site's hosts (trees and pianos).
         known: Vec<HostId>,
+    },
+    /// A destination for a piano: pianos climb offroad's potential field, they have no goals.
+    #[error("a destination makes no sense for piano {host} ({name}): pianos follow offroad's potential field, not goals; only `stop` may be set on a piano")]
+    PianoDestination {
+        /// The piano.
+        host: HostId,
+        /// Its name in the site file.
+        name: String,
+    },
+    /// A tree-only operator field (boost, smoothing, reversal, back out) for a piano.
+    #[error("field `{field}` is for trees, not for piano {host} ({name}): only `stop` may be set on a piano")]
+    NotForPianos {
+        /// The piano.
+        host: HostId,
+        /// Its name in the site file.
+        name: String,
+        /// The field.
+        field: String,
     },
     /// `set` missing, not an object, or empty.
     #[error("`set` must be a non-empty object of operator fields, got {0}")]
@@ -234,13 +254,11 @@ fn check_host(object: &Map<String, Value>, site: &Site) -> Result<HostId, Refusa
     let host = value
         .as_u64()
         .ok_or_else(|| Refusal::BadHost(preview(value)))?;
+    let known = site.all_hosts();
     HostId::try_from(host)
         .ok()
-        .filter(|h| site.agv(*h).is_some())
-        .ok_or_else(|| Refusal::UnknownHost {
-            host,
-            known: site.hosts(),
-        })
+        .filter(|h| known.contains(h))
+        .ok_or(Refusal::UnknownHost { host, known })
 }
 
 fn check_set(object: &Map<String, Value>, site: &Site, host: HostId) -> Result<Patch, Refusal> {
@@ -249,8 +267,27 @@ fn check_set(object: &Map<String, Value>, site: &Site, host: HostId) -> Result<P
         Some(other) => return Err(Refusal::BadSet(preview(other))),
         None => return Err(Refusal::BadSet("(missing)".into())),
     };
+    let piano = is_piano(site, host);
+    let piano_refusal = |field: &str| {
+        let name = piano_name(site, host).unwrap_or_default();
+        if field == DESTINATION {
+            Refusal::PianoDestination { host, name }
+        } else {
+            Refusal::NotForPianos {
+                host,
+                name,
+                field: field.to_owned(),
+            }
+        }
+    };
     let mut patch = Patch::new();
     for (field, value) in set {
+        if piano
+            && field != "stop"
+            && (field == DESTINATION || OPERATOR_BOOLS.contains(&field.as_str()))
+        {
+            return Err(piano_refusal(field));
+        }
         if OPERATOR_BOOLS.contains(&field.as_str()) {
             let flag = value.as_bool().ok_or_else(|| Refusal::WrongType {
                 field: field.clone(),
@@ -289,7 +326,7 @@ fn check_destination(value: &Value, site: &Site, host: HostId) -> Result<[f64; 2
     let Some(agv) = site.agv(host) else {
         return Err(Refusal::UnknownHost {
             host: u64::from(host),
-            known: site.hosts(),
+            known: site.all_hosts(),
         });
     };
     let zone = site.zone_of(agv);
@@ -475,6 +512,59 @@ mod tests {
         assert!(stops.iter().all(|(_, p)| p.0["stop"] == json!(true)));
         let resumes = Command::ResumeAll.patches(&site);
         assert!(resumes.iter().all(|(_, p)| p.0["stop"] == json!(false)));
+    }
+
+    #[test]
+    fn pianos_take_stop_only_and_refuse_destinations_clearly() {
+        let site = Site::load("abattoirs-2014").expect("abattoirs");
+        let parse = |v: Value| parse_command(&v.to_string(), &site, Some(&token()));
+        for host in [21, 22, 23] {
+            let cmd = parse(
+                json!({"type": "command", "host": host, "token": "s3cret", "set": {"stop": true}}),
+            )
+            .expect("stop a piano");
+            assert_eq!(
+                cmd,
+                Command::Set {
+                    host,
+                    patch: Patch::new().with("stop", true)
+                }
+            );
+        }
+        let err = parse(json!({"type": "command", "host": 21, "token": "s3cret",
+            "set": {"destination": [5.0, 4.0]}}))
+        .expect_err("destination for a piano");
+        assert!(
+            matches!(err, Refusal::PianoDestination { host: 21, .. }),
+            "{err}"
+        );
+        let text = err.to_string();
+        assert!(
+            text.contains("piano 21 (pleyel)") && text.contains("destination"),
+            "{text}"
+        );
+        // Even with a stop beside it: all or nothing.
+        let err = parse(json!({"type": "command", "host": 22, "token": "s3cret",
+            "set": {"stop": true, "boost": true}}))
+        .expect_err("boost for a piano");
+        assert!(err.to_string().contains("`boost` is for trees"), "{err}");
+        let err = parse(json!({"type": "command", "host": 22, "token": "s3cret",
+            "set": {"wheels": [1.0, 1.0]}}))
+        .expect_err("wheels are offroad's");
+        assert!(err.to_string().contains("not an operator field"), "{err}");
+        let err =
+            parse(json!({"type": "command", "host": 2, "token": "s3cret", "set": {"stop": true}}))
+                .expect_err("no tree here");
+        assert!(err.to_string().contains("[21, 22, 23]"), "{err}");
+        let stops = Command::StopAll.patches(&site);
+        assert_eq!(
+            stops.iter().map(|(h, _)| *h).collect::<Vec<_>>(),
+            vec![21, 22, 23]
+        );
+        assert!(Command::ResumeAll
+            .patches(&site)
+            .iter()
+            .all(|(_, p)| p.0["stop"] == json!(false)));
     }
 
     #[test]

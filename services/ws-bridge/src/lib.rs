@@ -9,6 +9,7 @@
 //! # Layout
 //! - [`command`]: the browser's commands, parsed and checked (operator fields, zones, token).
 //! - [`history`]: the bounded, decimated recent traces and probe values per AGV.
+//! - [`offroad`]: the `[offroad]` table of a piano site as the page draws it.
 //! - [`bridge`]: the shared state (newest snapshot, history, held stops) and the messages to pages.
 //! - [`server`]: the axum router (static files, `/ws`, `/api/*`, `/healthz`) and `serve`.
 //! - [`busio`]: the blocking subscriber and pusher threads (with the fail-safe stop re-push).
@@ -20,6 +21,7 @@ pub mod busio;
 pub mod cli;
 pub mod command;
 pub mod history;
+pub mod offroad;
 pub mod server;
 pub mod webdriver;
 

@@ -18,7 +18,7 @@ use serde_json::{json, Value};
 use tracing::{debug, info, info_span, Instrument};
 use transhumus_bus::Shutdown;
 
-use crate::bridge::{wall_seconds, Bridge};
+use crate::bridge::{wall_seconds, Bridge, FieldsSent};
 use crate::command::MAX_COMMAND_BYTES;
 
 /// The files of `web/`, compiled into the binary so an installed bridge needs nothing beside it.
@@ -47,6 +47,11 @@ pub const WEB_FILES: &[(&str, &str, &str)] = &[
         "chart.js",
         "text/javascript; charset=utf-8",
         include_str!("../../../web/chart.js"),
+    ),
+    (
+        "offroad.js",
+        "text/javascript; charset=utf-8",
+        include_str!("../../../web/offroad.js"),
     ),
 ];
 
@@ -185,6 +190,8 @@ async fn session(mut socket: WebSocket, app: App, peer: String) {
     {
         return;
     }
+    // The heat maps of `room.offroad.fields` are large: this page gets them only when they change.
+    let mut fields_sent = FieldsSent::default();
     let mut tick = tokio::time::interval(bridge.config().period());
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     loop {
@@ -194,7 +201,8 @@ async fn session(mut socket: WebSocket, app: App, peer: String) {
                     let _ = socket.send(Message::Close(None)).await;
                     break;
                 }
-                if !send(&mut socket, &bridge.state_message(Instant::now(), wall_seconds())).await {
+                let state = bridge.session_state_message(Instant::now(), wall_seconds(), &mut fields_sent);
+                if !send(&mut socket, &state).await {
                     break;
                 }
             }
