@@ -2,8 +2,8 @@
 //! differential-drive robots of class (2, 0), rolling up the slopes of a potential field made by
 //! the wind, the walls, the forbidden staircase, the other pianos and sometimes a visitor.
 //!
-//! This crate is a pure library plus a simulator binary (`offroad-sim`); it does not join the bus
-//! yet (see the README). Nothing here reads the clock, owns a socket or lets a random generator
+//! This crate is a pure library plus a virtual-time simulator binary (`offroad-sim`); the bus
+//! service `offroad` (crate `transhumus-offroad-service`) drives the pianos with it. Nothing here reads the clock, owns a socket or lets a random generator
 //! decide behaviour: the same wind record gives the same motion.
 //!
 //! # Layout

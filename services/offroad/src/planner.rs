@@ -46,6 +46,60 @@ pub enum Restraint {
     OperatorStop,
 }
 
+impl Restraint {
+    /// The name on the bus (the `restraint` field): `none`, `speed_bound`, `clearance`, `blocked`,
+    /// `stale_pose`, `operator_stop`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Restraint::None => "none",
+            Restraint::SpeedBound => "speed_bound",
+            Restraint::Clearance => "clearance",
+            Restraint::Blocked => "blocked",
+            Restraint::StalePose => "stale_pose",
+            Restraint::OperatorStop => "operator_stop",
+        }
+    }
+}
+
+/// What a potential stands for (the dashboard's legend; eq. B-2 does not care).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PotentialKind {
+    /// The room's walls.
+    Wall,
+    /// A forbidden area (the staircase).
+    Forbidden,
+    /// The wind's target.
+    Wind,
+    /// Another piano.
+    Piano,
+    /// The designated visitor.
+    Visitor,
+}
+
+impl PotentialKind {
+    /// The name on the bus: `wall`, `forbidden`, `wind`, `piano`, `visitor`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PotentialKind::Wall => "wall",
+            PotentialKind::Forbidden => "forbidden",
+            PotentialKind::Wind => "wind",
+            PotentialKind::Piano => "piano",
+            PotentialKind::Visitor => "visitor",
+        }
+    }
+}
+
+/// A potential with what it stands for, for views.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelledPotential {
+    /// What it stands for.
+    pub kind: PotentialKind,
+    /// The forbidden area's or the other piano's name, the visitor's id; `None` for walls and wind.
+    pub name: Option<String>,
+    /// The potential itself.
+    pub potential: Potential,
+}
+
 /// The planner's order for one piano.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PianoOrder {
@@ -211,26 +265,60 @@ impl Planner {
         })
     }
 
+    /// The id of the visitor a gust designated, while the designation lasts.
+    pub fn designated_visitor(&self) -> Option<u32> {
+        self.designation.map(|d| d.visitor_id)
+    }
+
     /// The potentials piano `index` sees (eq. B-2's P_i), for eq. B-3 and for the dashboard.
     pub fn potentials_for(&self, index: usize, input: &PlannerInput<'_>) -> Vec<Potential> {
+        self.labelled_potentials_for(index, input)
+            .into_iter()
+            .map(|labelled| labelled.potential)
+            .collect()
+    }
+
+    /// [`Planner::potentials_for`] with what each potential stands for (same order).
+    pub fn labelled_potentials_for(
+        &self,
+        index: usize,
+        input: &PlannerInput<'_>,
+    ) -> Vec<LabelledPotential> {
         let behaviour = &self.site.behaviour;
-        let mut potentials = vec![Potential {
-            shape: SourceShape::Boundary(self.room.clone()),
-            strength: behaviour.wall_strength,
-            polarity: Polarity::Repulsive,
-        }];
-        for area in &self.forbidden {
-            potentials.push(Potential {
-                shape: SourceShape::Area(area.clone()),
-                strength: behaviour.forbidden_strength,
+        let label = |kind, name: Option<String>, potential| LabelledPotential {
+            kind,
+            name,
+            potential,
+        };
+        let mut potentials = vec![label(
+            PotentialKind::Wall,
+            None,
+            Potential {
+                shape: SourceShape::Boundary(self.room.clone()),
+                strength: behaviour.wall_strength,
                 polarity: Polarity::Repulsive,
-            });
+            },
+        )];
+        for (area, site_area) in self.forbidden.iter().zip(&self.site.forbidden) {
+            potentials.push(label(
+                PotentialKind::Forbidden,
+                Some(site_area.name.clone()),
+                Potential {
+                    shape: SourceShape::Area(area.clone()),
+                    strength: behaviour.forbidden_strength,
+                    polarity: Polarity::Repulsive,
+                },
+            ));
         }
-        potentials.push(Potential {
-            shape: SourceShape::Point(self.wind_target(index, &input.wind)),
-            strength: behaviour.wind_strength_per_m_s * input.wind.speed,
-            polarity: Polarity::Attractive,
-        });
+        potentials.push(label(
+            PotentialKind::Wind,
+            None,
+            Potential {
+                shape: SourceShape::Point(self.wind_target(index, &input.wind)),
+                strength: behaviour.wind_strength_per_m_s * input.wind.speed,
+                polarity: Polarity::Attractive,
+            },
+        ));
         for (other, observation) in input.pianos.iter().enumerate() {
             if other == index {
                 continue;
@@ -245,11 +333,15 @@ impl Planner {
             } else {
                 (behaviour.piano_strength, self.pair_polarity(index, other))
             };
-            potentials.push(Potential {
-                shape: SourceShape::Area(self.footprint.outline(&observation.pose).ring),
-                strength,
-                polarity,
-            });
+            potentials.push(label(
+                PotentialKind::Piano,
+                self.site.pianos.get(other).map(|p| p.name.clone()),
+                Potential {
+                    shape: SourceShape::Area(self.footprint.outline(&observation.pose).ring),
+                    strength,
+                    polarity,
+                },
+            ));
         }
         if let Some(designation) = self.designation {
             if let Some(visitor) = input
@@ -257,11 +349,15 @@ impl Planner {
                 .iter()
                 .find(|v| v.id == designation.visitor_id)
             {
-                potentials.push(Potential {
-                    shape: SourceShape::Point(visitor.position),
-                    strength: behaviour.visitor_strength,
-                    polarity: designation.polarity,
-                });
+                potentials.push(label(
+                    PotentialKind::Visitor,
+                    Some(visitor.id.to_string()),
+                    Potential {
+                        shape: SourceShape::Point(visitor.position),
+                        strength: behaviour.visitor_strength,
+                        polarity: designation.polarity,
+                    },
+                ));
             }
         }
         potentials
@@ -612,6 +708,24 @@ mod tests {
         planner.step(&gust);
         let potentials = planner.potentials_for(0, &gust);
         let designated = potentials.last().expect("some potentials");
+        assert_eq!(planner.designated_visitor(), Some(2));
+        let labelled = planner.labelled_potentials_for(0, &gust);
+        assert_eq!(
+            labelled
+                .iter()
+                .map(|l| l.potential.clone())
+                .collect::<Vec<_>>(),
+            potentials
+        );
+        let kinds: Vec<&str> = labelled.iter().map(|l| l.kind.as_str()).collect();
+        assert_eq!(
+            kinds,
+            ["wall", "forbidden", "wind", "piano", "piano", "visitor"]
+        );
+        assert_eq!(labelled[1].name.as_deref(), Some("staircase"));
+        assert_eq!(labelled[3].name.as_deref(), Some("erard"));
+        assert_eq!(labelled[5].name.as_deref(), Some("2"));
+        assert_eq!(Restraint::StalePose.as_str(), "stale_pose");
         assert_eq!(designated.shape, SourceShape::Point(visitors[1].position));
         assert_eq!(
             designated.polarity,
