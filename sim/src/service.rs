@@ -1,8 +1,10 @@
 //! The `sim` service: subscribe to the trajectory, step the simulator every wall period, push what the
-//! AGVs and the localisation system would report.
+//! AGVs and the localisation system would report (and, on an offroad site, the pianos and the
+//! cameras).
 //!
 //! This module owns the sockets and reads the clock; everything it decides with is in the pure
-//! [`Inbox`], [`crate::Simulator`] and [`crate::Watchdog`].
+//! [`Inbox`], [`PianoInbox`], [`crate::Simulator`], [`crate::Watchdog`], [`crate::PianoWorld`] and
+//! [`crate::VisitorWalk`].
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
@@ -10,8 +12,10 @@ use std::time::{Duration, Instant};
 use transhumus_bus::{Bus, BusError, Shutdown};
 use transhumus_proto::{HostId, Snapshot, Timestamp};
 
+use crate::pianos::{PianoEvent, PianoOrders, PianoWorld};
 use crate::platform::{AgvCommand, AgvStatus};
 use crate::simulator::{Simulator, TimeScale};
+use crate::visitors::VisitorWalk;
 use crate::watchdog::{Watchdog, ORDER_TIMEOUT};
 
 /// Default wall-clock period of the loop (the trajectory's own period).
@@ -25,6 +29,20 @@ const MAX_LAG_PERIODS: u32 = 5;
 
 /// Minimum time between two warnings of the same kind.
 const WARN_EVERY: Duration = Duration::from_secs(10);
+
+/// Wall-clock time between two pushes of the visitors (the cameras' rate), whatever `--period` is.
+pub const VISITORS_PERIOD: Duration = Duration::from_millis(100);
+
+/// What one `sim` process simulates.
+#[derive(Debug, Clone)]
+pub struct Sims {
+    /// The trees (AGVs), if the site has any among the hosts asked for.
+    pub trees: Option<Simulator>,
+    /// The offroad pianos, if the site has an `[offroad]` table and pianos among the hosts asked for.
+    pub pianos: Option<PianoWorld>,
+    /// The offroad room's visitors, unless `--visitors 0`.
+    pub visitors: Option<VisitorWalk>,
+}
 
 /// How the service runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -80,29 +98,84 @@ impl Inbox {
     }
 }
 
+/// The latest orders each simulated piano found in the published state. Pure.
+#[derive(Debug, Clone, Default)]
+pub struct PianoInbox {
+    latest: BTreeMap<HostId, PianoOrders>,
+}
+
+impl PianoInbox {
+    /// An inbox for the pianos `hosts`, none of which has orders yet.
+    pub fn new(hosts: impl IntoIterator<Item = HostId>) -> PianoInbox {
+        PianoInbox {
+            latest: hosts
+                .into_iter()
+                .map(|h| (h, PianoOrders::none()))
+                .collect(),
+        }
+    }
+
+    /// Takes the orders of the simulated pianos from a published state; pianos the snapshot does not
+    /// mention keep their previous orders (whose `orders_at` then stops changing).
+    pub fn receive(&mut self, snapshot: &Snapshot) {
+        for (host, orders) in &mut self.latest {
+            if let Some(state) = snapshot.agvs.get(host) {
+                *orders = PianoOrders::from_state(state);
+            }
+        }
+    }
+
+    /// The latest orders, by piano.
+    pub fn orders(&self) -> &BTreeMap<HostId, PianoOrders> {
+        &self.latest
+    }
+}
+
 /// Runs the simulation until `shutdown` is requested. Never blocks on the bus.
 ///
 /// Each tick steps the simulator by the wall time since the previous tick times `config.speed` (capped
-/// at a few periods), then pushes one patch per host. Fails only when a socket cannot be created.
-pub fn run(
-    config: &Config,
-    mut sim: Simulator,
-    bus: &Bus,
-    shutdown: &Shutdown,
-) -> Result<(), BusError> {
+/// at a few periods), then pushes one patch per host (trees and pianos). The visitors are pushed every
+/// [`VISITORS_PERIOD`]. Fails only when a socket cannot be created.
+pub fn run(config: &Config, sims: Sims, bus: &Bus, shutdown: &Shutdown) -> Result<(), BusError> {
+    let Sims {
+        trees: mut sim,
+        mut pianos,
+        visitors,
+    } = sims;
     let subscriber = bus.subscriber()?;
     let pusher = bus.pusher()?;
-    let mut inbox = Inbox::new(sim.hosts(), ORDER_TIMEOUT);
+    let mut inbox = Inbox::new(sim.iter().flat_map(|s| s.hosts()), ORDER_TIMEOUT);
+    let mut piano_inbox = PianoInbox::new(pianos.iter().flat_map(|w| w.hosts()));
     let mut statuses: BTreeMap<HostId, AgvStatus> = BTreeMap::new();
+    let mut piano_statuses: BTreeMap<HostId, String> = BTreeMap::new();
     let mut warned: Option<Instant> = None;
     let max_lag = config.period * MAX_LAG_PERIODS;
     let mut last_tick = Instant::now();
     let mut next_tick = last_tick;
+    let mut next_visitors = last_tick;
+    // Simulated seconds since start (the visitors walk on it).
+    let mut sim_s = 0.0;
     while !shutdown.requested() {
         let now = Instant::now();
+        if let Some(walk) = &visitors {
+            if now >= next_visitors {
+                let since_tick = now.saturating_duration_since(last_tick).min(max_lag);
+                let at_s = sim_s + since_tick.as_secs_f64() * config.speed.factor();
+                if let Err(e) = pusher.send_room(&walk.patch(at_s, Timestamp::now_local())) {
+                    warn_every(&mut warned, || tracing::warn!("visitors not pushed: {e}"));
+                }
+                next_visitors += VISITORS_PERIOD;
+                if next_visitors <= now {
+                    next_visitors = now + VISITORS_PERIOD;
+                }
+            }
+        }
         if now < next_tick {
             match subscriber.recv((next_tick - now).min(POLL)) {
-                Ok(Some(snapshot)) => inbox.receive(&snapshot, Instant::now()),
+                Ok(Some(snapshot)) => {
+                    inbox.receive(&snapshot, Instant::now());
+                    piano_inbox.receive(&snapshot);
+                }
                 Ok(None) => {}
                 // A stop signal interrupts the poll (EINTR): not worth a warning.
                 Err(_) if shutdown.requested() => {}
@@ -120,25 +193,57 @@ pub fn run(
         if next_tick <= now {
             next_tick = now + config.period;
         }
-        sim.step(
-            &inbox.commands(now),
-            elapsed.as_secs_f64() * config.speed.factor(),
-        );
-        let stamp = Timestamp::now_local();
-        for reading in sim.readings() {
-            let host = reading.host;
-            if statuses.insert(host, reading.status) != Some(reading.status) {
-                tracing::info!(host, status = reading.status.as_str(), "status changed");
+        let dt = elapsed.as_secs_f64() * config.speed.factor();
+        sim_s += dt;
+        if let Some(sim) = &mut sim {
+            sim.step(&inbox.commands(now), dt);
+            let stamp = Timestamp::now_local();
+            for reading in sim.readings() {
+                let host = reading.host;
+                if statuses.insert(host, reading.status) != Some(reading.status) {
+                    tracing::info!(host, status = reading.status.as_str(), "status changed");
+                }
+                if let Err(e) = pusher.send(host, &reading.to_patch(stamp)) {
+                    warn_every(&mut warned, || {
+                        tracing::warn!(host, "patch not pushed: {e}")
+                    });
+                }
             }
-            if let Err(e) = pusher.send(host, &reading.to_patch(stamp)) {
-                warn_every(&mut warned, || {
-                    tracing::warn!(host, "patch not pushed: {e}")
-                });
+        }
+        if let Some(world) = &mut pianos {
+            for event in world.step(dt, piano_inbox.orders(), now) {
+                log_event(&event);
+            }
+            let stamp = Timestamp::now_local();
+            for reading in world.readings() {
+                let host = reading.host;
+                let status = reading.status.text();
+                if piano_statuses.get(&host) != Some(&status) {
+                    tracing::info!(host, piano = reading.name, status, "piano status changed");
+                    piano_statuses.insert(host, status);
+                }
+                if let Err(e) = pusher.send(host, &reading.to_patch(stamp)) {
+                    warn_every(&mut warned, || {
+                        tracing::warn!(host, "piano patch not pushed: {e}")
+                    });
+                }
             }
         }
     }
     tracing::info!(dropped = pusher.dropped(), "stopping");
     Ok(())
+}
+
+fn log_event(event: &PianoEvent) {
+    match event {
+        PianoEvent::WallShock { host } => tracing::info!(host, "shock: piano against a wall"),
+        PianoEvent::PianoShock { a, b } => tracing::info!(a, b, "shock: two pianos in contact"),
+        PianoEvent::Fell { host, area } => tracing::error!(
+            host,
+            area,
+            "piano fell into a forbidden area: the planner let it in (must never happen); it stays stopped"
+        ),
+    }
 }
 
 fn warn_every(last: &mut Option<Instant>, log: impl FnOnce()) {
@@ -165,6 +270,7 @@ mod tests {
         let mut snapshot = Snapshot {
             trajectory: "test".into(),
             agvs: BTreeMap::from([(2, state), (9, AgvState::new(9))]),
+            room: Default::default(),
         };
         inbox.receive(&snapshot, t0);
         let c = inbox.commands(t0 + Duration::from_millis(500));
@@ -177,5 +283,30 @@ mod tests {
         inbox.receive(&snapshot, t0 + Duration::from_millis(900));
         let c = inbox.commands(t0 + Duration::from_millis(1500));
         assert!(c[&2].stale && c[&2].vt == [5.0; 3]);
+    }
+
+    #[test]
+    fn piano_inbox_keeps_the_latest_orders_of_its_pianos() {
+        let mut inbox = PianoInbox::new([21, 22]);
+        assert!(inbox.orders().values().all(|o| *o == PianoOrders::none()));
+        let mut state = AgvState::new(21);
+        state.wheels = Some([1.0, 2.0]);
+        state.stop = true;
+        state.orders_at = Timestamp::parse("2014-06-01 10:00:00.1");
+        let mut snapshot = Snapshot {
+            trajectory: "test".into(),
+            agvs: BTreeMap::from([(21, state), (2, AgvState::new(2))]),
+            ..Snapshot::default()
+        };
+        inbox.receive(&snapshot);
+        let orders = inbox.orders();
+        assert_eq!(orders.len(), 2, "host 2 is not a simulated piano");
+        let o = orders[&21];
+        assert!(o.stop && o.orders_at.is_some());
+        assert_eq!(o.wheels.map(|w| (w.left, w.right)), Some((1.0, 2.0)));
+        assert_eq!(orders[&22], PianoOrders::none());
+        snapshot.agvs.remove(&21);
+        inbox.receive(&snapshot);
+        assert_eq!(inbox.orders()[&21], o, "kept while absent");
     }
 }

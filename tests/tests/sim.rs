@@ -39,6 +39,7 @@ impl Trajectory {
             let snapshot = Snapshot {
                 trajectory: "test".into(),
                 agvs: self.published.clone(),
+                room: Default::default(),
             };
             self.hub.publish(&snapshot.encode()).expect("publish");
             self.last_publish = Some(Instant::now());
