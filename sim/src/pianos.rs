@@ -159,7 +159,8 @@ pub struct PianoReading {
 
 impl PianoReading {
     /// The patch pushed for this piano, stamped `now` (`last_seen_agv`, the reporter's clock):
-    /// `x`, `y`, `a`, `last_seen_agv`, `status`, `shocks`, and `anomaly: true` once it fell.
+    /// `x`, `y`, `a`, `last_seen_agv`, `status`, `errors`, `shocks`, and `anomaly: true` once it
+    /// fell (`errors` then names the area, else `-` as the simulated trees say).
     pub fn to_patch(&self, now: Timestamp) -> Patch {
         let mut patch = Patch::new()
             .with("x", self.pose.x)
@@ -167,9 +168,11 @@ impl PianoReading {
             .with("a", self.pose.heading)
             .with("last_seen_agv", now)
             .with("status", self.status.text())
+            .with("errors", "-".to_owned())
             .with("shocks", i64::from(self.shocks));
         if matches!(self.status, PianoStatus::Fell(_)) {
             patch.set("anomaly", true);
+            patch.set("errors", self.status.text());
         }
         patch
     }

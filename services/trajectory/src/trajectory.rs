@@ -376,6 +376,14 @@ impl Trajectory {
                     machine_state: a.machine_state,
                 })
                 .collect(),
+            pianos: self
+                .passive
+                .iter()
+                .map(|state| SavedPiano {
+                    host: state.host,
+                    state: state.to_json(),
+                })
+                .collect(),
         }
     }
 
@@ -416,6 +424,24 @@ impl Trajectory {
             agv.goal = entry.goal.map(|([x, y], k)| (pt(x, y), k));
             agv.machine_state = entry.machine_state % 3;
         }
+        for entry in saved.pianos {
+            let Some(state) = self.passive.iter_mut().find(|s| s.host == entry.host) else {
+                warnings.push(format!(
+                    "state file has piano {} which is not in the site: ignored",
+                    entry.host
+                ));
+                continue;
+            };
+            match AgvState::from_json(entry.host, &entry.state) {
+                Ok(mut restored) => {
+                    // Orders from before the restart are not orders: the planner sends fresh ones.
+                    restored.wheels = restored.wheels.map(|_| [0.0, 0.0]);
+                    restored.drive = restored.drive.map(|_| [0.0, 0.0]);
+                    *state = restored;
+                }
+                Err(e) => warnings.push(format!("state of piano {} not restored: {e}", entry.host)),
+            }
+        }
         warnings
     }
 }
@@ -434,6 +460,18 @@ pub struct SavedState {
     pub mission_time: f64,
     /// Per-AGV state.
     pub agvs: Vec<SavedAgv>,
+    /// The pianos' state (an operator stop survives a restart as a tree's does).
+    #[serde(default)]
+    pub pianos: Vec<SavedPiano>,
+}
+
+/// One piano (a passive host) in the state file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SavedPiano {
+    /// Its id.
+    pub host: HostId,
+    /// Its full bus state.
+    pub state: Map<String, Value>,
 }
 
 /// One AGV in the state file.
@@ -755,6 +793,17 @@ mod tests {
             decoded.agvs.keys().copied().collect::<Vec<_>>(),
             vec![21, 22, 23]
         );
+        // A stop survives a restart through the state file; old orders do not.
+        let mut again = Trajectory::new(
+            Site::load("abattoirs-2014").expect("site"),
+            Strategy::Sapflow,
+            1,
+        );
+        t.handle_frame(br#"[22, {"wheels": [1.0, 1.0]}]"#)
+            .expect("accepted");
+        assert!(again.restore(t.saved()).is_empty());
+        assert!(again.state(21).expect("piano").stop);
+        assert_eq!(again.state(22).expect("piano").wheels, Some([0.0, 0.0]));
         // Trees have no wheel fields on the wire; Venice frames carry no room until one is pushed.
         let venice = venice().snapshot().encode();
         let text = String::from_utf8(venice).expect("utf-8");

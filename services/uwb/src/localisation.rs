@@ -273,6 +273,7 @@ mod tests {
         let snapshot = Snapshot {
             trajectory: "t".into(),
             agvs: BTreeMap::from([(2, state)]),
+            ..Snapshot::default()
         };
         loc.snapshot(&snapshot, 0.0);
         let seen = loc.trees[&2].last_seen_agv;
