@@ -1,6 +1,7 @@
 //! `transhumus`: the embedded default. Starts a whole simulated mesh on this machine as separate
 //! processes (trajectory, sim, one Granier replay per tree, normaliser, is-up, and the dashboard bridge
-//! when it is built), restarts a child that crashes, and stops everything on Ctrl-C.
+//! when it is built; on an *offroad* site the synthetic wind and the offroad planner instead of the
+//! replays), restarts a child that crashes, and stops everything on Ctrl-C.
 //!
 //! It is a supervisor for a laptop or a demo, not a deployment tool: on site each service runs under
 //! systemd or Docker on its own machine.
@@ -31,7 +32,15 @@ pub const MESH_PACKAGES: &[&str] = &[
     "transhumus-is-up",
     "transhumus-tools",
     "transhumus-ws-bridge",
+    "transhumus-wind",
+    "transhumus-offroad-service",
 ];
+
+/// Seed of the synthetic gusty wind on an offroad site (the same seed gives the same wind, hence the
+/// same motion: the artist's rule).
+pub const OFFROAD_WIND_SEED: u64 = 2014;
+/// Mean speed of that wind, m/s.
+pub const OFFROAD_WIND_MEAN_M_S: f64 = 4.0;
 
 /// One process to run.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -86,7 +95,13 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
         "--pub-port".to_owned(),
         config.pub_port.to_string(),
     ];
-    let speed = config.speed.to_string();
+    let offroad = site.offroad.is_some();
+    // Pianos move at the real pace: the planner's safety layer looks one real period ahead.
+    let speed = if offroad {
+        "1".to_owned()
+    } else {
+        config.speed.to_string()
+    };
     let with_bus = |mut args: Vec<String>| {
         args.extend(bus.iter().cloned());
         args
@@ -140,11 +155,31 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
             ]),
         });
     }
-    children.push(ChildSpec {
-        name: "normaliser".into(),
-        program: "normaliser".into(),
-        args: with_bus(vec!["--site".into(), config.site.clone()]),
-    });
+    if !site.hosts().is_empty() {
+        children.push(ChildSpec {
+            name: "normaliser".into(),
+            program: "normaliser".into(),
+            args: with_bus(vec!["--site".into(), config.site.clone()]),
+        });
+    }
+    if offroad {
+        children.push(ChildSpec {
+            name: "wind".into(),
+            program: "wind".into(),
+            args: with_bus(vec![
+                "gusty".into(),
+                "--seed".into(),
+                OFFROAD_WIND_SEED.to_string(),
+                "--mean".into(),
+                OFFROAD_WIND_MEAN_M_S.to_string(),
+            ]),
+        });
+        children.push(ChildSpec {
+            name: "offroad".into(),
+            program: "offroad".into(),
+            args: with_bus(vec!["--site".into(), config.site.clone()]),
+        });
+    }
     children.push(ChildSpec {
         name: "is-up".into(),
         program: "is-up".into(),
@@ -369,6 +404,24 @@ mod tests {
             dashboard: None,
             operator_token: "secret".into(),
         }
+    }
+
+    #[test]
+    fn offroad_plan_has_wind_and_planner_and_no_replays() {
+        let site = Site::load("abattoirs-2014").expect("site");
+        let config = MeshConfig {
+            site: "abattoirs-2014".into(),
+            ..config()
+        };
+        let plan = plan(&config, &site);
+        let names: Vec<&str> = plan.iter().map(|c| c.name.as_str()).collect();
+        assert_eq!(names, ["trajectory", "sim", "wind", "offroad", "is-up"]);
+        let sim = &plan[1];
+        assert!(
+            sim.args.windows(2).any(|w| w == ["--speed", "1"]),
+            "{sim:?}"
+        );
+        assert!(plan[2].args.starts_with(&["gusty".to_owned()]));
     }
 
     #[test]

@@ -16,7 +16,8 @@ use transhumus_proto::site::Site;
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Args {
-    /// Site: a built-in name (venice-2015, mona-2017, lemon-demo) or a site TOML file.
+    /// Site: a built-in name (venice-2015, mona-2017, lemon-demo, abattoirs-2014) or a site TOML file.
+    /// On an offroad site (abattoirs-2014) the pianos run at the real pace whatever --speed says.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "venice-2015")]
     site: String,
     /// Simulated seconds per wall second (1 = the real, barely perceptible pace of the trees).
