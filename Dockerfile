@@ -1,4 +1,3 @@
-# syntax=docker/dockerfile:1
 # transhumus: one image holding every binary of the mesh, web/ and the shipped sap-flow data.
 # Each compose service runs one binary from it (see docker-compose.yml).
 #
@@ -65,12 +64,13 @@ RUN set -eu; \
     cargo build --locked --profile "${CARGO_PROFILE}" --bins \
         -p transhumus-trajectory -p transhumus-sim -p transhumus-granier -p transhumus-normaliser \
         -p transhumus-is-up -p transhumus-ws-bridge -p transhumus-tools -p transhumus-agv-driver \
-        -p transhumus-uwb -p transhumus-granier-serial -p transhumus-lemon-service; \
+        -p transhumus-uwb -p transhumus-granier-serial -p transhumus-lemon-service \
+        -p transhumus-offroad-service -p transhumus-wind; \
     dir="target/${CARGO_PROFILE}"; \
     if [ "${CARGO_PROFILE}" = dev ]; then dir=target/debug; fi; \
     mkdir -p /out; \
     for b in trajectory sim granier normaliser is-up ws-bridge tap send agv-driver uwb granier-serial \
-             lemon-service; do \
+             lemon-service offroad wind; do \
         install -m 0755 "$dir/$b" /out/; \
     done
 

@@ -33,11 +33,18 @@ trap 'rm -rf "$context"' EXIT
 # Only what compiling needs: the binaries and libraries, not the documentation (share/, ~800 MB).
 mkdir -p "$context/rust"
 cp -a "$toolchain/bin" "$toolchain/lib" "$context/rust/"
+# The host's CA bundle, so cargo reaches crates.io from the builder behind the same TLS-inspecting
+# proxy or private CA as this machine (CA_BUNDLE to use another file).
+CA_BUNDLE="${CA_BUNDLE:-/etc/ssl/certs/ca-certificates.crt}"
+if [ -f "$CA_BUNDLE" ]; then cp "$CA_BUNDLE" "$context/ca-certificates.crt"; else : >"$context/ca-certificates.crt"; fi
 cat >"$context/Dockerfile" <<EOF
 FROM $BASE
 RUN apt-get update && apt-get install -y --no-install-recommends g++ make ca-certificates \\
     && rm -rf /var/lib/apt/lists/*
 COPY rust/ /usr/local/rust/
+COPY ca-certificates.crt /usr/local/share/transhumus-host-ca.crt
+RUN if [ -s /usr/local/share/transhumus-host-ca.crt ]; then \
+        cp /usr/local/share/transhumus-host-ca.crt /etc/ssl/certs/ca-certificates.crt; fi
 ENV PATH=/usr/local/rust/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin \\
     CARGO_HOME=/usr/local/cargo
 RUN cargo --version && rustc --version

@@ -7,6 +7,9 @@
 #   tests/docker/stack-test.sh            # needs a running dockerd, python3, and the base image(s)
 #
 # Environment:
+#   STACK               biennale (default: the above) or offroad (docker/offroad.yml: the pianos of
+#                       abattoirs-2014 roll, the room carries the wind and the planner's view, a killed
+#                       trajectory is restarted and every module - sim, wind, offroad - reconnects)
 #   TRANSHUMUS_TARGET   runtime-prebuilt (default: host binaries staged by docker/stage-prebuilt.sh from
 #                       PREBUILT_DIR, default target/release if complete else target/debug) or runtime
 #                       (build from source in RUST_IMAGE)
@@ -46,7 +49,14 @@ TRANSHUMUS_DASHBOARD_PORT="$(python3 -c 'import socket; s=socket.socket(); s.bin
 export TRANSHUMUS_DASHBOARD_PORT
 export COMPOSE_HTTP_TIMEOUT=120 DOCKER_CLIENT_TIMEOUT=120
 work="$(mktemp -d /tmp/transhumus-stacktest.XXXXXX)"
-dc() { "${compose[@]}" -f docker-compose.yml "$@"; }
+STACK="${STACK:-biennale}"
+files=(-f docker-compose.yml)
+case "$STACK" in
+    biennale) ;;
+    offroad) files+=(-f docker/offroad.yml) ;;
+    *) log "unknown STACK=$STACK (biennale or offroad)"; exit 2 ;;
+esac
+dc() { "${compose[@]}" "${files[@]}" "$@"; }
 
 cleanup() {
     rc=$?
@@ -83,6 +93,7 @@ log "up (project $COMPOSE_PROJECT_NAME, dashboard on 127.0.0.1:$TRANSHUMUS_DASHB
 dc up -d >"$work/up.log" 2>&1 || { cat "$work/up.log"; fail "up"; }
 
 services="trajectory sim granier-2 granier-3 granier-4 normaliser is-up ws-bridge"
+[ "$STACK" = offroad ] && services="trajectory sim wind offroad is-up ws-bridge"
 cid() { dc ps -q "$1"; }
 
 log "waiting for the dashboard (/healthz with the bus live)"
@@ -99,39 +110,66 @@ curl_page="$(python3 -c "import urllib.request,sys; print(urllib.request.urlopen
 log "dashboard up: GET / 200, /healthz bus live"
 
 ws="ws://127.0.0.1:$TRANSHUMUS_DASHBOARD_PORT/ws"
+all_healthy() {
+    # Every container's health check must pass (the first runs one interval, 15-30 s, after the start).
+    for _ in $(seq 90); do
+        unhealthy=""
+        for s in $services; do
+            h="$(docker inspect --format '{{.State.Health.Status}}' "$(cid "$s")")"
+            [ "$h" = healthy ] || unhealthy="$unhealthy $s:$h"
+        done
+        [ -z "$unhealthy" ] && break
+        sleep 1
+    done
+    [ -z "$unhealthy" ] || fail "health checks not passing:$unhealthy"
+    log "every container is healthy"
+}
+kill_trajectory() {
+    traj="$(cid trajectory)"
+    restarts0="$(docker inspect --format '{{.RestartCount}}' "$traj")"
+    pid="$(docker inspect --format '{{.State.Pid}}' "$traj")"
+    log "killing the trajectory (SIGKILL to pid $pid, restart count $restarts0)"
+    kill -KILL "$pid"
+    for _ in $(seq 60); do
+        restarts="$(docker inspect --format '{{.RestartCount}} {{.State.Running}}' "$traj")"
+        [ "$restarts" = "$((restarts0 + 1)) true" ] && break
+        sleep 0.5
+    done
+    [ "$restarts" = "$((restarts0 + 1)) true" ] || fail "trajectory not restarted (restart count, running: $restarts)"
+}
+others_never_restarted() {
+    for s in $services; do
+        [ "$s" = trajectory ] && continue
+        n="$(docker inspect --format '{{.RestartCount}} {{.State.Running}}' "$(cid "$s")")"
+        [ "$n" = "0 true" ] || fail "$s: restart count, running = $n (a module crashed instead of reconnecting)"
+    done
+    log "no other container restarted"
+}
+if [ "$STACK" = offroad ]; then
+    python3 tests/docker/ws_watch.py "$ws" pianos 120 >"$work/before.json" || fail "the pianos did not all roll"
+    log "every piano rolled, the room has the wind, the visitors and the planner's view"
+    all_healthy
+    kill_trajectory
+    log "trajectory restarted by Docker (unless-stopped)"
+    python3 tests/docker/ws_watch.py "$ws" pianos 120 >"$work/after.json" \
+        || fail "the pianos did not roll again after the restart (sim, wind or offroad did not reconnect)"
+    log "sim, wind and offroad reconnected: fresh poses, wind and wheel orders, every piano rolls again"
+    others_never_restarted
+    log "down -v"
+    dc down -v --remove-orphans --timeout 10 >"$work/down.log" 2>&1 || { cat "$work/down.log"; fail "down"; }
+    exit 0
+fi
 python3 tests/docker/ws_watch.py "$ws" moved 120 >"$work/before.json" || fail "not every tree moved"
 log "every tree moved: $(python3 -c 'import json,sys; d=json.load(open(sys.argv[1]))["agvs"]; print(", ".join("%s: (%.2f, %.2f) explored %.4f" % (h, s["x"], s["y"], s["explored"]) for h,s in sorted(d.items())))' "$work/before.json")"
 
-# Every container's health check must pass (the first runs one interval, 15-30 s, after the start);
-# meanwhile the trees explore, so the baseline taken after it is well above a fresh map's.
-for _ in $(seq 90); do
-    unhealthy=""
-    for s in $services; do
-        h="$(docker inspect --format '{{.State.Health.Status}}' "$(cid "$s")")"
-        [ "$h" = healthy ] || unhealthy="$unhealthy $s:$h"
-    done
-    [ -z "$unhealthy" ] && break
-    sleep 1
-done
-[ -z "$unhealthy" ] || fail "health checks not passing:$unhealthy"
-log "every container is healthy"
+# Meanwhile the trees explore, so the baseline taken after the health checks is well above a fresh map's.
+all_healthy
 # The state file is rewritten every 10 s (--save-every): take the baseline, then wait past one save, so
 # the file holds at least the explored fractions we compare with after the crash.
 python3 tests/docker/ws_watch.py "$ws" moved 30 >"$work/before.json" || fail "states stopped"
 sleep 11
-traj="$(cid trajectory)"
-docker exec "$traj" test -s /var/lib/transhumus/venice.json || fail "no state file in the volume"
-restarts0="$(docker inspect --format '{{.RestartCount}}' "$traj")"
-pid="$(docker inspect --format '{{.State.Pid}}' "$traj")"
-log "killing the trajectory (SIGKILL to pid $pid, restart count $restarts0)"
-kill -KILL "$pid"
-
-for _ in $(seq 60); do
-    restarts="$(docker inspect --format '{{.RestartCount}} {{.State.Running}}' "$traj")"
-    [ "$restarts" = "$((restarts0 + 1)) true" ] && break
-    sleep 0.5
-done
-[ "$restarts" = "$((restarts0 + 1)) true" ] || fail "trajectory not restarted (restart count, running: $restarts)"
+docker exec "$(cid trajectory)" test -s /var/lib/transhumus/venice.json || fail "no state file in the volume"
+kill_trajectory
 # (grep without -q reads all of its input: with pipefail, -q's early exit would SIGPIPE `logs` and fail.)
 restored() { dc logs --no-color trajectory 2>&1 | grep 'state restored' >/dev/null; }
 for _ in $(seq 20); do restored && break; sleep 0.5; done
@@ -154,12 +192,7 @@ for s in $services; do
 done
 log "the bus is reachable from every container (tap --count 1 in each)"
 
-for s in $services; do
-    [ "$s" = trajectory ] && continue
-    n="$(docker inspect --format '{{.RestartCount}} {{.State.Running}}' "$(cid "$s")")"
-    [ "$n" = "0 true" ] || fail "$s: restart count, running = $n (a module crashed instead of reconnecting)"
-done
-log "no other container restarted"
+others_never_restarted
 
 log "down -v"
 dc down -v --remove-orphans --timeout 10 >"$work/down.log" 2>&1 || { cat "$work/down.log"; fail "down"; }

@@ -12,6 +12,9 @@ Connects to the dashboard's /ws, reads `state` messages and prints one JSON summ
                (normaliser) changed from it; fails at once if explored is ever below BASELINE (a `moved`
                summary taken at least one state-file save before the restart): the maps were lost.
   MODE up / down:  until every AGV's is_up is true / false (is-up's pushes reach the trajectory).
+  MODE pianos: an offroad site: until every piano of the `site` message (offroad.pianos) moved at least
+               20 cm with is_up true and wheel orders, and the room carries the wind, the visitors and
+               the planner's view; prints {"agvs": {host: {x, y, wheels, is_up}}, "wind": {...}}.
 """
 import base64, json, os, socket, sys, time, urllib.parse
 
@@ -83,7 +86,12 @@ def main():
             sock.settimeout(max(1.0, deadline - time.monotonic()))
             for msg in messages(sock, buf):
                 if msg.get("type") == "site":
-                    hosts = sorted(str(a["host"]) for a in msg["agvs"])
+                    if mode == "pianos":
+                        hosts = sorted(str(p["host"]) for p in (msg.get("offroad") or {}).get("pianos", []))
+                        if not hosts:
+                            why = "the site message has no offroad pianos"; hosts = None; continue
+                    else:
+                        hosts = sorted(str(a["host"]) for a in msg["agvs"])
                 if msg.get("type") != "state" or hosts is None or time.monotonic() > deadline:
                     if time.monotonic() > deadline:
                         break
@@ -92,7 +100,20 @@ def main():
                 if sorted(agvs) != hosts:
                     why = f"state lacks hosts: has {sorted(agvs)}, site has {hosts}"; continue
                 last = summary(agvs)
-                if mode == "moved":
+                if mode == "pianos":
+                    room = msg.get("room") or {}
+                    for h, s in agvs.items():
+                        first.setdefault(h, (s["x"], s["y"]))
+                    lacking = [k for k in ("wind", "visitors", "offroad") if k not in room]
+                    still = [h for h, s in agvs.items()
+                             if not s.get("is_up") or s.get("wheels") is None
+                             or ((s["x"] - first[h][0]) ** 2 + (s["y"] - first[h][1]) ** 2) ** 0.5 < 0.2]
+                    if not lacking and not still:
+                        print(json.dumps({"agvs": {h: {k: s.get(k) for k in ("x", "y", "wheels", "is_up")}
+                                                   for h, s in agvs.items()}, "wind": room["wind"]}))
+                        return 0
+                    why = f"pianos not rolling yet: {still}; room lacks {lacking}"
+                elif mode == "moved":
                     for h, s in agvs.items():
                         first.setdefault(h, (s["x"], s["y"]))
                     still = [h for h, s in agvs.items()

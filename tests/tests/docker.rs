@@ -1,10 +1,14 @@
 //! The Docker deployment for real: `tests/docker/stack-test.sh` builds the image from the workspace's
 //! binaries, brings the compose stack up, waits for the dashboard, reads the websocket until every tree
 //! moved, crashes the trajectory container's process and checks Docker restarts it, that every module
-//! reconnects and that the maps were kept, then brings everything down and removes what it made.
+//! reconnects and that the maps were kept, then brings everything down and removes what it made. Then
+//! the same for the offroad room (`docker/offroad.yml`: the pianos roll, the room carries the wind and
+//! the planner's view, and everything comes back after a crash of the trajectory).
 //!
-//! Needs a running Docker engine, Compose (`docker compose` or Debian's `docker-compose`) and the base
-//! image (`docker/make-base-image.sh`); `.ci/run` provides them. Without them this test fails and says so.
+//! The Biennale runs with Compose v2 (`docker compose`) when it is installed, the offroad room with
+//! Debian's Compose 1.29 (`docker-compose`), so both are exercised. Needs a running Docker engine, both
+//! Compose versions and the base image (`docker/make-base-image.sh`); `.ci/run` provides them. Without
+//! them this test fails and says so.
 
 use std::path::PathBuf;
 use std::process::Command;
@@ -20,17 +24,73 @@ fn the_compose_stack_runs_and_survives_a_trajectory_crash() {
          then make the base image with docker/make-base-image.sh"
     );
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
-    let status = Command::new("bash")
-        .arg(root.join("tests/docker/stack-test.sh"))
-        .current_dir(&root)
-        // The binaries this very `cargo test` built, so the image holds the code under test.
-        .env("PREBUILT_DIR", bin_dir())
-        .env("TRANSHUMUS_TARGET", "runtime-prebuilt")
-        .status()
-        .expect("run tests/docker/stack-test.sh");
-    assert_eq!(
-        status.code(),
-        Some(0),
-        "the Docker stack test failed (its log is above)"
-    );
+    // One after the other: both stage the binaries into docker/prebuilt/bin/.
+    for (stack, compose) in [("biennale", None), ("offroad", Some("docker-compose"))] {
+        let mut command = Command::new("bash");
+        command
+            .arg(root.join("tests/docker/stack-test.sh"))
+            .current_dir(&root)
+            // The binaries this very `cargo test` built, so the image holds the code under test.
+            .env("PREBUILT_DIR", bin_dir())
+            .env("TRANSHUMUS_TARGET", "runtime-prebuilt")
+            .env("STACK", stack);
+        if let Some(compose) = compose {
+            command.env("COMPOSE", compose);
+        }
+        let status = command.status().expect("run tests/docker/stack-test.sh");
+        assert_eq!(
+            status.code(),
+            Some(0),
+            "the Docker stack test of the {stack} stack failed (its log is above)"
+        );
+    }
+}
+
+#[test]
+fn every_override_file_is_valid_for_both_compose_versions() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let setups: &[&[&str]] = &[
+        &[],
+        &["docker/replay.yml"],
+        &["docker/site.yml"],
+        &["docker/lemon.yml"],
+        &["docker/offroad.yml"],
+        &["docker/offroad.yml", "docker/offroad-site.yml"],
+    ];
+    let composes: &[&[&str]] = &[&["docker", "compose"], &["docker-compose"]];
+    for compose in composes {
+        for files in setups {
+            let mut command = Command::new(compose[0]);
+            command.args(&compose[1..]).current_dir(&root);
+            command.args(["-f", "docker-compose.yml"]);
+            for file in *files {
+                command.args(["-f", file]);
+            }
+            // site.yml refuses to start without the AGVs' addresses: give it some.
+            for host in [2, 3, 4] {
+                command.env(format!("TRANSHUMUS_AGV_{host}"), "127.0.0.1:9000");
+            }
+            let output = command.arg("config").output().unwrap_or_else(|e| {
+                panic!("{compose:?} not runnable ({e}): install docker.io, docker-compose and Compose v2 (see .ci/run)")
+            });
+            assert!(
+                output.status.success(),
+                "{compose:?} -f docker-compose.yml {files:?} config: {}",
+                String::from_utf8_lossy(&output.stderr)
+            );
+            let text = String::from_utf8_lossy(&output.stdout);
+            if files.contains(&"docker/offroad.yml") {
+                assert!(
+                    text.contains("abattoirs-2014") && text.contains("offroad"),
+                    "{text}"
+                );
+            }
+            if files.contains(&"docker/lemon.yml") {
+                assert!(
+                    text.contains("lemon-service") && text.contains("lemon-demo"),
+                    "{text}"
+                );
+            }
+        }
+    }
 }
