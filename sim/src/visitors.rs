@@ -28,11 +28,7 @@ impl VisitorWalk {
         VisitorWalk {
             count,
             room: Ring::from(&site.room),
-            forbidden: site
-                .forbidden
-                .iter()
-                .map(|a| Ring::from(&a.outline))
-                .collect(),
+            forbidden: site.forbidden_rings(),
         }
     }
 

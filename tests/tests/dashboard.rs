@@ -572,22 +572,14 @@ fn a_coverage_plan_from_lemon_service_is_drawn_on_the_map() {
 }
 
 /// The grand-piano outline of `transhumus-offroad` (piano frame), as `offroad` publishes it.
-const PIANO_OUTLINE: [[f64; 2]; 14] = [
-    [-0.25, -0.75],
-    [0.35, -0.75],
-    [0.70, -0.70],
-    [1.00, -0.56],
-    [1.30, -0.36],
-    [1.60, -0.16],
-    [1.85, 0.04],
-    [2.00, 0.24],
-    [2.08, 0.45],
-    [2.05, 0.62],
-    [1.95, 0.72],
-    [1.80, 0.75],
-    [0.40, 0.75],
-    [-0.25, 0.75],
-];
+fn piano_outline() -> Vec<[f64; 2]> {
+    let origin = transhumus_offroad::drive::Pose::new(0.0, 0.0, 0.0);
+    transhumus_offroad::footprint::Footprint::grand_piano()
+        .placed(&origin)
+        .iter()
+        .map(|p| [p.x, p.y])
+        .collect()
+}
 
 /// Poses pushed for the three pianos of abattoirs-2014: (host, x, y, a).
 const PIANO_POSES: [(u32, f64, f64, f64); 3] = [
@@ -632,6 +624,7 @@ fn feed_offroad(
     std::thread::spawn(move || {
         let pusher = test_bus(pull, publish).pusher().expect("pusher");
         let fields = json!({"21": field_grid(20.0, 6.0), "22": field_grid(4.0, 4.0), "23": field_grid(14.0, 14.0)});
+        let outline = piano_outline();
         let mut tick = 0u64;
         while !stop.load(Ordering::Relaxed) {
             let now = Timestamp::now_local().to_string();
@@ -664,7 +657,7 @@ fn feed_offroad(
                 )
                 .with_json(
                     "offroad",
-                    json!({"at": now, "outline": PIANO_OUTLINE, "wind_run_m": 12.5,
+                    json!({"at": now, "outline": outline, "wind_run_m": 12.5,
                            "designated_visitor": 8, "potentials": {}, "fields": fields}),
                 );
             if wind.load(Ordering::Relaxed) {

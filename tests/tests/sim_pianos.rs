@@ -112,11 +112,7 @@ fn simulated_pianos_obey_eq_b1_walls_watchdog_and_stop() {
     let site = Site::abattoirs_2014();
     let footprint = Footprint::grand_piano();
     let room = Ring::from(&site.room);
-    let stairs: Vec<Ring> = site
-        .forbidden
-        .iter()
-        .map(|a| Ring::from(&a.outline))
-        .collect();
+    let stairs: Vec<Ring> = site.forbidden_rings();
     let (r, l) = (site.drive.wheel_radius_m, site.drive.axle_length_m);
     assert_eq!((r, l), (0.1, 1.5));
     let starts: BTreeMap<HostId, Pose> = site

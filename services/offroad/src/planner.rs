@@ -160,11 +160,7 @@ impl Planner {
         let n = site.pianos.len();
         Planner {
             room: Ring::from(&site.room),
-            forbidden: site
-                .forbidden
-                .iter()
-                .map(|a| Ring::from(&a.outline))
-                .collect(),
+            forbidden: site.forbidden_rings(),
             site,
             footprint: Footprint::grand_piano(),
             wind_run_m: 0.0,
@@ -646,11 +642,7 @@ mod tests {
             pose_at_s: 0.0,
         };
         let room = Ring::from(&site.room);
-        let stairs: Vec<Ring> = site
-            .forbidden
-            .iter()
-            .map(|a| Ring::from(&a.outline))
-            .collect();
+        let stairs: Vec<Ring> = site.forbidden_rings();
         let surroundings = Surroundings {
             room: &room,
             forbidden: stairs.iter().collect(),

@@ -89,11 +89,7 @@ pub fn simulate(site: &Site, wind: &mut dyn WindSource, options: &SimOptions) ->
     let tip_local = footprint.tail_tip();
     let n = site.pianos.len();
     let room = Ring::from(&site.room);
-    let forbidden: Vec<Ring> = site
-        .forbidden
-        .iter()
-        .map(|a| Ring::from(&a.outline))
-        .collect();
+    let forbidden: Vec<Ring> = site.forbidden_rings();
     let mut poses: Vec<Pose> = site.pianos.iter().map(|p| p.start_pose()).collect();
     let mut pianos: Vec<PianoSummary> = site
         .pianos

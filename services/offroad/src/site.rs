@@ -4,6 +4,7 @@
 
 use crate::drive::{DriveGeometry, Pose};
 use crate::field::SlopeGains;
+use crate::footprint::Ring;
 use serde::Deserialize;
 use transhumus_proto::geometry::Polygon;
 use transhumus_proto::site::Site as ProtoSite;
@@ -190,6 +191,14 @@ impl Site {
     pub fn abattoirs_2014() -> Site {
         // The file is compiled into transhumus-proto and tested below.
         Site::load(ABATTOIRS_2014).expect("the built-in site is valid")
+    }
+
+    /// The forbidden areas' outlines, in the site's order.
+    pub fn forbidden_rings(&self) -> Vec<Ring> {
+        self.forbidden
+            .iter()
+            .map(|a| Ring::from(&a.outline))
+            .collect()
     }
 
     /// The index of the piano with this host id.

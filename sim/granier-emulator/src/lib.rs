@@ -8,10 +8,9 @@
 //!
 //! # Layout
 //! - [`lines`]: the pure conversion and fault mixing.
-//! - [`pty`]: the pseudo-terminal (openpty, raw mode, stable link).
+//! - the pseudo-terminal is [`transhumus_pty`] (shared with the other device emulators).
 
 pub mod lines;
-pub mod pty;
 
 pub use lines::{bytes_for, serial_line, Faults};
-pub use pty::{Pty, PtyError};
+pub use transhumus_pty::{Pty, PtyError, WhenFull};

@@ -7,7 +7,7 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use transhumus_bus::{exit, init_tracing, LogFormat, Shutdown};
-use transhumus_granier_emulator::{bytes_for, serial_line, Faults, Pty};
+use transhumus_granier_emulator::{bytes_for, serial_line, Faults, Pty, WhenFull};
 
 /// Granier logger emulator: plays a replay-format log as serial lines into a pseudo-terminal, printing
 /// `PTY <slave path>` on stdout each time a pty is opened, optionally unplugging and replugging it.
@@ -56,7 +56,7 @@ fn main() -> ExitCode {
 }
 
 fn open(args: &Args) -> anyhow::Result<Pty> {
-    let pty = Pty::open().context("open a pseudo-terminal")?;
+    let pty = Pty::open(WhenFull::Wait).context("open a pseudo-terminal")?;
     if let Some(link) = &args.link {
         pty.link(link)?;
     }

@@ -7,10 +7,9 @@
 //!
 //! # Layout
 //! - [`lines`]: the pure line and garbage making.
-//! - [`pty`]: the pseudo-terminal (openpty, raw mode, non-blocking master, stable link).
+//! - the pseudo-terminal is [`transhumus_pty`] (shared with the other device emulators).
 
 pub mod lines;
-pub mod pty;
 
 pub use lines::{bytes_for, garbage_line, station_line, GARBAGE_KINDS};
-pub use pty::{Pty, PtyError};
+pub use transhumus_pty::{Pty, PtyError, WhenFull};

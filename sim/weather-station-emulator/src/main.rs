@@ -9,7 +9,7 @@ use anyhow::Context;
 use clap::Parser;
 use transhumus_bus::{exit, init_tracing, LogFormat, Shutdown};
 use transhumus_offroad::wind::{GustyWind, WindSource};
-use transhumus_weather_station_emulator::{bytes_for, Pty};
+use transhumus_weather_station_emulator::{bytes_for, Pty, WhenFull};
 
 /// Weather station emulator: opens a pseudo-terminal, prints `PTY <slave path>` on stdout, and
 /// writes the station's microcontroller lines `W <speed_m_s> <direction_deg>\r\n` into it at --rate
@@ -68,7 +68,7 @@ fn run(args: &Args) -> anyhow::Result<u8> {
         return Ok(exit::CONFIG);
     }
     let shutdown = Shutdown::install().context("install signal handlers")?;
-    let mut pty = match Pty::open() {
+    let mut pty = match Pty::open(WhenFull::Drop) {
         Ok(pty) => pty,
         Err(e) => {
             tracing::error!("cannot open a pseudo-terminal: {e}");
