@@ -195,6 +195,29 @@ pub fn trajectory_args(
     args
 }
 
+/// Arguments of the `transhumus` launcher on 127.0.0.1 with these ports and run directory, the
+/// dashboard on a free port and no build step (the binaries are this `cargo test`'s).
+pub fn launcher_args(
+    run_dir: &std::path::Path,
+    pull: u16,
+    publish: u16,
+    extra: &[&str],
+) -> Vec<String> {
+    let mut args: Vec<String> = vec![
+        "--no-build".into(),
+        "--run-dir".into(),
+        run_dir.display().to_string(),
+        "--pull-port".into(),
+        pull.to_string(),
+        "--pub-port".into(),
+        publish.to_string(),
+        "--dashboard".into(),
+        "127.0.0.1:0".into(),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
 /// Reads published states until one satisfies `check` or `timeout` passes.
 pub fn wait_state(
     sub: &transhumus_bus::Subscriber,

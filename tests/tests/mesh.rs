@@ -10,7 +10,7 @@ use transhumus_proto::geometry::pt;
 use transhumus_proto::kinematics::turret_targets;
 use transhumus_proto::site::Site;
 use transhumus_tests::{
-    bus_args, eventually, free_ports, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, eventually, free_ports, launcher_args, test_bus, trajectory_args, wait_state, Proc,
 };
 
 const SPEED: &str = "100";
@@ -147,20 +147,7 @@ fn the_launcher_starts_restarts_and_stops_the_mesh() {
     let (pull, publish) = free_ports();
     let mut launcher = Proc::start(
         "transhumus",
-        &[
-            "--no-build",
-            "--speed",
-            SPEED,
-            "--run-dir",
-            &dir.path().display().to_string(),
-            "--pull-port",
-            &pull.to_string(),
-            "--pub-port",
-            &publish.to_string(),
-            "--dashboard",
-            "127.0.0.1:0",
-        ]
-        .map(String::from),
+        &launcher_args(dir.path(), pull, publish, &["--speed", SPEED]),
     );
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
     let running = wait_state(&sub, Duration::from_secs(20), |s| {

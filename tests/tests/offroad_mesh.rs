@@ -10,7 +10,7 @@ use std::time::Duration;
 
 use transhumus_offroad::footprint::Footprint;
 use transhumus_offroad::site::Site;
-use transhumus_tests::{bin, free_ports, test_bus, wait_state, Proc};
+use transhumus_tests::{bin, free_ports, launcher_args, test_bus, wait_state, Proc};
 
 #[test]
 fn the_launched_offroad_room_moves_its_pianos_and_obeys_a_stop() {
@@ -20,20 +20,7 @@ fn the_launched_offroad_room_moves_its_pianos_and_obeys_a_stop() {
     let (pull, publish) = free_ports();
     let mut launcher = Proc::start(
         "transhumus",
-        &[
-            "--no-build",
-            "--site",
-            "abattoirs-2014",
-            "--run-dir",
-            &dir.path().display().to_string(),
-            "--pull-port",
-            &pull.to_string(),
-            "--pub-port",
-            &publish.to_string(),
-            "--dashboard",
-            "127.0.0.1:0",
-        ]
-        .map(String::from),
+        &launcher_args(dir.path(), pull, publish, &["--site", "abattoirs-2014"]),
     );
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
 
