@@ -19,14 +19,14 @@ ARG RUNTIME_IMAGE=debian:bookworm-slim
 
 # ---- common runtime layer -------------------------------------------------------------------------
 FROM ${RUNTIME_IMAGE} AS runtime-base
-# Non-root user; dialout for granier-serial's /dev/ttyUSB*. The state and probe-log directories are
-# created here so that named volumes mounted on them start owned by the user.
+# Non-root user; dialout for granier-serial's /dev/ttyUSB*. The state, plan and probe-log directories
+# are created here so that named volumes mounted on them start owned by the user.
 RUN set -eu; \
     (getent group dialout >/dev/null || groupadd --system dialout); \
     useradd --system --uid 10001 --user-group --groups dialout \
         --home-dir /var/lib/transhumus --shell /usr/sbin/nologin transhumus; \
-    mkdir -p /var/lib/transhumus /var/log/transhumus /etc/transhumus /usr/share/transhumus; \
-    chown transhumus:transhumus /var/lib/transhumus /var/log/transhumus
+    mkdir -p /var/lib/transhumus/plans /var/log/transhumus /etc/transhumus /usr/share/transhumus; \
+    chown transhumus:transhumus /var/lib/transhumus /var/lib/transhumus/plans /var/log/transhumus
 COPY web/ /usr/share/transhumus/web/
 COPY data/ /usr/share/transhumus/data/
 ENV TRANSHUMUS_SITE=venice-2015 \

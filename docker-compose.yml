@@ -11,7 +11,8 @@
 #   TRANSHUMUS_TARGET          Dockerfile target: runtime (build from source, default) or runtime-prebuilt
 #   RUST_IMAGE, RUNTIME_IMAGE  base images (default rust:1-bookworm, debian:bookworm-slim)
 # Other set-ups are override files in docker/ (replay.yml: a chosen logged day at a chosen speed;
-# site.yml: the real drivers instead of the simulator) - see deploy/OPERATIONS.md.
+# site.yml: the real drivers instead of the simulator; offroad.yml (+ offroad-site.yml): the pianos
+# of abattoirs-2014; lemon.yml: the LEMON cleaning robot and planner) - see deploy/OPERATIONS.md.
 # Watch the bus:   docker compose run --rm tap      (the `tools` profile)
 # State file and probe logs are in the named volumes `state` and `probe-logs`: `down` then `up` keeps
 # the sap-flow maps; `down -v` forgets them.

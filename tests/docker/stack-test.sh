@@ -7,9 +7,11 @@
 #   tests/docker/stack-test.sh            # needs a running dockerd, python3, and the base image(s)
 #
 # Environment:
-#   STACK               biennale (default: the above) or offroad (docker/offroad.yml: the pianos of
+#   STACK               biennale (default: the above), offroad (docker/offroad.yml: the pianos of
 #                       abattoirs-2014 roll, the room carries the wind and the planner's view, a killed
-#                       trajectory is restarted and every module - sim, wind, offroad - reconnects)
+#                       trajectory is restarted and every module - sim, wind, offroad - reconnects) or
+#                       lemon (docker/lemon.yml: a plan request pushed with `send` is answered by
+#                       lemon-service over the bus and its plan file lands in the lemon-plans volume)
 #   TRANSHUMUS_TARGET   runtime-prebuilt (default: host binaries staged by docker/stage-prebuilt.sh from
 #                       PREBUILT_DIR, default target/release if complete else target/debug) or runtime
 #                       (build from source in RUST_IMAGE)
@@ -54,7 +56,8 @@ files=(-f docker-compose.yml)
 case "$STACK" in
     biennale) ;;
     offroad) files+=(-f docker/offroad.yml) ;;
-    *) log "unknown STACK=$STACK (biennale or offroad)"; exit 2 ;;
+    lemon) files+=(-f docker/lemon.yml) ;;
+    *) log "unknown STACK=$STACK (biennale, offroad or lemon)"; exit 2 ;;
 esac
 dc() { "${compose[@]}" "${files[@]}" "$@"; }
 
@@ -94,6 +97,7 @@ dc up -d >"$work/up.log" 2>&1 || { cat "$work/up.log"; fail "up"; }
 
 services="trajectory sim granier-2 granier-3 granier-4 normaliser is-up ws-bridge"
 [ "$STACK" = offroad ] && services="trajectory sim wind offroad is-up ws-bridge"
+[ "$STACK" = lemon ] && services="trajectory sim is-up ws-bridge lemon-service"
 cid() { dc ps -q "$1"; }
 
 log "waiting for the dashboard (/healthz with the bus live)"
@@ -145,6 +149,35 @@ others_never_restarted() {
     done
     log "no other container restarted"
 }
+if [ "$STACK" = lemon ]; then
+    all_healthy
+    # A 6 m x 4 m room: obstacle points every 5 cm along its walls, the robot (host 10) at (1, 1).
+    request="$(python3 -c '
+import json
+w, h, pts = 6.0, 4.0, []
+for i in range(int(w / 0.05) + 1):
+    pts += [[round(i * 0.05, 2), 0.0], [round(i * 0.05, 2), h]]
+for i in range(1, int(h / 0.05)):
+    pts += [[0.0, round(i * 0.05, 2)], [w, round(i * 0.05, 2)]]
+print(json.dumps({"plan_request": {"id": 1, "points": pts, "start": [1.0, 1.0, 0.0]}}))')"
+    dc exec -T lemon-service send --host 10 --json "$request" >/dev/null || fail "send the plan request"
+    plan=""
+    for _ in $(seq 120); do
+        plan="$(dc exec -T lemon-service timeout 5 tap --host 10 --fields plan --json --count 1 2>/dev/null \
+            | python3 -c 'import json,sys; p=json.loads(sys.stdin.readline())["10"].get("plan") or {}; print(p.get("status", ""), p.get("metrics", {}).get("coverage", ""), p.get("file", ""))' 2>/dev/null || true)"
+        case "$plan" in done*|error*) break ;; esac
+        sleep 1
+    done
+    case "$plan" in done*) ;; *) fail "no plan answered (last: '$plan')" ;; esac
+    read -r _ coverage file <<<"$plan"
+    python3 -c "import sys; sys.exit(0 if float(sys.argv[1]) > 0.9 else 1)" "$coverage" || fail "coverage $coverage <= 0.9"
+    dc exec -T lemon-service test -s "$file" || fail "plan file $file not in the lemon-plans volume"
+    log "lemon-service answered the plan request over the bus: coverage $coverage, $file in the volume"
+    others_never_restarted
+    log "down -v"
+    dc down -v --remove-orphans --timeout 10 >"$work/down.log" 2>&1 || { cat "$work/down.log"; fail "down"; }
+    exit 0
+fi
 if [ "$STACK" = offroad ]; then
     python3 tests/docker/ws_watch.py "$ws" pianos 120 >"$work/before.json" || fail "the pianos did not all roll"
     log "every piano rolled, the room has the wind, the visitors and the planner's view"

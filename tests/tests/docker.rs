@@ -5,8 +5,11 @@
 //! the same for the offroad room (`docker/offroad.yml`: the pianos roll, the room carries the wind and
 //! the planner's view, and everything comes back after a crash of the trajectory).
 //!
-//! The Biennale runs with Compose v2 (`docker compose`) when it is installed, the offroad room with
-//! Debian's Compose 1.29 (`docker-compose`), so both are exercised. Needs a running Docker engine, both
+//! And the LEMON hall (`docker/lemon.yml`): a plan request pushed with `send` is answered by
+//! `lemon-service` and its plan file lands in the `lemon-plans` volume.
+//!
+//! The Biennale runs with Compose v2 (`docker compose`, when installed) and with Debian's Compose 1.29
+//! (`docker-compose`), the offroad room with 1.29, the LEMON hall with v2. Needs a running Docker engine, both
 //! Compose versions and the base image (`docker/make-base-image.sh`); `.ci/run` provides them. Without
 //! them this test fails and says so.
 
@@ -25,7 +28,12 @@ fn the_compose_stack_runs_and_survives_a_trajectory_crash() {
     );
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     // One after the other: both stage the binaries into docker/prebuilt/bin/.
-    for (stack, compose) in [("biennale", None), ("offroad", Some("docker-compose"))] {
+    for (stack, compose) in [
+        ("biennale", None),
+        ("biennale", Some("docker-compose")),
+        ("offroad", Some("docker-compose")),
+        ("lemon", None),
+    ] {
         let mut command = Command::new("bash");
         command
             .arg(root.join("tests/docker/stack-test.sh"))
@@ -41,7 +49,8 @@ fn the_compose_stack_runs_and_survives_a_trajectory_crash() {
         assert_eq!(
             status.code(),
             Some(0),
-            "the Docker stack test of the {stack} stack failed (its log is above)"
+            "the Docker stack test of the {stack} stack ({}) failed (its log is above)",
+            compose.unwrap_or("docker compose")
         );
     }
 }
