@@ -25,8 +25,9 @@ impl Selection {
             .filter(|h| self.hosts.is_empty() || self.hosts.contains(h))
     }
 
-    /// The selected part of a state as the published JSON shape: `{"<host>": {fields}, "trajectory": name}`.
-    /// A selected field that the state does not hold is left out.
+    /// The selected part of a state as the published JSON shape: `{"<host>": {fields}, "room": {...},
+    /// "trajectory": name}`. A selected field that the state does not hold is left out; the room
+    /// (wind, visitors, planner views) is shown when no host is selected and something is in it.
     pub fn filter(&self, snapshot: &Snapshot) -> Map<String, Value> {
         let mut out = Map::new();
         for host in self.hosts(snapshot) {
@@ -46,6 +47,9 @@ impl Selection {
                 picked
             };
             out.insert(host.to_string(), Value::Object(shown));
+        }
+        if self.hosts.is_empty() && !snapshot.room.is_empty() {
+            out.insert("room".into(), Value::Object(snapshot.room.to_json()));
         }
         out.insert(
             "trajectory".into(),
@@ -86,6 +90,10 @@ impl Selection {
             .map(|c| rows.iter().map(|r| r[c].chars().count()).max().unwrap_or(0))
             .collect();
         let mut out = format!("trajectory: {}\n", snapshot.trajectory);
+        if let Some(line) = self.room_line(snapshot) {
+            out.push_str(&line);
+            out.push('\n');
+        }
         for row in rows {
             let line: Vec<String> = row
                 .iter()
@@ -96,6 +104,28 @@ impl Selection {
             out.push('\n');
         }
         out
+    }
+}
+
+impl Selection {
+    /// One line about the room for the table (`room: wind 3.6 m/s from 240°, 4 visitors`), when no
+    /// host is selected and the room holds a wind or visitors.
+    fn room_line(&self, snapshot: &Snapshot) -> Option<String> {
+        let room = &snapshot.room;
+        if !self.hosts.is_empty() || (room.wind.is_none() && room.visitors.is_none()) {
+            return None;
+        }
+        let mut parts = Vec::new();
+        if let Some(wind) = &room.wind {
+            parts.push(format!(
+                "wind {:.1} m/s from {:.0}° (at {})",
+                wind.speed_m_s, wind.direction_deg, wind.at
+            ));
+        }
+        if let Some(visitors) = &room.visitors {
+            parts.push(format!("{} visitors", visitors.points.len()));
+        }
+        Some(format!("room: {}", parts.join(", ")))
     }
 }
 
@@ -151,6 +181,36 @@ mod tests {
         assert_eq!(all.len(), 3);
         assert_eq!(all["2"]["host"], json!(2));
         assert!(all["2"].as_object().expect("object").len() > 30);
+    }
+
+    #[test]
+    fn the_room_is_shown_unless_hosts_are_selected() {
+        let mut s = snapshot();
+        s.room
+            .apply(
+                json!({"wind": {"speed_m_s": 3.64, "direction_deg": 240.2, "acceleration_m_s2": 0.0,
+                                "at": "2014-06-01 10:00:00.000000"},
+                       "visitors": {"at": "2014-06-01 10:00:00", "points": [{"id": 1, "x": 1.0, "y": 2.0}]}})
+                .as_object()
+                .expect("object"),
+            )
+            .expect("room");
+        let all = Selection::default();
+        assert_eq!(all.filter(&s)["room"]["wind"]["speed_m_s"], json!(3.64));
+        let table = all.table(&s);
+        assert_eq!(
+            table.lines().nth(1),
+            Some("room: wind 3.6 m/s from 240° (at 2014-06-01 10:00:00.000000), 1 visitors")
+        );
+        let one = Selection {
+            hosts: vec![2],
+            fields: vec![],
+        };
+        assert!(!one.filter(&s).contains_key("room"));
+        assert!(!one.table(&s).contains("room:"));
+        assert!(!Selection::default()
+            .filter(&snapshot())
+            .contains_key("room"));
     }
 
     #[test]
