@@ -156,3 +156,41 @@ fn tap_json_prints_the_selected_hosts_and_fields() {
         );
     }
 }
+
+#[test]
+fn send_room_pushes_a_checked_room_patch_to_a_real_trajectory() {
+    let (pull, publish) = free_ports();
+    let _trajectory = Proc::start(
+        "trajectory",
+        &transhumus_tests::trajectory_args(pull, publish, None, &["--site", "abattoirs-2014"]),
+    );
+    let wind = r#"{"wind": {"speed_m_s": 4.5, "direction_deg": 270, "acceleration_m_s2": 0, "at": "2014-06-01 10:00:00"}}"#;
+    let mut send = Proc::start(
+        "send",
+        &args(&["--room", "--wait-echo", "--json", wind], pull, publish),
+    );
+    assert_eq!(
+        send.wait_exit(Duration::from_secs(15)),
+        Some(0),
+        "send --room --wait-echo did not see the room's wind"
+    );
+    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+    let state =
+        transhumus_tests::wait_state(&sub, Duration::from_secs(5), |s| s.room.wind.is_some())
+            .expect("the room's wind is published");
+    assert_eq!(state.room.wind.expect("wind").speed_m_s, 4.5);
+
+    // Out of range: refused before anything is sent (exit 65), the published wind unchanged.
+    let mut bad = Proc::start(
+        "send",
+        &args(
+            &["--room", "--json", r#"{"wind": {"speed_m_s": 99.0}}"#],
+            pull,
+            publish,
+        ),
+    );
+    assert_eq!(bad.wait_exit(Duration::from_secs(10)), Some(65));
+    let later =
+        transhumus_tests::wait_state(&sub, Duration::from_secs(2), |_| true).expect("state");
+    assert_eq!(later.room.wind.expect("wind").speed_m_s, 4.5);
+}

@@ -41,9 +41,18 @@ pub struct SendCli {
     /// Bus endpoints and log format.
     #[command(flatten)]
     pub bus: CommonArgs,
-    /// Id of the AGV whose state is patched.
-    #[arg(long, env = "TRANSHUMUS_HOST")]
-    pub host: HostId,
+    /// Id of the AGV (or piano) whose state is patched.
+    #[arg(
+        long,
+        env = "TRANSHUMUS_HOST",
+        required_unless_present = "room",
+        conflicts_with = "room"
+    )]
+    pub host: Option<HostId>,
+    /// Patch the room shared by the site instead of a host (`["room", {patch}]`: `wind`,
+    /// `visitors`, ...; `null` clears a field).
+    #[arg(long)]
+    pub room: bool,
     /// The patch as a JSON object ('{"stop": true}'), instead of or besides field=value arguments.
     #[arg(long)]
     pub json: Option<String>,
@@ -76,5 +85,10 @@ mod tests {
             SendCli::try_parse_from(["send", "--host", "3", "stop=true", "destination=[12,9]"])
                 .expect("valid");
         assert_eq!(send.assignments, vec!["stop=true", "destination=[12,9]"]);
+        assert_eq!(send.host, Some(3));
+        let room = SendCli::try_parse_from(["send", "--room", "visitors=null"]).expect("valid");
+        assert!(room.room && room.host.is_none());
+        assert!(SendCli::try_parse_from(["send", "stop=true"]).is_err());
+        assert!(SendCli::try_parse_from(["send", "--room", "--host", "2", "x=1"]).is_err());
     }
 }

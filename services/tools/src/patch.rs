@@ -6,6 +6,7 @@
 //! type, and nothing is sent.
 
 use serde_json::{Map, Value};
+use transhumus_proto::room::RoomState;
 use transhumus_proto::{AgvState, HostId, Patch, PatchError};
 
 /// Why the command line does not describe a patch.
@@ -71,6 +72,25 @@ pub fn check(host: HostId, patch: &Patch) -> Result<Vec<&'static str>, PatchErro
     AgvState::new(host).apply(&patch.0)
 }
 
+/// Checks a room patch as the trajectory will (`wind`, `visitors` typed; others kept).
+pub fn check_room(patch: &Patch) -> Result<(), PatchError> {
+    RoomState::default().apply(&patch.0).map(|_| ())
+}
+
+/// Whether the published `room` shows every value of `patch` (after the same typed conversion; a
+/// field sent as `null` must be absent).
+pub fn room_echoed(room: &RoomState, patch: &Patch) -> bool {
+    let mut expected = RoomState::default();
+    if expected.apply(&patch.0).is_err() {
+        return false;
+    }
+    let (expected, published) = (expected.to_json(), room.to_json());
+    patch
+        .0
+        .keys()
+        .all(|key| expected.get(key) == published.get(key))
+}
+
 /// Whether `state` shows every value of `patch` (compared after the same typed conversion, so `12`
 /// sent for a number matches the published `12.0`).
 pub fn echoed(state: &AgvState, patch: &Patch) -> bool {
@@ -89,6 +109,24 @@ pub fn echoed(state: &AgvState, patch: &Patch) -> bool {
 mod tests {
     use super::*;
     use serde_json::json;
+
+    #[test]
+    fn room_patches_are_checked_and_echoed() {
+        let wind = Patch::new().with_json(
+            "wind",
+            json!({"speed_m_s": 3.0, "direction_deg": 90.0, "acceleration_m_s2": 0.0, "at": "2014-06-01 10:00:00"}),
+        );
+        assert!(check_room(&wind).is_ok());
+        assert!(check_room(&Patch::new().with_json("wind", json!({"speed_m_s": 99.0}))).is_err());
+        let mut room = RoomState::default();
+        assert!(!room_echoed(&room, &wind));
+        room.apply(&wind.0).expect("valid");
+        assert!(room_echoed(&room, &wind));
+        let clear = Patch::new().with_json("wind", json!(null));
+        assert!(!room_echoed(&room, &clear));
+        room.apply(&clear.0).expect("valid");
+        assert!(room_echoed(&room, &clear));
+    }
 
     #[test]
     fn values_are_json_or_plain_strings() {

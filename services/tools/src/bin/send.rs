@@ -1,4 +1,5 @@
-//! `send`: pushes one checked patch from the command line, e.g. `send --host 3 stop=true`.
+//! `send`: pushes one checked patch from the command line, e.g. `send --host 3 stop=true`, or to the
+//! room shared by the site, e.g. `send --room visitors=null`.
 
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -7,8 +8,9 @@ use anyhow::Context;
 use clap::Parser;
 use tracing::{error, info, warn};
 use transhumus_bus::{exit, main_with, Shutdown};
+use transhumus_proto::wire::Target;
 use transhumus_tools::cli::SendCli;
-use transhumus_tools::patch::{build_patch, check, echoed};
+use transhumus_tools::patch::{build_patch, check, check_room, echoed, room_echoed};
 
 /// How long to wait for the connection to the trajectory before sending anyway.
 const CONNECT_WAIT: Duration = Duration::from_secs(2);
@@ -26,7 +28,15 @@ fn run(cli: &SendCli) -> anyhow::Result<u8> {
         Ok(patch) => patch,
         Err(e) => return Ok(fail(exit::USAGE, &e.to_string())),
     };
-    if let Err(e) = check(cli.host, &patch) {
+    let target = match cli.host {
+        Some(host) => Target::Host(host),
+        None => Target::Room,
+    };
+    let checked = match target {
+        Target::Host(host) => check(host, &patch).map(|_| ()),
+        Target::Room => check_room(&patch),
+    };
+    if let Err(e) = checked {
         return Ok(fail(exit::DATA, &format!("nothing sent: {e}")));
     }
     let Some(bus) = cli.bus.connect(&shutdown) else {
@@ -51,8 +61,17 @@ fn run(cli: &SendCli) -> anyhow::Result<u8> {
             "not connected to the trajectory: the patch may be lost"
         );
     }
-    pusher.send(cli.host, &patch).context("push the patch")?;
-    info!(host = cli.host, patch = %serde_json::Value::Object(patch.0.clone()), "sent");
+    let shown = serde_json::Value::Object(patch.0.clone());
+    match target {
+        Target::Host(host) => {
+            pusher.send(host, &patch).context("push the patch")?;
+            info!(host, patch = %shown, "sent");
+        }
+        Target::Room => {
+            pusher.send_room(&patch).context("push the room patch")?;
+            info!(patch = %shown, "sent to the room");
+        }
+    }
     let mut code = if connected {
         exit::OK
     } else {
@@ -65,19 +84,19 @@ fn run(cli: &SendCli) -> anyhow::Result<u8> {
             let Ok(Some(snapshot)) = subscriber.recv(Duration::from_millis(100)) else {
                 continue;
             };
-            if snapshot
-                .agvs
-                .get(&cli.host)
-                .is_some_and(|s| echoed(s, &patch))
-            {
-                info!(host = cli.host, "echoed by the trajectory");
+            let shown = match target {
+                Target::Host(host) => snapshot.agvs.get(&host).is_some_and(|s| echoed(s, &patch)),
+                Target::Room => room_echoed(&snapshot.room, &patch),
+            };
+            if shown {
+                info!(?target, "echoed by the trajectory");
                 code = exit::OK;
                 break;
             }
         }
         if code != exit::OK {
             error!(
-                host = cli.host,
+                ?target,
                 "the published state did not show the sent values within 5 s"
             );
         }
