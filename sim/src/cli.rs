@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use clap::Parser;
-use transhumus_bus::CommonArgs;
+use transhumus_bus::{parse_positive, CommonArgs};
 use transhumus_offroad::site::{Site as OffroadSite, SiteError as OffroadSiteError};
 use transhumus_proto::site::{Site, SiteError};
 use transhumus_proto::HostId;
@@ -50,7 +50,7 @@ pub struct Args {
     pub visitors: Option<usize>,
     /// Offroad sites: largest change of a piano wheel's speed, rad/s² (default: no limit, the wheels
     /// follow their orders at once).
-    #[arg(long, value_parser = parse_accel)]
+    #[arg(long, value_parser = parse_positive)]
     pub wheel_accel: Option<f64>,
     /// Bus endpoints and logging.
     #[command(flatten)]
@@ -175,15 +175,6 @@ pub fn parse_period(text: &str) -> Result<Duration, String> {
         .ok()
         .filter(|d| !d.is_zero())
         .ok_or_else(|| format!("period must be a positive number of seconds, got {text}"))
-}
-
-/// Parses `--wheel-accel`: a finite number of rad/s² > 0.
-pub fn parse_accel(text: &str) -> Result<f64, String> {
-    text.trim()
-        .parse::<f64>()
-        .ok()
-        .filter(|a| a.is_finite() && *a > 0.0)
-        .ok_or_else(|| format!("wheel acceleration must be a number of rad/s² > 0, got {text}"))
 }
 
 /// Parses `--pose-noise`: a finite, non-negative number of metres.

@@ -17,5 +17,7 @@ mod monitor;
 pub mod service;
 pub mod socket;
 
-pub use service::{exit, init_tracing, main_with, parse_seconds, CommonArgs, LogFormat, Shutdown};
+pub use service::{
+    exit, init_tracing, main_with, parse_positive, parse_seconds, CommonArgs, LogFormat, Shutdown,
+};
 pub use socket::{Bus, BusError, BusOptions, Endpoints, Hub, Pusher, Subscriber};

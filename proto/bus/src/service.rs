@@ -44,6 +44,16 @@ pub fn parse_seconds(text: &str) -> Result<Duration, String> {
         })
 }
 
+/// Parses a flag that must be a finite number above zero (a speed factor, a period, a distance), for
+/// clap's `value_parser`; clap names the flag in its error.
+pub fn parse_positive(text: &str) -> Result<f64, String> {
+    text.trim()
+        .parse::<f64>()
+        .ok()
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .ok_or_else(|| format!("`{text}` is not a number above 0"))
+}
+
 /// How log lines are written.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum LogFormat {
@@ -175,6 +185,16 @@ mod tests {
         for bad in ["0", "-1", "abc", "NaN", "inf", "", "1e400", "5 min"] {
             let err = parse_seconds(bad).expect_err(bad);
             assert!(err.contains("positive duration"), "{err}");
+        }
+    }
+
+    #[test]
+    fn positive_numbers_parse_and_refuse_nonsense() {
+        assert_eq!(parse_positive("600"), Ok(600.0));
+        assert_eq!(parse_positive(" 0.25 "), Ok(0.25));
+        for bad in ["0", "-2", "inf", "NaN", "fast", ""] {
+            let err = parse_positive(bad).expect_err(bad);
+            assert!(err.contains("above 0"), "{err}");
         }
     }
 }

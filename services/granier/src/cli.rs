@@ -4,10 +4,10 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::{Args, Parser, Subcommand};
-use transhumus_bus::CommonArgs;
+use transhumus_bus::{parse_positive, CommonArgs};
 use transhumus_proto::HostId;
 
-use crate::schedule::{parse_duration, parse_speed};
+use crate::schedule::parse_duration;
 
 /// Default accepted range of the random source (the original simulated probe's 0..5).
 pub const RANDOM_RANGE: [f64; 2] = [0.0, 5.0];
@@ -64,7 +64,7 @@ pub struct Common {
     #[arg(long, env = "TRANSHUMUS_HOST")]
     pub host: HostId,
     /// Time scale: recorded gaps (and the random period) are divided by this factor.
-    #[arg(long, env = "TRANSHUMUS_GRANIER_SPEED", default_value = "1", value_parser = parse_speed)]
+    #[arg(long, env = "TRANSHUMUS_GRANIER_SPEED", default_value = "1", value_parser = parse_positive)]
     pub speed: f64,
 }
 

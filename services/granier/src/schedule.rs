@@ -54,17 +54,7 @@ pub fn parse_duration(text: &str) -> Result<Duration, DurationError> {
     Duration::try_from_secs_f64(number * scale).map_err(|_| DurationError::Range(text.to_owned()))
 }
 
-/// Parses the `--speed` factor: a finite number above zero.
-pub fn parse_speed(text: &str) -> Result<f64, String> {
-    match text.trim().parse::<f64>() {
-        Ok(speed) if speed.is_finite() && speed > 0.0 => Ok(speed),
-        _ => Err(format!(
-            "`{text}` is not a speed factor: give a number above 0 (1 = real time)"
-        )),
-    }
-}
-
-/// Divides a recorded duration by the speed factor (`speed` > 0, checked by [`parse_speed`]).
+/// Divides a recorded duration by the speed factor (`speed` > 0, checked by `transhumus_bus::parse_positive`).
 pub fn scaled(recorded: Duration, speed: f64) -> Duration {
     Duration::try_from_secs_f64(recorded.as_secs_f64() / speed).unwrap_or(Duration::MAX)
 }
@@ -141,15 +131,6 @@ mod tests {
             parse_duration("1e300d"),
             Err(DurationError::Range(_))
         ));
-    }
-
-    #[test]
-    fn speeds() {
-        assert_eq!(parse_speed("600"), Ok(600.0));
-        assert!(parse_speed("0").is_err());
-        assert!(parse_speed("-2").is_err());
-        assert!(parse_speed("inf").is_err());
-        assert!(parse_speed("fast").is_err());
     }
 
     #[test]

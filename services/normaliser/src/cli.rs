@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use clap::Parser;
-use transhumus_bus::CommonArgs;
+use transhumus_bus::{parse_positive, CommonArgs};
 use transhumus_proto::HostId;
 
 /// Granier normaliser: pushes gmi, gma and gm (probe values scaled to [0, 1]) for every AGV.
@@ -23,18 +23,11 @@ pub struct Cli {
     #[arg(long, env = "TRANSHUMUS_HOSTS", value_delimiter = ',')]
     pub hosts: Vec<HostId>,
     /// Smallest max − min (probe units) divided by; below it gm is the neutral 0.5.
-    #[arg(long, env = "TRANSHUMUS_NORMALISER_MIN_RANGE", default_value_t = crate::DEFAULT_MIN_RANGE, value_parser = parse_min_range)]
+    #[arg(long, env = "TRANSHUMUS_NORMALISER_MIN_RANGE", default_value_t = crate::DEFAULT_MIN_RANGE, value_parser = parse_positive)]
     pub min_range: f64,
     /// The values are pushed again this often without a new reading (seconds, or 500ms).
     #[arg(long, env = "TRANSHUMUS_NORMALISER_PERIOD", default_value = "1", value_parser = parse_seconds)]
     pub period: Duration,
-}
-
-fn parse_min_range(text: &str) -> Result<f64, String> {
-    match text.trim().parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
-        _ => Err(format!("`{text}` is not a positive number")),
-    }
 }
 
 pub use transhumus_bus::parse_seconds;

@@ -3,7 +3,7 @@
 use std::time::Duration;
 
 use clap::Parser;
-use transhumus_bus::{parse_seconds, CommonArgs};
+use transhumus_bus::{parse_positive, parse_seconds, CommonArgs};
 
 /// The offroad planner on the bus: drives the grand pianos of an offroad site.
 ///
@@ -45,7 +45,7 @@ pub struct Cli {
     pub view_period: Duration,
     /// Cell size of the field heat maps in the view, metres (at most 10 000 cells per piano:
     /// 0.25 m on abattoirs-2014).
-    #[arg(long, env = "TRANSHUMUS_OFFROAD_FIELD_STEP", default_value_t = 1.0, value_parser = positive_metres)]
+    #[arg(long, env = "TRANSHUMUS_OFFROAD_FIELD_STEP", default_value_t = 1.0, value_parser = parse_positive)]
     pub field_step: f64,
     /// Also push an operator-readable `status` line with the orders. Off by default: `status`
     /// belongs to the pianos (the simulator or their own software writes it, e.g. "fell into
@@ -53,15 +53,6 @@ pub struct Cli {
     /// software writes no status.
     #[arg(long, env = "TRANSHUMUS_OFFROAD_STATUS")]
     pub status: bool,
-}
-
-/// Parses a positive finite number of metres.
-pub fn positive_metres(text: &str) -> Result<f64, String> {
-    text.trim()
-        .parse::<f64>()
-        .ok()
-        .filter(|x| x.is_finite() && *x > 0.0)
-        .ok_or_else(|| format!("`{text}` is not a positive number of metres"))
 }
 
 #[cfg(test)]

@@ -6,7 +6,9 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use transhumus_bus::{exit, init_tracing, Bus, BusOptions, Endpoints, LogFormat, Shutdown};
+use transhumus_bus::{
+    exit, init_tracing, parse_positive, Bus, BusOptions, Endpoints, LogFormat, Shutdown,
+};
 use transhumus_proto::site::Site;
 use transhumus_trajectory::service::{run, LoopConfig};
 use transhumus_trajectory::{persist, Strategy, Trajectory};
@@ -41,10 +43,10 @@ struct Args {
     #[arg(long, env = "TRANSHUMUS_MAX_MESSAGE_SIZE", default_value_t = transhumus_bus::socket::DEFAULT_MAX_MESSAGE_SIZE)]
     max_message_size: i64,
     /// Publish period, seconds.
-    #[arg(long, env = "TRANSHUMUS_PERIOD", default_value_t = 0.1, value_parser = positive)]
+    #[arg(long, env = "TRANSHUMUS_PERIOD", default_value_t = 0.1, value_parser = parse_positive)]
     period: f64,
     /// Simulated seconds per wall second: 1 on site, the simulator's --speed in simulation.
-    #[arg(long, env = "TRANSHUMUS_SPEED", default_value_t = 1.0, value_parser = positive)]
+    #[arg(long, env = "TRANSHUMUS_SPEED", default_value_t = 1.0, value_parser = parse_positive)]
     speed: f64,
     /// State file (maps and per-AGV state). Default: transhumus-<site>.state.json in the working directory.
     #[arg(long, env = "TRANSHUMUS_STATE_FILE")]
@@ -53,7 +55,7 @@ struct Args {
     #[arg(long, conflicts_with = "state_file")]
     no_state: bool,
     /// How often the state file is rewritten, seconds.
-    #[arg(long, env = "TRANSHUMUS_SAVE_EVERY", default_value_t = 10.0, value_parser = positive)]
+    #[arg(long, env = "TRANSHUMUS_SAVE_EVERY", default_value_t = 10.0, value_parser = parse_positive)]
     save_every: f64,
     /// Seed of the `random` strategy.
     #[arg(long, env = "TRANSHUMUS_SEED", default_value_t = 0)]
@@ -73,13 +75,6 @@ enum StrategyArg {
     Sapflow,
     Destination,
     Random,
-}
-
-fn positive(text: &str) -> Result<f64, String> {
-    match text.parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
-        _ => Err(format!("`{text}` is not a positive number")),
-    }
 }
 
 fn main() -> ExitCode {

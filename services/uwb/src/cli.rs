@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Parser;
-use transhumus_bus::CommonArgs;
+use transhumus_bus::{parse_positive, CommonArgs};
 use transhumus_proto::site::{Site, SiteError};
 use transhumus_proto::HostId;
 
@@ -44,7 +44,7 @@ pub struct Args {
     #[arg(long, default_value = "0.1", value_parser = parse_seconds)]
     pub period: Duration,
     /// Site seconds per wall second: 1 on site; the simulator's --speed when its odometry is used.
-    #[arg(long, env = "TRANSHUMUS_SPEED", default_value = "1", value_parser = parse_speed)]
+    #[arg(long, env = "TRANSHUMUS_SPEED", default_value = "1", value_parser = parse_positive)]
     pub speed: f64,
     /// Seconds of silence after which a connected module is dropped (it is expected to reconnect).
     #[arg(long, default_value = "5", value_parser = parse_seconds)]
@@ -111,15 +111,6 @@ impl Args {
 }
 
 pub use transhumus_bus::parse_seconds;
-
-/// Parses a time scale: a finite number > 0.
-pub fn parse_speed(text: &str) -> Result<f64, String> {
-    text.trim()
-        .parse::<f64>()
-        .ok()
-        .filter(|s| s.is_finite() && *s > 0.0)
-        .ok_or_else(|| format!("speed must be a number > 0, got {text}"))
-}
 
 #[cfg(test)]
 mod tests {

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use clap::Parser;
-use transhumus_bus::CommonArgs;
+use transhumus_bus::{parse_positive, CommonArgs};
 
 use crate::bridge::{
     BridgeConfig, DEFAULT_DEADLOCK_WAIT, DEFAULT_HISTORY_HOURS, DEFAULT_RATE, DEFAULT_STALE_AFTER,
@@ -67,13 +67,6 @@ impl Cli {
             stale_after: self.stale,
             ..BridgeConfig::new(site, self.token.as_deref().and_then(Token::new))
         }
-    }
-}
-
-fn parse_positive(text: &str) -> Result<f64, String> {
-    match text.trim().parse::<f64>() {
-        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
-        _ => Err(format!("`{text}` is not a positive number")),
     }
 }
 

@@ -7,6 +7,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use serde::Serialize;
+use transhumus_bus::parse_positive;
 use transhumus_proto::site::Site;
 
 /// Why an override cannot be used.
@@ -32,40 +33,33 @@ pub enum OverrideError {
 #[derive(Debug, Clone, Default, PartialEq, Serialize, clap::Args)]
 pub struct Overrides {
     /// Trunk speed limit of every tree, mm/s (site: 16.5, i.e. 1 m/min).
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = parse_positive)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub speed_limit: Option<f64>,
     /// Wheel speed limit of every tree, mm/s (site: 33.3).
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = parse_positive)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wheel_limit: Option<f64>,
     /// Distance two trees of a zone keep, metres (site: 5).
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = parse_positive)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub separation: Option<f64>,
     /// Clearance goals and paths keep from borders and obstacles, metres (site: 1).
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = parse_positive)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub border_margin: Option<f64>,
     /// A goal closer than this is reached, metres (site: 1).
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = parse_positive)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub goal_reached: Option<f64>,
     /// How long a tree waits when no goal is reachable, seconds (site: 10).
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = parse_positive)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wait: Option<f64>,
     /// Gentle turret slew rate used while smoothing, rad/s (site: 0.05).
-    #[arg(long, value_parser = positive)]
+    #[arg(long, value_parser = parse_positive)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slew: Option<f64>,
-}
-
-fn positive(text: &str) -> Result<f64, String> {
-    match text.trim().parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        _ => Err(format!("`{text}` is not a positive number")),
-    }
 }
 
 impl Overrides {
@@ -111,7 +105,7 @@ impl FromStr for Overrides {
                 .split_once('=')
                 .ok_or_else(|| OverrideError::Syntax(item.to_owned()))?;
             let (key, value) = (key.trim(), value.trim());
-            let number = positive(value).map_err(|_| OverrideError::Value {
+            let number = parse_positive(value).map_err(|_| OverrideError::Value {
                 key: key.to_owned(),
                 value: value.to_owned(),
             })?;
