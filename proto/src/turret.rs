@@ -59,6 +59,19 @@ pub struct OrderFlags {
     pub boost: bool,
 }
 
+impl OrderFlags {
+    /// The operator flags as an AGV's published state carries them.
+    pub fn from_state(state: &crate::wire::AgvState) -> OrderFlags {
+        OrderFlags {
+            stop: state.stop,
+            smoothe: state.smoothe,
+            reverse: state.reverse,
+            back: state.back,
+            boost: state.boost,
+        }
+    }
+}
+
 /// Orders for the three turrets, as sent to the AGV.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct TurretOrders {

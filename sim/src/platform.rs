@@ -39,13 +39,7 @@ impl AgvCommand {
         AgvCommand {
             vt: state.vt,
             tt: state.tt,
-            flags: OrderFlags {
-                stop: state.stop,
-                smoothe: state.smoothe,
-                reverse: state.reverse,
-                back: state.back,
-                boost: state.boost,
-            },
+            flags: OrderFlags::from_state(state),
             stale,
         }
     }

@@ -150,13 +150,7 @@ impl Controller {
         self.targets = Some(Targets {
             vt: state.vt,
             tt: state.tt,
-            flags: OrderFlags {
-                stop: state.stop,
-                smoothe: state.smoothe,
-                reverse: state.reverse,
-                back: state.back,
-                boost: state.boost,
-            },
+            flags: OrderFlags::from_state(state),
         });
         self.last_bus = Some(now);
     }
