@@ -18,6 +18,7 @@ pub mod service;
 pub mod socket;
 
 pub use service::{
-    exit, init_tracing, main_with, parse_positive, parse_seconds, CommonArgs, LogFormat, Shutdown,
+    config_error, exit, init_tracing, main_with, parse_positive, parse_seconds, CommonArgs,
+    ExitError, LogFormat, Shutdown,
 };
 pub use socket::{Bus, BusError, BusOptions, Endpoints, Hub, Pusher, Subscriber};

@@ -141,9 +141,29 @@ fn warn_every(last: &mut Option<Instant>, host: &str, reason: &str) {
     }
 }
 
+/// An error that ends the process with its own exit code rather than `exit::FAILURE`.
+#[derive(Debug, thiserror::Error)]
+#[error("{message}")]
+pub struct ExitError {
+    /// The exit code (`exit::CONFIG`, ...).
+    pub code: u8,
+    /// What was wrong, for the log.
+    pub message: String,
+}
+
+/// A configuration error (bad site, flags that do not fit together): [`main_with`] logs it and exits
+/// with `exit::CONFIG`. For `?`: `Site::load(&cli.site).map_err(config_error)?`.
+pub fn config_error(error: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::Error::new(ExitError {
+        code: exit::CONFIG,
+        message: error.to_string(),
+    })
+}
+
 /// The body of every binary's `main`: installs tracing, runs `body`, logs its error (with its context
 /// chain) and turns the outcome into the process exit code. `body` returns the code of a handled
-/// outcome (`exit::OK`, `exit::CONFIG`, ...); an `Err` exits with `exit::FAILURE`.
+/// outcome (`exit::OK`, ...); an `Err` exits with the code of an [`ExitError`] (e.g. from
+/// [`config_error`]), else with `exit::FAILURE`.
 pub fn main_with(
     format: LogFormat,
     body: impl FnOnce() -> anyhow::Result<u8>,
@@ -153,7 +173,10 @@ pub fn main_with(
         Ok(code) => std::process::ExitCode::from(code),
         Err(e) => {
             tracing::error!("{e:#}");
-            std::process::ExitCode::from(exit::FAILURE)
+            let code = e
+                .downcast_ref::<ExitError>()
+                .map_or(exit::FAILURE, |exit| exit.code);
+            std::process::ExitCode::from(code)
         }
     }
 }
@@ -186,6 +209,16 @@ mod tests {
             let err = parse_seconds(bad).expect_err(bad);
             assert!(err.contains("positive duration"), "{err}");
         }
+    }
+
+    #[test]
+    fn a_config_error_carries_its_exit_code() {
+        let error = config_error("site venice-2016: unknown");
+        assert_eq!(error.to_string(), "site venice-2016: unknown");
+        assert_eq!(
+            error.downcast_ref::<ExitError>().map(|e| e.code),
+            Some(exit::CONFIG)
+        );
     }
 
     #[test]

@@ -6,7 +6,7 @@ use anyhow::Context;
 use clap::Parser;
 use transhumus_agv_driver::cli::Args;
 use transhumus_agv_driver::service::run;
-use transhumus_bus::{exit, main_with, Shutdown};
+use transhumus_bus::{config_error, exit, main_with, Shutdown};
 
 fn main() -> ExitCode {
     let args = Args::parse();
@@ -14,13 +14,9 @@ fn main() -> ExitCode {
 }
 
 fn body(args: &Args) -> anyhow::Result<u8> {
-    let config = match args.config() {
-        Ok(config) => config,
-        Err(e) => {
-            tracing::error!("cannot start the driver: {e}");
-            return Ok(exit::CONFIG);
-        }
-    };
+    let config = args
+        .config()
+        .map_err(|e| config_error(format!("cannot start the driver: {e}")))?;
     tracing::info!(
         host = config.control.host,
         agv = %config.agv,

@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{config_error, exit, main_with, Shutdown};
 use transhumus_granier::ProbeRange;
 use transhumus_granier_serial::cli::Args;
 use transhumus_granier_serial::service::{run, Config};
@@ -13,32 +13,14 @@ use transhumus_proto::Patch;
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_tracing(args.bus.log_format);
-    match start(&args) {
-        Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            tracing::error!("{e:#}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    main_with(args.bus.log_format, || start(&args))
 }
 
 fn start(args: &Args) -> anyhow::Result<u8> {
-    let site = match Site::load(&args.site) {
-        Ok(site) => site,
-        Err(e) => {
-            tracing::error!("{e}");
-            return Ok(exit::CONFIG);
-        }
-    };
+    let site = Site::load(&args.site).map_err(config_error)?;
     let [lo, hi] = site.probe_range;
-    let range = match ProbeRange::new(args.min.unwrap_or(lo), args.max.unwrap_or(hi)) {
-        Ok(range) => range,
-        Err(e) => {
-            tracing::error!("--min/--max: {e}");
-            return Ok(exit::CONFIG);
-        }
-    };
+    let range = ProbeRange::new(args.min.unwrap_or(lo), args.max.unwrap_or(hi))
+        .map_err(|e| config_error(format!("--min/--max: {e}")))?;
     let shutdown = Shutdown::install().context("install signal handlers")?;
     let Some(bus) = args.bus.connect(&shutdown) else {
         return Ok(exit::OK);

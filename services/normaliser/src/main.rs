@@ -5,8 +5,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
-use tracing::{debug, error, info, warn};
-use transhumus_bus::{exit, main_with, Shutdown};
+use tracing::{debug, info, warn};
+use transhumus_bus::{config_error, exit, main_with, Shutdown};
 use transhumus_normaliser::cli::Cli;
 use transhumus_normaliser::Tracker;
 use transhumus_proto::site::Site;
@@ -21,13 +21,7 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {
     let shutdown = Shutdown::install().context("install signal handlers")?;
-    let hosts = match Site::hosts_or(&cli.hosts, &cli.site) {
-        Ok(hosts) => hosts,
-        Err(e) => {
-            error!("{e}");
-            return Ok(exit::CONFIG);
-        }
-    };
+    let hosts = Site::hosts_or(&cli.hosts, &cli.site).map_err(config_error)?;
     let Some(bus) = cli.bus.connect(&shutdown) else {
         return Ok(exit::OK);
     };

@@ -5,8 +5,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
-use tracing::{error, info, warn};
-use transhumus_bus::{exit, main_with, Shutdown};
+use tracing::{info, warn};
+use transhumus_bus::{config_error, exit, main_with, Shutdown};
 use transhumus_offroad::site::Site;
 use transhumus_offroad_service::cli::Cli;
 use transhumus_offroad_service::decode::decode_state;
@@ -27,13 +27,7 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {
     let shutdown = Shutdown::install().context("install signal handlers")?;
-    let site = match Site::load(&cli.site) {
-        Ok(site) => site,
-        Err(e) => {
-            error!("{e}");
-            return Ok(exit::CONFIG);
-        }
-    };
+    let site = Site::load(&cli.site).map_err(config_error)?;
     let config = Config {
         period_s: cli.period.as_secs_f64(),
         view_period_s: cli.view_period.as_secs_f64(),
@@ -46,13 +40,7 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
         status: cli.status,
     };
     let name = site.name.clone();
-    let mut service = match Service::new(site, config) {
-        Ok(service) => service,
-        Err(e) => {
-            error!("{e}");
-            return Ok(exit::CONFIG);
-        }
-    };
+    let mut service = Service::new(site, config).map_err(config_error)?;
     let Some(bus) = cli.bus.connect(&shutdown) else {
         return Ok(exit::OK);
     };

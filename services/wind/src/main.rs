@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use transhumus_bus::{exit, main_with, LogFormat, Shutdown};
+use transhumus_bus::{config_error, exit, main_with, LogFormat, Shutdown};
 use transhumus_offroad::wind::parse_replay;
 use transhumus_wind::cli::{check_mean, Cli, Command, PushArgs};
 use transhumus_wind::service::run;
@@ -25,13 +25,12 @@ fn main() -> ExitCode {
 fn start(command: Command) -> anyhow::Result<u8> {
     match command {
         Command::Record(args) => {
-            if let Err(e) = check_mean(args.mean) {
-                tracing::error!("{e}");
-                return Ok(exit::CONFIG);
-            }
+            check_mean(args.mean).map_err(config_error)?;
             if !(args.seconds.is_finite() && (0.0..=1e7).contains(&args.seconds)) {
-                tracing::error!("--seconds must lie in [0, 1e7], got {}", args.seconds);
-                return Ok(exit::CONFIG);
+                return Err(config_error(format!(
+                    "--seconds must lie in [0, 1e7], got {}",
+                    args.seconds
+                )));
             }
             print!(
                 "{}",
@@ -40,13 +39,7 @@ fn start(command: Command) -> anyhow::Result<u8> {
             Ok(exit::OK)
         }
         Command::Gusty(args) => {
-            let mean = match check_mean(args.mean) {
-                Ok(mean) => mean,
-                Err(e) => {
-                    tracing::error!("{e}");
-                    return Ok(exit::CONFIG);
-                }
-            };
+            let mean = check_mean(args.mean).map_err(config_error)?;
             tracing::info!(seed = args.seed, mean, "gusty wind, one reading per second");
             serve(Gusty::new(args.seed, mean), &args.push)
         }
@@ -68,13 +61,8 @@ fn start(command: Command) -> anyhow::Result<u8> {
             };
             let count = readings.len();
             let span = readings.last().map_or(0.0, |r| r.at_s) - readings[0].at_s;
-            let schedule = match Schedule::new(readings, args.speed, args.looping) {
-                Ok(schedule) => schedule,
-                Err(e) => {
-                    tracing::error!("{e}");
-                    return Ok(exit::CONFIG);
-                }
-            };
+            let schedule =
+                Schedule::new(readings, args.speed, args.looping).map_err(config_error)?;
             tracing::info!(
                 file = path,
                 readings = count,
@@ -87,8 +75,7 @@ fn start(command: Command) -> anyhow::Result<u8> {
         }
         Command::Serial(args) => {
             if args.baud == 0 {
-                tracing::error!("--baud must be > 0");
-                return Ok(exit::CONFIG);
+                return Err(config_error("--baud must be > 0"));
             }
             tracing::info!(device = %args.device.display(), baud = args.baud, "reading the weather station");
             serve(Serial::new(args.device.clone(), args.baud), &args.push)

@@ -6,7 +6,7 @@ use std::sync::{mpsc, Arc};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{error, info};
-use transhumus_bus::{exit, main_with, Shutdown};
+use transhumus_bus::{config_error, exit, main_with, Shutdown};
 use transhumus_proto::site::Site;
 use transhumus_ws_bridge::busio::{run_pusher, run_subscriber};
 use transhumus_ws_bridge::cli::Cli;
@@ -18,13 +18,7 @@ fn main() -> ExitCode {
 }
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {
-    let site = match Site::load(&cli.site) {
-        Ok(site) => site,
-        Err(e) => {
-            error!("{e}");
-            return Ok(exit::CONFIG);
-        }
-    };
+    let site = Site::load(&cli.site).map_err(config_error)?;
     let shutdown = Shutdown::install().context("install signal handlers")?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

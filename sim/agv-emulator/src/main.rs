@@ -10,7 +10,7 @@ use clap::Parser;
 use transhumus_agv_emulator::cli::Args;
 use transhumus_agv_emulator::controller::Emulator;
 use transhumus_agv_emulator::server::{run, Config, LinkFaults, Shared};
-use transhumus_bus::{exit, main_with, Shutdown};
+use transhumus_bus::{config_error, exit, main_with, Shutdown};
 use transhumus_proto::site::Site;
 
 fn main() -> ExitCode {
@@ -19,28 +19,17 @@ fn main() -> ExitCode {
 }
 
 fn body(args: &Args) -> anyhow::Result<u8> {
-    let (init_time, speed) = match (args.init_time(), args.speed()) {
-        (Ok(i), Ok(s)) => (i, s),
-        (Err(e), _) | (_, Err(e)) => {
-            tracing::error!("{e}");
-            return Ok(exit::CONFIG);
-        }
-    };
-    let site = match Site::load(&args.site) {
-        Ok(site) => site,
-        Err(e) => {
-            tracing::error!("cannot load the site: {e}");
-            return Ok(exit::CONFIG);
-        }
-    };
+    let init_time = args.init_time().map_err(config_error)?;
+    let speed = args.speed().map_err(config_error)?;
+    let site =
+        Site::load(&args.site).map_err(|e| config_error(format!("cannot load the site: {e}")))?;
     let Some(agv) = site.agv(args.host) else {
-        tracing::error!(
+        return Err(config_error(format!(
             "host {} is not an AGV of site {} (its AGVs are {:?})",
             args.host,
             site.name,
             site.hosts()
-        );
-        return Ok(exit::CONFIG);
+        )));
     };
     let init_until = (!init_time.is_zero()).then(|| Instant::now() + init_time);
     let mut emulator = Emulator::new(agv, &site.motion, init_until);

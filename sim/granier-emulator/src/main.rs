@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::Parser;
-use transhumus_bus::{exit, init_tracing, LogFormat, Shutdown};
+use transhumus_bus::{exit, main_with, LogFormat, Shutdown};
 use transhumus_granier_emulator::{bytes_for, serial_line, Faults, Pty, WhenFull};
 
 /// Granier logger emulator: plays a replay-format log as serial lines into a pseudo-terminal, printing
@@ -45,14 +45,7 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_tracing(args.log_format);
-    match run(&args) {
-        Ok(()) => ExitCode::from(exit::OK),
-        Err(e) => {
-            tracing::error!("{e:#}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    main_with(args.log_format, || run(&args).map(|()| exit::OK))
 }
 
 fn open(args: &Args) -> anyhow::Result<Pty> {

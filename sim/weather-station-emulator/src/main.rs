@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
-use transhumus_bus::{exit, init_tracing, LogFormat, Shutdown};
+use transhumus_bus::{config_error, exit, main_with, LogFormat, Shutdown};
 use transhumus_offroad::wind::{GustyWind, WindSource};
 use transhumus_weather_station_emulator::{bytes_for, Pty, WhenFull};
 
@@ -45,27 +45,21 @@ struct Args {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_tracing(args.log_format);
-    match run(&args) {
-        Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            tracing::error!("{e:#}");
-            ExitCode::from(exit::FAILURE)
-        }
-    }
+    main_with(args.log_format, || run(&args))
 }
 
 fn run(args: &Args) -> anyhow::Result<u8> {
     if !(args.rate.is_finite() && args.rate > 0.0 && args.rate <= 1000.0) {
-        tracing::error!(
+        return Err(config_error(format!(
             "--rate must lie in (0, 1000] lines per second, got {}",
             args.rate
-        );
-        return Ok(exit::CONFIG);
+        )));
     }
     if !(0.0..=15.0).contains(&args.mean) {
-        tracing::error!("--mean must lie in [0, 15] m/s, got {}", args.mean);
-        return Ok(exit::CONFIG);
+        return Err(config_error(format!(
+            "--mean must lie in [0, 15] m/s, got {}",
+            args.mean
+        )));
     }
     let shutdown = Shutdown::install().context("install signal handlers")?;
     let mut pty = match Pty::open(WhenFull::Drop) {
