@@ -8,6 +8,7 @@
 //!   validation, the pushed `[host, {patch}]` and published `{"<host>": state, "trajectory": name}` frames.
 //! - [`room`]: the state shared by a whole site (wind, visitors, planner views), pushed as
 //!   `["room", {patch}]` and published under `"room"`.
+//! - [`refusals`]: counting refused input so a flood costs one log line per reason per interval.
 //! - [`site`]: the typed site file (zones, AGVs, obstacles, translation-only regions) and the shipped sites.
 //! - [`geometry`]: polygons (winding-number inside test), segment distances.
 //! - [`kinematics`]: eq. D-1 (turret targets from (v, θ, ω)), speed scaling, the rigid-body twist that the
@@ -16,6 +17,7 @@
 
 pub mod geometry;
 pub mod kinematics;
+pub mod refusals;
 pub mod room;
 pub mod site;
 pub mod turret;

@@ -7,6 +7,7 @@
 //! # Layout
 //! - [`socket`]: [`Bus`] (context, options, endpoints) and the roles [`Pusher`], [`Subscriber`], [`Hub`].
 //! - `monitor`: socket-event threads that log dropped peers and count connections.
+//! - [`refusals`]: [`RefusalLog`], rate-limited warnings for refused input.
 //! - [`service`]: [`CommonArgs`] (the `--main`/port flags every binary flattens), tracing set-up,
 //!   [`Shutdown`] on SIGINT/SIGTERM, and the exit codes.
 //!
@@ -14,6 +15,7 @@
 //! tests in `tests/` prove on real processes.
 
 mod monitor;
+pub mod refusals;
 pub mod service;
 pub mod socket;
 
@@ -21,4 +23,5 @@ pub use service::{
     config_error, exit, init_tracing, main_with, parse_positive, parse_seconds, CommonArgs,
     ExitError, LogFormat, Shutdown,
 };
+pub use refusals::RefusalLog;
 pub use socket::{Bus, BusError, BusOptions, Endpoints, Hub, Pusher, Subscriber};
