@@ -8,15 +8,21 @@
 //!   validation, the pushed `[host, {patch}]` and published `{"<host>": state, "trajectory": name}` frames.
 //! - [`room`]: the state shared by a whole site (wind, visitors, planner views), pushed as
 //!   `["room", {patch}]` and published under `"room"`.
+//! - [`limits`]: caps on unknown fields (per host, the room, strings) that keep the published frame
+//!   well under every subscriber's maximum message size.
 //! - [`refusals`]: counting refused input so a flood costs one log line per reason per interval.
 //! - [`site`]: the typed site file (zones, AGVs, obstacles, translation-only regions) and the shipped sites.
+//! - [`auth`]: roles of the bus's clients (operator, module, viewer), the operator fields, the client
+//!   allowlist and the field-level authorisation the trajectory applies.
 //! - [`geometry`]: polygons (winding-number inside test), segment distances.
 //! - [`kinematics`]: eq. D-1 (turret targets from (v, θ, ω)), speed scaling, the rigid-body twist that the
 //!   three turrets actually produce.
 //! - [`turret`]: what the AGV software does with the targets (slew limit, wheel reversal, stop, back, boost).
 
+pub mod auth;
 pub mod geometry;
 pub mod kinematics;
+pub mod limits;
 pub mod refusals;
 pub mod room;
 pub mod site;

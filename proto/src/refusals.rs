@@ -210,14 +210,18 @@ mod tests {
         let mut tally = RefusalTally::new(MINUTE);
         assert!(tally.refuse("bad", "x", t0).is_some());
         for _ in 0..36 {
-            assert!(tally.refuse("bad", "y", t0 + Duration::from_secs(1)).is_none());
+            assert!(tally
+                .refuse("bad", "y", t0 + Duration::from_secs(1))
+                .is_none());
         }
         assert!(tally.flush(t0 + Duration::from_secs(30)).is_empty());
         let reports = tally.flush(t0 + MINUTE);
         assert_eq!(reports.len(), 1);
         assert_eq!(reports[0].count, 36);
         assert_eq!(reports[0].last_reason, "y");
-        assert!(reports[0].to_string().starts_with("36 × bad in the last 60 s"));
+        assert!(reports[0]
+            .to_string()
+            .starts_with("36 × bad in the last 60 s"));
         // Quiet for a whole interval: forgotten.
         assert!(tally.flush(t0 + 2 * MINUTE).is_empty());
         assert_eq!(tally.kinds(), 0);

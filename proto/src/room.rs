@@ -173,6 +173,32 @@ impl RoomState {
         Ok(patch.keys().cloned().collect())
     }
 
+    /// [`RoomState::apply`] within the room's size caps: a patch that would take the room's free
+    /// fields past `limits` is refused whole.
+    pub fn apply_limited(
+        &mut self,
+        patch: &Map<String, Value>,
+        limits: &crate::limits::ExtraLimits,
+    ) -> Result<Vec<String>, PatchError> {
+        let touches_extra = patch.keys().any(|k| k != "wind" && k != "visitors");
+        if touches_extra {
+            let mut after = self.extra.clone();
+            for (key, value) in patch {
+                match (key.as_str(), value) {
+                    ("wind" | "visitors", _) => {}
+                    (_, Value::Null) => {
+                        after.remove(key);
+                    }
+                    (_, value) => {
+                        after.insert(key.clone(), value.clone());
+                    }
+                }
+            }
+            crate::limits::check_extra(&after, limits, "the room")?;
+        }
+        self.apply(patch)
+    }
+
     /// The room as published.
     pub fn to_json(&self) -> Map<String, Value> {
         let mut out = self.extra.clone();

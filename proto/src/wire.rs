@@ -252,6 +252,14 @@ pub enum PatchError {
         /// The JSON that was sent, shortened.
         got: String,
     },
+    /// The patch would take the state past a size cap ([`crate::limits`]).
+    #[error("field `{field}`: {reason}")]
+    TooLarge {
+        /// The offending field (or the largest unknown field).
+        field: String,
+        /// What cap, and by how much.
+        reason: String,
+    },
     /// The patch tried to change `host`, which is the AGV's identity.
     #[error("field `host` is the AGV's identity and cannot be changed (patch says {got}, AGV is {host})")]
     HostMismatch {
@@ -349,7 +357,27 @@ macro_rules! agv_state {
             /// first offending field is reported. Unknown fields are stored in [`AgvState::extra`].
             /// Returns the names of the known fields that the patch carried.
             pub fn apply(&mut self, patch: &Map<String, Value>) -> Result<Vec<&'static str>, PatchError> {
+                self.apply_within(patch, None)
+            }
+
+            /// [`AgvState::apply`] within size caps (what the trajectory merges with): a patch that would
+            /// take the unknown fields past `limits`, or carries a longer string than allowed, is
+            /// refused whole. `null` on an unknown field deletes it.
+            pub fn apply_limited(
+                &mut self,
+                patch: &Map<String, Value>,
+                limits: &crate::limits::ExtraLimits,
+            ) -> Result<Vec<&'static str>, PatchError> {
+                self.apply_within(patch, Some(limits))
+            }
+
+            fn apply_within(
+                &mut self,
+                patch: &Map<String, Value>,
+                limits: Option<&crate::limits::ExtraLimits>,
+            ) -> Result<Vec<&'static str>, PatchError> {
                 let mut staged = Vec::with_capacity(patch.len());
+                let mut touches_extra = false;
                 for (key, value) in patch {
                     staged.push(match key.as_str() {
                         "host" => {
@@ -359,6 +387,9 @@ macro_rules! agv_state {
                             continue;
                         }
                         $( stringify!($name) => {
+                            if let Some(limits) = limits {
+                                crate::limits::check_string(key, value, limits)?;
+                            }
                             let typed = <$ty as WireValue>::from_wire(value).ok_or_else(|| PatchError::WrongType {
                                 field: key.clone(),
                                 expected: <$ty as WireValue>::EXPECTED,
@@ -371,8 +402,24 @@ macro_rules! agv_state {
                             } )?
                             Staged::$name(typed)
                         } )*
-                        _ => Staged::Extra(key.clone(), value.clone()),
+                        _ => {
+                            touches_extra = true;
+                            Staged::Extra(key.clone(), value.clone())
+                        }
                     });
+                }
+                if let (Some(limits), true) = (limits, touches_extra) {
+                    let mut after = self.extra.clone();
+                    for item in &staged {
+                        if let Staged::Extra(key, value) = item {
+                            if value.is_null() {
+                                after.remove(key);
+                            } else {
+                                after.insert(key.clone(), value.clone());
+                            }
+                        }
+                    }
+                    crate::limits::check_extra(&after, limits, &format!("host {}", self.host))?;
                 }
                 let mut applied = Vec::with_capacity(staged.len());
                 for item in staged {
@@ -381,6 +428,10 @@ macro_rules! agv_state {
                             self.$name = value;
                             applied.push(stringify!($name));
                         } )*
+                        // `null` deletes an unknown field (a module's way to clean up after itself).
+                        Staged::Extra(key, Value::Null) => {
+                            self.extra.remove(&key);
+                        }
                         Staged::Extra(key, value) => {
                             self.extra.insert(key, value);
                         }

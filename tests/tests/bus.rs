@@ -125,10 +125,13 @@ fn a_stalled_subscriber_is_bounded_and_blocks_nobody() {
             .is_some(),
         "trajectory never published"
     );
-    // Each published state carries ~800 kB: 8 MB/s at 10 Hz towards a peer that never reads.
-    let ballast = "x".repeat(800_000);
+    // Each published state carries ~170 kB (near the room's and a host's caps on unknown fields):
+    // 1.7 MB/s at 10 Hz towards a peer that never reads.
     pusher
-        .send(4, &Patch::new().with("ballast", ballast))
+        .send_room(&Patch::new().with("ballast", "x".repeat(150_000)))
+        .expect("push room ballast");
+    pusher
+        .send(4, &Patch::new().with("ballast", "x".repeat(20_000)))
         .expect("push ballast");
     // A subscriber that completes the ZMTP handshake, subscribes to everything, then never reads.
     let mut stalled = TcpStream::connect(("127.0.0.1", publish)).expect("connect pub");
@@ -146,12 +149,13 @@ fn a_stalled_subscriber_is_bounded_and_blocks_nobody() {
         .expect("subscribe to everything");
     assert!(wait_state(&healthy, Duration::from_secs(5), |s| s.agvs[&4]
         .extra
-        .contains_key("ballast"))
+        .contains_key("ballast")
+        && s.room.extra.contains_key("ballast"))
     .is_some());
     let rss_before = trajectory.rss_kb();
     let received = count_states(&healthy, Duration::from_secs(8));
     let rss_after = trajectory.rss_kb();
-    // 64 MB were produced for the stalled peer; the queue keeps a handful of states at most.
+    // 14 MB were produced for the stalled peer; the queue keeps a handful of states at most.
     assert!(
         rss_after < rss_before + 40_000,
         "trajectory grew from {rss_before} kB to {rss_after} kB behind a stalled subscriber"

@@ -75,7 +75,7 @@ fn malformed_frames_are_rejected_logged_and_do_not_disturb_the_loop() {
         "field `stop` must be a boolean",
         "unknown host 77",
         "destination [500, 500] is outside its zone `esplanade`",
-        "host=2",
+        "host 2:",
     ] {
         assert!(text.contains(expected), "log lacks `{expected}`:\n{text}");
     }
@@ -226,8 +226,10 @@ fn maps_and_state_survive_a_kill_and_a_restart() {
     );
 }
 
+/// A truncated state file must not make a stopped tree move: it is kept for inspection and every
+/// host starts stopped and flagged, until an operator resumes it.
 #[test]
-fn a_corrupt_state_file_is_kept_aside_and_the_trajectory_starts() {
+fn a_corrupt_state_file_is_kept_aside_and_every_host_starts_held() {
     let dir = tempfile::tempdir().expect("tempdir");
     let state_file = dir.path().join("venice.state.json");
     std::fs::write(&state_file, b"{ this is half a state file").expect("write");
@@ -236,12 +238,38 @@ fn a_corrupt_state_file_is_kept_aside_and_the_trajectory_starts() {
         "trajectory",
         &trajectory_args(pull, publish, Some(&state_file), &[]),
     );
-    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
-    assert!(wait_state(&sub, Duration::from_secs(5), |_| true).is_some());
-    assert!(
-        state_file.with_extension("corrupt").exists(),
-        "the corrupt file was not kept aside"
+    let bus = test_bus(pull, publish);
+    let sub = bus.subscriber().expect("subscriber");
+    let first = wait_state(&sub, Duration::from_secs(5), |_| true).expect("state");
+    let kept: Vec<_> = std::fs::read_dir(dir.path())
+        .expect("list")
+        .filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().contains(".corrupt-"))
+        .collect();
+    assert_eq!(kept.len(), 1, "the corrupt file was not kept aside");
+    assert_eq!(
+        std::fs::read(kept[0].path()).expect("read"),
+        b"{ this is half a state file"
     );
+    for (host, tree) in &first.agvs {
+        assert!(tree.stop, "host {host} must start stopped");
+        assert!(tree.anomaly, "host {host} must be flagged");
+        assert!(
+            tree.errors.contains("state file unusable"),
+            "{}",
+            tree.errors
+        );
+    }
+    // Two seconds later nothing moved on its own; an operator's resume moves one tree again.
+    std::thread::sleep(Duration::from_secs(2));
+    let later = wait_state(&sub, Duration::from_secs(5), |_| true).expect("state");
+    assert!(later.agvs.values().all(|t| t.stop && t.v == 0.0));
+    let pusher = bus.pusher().expect("pusher");
+    let resumed = wait_state(&sub, Duration::from_secs(5), |s| {
+        let _ = pusher.send(3, &Patch::new().with("stop", false));
+        !s.agvs[&3].stop
+    });
+    assert!(resumed.is_some(), "an operator can resume a held tree");
 }
 
 #[test]

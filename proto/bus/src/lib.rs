@@ -6,6 +6,8 @@
 //!
 //! # Layout
 //! - [`socket`]: [`Bus`] (context, options, endpoints) and the roles [`Pusher`], [`Subscriber`], [`Hub`].
+//! - [`keys`]: CURVE key pairs and the key files `transhumus keygen` writes.
+//! - `zap`: the trajectory's ZAP handler (which keys may connect, under which name).
 //! - `monitor`: socket-event threads that log dropped peers and count connections.
 //! - [`refusals`]: [`RefusalLog`], rate-limited warnings for refused input.
 //! - [`service`]: [`CommonArgs`] (the `--main`/port flags every binary flattens), tracing set-up,
@@ -14,14 +16,19 @@
 //! The backend is libzmq through the `zmq` crate; see README.md for why, and for the six properties the
 //! tests in `tests/` prove on real processes.
 
+pub mod keys;
 mod monitor;
 pub mod refusals;
 pub mod service;
 pub mod socket;
+mod zap;
 
+pub use keys::{KeyError, KeyPair, PublicKey};
+pub use refusals::RefusalLog;
 pub use service::{
     config_error, exit, init_tracing, main_with, parse_positive, parse_seconds, CommonArgs,
     ExitError, LogFormat, Shutdown,
 };
-pub use refusals::RefusalLog;
-pub use socket::{Bus, BusError, BusOptions, Endpoints, Hub, Pusher, Subscriber};
+pub use socket::{
+    Bus, BusError, BusOptions, Endpoints, Hub, Inbound, Pusher, Security, Subscriber,
+};

@@ -3,10 +3,21 @@
 //! `connected` / `disconnections` figures that modules and tests read.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
+use crate::refusals::RefusalLog;
 use crate::socket::BusError;
+
+/// Milliseconds since a process-wide origin (so an instant fits an atomic); never 0.
+fn now_ms() -> u64 {
+    static ORIGIN: OnceLock<Instant> = OnceLock::new();
+    let origin = *ORIGIN.get_or_init(Instant::now);
+    u64::try_from(origin.elapsed().as_millis())
+        .unwrap_or(u64::MAX)
+        .max(1)
+}
 
 static NEXT_MONITOR: AtomicU64 = AtomicU64::new(0);
 
@@ -20,7 +31,7 @@ pub(crate) enum Role {
 }
 
 impl Role {
-    fn name(self) -> &'static str {
+    pub(crate) fn name(self) -> &'static str {
         match self {
             Role::Pusher => "push",
             Role::Subscriber => "sub",
@@ -34,6 +45,10 @@ impl Role {
 struct Figures {
     connected: AtomicU64,
     disconnections: AtomicU64,
+    /// When the socket lost its last connection without libzmq scheduling a retry (ms from
+    /// [`now_ms`]'s origin; 0 while connected or retrying). libzmq does not reconnect after a protocol
+    /// error (an oversized message, a failed CURVE handshake): only a new socket hears again.
+    abandoned_since: AtomicU64,
     stop: AtomicBool,
 }
 
@@ -52,6 +67,15 @@ impl MonitorHandle {
     /// How many established connections were lost so far.
     pub(crate) fn disconnections(&self) -> u64 {
         self.figures.disconnections.load(Ordering::Relaxed)
+    }
+
+    /// How long the socket has been without a connection and without a reconnection attempt
+    /// scheduled by libzmq (`None` while connected or retrying).
+    pub(crate) fn abandoned_for(&self) -> Option<Duration> {
+        match self.figures.abandoned_since.load(Ordering::Relaxed) {
+            0 => None,
+            since => Some(Duration::from_millis(now_ms().saturating_sub(since))),
+        }
     }
 }
 
@@ -116,10 +140,15 @@ pub(crate) fn spawn_monitor(
 
 fn watch(pair: zmq::Socket, role: Role, url: &str, figures: &Figures) {
     let socket = role.name();
+    // Handshake failures come from whoever dials a bound socket: rate-limited, they cannot flood the log.
+    let mut refusals = RefusalLog::default();
     while !figures.stop.load(Ordering::Relaxed) {
         let frame = match pair.recv_bytes(0) {
             Ok(frame) => frame,
-            Err(zmq::Error::EAGAIN) => continue,
+            Err(zmq::Error::EAGAIN) => {
+                refusals.flush();
+                continue;
+            }
             Err(_) => return,
         };
         // The second frame names the endpoint; we already know it.
@@ -132,6 +161,7 @@ fn watch(pair: zmq::Socket, role: Role, url: &str, figures: &Figures) {
         use zmq::SocketEvent as E;
         match event {
             E::HANDSHAKE_SUCCEEDED => {
+                figures.abandoned_since.store(0, Ordering::Relaxed);
                 figures.connected.fetch_add(1, Ordering::Relaxed);
                 tracing::debug!(socket, url, "peer connected");
             }
@@ -144,21 +174,31 @@ fn watch(pair: zmq::Socket, role: Role, url: &str, figures: &Figures) {
                 if was.is_ok() {
                     figures.disconnections.fetch_add(1, Ordering::Relaxed);
                 }
+                if figures.connected.load(Ordering::Relaxed) == 0 {
+                    // Cleared again if libzmq schedules a reconnection (CONNECT_RETRIED).
+                    figures.abandoned_since.store(now_ms(), Ordering::Relaxed);
+                }
                 tracing::info!(
                     socket,
                     url,
                     "peer disconnected (closed, timed out or sent an oversized message)"
                 );
             }
+            E::CONNECT_RETRIED | E::CONNECT_DELAYED | E::CONNECTED => {
+                figures.abandoned_since.store(0, Ordering::Relaxed);
+            }
             E::HANDSHAKE_FAILED_PROTOCOL | E::HANDSHAKE_FAILED_NO_DETAIL => {
-                tracing::warn!(socket, url, code = value, "dropped a connection that does not speak ZMTP (garbage, HTTP, or a malformed greeting)");
+                figures.abandoned_since.store(now_ms(), Ordering::Relaxed);
+                refusals.refuse(
+                    &format!("{socket} handshake on {url}"),
+                    format_args!("dropped a connection that does not speak ZMTP or the bus's security (garbage, HTTP, plaintext against CURVE, a malformed greeting; code {value})"),
+                );
             }
             E::HANDSHAKE_FAILED_AUTH => {
-                tracing::warn!(
-                    socket,
-                    url,
-                    code = value,
-                    "dropped a connection that failed authentication"
+                figures.abandoned_since.store(now_ms(), Ordering::Relaxed);
+                refusals.refuse(
+                    &format!("{socket} authentication on {url}"),
+                    format_args!("dropped a connection that failed authentication (unknown or wrong key; ZAP status {value})"),
                 );
             }
             E::ACCEPTED => tracing::debug!(socket, url, "accepted a TCP connection"),

@@ -5,8 +5,12 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use std::path::PathBuf;
+
+use crate::keys::{KeyPair, PublicKey};
 use crate::socket::{
-    Bus, BusOptions, Endpoints, DEFAULT_MAX_MESSAGE_SIZE, DEFAULT_PUB_PORT, DEFAULT_PULL_PORT,
+    Bus, BusOptions, Endpoints, Security, DEFAULT_MAX_MESSAGE_SIZE, DEFAULT_PUB_PORT,
+    DEFAULT_PULL_PORT,
 };
 
 /// Exit codes of every transhumus binary (sysexits-style, so scripts and systemd can tell them apart).
@@ -80,6 +84,13 @@ pub struct CommonArgs {
     /// Largest bus message accepted from a peer, in bytes; larger ones are refused.
     #[arg(long, env = "TRANSHUMUS_MAX_MESSAGE_SIZE", default_value_t = DEFAULT_MAX_MESSAGE_SIZE)]
     pub max_message_size: i64,
+    /// This module's CURVE key pair (from `transhumus keygen`), for an authenticated bus; give
+    /// --server-key too. Without both, the bus is plaintext (loopback only, or --insecure-bus).
+    #[arg(long = "key", env = "TRANSHUMUS_KEY", requires = "server_key")]
+    pub key: Option<PathBuf>,
+    /// The trajectory's public key file (`trajectory.pub` from `transhumus keygen`).
+    #[arg(long, env = "TRANSHUMUS_SERVER_KEY", requires = "key")]
+    pub server_key: Option<PathBuf>,
     /// Log line format.
     #[arg(
         long,
@@ -100,25 +111,50 @@ impl CommonArgs {
         }
     }
 
-    /// Socket options with the flags applied.
-    pub fn options(&self) -> BusOptions {
-        BusOptions {
-            max_message_size: self.max_message_size,
-            ..BusOptions::default()
+    /// The bus's security from `--key` / `--server-key` (plaintext without them).
+    pub fn security(&self) -> Result<Security, crate::keys::KeyError> {
+        match (&self.key, &self.server_key) {
+            (Some(key), Some(server)) => Ok(Security::Client {
+                own: KeyPair::load(key)?,
+                server: PublicKey::load(server)?.public,
+            }),
+            _ => Ok(Security::Plain),
         }
+    }
+
+    /// Socket options with the flags applied; a key file that cannot be used is a configuration
+    /// error.
+    pub fn options(&self) -> Result<BusOptions, crate::keys::KeyError> {
+        Ok(BusOptions {
+            max_message_size: self.max_message_size,
+            security: self.security()?,
+            ..BusOptions::default()
+        })
     }
 
     /// Waits until `--main` resolves (logging why not every few seconds), then returns the bus.
     ///
     /// `None` when shutdown was requested first. An unknown host is an operator error worth a clear
-    /// message, not a crash: the name may appear later (a container starting, DNS coming up).
+    /// message, not a crash: the name may appear later (a container starting, DNS coming up). A key
+    /// file that cannot be used ends the process at once with `exit::CONFIG` (nothing is running
+    /// yet that a clean return would have to stop).
     pub fn connect(&self, shutdown: &Shutdown) -> Option<Bus> {
+        let options = match self.options() {
+            Ok(options) => options,
+            Err(e) => {
+                tracing::error!("{e}");
+                std::process::exit(i32::from(exit::CONFIG));
+            }
+        };
+        if options.security.is_authenticated() {
+            tracing::info!(main = %self.main, "bus authenticated and encrypted (CURVE)");
+        }
         let mut last_warning: Option<Instant> = None;
         loop {
             match (self.main.as_str(), self.pull_port).to_socket_addrs() {
                 Ok(addrs) => {
                     if addrs.count() > 0 {
-                        return Some(Bus::new(self.endpoints(), self.options()));
+                        return Some(Bus::new(self.endpoints(), options));
                     }
                     warn_every(&mut last_warning, &self.main, "no address")
                 }

@@ -4,21 +4,67 @@
 //! Every socket gets the options that give the mesh its reliability properties (see the crate README):
 //! short reconnect intervals, ZMTP heartbeats, a maximum message size, bounded queues and a bounded linger.
 
+use std::cell::{Cell, RefCell};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
+use transhumus_proto::auth::{Allowlist, Z85Key};
 use transhumus_proto::wire::{encode_push, Patch, Snapshot, SnapshotError};
 use transhumus_proto::HostId;
 
+use crate::keys::KeyPair;
 use crate::monitor::{spawn_monitor, MonitorHandle, Role};
+use crate::zap;
 
 /// Default port of the trajectory's PULL socket (inputs).
 pub const DEFAULT_PULL_PORT: u16 = 1337;
 /// Default port of the trajectory's PUB socket (state).
 pub const DEFAULT_PUB_PORT: u16 = 1338;
-/// Default largest accepted message, bytes (1 MiB).
+/// Default largest accepted message, bytes (1 MiB): what every subscriber accepts.
 pub const DEFAULT_MAX_MESSAGE_SIZE: i64 = 1 << 20;
+/// Default largest patch the trajectory's PULL socket accepts, bytes (256 KiB): a patch is small, and a
+/// peer announcing a larger frame is disconnected before anything is allocated.
+pub const DEFAULT_MAX_PATCH_SIZE: i64 = 256 << 10;
+/// Default bytes the trajectory's PULL socket may hold per pusher connection (32 MiB): its queue length
+/// is this divided by the largest patch, so a flood of large frames is bounded in memory, not only in
+/// message count.
+pub const DEFAULT_PULL_QUEUE_BYTES: i64 = 32 << 20;
+/// A client socket that lost its connection and that libzmq does not retry (a protocol error: an
+/// oversized message, a refused CURVE handshake) is re-created after this long.
+pub const ABANDONED_AFTER: Duration = Duration::from_millis(800);
+/// Longest wait between two re-creations of a socket that keeps failing (a wrong key).
+pub const RECREATE_BACKOFF_MAX: Duration = Duration::from_secs(30);
+
+/// How a bus authenticates and encrypts its connections.
+#[derive(Debug, Clone, Default)]
+pub enum Security {
+    /// No authentication, no encryption: the original Python modules' bus. Anybody who reaches the
+    /// ports may push anything; keep it on loopback.
+    #[default]
+    Plain,
+    /// A client (a module, a tool): CURVE with its own key pair, trusting only the trajectory's key.
+    Client {
+        /// This client's key pair (its name is how the trajectory knows it).
+        own: KeyPair,
+        /// The trajectory's public key.
+        server: Z85Key,
+    },
+    /// The trajectory: CURVE server with its key pair, accepting only the listed client keys.
+    Server {
+        /// The trajectory's key pair.
+        own: KeyPair,
+        /// The client keys it accepts and what each may do.
+        clients: Allowlist,
+    },
+}
+
+impl Security {
+    /// Whether connections are authenticated.
+    pub fn is_authenticated(&self) -> bool {
+        !matches!(self, Security::Plain)
+    }
+}
 
 /// Socket options shared by every role. The defaults are the ones the property tests prove.
 #[derive(Debug, Clone)]
@@ -44,6 +90,17 @@ pub struct BusOptions {
     /// libzmq I/O threads of the context (the trajectory uses 2 so a flood of pushes does not delay
     /// publishing).
     pub io_threads: i32,
+    /// Authentication and encryption of every connection.
+    pub security: Security,
+}
+
+impl BusOptions {
+    /// A PULL queue length (messages per connection) that holds at most `bytes` of the largest
+    /// accepted message: the queue is bounded in bytes, whatever the peer sends.
+    pub fn pull_queue_for(bytes: i64, max_message_size: i64) -> i32 {
+        let n = bytes / max_message_size.max(1);
+        i32::try_from(n.clamp(16, 100_000)).unwrap_or(16)
+    }
 }
 
 impl Default for BusOptions {
@@ -59,6 +116,7 @@ impl Default for BusOptions {
             heartbeat: Duration::from_millis(500),
             heartbeat_timeout: Duration::from_millis(1_500),
             io_threads: 1,
+            security: Security::Plain,
         }
     }
 }
@@ -190,11 +248,41 @@ impl Bus {
         )?;
         set(socket.set_handshake_ivl(2_000), "handshake_ivl")?;
         set(socket.set_tcp_keepalive(1), "tcp_keepalive")?;
+        match &o.security {
+            Security::Plain => {}
+            Security::Client { own, server } if kind != zmq::PULL && kind != zmq::PUB => {
+                set(
+                    socket.set_curve_serverkey(server.as_str().as_bytes()),
+                    "curve_serverkey",
+                )?;
+                set(
+                    socket.set_curve_publickey(own.public.as_str().as_bytes()),
+                    "curve_publickey",
+                )?;
+                set(
+                    socket.set_curve_secretkey(own.secret().as_bytes()),
+                    "curve_secretkey",
+                )?;
+            }
+            Security::Server { own, .. } if kind == zmq::PULL || kind == zmq::PUB => {
+                set(socket.set_curve_server(true), "curve_server")?;
+                set(
+                    socket.set_curve_secretkey(own.secret().as_bytes()),
+                    "curve_secretkey",
+                )?;
+                let domain = if kind == zmq::PULL {
+                    zap::PULL_DOMAIN
+                } else {
+                    zap::PUB_DOMAIN
+                };
+                set(socket.set_zap_domain(domain), "zap_domain")?;
+            }
+            Security::Client { .. } | Security::Server { .. } => {}
+        }
         Ok(socket)
     }
 
-    /// A PUSH socket connected to the trajectory's PULL socket. Never blocks, even if nobody listens yet.
-    pub fn pusher(&self) -> Result<Pusher, BusError> {
+    fn connect_push(&self) -> Result<Connection, BusError> {
         let socket = self.socket(zmq::PUSH, "push")?;
         socket
             .set_sndhwm(self.options.push_queue)
@@ -204,18 +292,10 @@ impl Bus {
         socket
             .connect(&url)
             .map_err(zmq_err(format!("connect push to {url}")))?;
-        Ok(Pusher {
-            socket,
-            monitor,
-            dropped: Arc::new(AtomicU64::new(0)),
-        })
+        Ok(Connection { socket, monitor })
     }
 
-    /// A SUB socket connected to the trajectory's PUB socket, subscribed to everything.
-    ///
-    /// It keeps only the newest state (`ZMQ_CONFLATE`): a reader that falls behind skips stale states
-    /// instead of queueing them, and the trajectory never waits for it.
-    pub fn subscriber(&self) -> Result<Subscriber, BusError> {
+    fn connect_sub(&self) -> Result<Connection, BusError> {
         let socket = self.socket(zmq::SUB, "sub")?;
         socket
             .set_conflate(true)
@@ -228,11 +308,34 @@ impl Bus {
         socket
             .connect(&url)
             .map_err(zmq_err(format!("connect sub to {url}")))?;
-        Ok(Subscriber { socket, monitor })
+        Ok(Connection { socket, monitor })
     }
 
-    /// The trajectory's side: PULL and PUB sockets bound on `bind` (e.g. `*` or `127.0.0.1`).
+    /// A PUSH socket connected to the trajectory's PULL socket. Never blocks, even if nobody listens yet.
+    pub fn pusher(&self) -> Result<Pusher, BusError> {
+        Ok(Pusher {
+            link: Link::new(self.clone(), self.connect_push()?, Role::Pusher),
+            dropped: Arc::new(AtomicU64::new(0)),
+        })
+    }
+
+    /// A SUB socket connected to the trajectory's PUB socket, subscribed to everything.
+    ///
+    /// It keeps only the newest state (`ZMQ_CONFLATE`): a reader that falls behind skips stale states
+    /// instead of queueing them, and the trajectory never waits for it.
+    pub fn subscriber(&self) -> Result<Subscriber, BusError> {
+        Ok(Subscriber {
+            link: Link::new(self.clone(), self.connect_sub()?, Role::Subscriber),
+        })
+    }
+
+    /// The trajectory's side: PULL and PUB sockets bound on `bind` (e.g. `*` or `127.0.0.1`). With
+    /// [`Security::Server`], a ZAP handler accepts only the allowlisted keys.
     pub fn hub(&self, bind: &str) -> Result<Hub, BusError> {
+        let zap = match &self.options.security {
+            Security::Server { clients, .. } => Some(zap::spawn(&self.context, clients.clone())?),
+            _ => None,
+        };
         let pull = self.socket(zmq::PULL, "pull")?;
         pull.set_rcvhwm(self.options.pull_queue)
             .map_err(zmq_err("set rcvhwm on pull"))?;
@@ -253,14 +356,94 @@ impl Bus {
             pull,
             publish,
             _monitors: [pull_monitor, pub_monitor],
+            _zap: zap,
         })
     }
 }
 
-/// Sends patches to the trajectory.
-pub struct Pusher {
+/// One client socket and its monitor.
+struct Connection {
     socket: zmq::Socket,
     monitor: MonitorHandle,
+}
+
+/// A client socket that re-creates itself when libzmq gave up on it: after a protocol error (an
+/// oversized frame, a refused CURVE handshake) libzmq closes the connection for good, and the module
+/// would stay deaf (or mute) until restarted. Re-created with back-off, and reported.
+struct Link {
+    bus: Bus,
+    role: Role,
+    current: RefCell<Connection>,
+    recreations: Cell<u64>,
+    next_attempt: Cell<Instant>,
+    backoff: Cell<Duration>,
+}
+
+impl Link {
+    fn new(bus: Bus, connection: Connection, role: Role) -> Link {
+        Link {
+            bus,
+            role,
+            current: RefCell::new(connection),
+            recreations: Cell::new(0),
+            next_attempt: Cell::new(Instant::now()),
+            backoff: Cell::new(ABANDONED_AFTER),
+        }
+    }
+
+    /// Re-creates the socket if libzmq abandoned it long enough ago and the back-off allows.
+    fn maintain(&self) {
+        let abandoned = self.current.borrow().monitor.abandoned_for();
+        let Some(abandoned) = abandoned else {
+            if self.current.borrow().monitor.connected() {
+                self.backoff.set(ABANDONED_AFTER);
+            }
+            return;
+        };
+        let now = Instant::now();
+        if abandoned < ABANDONED_AFTER || now < self.next_attempt.get() {
+            return;
+        }
+        let fresh = match self.role {
+            Role::Pusher => self.bus.connect_push(),
+            _ => self.bus.connect_sub(),
+        };
+        match fresh {
+            Ok(connection) => {
+                *self.current.borrow_mut() = connection;
+                self.recreations.set(self.recreations.get() + 1);
+                tracing::warn!(
+                    socket = self.role.name(),
+                    recreations = self.recreations.get(),
+                    "bus socket re-created: libzmq had dropped the connection for good (an oversized \
+                     message, or a refused CURVE handshake: check the keys)"
+                );
+            }
+            Err(e) => tracing::warn!(
+                socket = self.role.name(),
+                "cannot re-create bus socket: {e}"
+            ),
+        }
+        let backoff = self.backoff.get();
+        self.next_attempt.set(now + backoff);
+        self.backoff.set((backoff * 2).min(RECREATE_BACKOFF_MAX));
+    }
+}
+
+/// One frame received on the trajectory's PULL socket, with who sent it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Inbound {
+    /// The frame's bytes.
+    pub bytes: Vec<u8>,
+    /// The name of the sender's key (CURVE bus); `None` on a plaintext bus.
+    pub client: Option<String>,
+    /// The sender's IP address as libzmq saw it.
+    pub peer: Option<String>,
+}
+
+/// Sends patches to the trajectory.
+pub struct Pusher {
+    link: Link,
     dropped: Arc<AtomicU64>,
 }
 
@@ -277,7 +460,9 @@ impl Pusher {
 
     /// Pushes an already encoded frame (tools and tests).
     pub fn send_raw(&self, frame: &[u8]) -> Result<(), BusError> {
-        match self.socket.send(frame, zmq::DONTWAIT) {
+        self.link.maintain();
+        let sent = self.link.current.borrow().socket.send(frame, zmq::DONTWAIT);
+        match sent {
             Ok(()) => Ok(()),
             Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => {
                 self.dropped.fetch_add(1, Ordering::Relaxed);
@@ -297,26 +482,50 @@ impl Pusher {
 
     /// Whether a connection to the trajectory is currently established (from socket events).
     pub fn connected(&self) -> bool {
-        self.monitor.connected()
+        self.link.maintain();
+        self.link.current.borrow().monitor.connected()
     }
 
-    /// How many times the connection was lost (including heartbeat time-outs).
+    /// How many times the connection was lost (including heartbeat time-outs) on the current socket.
     pub fn disconnections(&self) -> u64 {
-        self.monitor.disconnections()
+        self.link.current.borrow().monitor.disconnections()
+    }
+
+    /// How many times the socket was re-created after libzmq abandoned it.
+    pub fn recreations(&self) -> u64 {
+        self.link.recreations.get()
     }
 }
 
 /// Receives the trajectory's published states.
 pub struct Subscriber {
-    socket: zmq::Socket,
-    monitor: MonitorHandle,
+    link: Link,
 }
 
 impl Subscriber {
     /// Waits up to `timeout` for the next published frame; `None` when nothing arrived.
     pub fn recv_raw(&self, timeout: Duration) -> Result<Option<Vec<u8>>, BusError> {
+        self.link.maintain();
+        // Wait in slices so an abandoned socket is noticed and replaced within a long wait too.
+        let deadline = Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let slice = left.min(Duration::from_millis(250));
+            if let Some(frame) = self.recv_slice(slice)? {
+                return Ok(Some(frame));
+            }
+            if left <= slice {
+                return Ok(None);
+            }
+            self.link.maintain();
+        }
+    }
+
+    fn recv_slice(&self, timeout: Duration) -> Result<Option<Vec<u8>>, BusError> {
+        let connection = self.link.current.borrow();
+        let socket = &connection.socket;
         let timeout_ms = i64::try_from(timeout.as_millis()).unwrap_or(i64::MAX);
-        let ready = match self.socket.poll(zmq::POLLIN, timeout_ms) {
+        let ready = match socket.poll(zmq::POLLIN, timeout_ms) {
             Ok(n) => n,
             // A signal (SIGTERM, SIGINT) interrupted the wait: nothing arrived, let the caller look at
             // its shutdown flag.
@@ -331,7 +540,7 @@ impl Subscriber {
         if ready == 0 {
             return Ok(None);
         }
-        match self.socket.recv_bytes(zmq::DONTWAIT) {
+        match socket.recv_bytes(zmq::DONTWAIT) {
             Ok(bytes) => Ok(Some(bytes)),
             Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => Ok(None),
             Err(source) => Err(BusError::Zmq {
@@ -351,20 +560,27 @@ impl Subscriber {
 
     /// Whether a connection to the trajectory is currently established (from socket events).
     pub fn connected(&self) -> bool {
-        self.monitor.connected()
+        self.link.maintain();
+        self.link.current.borrow().monitor.connected()
     }
 
-    /// How many times the connection was lost (including heartbeat time-outs).
+    /// How many times the connection was lost (including heartbeat time-outs) on the current socket.
     pub fn disconnections(&self) -> u64 {
-        self.monitor.disconnections()
+        self.link.current.borrow().monitor.disconnections()
+    }
+
+    /// How many times the socket was re-created after libzmq abandoned it.
+    pub fn recreations(&self) -> u64 {
+        self.link.recreations.get()
     }
 }
 
-/// The trajectory's two bound sockets.
+/// The trajectory's two bound sockets (and, on a CURVE bus, its ZAP handler).
 pub struct Hub {
     pull: zmq::Socket,
     publish: zmq::Socket,
     _monitors: [MonitorHandle; 2],
+    _zap: Option<zap::ZapHandle>,
 }
 
 impl Hub {
@@ -392,6 +608,30 @@ impl Hub {
                 source,
             }),
         }
+    }
+
+    /// Takes one pushed frame with its sender's key name and address, without waiting.
+    pub fn try_recv_from(&self) -> Result<Option<Inbound>, BusError> {
+        let mut message = match self.pull.recv_msg(zmq::DONTWAIT) {
+            Ok(message) => message,
+            Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => return Ok(None),
+            Err(source) => {
+                return Err(BusError::Zmq {
+                    what: "receive on pull".into(),
+                    source,
+                })
+            }
+        };
+        let client = message
+            .gets("User-Id")
+            .filter(|u| !u.is_empty())
+            .map(str::to_owned);
+        let peer = message.gets("Peer-Address").map(str::to_owned);
+        Ok(Some(Inbound {
+            bytes: message.to_vec(),
+            client,
+            peer,
+        }))
     }
 
     /// Publishes a frame to every subscriber. Never blocks: a subscriber whose queue is full misses it.

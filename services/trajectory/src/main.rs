@@ -7,8 +7,10 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use transhumus_bus::{
-    exit, init_tracing, parse_positive, Bus, BusOptions, Endpoints, LogFormat, Shutdown,
+    exit, init_tracing, parse_positive, Bus, BusOptions, Endpoints, KeyPair, LogFormat, Security,
+    Shutdown,
 };
+use transhumus_proto::auth::Allowlist;
 use transhumus_proto::site::Site;
 use transhumus_trajectory::service::{run, LoopConfig};
 use transhumus_trajectory::{persist, Strategy, Trajectory};
@@ -31,17 +33,36 @@ struct Args {
     )]
     strategy: StrategyArg,
     /// Address to bind both sockets on (`*` for every interface, `127.0.0.1` for this machine only).
-    #[arg(long, env = "TRANSHUMUS_BIND", default_value = "*")]
-    bind: String,
+    /// Default: `*` when the bus is authenticated (--key and --clients), else 127.0.0.1. Binding
+    /// another address without keys needs --insecure-bus.
+    #[arg(long, env = "TRANSHUMUS_BIND")]
+    bind: Option<String>,
+    /// This trajectory's CURVE key pair (from `transhumus keygen`): the bus is then authenticated and
+    /// encrypted, and only the keys listed in --clients may connect.
+    #[arg(long, env = "TRANSHUMUS_KEY", requires = "clients")]
+    key: Option<PathBuf>,
+    /// Allowlist of client public keys with their roles (operator, module, viewer); see README,
+    /// Security.
+    #[arg(long, env = "TRANSHUMUS_CLIENTS", requires = "key")]
+    clients: Option<PathBuf>,
+    /// Allow binding a non-loopback address without keys: anybody on the network may then push
+    /// anything, operator stops included (the original installation's plaintext bus). Logged every
+    /// minute.
+    #[arg(long, env = "TRANSHUMUS_INSECURE_BUS")]
+    insecure_bus: bool,
     /// Port of the PULL socket.
     #[arg(long, env = "TRANSHUMUS_PULL_PORT", default_value_t = transhumus_bus::socket::DEFAULT_PULL_PORT)]
     pull_port: u16,
     /// Port of the PUB socket.
     #[arg(long, env = "TRANSHUMUS_PUB_PORT", default_value_t = transhumus_bus::socket::DEFAULT_PUB_PORT)]
     pub_port: u16,
-    /// Largest accepted message in bytes; a peer sending more is disconnected.
-    #[arg(long, env = "TRANSHUMUS_MAX_MESSAGE_SIZE", default_value_t = transhumus_bus::socket::DEFAULT_MAX_MESSAGE_SIZE)]
-    max_message_size: i64,
+    /// Largest accepted patch in bytes; a peer sending more is disconnected before it is read.
+    #[arg(long, env = "TRANSHUMUS_MAX_PATCH_SIZE", default_value_t = transhumus_bus::socket::DEFAULT_MAX_PATCH_SIZE)]
+    max_patch_size: i64,
+    /// Bytes of pushed input held per connection before libzmq stops reading it (the queue length
+    /// is this divided by --max-patch-size).
+    #[arg(long, env = "TRANSHUMUS_PULL_QUEUE_BYTES", default_value_t = transhumus_bus::socket::DEFAULT_PULL_QUEUE_BYTES)]
+    pull_queue_bytes: i64,
     /// Publish period, seconds.
     #[arg(long, env = "TRANSHUMUS_PERIOD", default_value_t = 0.1, value_parser = parse_positive)]
     period: f64,
@@ -89,12 +110,73 @@ fn main() -> ExitCode {
     }
 }
 
+/// Whether `bind` names only this machine.
+fn is_loopback(bind: &str) -> bool {
+    let host = bind.trim_start_matches('[').trim_end_matches(']');
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+fn security(args: &Args) -> Result<Security, (u8, anyhow::Error)> {
+    let config = |e: anyhow::Error| (exit::CONFIG, e);
+    let (Some(key), Some(clients)) = (&args.key, &args.clients) else {
+        return Ok(Security::Plain);
+    };
+    let own = KeyPair::load(key).map_err(|e| config(e.into()))?;
+    let text = std::fs::read_to_string(clients)
+        .with_context(|| format!("read allowlist {}", clients.display()))
+        .map_err(config)?;
+    let clients_list = Allowlist::parse(&text)
+        .with_context(|| clients.display().to_string())
+        .map_err(config)?;
+    if clients_list.is_empty() {
+        return Err(config(anyhow::anyhow!(
+            "allowlist {} lists no client: nobody could connect",
+            clients.display()
+        )));
+    }
+    Ok(Security::Server {
+        own,
+        clients: clients_list,
+    })
+}
+
 fn serve(args: Args) -> Result<(), (u8, anyhow::Error)> {
     let site = Site::load(&args.site).map_err(|e| (exit::CONFIG, e.into()))?;
     let strategy = match args.strategy {
         StrategyArg::Sapflow => Strategy::Sapflow,
         StrategyArg::Destination => Strategy::Destination,
         StrategyArg::Random => Strategy::Random,
+    };
+    let security = security(&args)?;
+    let bind = args.bind.clone().unwrap_or_else(|| {
+        if security.is_authenticated() {
+            "*"
+        } else {
+            "127.0.0.1"
+        }
+        .to_owned()
+    });
+    let insecure_warning = if !security.is_authenticated() && !is_loopback(&bind) {
+        if !args.insecure_bus {
+            return Err((
+                exit::CONFIG,
+                anyhow::anyhow!(
+                    "refusing to bind `{bind}` without keys: anybody on that network could push \
+                     anything, operator stops included. Give --key and --clients (see `transhumus \
+                     keygen`), bind 127.0.0.1, or pass --insecure-bus to accept the risk"
+                ),
+            ));
+        }
+        Some(format!(
+            "INSECURE BUS: bound on `{bind}` without authentication (--insecure-bus): anybody who \
+             reaches ports {} and {} can push any patch, lift any stop and read the whole state",
+            args.pull_port, args.pub_port
+        ))
+    } else {
+        None
     };
     let state_file = (!args.no_state).then(|| {
         args.state_file
@@ -103,25 +185,7 @@ fn serve(args: Args) -> Result<(), (u8, anyhow::Error)> {
     });
     let mut trajectory = Trajectory::new(site, strategy, args.seed);
     if let Some(path) = &state_file {
-        match persist::load(path) {
-            Ok(Some(saved)) => {
-                for warning in trajectory.restore(saved) {
-                    tracing::warn!("{warning}");
-                }
-                tracing::info!(path = %path.display(), mission_time = trajectory.mission_time(), "state restored");
-            }
-            Ok(None) => tracing::info!(path = %path.display(), "no state file yet: starting fresh"),
-            Err(e @ persist::PersistError::Malformed { .. }) => {
-                let aside = persist::quarantine(path).map_err(|io| {
-                    (
-                        exit::FAILURE,
-                        anyhow::anyhow!("{e}; moving it aside failed: {io}"),
-                    )
-                })?;
-                tracing::error!(aside = %aside.display(), "{e}; kept aside, starting fresh");
-            }
-            Err(e) => return Err((exit::UNAVAILABLE, e.into())),
-        }
+        restore_state(&mut trajectory, path);
     }
     let shutdown = Shutdown::install().map_err(|e| {
         (
@@ -129,30 +193,41 @@ fn serve(args: Args) -> Result<(), (u8, anyhow::Error)> {
             anyhow::Error::from(e).context("install signal handlers"),
         )
     })?;
+    let clients = match &security {
+        Security::Server { clients, .. } => Some(clients.clone()),
+        _ => None,
+    };
     let bus = Bus::new(
         Endpoints {
-            main: args.bind.clone(),
+            main: bind.clone(),
             pull_port: args.pull_port,
             pub_port: args.pub_port,
         },
         BusOptions {
-            max_message_size: args.max_message_size,
+            max_message_size: args.max_patch_size,
+            pull_queue: BusOptions::pull_queue_for(args.pull_queue_bytes, args.max_patch_size),
+            security,
             ..BusOptions::default()
         },
     );
     let hub = bus
-        .hub(&args.bind)
+        .hub(&bind)
         .context("open the trajectory's sockets (is another trajectory running on these ports?)")
         .map_err(|e| (exit::UNAVAILABLE, e))?;
+    let authenticated = clients.is_some();
     let config = LoopConfig {
         period: Duration::from_secs_f64(args.period),
         speed: args.speed,
         state_file,
         save_every: Duration::from_secs_f64(args.save_every),
+        clients,
+        insecure_warning,
     };
     tracing::info!(
         site = %trajectory.site().name,
         strategy = strategy.name(),
+        bind = %bind,
+        authenticated,
         pull = args.pull_port,
         publish = args.pub_port,
         period = args.period,
@@ -165,8 +240,38 @@ fn serve(args: Args) -> Result<(), (u8, anyhow::Error)> {
     tracing::info!(
         accepted = stats.accepted,
         rejected = stats.rejected,
+        unauthorised = stats.unauthorised,
         ticks = stats.ticks,
         "trajectory stopped, state saved"
     );
     Ok(())
+}
+
+/// Restores the state file, failing safe: a file that cannot be read or trusted is kept for
+/// inspection and every host starts stopped (held until an operator resumes it), never a silent
+/// fresh start that would set a stopped tree moving.
+fn restore_state(trajectory: &mut Trajectory, path: &std::path::Path) {
+    match persist::load(path) {
+        Ok(Some(saved)) => {
+            for warning in trajectory.restore(saved) {
+                tracing::warn!("{warning}");
+            }
+            tracing::info!(path = %path.display(), mission_time = trajectory.mission_time(), "state restored");
+        }
+        Ok(None) => tracing::info!(path = %path.display(), "no state file yet: starting fresh"),
+        Err(e) => {
+            let kept = match persist::quarantine(path) {
+                Ok(aside) => format!("kept as {}", aside.display()),
+                Err(io) => format!("left in place (moving it aside failed: {io})"),
+            };
+            let reason = format!("{e}; {kept}");
+            trajectory.hold_all(&format!(
+                "state file unusable at start ({reason}): every host held stopped until an operator resumes it"
+            ));
+            tracing::error!(
+                path = %path.display(),
+                "{reason}: every host starts STOPPED (held); resume each one from the dashboard once checked"
+            );
+        }
+    }
 }

@@ -4,7 +4,8 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use transhumus_bus::{BusError, Hub, Shutdown};
+use transhumus_bus::{BusError, Hub, RefusalLog, Shutdown};
+use transhumus_proto::auth::{Allowlist, ClientPolicy};
 use transhumus_proto::wire::Target;
 
 use crate::persist;
@@ -21,6 +22,11 @@ pub struct LoopConfig {
     pub state_file: Option<PathBuf>,
     /// How often the state file is rewritten (wall clock).
     pub save_every: Duration,
+    /// The client keys of an authenticated bus and what each may push; `None` on a plaintext bus
+    /// (every sender has every right).
+    pub clients: Option<Allowlist>,
+    /// Logged once a minute while set: why this bus is exposed (a non-loopback bind without keys).
+    pub insecure_warning: Option<String>,
 }
 
 /// Counters of one run, for logs and benchmarks.
@@ -34,44 +40,17 @@ pub struct LoopStats {
     pub ticks: u64,
     /// Extra publications for safety commands.
     pub urgent: u64,
+    /// Frames refused because their sender's key may not change what they name.
+    pub unauthorised: u64,
 }
 
-/// Logs refused frames without letting a flood of them flood the log: the first of each kind at once,
-/// then at most one line per kind per second with the number suppressed.
-#[derive(Default)]
-struct RejectLog {
-    kinds: HashMap<String, (Instant, u64)>,
-}
-
-impl RejectLog {
-    fn reject(&mut self, rejection: &Rejection) {
-        let now = Instant::now();
-        let entry = self
-            .kinds
-            .entry(rejection.kind())
-            .or_insert((now - Duration::from_secs(2), 0));
-        if now.duration_since(entry.0) >= Duration::from_secs(1) {
-            let suppressed = entry.1;
-            *entry = (now, 0);
-            match rejection {
-                Rejection::Patch { host, .. } | Rejection::DestinationOutside { host, .. } => {
-                    tracing::warn!(host, suppressed, "rejected patch: {rejection}")
-                }
-                Rejection::UnknownHost(host) => {
-                    tracing::warn!(host, suppressed, "rejected patch: {rejection}")
-                }
-                Rejection::Frame(_) => tracing::warn!(suppressed, "rejected frame: {rejection}"),
-                Rejection::Room(_) => {
-                    tracing::warn!(suppressed, "rejected room patch: {rejection}")
-                }
-            }
-        } else {
-            entry.1 += 1;
-        }
-        if self.kinds.len() > 10_000 {
-            self.kinds.clear();
-        }
-    }
+/// Logs a refused frame through the rate-limited refusal log: the first of each kind at once, then one
+/// line per kind per interval with the count, so a flood of bad patches cannot flood the log.
+fn log_rejection(log: &mut RefusalLog, rejection: &Rejection, sender: &str) {
+    log.refuse(
+        &format!("{} from {sender}", rejection.kind()),
+        format_args!("{rejection}"),
+    );
 }
 
 /// Saves the state file, logging (not failing) on error: the loop must go on.
@@ -95,13 +74,27 @@ pub fn run(
     shutdown: &Shutdown,
 ) -> Result<LoopStats, BusError> {
     let mut stats = LoopStats::default();
-    let mut rejects = RejectLog::default();
+    let mut rejects = RefusalLog::default();
+    let policies: Option<HashMap<String, ClientPolicy>> = config.clients.as_ref().map(|list| {
+        list.clients()
+            .map(|(_, policy)| (policy.name.clone(), policy.clone()))
+            .collect()
+    });
+    let mut last_insecure_warning: Option<Instant> = None;
     let mut last_tick = Instant::now();
     let mut next_tick = last_tick + config.period;
     let mut last_save = last_tick;
     hub.publish(&trajectory.snapshot().encode())?;
     while !shutdown.requested() {
         let now = Instant::now();
+        if let Some(warning) = &config.insecure_warning {
+            if last_insecure_warning
+                .is_none_or(|t| now.duration_since(t) >= Duration::from_secs(60))
+            {
+                tracing::warn!("{warning}");
+                last_insecure_warning = Some(now);
+            }
+        }
         if now >= next_tick {
             let elapsed = now.duration_since(last_tick).min(config.period * 5);
             last_tick = now;
@@ -121,9 +114,33 @@ pub fn run(
         if !hub.wait_input((next_tick - now).min(Duration::from_millis(50)))? {
             continue;
         }
-        let mut drained = 0u32;
-        while let Some(frame) = hub.try_recv()? {
-            match trajectory.handle_frame(&frame) {
+        rejects.flush();
+        // The publish deadline is checked before every frame: however large or many the frames, the
+        // next state goes out on time and a stop request is seen within one frame.
+        while Instant::now() < next_tick && !shutdown.requested() {
+            let Some(inbound) = hub.try_recv_from()? else {
+                break;
+            };
+            let sender = match (&policies, &inbound.client) {
+                (None, _) => Ok(None),
+                (Some(policies), Some(name)) => policies.get(name).map(Some).ok_or(name),
+                // libzmq only delivers authenticated messages on a CURVE bus; refuse anything else.
+                (Some(_), None) => Err(&String::new()),
+            };
+            let who = inbound
+                .client
+                .as_deref()
+                .or(inbound.peer.as_deref())
+                .unwrap_or("an unknown peer");
+            let result = match sender {
+                Ok(policy) => trajectory.handle_frame_as(&inbound.bytes, policy),
+                Err(name) => Err(Rejection::Unauthorised(
+                    transhumus_proto::auth::AuthError::Unknown {
+                        client: name.clone(),
+                    },
+                )),
+            };
+            match result {
                 Ok(accepted) => {
                     stats.accepted += 1;
                     if let (true, Target::Host(host)) = (accepted.urgent, accepted.target) {
@@ -140,12 +157,11 @@ pub fn run(
                 }
                 Err(rejection) => {
                     stats.rejected += 1;
-                    rejects.reject(&rejection);
+                    if matches!(rejection, Rejection::Unauthorised(_)) {
+                        stats.unauthorised += 1;
+                    }
+                    log_rejection(&mut rejects, &rejection, who);
                 }
-            }
-            drained += 1;
-            if drained.is_multiple_of(256) && Instant::now() >= next_tick {
-                break;
             }
         }
     }

@@ -8,10 +8,13 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
+use transhumus_proto::auth::{AuthError, ClientPolicy};
 use transhumus_proto::geometry::{pt, Point, Polygon};
 use transhumus_proto::kinematics::turret_targets;
+use transhumus_proto::limits::ExtraLimits;
 use transhumus_proto::room::RoomState;
 use transhumus_proto::site::{AgvConfig, Site};
+use transhumus_proto::wire::KNOWN_FIELDS;
 use transhumus_proto::wire::{decode_frame, FrameError, PatchError, Target};
 use transhumus_proto::{AgvState, HostId, Snapshot};
 
@@ -60,6 +63,10 @@ pub enum Rejection {
         /// What was wrong.
         error: PatchError,
     },
+    /// The sender's key may not change what the frame names (an operator field from a module, a
+    /// host it does not own, any push from a viewer).
+    #[error("refused: {0}")]
+    Unauthorised(AuthError),
     /// An operator destination outside the AGV's zone.
     #[error("host {host}: destination [{x}, {y}] is outside its zone `{zone}`")]
     DestinationOutside {
@@ -87,6 +94,7 @@ impl Rejection {
                     format!("patch:{host}:{field}")
                 }
                 PatchError::HostMismatch { .. } => format!("patch:{host}:host"),
+                PatchError::TooLarge { .. } => format!("patch:{host}:too-large"),
                 PatchError::Room { field, .. } => format!("patch:{host}:{field}"),
             },
             Rejection::Room(error) => match error {
@@ -94,6 +102,7 @@ impl Rejection {
                 _ => "room".into(),
             },
             Rejection::DestinationOutside { host, .. } => format!("destination:{host}"),
+            Rejection::Unauthorised(error) => format!("unauthorised:{}", error.client()),
         }
     }
 }
@@ -138,6 +147,22 @@ pub struct Trajectory {
     room: RoomState,
     mission_time: f64,
     rng: ChaCha8Rng,
+    /// Caps on each host's unknown fields: [`ExtraLimits::HOST`], lowered for a site with so many
+    /// hosts that the frame budget would not hold them all at that cap.
+    host_limits: ExtraLimits,
+}
+
+/// The per-host caps for a site of `hosts` hosts, so that every host at its cap plus the room at its
+/// cap still fits [`transhumus_proto::limits::FRAME_BUDGET`].
+pub fn host_limits_for(hosts: usize) -> ExtraLimits {
+    use transhumus_proto::limits::{FRAME_BUDGET, HOST_KNOWN_BYTES, ROOM_EXTRA_BYTES};
+    let share = (FRAME_BUDGET - ROOM_EXTRA_BYTES - (16 << 10)) / hosts.max(1);
+    ExtraLimits {
+        max_bytes: ExtraLimits::HOST
+            .max_bytes
+            .min(share.saturating_sub(HOST_KNOWN_BYTES)),
+        ..ExtraLimits::HOST
+    }
 }
 
 /// Margin added to the separation before a tree holds still rather than closing in, metres.
@@ -146,7 +171,7 @@ const HOLD_MARGIN: f64 = 0.5;
 impl Trajectory {
     /// A trajectory for every AGV of `site`, each at its start pose, nothing remembered yet.
     pub fn new(site: Site, strategy: Strategy, seed: u64) -> Trajectory {
-        let agvs = site
+        let agvs: Vec<Agv> = site
             .agvs
             .iter()
             .map(|config| {
@@ -177,8 +202,10 @@ impl Trajectory {
                 }
             })
             .collect();
-        let passive = site.piano_hosts().into_iter().map(AgvState::new).collect();
+        let passive: Vec<AgvState> = site.piano_hosts().into_iter().map(AgvState::new).collect();
+        let host_limits = host_limits_for(agvs.len() + passive.len());
         Trajectory {
+            host_limits,
             site,
             strategy,
             agvs,
@@ -234,12 +261,31 @@ impl Trajectory {
             .map(|a| &a.grid)
     }
 
-    /// Decodes and merges one pushed frame (to a host or to the room).
+    /// Decodes and merges one pushed frame (to a host or to the room) from a sender with every right
+    /// (a plaintext bus, where nobody is known).
     pub fn handle_frame(&mut self, frame: &[u8]) -> Result<Accepted, Rejection> {
-        match decode_frame(frame)? {
+        self.handle_frame_as(frame, None)
+    }
+
+    /// Decodes one pushed frame, checks that `sender` may change what it names (`None`: an
+    /// unauthenticated sender on a plaintext bus, with every right), and merges it.
+    pub fn handle_frame_as(
+        &mut self,
+        frame: &[u8],
+        sender: Option<&ClientPolicy>,
+    ) -> Result<Accepted, Rejection> {
+        let (target, patch) = decode_frame(frame)?;
+        if let Some(policy) = sender {
+            policy
+                .authorise(target, &patch)
+                .map_err(Rejection::Unauthorised)?;
+        }
+        match (target, patch) {
             (Target::Host(host), patch) => self.apply_patch(host, &patch),
             (Target::Room, patch) => {
-                self.room.apply(&patch).map_err(Rejection::Room)?;
+                self.room
+                    .apply_limited(&patch, &ExtraLimits::ROOM)
+                    .map_err(Rejection::Room)?;
                 Ok(Accepted {
                     target: Target::Room,
                     urgent: false,
@@ -262,7 +308,7 @@ impl Trajectory {
             .ok_or(Rejection::UnknownHost(host))?;
         let was_up = state.is_up;
         let applied = state
-            .apply(patch)
+            .apply_limited(patch, &self.host_limits)
             .map_err(|error| Rejection::Patch { host, error })?;
         if state.stop {
             halt_wheels(state);
@@ -301,7 +347,7 @@ impl Trajectory {
         let was_up = agv.state.is_up;
         let applied = agv
             .state
-            .apply(patch)
+            .apply_limited(patch, &self.host_limits)
             .map_err(|error| Rejection::Patch { host, error })?;
         if applied.contains(&"destination") {
             let [x, y] = agv.state.destination;
@@ -359,6 +405,27 @@ impl Trajectory {
         }
     }
 
+    /// Stops every host and flags it (`anomaly`, `errors` = `reason`): what the trajectory does when
+    /// it cannot trust its memory at start. Only an operator's `stop=false` moves a host again.
+    pub fn hold_all(&mut self, reason: &str) {
+        let reason: String = reason
+            .chars()
+            .take(transhumus_proto::limits::STRING_BYTES / 4)
+            .collect();
+        for state in self
+            .agvs
+            .iter_mut()
+            .map(|a| &mut a.state)
+            .chain(self.passive.iter_mut())
+        {
+            state.stop = true;
+            state.anomaly = true;
+            state.errors.clone_from(&reason);
+            halt(state);
+            halt_wheels(state);
+        }
+    }
+
     /// Everything worth keeping across a restart.
     pub fn saved(&self) -> SavedState {
         SavedState {
@@ -409,7 +476,7 @@ impl Trajectory {
                 ));
                 continue;
             };
-            match AgvState::from_json(entry.host, &entry.state) {
+            match restore_host(entry.host, &entry.state, &self.host_limits, &mut warnings) {
                 Ok(state) => agv.state = state,
                 Err(e) => warnings.push(format!("state of host {} not restored: {e}", entry.host)),
             }
@@ -432,7 +499,7 @@ impl Trajectory {
                 ));
                 continue;
             };
-            match AgvState::from_json(entry.host, &entry.state) {
+            match restore_host(entry.host, &entry.state, &self.host_limits, &mut warnings) {
                 Ok(mut restored) => {
                     // Orders from before the restart are not orders: the planner sends fresh ones.
                     restored.wheels = restored.wheels.map(|_| [0.0, 0.0]);
@@ -487,6 +554,33 @@ pub struct SavedAgv {
     pub goal: Option<([f64; 2], GoalKind)>,
     /// The state machine's next value.
     pub machine_state: u8,
+}
+
+/// Reads one host's saved state through the same validation and caps as a pushed patch: known
+/// fields must be valid (else nothing is restored), unknown fields are restored one by one while
+/// they fit the caps, and each one dropped is reported.
+fn restore_host(
+    host: HostId,
+    saved: &Map<String, Value>,
+    limits: &ExtraLimits,
+    warnings: &mut Vec<String>,
+) -> Result<AgvState, PatchError> {
+    let (known, unknown): (Map<String, Value>, Map<String, Value>) = saved
+        .iter()
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .partition(|(k, _)| k == "host" || KNOWN_FIELDS.contains(&k.as_str()));
+    let mut state = AgvState::new(host);
+    state.apply_limited(&known, limits)?;
+    for (key, value) in unknown {
+        let mut one = Map::new();
+        one.insert(key.clone(), value);
+        if let Err(e) = state.apply_limited(&one, limits) {
+            warnings.push(format!(
+                "state file: host {host}: unknown field `{key}` dropped ({e})"
+            ));
+        }
+    }
+    Ok(state)
 }
 
 /// Zeroes a piano's wheel orders (when it has any).
