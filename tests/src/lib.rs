@@ -9,7 +9,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use transhumus_bus::{Bus, BusOptions, Endpoints};
+use transhumus_bus::{Bus, BusOptions, Endpoints, KeyPair, PublicKey, Security};
 
 /// The directory holding the workspace's binaries (`target/debug` for `cargo test`, `target/release`
 /// for the release bench binaries).
@@ -74,6 +74,54 @@ pub fn test_bus(pull: u16, publish: u16) -> Bus {
             pub_port: publish,
         },
         BusOptions::default(),
+    )
+}
+
+/// Waits (up to 20 s) for the key `name` that a launcher started with `run_dir` makes in
+/// `<run_dir>/keys`, and returns its path and the trajectory's public key path.
+pub fn launched_key(run_dir: &std::path::Path, name: &str) -> (PathBuf, PathBuf) {
+    let keys = run_dir.join("keys");
+    let (key, server) = (keys.join(format!("{name}.key")), keys.join("trajectory.pub"));
+    let ready = eventually(Duration::from_secs(20), || {
+        (key.exists() && server.exists() && keys.join("clients.toml").exists()).then_some(())
+    });
+    assert!(ready.is_some(), "the launcher made no key `{name}` in {}", keys.display());
+    (key, server)
+}
+
+/// The `--key`/`--server-key` flags of a tool (send, tap) joining a launched mesh as `name`.
+pub fn launched_key_args(run_dir: &std::path::Path, name: &str) -> Vec<String> {
+    let (key, server) = launched_key(run_dir, name);
+    vec![
+        "--key".into(),
+        key.display().to_string(),
+        "--server-key".into(),
+        server.display().to_string(),
+    ]
+}
+
+/// A client-side bus for the test, joining a launched (authenticated) mesh with the launcher's key
+/// `name` (`operator` may push anything, `viewer` only reads).
+pub fn launched_bus(run_dir: &std::path::Path, pull: u16, publish: u16, name: &str) -> Bus {
+    let (key, server) = launched_key(run_dir, name);
+    keyed_bus(pull, publish, &key, &server)
+}
+
+/// A client-side bus for the test with a CURVE key pair and the trajectory's public key.
+pub fn keyed_bus(pull: u16, publish: u16, key: &std::path::Path, server: &std::path::Path) -> Bus {
+    Bus::new(
+        Endpoints {
+            main: "127.0.0.1".into(),
+            pull_port: pull,
+            pub_port: publish,
+        },
+        BusOptions {
+            security: Security::Client {
+                own: KeyPair::load(key).expect("client key"),
+                server: PublicKey::load(server).expect("server key").public,
+            },
+            ..BusOptions::default()
+        },
     )
 }
 

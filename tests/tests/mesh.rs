@@ -10,7 +10,7 @@ use transhumus_proto::geometry::pt;
 use transhumus_proto::kinematics::turret_targets;
 use transhumus_proto::site::Site;
 use transhumus_tests::{
-    bus_args, eventually, free_ports, launcher_args, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, eventually, free_ports, launched_bus, launcher_args, test_bus, trajectory_args, wait_state, Proc,
 };
 
 const SPEED: &str = "100";
@@ -149,7 +149,9 @@ fn the_launcher_starts_restarts_and_stops_the_mesh() {
         "transhumus",
         &launcher_args(dir.path(), pull, publish, &["--speed", SPEED]),
     );
-    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+    let sub = launched_bus(dir.path(), pull, publish, "viewer")
+        .subscriber()
+        .expect("subscriber");
     let running = wait_state(&sub, Duration::from_secs(20), |s| {
         s.agvs.values().all(|a| a.is_up && a.granier[0] > 0.0)
     });

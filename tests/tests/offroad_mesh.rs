@@ -10,7 +10,9 @@ use std::time::Duration;
 
 use transhumus_offroad::footprint::Footprint;
 use transhumus_offroad::site::Site;
-use transhumus_tests::{bin, free_ports, launcher_args, test_bus, wait_state, Proc};
+use transhumus_tests::{
+    bin, free_ports, launched_bus, launched_key_args, launcher_args, wait_state, Proc,
+};
 
 #[test]
 fn the_launched_offroad_room_moves_its_pianos_and_obeys_a_stop() {
@@ -22,7 +24,9 @@ fn the_launched_offroad_room_moves_its_pianos_and_obeys_a_stop() {
         "transhumus",
         &launcher_args(dir.path(), pull, publish, &["--site", "abattoirs-2014"]),
     );
-    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+    let sub = launched_bus(dir.path(), pull, publish, "viewer")
+        .subscriber()
+        .expect("subscriber");
 
     let ready = wait_state(&sub, Duration::from_secs(30), |s| {
         hosts
@@ -81,6 +85,7 @@ fn the_launched_offroad_room_moves_its_pianos_and_obeys_a_stop() {
             "21",
             "stop=true",
         ])
+        .args(launched_key_args(dir.path(), "operator"))
         .status()
         .expect("send");
     assert!(status.success());

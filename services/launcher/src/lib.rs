@@ -10,6 +10,9 @@
 //! - [`plan`]: which processes a site needs, with their flags (pure, unit-tested).
 //! - [`Backoff`]: how long to wait before restarting a child that exited (pure).
 //! - [`supervise`]: spawning, log prefixing, restarts and shutdown.
+//! - [`keyset`]: the CURVE keys of an authenticated mesh and the trajectory's allowlist.
+
+pub mod keyset;
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -78,6 +81,67 @@ pub struct MeshConfig {
     pub dashboard: Option<String>,
     /// Operator token the dashboard requires for commands.
     pub operator_token: String,
+    /// Folder of the bus keys ([`keyset`]); `None` runs a plaintext bus.
+    pub keys: Option<PathBuf>,
+}
+
+/// Name of the operator key the launcher makes for `send` (and any staff tool).
+pub const OPERATOR_KEY_NAME: &str = "operator";
+/// Name of the viewer key the launcher makes for `tap`.
+pub const VIEWER_KEY_NAME: &str = "viewer";
+
+/// The keys a planned mesh needs: one per child (ws-bridge an operator, each Granier replay a module
+/// limited to its tree, the others modules), plus an operator key for `send` and a viewer key for `tap`.
+pub fn key_specs(children: &[ChildSpec]) -> Vec<keyset::KeySpec> {
+    use transhumus_proto::auth::Role;
+    let mut specs: Vec<keyset::KeySpec> = children
+        .iter()
+        .filter(|c| c.name != keyset::SERVER_KEY_NAME)
+        .map(|c| {
+            let host = c
+                .name
+                .strip_prefix("granier-")
+                .and_then(|h| h.parse::<transhumus_proto::HostId>().ok());
+            match (c.name.as_str(), host) {
+                ("ws-bridge", _) => keyset::KeySpec::new(&c.name, Role::Operator),
+                (_, Some(host)) => keyset::KeySpec {
+                    name: c.name.clone(),
+                    role: Role::Module,
+                    hosts: Some(vec![host]),
+                },
+                _ => keyset::KeySpec::new(&c.name, Role::Module),
+            }
+        })
+        .collect();
+    specs.push(keyset::KeySpec::new(OPERATOR_KEY_NAME, Role::Operator));
+    specs.push(keyset::KeySpec::new(VIEWER_KEY_NAME, Role::Viewer));
+    specs
+}
+
+/// Adds the key flags to every child of a mesh whose keys are in `dir`.
+fn with_keys(children: &mut [ChildSpec], dir: &Path) {
+    let folder = keyset::KeyFolder {
+        dir: dir.to_owned(),
+    };
+    for child in children {
+        let (key, other) = if child.name == keyset::SERVER_KEY_NAME {
+            (
+                folder.key(keyset::SERVER_KEY_NAME),
+                ["--clients".to_owned(), folder.allowlist().display().to_string()],
+            )
+        } else {
+            (
+                folder.key(&child.name),
+                [
+                    "--server-key".to_owned(),
+                    folder.public(keyset::SERVER_KEY_NAME).display().to_string(),
+                ],
+            )
+        };
+        child.args.push("--key".into());
+        child.args.push(key.display().to_string());
+        child.args.extend(other);
+    }
 }
 
 /// Recorded hours between two replayed trees' start offsets, so each tree lives a different day.
@@ -198,6 +262,9 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
                 config.operator_token.clone(),
             ]),
         });
+    }
+    if let Some(dir) = &config.keys {
+        with_keys(&mut children, dir);
     }
     children
 }
@@ -395,6 +462,7 @@ mod tests {
             site: "venice-2015".into(),
             speed: 10.0,
             bind: "127.0.0.1".into(),
+            keys: None,
             main: "127.0.0.1".into(),
             pull_port: 1337,
             pub_port: 1338,
