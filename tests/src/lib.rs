@@ -81,11 +81,18 @@ pub fn test_bus(pull: u16, publish: u16) -> Bus {
 /// `<run_dir>/keys`, and returns its path and the trajectory's public key path.
 pub fn launched_key(run_dir: &std::path::Path, name: &str) -> (PathBuf, PathBuf) {
     let keys = run_dir.join("keys");
-    let (key, server) = (keys.join(format!("{name}.key")), keys.join("trajectory.pub"));
+    let (key, server) = (
+        keys.join(format!("{name}.key")),
+        keys.join("trajectory.pub"),
+    );
     let ready = eventually(Duration::from_secs(20), || {
         (key.exists() && server.exists() && keys.join("clients.toml").exists()).then_some(())
     });
-    assert!(ready.is_some(), "the launcher made no key `{name}` in {}", keys.display());
+    assert!(
+        ready.is_some(),
+        "the launcher made no key `{name}` in {}",
+        keys.display()
+    );
     (key, server)
 }
 

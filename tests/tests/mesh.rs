@@ -10,7 +10,8 @@ use transhumus_proto::geometry::pt;
 use transhumus_proto::kinematics::turret_targets;
 use transhumus_proto::site::Site;
 use transhumus_tests::{
-    bus_args, eventually, free_ports, launched_bus, launcher_args, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, eventually, free_ports, launched_bus, launcher_args, test_bus, trajectory_args,
+    wait_state, Proc,
 };
 
 const SPEED: &str = "100";

@@ -135,8 +135,14 @@ mod tests {
         assert_eq!(list.len(), 3);
         let probe = list.by_name("granier-2").expect("listed");
         assert_eq!(probe.role, Role::Module);
-        assert!(probe.hosts.as_ref().is_some_and(|h| h.contains(&2) && h.len() == 1));
-        assert!(list.by_name("trajectory").is_none(), "the server is no client");
+        assert!(probe
+            .hosts
+            .as_ref()
+            .is_some_and(|h| h.contains(&2) && h.len() == 1));
+        assert!(
+            list.by_name("trajectory").is_none(),
+            "the server is no client"
+        );
         KeyPair::load(&dir.path().join("trajectory.key")).expect("server key");
     }
 }

@@ -127,7 +127,10 @@ fn with_keys(children: &mut [ChildSpec], dir: &Path) {
         let (key, other) = if child.name == keyset::SERVER_KEY_NAME {
             (
                 folder.key(keyset::SERVER_KEY_NAME),
-                ["--clients".to_owned(), folder.allowlist().display().to_string()],
+                [
+                    "--clients".to_owned(),
+                    folder.allowlist().display().to_string(),
+                ],
             )
         } else {
             (

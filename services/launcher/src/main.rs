@@ -106,7 +106,15 @@ fn deployment_specs(site: &Site) -> Vec<KeySpec> {
         KeySpec::new(OPERATOR_KEY_NAME, Role::Operator),
         KeySpec::new(VIEWER_KEY_NAME, Role::Viewer),
     ];
-    for name in ["sim", "normaliser", "is-up", "uwb", "offroad", "wind", "lemon-service"] {
+    for name in [
+        "sim",
+        "normaliser",
+        "is-up",
+        "uwb",
+        "offroad",
+        "wind",
+        "lemon-service",
+    ] {
         specs.push(KeySpec::new(name, Role::Module));
     }
     for host in site.hosts() {
@@ -135,7 +143,12 @@ fn keygen(args: &KeygenArgs) -> Result<(), (u8, anyhow::Error)> {
         specs.extend(names.iter().map(|n| KeySpec::new(n, role)));
     }
     // Keys made by earlier runs stay in the allowlist with their role.
-    if let Ok(old) = std::fs::read_to_string(KeyFolder { dir: args.out.clone() }.allowlist()) {
+    if let Ok(old) = std::fs::read_to_string(
+        KeyFolder {
+            dir: args.out.clone(),
+        }
+        .allowlist(),
+    ) {
         let old = transhumus_proto::auth::Allowlist::parse(&old)
             .map_err(|e| (exit::CONFIG, anyhow::Error::from(e)))?;
         for (_, policy) in old.clients() {
@@ -163,7 +176,11 @@ fn keygen(args: &KeygenArgs) -> Result<(), (u8, anyhow::Error)> {
         "{created} key(s) made in {}; {} clients in {}",
         args.out.display(),
         specs.len(),
-        KeyFolder { dir: args.out.clone() }.allowlist().display()
+        KeyFolder {
+            dir: args.out.clone()
+        }
+        .allowlist()
+        .display()
     );
     println!(
         "  trajectory: --key {0}/trajectory.key --clients {0}/clients.toml",

@@ -94,7 +94,7 @@ impl Rejection {
                     format!("patch:{host}:{field}")
                 }
                 PatchError::HostMismatch { .. } => format!("patch:{host}:host"),
-                PatchError::TooLarge { .. } => format!("patch:{host}:too-large"),
+                PatchError::TooLarge { field, .. } => format!("patch:{host}:{field}:too-large"),
                 PatchError::Room { field, .. } => format!("patch:{host}:{field}"),
             },
             Rejection::Room(error) => match error {
