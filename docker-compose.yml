@@ -48,7 +48,7 @@ services:
         RUST_IMAGE: ${RUST_IMAGE:-rust:1-bookworm}
         RUNTIME_IMAGE: ${RUNTIME_IMAGE:-debian:bookworm-slim}
     command: >-
-      trajectory --bind * --speed ${TRANSHUMUS_SPEED:-10}
+      trajectory --bind * --insecure-bus --speed ${TRANSHUMUS_SPEED:-10}
       --state-file /var/lib/transhumus/venice.json
     depends_on: []
     volumes:

@@ -13,7 +13,7 @@
 services:
   trajectory:
     command: >-
-      trajectory --bind * --speed ${TRANSHUMUS_SPEED:-10} --strategy destination
+      trajectory --bind * --insecure-bus --speed ${TRANSHUMUS_SPEED:-10} --strategy destination
       --state-file /var/lib/transhumus/lemon.json
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_LEMON_SITE:-lemon-demo}" }
   sim:

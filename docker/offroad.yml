@@ -32,7 +32,7 @@ x-offroad-module: &offroad-module
 
 services:
   trajectory:
-    command: trajectory --bind * --speed 1 --state-file /var/lib/transhumus/offroad.json
+    command: trajectory --bind * --insecure-bus --speed 1 --state-file /var/lib/transhumus/offroad.json
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_OFFROAD_SITE:-abattoirs-2014}" }
   sim:
     command: sim --speed 1

@@ -42,7 +42,7 @@ x-probe: &probe
 
 services:
   trajectory:
-    command: trajectory --bind * --speed 1 --state-file /var/lib/transhumus/venice.json
+    command: trajectory --bind * --insecure-bus --speed 1 --state-file /var/lib/transhumus/venice.json
     ports:
       - "1337:1337"
       - "1338:1338"

@@ -313,6 +313,7 @@ impl Trajectory {
         if state.stop {
             halt_wheels(state);
         }
+        retire_answered_request(state);
         Ok(Accepted {
             target: Target::Host(host),
             urgent: applied.contains(&"stop") || state.is_up != was_up,
@@ -349,6 +350,7 @@ impl Trajectory {
             .state
             .apply_limited(patch, &self.host_limits)
             .map_err(|error| Rejection::Patch { host, error })?;
+        retire_answered_request(&mut agv.state);
         if applied.contains(&"destination") {
             let [x, y] = agv.state.destination;
             agv.goal = Some((pt(x, y), GoalKind::Operator));
@@ -583,6 +585,25 @@ fn restore_host(
     Ok(state)
 }
 
+/// A request that has its final answer is not state: once a host carries `plan` with status `done`
+/// or `error` for the id of its `plan_request` (LEMON), the request is removed, so it stops being
+/// republished every period (the answer stays until the next request replaces it).
+fn retire_answered_request(state: &mut AgvState) {
+    let answered = |answer: &Value, request: &Value| {
+        let status = answer.get("status").and_then(Value::as_str);
+        matches!(status, Some("done" | "error"))
+            && answer.get("id").is_some()
+            && answer.get("id") == request.get("id")
+    };
+    if let (Some(answer), Some(request)) =
+        (state.extra.get("plan"), state.extra.get("plan_request"))
+    {
+        if answered(answer, request) {
+            state.extra.remove("plan_request");
+        }
+    }
+}
+
 /// Zeroes a piano's wheel orders (when it has any).
 fn halt_wheels(state: &mut AgvState) {
     for order in [&mut state.wheels, &mut state.drive] {
@@ -778,6 +799,51 @@ fn process_turrets(agv: &mut Agv) {
     s.tt = targets.orientation;
     if s.stop {
         s.vt = [0.0; 3];
+    }
+}
+
+#[cfg(test)]
+mod request_tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn an_answered_request_leaves_the_state_and_a_pending_one_stays() {
+        let mut t = Trajectory::new(
+            Site::load("lemon-demo").expect("site"),
+            Strategy::Destination,
+            0,
+        );
+        let host = t.site().all_hosts()[0];
+        let frame = |v: Value| serde_json::to_vec(&json!([host, v])).expect("encode");
+        t.handle_frame(&frame(
+            json!({"plan_request": {"id": 7, "points": [[1, 2]]}}),
+        ))
+        .expect("request");
+        t.handle_frame(&frame(json!({"plan": {"id": 7, "status": "planning"}})))
+            .expect("progress");
+        assert!(t
+            .state(host)
+            .expect("host")
+            .extra
+            .contains_key("plan_request"));
+        t.handle_frame(&frame(json!({"plan": {"id": 6, "status": "done"}})))
+            .expect("old answer");
+        assert!(t
+            .state(host)
+            .expect("host")
+            .extra
+            .contains_key("plan_request"));
+        t.handle_frame(&frame(
+            json!({"plan": {"id": 7, "status": "done", "file": "p.json"}}),
+        ))
+        .expect("answer");
+        let state = t.state(host).expect("host");
+        assert!(
+            !state.extra.contains_key("plan_request"),
+            "answered request retired"
+        );
+        assert_eq!(state.extra["plan"]["status"], json!("done"));
     }
 }
 
