@@ -13,7 +13,10 @@ use std::time::{Duration, Instant};
 
 use transhumus_bus::Pusher;
 use transhumus_proto::Patch;
-use transhumus_tests::{bus_args, free_ports, test_bus, trajectory_args, wait_state, Proc};
+use transhumus_bus::KeyPair;
+use transhumus_tests::{
+    bus_args, free_ports, keyed_bus, test_bus, trajectory_args, wait_state, Proc,
+};
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
@@ -36,18 +39,34 @@ fn cpu_ticks(pid: u32) -> u64 {
 /// Pushes small patches for `seconds` (at most `rate` per second if given, else as fast as possible),
 /// keeps the pushers open until the trajectory merged everything, and reports the absorbed rate and the
 /// publish period observed meanwhile.
-fn throughput(pushers: usize, rate: Option<f64>, seconds: f64) {
+fn throughput(pushers: usize, rate: Option<f64>, seconds: f64, curve: bool) {
     let (pull, publish) = free_ports();
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
-    let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+    let keys = tempfile::tempdir().expect("tempdir");
+    let mut args = trajectory_args(pull, publish, None, &[]);
+    if curve {
+        args.extend(curve_keys(keys.path()));
+    }
+    let _trajectory = Proc::start("trajectory", &args);
+    let client_bus = {
+        let dir = keys.path().to_owned();
+        move || {
+            if curve {
+                keyed_bus(pull, publish, &dir.join("bench.key"), &dir.join("trajectory.pub"))
+            } else {
+                test_bus(pull, publish)
+            }
+        }
+    };
+    let sub = client_bus().subscriber().expect("subscriber");
     wait_state(&sub, Duration::from_secs(5), |_| true).expect("trajectory up");
     let begin = Instant::now();
     let stop_at = begin + Duration::from_secs_f64(seconds);
     let per_pusher = rate.map(|r| r / pushers as f64);
     let senders: Vec<_> = (0..pushers)
         .map(|k| {
+            let client_bus = client_bus.clone();
             std::thread::spawn(move || {
-                let bus = test_bus(pull, publish);
+                let bus = client_bus();
                 let pusher: Pusher = bus.pusher().expect("pusher");
                 let field = format!("bench_{k}");
                 let mut n: i64 = 0;
@@ -95,10 +114,13 @@ fn throughput(pushers: usize, rate: Option<f64>, seconds: f64) {
     let mean = gaps.iter().sum::<f64>() / gaps.len().max(1) as f64;
     let within = gaps.iter().filter(|g| (**g - 100.0).abs() <= 2.0).count() as f64
         / gaps.len().max(1) as f64;
-    let label = match rate {
+    let mut label = match rate {
         Some(r) => format!("{:.0} k patches/s offered", r / 1000.0),
         None => "as fast as possible".to_owned(),
     };
+    if curve {
+        label.push_str(", CURVE");
+    }
     println!(
         "| throughput, {pushers} pusher(s), {label} | {:.0} patches/s absorbed ({} merged{}) | period mean {:.2} ms, {:.0} % of periods within ±2 ms, p1 {:.2} ms, p99 {:.2} ms |",
         sent as f64 / took,
@@ -191,12 +213,43 @@ fn idle_footprint(seconds: u64) {
     }
 }
 
+/// Makes a trajectory key and an operator key `bench` in `dir`; returns the trajectory's key flags.
+fn curve_keys(dir: &std::path::Path) -> Vec<String> {
+    let server = KeyPair::generate("trajectory").expect("CURVE");
+    server.save(dir, "server").expect("save");
+    let client = KeyPair::generate("bench").expect("CURVE");
+    client.save(dir, "operator").expect("save");
+    let clients = dir.join("clients.toml");
+    std::fs::write(
+        &clients,
+        format!(
+            "[[client]]\nname = \"bench\"\npublic = \"{}\"\nrole = \"operator\"\n",
+            client.public
+        ),
+    )
+    .expect("write allowlist");
+    vec![
+        "--key".into(),
+        dir.join("trajectory.key").display().to_string(),
+        "--clients".into(),
+        clients.display().to_string(),
+    ]
+}
+
 fn main() {
     println!("| measurement | result | notes |");
     println!("|---|---|---|");
-    throughput(1, Some(550_000.0), 5.0);
-    throughput(1, None, 5.0);
-    throughput(2, None, 5.0);
+    let only_curve = std::env::args().any(|a| a == "--curve-only");
+    if !only_curve {
+        throughput(1, Some(550_000.0), 5.0, false);
+        throughput(1, None, 5.0, false);
+        throughput(2, None, 5.0, false);
+    }
+    throughput(1, Some(550_000.0), 5.0, true);
+    throughput(1, None, 5.0, true);
+    if only_curve {
+        return;
+    }
     latency(200);
     idle_footprint(10);
 }
