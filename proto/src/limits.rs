@@ -171,9 +171,7 @@ mod tests {
         assert!(check_string("status", &json!("Running"), &ExtraLimits::HOST).is_ok());
     }
 
-    #[test]
-    fn the_frame_budget_holds_a_site_of_ten_hosts_at_every_cap() {
-        assert!(MAX_HOSTS_IN_BUDGET >= 10, "{MAX_HOSTS_IN_BUDGET}");
-        assert!(FRAME_BUDGET <= SUBSCRIBER_MAX_MESSAGE / 2);
-    }
+    // The frame budget holds a site of ten hosts at every cap, and is half of what a subscriber takes.
+    const _: () = assert!(MAX_HOSTS_IN_BUDGET >= 10);
+    const _: () = assert!(FRAME_BUDGET <= SUBSCRIBER_MAX_MESSAGE / 2);
 }

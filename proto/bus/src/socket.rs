@@ -314,7 +314,7 @@ impl Bus {
     /// A PUSH socket connected to the trajectory's PULL socket. Never blocks, even if nobody listens yet.
     pub fn pusher(&self) -> Result<Pusher, BusError> {
         Ok(Pusher {
-            link: Link::new(self.clone(), self.connect_push()?, Role::Pusher),
+            link: Box::new(Link::new(self.clone(), self.connect_push()?, Role::Pusher)),
             dropped: Arc::new(AtomicU64::new(0)),
         })
     }
@@ -325,7 +325,11 @@ impl Bus {
     /// instead of queueing them, and the trajectory never waits for it.
     pub fn subscriber(&self) -> Result<Subscriber, BusError> {
         Ok(Subscriber {
-            link: Link::new(self.clone(), self.connect_sub()?, Role::Subscriber),
+            link: Box::new(Link::new(
+                self.clone(),
+                self.connect_sub()?,
+                Role::Subscriber,
+            )),
         })
     }
 
@@ -443,7 +447,8 @@ pub struct Inbound {
 
 /// Sends patches to the trajectory.
 pub struct Pusher {
-    link: Link,
+    // Boxed: a link holds the bus's options (keys included), and callers keep pushers in enums.
+    link: Box<Link>,
     dropped: Arc<AtomicU64>,
 }
 
@@ -499,7 +504,8 @@ impl Pusher {
 
 /// Receives the trajectory's published states.
 pub struct Subscriber {
-    link: Link,
+    // Boxed: a link holds the bus's options (keys included), and callers keep subscribers in enums.
+    link: Box<Link>,
 }
 
 impl Subscriber {

@@ -11,9 +11,9 @@
 
 use std::time::{Duration, Instant};
 
+use transhumus_bus::KeyPair;
 use transhumus_bus::Pusher;
 use transhumus_proto::Patch;
-use transhumus_bus::KeyPair;
 use transhumus_tests::{
     bus_args, free_ports, keyed_bus, test_bus, trajectory_args, wait_state, Proc,
 };
@@ -51,7 +51,12 @@ fn throughput(pushers: usize, rate: Option<f64>, seconds: f64, curve: bool) {
         let dir = keys.path().to_owned();
         move || {
             if curve {
-                keyed_bus(pull, publish, &dir.join("bench.key"), &dir.join("trajectory.pub"))
+                keyed_bus(
+                    pull,
+                    publish,
+                    &dir.join("bench.key"),
+                    &dir.join("trajectory.pub"),
+                )
             } else {
                 test_bus(pull, publish)
             }
