@@ -6,6 +6,7 @@
 //! [`Bridge::held`] what to push again. Patches leave through a channel so tests can read them.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::net::IpAddr;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::Sender;
 use std::sync::{Mutex, MutexGuard};
@@ -13,11 +14,13 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use serde_json::{json, Value};
 use tracing::{info, warn};
+use transhumus_bus::RefusalLog;
 use transhumus_proto::kinematics::Pose;
 use transhumus_proto::site::Site;
 use transhumus_proto::wire::{HostId, Patch, Snapshot, Timestamp};
 
-use crate::command::{parse_command, request_id, Command, Token};
+use crate::command::{parse_command, request_id, Command, Refusal, Token};
+use crate::guard::{ThrottleConfig, TokenThrottle};
 use crate::history::{Decimation, History};
 use crate::offroad;
 
@@ -49,6 +52,8 @@ pub struct BridgeConfig {
     pub deadlock_wait: f64,
     /// Age after which data is stale, seconds.
     pub stale_after: f64,
+    /// Back-off and disconnect after wrong tokens.
+    pub throttle: ThrottleConfig,
 }
 
 impl BridgeConfig {
@@ -62,6 +67,7 @@ impl BridgeConfig {
             hold_period: DEFAULT_HOLD_PERIOD,
             deadlock_wait: DEFAULT_DEADLOCK_WAIT,
             stale_after: DEFAULT_STALE_AFTER,
+            throttle: ThrottleConfig::default(),
         }
     }
 
@@ -91,6 +97,13 @@ struct Inner {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct FieldsSent(Option<u64>);
 
+impl FieldsSent {
+    /// A page that holds version `version` of the heat maps.
+    pub fn of(version: u64) -> FieldsSent {
+        FieldsSent(Some(version))
+    }
+}
+
 /// The shared state of one bridge.
 #[derive(Debug)]
 pub struct Bridge {
@@ -99,6 +112,29 @@ pub struct Bridge {
     inner: Mutex<Inner>,
     outbox: Mutex<Sender<(HostId, Patch)>>,
     bus_connected: AtomicBool,
+    throttle: Mutex<TokenThrottle>,
+    refusals: Mutex<RefusalLog>,
+}
+
+/// What became of one browser message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Handled {
+    /// The reply to send back to that browser.
+    pub reply: Value,
+    /// Close that page after the reply (too many wrong tokens from its address).
+    pub disconnect: bool,
+}
+
+/// One state for every page, serialised once per period.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StateFrame {
+    /// The whole state (`room.offroad.fields` included).
+    pub full: String,
+    /// The same without `room.offroad.fields`, for pages that hold the current version; `None` when
+    /// there are no fields.
+    pub lean: Option<String>,
+    /// The version of `room.offroad.fields` in `full`, when the room has an `offroad` view.
+    pub fields_version: Option<u64>,
 }
 
 /// Seconds since the Unix epoch on the bridge's clock.
@@ -122,6 +158,8 @@ impl Bridge {
                 seen: BTreeMap::new(),
                 fields: (0, None),
             }),
+            throttle: Mutex::new(TokenThrottle::new(config.throttle)),
+            refusals: Mutex::new(RefusalLog::default()),
             config,
             site_message,
             outbox: Mutex::new(outbox),
@@ -214,6 +252,26 @@ impl Bridge {
         self.state_message_for(now, wall, Some(sent))
     }
 
+    /// The state of this period for every page, serialised once (with and without the heat maps).
+    pub fn state_frame(&self, now: Instant, wall: f64) -> StateFrame {
+        let mut message = self.state_message_for(now, wall, None);
+        let full = message.to_string();
+        let view = message
+            .get_mut("room")
+            .and_then(|r| r.get_mut("offroad"))
+            .and_then(Value::as_object_mut);
+        let fields_version = view
+            .as_ref()
+            .and_then(|v| v.get("fields_version"))
+            .and_then(Value::as_u64);
+        let removed = view.is_some_and(|v| v.remove("fields").is_some());
+        StateFrame {
+            lean: removed.then(|| message.to_string()),
+            full,
+            fields_version,
+        }
+    }
+
     fn state_message_for(&self, now: Instant, wall: f64, sent: Option<&mut FieldsSent>) -> Value {
         let inner = self.lock();
         let mut agvs = serde_json::Map::new();
@@ -258,22 +316,84 @@ impl Bridge {
         message
     }
 
-    /// Handles one browser message from `peer`: the reply to send back to that browser.
+    /// Counts one refusal of `kind` (one log line per kind per minute, with the count).
+    pub fn refuse(&self, kind: &str, reason: impl std::fmt::Display) {
+        self.refusals
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .refuse(kind, reason);
+    }
+
+    /// Sums up the refusals of a burst that stopped; called about once a second.
+    pub fn flush_refusals(&self) {
+        self.refusals
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .flush();
+    }
+
+    fn throttle(&self) -> MutexGuard<'_, TokenThrottle> {
+        self.throttle
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    /// Handles one browser message from `peer` at `now`: the reply for that browser, and whether to
+    /// close its page.
     ///
-    /// An accepted command updates the held stops and queues its patches; a refused one changes nothing.
-    pub fn handle(&self, text: &str, peer: &str) -> Value {
+    /// While `peer` is in its back-off after wrong tokens, the message is refused without being
+    /// looked at (so guessing learns nothing); a wrong token extends the back-off. An accepted command
+    /// updates the held stops and queues its patches; a refused one changes nothing.
+    pub fn handle(&self, text: &str, peer: IpAddr, now: Instant) -> Handled {
         let id = request_id(text);
+        let refused = |message: String, disconnect: bool| Handled {
+            reply: json!({"type": "error", "id": id, "message": message}),
+            disconnect,
+        };
+        let blocked = self.throttle().blocked(peer, now);
+        if let Some((left, disconnect)) = blocked {
+            let message = format!(
+                "too many wrong tokens from {peer}: commands from this address are refused for {:.1} s",
+                left.as_secs_f64()
+            );
+            self.refuse(
+                &format!("command during the token back-off from {peer}"),
+                &message,
+            );
+            return refused(message, disconnect);
+        }
         let command = match parse_command(text, &self.config.site, self.config.token.as_ref()) {
             Ok(command) => command,
-            Err(refusal) => {
-                if refusal.is_access() {
-                    warn!(peer, "refused command: {refusal}");
+            Err(Refusal::WrongToken) => {
+                let failure = self.throttle().failed(peer, now);
+                let message = if failure.backoff.is_zero() {
+                    Refusal::WrongToken.to_string()
                 } else {
-                    info!(peer, "refused command: {refusal}");
-                }
-                return json!({"type": "error", "id": id, "message": refusal.to_string()});
+                    format!(
+                        "{}: {} wrong tokens from {peer}, commands refused for {:.0} s",
+                        Refusal::WrongToken,
+                        failure.count,
+                        failure.backoff.as_secs_f64()
+                    )
+                };
+                self.refuse(&format!("wrong operator token from {peer}"), &message);
+                return refused(message, failure.disconnect);
+            }
+            Err(refusal) => {
+                let kind = if refusal.is_access() {
+                    format!("command without access from {peer}")
+                } else {
+                    format!("refused command from {peer}")
+                };
+                self.refuse(&kind, &refusal);
+                return refused(refusal.to_string(), false);
             }
         };
+        if self.config.token.is_some() {
+            self.throttle().succeeded(peer);
+        }
+        let peer = peer.to_string();
+        let peer = peer.as_str();
         let patches = command.patches(&self.config.site);
         {
             let mut inner = self.lock();
@@ -302,7 +422,7 @@ impl Bridge {
             }
             if outbox.send((*host, patch.clone())).is_err() {
                 warn!(host, "pusher gone: command not forwarded");
-                return json!({"type": "error", "id": id, "message": "the bridge cannot reach the bus"});
+                return refused("the bridge cannot reach the bus".into(), false);
             }
         }
         let (kind, host, set) = match &command {
@@ -312,7 +432,10 @@ impl Bridge {
             Command::StopAll => ("stop_all", Value::Null, json!({"stop": true})),
             Command::ResumeAll => ("resume_all", Value::Null, json!({"stop": false})),
         };
-        json!({"type": "ack", "id": id, "command": kind, "host": host, "set": set})
+        Handled {
+            reply: json!({"type": "ack", "id": id, "command": kind, "host": host, "set": set}),
+            disconnect: false,
+        }
     }
 
     /// A small JSON for `/healthz`.
@@ -388,8 +511,15 @@ fn site_message(config: &BridgeConfig) -> Value {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::guard::ThrottleConfig;
     use std::sync::mpsc;
     use transhumus_proto::wire::AgvState;
+
+    const PEER: IpAddr = IpAddr::V4(std::net::Ipv4Addr::new(10, 0, 0, 5));
+
+    fn handle(b: &Bridge, text: &str) -> Value {
+        b.handle(text, PEER, Instant::now()).reply
+    }
 
     fn bridge() -> (Bridge, mpsc::Receiver<(HostId, Patch)>) {
         let (tx, rx) = mpsc::channel();
@@ -440,23 +570,23 @@ mod tests {
     #[test]
     fn stops_are_held_until_an_explicit_resume() {
         let (b, rx) = bridge();
-        let reply = b.handle(
+        let reply = handle(
+            &b,
             r#"{"type":"command","id":1,"host":3,"token":"t","set":{"stop":true}}"#,
-            "test",
         );
         assert_eq!(reply["type"], "ack", "{reply}");
         assert_eq!(reply["id"], 1);
         assert_eq!(b.held(), vec![3]);
         let (host, patch) = rx.try_recv().expect("forwarded");
         assert_eq!((host, patch.0["stop"].clone()), (3, json!(true)));
-        b.handle(r#"{"type":"stop_all","token":"t"}"#, "test");
+        handle(&b, r#"{"type":"stop_all","token":"t"}"#);
         assert_eq!(b.held(), vec![2, 3, 4]);
-        b.handle(
+        handle(
+            &b,
             r#"{"type":"command","host":2,"token":"t","set":{"stop":false}}"#,
-            "test",
         );
         assert_eq!(b.held(), vec![3, 4]);
-        b.handle(r#"{"type":"resume_all","token":"t"}"#, "test");
+        handle(&b, r#"{"type":"resume_all","token":"t"}"#);
         assert!(b.held().is_empty());
         assert_eq!(rx.try_iter().count(), 3 + 1 + 3);
     }
@@ -470,7 +600,7 @@ mod tests {
             r#"{"type":"command","host":3,"token":"t","set":{"x":1}}"#,
             "{",
         ] {
-            let reply = b.handle(text, "test");
+            let reply = handle(&b, text);
             assert_eq!(reply["type"], "error", "{text}");
             assert!(reply["message"].as_str().is_some_and(|m| !m.is_empty()));
         }
@@ -578,13 +708,13 @@ mod tests {
         );
         assert_ne!(third["room"]["offroad"]["fields_version"], version);
         // Pianos are commanded like trees (stop), and stop_all reaches them.
-        let reply = b.handle(r#"{"type":"stop_all","token":"t"}"#, "test");
+        let reply = handle(&b, r#"{"type":"stop_all","token":"t"}"#);
         assert_eq!(reply["type"], "ack");
         assert_eq!(b.held(), vec![21, 22, 23]);
         assert_eq!(rx.try_iter().count(), 3);
-        let reply = b.handle(
+        let reply = handle(
+            &b,
             r#"{"type":"command","host":21,"token":"t","set":{"destination":[5,4]}}"#,
-            "test",
         );
         assert_eq!(reply["type"], "error");
         assert!(
@@ -594,5 +724,93 @@ mod tests {
             "{reply}"
         );
         assert!(rx.try_recv().is_err());
+    }
+
+    #[test]
+    fn wrong_tokens_back_off_per_address_and_end_in_a_disconnect() {
+        let (tx, rx) = mpsc::channel();
+        let site = Site::load("venice-2015").expect("site");
+        let config = BridgeConfig {
+            throttle: ThrottleConfig {
+                disconnect_after: 5,
+                ..ThrottleConfig::default()
+            },
+            ..BridgeConfig::new(site, Token::new("t"))
+        };
+        let b = Bridge::new(config, tx);
+        let t0 = Instant::now();
+        let wrong = r#"{"type":"stop_all","id":9,"token":"guess"}"#;
+        let right = r#"{"type":"stop_all","id":10,"token":"t"}"#;
+        for _ in 0..3 {
+            let h = b.handle(wrong, PEER, t0);
+            assert_eq!(h.reply["message"], "wrong operator token");
+            assert!(!h.disconnect);
+        }
+        let h = b.handle(wrong, PEER, t0);
+        assert!(
+            h.reply["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("refused for 1 s")),
+            "{}",
+            h.reply
+        );
+        // During the back-off even the right token is refused, unchecked; another address is not.
+        let h = b.handle(right, PEER, t0 + Duration::from_millis(500));
+        assert_eq!(h.reply["type"], "error");
+        assert!(h.reply["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("too many wrong tokens")));
+        assert!(rx.try_recv().is_err(), "nothing pushed");
+        let other = IpAddr::from([10, 0, 0, 6]);
+        assert_eq!(b.handle(right, other, t0).reply["type"], "ack");
+        assert_eq!(rx.try_iter().count(), 3);
+        // The fifth wrong token, after the back-off: the page is to be closed, and stays refused.
+        let t1 = t0 + Duration::from_secs(1);
+        let h = b.handle(wrong, PEER, t1);
+        assert!(h.disconnect, "{}", h.reply);
+        let h = b.handle(right, PEER, t1 + Duration::from_millis(100));
+        assert!(h.disconnect && h.reply["type"] == "error");
+        // Once the back-off is over the right token works and clears the record.
+        let t2 = t1 + Duration::from_secs(3);
+        assert_eq!(b.handle(right, PEER, t2).reply["type"], "ack");
+        assert_eq!(
+            b.handle(wrong, PEER, t2).reply["message"],
+            "wrong operator token"
+        );
+    }
+
+    #[test]
+    fn one_state_frame_serves_every_page_with_or_without_the_heat_maps() {
+        let (tx, _rx) = mpsc::channel();
+        let site = Site::load("abattoirs-2014").expect("site");
+        let b = Bridge::new(BridgeConfig::new(site, Token::new("t")), tx);
+        let t0 = Instant::now();
+        let venice = bridge().0;
+        venice.observe(snapshot(&[(2, false)]), t0, 1.0);
+        let plain = venice.state_frame(t0, 1.0);
+        assert_eq!((plain.lean.as_ref(), plain.fields_version), (None, None));
+        let value: Value = serde_json::from_str(&plain.full).expect("json");
+        assert_eq!(value["agvs"]["2"]["x"], 1.0);
+        let mut s = snapshot(&[(21, false)]);
+        s.room
+            .apply(
+                json!({"offroad": {"fields": {"21": {"values": [1.0]}}}})
+                    .as_object()
+                    .expect("object"),
+            )
+            .expect("room patch");
+        b.observe(s, t0, 5.0);
+        let frame = b.state_frame(t0, 5.0);
+        let full: Value = serde_json::from_str(&frame.full).expect("json");
+        let lean: Value = serde_json::from_str(frame.lean.as_deref().expect("lean")).expect("json");
+        assert_eq!(
+            full["room"]["offroad"]["fields"]["21"]["values"],
+            json!([1.0])
+        );
+        assert!(lean["room"]["offroad"].get("fields").is_none());
+        assert_eq!(
+            lean["room"]["offroad"]["fields_version"],
+            json!(frame.fields_version.expect("version"))
+        );
     }
 }

@@ -11,7 +11,10 @@
 //! - [`history`]: the bounded, decimated recent traces and probe values per AGV.
 //! - [`offroad`]: the `[offroad]` table of a piano site as the page draws it.
 //! - [`bridge`]: the shared state (newest snapshot, history, held stops) and the messages to pages.
-//! - [`server`]: the axum router (static files, `/ws`, `/api/*`, `/healthz`) and `serve`.
+//! - [`server`]: the axum router (static files, `/ws`, `/api/*`, `/healthz`), the per-period state
+//!   broadcaster and the page sessions (origin check, ping/pong, send timeout).
+//! - [`listen`]: the accept loop (connection caps, header-read timeout, one request per connection).
+//! - [`guard`]: the pure bookkeeping behind those defences (caps, token back-off, origin check).
 //! - [`busio`]: the blocking subscriber and pusher threads (with the fail-safe stop re-push).
 //! - [`cli`]: the binary's flags.
 //! - [`webdriver`]: a tiny std-only WebDriver client used by the browser tests in `tests/`.
@@ -20,11 +23,13 @@ pub mod bridge;
 pub mod busio;
 pub mod cli;
 pub mod command;
+pub mod guard;
 pub mod history;
+pub mod listen;
 pub mod offroad;
 pub mod server;
 pub mod webdriver;
 
 pub use bridge::{Bridge, BridgeConfig};
 pub use command::{parse_command, Command, Refusal, Token};
-pub use server::{router, serve, Assets};
+pub use server::{router, Assets, Server, ServerOptions};

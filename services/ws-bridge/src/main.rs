@@ -5,12 +5,13 @@ use std::sync::{mpsc, Arc};
 
 use anyhow::Context;
 use clap::Parser;
-use tracing::{error, info};
+use tracing::{error, info, warn};
 use transhumus_bus::{config_error, exit, main_with, Shutdown};
 use transhumus_proto::site::Site;
 use transhumus_ws_bridge::busio::{run_pusher, run_subscriber};
 use transhumus_ws_bridge::cli::Cli;
-use transhumus_ws_bridge::{router, serve, Assets, Bridge};
+use transhumus_ws_bridge::guard::open_files_limit;
+use transhumus_ws_bridge::{Assets, Bridge, Server};
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -19,6 +20,16 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {
     let site = Site::load(&cli.site).map_err(config_error)?;
+    if let Some(warning) = cli.token_warning() {
+        warn!("{warning}");
+    }
+    let descriptors = std::fs::read_to_string("/proc/self/limits")
+        .ok()
+        .and_then(|text| open_files_limit(&text));
+    let (options, lowered) = cli.server_options(descriptors);
+    if let Some(note) = lowered {
+        warn!("{note}");
+    }
     let shutdown = Shutdown::install().context("install signal handlers")?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -55,8 +66,15 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
         view_only = bridge.config().token.is_none(),
         "dashboard on http://{address}/"
     );
-    let app = router(bridge, assets, shutdown.clone());
-    let served = runtime.block_on(serve(listener, app, shutdown.clone()));
+    info!(
+        max_connections = options.listen.max_connections,
+        max_per_ip = options.listen.max_per_ip,
+        max_pages = options.max_pages,
+        allow_origins = ?options.allow_origins,
+        "limits"
+    );
+    let server = Server::new(bridge, assets, shutdown.clone(), options);
+    let served = runtime.block_on(server.serve(listener));
     shutdown.trigger();
     for thread in threads {
         let _ = thread.join();

@@ -1,25 +1,38 @@
 //! The HTTP side: static files of `web/`, the websocket endpoint, and three small JSON endpoints.
 //!
-//! [`router`] builds the whole axum app from a [`Bridge`] so tests drive it without a port; [`serve`]
-//! runs it on a bound listener until the shutdown flag is set.
+//! [`Server::router`] builds the whole axum app from a [`Bridge`] so tests drive it without a port;
+//! [`Server::serve`] runs it on a bound listener until the shutdown flag is set.
+//!
+//! Fan-out: the state of each period is serialised once (a `watch` channel holds the newest) and every
+//! page sends that same text; a slow page skips states instead of queueing them, and is dropped when it
+//! does not take one within the send timeout. A websocket upgrade is refused (403) for a foreign or
+//! `null` `Origin`, and (503) beyond `--max-pages`; incoming frames are capped at 16 KiB before they
+//! are buffered.
 
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::body::Bytes;
+use axum::extract::ws::{close_code, CloseFrame, Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
 use axum::extract::{ConnectInfo, Path, State};
-use axum::http::{header, StatusCode};
+use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::{Json, Router};
 use serde_json::{json, Value};
+use tokio::sync::watch;
 use tracing::{debug, info, info_span, Instrument};
 use transhumus_bus::Shutdown;
 
-use crate::bridge::{wall_seconds, Bridge, FieldsSent};
+use crate::bridge::{wall_seconds, Bridge, FieldsSent, Handled};
 use crate::command::MAX_COMMAND_BYTES;
+use crate::guard::{
+    check_origin, normalise_origin, DEFAULT_MAX_CONNECTIONS, DEFAULT_MAX_PAGES, DEFAULT_MAX_PER_IP,
+};
+use crate::listen::{accept_loop, Connections, ListenConfig, DEFAULT_HEADER_TIMEOUT};
 
 /// The files of `web/`, compiled into the binary so an installed bridge needs nothing beside it.
 pub const WEB_FILES: &[(&str, &str, &str)] = &[
@@ -65,48 +78,185 @@ pub enum Assets {
     Dir(PathBuf),
 }
 
+/// How pages are admitted and kept alive.
+#[derive(Debug, Clone)]
+pub struct ServerOptions {
+    /// Connection caps and the header-read timeout.
+    pub listen: ListenConfig,
+    /// Open websocket pages at most (below `listen.max_connections`, so short requests always find
+    /// a slot).
+    pub max_pages: usize,
+    /// A ping is sent this often; a page that sent nothing (not even the pong) for two of them is
+    /// dropped.
+    pub ping_interval: Duration,
+    /// A page that does not take a message within this time is dropped.
+    pub send_timeout: Duration,
+    /// Origins accepted for websockets besides the dashboard's own (normalised).
+    pub allow_origins: Vec<String>,
+}
+
+impl Default for ServerOptions {
+    fn default() -> Self {
+        ServerOptions {
+            listen: ListenConfig {
+                max_connections: DEFAULT_MAX_CONNECTIONS,
+                max_per_ip: DEFAULT_MAX_PER_IP,
+                header_timeout: DEFAULT_HEADER_TIMEOUT,
+            },
+            max_pages: DEFAULT_MAX_PAGES,
+            ping_interval: DEFAULT_PING_INTERVAL,
+            send_timeout: DEFAULT_SEND_TIMEOUT,
+            allow_origins: Vec::new(),
+        }
+    }
+}
+
+/// Default interval between two pings to a page.
+pub const DEFAULT_PING_INTERVAL: Duration = Duration::from_secs(10);
+/// Default time a page has to take one message.
+pub const DEFAULT_SEND_TIMEOUT: Duration = Duration::from_secs(10);
+/// Largest websocket message (and frame) accepted from a page: a command is at most
+/// [`MAX_COMMAND_BYTES`], anything up to this gets a reply saying it is too long, anything beyond
+/// closes the page before it is buffered.
+pub const MAX_INCOMING_MESSAGE: usize = MAX_COMMAND_BYTES * 4;
+/// Read buffer of a page's websocket (the library's default is 128 KiB per page).
+pub const WS_READ_BUFFER: usize = 4096;
+
+/// The state of the current period, serialised once for all pages.
+#[derive(Debug)]
+struct Frame {
+    full: Utf8Bytes,
+    lean: Option<Utf8Bytes>,
+    fields_version: Option<u64>,
+}
+
 #[derive(Clone)]
 struct App {
     bridge: Arc<Bridge>,
     assets: Assets,
     shutdown: Shutdown,
+    options: Arc<ServerOptions>,
+    frames: watch::Receiver<Option<Arc<Frame>>>,
+    pages: Arc<AtomicUsize>,
+    connections: Connections,
 }
 
-/// The whole app: `/` and the files of `web/`, `/ws`, `/api/site`, `/api/state`, `/api/history`,
-/// `/healthz`.
-pub fn router(bridge: Arc<Bridge>, assets: Assets, shutdown: Shutdown) -> Router {
-    let app = App {
-        bridge,
-        assets,
-        shutdown,
-    };
-    Router::new()
-        .route("/", get(index))
-        .route("/ws", get(websocket))
-        .route("/api/site", get(api_site))
-        .route("/api/state", get(api_state))
-        .route("/api/history", get(api_history))
-        .route("/healthz", get(healthz))
-        .route("/{file}", get(file))
-        .with_state(app)
+/// The dashboard server: the router, the per-period state broadcaster and the accept loop.
+pub struct Server {
+    app: App,
+    frames: watch::Sender<Option<Arc<Frame>>>,
 }
 
-/// Serves `router` on `listener` until `shutdown` is requested (open websockets are closed then).
-pub async fn serve(
-    listener: tokio::net::TcpListener,
-    router: Router,
-    shutdown: Shutdown,
-) -> std::io::Result<()> {
-    axum::serve(
-        listener,
-        router.into_make_service_with_connect_info::<SocketAddr>(),
-    )
-    .with_graceful_shutdown(async move {
-        while !shutdown.requested() {
-            tokio::time::sleep(Duration::from_millis(100)).await;
+impl Server {
+    /// A server for `bridge` with these options (nothing runs before [`Server::serve`]).
+    pub fn new(
+        bridge: Arc<Bridge>,
+        assets: Assets,
+        shutdown: Shutdown,
+        mut options: ServerOptions,
+    ) -> Server {
+        options.allow_origins = options
+            .allow_origins
+            .iter()
+            .map(|o| normalise_origin(o))
+            .collect();
+        let (frames, receiver) = watch::channel(None);
+        let connections =
+            Connections::new(options.listen.max_connections, options.listen.max_per_ip);
+        Server {
+            app: App {
+                bridge,
+                assets,
+                shutdown,
+                options: Arc::new(options),
+                frames: receiver,
+                pages: Arc::new(AtomicUsize::new(0)),
+                connections,
+            },
+            frames,
         }
-    })
-    .await
+    }
+
+    /// The whole app: `/` and the files of `web/`, `/ws`, `/api/site`, `/api/state`, `/api/history`,
+    /// `/healthz`.
+    pub fn router(&self) -> Router {
+        Router::new()
+            .route("/", get(index))
+            .route("/ws", get(websocket))
+            .route("/api/site", get(api_site))
+            .route("/api/state", get(api_state))
+            .route("/api/history", get(api_history))
+            .route("/healthz", get(healthz))
+            .route("/{file}", get(file))
+            .with_state(self.app.clone())
+    }
+
+    /// Serves on `listener` until shutdown: one state serialised per period for every page, the
+    /// refusal log flushed every second, connections admitted by [`accept_loop`].
+    pub async fn serve(self, listener: tokio::net::TcpListener) -> std::io::Result<()> {
+        let router = self.router();
+        let app = self.app;
+        let broadcaster = tokio::spawn(broadcast(
+            app.bridge.clone(),
+            self.frames,
+            app.shutdown.clone(),
+        ));
+        let flusher = tokio::spawn({
+            let (bridge, shutdown) = (app.bridge.clone(), app.shutdown.clone());
+            async move {
+                let mut tick = tokio::time::interval(Duration::from_secs(1));
+                while !shutdown.requested() {
+                    tick.tick().await;
+                    bridge.flush_refusals();
+                }
+            }
+        });
+        let served = accept_loop(
+            listener,
+            router,
+            app.bridge.clone(),
+            app.connections.clone(),
+            app.options.listen,
+            app.shutdown.clone(),
+        )
+        .await;
+        app.shutdown.trigger();
+        let _ = broadcaster.await;
+        flusher.abort();
+        served
+    }
+}
+
+/// Builds the state once per period while some page is open, until shutdown (then the sender is
+/// dropped and every page closes).
+async fn broadcast(
+    bridge: Arc<Bridge>,
+    frames: watch::Sender<Option<Arc<Frame>>>,
+    shutdown: Shutdown,
+) {
+    let mut tick = tokio::time::interval(bridge.config().period());
+    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    loop {
+        tick.tick().await;
+        if shutdown.requested() {
+            break;
+        }
+        // The server keeps one receiver itself: more means a page is open.
+        if frames.receiver_count() <= 1 {
+            continue;
+        }
+        let frame = bridge.state_frame(Instant::now(), wall_seconds());
+        let _ = frames.send(Some(Arc::new(Frame {
+            full: Utf8Bytes::from(frame.full),
+            lean: frame.lean.map(Utf8Bytes::from),
+            fields_version: frame.fields_version,
+        })));
+    }
+}
+
+/// The router with the default options, for driving without a port.
+pub fn router(bridge: Arc<Bridge>, assets: Assets, shutdown: Shutdown) -> Router {
+    Server::new(bridge, assets, shutdown, ServerOptions::default()).router()
 }
 
 async fn index(State(app): State<App>) -> Response {
@@ -158,68 +308,174 @@ async fn api_history(State(app): State<App>) -> Json<Value> {
 }
 
 async fn healthz(State(app): State<App>) -> Json<Value> {
-    Json(app.bridge.health(Instant::now()))
+    let mut health = app.bridge.health(Instant::now());
+    health["pages"] = json!(app.pages.load(Ordering::Relaxed));
+    health["connections"] = json!(app.connections.open());
+    Json(health)
+}
+
+/// One open page, counted while it lives.
+struct PageSlot(Arc<AtomicUsize>);
+
+impl PageSlot {
+    fn take(pages: &Arc<AtomicUsize>, max: usize) -> Option<PageSlot> {
+        pages
+            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |n| {
+                (n < max).then_some(n + 1)
+            })
+            .ok()
+            .map(|_| PageSlot(pages.clone()))
+    }
+}
+
+impl Drop for PageSlot {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, Ordering::AcqRel);
+    }
 }
 
 async fn websocket(
     State(app): State<App>,
     ConnectInfo(peer): ConnectInfo<SocketAddr>,
+    headers: HeaderMap,
     upgrade: WebSocketUpgrade,
 ) -> Response {
+    let ip = peer.ip();
+    let text =
+        |name: header::HeaderName| headers.get(name).map(|v| v.to_str().unwrap_or("\u{fffd}"));
+    if let Err(refusal) = check_origin(
+        text(header::ORIGIN),
+        text(header::HOST),
+        &app.options.allow_origins,
+    ) {
+        app.bridge
+            .refuse(&format!("refused websocket origin from {ip}"), &refusal);
+        return (StatusCode::FORBIDDEN, format!("{refusal}\n")).into_response();
+    }
+    let Some(slot) = PageSlot::take(&app.pages, app.options.max_pages) else {
+        let message = format!(
+            "{} pages open, the most accepted (--max-pages)",
+            app.options.max_pages
+        );
+        app.bridge
+            .refuse(&format!("refused page from {ip}"), &message);
+        return (StatusCode::SERVICE_UNAVAILABLE, format!("{message}\n")).into_response();
+    };
     upgrade
-        .max_message_size(MAX_COMMAND_BYTES * 4)
+        .max_message_size(MAX_INCOMING_MESSAGE)
+        .max_frame_size(MAX_INCOMING_MESSAGE)
+        .read_buffer_size(WS_READ_BUFFER)
+        .write_buffer_size(0)
         .on_upgrade(move |socket| {
             let span = info_span!("page", %peer);
-            session(socket, app, peer.to_string()).instrument(span)
+            session(socket, app, ip, slot).instrument(span)
         })
 }
 
-async fn send(socket: &mut WebSocket, value: &Value) -> bool {
-    socket
-        .send(Message::Text(value.to_string().into()))
-        .await
-        .is_ok()
+/// Sends `message` within the send timeout; false when the page is gone or does not read.
+async fn send(socket: &mut WebSocket, message: Message, app: &App, ip: IpAddr) -> bool {
+    match tokio::time::timeout(app.options.send_timeout, socket.send(message)).await {
+        Ok(Ok(())) => true,
+        Ok(Err(e)) => {
+            debug!("page gone: {e}");
+            false
+        }
+        Err(_) => {
+            app.bridge.refuse(
+                &format!("dropped a page not reading from {ip}"),
+                format!(
+                    "a message was not taken within {:.1} s (--send-timeout)",
+                    app.options.send_timeout.as_secs_f64()
+                ),
+            );
+            false
+        }
+    }
 }
 
-/// One page: the site and history once, then states at the configured rate; its messages are commands.
-async fn session(mut socket: WebSocket, app: App, peer: String) {
+fn text(value: &Value) -> Message {
+    Message::Text(value.to_string().into())
+}
+
+/// One page: the site and history once, then the state of each period; its messages are commands.
+/// Pinged every `ping_interval`, dropped when silent for two of them or when it does not take a
+/// message within `send_timeout`.
+async fn session(mut socket: WebSocket, app: App, ip: IpAddr, _slot: PageSlot) {
     info!("page connected");
-    let bridge = &app.bridge;
-    if !send(&mut socket, bridge.site_message()).await
-        || !send(&mut socket, &bridge.history_message()).await
+    let bridge = app.bridge.clone();
+    if !send(&mut socket, text(bridge.site_message()), &app, ip).await
+        || !send(&mut socket, text(&bridge.history_message()), &app, ip).await
     {
         return;
     }
     // The heat maps of `room.offroad.fields` are large: this page gets them only when they change.
     let mut fields_sent = FieldsSent::default();
-    let mut tick = tokio::time::interval(bridge.config().period());
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut frames = app.frames.clone();
+    let ping_interval = app.options.ping_interval;
+    let mut ping =
+        tokio::time::interval_at(tokio::time::Instant::now() + ping_interval, ping_interval);
+    ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut heard = Instant::now();
     loop {
         tokio::select! {
-            _ = tick.tick() => {
-                if app.shutdown.requested() {
-                    let _ = socket.send(Message::Close(None)).await;
+            changed = frames.changed() => {
+                if changed.is_err() || app.shutdown.requested() {
+                    let _ = tokio::time::timeout(Duration::from_secs(1), socket.send(Message::Close(None))).await;
                     break;
                 }
-                let state = bridge.session_state_message(Instant::now(), wall_seconds(), &mut fields_sent);
-                if !send(&mut socket, &state).await {
+                let Some(frame) = frames.borrow_and_update().clone() else { continue };
+                let message = match (&frame.lean, frame.fields_version) {
+                    (Some(lean), Some(version)) if fields_sent == FieldsSent::of(version) => lean.clone(),
+                    (_, version) => {
+                        if let Some(version) = version {
+                            fields_sent = FieldsSent::of(version);
+                        }
+                        frame.full.clone()
+                    }
+                };
+                if !send(&mut socket, Message::Text(message), &app, ip).await {
+                    break;
+                }
+            }
+            _ = ping.tick() => {
+                if heard.elapsed() >= ping_interval * 2 {
+                    bridge.refuse(
+                        &format!("dropped a silent page from {ip}"),
+                        format!("no pong for {:.1} s", heard.elapsed().as_secs_f64()),
+                    );
+                    break;
+                }
+                if !send(&mut socket, Message::Ping(Bytes::new()), &app, ip).await {
                     break;
                 }
             }
             incoming = socket.recv() => {
-                let reply = match incoming {
-                    Some(Ok(Message::Text(text))) => bridge.handle(text.as_str(), &peer),
+                heard = Instant::now();
+                let handled = match incoming {
+                    Some(Ok(Message::Text(text))) => bridge.handle(text.as_str(), ip, Instant::now()),
                     Some(Ok(Message::Binary(_))) => {
-                        json!({"type": "error", "id": null, "message": "commands are JSON text messages, not binary"})
+                        bridge.refuse(&format!("refused command from {ip}"), "a binary message");
+                        Handled {
+                            reply: json!({"type": "error", "id": null, "message": "commands are JSON text messages, not binary"}),
+                            disconnect: false,
+                        }
                     }
                     Some(Ok(Message::Ping(_) | Message::Pong(_))) => continue,
                     Some(Ok(Message::Close(_))) | None => break,
                     Some(Err(e)) => {
-                        debug!("websocket error: {e}");
+                        bridge.refuse(&format!("websocket error from {ip}"), &e);
                         break;
                     }
                 };
-                if !send(&mut socket, &reply).await {
+                if !send(&mut socket, text(&handled.reply), &app, ip).await {
+                    break;
+                }
+                if handled.disconnect {
+                    let close = Message::Close(Some(CloseFrame {
+                        code: close_code::POLICY,
+                        reason: "too many wrong operator tokens".into(),
+                    }));
+                    let _ = tokio::time::timeout(Duration::from_secs(1), socket.send(close)).await;
                     break;
                 }
             }
