@@ -97,6 +97,9 @@ services:
       TRANSHUMUS_OPERATOR_TOKEN: ${TRANSHUMUS_OPERATOR_TOKEN:-}
     ports:
       - "${TRANSHUMUS_DASHBOARD_PORT:-8080}:8080"
+    # Descriptors for the dashboard's connections (it caps them at --max-connections, 512, below this).
+    ulimits:
+      nofile: { soft: 65536, hard: 65536 }
     # Healthy while /healthz answers and the bridge receives the bus.
     healthcheck:
       <<: *bus-health

@@ -22,6 +22,7 @@ services:
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_LEMON_SITE:-lemon-demo}" }
   ws-bridge:
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_LEMON_SITE:-lemon-demo}" }
+    ulimits: { nofile: { soft: 65536, hard: 65536 } }
   granier-2: { profiles: [trees] }
   granier-3: { profiles: [trees] }
   granier-4: { profiles: [trees] }

@@ -202,12 +202,17 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
     children
 }
 
-/// A fresh operator token for a demo run: eight lower-case letters and digits from the system's random
-/// source (easy to type on a tablet).
+/// Characters of a generated operator token: 26 from a 32-letter alphabet are 130 bits, beyond the
+/// reach of guessing even without the bridge's back-off.
+pub const TOKEN_CHARS: usize = 26;
+
+/// A fresh operator token for a demo run: [`TOKEN_CHARS`] lower-case letters and digits from the
+/// system's random source (no `l`, `o`, `0`, `1`, so it can be read off a screen and typed on a tablet).
+/// 256 is a multiple of the alphabet's 32 letters, so every letter is equally likely.
 pub fn random_token() -> std::io::Result<String> {
     use std::io::Read;
     const ALPHABET: &[u8] = b"abcdefghijkmnpqrstuvwxyz23456789";
-    let mut bytes = [0u8; 8];
+    let mut bytes = [0u8; TOKEN_CHARS];
     std::fs::File::open("/dev/urandom")?.read_exact(&mut bytes)?;
     Ok(bytes
         .iter()
@@ -478,7 +483,9 @@ mod tests {
     fn tokens_are_typeable_and_differ() {
         let a = random_token().expect("token");
         let b = random_token().expect("token");
-        assert_eq!(a.len(), 8);
+        assert_eq!(a.len(), TOKEN_CHARS);
+        // At least 128 bits: log2(32) = 5 bits per character.
+        assert!(TOKEN_CHARS * 5 >= 128);
         assert!(a
             .chars()
             .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit()));

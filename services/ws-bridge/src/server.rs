@@ -401,7 +401,7 @@ fn text(value: &Value) -> Message {
 /// Pinged every `ping_interval`, dropped when silent for two of them or when it does not take a
 /// message within `send_timeout`.
 async fn session(mut socket: WebSocket, app: App, ip: IpAddr, _slot: PageSlot) {
-    info!("page connected");
+    debug!("page connected");
     let bridge = app.bridge.clone();
     if !send(&mut socket, text(bridge.site_message()), &app, ip).await
         || !send(&mut socket, text(&bridge.history_message()), &app, ip).await
@@ -481,7 +481,7 @@ async fn session(mut socket: WebSocket, app: App, ip: IpAddr, _slot: PageSlot) {
             }
         }
     }
-    info!("page disconnected");
+    debug!("page disconnected");
 }
 
 #[cfg(test)]

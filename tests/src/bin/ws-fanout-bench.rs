@@ -1,0 +1,367 @@
+//! `ws-fanout-bench`: the dashboard bridge's fan-out on loopback, against the real release binaries
+//! (trajectory + sim on venice-2015, ws-bridge). Results go to stdout as Markdown rows for
+//! BENCHMARKS.md.
+//!
+//! Run: `cargo build --release -p transhumus-ws-bridge -p transhumus-trajectory -p transhumus-sim
+//! -p transhumus-tests --bin ws-fanout-bench && target/release/ws-fanout-bench [VIEWERS] [SECONDS]`
+//!
+//! 1. `VIEWERS` (200) websocket pages read the states at 10 Hz while one more page, "the browser",
+//!    records when each marker pushed on the bus (`bench_seq` on tree 2, every 250 ms at random phases)
+//!    shows up in its states. Measured over `SECONDS` (30): the bridge's CPU (from /proc/<pid>/stat) and
+//!    RSS, `/healthz` latency (one request every 20 ms from 127.0.0.2, each on a new connection), the
+//!    marker's push→page latency, and its trajectory-publish→page latency (the bridge's own share).
+//! 2. The attack of issue 13: 2,000 pages that never read (with the caps raised to let them in): CPU and
+//!    RSS while they are open, and how long until the bridge has dropped them.
+
+use std::io::{Read, Write};
+use std::net::{Ipv4Addr, SocketAddr, TcpStream};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use serde_json::Value;
+use socket2::{Domain, Socket, Type};
+use transhumus_proto::Patch;
+use transhumus_tests::{bus_args, free_port, free_ports, test_bus, trajectory_args, Proc};
+use tungstenite::client::IntoClientRequest;
+use tungstenite::{Message, WebSocket};
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+fn cpu_ticks(pid: u32) -> u64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: u64 = fields.get(11).and_then(|v| v.parse().ok()).unwrap_or(0);
+    let stime: u64 = fields.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
+    utime + stime
+}
+
+const TICKS_PER_SECOND: f64 = 100.0; // USER_HZ on Linux
+
+fn wall_ms() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64() * 1000.0)
+}
+
+fn connect_from(from: Ipv4Addr, to: SocketAddr) -> std::io::Result<TcpStream> {
+    let socket = Socket::new(Domain::IPV4, Type::STREAM, None)?;
+    socket.bind(&SocketAddr::from((from, 0)).into())?;
+    socket.connect_timeout(&to.into(), Duration::from_secs(2))?;
+    Ok(socket.into())
+}
+
+fn page(addr: SocketAddr) -> WebSocket<TcpStream> {
+    let stream = TcpStream::connect(addr).expect("connect to the bridge");
+    stream
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .expect("timeout");
+    let request = format!("ws://{addr}/ws")
+        .into_client_request()
+        .expect("request");
+    tungstenite::client::client(request, stream)
+        .map(|(s, _)| s)
+        .unwrap_or_else(|e| panic!("websocket handshake: {e}"))
+}
+
+/// `/healthz` on a new connection from 127.0.0.2; its latency in ms, or `None` when it failed.
+fn healthz_ms(addr: SocketAddr) -> Option<f64> {
+    let start = Instant::now();
+    let mut stream = connect_from(Ipv4Addr::new(127, 0, 0, 2), addr).ok()?;
+    stream.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    write!(
+        stream,
+        "GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+    )
+    .ok()?;
+    let mut response = String::new();
+    stream.read_to_string(&mut response).ok()?;
+    response
+        .starts_with("HTTP/1.1 200")
+        .then(|| start.elapsed().as_secs_f64() * 1000.0)
+}
+
+fn start_bridge(pull: u16, publish: u16, extra: &[&str]) -> (Proc, SocketAddr) {
+    let port = free_port();
+    let mut args = bus_args(pull, publish);
+    args.extend(
+        [
+            "--site",
+            "venice-2015",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--token",
+            "bench-operator-token-0123456789",
+        ]
+        .iter()
+        .chain(extra)
+        .map(|s| s.to_string()),
+    );
+    let bridge = Proc::start("ws-bridge", &args);
+    let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, port));
+    let end = Instant::now() + Duration::from_secs(20);
+    while healthz_ms(addr).is_none() {
+        assert!(Instant::now() < end, "the bridge does not answer /healthz");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    (bridge, addr)
+}
+
+fn fan_out(viewers: usize, seconds: u64) {
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let _sim = Proc::start("sim", &bus);
+    let caps = (viewers + 50).to_string();
+    let (bridge, addr) = start_bridge(
+        pull,
+        publish,
+        &[
+            "--max-connections",
+            &(viewers + 200).to_string(),
+            "--max-connections-per-ip",
+            &caps,
+            "--max-pages",
+            &caps,
+        ],
+    );
+    let rss_idle = bridge.rss_kb();
+    let running = Arc::new(AtomicBool::new(true));
+    let (states, bytes) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
+    let dropped = Arc::new(AtomicU64::new(0));
+    let readers: Vec<_> = (0..viewers)
+        .map(|_| {
+            let (running, states, bytes) = (running.clone(), states.clone(), bytes.clone());
+            let dropped = dropped.clone();
+            let mut socket = page(addr);
+            std::thread::spawn(move || {
+                while running.load(Ordering::Relaxed) {
+                    match socket.read() {
+                        Ok(Message::Text(t)) => {
+                            states.fetch_add(1, Ordering::Relaxed);
+                            bytes.fetch_add(t.len() as u64, Ordering::Relaxed);
+                        }
+                        Ok(_) => {}
+                        Err(_) => {
+                            if running.load(Ordering::Relaxed) {
+                                dropped.fetch_add(1, Ordering::Relaxed);
+                            }
+                            break;
+                        }
+                    }
+                }
+            })
+        })
+        .collect();
+    // The browser: when each marker value first shows up in its states (wall clock, ms).
+    let seen: Arc<Mutex<Vec<(i64, f64)>>> = Arc::default();
+    let browser = {
+        let (running, seen) = (running.clone(), seen.clone());
+        let mut socket = page(addr);
+        std::thread::spawn(move || {
+            let mut last = None;
+            while running.load(Ordering::Relaxed) {
+                if let Ok(Message::Text(t)) = socket.read() {
+                    let at = wall_ms();
+                    let value: Value = serde_json::from_str(t.as_str()).unwrap_or_default();
+                    let marker = value["agvs"]["2"]["bench_seq"].as_i64();
+                    if marker.is_some() && marker != last {
+                        last = marker;
+                        seen.lock().expect("seen").push((marker.unwrap_or(0), at));
+                    }
+                }
+            }
+        })
+    };
+    // When the trajectory published each marker value.
+    let published: Arc<Mutex<Vec<(i64, f64)>>> = Arc::default();
+    let subscriber = {
+        let (running, published) = (running.clone(), published.clone());
+        std::thread::spawn(move || {
+            let sub = test_bus(pull, publish).subscriber().expect("subscriber");
+            let mut last = None;
+            while running.load(Ordering::Relaxed) {
+                if let Ok(Some(s)) = sub.recv(Duration::from_millis(100)) {
+                    let at = wall_ms();
+                    let marker = s
+                        .agvs
+                        .get(&2)
+                        .and_then(|a| a.to_json().get("bench_seq").and_then(Value::as_i64));
+                    if marker.is_some() && marker != last {
+                        last = marker;
+                        published.lock().expect("published").push((marker.unwrap_or(0), at));
+                    }
+                }
+            }
+        })
+    };
+    std::thread::sleep(Duration::from_secs(3));
+    let pusher = test_bus(pull, publish).pusher().expect("pusher");
+    let (ticks0, states0, bytes0) = (
+        cpu_ticks(bridge.pid()),
+        states.load(Ordering::Relaxed),
+        bytes.load(Ordering::Relaxed),
+    );
+    let start = Instant::now();
+    let mut pushed = Vec::new();
+    let mut health = Vec::new();
+    let mut health_failed = 0;
+    let mut next_push = Instant::now();
+    let mut seq = 0i64;
+    let mut phase = 0x2545_f491_u64;
+    while start.elapsed() < Duration::from_secs(seconds) {
+        if Instant::now() >= next_push {
+            seq += 1;
+            pushed.push((seq, wall_ms()));
+            pusher
+                .send(2, &Patch::new().with("bench_seq", seq))
+                .expect("push");
+            // 250 ms plus a pseudo-random 0–100 ms, so pushes fall at every phase of the periods.
+            phase ^= phase << 13;
+            phase ^= phase >> 7;
+            phase ^= phase << 17;
+            next_push = Instant::now() + Duration::from_millis(250 + phase % 100);
+        }
+        match healthz_ms(addr) {
+            Some(ms) => health.push(ms),
+            None => health_failed += 1,
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let cpu = (cpu_ticks(bridge.pid()) - ticks0) as f64 / TICKS_PER_SECOND / elapsed * 100.0;
+    let rate = (states.load(Ordering::Relaxed) - states0) as f64 / elapsed / viewers as f64;
+    let kib = (bytes.load(Ordering::Relaxed) - bytes0) as f64 / elapsed / 1024.0;
+    let rss = bridge.rss_kb();
+    std::thread::sleep(Duration::from_millis(500));
+    let dropped = dropped.load(Ordering::Relaxed);
+    running.store(false, Ordering::Relaxed);
+    let _ = browser.join();
+    let _ = subscriber.join();
+    drop(bridge);
+    for reader in readers {
+        let _ = reader.join();
+    }
+    health.sort_by(f64::total_cmp);
+    let (seen, published) = (seen.lock().expect("seen"), published.lock().expect("published"));
+    let mut push_to_page: Vec<f64> = Vec::new();
+    let mut publish_to_page: Vec<f64> = Vec::new();
+    for (value, at) in seen.iter() {
+        if let Some((_, t)) = pushed.iter().find(|(v, _)| v == value) {
+            push_to_page.push(at - t);
+        }
+        if let Some((_, t)) = published.iter().find(|(v, _)| v == value) {
+            publish_to_page.push(at - t);
+        }
+    }
+    push_to_page.sort_by(f64::total_cmp);
+    publish_to_page.sort_by(f64::total_cmp);
+    println!(
+        "| {viewers} viewers at 10 Hz, {elapsed:.0} s | bridge **{cpu:.1} % of a core**, RSS **{:.1} MB** ({:.1} MB idle); {rate:.2} states/s per viewer, {kib:.0} KiB/s in all, {dropped} viewers dropped | ≤ 25 % of a core |",
+        rss as f64 / 1024.0,
+        rss_idle as f64 / 1024.0
+    );
+    println!(
+        "| `/healthz` during it ({} requests, new connection each) | p50 {:.2} ms, **p99 {:.2} ms**, max {:.2} ms, {health_failed} failed | p99 ≤ 20 ms |",
+        health.len(),
+        percentile(&health, 0.5),
+        percentile(&health, 0.99),
+        health.last().copied().unwrap_or(f64::NAN)
+    );
+    println!(
+        "| one page's update latency, push → page ({} markers) | p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms | ≤ 2 periods (trajectory + bridge) |",
+        push_to_page.len(),
+        percentile(&push_to_page, 0.5),
+        percentile(&push_to_page, 0.99),
+        push_to_page.last().copied().unwrap_or(f64::NAN)
+    );
+    println!(
+        "| same, trajectory publish → page (the bridge's share) | p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms | ≤ 1 period |",
+        percentile(&publish_to_page, 0.5),
+        percentile(&publish_to_page, 0.99),
+        publish_to_page.last().copied().unwrap_or(f64::NAN)
+    );
+}
+
+fn non_reading(pages: usize) {
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let _sim = Proc::start("sim", &bus);
+    let caps = (pages + 50).to_string();
+    let (bridge, addr) = start_bridge(
+        pull,
+        publish,
+        &[
+            "--max-connections",
+            &(pages + 200).to_string(),
+            "--max-connections-per-ip",
+            &caps,
+            "--max-pages",
+            &caps,
+        ],
+    );
+    let rss_idle = bridge.rss_kb();
+    let start = Instant::now();
+    let sockets: Vec<_> = (0..pages).map(|_| page(addr)).collect();
+    let opened = start.elapsed().as_secs_f64();
+    let ticks0 = cpu_ticks(bridge.pid());
+    let t0 = Instant::now();
+    std::thread::sleep(Duration::from_secs(5));
+    let cpu = (cpu_ticks(bridge.pid()) - ticks0) as f64 / TICKS_PER_SECOND
+        / t0.elapsed().as_secs_f64()
+        * 100.0;
+    let rss = bridge.rss_kb();
+    let mut health: Vec<f64> = (0..50)
+        .filter_map(|_| {
+            std::thread::sleep(Duration::from_millis(20));
+            healthz_ms(addr)
+        })
+        .collect();
+    health.sort_by(f64::total_cmp);
+    let pages_open = || {
+        let mut stream = connect_from(Ipv4Addr::new(127, 0, 0, 2), addr).ok()?;
+        write!(stream, "GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").ok()?;
+        let mut response = String::new();
+        stream.read_to_string(&mut response).ok()?;
+        let body: Value = serde_json::from_str(response.split_once("\r\n\r\n")?.1).ok()?;
+        body["pages"].as_u64()
+    };
+    let end = Instant::now() + Duration::from_secs(60);
+    let dropped_after = loop {
+        if pages_open() == Some(0) {
+            break Some(start.elapsed().as_secs_f64());
+        }
+        if Instant::now() > end {
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let rss_after = bridge.rss_kb();
+    drop(sockets);
+    println!(
+        "| {pages} pages that never read (default ping 10 s, send timeout 10 s) | opened in {opened:.1} s; while open: bridge {cpu:.1} % of a core, RSS {:.1} MB ({:.1} MB idle), `/healthz` p50 {:.2} ms / p99 {:.2} ms; all dropped {} after opening; RSS then {:.1} MB | before: a whole core, 298 MB, `/healthz` 300–380 ms, never dropped |",
+        rss as f64 / 1024.0,
+        rss_idle as f64 / 1024.0,
+        percentile(&health, 0.5),
+        percentile(&health, 0.99),
+        dropped_after.map_or("— not within 60 s".to_owned(), |s| format!("{s:.1} s")),
+        rss_after as f64 / 1024.0,
+    );
+}
+
+fn main() {
+    let mut args = std::env::args().skip(1);
+    let viewers: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(200);
+    let seconds: u64 = args.next().and_then(|a| a.parse().ok()).unwrap_or(30);
+    println!("| measurement | result | target |");
+    println!("|---|---|---|");
+    fan_out(viewers, seconds);
+    non_reading(2000);
+}
