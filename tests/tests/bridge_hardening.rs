@@ -52,7 +52,8 @@ impl Bridge {
             None => Proc::start("ws-bridge", &args),
         };
         let bridge = Bridge { proc, port };
-        eventually(Duration::from_secs(20), || bridge.health()).expect("the bridge answers /healthz");
+        eventually(Duration::from_secs(20), || bridge.health())
+            .expect("the bridge answers /healthz");
         bridge
     }
 
@@ -127,9 +128,9 @@ fn ws_connect(
     match tungstenite::client::client(request, stream) {
         Ok((socket, _)) => Ok(socket),
         Err(tungstenite::HandshakeError::Failure(e)) => Err(e),
-        Err(tungstenite::HandshakeError::Interrupted(_)) => {
-            Err(tungstenite::Error::Io(std::io::ErrorKind::WouldBlock.into()))
-        }
+        Err(tungstenite::HandshakeError::Interrupted(_)) => Err(tungstenite::Error::Io(
+            std::io::ErrorKind::WouldBlock.into(),
+        )),
     }
 }
 
@@ -167,12 +168,19 @@ fn reply(socket: &mut WebSocket<TcpStream>) -> Result<Value, tungstenite::Error>
 fn closed_by_peer(mut stream: &TcpStream, timeout: Duration) -> bool {
     let end = Instant::now() + timeout;
     let mut buf = [0u8; 4096];
-    while let Some(left) = end.checked_duration_since(Instant::now()).filter(|d| !d.is_zero()) {
+    while let Some(left) = end
+        .checked_duration_since(Instant::now())
+        .filter(|d| !d.is_zero())
+    {
         let _ = stream.set_read_timeout(Some(left.min(Duration::from_millis(200))));
         match stream.read(&mut buf) {
             Ok(0) => return true,
             Ok(_) => {}
-            Err(e) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => {}
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) => {}
             Err(_) => return true,
         }
     }
@@ -229,7 +237,10 @@ fn an_announced_16_mb_frame_closes_the_page_without_growing_memory() {
         "{answer}"
     );
     let _ = socket.send(Message::Text("x".repeat(20_000).into()));
-    assert!(reply(&mut socket).is_err(), "a 20 KB message closes the page");
+    assert!(
+        reply(&mut socket).is_err(),
+        "a 20 KB message closes the page"
+    );
     assert!(bridge.health().is_some());
 }
 
@@ -255,9 +266,16 @@ fn silent_connections_are_capped_and_closed_and_healthz_keeps_answering() {
         .collect();
     std::thread::sleep(Duration::from_millis(300));
     let held = bridge.descriptors().saturating_sub(descriptors_before);
-    eprintln!("bridge descriptors: {descriptors_before} before, +{held} with 300 silent connections");
-    assert!(held <= 55, "{held} descriptors held for 300 silent connections from one address");
-    let health = bridge.health().expect("/healthz answers from another address meanwhile");
+    eprintln!(
+        "bridge descriptors: {descriptors_before} before, +{held} with 300 silent connections"
+    );
+    assert!(
+        held <= 55,
+        "{held} descriptors held for 300 silent connections from one address"
+    );
+    let health = bridge
+        .health()
+        .expect("/healthz answers from another address meanwhile");
     assert_eq!(health["ok"], true);
     let (refused, admitted): (Vec<TcpStream>, Vec<TcpStream>) = silent
         .into_iter()
@@ -290,8 +308,13 @@ fn silent_connections_are_capped_and_closed_and_healthz_keeps_answering() {
         "beyond --max-connections a connection is closed at once"
     );
     let back = eventually(Duration::from_secs(5), || bridge.health());
-    assert!(back.is_some(), "/healthz answers once the silent ones are gone");
-    assert!(fill.iter().all(|s| closed_by_peer(s, Duration::from_secs(3))));
+    assert!(
+        back.is_some(),
+        "/healthz answers once the silent ones are gone"
+    );
+    assert!(fill
+        .iter()
+        .all(|s| closed_by_peer(s, Duration::from_secs(3))));
     // Hundreds of refusals, a few log lines.
     let lines = log_lines(log.path(), "refused connection from 127.0.0.2");
     assert!(
@@ -320,7 +343,11 @@ fn only_the_dashboard_origin_and_allowed_ones_open_the_websocket() {
             "{foreign}"
         );
     }
-    for accepted in [Some(own.as_str()), Some("https://dashboard.example.org"), None] {
+    for accepted in [
+        Some(own.as_str()),
+        Some("https://dashboard.example.org"),
+        None,
+    ] {
         let mut socket = ws_connect(bridge.addr(), accepted)
             .unwrap_or_else(|e| panic!("{accepted:?} refused: {e}"));
         let site = next_json(&mut socket).expect("site message");
@@ -357,7 +384,10 @@ fn token_guessing_backs_off_and_is_disconnected_while_the_right_token_works() {
     let start = Instant::now();
     let (mut checked, mut unchecked, mut sent) = (0, 0, 0);
     let closed = loop {
-        assert!(start.elapsed() < Duration::from_secs(20), "never disconnected");
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "never disconnected"
+        );
         if socket.send(guess(sent)).is_err() {
             break true;
         }
@@ -376,13 +406,16 @@ fn token_guessing_backs_off_and_is_disconnected_while_the_right_token_works() {
         }
     };
     let elapsed = start.elapsed().as_secs_f64();
-    eprintln!("{sent} guesses sent in {elapsed:.2} s: {checked} checked, {unchecked} refused unchecked");
+    eprintln!(
+        "{sent} guesses sent in {elapsed:.2} s: {checked} checked, {unchecked} refused unchecked"
+    );
     assert!(closed);
     assert_eq!(checked, 6, "the sixth wrong token closes the page");
     // A new page from the same address during the back-off: refused unchecked and closed again, even
     // with the right token.
     let mut again = ws_connect(bridge.addr(), None).expect("handshake");
-    let right = json!({"type": "command", "id": 99, "host": 3, "token": TOKEN, "set": {"stop": true}});
+    let right =
+        json!({"type": "command", "id": 99, "host": 3, "token": TOKEN, "set": {"stop": true}});
     again
         .send(Message::Text(right.to_string().into()))
         .expect("send");
@@ -400,8 +433,8 @@ fn token_guessing_backs_off_and_is_disconnected_while_the_right_token_works() {
     // After the back-off the operator's right token works and reaches the bus.
     std::thread::sleep(Duration::from_millis(600));
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
-    let mut operator = ws_connect(bridge.addr(), Some(&format!("http://{}", bridge.addr())))
-        .expect("handshake");
+    let mut operator =
+        ws_connect(bridge.addr(), Some(&format!("http://{}", bridge.addr()))).expect("handshake");
     operator
         .send(Message::Text(right.to_string().into()))
         .expect("send");
@@ -420,7 +453,14 @@ fn token_guessing_backs_off_and_is_disconnected_while_the_right_token_works() {
 fn pages_that_do_not_read_are_dropped_and_a_reading_page_stays() {
     let log = tempfile::NamedTempFile::new().expect("log");
     let bridge = Bridge::start(
-        &["--ping-interval", "0.5", "--send-timeout", "1", "--rate", "50"],
+        &[
+            "--ping-interval",
+            "0.5",
+            "--send-timeout",
+            "1",
+            "--rate",
+            "50",
+        ],
         Some(log.path()),
     );
     let silent: Vec<WebSocket<TcpStream>> = (0..20)
@@ -440,8 +480,10 @@ fn pages_that_do_not_read_are_dropped_and_a_reading_page_stays() {
         }
         states
     });
-    eventually(Duration::from_secs(5), || (bridge.pages() == Some(21)).then_some(()))
-        .expect("21 pages open");
+    eventually(Duration::from_secs(5), || {
+        (bridge.pages() == Some(21)).then_some(())
+    })
+    .expect("21 pages open");
     let dropped = eventually(Duration::from_secs(10), || {
         (bridge.pages() == Some(1)).then_some(())
     });
@@ -494,7 +536,11 @@ fn the_deployments_give_the_bridge_descriptors_beyond_its_connection_cap() {
         checked += 1;
     }
     assert!(checked >= 10, "only {checked} units found");
-    for compose in ["docker-compose.yml", "docker/lemon.yml", "docker/offroad.yml"] {
+    for compose in [
+        "docker-compose.yml",
+        "docker/lemon.yml",
+        "docker/offroad.yml",
+    ] {
         let text = std::fs::read_to_string(root.join(compose)).expect("compose file");
         let (_, service) = text
             .split_once("\n  ws-bridge:\n")

@@ -24,7 +24,7 @@ use axum::routing::get;
 use axum::{Json, Router};
 use serde_json::{json, Value};
 use tokio::sync::watch;
-use tracing::{debug, info, info_span, Instrument};
+use tracing::{debug, info_span, Instrument};
 use transhumus_bus::Shutdown;
 
 use crate::bridge::{wall_seconds, Bridge, FieldsSent, Handled};
@@ -199,6 +199,7 @@ impl Server {
         let broadcaster = tokio::spawn(broadcast(
             app.bridge.clone(),
             self.frames,
+            app.pages.clone(),
             app.shutdown.clone(),
         ));
         let flusher = tokio::spawn({
@@ -232,6 +233,7 @@ impl Server {
 async fn broadcast(
     bridge: Arc<Bridge>,
     frames: watch::Sender<Option<Arc<Frame>>>,
+    pages: Arc<AtomicUsize>,
     shutdown: Shutdown,
 ) {
     let mut tick = tokio::time::interval(bridge.config().period());
@@ -241,8 +243,11 @@ async fn broadcast(
         if shutdown.requested() {
             break;
         }
-        // The server keeps one receiver itself: more means a page is open.
-        if frames.receiver_count() <= 1 {
+        if pages.load(Ordering::Relaxed) == 0 {
+            // Nobody to serve: build nothing, and let a page that opens later wait for a fresh state.
+            if frames.borrow().is_some() {
+                frames.send_replace(None);
+            }
             continue;
         }
         let frame = bridge.state_frame(Instant::now(), wall_seconds());

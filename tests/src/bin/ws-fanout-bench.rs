@@ -195,7 +195,10 @@ fn fan_out(viewers: usize, seconds: u64) {
                         .and_then(|a| a.to_json().get("bench_seq").and_then(Value::as_i64));
                     if marker.is_some() && marker != last {
                         last = marker;
-                        published.lock().expect("published").push((marker.unwrap_or(0), at));
+                        published
+                            .lock()
+                            .expect("published")
+                            .push((marker.unwrap_or(0), at));
                     }
                 }
             }
@@ -249,7 +252,10 @@ fn fan_out(viewers: usize, seconds: u64) {
         let _ = reader.join();
     }
     health.sort_by(f64::total_cmp);
-    let (seen, published) = (seen.lock().expect("seen"), published.lock().expect("published"));
+    let (seen, published) = (
+        seen.lock().expect("seen"),
+        published.lock().expect("published"),
+    );
     let mut push_to_page: Vec<f64> = Vec::new();
     let mut publish_to_page: Vec<f64> = Vec::new();
     for (value, at) in seen.iter() {
@@ -314,9 +320,9 @@ fn non_reading(pages: usize) {
     let ticks0 = cpu_ticks(bridge.pid());
     let t0 = Instant::now();
     std::thread::sleep(Duration::from_secs(5));
-    let cpu = (cpu_ticks(bridge.pid()) - ticks0) as f64 / TICKS_PER_SECOND
-        / t0.elapsed().as_secs_f64()
-        * 100.0;
+    let cpu =
+        (cpu_ticks(bridge.pid()) - ticks0) as f64 / TICKS_PER_SECOND / t0.elapsed().as_secs_f64()
+            * 100.0;
     let rss = bridge.rss_kb();
     let mut health: Vec<f64> = (0..50)
         .filter_map(|_| {
@@ -327,7 +333,11 @@ fn non_reading(pages: usize) {
     health.sort_by(f64::total_cmp);
     let pages_open = || {
         let mut stream = connect_from(Ipv4Addr::new(127, 0, 0, 2), addr).ok()?;
-        write!(stream, "GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n").ok()?;
+        write!(
+            stream,
+            "GET /healthz HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n\r\n"
+        )
+        .ok()?;
         let mut response = String::new();
         stream.read_to_string(&mut response).ok()?;
         let body: Value = serde_json::from_str(response.split_once("\r\n\r\n")?.1).ok()?;
