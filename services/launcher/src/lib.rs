@@ -484,8 +484,8 @@ mod tests {
         let a = random_token().expect("token");
         let b = random_token().expect("token");
         assert_eq!(a.len(), TOKEN_CHARS);
-        // At least 128 bits: log2(32) = 5 bits per character.
-        assert!(TOKEN_CHARS * 5 >= 128);
+        // At least 128 bits: log2(32) = 5 bits per character of the drawn token.
+        assert!(a.chars().count() * 5 >= 128, "{a}");
         assert!(a
             .chars()
             .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit()));
