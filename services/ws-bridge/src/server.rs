@@ -468,7 +468,14 @@ async fn session(mut socket: WebSocket, app: App, ip: IpAddr, _slot: PageSlot) {
                     Some(Ok(Message::Ping(_) | Message::Pong(_))) => continue,
                     Some(Ok(Message::Close(_))) | None => break,
                     Some(Err(e)) => {
-                        bridge.refuse(&format!("websocket error from {ip}"), &e);
+                        // A tab closed without the closing handshake is ordinary; anything else (a
+                        // frame over the cap, bad masking, invalid UTF-8) is refused input.
+                        let text = e.to_string();
+                        if text.contains("without closing handshake") || text.contains("reset by peer") {
+                            debug!("page gone: {text}");
+                        } else {
+                            bridge.refuse(&format!("websocket protocol error from {ip}"), text);
+                        }
                         break;
                     }
                 };

@@ -3,5 +3,14 @@
 
 #[test]
 fn help_version_and_usage_errors() {
-    transhumus_tests::check_cli(env!("CARGO_BIN_EXE_ws-bridge"), &["--listen", "--token"]);
+    transhumus_tests::check_cli(
+        env!("CARGO_BIN_EXE_ws-bridge"),
+        &[
+            "--listen",
+            "--token",
+            "--allow-origin",
+            "--max-connections",
+            "--header-timeout",
+        ],
+    );
 }

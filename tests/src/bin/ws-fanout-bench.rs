@@ -3,14 +3,14 @@
 //! BENCHMARKS.md.
 //!
 //! Run: `cargo build --release -p transhumus-ws-bridge -p transhumus-trajectory -p transhumus-sim
-//! -p transhumus-tests --bin ws-fanout-bench && target/release/ws-fanout-bench [VIEWERS] [SECONDS]`
+//! -p transhumus-tests --bin ws-fanout-bench && target/release/ws-fanout-bench [VIEWERS] [SECONDS] [SILENT_PAGES]`
 //!
 //! 1. `VIEWERS` (200) websocket pages read the states at 10 Hz while one more page, "the browser",
 //!    records when each marker pushed on the bus (`bench_seq` on tree 2, every 250 ms at random phases)
 //!    shows up in its states. Measured over `SECONDS` (30): the bridge's CPU (from /proc/<pid>/stat) and
 //!    RSS, `/healthz` latency (one request every 20 ms from 127.0.0.2, each on a new connection), the
 //!    marker's push→page latency, and its trajectory-publish→page latency (the bridge's own share).
-//! 2. The attack of issue 13: 2,000 pages that never read (with the caps raised to let them in): CPU and
+//! 2. The attack of issue 13: `SILENT_PAGES` (2,000) pages that never read (with the caps raised to let them in): CPU and
 //!    RSS while they are open, and how long until the bridge has dropped them.
 
 use std::io::{Read, Write};
@@ -19,12 +19,117 @@ use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
-use serde_json::Value;
+use serde_json::{json, Value};
 use socket2::{Domain, Socket, Type};
 use transhumus_proto::Patch;
 use transhumus_tests::{bus_args, free_port, free_ports, test_bus, trajectory_args, Proc};
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
+
+// The std-only WebDriver client of the bridge crate, as in tests/tests/dashboard.rs.
+#[path = "../../../services/ws-bridge/src/webdriver.rs"]
+#[allow(dead_code)]
+mod webdriver;
+
+/// A headless Chromium (through chromedriver) with the dashboard open, when both are installed.
+struct Browser {
+    session: webdriver::Session,
+    _driver: Proc,
+    profile: std::path::PathBuf,
+}
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        let _ = self.session.quit();
+        let _ = std::fs::remove_dir_all(&self.profile);
+    }
+}
+
+fn open_browser(dashboard: SocketAddr) -> Option<Browser> {
+    let chromium = std::env::var("CHROMIUM").unwrap_or_else(|_| "/usr/bin/chromium".into());
+    let chromedriver =
+        std::env::var("CHROMEDRIVER").unwrap_or_else(|_| "/usr/bin/chromedriver".into());
+    if !std::path::Path::new(&chromium).exists() || !std::path::Path::new(&chromedriver).exists() {
+        eprintln!("no {chromium} / {chromedriver}: the browser's latency is not measured");
+        return None;
+    }
+    let port = free_port();
+    let driver = Proc {
+        child: std::process::Command::new(&chromedriver)
+            .arg(format!("--port={port}"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .ok()?,
+        name: "chromedriver".into(),
+    };
+    let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, port));
+    let end = Instant::now() + Duration::from_secs(20);
+    while webdriver::request(addr, "GET", "/status", None)
+        .map_or(true, |v| v["ready"] != json!(true))
+    {
+        if Instant::now() > end {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let profile = std::env::temp_dir().join(format!("ws-fanout-bench-{}", std::process::id()));
+    let args: Vec<String> = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-dev-shm-usage",
+        "--disable-background-networking",
+        "--no-first-run",
+        "--window-size=1366,900",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .chain([format!("--user-data-dir={}", profile.display())])
+    .collect();
+    let session = webdriver::Session::chromium(addr, &chromium, &args).ok()?;
+    session.goto(&format!("http://{dashboard}/")).ok()?;
+    // The page's own dashboard runs; beside it, a websocket from the page notes when each marker
+    // value first arrives (Date.now(), the same wall clock as this process).
+    session
+        .execute(
+            r#"window.benchSeen = []; let last = null;
+               const ws = window.benchWs = new WebSocket(`ws://${location.host}/ws`);
+               ws.onmessage = (e) => {
+                 const at = Date.now();
+                 const m = JSON.parse(e.data);
+                 const v = m.type === "state" && m.agvs["2"] ? m.agvs["2"].bench_seq : undefined;
+                 if (v !== undefined && v !== last) { last = v; window.benchSeen.push([v, at]); }
+               };
+               return true;"#,
+            vec![],
+        )
+        .ok()?;
+    Some(Browser {
+        session,
+        _driver: driver,
+        profile,
+    })
+}
+
+fn latencies(seen: &[(i64, f64)], sent: &[(i64, f64)]) -> Vec<f64> {
+    let mut out: Vec<f64> = seen
+        .iter()
+        .filter_map(|(value, at)| sent.iter().find(|(v, _)| v == value).map(|(_, t)| at - t))
+        .collect();
+    out.sort_by(f64::total_cmp);
+    out
+}
+
+fn latency_row(what: &str, sorted: &[f64], target: &str) {
+    println!(
+        "| {what} ({} markers) | p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms | {target} |",
+        sorted.len(),
+        percentile(sorted, 0.5),
+        percentile(sorted, 0.99),
+        sorted.last().copied().unwrap_or(f64::NAN)
+    );
+}
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
@@ -58,16 +163,17 @@ fn connect_from(from: Ipv4Addr, to: SocketAddr) -> std::io::Result<TcpStream> {
 }
 
 fn page(addr: SocketAddr) -> WebSocket<TcpStream> {
-    let stream = TcpStream::connect(addr).expect("connect to the bridge");
-    stream
-        .set_read_timeout(Some(Duration::from_secs(5)))
-        .expect("timeout");
-    let request = format!("ws://{addr}/ws")
-        .into_client_request()
-        .expect("request");
+    try_page(addr).expect("websocket handshake")
+}
+
+/// A websocket page, or `None` when the bridge refused it (a cap).
+fn try_page(addr: SocketAddr) -> Option<WebSocket<TcpStream>> {
+    let stream = TcpStream::connect(addr).ok()?;
+    stream.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    let request = format!("ws://{addr}/ws").into_client_request().ok()?;
     tungstenite::client::client(request, stream)
         .map(|(s, _)| s)
-        .unwrap_or_else(|e| panic!("websocket handshake: {e}"))
+        .ok()
 }
 
 /// `/healthz` on a new connection from 127.0.0.2; its latency in ms, or `None` when it failed.
@@ -204,6 +310,7 @@ fn fan_out(viewers: usize, seconds: u64) {
             }
         })
     };
+    let chromium = open_browser(addr);
     std::thread::sleep(Duration::from_secs(3));
     let pusher = test_bus(pull, publish).pusher().expect("pusher");
     let (ticks0, states0, bytes0) = (
@@ -243,6 +350,17 @@ fn fan_out(viewers: usize, seconds: u64) {
     let kib = (bytes.load(Ordering::Relaxed) - bytes0) as f64 / elapsed / 1024.0;
     let rss = bridge.rss_kb();
     std::thread::sleep(Duration::from_millis(500));
+    let in_chromium: Option<Vec<(i64, f64)>> = chromium.as_ref().and_then(|b| {
+        let value = b.session.execute("return window.benchSeen;", vec![]).ok()?;
+        Some(
+            value
+                .as_array()?
+                .iter()
+                .filter_map(|p| Some((p[0].as_i64()?, p[1].as_f64()?)))
+                .collect(),
+        )
+    });
+    drop(chromium);
     let dropped = dropped.load(Ordering::Relaxed);
     running.store(false, Ordering::Relaxed);
     let _ = browser.join();
@@ -256,18 +374,6 @@ fn fan_out(viewers: usize, seconds: u64) {
         seen.lock().expect("seen"),
         published.lock().expect("published"),
     );
-    let mut push_to_page: Vec<f64> = Vec::new();
-    let mut publish_to_page: Vec<f64> = Vec::new();
-    for (value, at) in seen.iter() {
-        if let Some((_, t)) = pushed.iter().find(|(v, _)| v == value) {
-            push_to_page.push(at - t);
-        }
-        if let Some((_, t)) = published.iter().find(|(v, _)| v == value) {
-            publish_to_page.push(at - t);
-        }
-    }
-    push_to_page.sort_by(f64::total_cmp);
-    publish_to_page.sort_by(f64::total_cmp);
     println!(
         "| {viewers} viewers at 10 Hz, {elapsed:.0} s | bridge **{cpu:.1} % of a core**, RSS **{:.1} MB** ({:.1} MB idle); {rate:.2} states/s per viewer, {kib:.0} KiB/s in all, {dropped} viewers dropped | ≤ 25 % of a core |",
         rss as f64 / 1024.0,
@@ -280,42 +386,61 @@ fn fan_out(viewers: usize, seconds: u64) {
         percentile(&health, 0.99),
         health.last().copied().unwrap_or(f64::NAN)
     );
-    println!(
-        "| one page's update latency, push → page ({} markers) | p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms | ≤ 2 periods (trajectory + bridge) |",
-        push_to_page.len(),
-        percentile(&push_to_page, 0.5),
-        percentile(&push_to_page, 0.99),
-        push_to_page.last().copied().unwrap_or(f64::NAN)
+    match in_chromium {
+        Some(in_chromium) => {
+            latency_row(
+                "Chromium page's update latency, push → page",
+                &latencies(&in_chromium, &pushed),
+                "≤ 2 periods (trajectory + bridge)",
+            );
+            latency_row(
+                "same, trajectory publish → Chromium page (the bridge's share)",
+                &latencies(&in_chromium, &published),
+                "≤ 1 period",
+            );
+        }
+        None => println!(
+            "| Chromium page's update latency | not measured (no chromium/chromedriver) | |"
+        ),
+    }
+    latency_row(
+        "a websocket client's update latency, push → page",
+        &latencies(&seen, &pushed),
+        "≤ 2 periods",
     );
-    println!(
-        "| same, trajectory publish → page (the bridge's share) | p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms | ≤ 1 period |",
-        percentile(&publish_to_page, 0.5),
-        percentile(&publish_to_page, 0.99),
-        publish_to_page.last().copied().unwrap_or(f64::NAN)
+    latency_row(
+        "same, trajectory publish → client",
+        &latencies(&seen, &published),
+        "≤ 1 period",
     );
 }
 
-fn non_reading(pages: usize) {
+/// `pages` pages that never read, from 127.0.0.1; with `raised` caps every one is let in, else the
+/// defaults apply.
+fn non_reading(pages: usize, raised: bool) {
     let (pull, publish) = free_ports();
     let bus = bus_args(pull, publish);
     let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
     let _sim = Proc::start("sim", &bus);
     let caps = (pages + 50).to_string();
-    let (bridge, addr) = start_bridge(
-        pull,
-        publish,
+    let total = (pages + 200).to_string();
+    let flags: &[&str] = if raised {
         &[
             "--max-connections",
-            &(pages + 200).to_string(),
+            &total,
             "--max-connections-per-ip",
             &caps,
             "--max-pages",
             &caps,
-        ],
-    );
+        ]
+    } else {
+        &[]
+    };
+    let (bridge, addr) = start_bridge(pull, publish, flags);
     let rss_idle = bridge.rss_kb();
     let start = Instant::now();
-    let sockets: Vec<_> = (0..pages).map(|_| page(addr)).collect();
+    let sockets: Vec<_> = (0..pages).filter_map(|_| try_page(addr)).collect();
+    let admitted = sockets.len();
     let opened = start.elapsed().as_secs_f64();
     let ticks0 = cpu_ticks(bridge.pid());
     let t0 = Instant::now();
@@ -356,7 +481,12 @@ fn non_reading(pages: usize) {
     let rss_after = bridge.rss_kb();
     drop(sockets);
     println!(
-        "| {pages} pages that never read (default ping 10 s, send timeout 10 s) | opened in {opened:.1} s; while open: bridge {cpu:.1} % of a core, RSS {:.1} MB ({:.1} MB idle), `/healthz` p50 {:.2} ms / p99 {:.2} ms; all dropped {} after opening; RSS then {:.1} MB | before: a whole core, 298 MB, `/healthz` 300–380 ms, never dropped |",
+        "| {pages} pages that never read from one address, {} | {admitted} admitted in {opened:.1} s; while open: bridge {cpu:.1} % of a core, RSS {:.1} MB ({:.1} MB idle), `/healthz` p50 {:.2} ms / p99 {:.2} ms; all dropped {} after opening; RSS then {:.1} MB | before: a whole core, 298 MB, `/healthz` 300–380 ms, never dropped |",
+        if raised {
+            "caps raised to let all in"
+        } else {
+            "default caps"
+        },
         rss as f64 / 1024.0,
         rss_idle as f64 / 1024.0,
         percentile(&health, 0.5),
@@ -370,8 +500,10 @@ fn main() {
     let mut args = std::env::args().skip(1);
     let viewers: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(200);
     let seconds: u64 = args.next().and_then(|a| a.parse().ok()).unwrap_or(30);
+    let silent: usize = args.next().and_then(|a| a.parse().ok()).unwrap_or(2000);
     println!("| measurement | result | target |");
     println!("|---|---|---|");
     fan_out(viewers, seconds);
-    non_reading(2000);
+    non_reading(silent, true);
+    non_reading(silent, false);
 }
