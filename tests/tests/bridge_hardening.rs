@@ -187,6 +187,19 @@ fn closed_by_peer(mut stream: &TcpStream, timeout: Duration) -> bool {
     false
 }
 
+/// Whether the peer has closed `stream` (EOF or reset), looking without waiting.
+fn is_closed(mut stream: &TcpStream) -> bool {
+    let _ = stream.set_nonblocking(true);
+    let mut buf = [0u8; 64];
+    let closed = match stream.read(&mut buf) {
+        Ok(0) => true,
+        Ok(_) => false,
+        Err(e) => e.kind() != std::io::ErrorKind::WouldBlock,
+    };
+    let _ = stream.set_nonblocking(false);
+    closed
+}
+
 fn log_lines(log: &Path, needle: &str) -> Vec<String> {
     std::fs::read_to_string(log)
         .unwrap_or_default()
@@ -254,7 +267,7 @@ fn silent_connections_are_capped_and_closed_and_healthz_keeps_answering() {
             "--max-connections-per-ip",
             "50",
             "--header-timeout",
-            "2",
+            "4",
         ],
         Some(log.path()),
     );
@@ -264,7 +277,16 @@ fn silent_connections_are_capped_and_closed_and_healthz_keeps_answering() {
     let silent: Vec<TcpStream> = (0..300)
         .map(|_| connect_from(attacker, bridge.addr()).expect("connect"))
         .collect();
-    std::thread::sleep(Duration::from_millis(300));
+    // Within a moment (well inside the header timeout) all but 50 are closed by the bridge.
+    let closed_now = |streams: &[TcpStream]| streams.iter().filter(|s| is_closed(s)).count();
+    let refused_at_once = eventually(Duration::from_secs(2), || {
+        (closed_now(&silent) >= 250).then_some(())
+    });
+    assert!(
+        refused_at_once.is_some(),
+        "over the per-address cap connections must be closed at once: {} of 300 closed",
+        closed_now(&silent)
+    );
     let held = bridge.descriptors().saturating_sub(descriptors_before);
     eprintln!(
         "bridge descriptors: {descriptors_before} before, +{held} with 300 silent connections"
@@ -277,18 +299,17 @@ fn silent_connections_are_capped_and_closed_and_healthz_keeps_answering() {
         .health()
         .expect("/healthz answers from another address meanwhile");
     assert_eq!(health["ok"], true);
-    let (refused, admitted): (Vec<TcpStream>, Vec<TcpStream>) = silent
-        .into_iter()
-        .partition(|s| closed_by_peer(s, Duration::from_millis(5)));
+    let (refused, admitted): (Vec<TcpStream>, Vec<TcpStream>) =
+        silent.into_iter().partition(is_closed);
     assert_eq!(
         (refused.len(), admitted.len()),
         (250, 50),
-        "over the per-address cap, connections are closed at once"
+        "50 admitted (the per-address cap), the others closed at once"
     );
     // The admitted ones are closed once the header timeout passes.
     let closed_later = admitted
         .iter()
-        .filter(|s| closed_by_peer(s, Duration::from_secs(4)))
+        .filter(|s| closed_by_peer(s, Duration::from_secs(6)))
         .count();
     assert_eq!(closed_later, 50, "silent connections must be closed");
     drop((refused, admitted));
@@ -307,7 +328,7 @@ fn silent_connections_are_capped_and_closed_and_healthz_keeps_answering() {
         closed_by_peer(&extra, Duration::from_secs(1)),
         "beyond --max-connections a connection is closed at once"
     );
-    let back = eventually(Duration::from_secs(5), || bridge.health());
+    let back = eventually(Duration::from_secs(8), || bridge.health());
     assert!(
         back.is_some(),
         "/healthz answers once the silent ones are gone"
@@ -370,7 +391,7 @@ fn token_guessing_backs_off_and_is_disconnected_while_the_right_token_works() {
     );
     let bridge = Bridge::start_with_bus(
         (pull, publish),
-        &["--token-backoff", "0.05", "--token-disconnect-after", "6"],
+        &["--token-backoff", "0.5", "--token-disconnect-after", "6"],
         Some(log.path()),
     );
     let guess = |n: usize| {
@@ -431,7 +452,8 @@ fn token_guessing_backs_off_and_is_disconnected_while_the_right_token_works() {
         other => panic!("expected a policy close, got {other:?}"),
     }
     // After the back-off the operator's right token works and reaches the bus.
-    std::thread::sleep(Duration::from_millis(600));
+    // The sixth wrong token set a back-off of 0.5 × 2² = 2 s.
+    std::thread::sleep(Duration::from_millis(2500));
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
     let mut operator =
         ws_connect(bridge.addr(), Some(&format!("http://{}", bridge.addr()))).expect("handshake");
