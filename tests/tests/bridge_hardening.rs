@@ -578,3 +578,78 @@ fn the_deployments_give_the_bridge_descriptors_beyond_its_connection_cap() {
         );
     }
 }
+
+#[test]
+fn under_a_tight_open_files_limit_the_cap_is_lowered_and_descriptors_never_run_out() {
+    // The descriptor exhaustion of issue 13 in small: a bridge with 128 descriptors (the cap of 512
+    // would not fit) and 400 silent connections.
+    let log = tempfile::NamedTempFile::new().expect("log");
+    let (pull, publish) = free_ports();
+    let port = free_port();
+    let mut args: Vec<String> = [
+        "--nofile=128:128".to_owned(),
+        transhumus_tests::bin("ws-bridge").display().to_string(),
+    ]
+    .into_iter()
+    .chain(bus_args(pull, publish))
+    .collect();
+    args.extend(
+        [
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--header-timeout",
+            "3",
+            "--token",
+            "short",
+        ]
+        .map(String::from),
+    );
+    let child = std::process::Command::new("prlimit")
+        .args(&args)
+        .env("RUST_LOG", "info")
+        .stdin(std::process::Stdio::null())
+        .stderr(log.reopen().expect("log file"))
+        .spawn()
+        .expect("run prlimit (util-linux)");
+    let bridge = Bridge {
+        proc: Proc {
+            child,
+            name: "ws-bridge".into(),
+        },
+        port,
+    };
+    eventually(Duration::from_secs(20), || bridge.health()).expect("the bridge answers");
+    let lowered = log_lines(
+        log.path(),
+        "lowered to 64 to fit the open-files limit of 128",
+    );
+    assert_eq!(lowered.len(), 1, "a warning says the cap was lowered");
+    assert_eq!(
+        log_lines(log.path(), "the operator token is 5 characters long").len(),
+        1,
+        "a short token draws a warning"
+    );
+    let silent: Vec<TcpStream> = (0..400)
+        .map(|i| {
+            connect_from(Ipv4Addr::new(127, 0, 1, (i % 200) as u8 + 1), bridge.addr())
+                .expect("connect")
+        })
+        .collect();
+    let closed_now = |streams: &[TcpStream]| streams.iter().filter(|s| is_closed(s)).count();
+    let refused = eventually(Duration::from_secs(2), || {
+        (closed_now(&silent) >= 400 - 64).then_some(())
+    });
+    assert!(refused.is_some(), "{} of 400 closed", closed_now(&silent));
+    assert!(
+        bridge.descriptors() < 128,
+        "{} descriptors",
+        bridge.descriptors()
+    );
+    // Once the silent ones are timed out the bridge serves again; it never ran out of descriptors.
+    assert!(eventually(Duration::from_secs(8), || bridge.health()).is_some());
+    assert_eq!(closed_now(&silent), 400);
+    assert!(
+        log_lines(log.path(), "accept error").is_empty(),
+        "no accept error (EMFILE) was logged"
+    );
+}
