@@ -647,7 +647,14 @@ fn under_a_tight_open_files_limit_the_cap_is_lowered_and_descriptors_never_run_o
     );
     // Once the silent ones are timed out the bridge serves again; it never ran out of descriptors.
     assert!(eventually(Duration::from_secs(8), || bridge.health()).is_some());
-    assert_eq!(closed_now(&silent), 400);
+    let all_closed = eventually(Duration::from_secs(5), || {
+        (closed_now(&silent) == 400).then_some(())
+    });
+    assert!(
+        all_closed.is_some(),
+        "{} of 400 closed",
+        closed_now(&silent)
+    );
     assert!(
         log_lines(log.path(), "accept error").is_empty(),
         "no accept error (EMFILE) was logged"

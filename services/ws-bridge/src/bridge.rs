@@ -114,6 +114,7 @@ pub struct Bridge {
     bus_connected: AtomicBool,
     throttle: Mutex<TokenThrottle>,
     refusals: Mutex<RefusalLog>,
+    updated: tokio::sync::Notify,
 }
 
 /// What became of one browser message.
@@ -160,6 +161,7 @@ impl Bridge {
             }),
             throttle: Mutex::new(TokenThrottle::new(config.throttle)),
             refusals: Mutex::new(RefusalLog::default()),
+            updated: tokio::sync::Notify::new(),
             config,
             site_message,
             outbox: Mutex::new(outbox),
@@ -218,6 +220,13 @@ impl Bridge {
         }
         inner.latest = Some(snapshot);
         inner.received = Some(now);
+        drop(inner);
+        self.updated.notify_one();
+    }
+
+    /// Wakes (once per call to [`Bridge::observe`] since the last wake) when a new state arrived.
+    pub async fn updated(&self) {
+        self.updated.notified().await;
     }
 
     /// Records whether the subscriber is connected to the trajectory.

@@ -41,7 +41,7 @@ pub struct Cli {
     /// Operator token that commands must carry; without one the dashboard is view-only.
     #[arg(long, env = "TRANSHUMUS_OPERATOR_TOKEN", hide_env_values = true)]
     pub token: Option<String>,
-    /// States per second sent to each page, Hz.
+    /// States per second sent to each page at most, Hz (a new state from the trajectory goes out at once).
     #[arg(long, env = "TRANSHUMUS_DASHBOARD_RATE", default_value_t = DEFAULT_RATE, value_parser = parse_rate)]
     pub rate: f64,
     /// Hours of traces and probe values kept and sent to a newly opened page.

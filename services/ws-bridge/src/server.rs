@@ -3,8 +3,8 @@
 //! [`Server::router`] builds the whole axum app from a [`Bridge`] so tests drive it without a port;
 //! [`Server::serve`] runs it on a bound listener until the shutdown flag is set.
 //!
-//! Fan-out: the state of each period is serialised once (a `watch` channel holds the newest) and every
-//! page sends that same text; a slow page skips states instead of queueing them, and is dropped when it
+//! Fan-out: each state is serialised once (a `watch` channel holds the newest) and every page sends
+//! that same text; a new state from the trajectory goes out at once (at most `--rate` per second); a slow page skips states instead of queueing them, and is dropped when it
 //! does not take one within the send timeout. A websocket upgrade is refused (403) for a foreign or
 //! `null` `Origin`, and (503) beyond `--max-pages`; incoming frames are capped at 16 KiB before they
 //! are buffered.
@@ -228,18 +228,28 @@ impl Server {
     }
 }
 
-/// Builds the state once per period while some page is open, until shutdown (then the sender is
-/// dropped and every page closes).
+/// Builds the state for every page while some page is open, until shutdown (then the sender is
+/// dropped and every page closes): at once when a new state arrives from the trajectory, but at most
+/// one per 0.9 period (`--rate`); when the trajectory is silent, every 1.5 periods (so pages see the
+/// age grow).
 async fn broadcast(
     bridge: Arc<Bridge>,
     frames: watch::Sender<Option<Arc<Frame>>>,
     pages: Arc<AtomicUsize>,
     shutdown: Shutdown,
 ) {
-    let mut tick = tokio::time::interval(bridge.config().period());
-    tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let period = bridge.config().period();
+    let min_gap = period.mul_f64(0.9);
+    let mut last = tokio::time::Instant::now();
     loop {
-        tick.tick().await;
+        let fallback = last + period.mul_f64(1.5);
+        tokio::select! {
+            () = bridge.updated() => {
+                tokio::time::sleep_until(last + min_gap).await;
+            }
+            () = tokio::time::sleep_until(fallback) => {}
+        }
+        last = tokio::time::Instant::now();
         if shutdown.requested() {
             break;
         }
