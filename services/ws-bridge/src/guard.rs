@@ -39,6 +39,23 @@ pub const DEFAULT_FORGET_AFTER: Duration = Duration::from_secs(600);
 /// Addresses remembered by the throttle; beyond, the one quiet for longest is forgotten.
 pub const MAX_TRACKED_ADDRESSES: usize = 4096;
 
+/// The address a client is counted under: IPv4 as is (an IPv4-mapped IPv6 address as its IPv4), IPv6
+/// by its /64 prefix, since one host is usually given a whole /64 and could otherwise take one
+/// address per connection or per guess.
+pub fn client_key(ip: IpAddr) -> IpAddr {
+    match ip {
+        IpAddr::V4(v4) => IpAddr::V4(v4),
+        IpAddr::V6(v6) => match v6.to_ipv4_mapped() {
+            Some(v4) => IpAddr::V4(v4),
+            None => {
+                let mut segments = v6.segments();
+                segments[4..].fill(0);
+                IpAddr::V6(segments.into())
+            }
+        },
+    }
+}
+
 /// Why a connection was refused before it was read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum ConnRefusal {
@@ -74,6 +91,7 @@ impl Admission {
 
     /// Counts a new connection from `ip`, or says why it must be closed at once.
     pub fn admit(&mut self, ip: IpAddr) -> Result<(), ConnRefusal> {
+        let ip = client_key(ip);
         if self.total >= self.max_total {
             return Err(ConnRefusal::Full(self.total));
         }
@@ -88,6 +106,7 @@ impl Admission {
 
     /// A connection from `ip` closed.
     pub fn release(&mut self, ip: IpAddr) {
+        let ip = client_key(ip);
         if let Some(open) = self.per_ip.get_mut(&ip) {
             *open -= 1;
             self.total = self.total.saturating_sub(1);
@@ -167,6 +186,7 @@ impl TokenThrottle {
     /// The back-off still running for `ip` at `now` (commands must be refused without looking at the
     /// token), with whether the page should be closed; `None` when its commands may be checked.
     pub fn blocked(&mut self, ip: IpAddr, now: Instant) -> Option<(Duration, bool)> {
+        let ip = client_key(ip);
         let entry = self.live(ip, now)?;
         let left = entry.blocked_until.saturating_duration_since(now);
         (!left.is_zero()).then_some((left, entry.count >= self.config.disconnect_after))
@@ -174,6 +194,7 @@ impl TokenThrottle {
 
     /// Records a wrong token from `ip` at `now`.
     pub fn failed(&mut self, ip: IpAddr, now: Instant) -> Failure {
+        let ip = client_key(ip);
         let count = self.live(ip, now).map_or(0, |e| e.count) + 1;
         let beyond = count.saturating_sub(self.config.free_failures);
         let backoff = if beyond == 0 {
@@ -205,7 +226,7 @@ impl TokenThrottle {
 
     /// A right token from `ip`: its failures are forgotten.
     pub fn succeeded(&mut self, ip: IpAddr) {
-        self.entries.remove(&ip);
+        self.entries.remove(&client_key(ip));
     }
 
     /// Addresses remembered now.
@@ -352,6 +373,40 @@ mod tests {
         assert!(ConnRefusal::PerIp(2)
             .to_string()
             .contains("--max-connections-per-ip"));
+    }
+
+    #[test]
+    fn ipv6_clients_are_counted_by_their_64_prefix() {
+        let a: IpAddr = "2001:db8:1:2::1".parse().expect("v6");
+        let b: IpAddr = "2001:db8:1:2:ffff:1:2:3".parse().expect("v6");
+        let other: IpAddr = "2001:db8:1:3::1".parse().expect("v6");
+        let mapped: IpAddr = "::ffff:10.0.0.5".parse().expect("mapped");
+        assert_eq!(client_key(a), client_key(b));
+        assert_ne!(client_key(a), client_key(other));
+        assert_eq!(client_key(mapped), ip(5));
+        let mut admission = Admission::new(10, 2);
+        assert_eq!(admission.admit(a), Ok(()));
+        assert_eq!(admission.admit(b), Ok(()));
+        assert_eq!(admission.admit(b), Err(ConnRefusal::PerIp(2)), "same /64");
+        assert_eq!(admission.admit(other), Ok(()));
+        admission.release(a);
+        assert_eq!(admission.admit(b), Ok(()));
+        let mut throttle = TokenThrottle::new(ThrottleConfig::default());
+        let t0 = Instant::now();
+        for _ in 0..4 {
+            throttle.failed(a, t0);
+        }
+        assert!(
+            throttle.blocked(b, t0).is_some(),
+            "guessing from the same /64"
+        );
+        assert!(throttle.blocked(other, t0).is_none());
+        throttle.failed(mapped, t0);
+        assert_eq!(
+            throttle.failed(ip(5), t0).count,
+            2,
+            "a mapped address is its IPv4"
+        );
     }
 
     #[test]
