@@ -312,6 +312,16 @@ fn silent_connections_are_capped_and_closed_and_healthz_keeps_answering() {
         .filter(|s| closed_by_peer(s, Duration::from_secs(6)))
         .count();
     assert_eq!(closed_later, 50, "silent connections must be closed");
+    let timed_out = eventually(Duration::from_secs(2), || {
+        let lines = log_lines(log.path(), "closed a silent connection from 127.0.0.2");
+        (!lines.is_empty()).then_some(lines)
+    })
+    .expect("the header timeouts are logged");
+    assert_eq!(
+        timed_out.len(),
+        1,
+        "fifty timeouts, one line: {timed_out:?}"
+    );
     drop((refused, admitted));
 
     // The global cap: three addresses fill it, a fourth is refused at once, and the slots come back

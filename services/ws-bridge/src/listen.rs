@@ -170,7 +170,13 @@ pub async fn accept_loop(
             connections: connections.clone(),
             ip,
         };
-        tokio::spawn(serve_connection(io, peer, router.clone(), config));
+        tokio::spawn(serve_connection(
+            io,
+            peer,
+            router.clone(),
+            bridge.clone(),
+            config,
+        ));
     }
     // Pages close themselves on the shutdown flag; give them a moment to say goodbye.
     for _ in 0..20 {
@@ -186,6 +192,7 @@ fn serve_connection(
     io: Counted,
     peer: SocketAddr,
     router: Router,
+    bridge: Arc<Bridge>,
     config: ListenConfig,
 ) -> impl Future<Output = ()> {
     let service = hyper::service::service_fn(move |mut request: hyper::Request<Incoming>| {
@@ -201,8 +208,16 @@ fn serve_connection(
         .serve_connection(TokioIo::new(io), service)
         .with_upgrades();
     async move {
-        if let Err(e) = connection.await {
-            debug!(%peer, "connection ended: {e}");
+        match connection.await {
+            Err(e) if e.is_timeout() => bridge.refuse(
+                &format!("closed a silent connection from {}", peer.ip()),
+                format!(
+                    "no request headers within {:.1} s (--header-timeout)",
+                    config.header_timeout.as_secs_f64()
+                ),
+            ),
+            Err(e) => debug!(%peer, "connection ended: {e}"),
+            Ok(()) => {}
         }
     }
 }
