@@ -67,6 +67,9 @@ services:
     environment:
       <<: *driver-env
       TRANSHUMUS_UWB_CONFIG: ${TRANSHUMUS_UWB_CONFIG:-}
+      # The Ubisense module's address as uwb sees it (required: uwb refuses to listen on 0.0.0.0
+      # without it; behind the port mapping it may be the bridge's gateway).
+      TRANSHUMUS_UWB_ALLOW_FROM: ${TRANSHUMUS_UWB_ALLOW_FROM:-}
     volumes:
       - ${TRANSHUMUS_CONFIG_DIR:-./docker/site-config}:/etc/transhumus:ro
     ports:

@@ -1,6 +1,7 @@
 //! `uwb` on real processes: trajectory + sim (the truth, and the wheels' vm/tm) + uwb in shadow mode
 //! (its fused pose in loc_x/loc_y/loc_a) + the Ubisense emulator reading the true poses from the bus.
-//! And uwb alone against the emulator's scripted circle: feed drops, garbage, reconnection.
+//! And uwb alone against the emulator's scripted circle: feed drops, garbage, reconnection; and the
+//! attacks of issue 13 on its port and its odometry (a forged feed, a flood, absurd wheel speeds).
 
 use std::io::Write;
 use std::net::TcpStream;
@@ -198,7 +199,7 @@ fn a_dropped_feed_is_flagged_lost_and_a_reconnected_one_recovers() {
     );
     assert!(ok.get("anomaly") == Some(&false.into()) || ok.get("anomaly").is_none());
 
-    // Raw garbage from a second client replaces the module's connection: nothing crashes.
+    // Raw garbage from a second client is refused while the module's feed is live: nothing crashes.
     {
         let mut junk = TcpStream::connect(&listen).expect("connect to uwb");
         junk.write_all(&[0xff, 0xfe, 0x00, 0xd8, b'C', 0, 1, 2, 3])
@@ -227,5 +228,270 @@ fn a_dropped_feed_is_flagged_lost_and_a_reconnected_one_recovers() {
         back.get("anomaly"),
         Some(&false.into()),
         "anomaly is cleared on recovery"
+    );
+}
+
+/// Patches uwb pushes to the test's hub, `(host, fields)`, waiting up to `timeout` for one.
+fn next_patch(
+    hub: &transhumus_bus::Hub,
+    timeout: Duration,
+) -> Option<(u32, serde_json::Map<String, serde_json::Value>)> {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if hub.wait_input(Duration::from_millis(50)).ok()? {
+            if let Ok(Some(frame)) = hub.try_recv() {
+                return transhumus_proto::wire::decode_push(&frame).ok();
+            }
+        }
+    }
+    None
+}
+
+fn field(patch: &serde_json::Map<String, serde_json::Value>, name: &str) -> f64 {
+    patch.get(name).and_then(|v| v.as_f64()).unwrap_or(f64::NAN)
+}
+
+/// The feed's bytes for one round of the default tags of `host` (0.9 m circle at 0°, 120°, 240°) on
+/// a tree at `(x, y)` heading 0: UTF-16LE, decimal commas, `C` after each record.
+fn forged_round(host: u32, x: f64, y: f64) -> Vec<u8> {
+    let mut text = String::new();
+    for k in 0..3 {
+        let angle = std::f64::consts::TAU * k as f64 / 3.0;
+        let (tx, ty) = (x + 0.9 * angle.cos(), y + 0.9 * angle.sin());
+        let comma = |v: f64| format!("{v:.3}").replace('.', ",");
+        text.push_str(&format!(
+            "tag{}-{} {} {} 0,000 2026-01-01 12:00:00C",
+            k + 1,
+            host - 1,
+            comma(tx),
+            comma(ty)
+        ));
+    }
+    text.encode_utf16().flat_map(u16::to_le_bytes).collect()
+}
+
+/// A TCP connection to `to` from the loopback address `from` (bound before connecting).
+fn connect_from(from: &str, to: &str) -> std::io::Result<TcpStream> {
+    use socket2::{Domain, Socket, Type};
+    let to: std::net::SocketAddr = to.parse().expect("address");
+    let socket = Socket::new(Domain::IPV4, Type::STREAM, None)?;
+    let from: std::net::SocketAddr = format!("{from}:0").parse().expect("address");
+    socket.bind(&from.into())?;
+    socket.connect_timeout(&to.into(), Duration::from_secs(2))?;
+    Ok(socket.into())
+}
+
+/// Sends forged rounds for `host` at `(x, y)` every 100 ms for `seconds`; returns how long the
+/// connection lasted before uwb closed it (`None`: it stayed open to the end).
+fn forge(stream: TcpStream, host: u32, x: f64, y: f64, seconds: f64) -> Option<Duration> {
+    let mut stream = stream;
+    let start = Instant::now();
+    let round = forged_round(host, x, y);
+    while start.elapsed().as_secs_f64() < seconds {
+        if stream.write_all(&round).is_err() {
+            return Some(start.elapsed());
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    None
+}
+
+fn uwb_alone(listen: &str, bus: &[String], extra: &[&str]) -> Proc {
+    let mut args = with(bus.to_vec(), &["--hosts", "3", "--listen", listen]);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    Proc::start("uwb", &args)
+}
+
+fn scripted_emulator(listen: &str, bus: &[String]) -> Proc {
+    Proc::start(
+        "ubisense-emulator",
+        &with(
+            bus.to_vec(),
+            &[
+                "--connect",
+                listen,
+                "--source",
+                "script",
+                "--hosts",
+                "3",
+                "--noise",
+                "0.02",
+            ],
+        ),
+    )
+}
+
+/// Waits for a patch of host 3 localised within `radius` m of `(x, y)`.
+fn wait_localised_near(hub: &transhumus_bus::Hub, x: f64, y: f64, radius: f64, timeout: Duration) {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        if let Some((3, p)) = next_patch(hub, Duration::from_millis(500)) {
+            if p.get("loc_lost") == Some(&false.into())
+                && (field(&p, "x") - x).hypot(field(&p, "y") - y) < radius
+            {
+                return;
+            }
+        }
+    }
+    panic!("host 3 not localised near ({x}, {y}) within {timeout:?}");
+}
+
+/// Issue 13: a fake feed took over the port and, after ~10 s of consistent fake fixes, moved the tree.
+/// Now a fake feed from an address not in --allow-from is refused, and so is one from an allowed
+/// address while the module's feed is live; the believed pose stays on the module's.
+#[test]
+fn a_forged_feed_cannot_take_over_the_live_one() {
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
+    let listen = format!("127.0.0.1:{}", free_port());
+    let _uwb = uwb_alone(&listen, &bus, &["--allow-from", "127.0.0.1"]);
+    let _emulator = scripted_emulator(&listen, &bus);
+    // Host 3 starts at (17, 9) in venice-2015 and runs a 2 m circle from there.
+    wait_localised_near(&hub, 17.0, 9.0, 0.5, Duration::from_secs(15));
+
+    // Two forgers for 13 s (longer than reinit_after, 10 s) claiming the tree is at (5, 5): one from
+    // 127.0.0.2 (not allowed), one from 127.0.0.1 (allowed, but the module's feed is live).
+    let outsider = connect_from("127.0.0.2", &listen).expect("connect from 127.0.0.2");
+    let insider = connect_from("127.0.0.1", &listen).expect("connect from 127.0.0.1");
+    let outsider = std::thread::spawn(move || forge(outsider, 3, 5.0, 5.0, 13.0));
+    let insider = std::thread::spawn(move || forge(insider, 3, 5.0, 5.0, 13.0));
+    let end = Instant::now() + Duration::from_secs(13);
+    let mut samples = 0;
+    while Instant::now() < end {
+        let Some((3, p)) = next_patch(&hub, Duration::from_millis(500)) else {
+            continue;
+        };
+        let (x, y) = (field(&p, "x"), field(&p, "y"));
+        let from_start = (x - 17.0).hypot(y - 9.0);
+        assert!(
+            from_start < 4.5,
+            "the forged feed moved the pose to ({x}, {y})"
+        );
+        assert_eq!(p.get("loc_lost"), Some(&false.into()), "{p:?}");
+        samples += 1;
+    }
+    assert!(samples > 50, "only {samples} patches during the attack");
+    for (who, forger) in [("127.0.0.2", outsider), ("127.0.0.1", insider)] {
+        let lasted = forger.join().expect("forger thread");
+        assert!(
+            lasted.is_some_and(|d| d < Duration::from_secs(3)),
+            "the forged feed from {who} was not closed: {lasted:?}"
+        );
+    }
+}
+
+/// Issue 13: a flood of random bytes starved the loop (it read until WouldBlock) and froze the fix
+/// age for seconds. Now the loop reads a bounded number of bytes per iteration, keeps pushing every
+/// period, and closes a connection that sends only garbage; the module then connects and localises.
+#[test]
+fn a_flood_of_random_bytes_neither_freezes_the_pushes_nor_keeps_the_port() {
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
+    let listen = format!("127.0.0.1:{}", free_port());
+    let _uwb = uwb_alone(&listen, &bus, &["--garbage-timeout", "4"]);
+    next_patch(&hub, Duration::from_secs(10)).expect("uwb pushes before any feed");
+
+    let mut flood = TcpStream::connect(&listen).expect("connect the flood");
+    let flooder = std::thread::spawn(move || {
+        // xorshift bytes, 64 KiB per write, as fast as the socket takes them, for at most 20 s.
+        let mut state: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut block = vec![0u8; 64 * 1024];
+        let start = Instant::now();
+        let mut sent: u64 = 0;
+        while start.elapsed() < Duration::from_secs(20) {
+            for b in block.iter_mut() {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                *b = state as u8;
+            }
+            match flood.write_all(&block) {
+                Ok(()) => sent += block.len() as u64,
+                Err(_) => return (Some(start.elapsed()), sent),
+            }
+        }
+        (None, sent)
+    });
+    let start = Instant::now();
+    let mut last = Instant::now();
+    let mut worst_gap = Duration::ZERO;
+    let mut patches = 0;
+    while start.elapsed() < Duration::from_secs(4) {
+        if next_patch(&hub, Duration::from_secs(2)).is_some() {
+            worst_gap = worst_gap.max(last.elapsed());
+            last = Instant::now();
+            patches += 1;
+        }
+    }
+    worst_gap = worst_gap.max(last.elapsed());
+    let (closed_after, sent) = flooder.join().expect("flood thread");
+    eprintln!(
+        "flood: {patches} patches in 4 s, worst gap {worst_gap:?}, {sent} bytes sent, closed after {closed_after:?}"
+    );
+    assert!(
+        worst_gap < Duration::from_millis(600),
+        "the pushes stalled for {worst_gap:?} under the flood (period 100 ms)"
+    );
+    let closed_after = closed_after.expect("uwb kept the flooding connection open for 20 s");
+    assert!(
+        closed_after >= Duration::from_millis(3500) && closed_after < Duration::from_secs(8),
+        "the garbage-only connection was closed after {closed_after:?} (--garbage-timeout 4)"
+    );
+    // The port is free again: the module (from an allowed address, here any loopback) is taken.
+    let _emulator = scripted_emulator(&listen, &bus);
+    wait_localised_near(&hub, 17.0, 9.0, 0.5, Duration::from_secs(15));
+}
+
+/// Issue 13: `vm = ±1.8e308` drove the fused pose to x ≈ −6e307. Now a wheel speed beyond the site's
+/// limit is clamped to it (and counted), so the pose stays on the tags.
+#[test]
+fn absurd_odometry_is_clamped_and_the_pose_stays_on_the_tags() {
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
+    let listen = format!("127.0.0.1:{}", free_port());
+    let _uwb = uwb_alone(&listen, &bus, &[]);
+    let _emulator = scripted_emulator(&listen, &bus);
+    wait_localised_near(&hub, 17.0, 9.0, 0.5, Duration::from_secs(15));
+    // The largest finite wheel speeds, opposite on two turrets, with a fresh last_seen_agv each time.
+    let end = Instant::now() + Duration::from_secs(5);
+    let mut k = 0u32;
+    let mut clamped = 0.0;
+    let mut samples = 0;
+    while Instant::now() < end {
+        k += 1;
+        let mut state = AgvState::new(3);
+        state.vm = [f64::MAX, -f64::MAX, 1e300];
+        state.tm = [0.0, 1.0, -2.0];
+        state.last_seen_agv = transhumus_proto::Timestamp::parse(&format!(
+            "2026-01-01 12:{:02}:{:02}.{:03}",
+            k / 600,
+            (k / 10) % 60,
+            (k % 10) * 100
+        ))
+        .expect("timestamp");
+        let snapshot = Snapshot {
+            trajectory: "test".into(),
+            agvs: std::collections::BTreeMap::from([(3, state)]),
+            ..Snapshot::default()
+        };
+        hub.publish(&snapshot.encode()).expect("publish");
+        let pause = Instant::now() + Duration::from_millis(100);
+        while let Some((3, p)) = next_patch(&hub, pause.saturating_duration_since(Instant::now())) {
+            let (x, y) = (field(&p, "x"), field(&p, "y"));
+            assert!(
+                (x - 17.0).hypot(y - 9.0) < 4.5,
+                "absurd odometry moved the pose to ({x}, {y})"
+            );
+            clamped = field(&p, "loc_odometry_clamped");
+            samples += 1;
+        }
+    }
+    assert!(samples > 20, "only {samples} patches");
+    assert!(
+        clamped >= 10.0,
+        "the absurd speeds were not counted as clamped ({clamped})"
     );
 }

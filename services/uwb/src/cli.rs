@@ -1,7 +1,6 @@
 //! The `uwb` binary's command line (clap derive; the doc comments are the `--help` text).
 
-use std::collections::BTreeMap;
-use std::net::SocketAddr;
+use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -10,9 +9,10 @@ use transhumus_bus::{parse_positive, CommonArgs};
 use transhumus_proto::site::{Site, SiteError};
 use transhumus_proto::HostId;
 
+use crate::admission::FeedRules;
 use crate::config::{ConfigError, UwbConfig};
 use crate::localisation::{Localisation, Output};
-use crate::service::{Config, DEFAULT_PORT};
+use crate::service::{Config, DEFAULT_PORT, DEFAULT_READ_BUDGET};
 
 /// Ubisense localisation driver: a TCP server for the Ubisense module's UTF-16LE feed; fits each tree's
 /// pose from its tags, fuses it with the wheel odometry (vm, tm) in an EKF that refuses impossible
@@ -29,9 +29,14 @@ pub struct Args {
     /// Hosts to localise, comma-separated (default: every AGV of the config, or of the site).
     #[arg(long, value_delimiter = ',')]
     pub hosts: Vec<HostId>,
-    /// Address the Ubisense module connects to.
-    #[arg(long, env = "TRANSHUMUS_UWB_LISTEN", default_value_t = SocketAddr::from(([0, 0, 0, 0], DEFAULT_PORT)))]
+    /// Address the Ubisense module connects to. Listening on anything but loopback needs --allow-from.
+    #[arg(long, env = "TRANSHUMUS_UWB_LISTEN", default_value_t = SocketAddr::from(([127, 0, 0, 1], DEFAULT_PORT)))]
     pub listen: SocketAddr,
+    /// Address the Ubisense module connects from (repeatable, or comma-separated); connections from
+    /// any other address are refused. Default: any peer, but only when --listen is a loopback
+    /// address; an explicit list is required to listen on any other address.
+    #[arg(long, env = "TRANSHUMUS_UWB_ALLOW_FROM", value_delimiter = ',', value_parser = parse_peer)]
+    pub allow_from: Vec<IpAddr>,
     /// Where the fused pose goes: `pose` (x, y, a) or `shadow` (loc_x, loc_y, loc_a, beside `sim`).
     #[arg(
         long,
@@ -46,9 +51,16 @@ pub struct Args {
     /// Site seconds per wall second: 1 on site; the simulator's --speed when its odometry is used.
     #[arg(long, env = "TRANSHUMUS_SPEED", default_value = "1", value_parser = parse_positive)]
     pub speed: f64,
-    /// Seconds of silence after which a connected module is dropped (it is expected to reconnect).
+    /// Seconds of silence after which a connected module is dropped (it is expected to reconnect);
+    /// until then a new connection does not replace it.
     #[arg(long, default_value = "5", value_parser = parse_seconds)]
     pub feed_timeout: Duration,
+    /// Seconds of bytes without a single record that reads after which a connection is closed.
+    #[arg(long, default_value = "3", value_parser = parse_seconds)]
+    pub garbage_timeout: Duration,
+    /// Most bytes read from the feed per loop iteration, so a flood cannot stall the pushes.
+    #[arg(long, default_value_t = DEFAULT_READ_BUDGET)]
+    pub read_budget: usize,
     /// Bus endpoints and logging.
     #[command(flatten)]
     pub bus: CommonArgs,
@@ -66,6 +78,9 @@ pub enum SetupError {
     /// A host is not where it must be.
     #[error("host {0} is not an AGV of the site")]
     UnknownHost(HostId),
+    /// Listening beyond loopback without saying who may connect.
+    #[error("--listen {0} is not a loopback address: give the Ubisense module's address with --allow-from")]
+    AllowFromRequired(SocketAddr),
 }
 
 impl Args {
@@ -96,21 +111,44 @@ impl Args {
     pub fn localisation(&self) -> Result<(Localisation, UwbConfig), SetupError> {
         let site = Site::load(&self.site)?;
         let config = self.uwb_config(&site)?;
-        let layouts: BTreeMap<HostId, _> = site.agvs.iter().map(|a| (a.host, a.turrets)).collect();
-        Ok((Localisation::new(&config, &layouts, self.output), config))
+        Ok((Localisation::for_site(&config, &site, self.output), config))
     }
 
-    /// The service loop's configuration.
-    pub fn service_config(&self) -> Config {
-        Config {
+    /// The service loop's configuration; refuses to listen beyond loopback without --allow-from.
+    pub fn service_config(&self) -> Result<Config, SetupError> {
+        let allow_from = if self.allow_from.is_empty() {
+            if !self.listen.ip().is_loopback() {
+                return Err(SetupError::AllowFromRequired(self.listen));
+            }
+            None
+        } else {
+            Some(self.allow_from.clone())
+        };
+        Ok(Config {
             period: self.period,
             speed: self.speed,
-            feed_timeout: self.feed_timeout,
-        }
+            rules: FeedRules {
+                allow_from,
+                feed_timeout: self.feed_timeout,
+                garbage_timeout: self.garbage_timeout,
+            },
+            read_budget: self.read_budget.max(1),
+        })
     }
 }
 
 pub use transhumus_bus::parse_seconds;
+
+/// One `--allow-from` address; an empty one (an unset `TRANSHUMUS_UWB_ALLOW_FROM=` line) says what
+/// is missing.
+pub fn parse_peer(text: &str) -> Result<IpAddr, String> {
+    let text = text.trim();
+    if text.is_empty() {
+        return Err("empty: give the Ubisense module's IP address".into());
+    }
+    text.parse()
+        .map_err(|e| format!("`{text}` is not an IP address ({e})"))
+}
 
 #[cfg(test)]
 mod tests {
@@ -144,6 +182,29 @@ mod tests {
         ] {
             assert!(parse(bad).is_err(), "{bad:?}");
         }
+        let open = parse(&["--listen", "0.0.0.0:1336"]).expect("parses");
+        assert!(matches!(
+            open.service_config(),
+            Err(SetupError::AllowFromRequired(_))
+        ));
+        let listed = parse(&[
+            "--listen",
+            "0.0.0.0:1336",
+            "--allow-from",
+            "10.0.0.7,::1",
+            "--allow-from",
+            "127.0.0.2",
+        ])
+        .expect("parses");
+        let rules = listed.service_config().expect("explicit list").rules;
+        assert_eq!(rules.allow_from.as_ref().map(Vec::len), Some(3));
+        let local = parse(&[])
+            .expect("defaults")
+            .service_config()
+            .expect("loopback");
+        assert_eq!(local.rules.allow_from, None);
+        assert!(parse(&["--allow-from", "10.0.0.0/8"]).is_err());
+        assert!(parse(&["--allow-from", ""]).is_err());
         let unknown = parse(&["--hosts", "9"]).expect("parses");
         assert!(matches!(
             unknown.localisation(),

@@ -5,6 +5,7 @@
 //! [filter]                 # optional; every field optional (defaults below)
 //! tag_sigma = 0.05         # metres, 1-σ noise of one tag position
 //! lost_after = 5.0         # seconds without an accepted fix before "localisation lost"
+//! bounds_margin = 2.0      # metres past the site's zones beyond which records and fixes are refused
 //!
 //! [[agv]]
 //! host = 2
@@ -91,6 +92,9 @@ pub struct FilterConfig {
     pub reinit_after: f64,
     /// Refused fixes closer than this to each other count as agreeing, metres.
     pub reinit_spread: f64,
+    /// Tag records and fixes farther than this outside the bounding box of the site's zones are
+    /// refused (a forged or corrupted feed), metres.
+    pub bounds_margin: f64,
 }
 
 impl Default for FilterConfig {
@@ -108,6 +112,7 @@ impl Default for FilterConfig {
             lost_after: 5.0,
             reinit_after: 10.0,
             reinit_spread: 0.5,
+            bounds_margin: 2.0,
         }
     }
 }
@@ -206,6 +211,7 @@ impl UwbConfig {
             ("lost_after", f.lost_after),
             ("reinit_after", f.reinit_after),
             ("reinit_spread", f.reinit_spread),
+            ("bounds_margin", f.bounds_margin),
         ] {
             if !(value.is_finite() && value > 0.0) {
                 return bad(format!("filter.{name} must be positive, got {value}"));

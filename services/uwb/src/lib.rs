@@ -16,9 +16,12 @@
 //! - [`tracker`]: one tree: records and odometry in, estimate and quality out, `now` passed in.
 //! - [`localisation`]: every tree, the odometry taken from published states, the pushed patches.
 //! - [`config`]: the TOML tag layout and filter tuning, and the defaults.
+//! - [`admission`]: who may feed uwb (`--allow-from`, no takeover of a live feed) and when a
+//!   connection ends (silent, or only garbage); instants passed in.
 //! - [`service`]: the only part with sockets and a clock: the TCP server and the bus loop.
 //! - [`cli`]: the binary's flags.
 
+pub mod admission;
 pub mod cli;
 pub mod config;
 pub mod ekf;

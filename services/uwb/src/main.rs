@@ -27,6 +27,13 @@ fn main() -> ExitCode {
             "localising"
         );
     }
+    let service_config = match args.service_config() {
+        Ok(config) => config,
+        Err(e) => {
+            tracing::error!("cannot start uwb: {e}");
+            return ExitCode::from(exit::CONFIG);
+        }
+    };
     let listener = match TcpListener::bind(args.listen) {
         Ok(listener) => listener,
         Err(e) => {
@@ -42,7 +49,7 @@ fn main() -> ExitCode {
         Ok(addr) => println!("LISTENING {addr}"),
         Err(e) => tracing::warn!("cannot read the bound address: {e}"),
     }
-    tracing::info!(listen = %args.listen, output = ?args.output, speed = args.speed, main = args.bus.main, "uwb starting");
+    tracing::info!(listen = %args.listen, allow_from = ?args.allow_from, output = ?args.output, speed = args.speed, main = args.bus.main, "uwb starting");
     let shutdown = match Shutdown::install() {
         Ok(shutdown) => shutdown,
         Err(e) => {
@@ -53,13 +60,7 @@ fn main() -> ExitCode {
     let Some(bus) = args.bus.connect(&shutdown) else {
         return ExitCode::from(exit::OK);
     };
-    match run(
-        &args.service_config(),
-        localisation,
-        listener,
-        &bus,
-        &shutdown,
-    ) {
+    match run(&service_config, localisation, listener, &bus, &shutdown) {
         Ok(()) => ExitCode::from(exit::OK),
         Err(e) => {
             tracing::error!("bus failure: {e}");

@@ -1,16 +1,20 @@
 //! The `uwb` service: a TCP server the Ubisense module connects to, the bus, and the clock.
 //!
-//! Everything it decides with is in [`Localisation`]; this loop only moves bytes and time: it accepts
-//! the module (a new connection replaces the old one, so a module that reconnects after a drop is
-//! taken at once), drops a connection silent for [`Config::feed_timeout`], reads odometry from the
-//! published states, and pushes one patch per tree every period.
+//! Everything it decides with is in [`Localisation`] and [`FeedRules`]; this loop only moves bytes
+//! and time: it accepts the module from an allowed address (a new connection does not replace a live
+//! feed, so a forged one cannot take over; a module whose old connection died is taken once that one
+//! is silent for [`FeedRules::feed_timeout`]), reads at most [`Config::read_budget`] bytes per
+//! iteration (a flood cannot stall the pushes), closes a connection that sends only garbage, reads
+//! odometry from the published states, and pushes one patch per tree every period. Refused input is
+//! logged through a [`RefusalLog`]: one line per kind per interval, with the count.
 
 use std::io::{ErrorKind, Read};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::time::{Duration, Instant};
 
-use transhumus_bus::{Bus, BusError, Shutdown};
+use transhumus_bus::{Bus, BusError, RefusalLog, Shutdown};
 
+use crate::admission::{FeedClock, FeedRules};
 use crate::localisation::{Localisation, LOST_TEXT};
 use crate::record::RecordParser;
 use crate::tracker::FixOutcome;
@@ -21,18 +25,27 @@ pub const DEFAULT_PORT: u16 = 1336;
 /// Longest wait on the subscriber before looking at the feed again.
 const POLL: Duration = Duration::from_millis(10);
 
-/// Minimum time between two warnings of the same kind.
-const WARN_EVERY: Duration = Duration::from_secs(10);
+/// Default bytes read from the feed per loop iteration: a real module sends a few kB/s.
+pub const DEFAULT_READ_BUDGET: usize = 64 * 1024;
+
+/// Default seconds of bytes without a record that reads after which a connection is closed (the
+/// `--garbage-timeout` default, "3", says the same).
+pub const DEFAULT_GARBAGE_TIMEOUT: Duration = Duration::from_secs(3);
+
+/// Connections accepted (or refused) per loop iteration, so a connection flood cannot stall it.
+const ACCEPTS_PER_ITERATION: usize = 8;
 
 /// How the service runs.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Config {
     /// Wall-clock time between two pushes.
     pub period: Duration,
     /// Site seconds per wall second (1 on site; the simulator's `--speed` in tests).
     pub speed: f64,
-    /// A connected module that sends nothing for this long is dropped (half-open connection).
-    pub feed_timeout: Duration,
+    /// Who may connect, and when a connection ends.
+    pub rules: FeedRules,
+    /// Most bytes read from the feed per loop iteration.
+    pub read_budget: usize,
 }
 
 /// The module's connection.
@@ -40,7 +53,7 @@ struct Feed {
     stream: TcpStream,
     peer: SocketAddr,
     parser: RecordParser,
-    last_data: Instant,
+    clock: FeedClock,
 }
 
 /// Runs until `shutdown` is requested. Fails only when a bus socket cannot be created.
@@ -61,16 +74,27 @@ pub fn run(
     let mut feed: Option<Feed> = None;
     let mut buf = vec![0u8; 8192];
     let mut next_tick = start;
-    let mut warned: Option<Instant> = None;
+    let mut refusals = RefusalLog::default();
     while !shutdown.requested() {
-        accept(&listener, &mut feed);
+        accept(&listener, &mut feed, &config.rules, &mut refusals);
         if let Some(f) = feed.as_mut() {
-            match read_feed(f, &mut buf, &mut localisation, clock(Instant::now())) {
-                Ok(()) if f.last_data.elapsed() > config.feed_timeout => {
-                    tracing::warn!(peer = %f.peer, "Ubisense feed silent for {:?}; dropping the connection", config.feed_timeout);
+            let read = read_feed(
+                f,
+                &mut buf,
+                config.read_budget,
+                &mut localisation,
+                clock(Instant::now()),
+                &mut refusals,
+            );
+            match read.map(|()| config.rules.ending(&f.clock, Instant::now())) {
+                Ok(None) => {}
+                Ok(Some(ending)) => {
+                    refusals.refuse(
+                        "Ubisense connection closed",
+                        format_args!("{} {ending}", f.peer),
+                    );
                     feed = None;
                 }
-                Ok(()) => {}
                 Err(reason) => {
                     tracing::warn!(peer = %f.peer, "Ubisense feed dropped ({reason}); waiting for the module to reconnect");
                     feed = None;
@@ -78,13 +102,16 @@ pub fn run(
             }
         }
         match subscriber.recv(POLL) {
-            Ok(Some(snapshot)) => localisation.snapshot(&snapshot, clock(Instant::now())),
+            Ok(Some(snapshot)) => {
+                for (host, refused) in localisation.snapshot(&snapshot, clock(Instant::now())) {
+                    refusals.refuse(&format!("odometry of host {host}"), refused);
+                }
+            }
             Ok(None) => {}
             Err(_) if shutdown.requested() => {}
-            Err(e) => warn_every(&mut warned, || {
-                tracing::warn!("ignored a published state: {e}")
-            }),
+            Err(e) => refusals.refuse("published state", e),
         }
+        refusals.flush();
         let now = Instant::now();
         if now < next_tick {
             continue;
@@ -96,7 +123,7 @@ pub fn run(
         for report in localisation.tick(clock(now)) {
             let host = report.host;
             for outcome in localisation.take_outcomes(host) {
-                log_outcome(host, &outcome);
+                log_outcome(host, &outcome, &mut refusals);
             }
             match report.lost_changed {
                 Some(true) => tracing::warn!(
@@ -113,9 +140,7 @@ pub fn run(
                 None => {}
             }
             if let Err(e) = pusher.send(host, &report.patch) {
-                warn_every(&mut warned, || {
-                    tracing::warn!(host, "patch not pushed: {e}")
-                });
+                refusals.refuse("patch not pushed", format_args!("host {host}: {e}"));
             }
         }
     }
@@ -123,56 +148,89 @@ pub fn run(
     Ok(())
 }
 
-fn accept(listener: &TcpListener, feed: &mut Option<Feed>) {
-    match listener.accept() {
-        Ok((stream, peer)) => {
-            if let Err(e) = stream.set_nonblocking(true) {
-                tracing::warn!(%peer, "refused a connection that cannot be made non-blocking: {e}");
+fn accept(
+    listener: &TcpListener,
+    feed: &mut Option<Feed>,
+    rules: &FeedRules,
+    refusals: &mut RefusalLog,
+) {
+    for _ in 0..ACCEPTS_PER_ITERATION {
+        let (stream, peer) = match listener.accept() {
+            Ok(accepted) => accepted,
+            Err(e) if e.kind() == ErrorKind::WouldBlock => return,
+            Err(e) => {
+                refusals.refuse("accept failed", e);
                 return;
             }
-            if let Some(old) = feed.as_ref() {
-                tracing::info!(old = %old.peer, new = %peer, "a new Ubisense connection replaces the old one");
-            }
-            tracing::info!(%peer, "Ubisense module connected");
-            *feed = Some(Feed {
-                stream,
-                peer,
-                parser: RecordParser::new(),
-                last_data: Instant::now(),
-            });
+        };
+        let now = Instant::now();
+        if let Err(refusal) = rules.admit(peer.ip(), feed.as_ref().map(|f| &f.clock), now) {
+            // Dropping the stream closes it.
+            refusals.refuse(
+                "Ubisense connection refused",
+                format_args!("{peer}: {refusal}"),
+            );
+            continue;
         }
-        Err(e) if e.kind() == ErrorKind::WouldBlock => {}
-        Err(e) => tracing::debug!("accept failed: {e}"),
+        if let Err(e) = stream.set_nonblocking(true) {
+            refusals.refuse(
+                "Ubisense connection refused",
+                format_args!("{peer}: cannot be made non-blocking: {e}"),
+            );
+            continue;
+        }
+        if let Some(old) = feed.as_ref() {
+            tracing::info!(old = %old.peer, new = %peer, "a new Ubisense connection replaces the silent one");
+        }
+        tracing::info!(%peer, "Ubisense module connected");
+        *feed = Some(Feed {
+            stream,
+            peer,
+            parser: RecordParser::new(),
+            clock: FeedClock::new(now),
+        });
     }
 }
 
-/// Reads what the module sent; `Err` with the reason when the connection is over.
+/// Reads at most `budget` bytes of what the module sent; `Err` with the reason when the connection
+/// is over.
 fn read_feed(
     feed: &mut Feed,
     buf: &mut [u8],
+    budget: usize,
     localisation: &mut Localisation,
     now: f64,
+    refusals: &mut RefusalLog,
 ) -> Result<(), String> {
-    loop {
-        match feed.stream.read(buf) {
+    let mut left = budget.max(1);
+    while left > 0 {
+        let want = left.min(buf.len());
+        match feed.stream.read(&mut buf[..want]) {
             Ok(0) => return Err("closed by the module".into()),
             Ok(n) => {
-                feed.last_data = Instant::now();
+                left -= n;
+                let at = Instant::now();
+                feed.clock.last_data = at;
                 let skipped = feed.parser.stats().skipped;
+                let mut read_any = false;
                 for record in feed.parser.push(&buf[..n]) {
+                    read_any = true;
                     if !localisation.record(&record, now) {
                         tracing::debug!(
                             tag = record.tag,
                             host = record.host,
-                            "record of a tag not configured"
+                            "record of a tag not configured, or outside the site"
                         );
                     }
                 }
+                if read_any {
+                    feed.clock.last_record = at;
+                }
                 if feed.parser.stats().skipped > skipped {
                     if let Some(e) = feed.parser.take_error() {
-                        tracing::debug!(
-                            skipped = feed.parser.stats().skipped,
-                            "record skipped: {e}"
+                        refusals.refuse(
+                            "Ubisense record skipped",
+                            format_args!("{}: {e}", feed.peer),
                         );
                     }
                 }
@@ -182,9 +240,10 @@ fn read_feed(
             Err(e) => return Err(e.to_string()),
         }
     }
+    Ok(())
 }
 
-fn log_outcome(host: u32, outcome: &FixOutcome) {
+fn log_outcome(host: u32, outcome: &FixOutcome, refusals: &mut RefusalLog) {
     match outcome {
         FixOutcome::Initialised(p) => tracing::info!(host, x = p.x, y = p.y, a = p.a, "localised"),
         FixOutcome::Reinitialised(p) => tracing::warn!(
@@ -196,13 +255,10 @@ fn log_outcome(host: u32, outcome: &FixOutcome) {
         ),
         FixOutcome::Gated(d2) => tracing::debug!(host, d2, "fix refused: impossible motion"),
         FixOutcome::Inconsistent(e) => tracing::debug!(host, "fix refused: {e}"),
+        FixOutcome::OutOfBounds(p) => refusals.refuse(
+            &format!("fix of host {host} outside the site"),
+            format_args!("({:e}, {:e})", p.x, p.y),
+        ),
         FixOutcome::Accepted => {}
-    }
-}
-
-fn warn_every(last: &mut Option<Instant>, log: impl FnOnce()) {
-    if last.is_none_or(|t| t.elapsed() >= WARN_EVERY) {
-        log();
-        *last = Some(Instant::now());
     }
 }

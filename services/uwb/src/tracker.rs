@@ -44,6 +44,25 @@ pub struct TrackerStats {
     pub unknown_tags: u64,
     /// Times the filter restarted on agreeing refused fixes.
     pub reinits: u64,
+    /// Records, or fitted poses, outside the site's bounds plus the margin: refused.
+    pub out_of_bounds: u64,
+}
+
+/// The rectangle a tree can physically be in: the site's zones' bounding box grown by
+/// [`FilterConfig::bounds_margin`]. A tag record or a fitted pose outside it is refused.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    /// Lowest x and y, metres, site frame.
+    pub lo: (f64, f64),
+    /// Highest x and y, metres, site frame.
+    pub hi: (f64, f64),
+}
+
+impl Bounds {
+    /// Whether `(x, y)` is inside (false for NaN).
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        (self.lo.0..=self.hi.0).contains(&x) && (self.lo.1..=self.hi.1).contains(&y)
+    }
 }
 
 /// What happened to the latest fix, for logs.
@@ -59,6 +78,8 @@ pub enum FixOutcome {
     Inconsistent(FitError),
     /// Agreeing refused fixes restarted the filter here.
     Reinitialised(Pose),
+    /// The fitted pose lies outside the site's bounds plus the margin.
+    OutOfBounds(Pose),
 }
 
 /// One tree's localisation.
@@ -77,6 +98,8 @@ pub struct Tracker {
     last_accepted: Option<f64>,
     /// First refused fix of the current run of agreeing refused fixes, and when it came.
     refused_anchor: Option<(Pose, f64)>,
+    /// Where the tree can be; `None` accepts any finite position.
+    bounds: Option<Bounds>,
     stats: TrackerStats,
 }
 
@@ -93,8 +116,15 @@ impl Tracker {
             pending_since: None,
             last_accepted: None,
             refused_anchor: None,
+            bounds: None,
             stats: TrackerStats::default(),
         }
+    }
+
+    /// The same tracker refusing records and fixes outside `bounds`.
+    pub fn with_bounds(mut self, bounds: Bounds) -> Tracker {
+        self.bounds = Some(bounds);
+        self
     }
 
     /// Counters so far.
@@ -102,12 +132,17 @@ impl Tracker {
         self.stats
     }
 
-    /// Takes one record of this tree seen at `now`. Returns false for a tag the tree does not carry.
+    /// Takes one record of this tree seen at `now`. Returns false for a tag the tree does not carry
+    /// or a position outside the bounds (both counted).
     pub fn observe(&mut self, record: &Record, now: f64) -> bool {
         let Some(tag) = self.tags.tags.iter().find(|t| t.name == record.tag) else {
             self.stats.unknown_tags += 1;
             return false;
         };
+        if !self.inside(record.x, record.y) || !record.a.is_finite() {
+            self.stats.out_of_bounds += 1;
+            return false;
+        }
         self.pending.insert(
             tag.name.clone(),
             TagObservation {
@@ -171,6 +206,10 @@ impl Tracker {
                 return FixOutcome::Inconsistent(e);
             }
         };
+        if !self.inside(fit.pose.x, fit.pose.y) || !fit.pose.a.is_finite() {
+            self.stats.out_of_bounds += 1;
+            return FixOutcome::OutOfBounds(fit.pose);
+        }
         let f = &self.filter;
         let var_xy = (f.tag_sigma.powi(2) + fit.rms.powi(2)) / fit.used as f64;
         let var_a = if fit.used >= 2 && fit.spread > 1e-6 {
@@ -212,6 +251,13 @@ impl Tracker {
                 }
                 FixOutcome::Gated(gated.d2)
             }
+        }
+    }
+
+    fn inside(&self, x: f64, y: f64) -> bool {
+        match &self.bounds {
+            Some(b) => b.contains(x, y),
+            None => x.is_finite() && y.is_finite(),
         }
     }
 
@@ -361,6 +407,57 @@ mod tests {
         let p = est.pose.expect("pose");
         assert!((p.x - (10.0 + 0.0165 * 39.9 + 5.0)).abs() < 0.1, "{p:?}");
         assert!(!est.lost);
+    }
+
+    #[test]
+    fn records_and_fixes_outside_the_bounds_are_refused_and_counted() {
+        let bounds = Bounds {
+            lo: (-2.0, -2.0),
+            hi: (26.0, 17.0),
+        };
+        let mut tr = tracker().with_bounds(bounds);
+        // Every tag 1e308 away, or at NaN: nothing is pending, nothing localises.
+        for offset in [(1e308, 0.0), (0.0, f64::NAN), (-1e6, 3.0)] {
+            for r in records(&tr, Pose::default(), offset) {
+                assert!(!tr.observe(&r, 0.0));
+            }
+        }
+        assert_eq!(tr.stats().out_of_bounds, 9);
+        assert!(tr.step(1.0).1.pose.is_none());
+        // Tags inside whose fit lands outside (a tree centred 1 m past the edge, tags within it).
+        let edge = Pose {
+            x: 26.3,
+            y: 5.0,
+            a: 0.0,
+        };
+        let inside: Vec<Record> = records(&tr, edge, (0.0, 0.0))
+            .into_iter()
+            .filter(|r| bounds.contains(r.x, r.y))
+            .collect();
+        assert_eq!(inside.len(), 2, "two tags lie inside");
+        for r in &inside {
+            assert!(tr.observe(r, 2.0));
+        }
+        let (outcome, est) = tr.step(3.0);
+        assert!(
+            matches!(outcome, Some(FixOutcome::OutOfBounds(_))),
+            "{outcome:?}"
+        );
+        assert!(est.pose.is_none());
+        assert_eq!(tr.stats().out_of_bounds, 10);
+        // A real fix inside is taken.
+        for r in records(
+            &tr,
+            Pose {
+                x: 5.0,
+                y: 5.0,
+                a: 0.0,
+            },
+            (0.0, 0.0),
+        ) {
+            assert!(tr.observe(&r, 4.0));
+        }
+        assert!(matches!(tr.step(4.0).0, Some(FixOutcome::Initialised(_))));
     }
 
     #[test]
