@@ -281,19 +281,30 @@ fn connect_from(from: &str, to: &str) -> std::io::Result<TcpStream> {
     Ok(socket.into())
 }
 
-/// Sends forged rounds for `host` at `(x, y)` every 100 ms for `seconds`; returns how long the
-/// connection lasted before uwb closed it (`None`: it stayed open to the end).
-fn forge(stream: TcpStream, host: u32, x: f64, y: f64, seconds: f64) -> Option<Duration> {
-    let mut stream = stream;
+/// An attacker's loop: sends forged rounds for `host` at `(x, y)` every 100 ms for `seconds` from
+/// the loopback address `from`, reconnecting at once whenever uwb closes the connection. Returns how
+/// many connections uwb closed, and the longest time one of them stayed open.
+fn forge(from: &str, to: &str, host: u32, (x, y): (f64, f64), seconds: f64) -> (u32, Duration) {
     let start = Instant::now();
     let round = forged_round(host, x, y);
+    let mut closed = 0;
+    let mut longest = Duration::ZERO;
     while start.elapsed().as_secs_f64() < seconds {
-        if stream.write_all(&round).is_err() {
-            return Some(start.elapsed());
+        let Ok(mut stream) = connect_from(from, to) else {
+            std::thread::sleep(Duration::from_millis(10));
+            continue;
+        };
+        let opened = Instant::now();
+        while start.elapsed().as_secs_f64() < seconds {
+            if stream.write_all(&round).is_err() {
+                closed += 1;
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(100));
         }
-        std::thread::sleep(Duration::from_millis(100));
+        longest = longest.max(opened.elapsed());
     }
-    None
+    (closed, longest)
 }
 
 fn uwb_alone(listen: &str, bus: &[String], extra: &[&str]) -> Proc {
@@ -350,12 +361,15 @@ fn a_forged_feed_cannot_take_over_the_live_one() {
     // Host 3 starts at (17, 9) in venice-2015 and runs a 2 m circle from there.
     wait_localised_near(&hub, 17.0, 9.0, 0.5, Duration::from_secs(15));
 
-    // Two forgers for 13 s (longer than reinit_after, 10 s) claiming the tree is at (5, 5): one from
-    // 127.0.0.2 (not allowed), one from 127.0.0.1 (allowed, but the module's feed is live).
-    let outsider = connect_from("127.0.0.2", &listen).expect("connect from 127.0.0.2");
-    let insider = connect_from("127.0.0.1", &listen).expect("connect from 127.0.0.1");
-    let outsider = std::thread::spawn(move || forge(outsider, 3, 5.0, 5.0, 13.0));
-    let insider = std::thread::spawn(move || forge(insider, 3, 5.0, 5.0, 13.0));
+    // Two forgers for 13 s (longer than reinit_after, 10 s) claiming the tree is at (5, 5), each
+    // reconnecting as soon as it is closed: one from 127.0.0.2 (not allowed), one from 127.0.0.1
+    // (allowed, but the module's feed is live).
+    let forger = |from: &'static str| {
+        let to = listen.clone();
+        std::thread::spawn(move || forge(from, &to, 3, (5.0, 5.0), 13.0))
+    };
+    let outsider = forger("127.0.0.2");
+    let insider = forger("127.0.0.1");
     let end = Instant::now() + Duration::from_secs(13);
     let mut samples = 0;
     while Instant::now() < end {
@@ -373,10 +387,11 @@ fn a_forged_feed_cannot_take_over_the_live_one() {
     }
     assert!(samples > 50, "only {samples} patches during the attack");
     for (who, forger) in [("127.0.0.2", outsider), ("127.0.0.1", insider)] {
-        let lasted = forger.join().expect("forger thread");
+        let (closed, longest) = forger.join().expect("forger thread");
+        eprintln!("forger from {who}: closed {closed} times, longest connection {longest:?}");
         assert!(
-            lasted.is_some_and(|d| d < Duration::from_secs(3)),
-            "the forged feed from {who} was not closed: {lasted:?}"
+            closed >= 5 && longest < Duration::from_secs(1),
+            "the forged feed from {who} was kept: closed {closed} times, longest {longest:?}"
         );
     }
 }
