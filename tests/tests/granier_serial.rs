@@ -1,7 +1,8 @@
 //! `granier-serial` reading a real tty: the Granier logger emulator writes the shipped log (with NUL,
 //! EOT and garbage lines) into a pseudo-terminal, granier-serial reads it through `serialport`, logs the
 //! day in the replay format and pushes the values to a test hub; the emulator unplugs and replugs its
-//! device and the values keep coming.
+//! device and the values keep coming. And a logger spewing garbage costs one log line per kind of
+//! refusal, not one per line (issue 13: 1,659 warnings in a second).
 
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
@@ -123,4 +124,74 @@ fn probe_values_come_through_the_tty_and_survive_an_unplug() {
             "logged line {line:?} is not in the replay format of the log"
         );
     }
+}
+
+/// Issue 13: granier-serial wrote one warning per bad serial line (1,659 in a second). Now 3,000
+/// garbage lines in a burst give at most a couple of lines in the log (one per kind per minute, with
+/// the count), are all counted, and the next valid line is still pushed.
+#[test]
+fn a_burst_of_garbage_lines_is_counted_but_logged_once() {
+    use transhumus_pty::{Pty, WhenFull};
+    let dir = tempfile::tempdir().expect("tempdir");
+    let link = dir.path().join("ttyUSB1");
+    let log = dir.path().join("granier-serial.log");
+    let mut pty = Pty::open(WhenFull::Wait).expect("pty");
+    pty.link(&link).expect("link");
+    let (pull, publish) = free_ports();
+    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
+    let mut args = bus_args(pull, publish);
+    args.extend(
+        [
+            "--host",
+            "2",
+            "--device",
+            &link.display().to_string(),
+            "--log-dir",
+            &dir.path().display().to_string(),
+        ]
+        .map(String::from),
+    );
+    let _serial = Proc::start_logged("granier-serial", &args, &log);
+    // Wait until it has opened the device (its log says so), then spew.
+    assert!(
+        eventually(Duration::from_secs(10), || {
+            std::fs::read_to_string(&log)
+                .ok()
+                .filter(|t| t.contains("probe logger connected"))
+        })
+        .is_some(),
+        "granier-serial never opened the pty"
+    );
+    let garbage: String = (0..3000)
+        .map(|i| match i % 3 {
+            0 => format!("garbage {i} \x7f%%\n"),
+            1 => format!("32-13-16 25:61:00 1.0 2.0 3.0 {i}\n"),
+            _ => format!("25-07-16 00:{:02}:00 nan x 3\n", i % 60),
+        })
+        .collect();
+    pty.write(garbage.as_bytes()).expect("write garbage");
+    pty.write(b"25-07-16 12:00:00 6.5 5.5 5.25\n")
+        .expect("write a valid line");
+    let mut skipped = 0;
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline && skipped == 0 {
+        if !hub.wait_input(Duration::from_millis(100)).unwrap_or(false) {
+            continue;
+        }
+        while let Ok(Some(frame)) = hub.try_recv() {
+            let (_, patch) = transhumus_proto::wire::decode_push(&frame).expect("a valid push");
+            assert_eq!(patch["granier"], serde_json::json!([6.5, 5.5, 5.25]));
+            skipped = patch["granier_skipped"].as_i64().unwrap_or(0);
+        }
+    }
+    assert_eq!(skipped, 3000, "every garbage line is counted");
+    let text = std::fs::read_to_string(&log).expect("service log");
+    let warnings = text
+        .lines()
+        .filter(|l| l.contains("WARN") && l.contains("serial line skipped"))
+        .count();
+    assert!(
+        (1..=2).contains(&warnings),
+        "{warnings} log lines for 3,000 bad serial lines:\n{text}"
+    );
 }

@@ -175,6 +175,12 @@ fn the_station_through_a_tty_survives_garbage_and_a_restart_of_the_emulator() {
         text.matches("weather station connected").count() >= 2,
         "reconnected:\n{text}"
     );
+    // A malformed line every third one for seconds, yet one warning per kind per minute (issue 13).
+    let skipped_lines = text
+        .lines()
+        .filter(|l| l.contains("WARN") && l.contains("line skipped"))
+        .count();
+    assert_eq!(skipped_lines, 1, "skipped lines are rate-limited:\n{text}");
 }
 
 #[test]

@@ -2,11 +2,13 @@
 //!
 //! Every period: read the newest published state meanwhile, (re)connect to the controller when due,
 //! run one cycle (measure, order, read errors), push the patch.
+//! Unreadable controller replies and published states are logged through a [`RefusalLog`] (one
+//! line per kind per minute, with the count).
 
 use std::net::SocketAddr;
 use std::time::{Duration, Instant};
 
-use transhumus_bus::{Bus, BusError, Shutdown};
+use transhumus_bus::{Bus, BusError, RefusalLog, Shutdown};
 use transhumus_proto::Timestamp;
 
 use crate::control::{Config as ControlConfig, Controller};
@@ -50,7 +52,9 @@ pub fn run(config: &Config, bus: &Bus, shutdown: &Shutdown) -> Result<(), BusErr
     let mut backoff = Backoff::new(config.reconnect_min, config.reconnect_max);
     let mut retry_at = start;
     let mut next_tick = start;
-    let mut warned: Option<Instant> = None;
+    let mut warned_reach: Option<Instant> = None;
+    let mut warned_push: Option<Instant> = None;
+    let mut refusals = RefusalLog::default();
     let mut last_status = String::new();
     while !shutdown.requested() {
         let now = Instant::now();
@@ -63,10 +67,9 @@ pub fn run(config: &Config, bus: &Bus, shutdown: &Shutdown) -> Result<(), BusErr
                 }
                 Ok(None) => {}
                 Err(_) if shutdown.requested() => {}
-                Err(e) => warn_every(&mut warned, || {
-                    tracing::warn!("ignored a published state: {e}")
-                }),
+                Err(e) => refusals.refuse("published state", e),
             }
+            refusals.flush();
             continue;
         }
         next_tick += config.control.period;
@@ -88,7 +91,7 @@ pub fn run(config: &Config, bus: &Bus, shutdown: &Shutdown) -> Result<(), BusErr
                         format!("cannot reach the AGV controller at {}: {e}", config.agv),
                         retry_at,
                     );
-                    warn_every(&mut warned, || {
+                    warn_every(&mut warned_reach, || {
                         tracing::warn!("cannot reach the AGV controller: {e}; retrying")
                     });
                 }
@@ -103,7 +106,7 @@ pub fn run(config: &Config, bus: &Bus, shutdown: &Shutdown) -> Result<(), BusErr
                     retry_at = Instant::now() + delay;
                     controller.link_lost(format!("{e}"), retry_at);
                 } else {
-                    warn_every(&mut warned, || tracing::warn!("{e}"));
+                    refusals.refuse("AGV controller reply", &e);
                     controller.unreadable(e.to_string());
                 }
             }
@@ -116,7 +119,7 @@ pub fn run(config: &Config, bus: &Bus, shutdown: &Shutdown) -> Result<(), BusErr
             last_status = status;
         }
         if let Err(e) = pusher.send(host, &patch) {
-            warn_every(&mut warned, || tracing::warn!("patch not pushed: {e}"));
+            warn_every(&mut warned_push, || tracing::warn!("patch not pushed: {e}"));
         }
     }
     if let Some(mut l) = link {

@@ -1,11 +1,14 @@
 //! The serial adapter: open the device (again and again if it goes away), cut lines, log them, push.
+//!
+//! Refused lines are logged through a [`RefusalLog`]: one line per kind per minute with the count, so
+//! a logger spewing garbage cannot flood the journal.
 
 use std::fs::{File, OpenOptions};
 use std::io::{ErrorKind, Write};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use transhumus_bus::Shutdown;
+use transhumus_bus::{RefusalLog, Shutdown};
 use transhumus_granier::ProbeRange;
 use transhumus_proto::wire::N_PROBES;
 
@@ -68,6 +71,7 @@ pub fn run(
     let mut splitter = LineSplitter::new();
     let mut buf = [0u8; 1024];
     let mut warned_missing = false;
+    let mut refusals = RefusalLog::default();
     while !shutdown.requested() {
         let device = config.device.display().to_string();
         let mut port = match serialport::new(&device, config.baud)
@@ -114,8 +118,16 @@ pub fn run(
                 }
             };
             for piece in splitter.push(&buf[..n]) {
-                handle(piece, config, &mut log, &mut counters, &mut push);
+                handle(
+                    piece,
+                    config,
+                    &mut log,
+                    &mut counters,
+                    &mut push,
+                    &mut refusals,
+                );
             }
+            refusals.flush();
         }
         // A read error or hang-up: the device was unplugged. Wait before reopening.
         shutdown.sleep(REOPEN);
@@ -129,16 +141,13 @@ fn handle(
     log: &mut File,
     counters: &mut Counters,
     push: &mut impl FnMut([f64; N_PROBES], &Counters),
+    refusals: &mut RefusalLog,
 ) {
     let line = match piece {
         Piece::Line(line) => line,
         Piece::TooLong => {
             counters.malformed += 1;
-            tracing::warn!(
-                skipped = counters.skipped(),
-                "line skipped: {}",
-                SerialError::TooLong
-            );
+            refusals.refuse("serial line skipped", SerialError::TooLong);
             return;
         }
     };
@@ -150,28 +159,49 @@ fn handle(
                 SerialError::BadDate(_) => counters.bad_date += 1,
                 _ => counters.malformed += 1,
             }
-            tracing::warn!(skipped = counters.skipped(), line = %line.escape_debug(), "line skipped: {e}");
+            refusals.refuse(
+                "serial line skipped",
+                format_args!("{e} in {}", shown_line(&line)),
+            );
             return;
         }
     };
     counters.valid += 1;
     if let Err(e) = writeln!(log, "{}", sample.replay_line).and_then(|()| log.flush()) {
-        tracing::warn!(log = %config.log.display(), "cannot append to the day's log: {e}");
+        refusals.refuse(
+            "cannot append to the day's log",
+            format_args!("{}: {e}", config.log.display()),
+        );
     }
     if let Some((probe, value)) = out_of_range(&sample.sample, &config.range) {
         counters.out_of_range += 1;
-        tracing::warn!(
-            probe,
-            value,
-            min = config.range.min(),
-            max = config.range.max(),
-            "value outside the probe range: not pushed"
+        refusals.refuse(
+            "probe value outside the range, not pushed",
+            format_args!(
+                "probe {probe}: {value} not in [{}, {}]",
+                config.range.min(),
+                config.range.max()
+            ),
         );
         return;
     }
     counters.pushed += 1;
     push(sample.sample.values, counters);
 }
+
+/// The start of a refused line for the log: escaped, at most [`SHOWN_CHARS`] characters.
+fn shown_line(line: &str) -> String {
+    let shown: String = line.chars().take(SHOWN_CHARS).collect();
+    let more = if line.chars().count() > SHOWN_CHARS {
+        "…"
+    } else {
+        ""
+    };
+    format!("`{}`{more}", shown.escape_debug())
+}
+
+/// Characters of a refused line shown in the log.
+const SHOWN_CHARS: usize = 60;
 
 fn open_log(path: &Path) -> std::io::Result<File> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

@@ -56,7 +56,11 @@ pub fn load_log(path: &Path, range: &ProbeRange) -> Result<LogContents, LoadErro
     Ok(read_log(&String::from_utf8_lossy(&bytes), range))
 }
 
-/// Reads a log, logs every refused line (line number and reason) and prepares its replay.
+/// Refused lines of a log that are logged one by one; the rest are summed up in one line.
+pub const SHOWN_REJECTED: usize = 10;
+
+/// Reads a log, logs its first [`SHOWN_REJECTED`] refused lines (line number and reason) and how many
+/// more were refused, and prepares its replay.
 pub fn prepare_replay(
     path: &Path,
     range: &ProbeRange,
@@ -65,8 +69,16 @@ pub fn prepare_replay(
 ) -> Result<Replay, LoadError> {
     let log = load_log(path, range)?;
     let shown = path.display().to_string();
-    for rejected in &log.rejected {
+    for rejected in log.rejected.iter().take(SHOWN_REJECTED) {
         tracing::warn!(path = %shown, line = rejected.line, "line skipped: {}", rejected.error);
+    }
+    if let Some(more) = log
+        .rejected
+        .len()
+        .checked_sub(SHOWN_REJECTED)
+        .filter(|n| *n > 0)
+    {
+        tracing::warn!(path = %shown, more, "and {more} more lines skipped");
     }
     let (valid, skipped) = (log.samples.len(), log.rejected.len());
     tracing::info!(path = %shown, valid, skipped, "log read");

@@ -1,8 +1,11 @@
 //! The loop shared by every source: read, check, derive the acceleration, push, repeat.
+//!
+//! Skipped lines, refused readings and refused pushes are logged through a [`RefusalLog`]: one line
+//! per kind per minute, with the count.
 
 use std::time::{Duration, Instant};
 
-use transhumus_bus::Shutdown;
+use transhumus_bus::{RefusalLog, Shutdown};
 use transhumus_offroad::wind::WindLineError;
 use transhumus_proto::room::Wind;
 use transhumus_proto::Timestamp;
@@ -28,52 +31,6 @@ pub struct Counters {
     pub not_sent: u64,
 }
 
-/// At most `burst` warnings per `window`; the rest are counted and summarised.
-#[derive(Debug, Clone)]
-pub struct Throttle {
-    window: Duration,
-    burst: u32,
-    start: Instant,
-    count: u32,
-    suppressed: u64,
-}
-
-impl Throttle {
-    /// `burst` warnings per `window`.
-    pub fn new(window: Duration, burst: u32) -> Throttle {
-        Throttle {
-            window,
-            burst,
-            start: Instant::now(),
-            count: 0,
-            suppressed: 0,
-        }
-    }
-
-    /// Whether a warning at `now` may be logged (logs the suppressed count when a window ends).
-    pub fn allow(&mut self, now: Instant) -> bool {
-        if now.saturating_duration_since(self.start) >= self.window {
-            if self.suppressed > 0 {
-                tracing::warn!(
-                    suppressed = self.suppressed,
-                    "similar warnings suppressed over the last {:?}",
-                    self.window
-                );
-            }
-            self.start = now;
-            self.count = 0;
-            self.suppressed = 0;
-        }
-        self.count += 1;
-        if self.count <= self.burst {
-            true
-        } else {
-            self.suppressed += 1;
-            false
-        }
-    }
-}
-
 /// A parser error without the `wind line 0:` prefix the offroad parser gives serial lines (which
 /// have no line number).
 fn serial_message(e: &WindLineError) -> String {
@@ -93,20 +50,18 @@ pub fn run(
     mut push: impl FnMut(&Wind, bool) -> Result<(), String>,
 ) -> Counters {
     let mut counters = Counters::default();
-    let mut warnings = Throttle::new(Duration::from_secs(10), 10);
-    let mut send =
-        |wind: &Wind, repeat: bool, counters: &mut Counters, warnings: &mut Throttle| match push(
-            wind, repeat,
-        ) {
-            Ok(()) if repeat => counters.repeated += 1,
-            Ok(()) => counters.pushed += 1,
-            Err(e) => {
-                counters.not_sent += 1;
-                if warnings.allow(Instant::now()) {
-                    tracing::warn!(not_sent = counters.not_sent, "wind not pushed: {e}");
-                }
-            }
-        };
+    let mut warnings = RefusalLog::default();
+    let mut send = |wind: &Wind,
+                    repeat: bool,
+                    counters: &mut Counters,
+                    warnings: &mut RefusalLog| match push(wind, repeat) {
+        Ok(()) if repeat => counters.repeated += 1,
+        Ok(()) => counters.pushed += 1,
+        Err(e) => {
+            counters.not_sent += 1;
+            warnings.refuse("wind not pushed", e);
+        }
+    };
     while !shutdown.requested() {
         let now = Instant::now();
         let deadline = feed
@@ -130,26 +85,19 @@ pub fn run(
                         Err(e @ WindLineError::OutOfRange { .. }) => serial_message(&e),
                         Err(e) => {
                             counters.bad_lines += 1;
-                            if warnings.allow(Instant::now()) {
-                                let e = serial_message(&e);
-                                tracing::warn!(bad_lines = counters.bad_lines, "line skipped: {e}");
-                            }
+                            warnings.refuse("weather station line skipped", serial_message(&e));
                             continue;
                         }
                     };
                     counters.refused += 1;
-                    if warnings.allow(Instant::now()) {
-                        tracing::warn!(
-                            refused = counters.refused,
-                            "wind reading refused, not pushed: {refused}"
-                        );
-                    }
+                    warnings.refuse("wind reading refused, not pushed", refused);
                 }
             }
         }
         if let Some(wind) = feed.repeat_due(Instant::now()) {
             send(&wind, true, &mut counters, &mut warnings);
         }
+        warnings.flush();
     }
     counters
 }
@@ -287,15 +235,5 @@ mod tests {
             Err("queue full".to_owned())
         });
         assert_eq!((counters.pushed, counters.not_sent), (0, 1));
-    }
-
-    #[test]
-    fn the_throttle_lets_a_burst_through_per_window() {
-        let mut throttle = Throttle::new(Duration::from_secs(10), 2);
-        let t0 = Instant::now();
-        assert!(throttle.allow(t0));
-        assert!(throttle.allow(t0));
-        assert!(!throttle.allow(t0 + Duration::from_secs(1)));
-        assert!(throttle.allow(t0 + Duration::from_secs(11)), "a new window");
     }
 }
