@@ -58,6 +58,7 @@ for target in "${targets[@]}"; do
     printf '%-22s %12s %10s %8s %s\n' "$target" "${execs:-?}" "${speed:-?}" "$corpus" "$result"
     rm -f "$log"
 done
+echo "fuzz: $((${#targets[@]} - ${#failed[@]})) passed, ${#failed[@]} failed"
 if [ ${#failed[@]} -gt 0 ]; then
     echo "crashed or hung: ${failed[*]}" >&2
     exit 1
