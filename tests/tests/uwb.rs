@@ -510,3 +510,24 @@ fn absurd_odometry_is_clamped_and_the_pose_stays_on_the_tags() {
         "the absurd speeds were not counted as clamped ({clamped})"
     );
 }
+
+/// Listening beyond loopback without `--allow-from` is a configuration error (exit 78), found before
+/// anything is bound; an empty `TRANSHUMUS_UWB_ALLOW_FROM=` line is refused by name.
+#[test]
+fn listening_beyond_loopback_needs_an_allow_list() {
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let mut open = Proc::start("uwb", &with(bus.clone(), &["--listen", "0.0.0.0:0"]));
+    assert_eq!(open.wait_exit(Duration::from_secs(10)), Some(78));
+    let empty = std::process::Command::new(transhumus_tests::bin("uwb"))
+        .args(with(bus, &["--listen", "0.0.0.0:0"]))
+        .env("TRANSHUMUS_UWB_ALLOW_FROM", "")
+        .output()
+        .expect("run uwb");
+    assert_eq!(empty.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&empty.stderr);
+    assert!(
+        stderr.contains("--allow-from") && stderr.contains("empty"),
+        "{stderr}"
+    );
+}
