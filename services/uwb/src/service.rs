@@ -96,7 +96,12 @@ pub fn run(
                     feed = None;
                 }
                 Err(reason) => {
-                    tracing::warn!(peer = %f.peer, "Ubisense feed dropped ({reason}); waiting for the module to reconnect");
+                    // Through the refusal log too: a peer that connects and hangs up in a loop
+                    // costs one line a minute.
+                    refusals.refuse(
+                        "Ubisense connection closed",
+                        format_args!("{} {reason}; waiting for the module to reconnect", f.peer),
+                    );
                     feed = None;
                 }
             }
