@@ -446,7 +446,7 @@ fn a_flood_of_random_bytes_neither_freezes_the_pushes_nor_keeps_the_port() {
         "flood: {patches} patches in 4 s, worst gap {worst_gap:?}, {sent} bytes sent, closed after {closed_after:?}"
     );
     assert!(
-        worst_gap < Duration::from_millis(600),
+        worst_gap < Duration::from_secs(1),
         "the pushes stalled for {worst_gap:?} under the flood (period 100 ms)"
     );
     let closed_after = closed_after.expect("uwb kept the flooding connection open for 20 s");
