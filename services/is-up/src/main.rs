@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{info, warn};
-use transhumus_bus::{config_error, exit, main_with, Shutdown};
+use transhumus_bus::{config_error, exit, main_with, RefusalLog, Shutdown};
 use transhumus_is_up::cli::Cli;
 use transhumus_is_up::Watch;
 use transhumus_proto::site::Site;
@@ -30,14 +30,17 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
     info!(?hosts, timeout = ?cli.timeout, period = ?cli.period, "watching");
     let mut watch = Watch::new(&hosts, cli.timeout, cli.period);
     let mut previous = std::collections::BTreeMap::new();
+    // Unreadable states: one line per minute with the count, not one per frame.
+    let mut refusals = RefusalLog::default();
     while !shutdown.requested() {
         match subscriber.recv(POLL.min(cli.period)) {
             Ok(Some(snapshot)) => watch.observe(&snapshot, Instant::now()),
             Ok(None) => {}
             // A stop signal interrupts the poll (EINTR): not worth a warning.
             Err(_) if shutdown.requested() => {}
-            Err(e) => warn!("unreadable state from the trajectory: {e}"),
+            Err(e) => refusals.refuse("unreadable state from the trajectory", e),
         }
+        refusals.flush();
         for (host, up) in watch.due(Instant::now()) {
             if previous.insert(host, up) != Some(up) {
                 info!(host, is_up = up, "is_up changed");

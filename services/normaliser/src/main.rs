@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{debug, info, warn};
-use transhumus_bus::{config_error, exit, main_with, Shutdown};
+use transhumus_bus::{config_error, exit, main_with, RefusalLog, Shutdown};
 use transhumus_normaliser::cli::Cli;
 use transhumus_normaliser::Tracker;
 use transhumus_proto::site::Site;
@@ -28,6 +28,8 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
     let (pusher, subscriber) = (bus.pusher()?, bus.subscriber()?);
     info!(?hosts, min_range = cli.min_range, period = ?cli.period, "normalising");
     let mut tracker = Tracker::new(&hosts, cli.min_range, cli.period);
+    // Unreadable states: one line per minute with the count, not one per frame.
+    let mut refusals = RefusalLog::default();
     while !shutdown.requested() {
         let mut out = match subscriber.recv(POLL.min(cli.period)) {
             Ok(Some(snapshot)) => tracker.observe(&snapshot),
@@ -35,11 +37,12 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
             Err(e) => {
                 // A stop signal interrupts the poll (EINTR): not worth a warning.
                 if !shutdown.requested() {
-                    warn!("unreadable state from the trajectory: {e}");
+                    refusals.refuse("unreadable state from the trajectory", e);
                 }
                 Vec::new()
             }
         };
+        refusals.flush();
         for (host, values) in &out {
             debug!(host, gm = ?values.gm, "new reading");
         }
