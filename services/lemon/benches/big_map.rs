@@ -53,10 +53,18 @@ fn main() {
                 MapSource::Occupancy {
                     rows: input::decode_floor_plan(&bytes).expect("png"),
                     scale: 0.05,
+                    origin: transhumus_lemon::geom::Point::new(0.0, 0.0),
+                    yaw: 0.0,
                 }
             };
             let bm = build_bitmap(&source, &[]).expect("bitmap");
-            let p = plan(bm, &PlanRequest::default(), &mut |_, _| {}).expect("plan");
+            let p = plan(
+                bm,
+                &PlanRequest::default(),
+                &mut |_, _| {},
+                &transhumus_lemon::budget::Unlimited,
+            )
+            .expect("plan");
             let dt = t0.elapsed().as_secs_f64();
             times.push(dt);
             last = Some(PlanDocument::new(&p, Some(dt)).metrics);
@@ -92,6 +100,8 @@ fn hough_only(png: &[u8]) {
     let source = MapSource::Occupancy {
         rows: input::decode_floor_plan(png).expect("png"),
         scale: 0.05,
+        origin: transhumus_lemon::geom::Point::new(0.0, 0.0),
+        yaw: 0.0,
     };
     let bm = build_bitmap(&source, &[]).expect("bitmap");
     let pts: Vec<(f64, f64)> = (0..bm.height)

@@ -127,6 +127,23 @@ impl Bitmap {
     /// Builds an axis-aligned grid from an occupancy image (`true` = obstacle), row 0 at
     /// the top as in image files; the map origin is the image's bottom-left corner.
     pub fn from_occupancy_rows(rows_top_down: &[Vec<bool>], res: f64) -> Result<Self> {
+        Self::from_occupancy_rows_at(rows_top_down, res, Point::new(0.0, 0.0), 0.0)
+    }
+
+    /// As [`Bitmap::from_occupancy_rows`], with the image's bottom-left corner at `origin` of the
+    /// map frame and its rows turned by `yaw` (rad): a ROS map's `origin: [x, y, yaw]`.
+    pub fn from_occupancy_rows_at(
+        rows_top_down: &[Vec<bool>],
+        res: f64,
+        origin: Point,
+        yaw: f64,
+    ) -> Result<Self> {
+        if !(origin.x.is_finite() && origin.y.is_finite() && yaw.is_finite()) {
+            return Err(LemonError::InvalidParameter {
+                name: "origin".into(),
+                reason: "must be three finite numbers".into(),
+            });
+        }
         if !(res.is_finite() && res > 0.0) {
             return Err(LemonError::InvalidParameter {
                 name: "scale".into(),
@@ -135,7 +152,7 @@ impl Bitmap {
         }
         let height = rows_top_down.len();
         let width = rows_top_down.first().map(|r| r.len()).unwrap_or(0);
-        let mut bm = Self::empty(Point::new(0.0, 0.0), 0.0, res, width, height)?;
+        let mut bm = Self::empty(origin, yaw, res, width, height)?;
         for (r, row) in rows_top_down.iter().enumerate() {
             let j = height - 1 - r;
             for (i, &occ) in row.iter().enumerate().take(width) {

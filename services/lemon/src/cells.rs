@@ -127,13 +127,16 @@ fn gain(bm: &Bitmap, lanes: &[Lane], band: (f64, f64)) -> usize {
 }
 
 /// Surface lanes with a per-cell sweep direction. `dominant_local` and `candidates_local`
-/// are directions in the grid frame. Marks the chosen lanes CLEANED.
+/// are directions in the grid frame. Marks the chosen lanes CLEANED. Once `budget` is exhausted the
+/// remaining cells keep the dominant direction; the returned flag says whether that happened.
 pub fn cellular_surface_lanes(
     bm: &mut Bitmap,
     robot: &RobotConfig,
     dominant_local: f64,
     candidates_local: &[f64],
-) -> (Vec<Lane>, Vec<CellInfo>) {
+    budget: &dyn crate::budget::Budget,
+) -> (Vec<Lane>, Vec<CellInfo>, bool) {
+    let mut cut = false;
     let spacing = (robot.main_brush_width - bm.res).max(bm.res);
     let base = surface_lanes(bm, robot, dominant_local, None, false);
     let dir_world = dominant_local + bm.angle;
@@ -166,6 +169,21 @@ pub fn cellular_surface_lanes(
             .filter(|(_, &c)| c == cell)
             .map(|(l, _)| l)
             .collect();
+        let owned: Vec<Lane> = members.iter().map(|l| (*l).clone()).collect();
+        let base_time = sweep_time(&owned, robot, turn);
+        if members.len() < 3 || cut || budget.exhausted() {
+            cut |= members.len() >= 3;
+            push_cell(
+                bm,
+                &mut out,
+                &mut infos,
+                cell,
+                (base_time, dominant_local, owned),
+                base_time,
+                band,
+            );
+            continue;
+        }
         // Centre positions allowed in this cell: the strips between its lanes.
         let mut mask = vec![false; bm.width * bm.height];
         let ext = (robot.length / 2.0 / (bm.res / 2.0)).ceil() as i64;
@@ -202,12 +220,14 @@ pub fn cellular_surface_lanes(
                 }
             }
         }
-        let owned: Vec<Lane> = members.iter().map(|l| (*l).clone()).collect();
-        let base_time = sweep_time(&owned, robot, turn);
         let base_gain = gain(bm, &owned, band);
         let mut best = (base_time, dominant_local, owned);
-        if members.len() >= 3 {
+        {
             for &d in dirs.iter().skip(1) {
+                if budget.exhausted() {
+                    cut = true;
+                    break;
+                }
                 let cand = surface_lanes(bm, robot, d, Some(&mask), false);
                 if cand.is_empty() {
                     continue;
@@ -218,21 +238,33 @@ pub fn cellular_surface_lanes(
                 }
             }
         }
-        let (t, d, lanes) = best;
-        infos.push(CellInfo {
-            id: cell,
-            direction: (d + bm.angle).rem_euclid(PI),
-            lanes: lanes.len(),
-            estimated_time: t,
-            dominant_time: base_time,
-        });
-        for mut l in lanes {
-            l.cell = Some(cell);
-            bm.sweep_band(&l.poses, band.0, band.1, CLEANED, 0);
-            out.push(l);
-        }
+        push_cell(bm, &mut out, &mut infos, cell, best, base_time, band);
     }
-    (out, infos)
+    (out, infos, cut)
+}
+
+/// Keeps the lanes chosen for a cell (sweeping them CLEANED) and its description.
+fn push_cell(
+    bm: &mut Bitmap,
+    out: &mut Vec<Lane>,
+    infos: &mut Vec<CellInfo>,
+    cell: usize,
+    (t, d, lanes): (f64, f64, Vec<Lane>),
+    base_time: f64,
+    band: (f64, f64),
+) {
+    infos.push(CellInfo {
+        id: cell,
+        direction: (d + bm.angle).rem_euclid(PI),
+        lanes: lanes.len(),
+        estimated_time: t,
+        dominant_time: base_time,
+    });
+    for mut l in lanes {
+        l.cell = Some(cell);
+        bm.sweep_band(&l.poses, band.0, band.1, CLEANED, 0);
+        out.push(l);
+    }
 }
 
 #[cfg(test)]

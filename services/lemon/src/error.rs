@@ -37,6 +37,14 @@ pub enum LemonError {
         /// What was wrong.
         reason: String,
     },
+    /// A map description (ROS YAML) or its image is wrong; the message never quotes the file.
+    #[error("map file: field `{field}` {reason}")]
+    MapFile {
+        /// The YAML key (or `yaml` for the document itself).
+        field: String,
+        /// What is wrong with it.
+        reason: String,
+    },
     /// The robot description could not be parsed.
     #[error("robot description: {0}")]
     RobotConfig(String),

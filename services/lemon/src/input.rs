@@ -2,6 +2,26 @@
 
 use crate::error::{LemonError, Result};
 use crate::geom::Point;
+use crate::MapSource;
+
+/// A ROS `map_server` map: parses the YAML text, reads its image through `read_image` (given the
+/// YAML's `image` value: the caller decides where names point and what may be read) and decodes
+/// it with the YAML's thresholds; images above `max_pixels` are refused from their header.
+pub fn ros_map(
+    yaml_text: &str,
+    read_image: &mut dyn FnMut(&str) -> Result<Vec<u8>>,
+    max_pixels: usize,
+) -> Result<MapSource> {
+    let yaml = crate::rosmap::parse_map_yaml(yaml_text)?;
+    let bytes = read_image(&yaml.image)?;
+    let rows = crate::rosmap::decode_occupancy(&bytes, &yaml.thresholds, max_pixels)?;
+    Ok(MapSource::Occupancy {
+        rows,
+        scale: yaml.resolution,
+        origin: yaml.origin_point(),
+        yaw: yaml.origin[2],
+    })
+}
 
 /// Parses an obstacle point list: two numbers (metres) per line, separated by spaces,
 /// tabs, commas or semicolons. Empty lines and lines starting with `#` are skipped.
@@ -19,23 +39,20 @@ pub fn parse_points(text: &str) -> Result<Vec<Point>> {
         if fields.len() != 2 {
             return Err(LemonError::BadPointLine {
                 line: n + 1,
-                reason: format!(
-                    "expected two numbers, found {} fields in {:?}",
-                    fields.len(),
-                    truncate(line)
-                ),
+                reason: format!("expected two numbers, found {} fields", fields.len()),
             });
         }
         let mut xy = [0.0; 2];
         for (k, f) in fields.iter().enumerate() {
+            // The messages never quote the line: the file may not be a points file at all.
             let v: f64 = f.parse().map_err(|_| LemonError::BadPointLine {
                 line: n + 1,
-                reason: format!("{:?} is not a number", truncate(f)),
+                reason: format!("field {} is not a number", k + 1),
             })?;
             if !v.is_finite() {
                 return Err(LemonError::BadPointLine {
                     line: n + 1,
-                    reason: format!("{f} is not a finite number"),
+                    reason: format!("field {} is not a finite number", k + 1),
                 });
             }
             xy[k] = v;
@@ -50,31 +67,15 @@ pub fn parse_points(text: &str) -> Result<Vec<Point>> {
     Ok(pts)
 }
 
-fn truncate(s: &str) -> String {
-    s.chars().take(40).collect()
-}
-
-/// Decodes a floor-plan image (any format the `image` crate reads with its enabled
-/// features, PNG here) into occupancy rows, top row first: dark pixels (luma < 128) are
-/// obstacles, and so are transparent ones.
+/// Decodes a floor-plan image (PNG or PGM) into occupancy rows, top row first, `true` = not
+/// floor, with the default thresholds of [`crate::rosmap::Thresholds`]: only light pixels (grey
+/// above 205, ROS's "unknown") are floor; grey, dark and transparent pixels are not.
 pub fn decode_floor_plan(bytes: &[u8]) -> Result<Vec<Vec<bool>>> {
-    let img = image::load_from_memory(bytes).map_err(|e| LemonError::Image(e.to_string()))?;
-    let rgba = img.to_rgba8();
-    let (w, h) = rgba.dimensions();
-    if w == 0 || h == 0 {
-        return Err(LemonError::EmptyMap("the image has no pixel".into()));
-    }
-    let mut rows = Vec::with_capacity(h as usize);
-    for y in 0..h {
-        let mut row = Vec::with_capacity(w as usize);
-        for x in 0..w {
-            let p = rgba.get_pixel(x, y).0;
-            let luma = 0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64;
-            row.push(luma < 128.0 || p[3] < 128);
-        }
-        rows.push(row);
-    }
-    Ok(rows)
+    crate::rosmap::decode_occupancy(
+        bytes,
+        &crate::rosmap::Thresholds::default(),
+        crate::bitmap::MAX_PIXELS,
+    )
 }
 
 #[cfg(test)]

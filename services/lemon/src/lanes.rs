@@ -151,6 +151,8 @@ pub struct WallResult {
     pub directions_local: Vec<f64>,
     /// Counters.
     pub stats: WallStats,
+    /// The Hough loop was stopped by the time budget before it ran out of peaks.
+    pub cut_by_budget: bool,
 }
 
 struct Remaining {
@@ -194,6 +196,7 @@ pub fn wall_lanes(
     robot: &RobotConfig,
     pillar_radii: &[f64],
     progress: &mut dyn FnMut(f64),
+    budget: &dyn crate::budget::Budget,
 ) -> WallResult {
     let tol = Tolerances::derive(robot, bm.res);
     let res = bm.res;
@@ -262,8 +265,13 @@ pub fn wall_lanes(
     let total_f = total.max(1) as f64;
     let mut iterations = 0usize;
     let max_iterations = 20 * (total / tol.min_votes as usize + 10);
+    let mut cut_by_budget = false;
     while let Some(peak) = acc.best() {
         if peak.votes < tol.min_votes || iterations >= max_iterations {
+            break;
+        }
+        if budget.exhausted() {
+            cut_by_budget = true;
             break;
         }
         iterations += 1;
@@ -318,6 +326,7 @@ pub fn wall_lanes(
         dominant_local: dominant.unwrap_or(0.0),
         directions_local: directions.into_iter().map(|d| d.0).collect(),
         stats,
+        cut_by_budget,
     }
 }
 
@@ -745,7 +754,7 @@ mod tests {
     #[test]
     fn wall_lanes_follow_the_four_walls_of_a_box() {
         let (bm, robot) = box_room(12.0, 8.0);
-        let res = wall_lanes(&bm, &robot, &[], &mut |_| {});
+        let res = wall_lanes(&bm, &robot, &[], &mut |_| {}, &crate::budget::Unlimited);
         // Four walls, each swept by (at least) one long lane with the brush 0.5 m from it.
         let long: Vec<&Lane> = res.lanes.iter().filter(|l| l.length() > 5.0).collect();
         assert!(

@@ -7,7 +7,9 @@
 //! computation time is measured by the caller and passed to [`output::PlanDocument`].
 
 pub mod bitmap;
+pub mod budget;
 pub mod cells;
+pub mod check;
 pub mod curves;
 pub mod error;
 pub mod geom;
@@ -17,8 +19,10 @@ pub mod lanes;
 pub mod output;
 pub mod planner;
 pub mod robot;
+pub mod rosmap;
 
 use bitmap::{Bitmap, ForbiddenZone, CENTER_OK, CLEANED, REACHABLE};
+use budget::Budget;
 use cells::CellInfo;
 use curves::Curve;
 pub use error::{LemonError, Result};
@@ -37,13 +41,44 @@ pub enum MapSource {
         /// Pixel size (m).
         resolution: f64,
     },
-    /// Occupancy rows (top row first, `true` = obstacle) and the scale (m per pixel).
+    /// Occupancy rows (top row first, `true` = not floor: obstacle or unknown) and the scale
+    /// (m per pixel), placed in the map frame by `origin` and `yaw`.
     Occupancy {
         /// Rows of the image.
         rows: Vec<Vec<bool>>,
         /// Pixel size (m).
         scale: f64,
+        /// Map-frame position (m) of the bottom-left corner of the bottom-left pixel (a ROS
+        /// map's `origin` x, y; zero for a plain image).
+        origin: Point,
+        /// Rotation of the image about `origin` (rad; a ROS map's `origin` yaw).
+        yaw: f64,
     },
+}
+
+impl MapSource {
+    /// Pixels of the planner's grid for this map (the least-area rectangle of a point cloud, with
+    /// its margin): what a service compares with its pixel budget before building anything.
+    pub fn grid_pixels(&self) -> usize {
+        match self {
+            MapSource::Points { points, resolution } => {
+                if points.len() < 2 || !(resolution.is_finite() && *resolution > 0.0) {
+                    return 0;
+                }
+                let rect = geom::min_area_rect(points);
+                let side = |l: f64| ((l + 4.0 * resolution) / resolution).ceil() + 1.0;
+                let n = side(rect.width) * side(rect.height);
+                if n.is_finite() && n < usize::MAX as f64 {
+                    n as usize
+                } else {
+                    usize::MAX
+                }
+            }
+            MapSource::Occupancy { rows, .. } => {
+                rows.len().saturating_mul(rows.first().map_or(0, Vec::len))
+            }
+        }
+    }
 }
 
 /// What to plan and with which robot.
@@ -111,13 +146,20 @@ pub struct Plan {
     pub cells: Vec<CellInfo>,
     /// Dominant direction in the map frame (rad, modulo pi).
     pub dominant_direction: f64,
+    /// What the time budget cut short, one sentence per stage (empty: nothing was cut).
+    pub cut: Vec<String>,
 }
 
 /// Builds and labels the bitmap (obstacles, forbidden zones, BOUNDARY, distance fields).
 pub fn build_bitmap(source: &MapSource, forbidden: &[ForbiddenZone]) -> Result<Bitmap> {
     let mut bm = match source {
         MapSource::Points { points, resolution } => Bitmap::from_points(points, *resolution)?,
-        MapSource::Occupancy { rows, scale } => Bitmap::from_occupancy_rows(rows, *scale)?,
+        MapSource::Occupancy {
+            rows,
+            scale,
+            origin,
+            yaw,
+        } => Bitmap::from_occupancy_rows_at(rows, *scale, *origin, *yaw)?,
     };
     for z in forbidden {
         bm.add_forbidden(z)?;
@@ -196,8 +238,16 @@ pub fn default_start(bm: &Bitmap) -> Pose {
     Pose::new(c.x, c.y, 0.0)
 }
 
-/// Runs the whole planner on a labelled bitmap.
-pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<Plan> {
+/// Runs the whole planner on a labelled bitmap. When `budget` is exhausted each stage stops its
+/// search and keeps what it has, so the result is always a complete plan (every lane kept is
+/// linked); [`Plan::cut`] says what was cut. Without a budget the stages still have fixed bounds.
+pub fn plan(
+    mut bm: Bitmap,
+    req: &PlanRequest,
+    progress: ProgressFn,
+    budget: &dyn Budget,
+) -> Result<Plan> {
+    let mut cut: Vec<String> = Vec::new();
     let robot = req.robot.clone();
     robot.validate()?;
     for (k, r) in req.pillar_radii.iter().enumerate() {
@@ -232,7 +282,20 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
             }
         }
     }
-    let walls = lanes::wall_lanes(&bm, &robot, &radii, &mut |f| progress("wall lanes", f));
+    let walls = lanes::wall_lanes(
+        &bm,
+        &robot,
+        &radii,
+        &mut |f| progress("wall lanes", f),
+        budget,
+    );
+    if walls.cut_by_budget {
+        cut.push(format!(
+            "wall lanes: the Hough search stopped after {} peaks ({} wall lanes kept)",
+            walls.stats.hough_iterations,
+            walls.lanes.len()
+        ));
+    }
     for l in &walls.lanes {
         if let Some((a, b)) = brush_band(Some(l.kind), &robot, bm.res) {
             bm.sweep_band(&l.poses, a, b, CLEANED, 0);
@@ -246,12 +309,20 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
             Vec::new(),
         )
     } else {
-        cells::cellular_surface_lanes(
+        let (surface, cells, cells_cut) = cells::cellular_surface_lanes(
             &mut bm,
             &robot,
             walls.dominant_local,
             &walls.directions_local,
-        )
+            budget,
+        );
+        if cells_cut {
+            cut.push(
+                "surface lanes: some cells kept the dominant direction without trying others"
+                    .into(),
+            );
+        }
+        (surface, cells)
     };
     progress("surface lanes", 1.0);
     // Ordering: wall lanes first, then surface lanes (thesis C.5).
@@ -275,13 +346,27 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
         .collect();
     let (wall_order, surf_order) = {
         let mut model = CostModel::new(&bm, &mut graph, &robot);
-        let wo = order_tasks(&mut model, &start, &wall_tasks, &mut |f| {
-            progress("ordering wall lanes", f)
-        });
+        let (wo, wall_cut) = order_tasks(
+            &mut model,
+            &start,
+            &wall_tasks,
+            &mut |f| progress("ordering wall lanes", f),
+            budget,
+        );
         let last = wo.last().map(|&(k, _)| wall_tasks[k].end).unwrap_or(start);
-        let so = order_tasks(&mut model, &last, &surf_tasks, &mut |f| {
-            progress("ordering surface lanes", f)
-        });
+        let (so, surf_cut) = order_tasks(
+            &mut model,
+            &last,
+            &surf_tasks,
+            &mut |f| progress("ordering surface lanes", f),
+            budget,
+        );
+        if wall_cut || surf_cut {
+            cut.push(
+                "ordering: the tour search stopped early (the rest in straight-distance order)"
+                    .into(),
+            );
+        }
         (wo, so)
     };
     let mut sequence: Vec<Lane> = Vec::new();
@@ -314,6 +399,7 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
     let mut queue: std::collections::VecDeque<Lane> = sequence.into_iter().collect();
     let mut retry_round = false;
     let mut k = 0;
+    let mut dropped_by_budget = 0;
     while let Some(lane) = queue.pop_front() {
         k += 1;
         match plan_link(
@@ -324,6 +410,7 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
             &lane.start(),
             &history,
             straight_len(&lane),
+            budget,
         ) {
             Some(link) => {
                 if !link.curve.segs.is_empty() {
@@ -344,10 +431,19 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
             None => {
                 tracing::debug!(from = ?cur, to = ?lane.start(), kind = ?lane.kind, "no link found, lane dropped");
                 dropped += 1;
+                if budget.exhausted() {
+                    dropped_by_budget += 1;
+                }
             }
         }
         if queue.is_empty() && !retry_round {
             retry_round = true;
+            if budget.exhausted() {
+                // No time for the retry round: its lanes are dropped.
+                dropped += deferred.len();
+                dropped_by_budget += deferred.len();
+                deferred.clear();
+            }
             queue.extend(deferred.drain(..));
         }
         if k % 8 == 0 {
@@ -355,6 +451,11 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
         }
     }
     progress("links", 1.0);
+    if budget.exhausted() {
+        cut.push(format!(
+            "links: the time limit was reached, searches around obstacles were skipped from then on and {dropped_by_budget} lanes left out for want of a direct link"
+        ));
+    }
     // Coverage of the final path only.
     bm.clear_flag_everywhere(CLEANED);
     for p in &pieces {
@@ -374,6 +475,7 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
         dropped_lanes: dropped,
         wall_stats: walls.stats,
         cells,
+        cut,
     })
 }
 

@@ -4,11 +4,14 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::Instant;
-use transhumus_lemon::bitmap::ForbiddenZone;
+use std::time::{Duration, Instant};
+use transhumus_lemon::bitmap::{self, ForbiddenZone};
+use transhumus_lemon::check::{check_plan, CheckGrid};
 use transhumus_lemon::geom::{Point, Pose};
 use transhumus_lemon::output::{plan_image, plan_svg, png_bytes, PlanDocument};
+use transhumus_lemon::robot::PRESETS;
 use transhumus_lemon::robot::{DriveMode, RobotConfig};
+use transhumus_lemon::rosmap::{self, MapMode, Thresholds};
 use transhumus_lemon::{build_bitmap, input, plan, LemonError, MapSource, PlanRequest};
 
 /// LEMON coverage path planner for a floor-cleaning robot.
@@ -18,11 +21,11 @@ use transhumus_lemon::{build_bitmap, input, plan, LemonError, MapSource, PlanReq
 /// orders and links them with Reeds–Shepp/Dubins curves (hybrid A* around obstacles), and
 /// writes the plan as JSON with optional SVG/PNG pictures.
 ///
-/// Example: lemon plan --points room.points.txt --pillar-radius 0.3 --out plan.json
-/// --svg plan.svg
+/// Example: lemon plan --map corpus/ros/depot.yaml --out plan.json --svg plan.svg; then
+/// lemon check plan.json --map corpus/ros/depot.yaml
 ///
 /// Exit codes: 0 success, 2 usage error, 65 bad input data, 66 input file missing or
-/// unreadable, 1 other failure (for example writing an output file).
+/// unreadable, 1 other failure (for example writing an output file, or a check that failed).
 #[derive(Parser, Debug)]
 #[command(name = "lemon", version, about, long_about)]
 struct Cli {
@@ -34,28 +37,58 @@ struct Cli {
 enum Command {
     /// Plans a coverage path for one map.
     Plan(PlanArgs),
+    /// Checks a plan independently of the planner: brush strips painted along the sampled path,
+    /// reachable floor recomputed from the robot and the start, body collisions counted.
+    Check(CheckArgs),
 }
 
+/// Where the map comes from (exactly one of --map, --points, --image).
 #[derive(Args, Debug)]
-struct PlanArgs {
+struct MapArgs {
+    /// ROS map_server map: the YAML (resolution, origin, negate, thresholds, mode) beside its
+    /// PGM/PNG image. Unknown (grey) pixels are not floor; coordinates are in the map's frame.
+    #[arg(long, conflicts_with_all = ["points", "image"])]
+    map: Option<PathBuf>,
     /// Obstacle point file: two numbers (metres) per line.
-    #[arg(long, conflicts_with = "image", required_unless_present = "image")]
+    #[arg(long, conflicts_with = "image")]
     points: Option<PathBuf>,
     /// Grid resolution (metres per pixel) for --points.
     #[arg(long, default_value_t = 0.05)]
     resolution: f64,
-    /// Floor-plan image (white = free, black = obstacle); origin at its bottom-left corner.
+    /// Floor-plan image (PNG or PGM; light = free, dark or grey = not floor); origin at its
+    /// bottom-left corner.
     #[arg(long)]
     image: Option<PathBuf>,
     /// Image scale in metres per pixel (required with --image).
     #[arg(long, requires = "image")]
     scale: Option<f64>,
+    /// --image: occupancy probability (1 - grey/255) below which a pixel is floor; the default
+    /// 0.196 makes ROS's unknown grey (205) and anything darker not floor.
+    #[arg(long, requires = "image", default_value_t = 0.196)]
+    free_thresh: f64,
+    /// --image: occupancy probability above which a pixel is an obstacle (between the two
+    /// thresholds it is unknown, which is not floor either).
+    #[arg(long, requires = "image", default_value_t = 0.65)]
+    occupied_thresh: f64,
+    /// --image: white is occupied, black is free.
+    #[arg(long, requires = "image")]
+    negate: bool,
+}
+
+#[derive(Args, Debug)]
+struct PlanArgs {
+    #[command(flatten)]
+    map: MapArgs,
     /// Start pose "x,y,theta" (metres, radians); default: the most open reachable place.
     #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
     start: Option<Pose>,
     /// Robot description file (TOML, or JSON when the name ends in .json).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "preset")]
     robot: Option<PathBuf>,
+    /// Built-in robot: scrubber (default: a robot replacing a ride-on scrubber) or home (0.35 m,
+    /// differential drive).
+    #[arg(long, value_parser = clap::builder::PossibleValuesParser::new(PRESETS))]
+    preset: Option<String>,
     /// Forbidden zone, repeatable: "circle:x,y,r" or "polygon:x1,y1,x2,y2,x3,y3,...".
     #[arg(long, value_parser = parse_zone, allow_hyphen_values = true)]
     forbid: Vec<ForbiddenZone>,
@@ -69,6 +102,10 @@ struct PlanArgs {
     /// Differential-drive robot: reversing costs no stop at cusps.
     #[arg(long)]
     differential: bool,
+    /// Seconds of planning after which every stage stops searching and the best complete plan
+    /// found so far is written (its metrics' `cut` says what was cut short).
+    #[arg(long, default_value_t = 10.0)]
+    time_limit: f64,
     /// Output plan (JSON).
     #[arg(long)]
     out: PathBuf,
@@ -81,6 +118,17 @@ struct PlanArgs {
     /// Hide the progress bar.
     #[arg(long)]
     quiet: bool,
+}
+
+#[derive(Args, Debug)]
+struct CheckArgs {
+    /// The plan document written by `lemon plan --out`.
+    plan: PathBuf,
+    #[command(flatten)]
+    map: MapArgs,
+    /// Exit with status 1 when the coverage is below this share (collisions always fail).
+    #[arg(long, default_value_t = 0.0)]
+    min_coverage: f64,
 }
 
 fn parse_numbers(s: &str) -> Result<Vec<f64>, String> {
@@ -146,10 +194,99 @@ fn data(e: LemonError) -> Failure {
     }
 }
 
+fn load_map(m: &MapArgs) -> Result<MapSource, Failure> {
+    let with_path = |p: &Path| {
+        let p = p.display().to_string();
+        move |e: LemonError| Failure::Data(anyhow::Error::from(e).context(p))
+    };
+    if let Some(p) = &m.map {
+        let text = String::from_utf8(read_input(p)?)
+            .map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
+        let dir = p.parent().map(Path::to_path_buf).unwrap_or_default();
+        let mut missing = None;
+        let mut read_image = |name: &str| -> transhumus_lemon::Result<Vec<u8>> {
+            let file = dir.join(name);
+            std::fs::read(&file).map_err(|e| {
+                missing = Some(format!(
+                    "cannot read {} (the map's image): {e}",
+                    file.display()
+                ));
+                LemonError::MapFile {
+                    field: "image".into(),
+                    reason: "names a file that cannot be read".into(),
+                }
+            })
+        };
+        let source = input::ros_map(&text, &mut read_image, bitmap::MAX_PIXELS);
+        if let Some(why) = missing {
+            return Err(Failure::NoInput(anyhow::anyhow!(why)));
+        }
+        return source.map_err(with_path(p));
+    }
+    if let Some(p) = &m.points {
+        let bytes = read_input(p)?;
+        let text = String::from_utf8(bytes)
+            .map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
+        let points = input::parse_points(&text).map_err(with_path(p))?;
+        return Ok(MapSource::Points {
+            points,
+            resolution: m.resolution,
+        });
+    }
+    if let Some(p) = &m.image {
+        let scale = m
+            .scale
+            .ok_or_else(|| Failure::Usage(anyhow::anyhow!("--image needs --scale M_PER_PX")))?;
+        let thresholds = Thresholds {
+            mode: MapMode::Trinary,
+            negate: m.negate,
+            occupied: m.occupied_thresh,
+            free: m.free_thresh,
+        }
+        .checked()
+        .map_err(|e| Failure::Usage(e.into()))?;
+        let rows = rosmap::decode_occupancy(&read_input(p)?, &thresholds, bitmap::MAX_PIXELS)
+            .map_err(with_path(p))?;
+        return Ok(MapSource::Occupancy {
+            rows,
+            scale,
+            origin: Point::new(0.0, 0.0),
+            yaw: 0.0,
+        });
+    }
+    Err(Failure::Usage(anyhow::anyhow!(
+        "give --map FILE.yaml, --points FILE or --image FILE --scale M_PER_PX"
+    )))
+}
+
+fn check(args: CheckArgs) -> Result<bool, Failure> {
+    let doc: serde_json::Value = serde_json::from_slice(&read_input(&args.plan)?).map_err(|e| {
+        Failure::Data(anyhow::anyhow!(
+            "{}: not a plan document: {e}",
+            args.plan.display()
+        ))
+    })?;
+    let source = load_map(&args.map)?;
+    let grid = CheckGrid::from_source(&source).map_err(data)?;
+    let report = check_plan(&doc, &grid).map_err(data)?;
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&report).map_err(|e| Failure::Other(e.into()))?
+    );
+    Ok(report.collision_samples == 0 && report.coverage >= args.min_coverage)
+}
+
 fn run(args: PlanArgs) -> Result<(), Failure> {
     let t0 = Instant::now();
-    let mut robot = match &args.robot {
-        Some(p) => {
+    if !(args.time_limit.is_finite() && args.time_limit > 0.0) {
+        return Err(Failure::Usage(anyhow::anyhow!(
+            "--time-limit must be a positive number of seconds"
+        )));
+    }
+    let deadline = t0 + Duration::from_secs_f64(args.time_limit.min(1e6));
+    let budget = move || Instant::now() >= deadline;
+    let mut robot = match (&args.robot, &args.preset) {
+        (Some(p), _) => {
             let text = String::from_utf8(read_input(p)?)
                 .map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
             let json = p.extension().map(|e| e == "json").unwrap_or(false);
@@ -157,35 +294,13 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
                 Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display())))
             })?
         }
-        None => RobotConfig::default(),
+        (None, Some(name)) => RobotConfig::preset(name).unwrap_or_default(),
+        (None, None) => RobotConfig::default(),
     };
     if args.differential {
         robot.drive = DriveMode::Differential;
     }
-    let source = if let Some(p) = &args.points {
-        let bytes = read_input(p)?;
-        let text = String::from_utf8(bytes)
-            .map_err(|_| Failure::Data(anyhow::anyhow!("{}: not UTF-8 text", p.display())))?;
-        let points = input::parse_points(&text).map_err(|e| {
-            Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display())))
-        })?;
-        MapSource::Points {
-            points,
-            resolution: args.resolution,
-        }
-    } else if let Some(p) = &args.image {
-        let scale = args
-            .scale
-            .ok_or_else(|| Failure::Usage(anyhow::anyhow!("--image needs --scale M_PER_PX")))?;
-        let rows = input::decode_floor_plan(&read_input(p)?).map_err(|e| {
-            Failure::Data(anyhow::Error::from(e).context(format!("{}", p.display())))
-        })?;
-        MapSource::Occupancy { rows, scale }
-    } else {
-        return Err(Failure::Usage(anyhow::anyhow!(
-            "give --points FILE or --image FILE --scale M_PER_PX"
-        )));
-    };
+    let source = load_map(&args.map)?;
     let bm = build_bitmap(&source, &args.forbid).map_err(data)?;
     tracing::info!(
         width = bm.width,
@@ -226,7 +341,7 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
             b.set_position((f.clamp(0.0, 1.0) * 1000.0) as u64);
         }
     };
-    let result = plan(bm, &req, &mut progress).map_err(data)?;
+    let result = plan(bm, &req, &mut progress, &budget).map_err(data)?;
     if let Some(b) = &bar {
         b.finish_and_clear();
     }
@@ -241,6 +356,9 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
         computation_s = format!("{:.2}", elapsed),
         "plan ready"
     );
+    for what in &m.cut {
+        tracing::warn!("time limit of {} s: {what}", args.time_limit);
+    }
     let json = serde_json::to_string(&doc).map_err(|e| Failure::Other(e.into()))?;
     write(&args.out, json.as_bytes())?;
     if let Some(p) = &args.svg {
@@ -282,9 +400,13 @@ fn main() -> ExitCode {
             };
         }
     };
-    let Command::Plan(args) = cli.command;
-    match run(args) {
-        Ok(()) => ExitCode::SUCCESS,
+    let outcome = match cli.command {
+        Command::Plan(args) => run(args).map(|()| true),
+        Command::Check(args) => check(args),
+    };
+    match outcome {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
         Err(Failure::Usage(e)) => {
             eprintln!("lemon: usage error: {e:#}");
             ExitCode::from(2)

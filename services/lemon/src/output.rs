@@ -143,6 +143,8 @@ pub struct Metrics {
     pub circles_found: usize,
     /// Dominant direction (map frame, degrees modulo 180).
     pub dominant_direction_deg: f64,
+    /// What the time limit cut short (empty when the planner finished every stage).
+    pub cut: Vec<String>,
 }
 
 /// The JSON plan document.
@@ -346,13 +348,14 @@ impl PlanDocument {
             hough_theta_bins: plan.wall_stats.theta_bins,
             circles_found: plan.wall_stats.circles_found,
             dominant_direction_deg: plan.dominant_direction.to_degrees(),
+            cut: plan.cut.clone(),
         };
         let side = brush_band(Some(LaneKind::Wall), robot, 0.0).unwrap_or((0.0, 0.0));
         let main = brush_band(Some(LaneKind::Surface), robot, 0.0).unwrap_or((0.0, 0.0));
         let (hl, hw) = (robot.length / 2.0, robot.width / 2.0);
         PlanDocument {
             frame: FrameInfo {
-                description: "map frame, metres and radians; for image input the origin is the image's bottom-left corner, y up".into(),
+                description: "map frame, metres and radians; for image input the grid origin is the image's bottom-left corner (a ROS map's origin), y up".into(),
                 grid_origin: bm.origin,
                 grid_angle: bm.angle,
                 resolution: bm.res,

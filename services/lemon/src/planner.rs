@@ -7,6 +7,7 @@
 //! cheapest collision-free Dubins or Reeds–Shepp curve, else a deterministic hybrid A*.
 
 use crate::bitmap::{Bitmap, CENTER_OK};
+use crate::budget::Budget;
 use crate::curves::{
     advance, dubins, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind,
 };
@@ -312,18 +313,25 @@ impl<'a> CostModel<'a> {
 }
 
 /// Orders `tasks` from `from`: greedy nearest neighbour then local search. Returns
-/// (task index, reversed) in driving order.
+/// (task index, reversed) in driving order, and whether `budget` cut the search short (then the
+/// tasks not placed yet follow in nearest-neighbour order by straight distance, and the local
+/// search stops where it is).
 pub fn order_tasks(
     model: &mut CostModel,
     from: &Pose,
     tasks: &[Task],
     progress: &mut dyn FnMut(f64),
-) -> Vec<(usize, bool)> {
+    budget: &dyn Budget,
+) -> (Vec<(usize, bool)>, bool) {
     let n = tasks.len();
     let mut used = vec![false; n];
     let mut tour = Vec::with_capacity(n);
     let mut cur = *from;
     for step in 0..n {
+        if budget.exhausted() {
+            straight_order(tasks, &mut used, &mut tour, cur);
+            return (tour, true);
+        }
         // Candidates by straight distance, a lower bound of the cost: stop as soon as it
         // exceeds the best cost found.
         let mut cands: Vec<(f64, usize, bool)> = Vec::new();
@@ -357,8 +365,33 @@ pub fn order_tasks(
             progress(0.5 * step as f64 / n.max(1) as f64);
         }
     }
-    improve(model, from, tasks, &mut tour, progress);
-    tour
+    let cut = improve(model, from, tasks, &mut tour, progress, budget);
+    (tour, cut)
+}
+
+/// Appends the unused tasks to `tour` by nearest straight distance from `cur` (no cost model).
+fn straight_order(tasks: &[Task], used: &mut [bool], tour: &mut Vec<(usize, bool)>, mut cur: Pose) {
+    loop {
+        let mut best: Option<(f64, usize, bool)> = None;
+        for (k, t) in tasks.iter().enumerate() {
+            if used[k] {
+                continue;
+            }
+            for rev in [false, true] {
+                if rev && !t.reversible {
+                    continue;
+                }
+                let d = cur.point().dist(&t.ends(rev).0.point());
+                if best.map(|b| d < b.0).unwrap_or(true) {
+                    best = Some((d, k, rev));
+                }
+            }
+        }
+        let Some((_, k, rev)) = best else { return };
+        used[k] = true;
+        tour.push((k, rev));
+        cur = tasks[k].ends(rev).1;
+    }
 }
 
 /// Total estimated cost of a tour (m).
@@ -384,10 +417,11 @@ fn improve(
     tasks: &[Task],
     tour: &mut Vec<(usize, bool)>,
     progress: &mut dyn FnMut(f64),
-) {
+    budget: &dyn Budget,
+) -> bool {
     let n = tour.len();
     if n < 2 {
-        return;
+        return false;
     }
     let window = 40usize;
     let end_of = |tour: &Vec<(usize, bool)>, i: usize| -> Option<Pose> {
@@ -401,6 +435,9 @@ fn improve(
         let mut improved = false;
         // 2-opt on blocks of reversible lanes.
         for i in 0..n {
+            if budget.exhausted() {
+                return true;
+            }
             if !tasks[tour[i].0].reversible {
                 continue;
             }
@@ -435,6 +472,9 @@ fn improve(
         // Or-opt: move one lane elsewhere within the window (either way when reversible).
         let mut i = 0;
         while i < n {
+            if budget.exhausted() {
+                return true;
+            }
             let (k, r) = tour[i];
             let prev = end_of(tour, i).unwrap_or(*from);
             let (s, e) = tasks[k].ends(r);
@@ -499,6 +539,7 @@ fn improve(
             break;
         }
     }
+    false
 }
 
 /// How a link was found.
@@ -566,8 +607,9 @@ pub fn plan_link(
     b: &Pose,
     history: &[CurveSeg],
     next_straight: Option<f64>,
+    budget: &dyn Budget,
 ) -> Option<Link> {
-    if let Some(l) = plan_link_direct(bm, robot, graph, a, b, 60_000) {
+    if let Some(l) = plan_link_direct(bm, robot, graph, a, b, 60_000, budget) {
         return Some(l);
     }
     let r = robot.turning_radius;
@@ -592,7 +634,7 @@ pub fn plan_link(
                 radius: r,
             }
             .end(a);
-            if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, b, 60_000) {
+            if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, b, 60_000, budget) {
                 let mut segs = back;
                 segs.extend(mid.curve.segs);
                 return Some(Link {
@@ -659,6 +701,9 @@ pub fn plan_link(
     }
     options.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
     for (_, ei, ni) in options.into_iter().take(16) {
+        if budget.exhausted() {
+            return None;
+        }
         let back = &escapes[ei].1;
         let a2 = Curve {
             segs: back.clone(),
@@ -668,7 +713,7 @@ pub fn plan_link(
         let shift = entries[ni].1;
         // Positive shift: past the start along the lane; negative: behind it.
         let b2 = advance(b, SegKind::Straight, shift, r);
-        if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, &b2, 25_000) {
+        if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, &b2, 25_000, budget) {
             let mut segs = back.clone();
             segs.extend(mid.curve.segs);
             if shift != 0.0 {
@@ -695,7 +740,8 @@ fn plan_link_direct(
     graph: &mut CoarseGraph,
     a: &Pose,
     b: &Pose,
-    budget: usize,
+    expansions: usize,
+    budget: &dyn Budget,
 ) -> Option<Link> {
     let r = robot.turning_radius;
     if a.point().dist(&b.point()) < 1e-9 && wrap_angle(a.theta - b.theta).abs() < 1e-9 {
@@ -728,7 +774,7 @@ fn plan_link_direct(
             }
         }
     }
-    hybrid_a_star(bm, robot, graph, a, b, budget).map(|curve| Link {
+    hybrid_a_star(bm, robot, graph, a, b, expansions, budget).map(|curve| Link {
         curve,
         method: LinkMethod::HybridAStar,
     })
@@ -744,15 +790,20 @@ struct Node {
 
 /// Deterministic hybrid A*: arcs of the turning radius and straight steps, forward and
 /// reverse, on a 3-D lattice (position cells of two pixels, 5 degree headings), guided by
-/// the coarse geodesic distance and closed by an analytic Reeds–Shepp/Dubins shot.
+/// the coarse geodesic distance and closed by an analytic Reeds–Shepp/Dubins shot. Gives up
+/// after `max_expansions` nodes, or when `budget` is exhausted (asked every 256 expansions).
 pub fn hybrid_a_star(
     bm: &Bitmap,
     robot: &RobotConfig,
     graph: &mut CoarseGraph,
     a: &Pose,
     b: &Pose,
-    budget: usize,
+    max_expansions: usize,
+    budget: &dyn Budget,
 ) -> Option<Curve> {
+    if budget.exhausted() {
+        return None;
+    }
     let r = robot.turning_radius;
     let cell = (2.0 * bm.res).max(0.1);
     let step = 1.5 * cell;
@@ -798,7 +849,7 @@ pub fn hybrid_a_star(
     let substeps = (step / bm.res).ceil() as usize;
     while let Some(HeapItem { idx, .. }) = heap.pop() {
         expansions += 1;
-        if expansions > budget {
+        if expansions > max_expansions || (expansions % 256 == 0 && budget.exhausted()) {
             return None;
         }
         let (q, g, rev) = (nodes[idx].pose, nodes[idx].g, nodes[idx].reverse);
@@ -895,6 +946,7 @@ fn merge_segs(segs: Vec<CurveSeg>) -> Vec<CurveSeg> {
 mod tests {
     use super::*;
     use crate::bitmap::tests_support::box_points;
+    use crate::budget::Unlimited;
     use crate::geom::Point;
 
     fn split_room() -> (Bitmap, RobotConfig) {
@@ -932,7 +984,7 @@ mod tests {
         let mut g = CoarseGraph::new(&bm, &robot);
         let a = Pose::new(8.5, 2.0, PI / 2.0);
         let b = Pose::new(11.5, 2.0, -PI / 2.0);
-        let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None)
+        let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None, &Unlimited)
             .expect("a link exists through the gap");
         assert_eq!(link.method, LinkMethod::HybridAStar);
         let end = link.curve.end(&a);
@@ -947,7 +999,7 @@ mod tests {
         let mut g = CoarseGraph::new(&bm, &robot);
         let a = Pose::new(3.0, 3.0, 0.0);
         let b = Pose::new(3.0, 4.2, PI);
-        let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None).unwrap();
+        let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None, &Unlimited).unwrap();
         assert_ne!(link.method, LinkMethod::HybridAStar);
         assert_eq!(link.curve.cusps(), 0);
     }
@@ -970,7 +1022,8 @@ mod tests {
         let from = Pose::new(1.0, 0.8, 0.0);
         let naive: Vec<(usize, bool)> = (0..tasks.len()).map(|k| (k, false)).collect();
         let c0 = tour_cost(&mut model, &from, &tasks, &naive);
-        let tour = order_tasks(&mut model, &from, &tasks, &mut |_| {});
+        let (tour, cut) = order_tasks(&mut model, &from, &tasks, &mut |_| {}, &Unlimited);
+        assert!(!cut);
         let c1 = tour_cost(&mut model, &from, &tasks, &tour);
         assert_eq!(tour.len(), tasks.len());
         let mut seen: Vec<usize> = tour.iter().map(|t| t.0).collect();

@@ -60,7 +60,30 @@ impl Default for RobotConfig {
     }
 }
 
+/// Names of the built-in robots, for `--preset`.
+pub const PRESETS: [&str; 2] = ["scrubber", "home"];
+
 impl RobotConfig {
+    /// A built-in robot: `scrubber` (the default, a robot replacing a ride-on scrubber) or `home`
+    /// (a 0.35 m home robot, differential drive; its disc is approximated by the square around it,
+    /// and turning on the spot by a 0.1 m turning radius without cusp stops).
+    pub fn preset(name: &str) -> Option<RobotConfig> {
+        match name {
+            "scrubber" => Some(RobotConfig::default()),
+            "home" => Some(RobotConfig {
+                width: 0.35,
+                length: 0.35,
+                turning_radius: 0.1,
+                main_brush_width: 0.3,
+                side_brush_reach: 0.05,
+                speed: 0.3,
+                cusp_time: 0.0,
+                drive: DriveMode::Differential,
+            }),
+            _ => None,
+        }
+    }
+
     /// Parses a robot description from TOML (`.toml`) or JSON text, rejecting unknown fields.
     pub fn from_str_any(text: &str, json: bool) -> Result<Self> {
         let cfg: RobotConfig = if json {
@@ -134,8 +157,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn default_is_valid() {
+    fn default_and_presets_are_valid() {
         RobotConfig::default().validate().unwrap();
+        for name in PRESETS {
+            RobotConfig::preset(name).expect(name).validate().unwrap();
+        }
+        assert_eq!(
+            RobotConfig::preset("scrubber"),
+            Some(RobotConfig::default())
+        );
+        assert!(RobotConfig::preset("tank").is_none());
     }
 
     #[test]

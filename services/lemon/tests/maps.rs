@@ -62,7 +62,13 @@ fn room_pillars_is_covered() {
         start: Some(Pose::new(3.0, 3.0, 0.0)),
         ..Default::default()
     };
-    let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
+    let plan = plan(
+        bm,
+        &req,
+        &mut |_, _| {},
+        &transhumus_lemon::budget::Unlimited,
+    )
+    .unwrap();
     let doc = check_path(&plan);
     let m = &doc.metrics;
     println!("room_pillars: {m:?}");
@@ -103,12 +109,27 @@ fn big_nonconvex_reaches_the_other_half() {
     // Downsampled to 0.2 m per pixel to keep the debug-build test short; the full-size map
     // is exercised by the benchmark.
     let rows = downsample(&input::decode_floor_plan(&bytes).unwrap(), 4);
-    let bm = build_bitmap(&MapSource::Occupancy { rows, scale: 0.2 }, &[]).unwrap();
+    let bm = build_bitmap(
+        &MapSource::Occupancy {
+            rows,
+            scale: 0.2,
+            origin: transhumus_lemon::geom::Point::new(0.0, 0.0),
+            yaw: 0.0,
+        },
+        &[],
+    )
+    .unwrap();
     let req = PlanRequest {
         start: Some(Pose::new(20.0, 20.0, 0.0)),
         ..Default::default()
     };
-    let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
+    let plan = plan(
+        bm,
+        &req,
+        &mut |_, _| {},
+        &transhumus_lemon::budget::Unlimited,
+    )
+    .unwrap();
     let doc = check_path(&plan);
     println!("big_nonconvex (0.2 m/px): {:?}", doc.metrics);
     // The wall is at x = 100 m: the path must clean the right half too.
@@ -167,7 +188,13 @@ fn fields2cover_rectangle_comparison() {
         start: Some(Pose::new(25.0, 15.0, 0.0)),
         ..Default::default()
     };
-    let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
+    let plan = plan(
+        bm,
+        &req,
+        &mut |_, _| {},
+        &transhumus_lemon::budget::Unlimited,
+    )
+    .unwrap();
     let doc = check_path(&plan);
     let m = &doc.metrics;
     println!("fields2cover rectangle: {m:?}");
@@ -236,7 +263,13 @@ fn random_rooms_plan_safely() {
             forbidden: vec![zone],
             ..Default::default()
         };
-        let plan = plan(bm, &req, &mut |_, _| {}).unwrap();
+        let plan = plan(
+            bm,
+            &req,
+            &mut |_, _| {},
+            &transhumus_lemon::budget::Unlimited,
+        )
+        .unwrap();
         let doc = check_path(&plan);
         println!(
             "case {case}: {w:.1} x {h:.1} m, block at ({bx:.1}, {by:.1}): {:?}",

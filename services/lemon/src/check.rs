@@ -1,0 +1,581 @@
+//! An independent checker of plans: `lemon check plan.json --map ...`.
+//!
+//! It reads the plan document as JSON (the sampled `path`, the robot's geometry and `start`) and the
+//! map again, and shares none of the planner's coverage code: its own grid (axis-aligned for point
+//! clouds), its own distance transform (a two-pass chamfer, not the planner's exact Euclidean one),
+//! its own reachability (robot centres with room for half the body width, 8-connected to the start,
+//! grown by the brushes' reach through free pixels), its own painting of the brush strips between
+//! consecutive samples (pixel centres inside the strip's quadrilateral) and its own collision test
+//! (a pixel that is not floor whose centre lies inside the body rectangle at a sample).
+//!
+//! What it counts as reachable is a property of the map and the robot, not of the plan, so a planner
+//! that leaves floor out cannot lower the denominator.
+
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::error::{LemonError, Result};
+use crate::geom::Point;
+use crate::MapSource;
+
+/// The map as the checker sees it: floor or not, row 0 at the bottom.
+#[derive(Debug, Clone)]
+pub struct CheckGrid {
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Metres per pixel.
+    pub res: f64,
+    /// Map-frame position of the corner of pixel (0, 0).
+    pub origin: Point,
+    /// Rotation of the grid's x axis in the map frame (rad).
+    pub yaw: f64,
+    /// `true` = floor.
+    pub free: Vec<bool>,
+}
+
+impl CheckGrid {
+    /// Builds the grid from a map source (point clouds: an axis-aligned grid with a two-pixel
+    /// margin, a pixel holding a point is not floor; images: as given, origin and yaw applied).
+    pub fn from_source(source: &MapSource) -> Result<CheckGrid> {
+        match source {
+            MapSource::Occupancy {
+                rows,
+                scale,
+                origin,
+                yaw,
+            } => {
+                let height = rows.len();
+                let width = rows.first().map_or(0, Vec::len);
+                if width == 0 || height == 0 {
+                    return Err(LemonError::EmptyMap("the image has no pixel".into()));
+                }
+                let mut free = vec![false; width * height];
+                for (r, row) in rows.iter().enumerate() {
+                    let j = height - 1 - r;
+                    for (i, &blocked) in row.iter().enumerate().take(width) {
+                        free[j * width + i] = !blocked;
+                    }
+                }
+                let mut g = CheckGrid {
+                    width,
+                    height,
+                    res: *scale,
+                    origin: *origin,
+                    yaw: *yaw,
+                    free,
+                };
+                g.close_border();
+                Ok(g)
+            }
+            MapSource::Points { points, resolution } => {
+                let res = *resolution;
+                if points.is_empty() || !(res.is_finite() && res > 0.0) {
+                    return Err(LemonError::EmptyMap("no obstacle point".into()));
+                }
+                let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+                for p in points {
+                    x0 = x0.min(p.x);
+                    y0 = y0.min(p.y);
+                    x1 = x1.max(p.x);
+                    y1 = y1.max(p.y);
+                }
+                let origin = Point::new(x0 - 2.0 * res, y0 - 2.0 * res);
+                let width = ((x1 - x0) / res).ceil() as usize + 5;
+                let height = ((y1 - y0) / res).ceil() as usize + 5;
+                if width.saturating_mul(height) > crate::bitmap::MAX_PIXELS {
+                    return Err(LemonError::MapTooLarge {
+                        width,
+                        height,
+                        limit: crate::bitmap::MAX_PIXELS,
+                    });
+                }
+                let mut g = CheckGrid {
+                    width,
+                    height,
+                    res,
+                    origin,
+                    yaw: 0.0,
+                    free: vec![true; width * height],
+                };
+                for p in points {
+                    if let Some(k) = g.pixel_of(p.x, p.y) {
+                        g.free[k] = false;
+                    }
+                }
+                g.close_border();
+                Ok(g)
+            }
+        }
+    }
+
+    fn close_border(&mut self) {
+        let (w, h) = (self.width, self.height);
+        for i in 0..w {
+            self.free[i] = false;
+            self.free[(h - 1) * w + i] = false;
+        }
+        for j in 0..h {
+            self.free[j * w] = false;
+            self.free[j * w + w - 1] = false;
+        }
+    }
+
+    /// Grid coordinates (pixels, continuous) of a map-frame point.
+    fn local(&self, x: f64, y: f64) -> (f64, f64) {
+        let (s, c) = self.yaw.sin_cos();
+        let (dx, dy) = (x - self.origin.x, y - self.origin.y);
+        ((c * dx + s * dy) / self.res, (-s * dx + c * dy) / self.res)
+    }
+
+    fn pixel_of(&self, x: f64, y: f64) -> Option<usize> {
+        let (u, v) = self.local(x, y);
+        if u < 0.0 || v < 0.0 {
+            return None;
+        }
+        let (i, j) = (u as usize, v as usize);
+        (i < self.width && j < self.height).then(|| j * self.width + i)
+    }
+}
+
+/// What the checker found.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CheckReport {
+    /// Swept reachable pixels / reachable pixels.
+    pub coverage: f64,
+    /// Reachable floor (m²), from the map, the robot and the start.
+    pub reachable_area_m2: f64,
+    /// Reachable floor swept by a brush along the path (m²).
+    pub cleaned_area_m2: f64,
+    /// Path samples read.
+    pub samples: usize,
+    /// Samples where the body covers a pixel centre that is not floor.
+    pub collision_samples: usize,
+    /// Largest gap between consecutive samples (m).
+    pub max_sample_gap_m: f64,
+}
+
+struct Geometry {
+    half_length: f64,
+    half_width: f64,
+    reach: f64,
+    main: (f64, f64),
+    side: (f64, f64),
+}
+
+fn num(v: &Value, what: &str) -> Result<f64> {
+    v.as_f64()
+        .filter(|x| x.is_finite())
+        .ok_or_else(|| LemonError::MapFile {
+            field: what.to_string(),
+            reason: "must be a finite number in the plan document".into(),
+        })
+}
+
+fn geometry(doc: &Value) -> Result<Geometry> {
+    let r = &doc["robot"];
+    let width = num(&r["config"]["width"], "robot.config.width")?;
+    let length = num(&r["config"]["length"], "robot.config.length")?;
+    let reach = num(
+        &r["config"]["side_brush_reach"],
+        "robot.config.side_brush_reach",
+    )?;
+    let band = |b: &Value, what: &str| -> Result<(f64, f64)> {
+        Ok((num(&b["lateral_min"], what)?, num(&b["lateral_max"], what)?))
+    };
+    Ok(Geometry {
+        half_length: length / 2.0,
+        half_width: width / 2.0,
+        reach: width / 2.0 + reach,
+        main: band(&r["main_brush"], "robot.main_brush")?,
+        side: band(&r["side_brush"], "robot.side_brush")?,
+    })
+}
+
+/// Pixel distances to the nearest source (two-pass chamfer, weights 1 and √2), through pixels
+/// where `pass` holds (others are never entered).
+fn chamfer(grid: &CheckGrid, sources: &[bool], pass: &[bool]) -> Vec<f32> {
+    let (w, h) = (grid.width, grid.height);
+    let mut d: Vec<f32> = sources
+        .iter()
+        .map(|&s| if s { 0.0 } else { f32::INFINITY })
+        .collect();
+    let diag = std::f32::consts::SQRT_2;
+    for _ in 0..2 {
+        for j in 0..h {
+            for i in 0..w {
+                let k = j * w + i;
+                if !pass[k] && !sources[k] {
+                    continue;
+                }
+                let mut best = d[k];
+                if i > 0 {
+                    best = best.min(d[k - 1] + 1.0);
+                }
+                if j > 0 {
+                    best = best.min(d[k - w] + 1.0);
+                    if i > 0 {
+                        best = best.min(d[k - w - 1] + diag);
+                    }
+                    if i + 1 < w {
+                        best = best.min(d[k - w + 1] + diag);
+                    }
+                }
+                d[k] = best;
+            }
+        }
+        for j in (0..h).rev() {
+            for i in (0..w).rev() {
+                let k = j * w + i;
+                if !pass[k] && !sources[k] {
+                    continue;
+                }
+                let mut best = d[k];
+                if i + 1 < w {
+                    best = best.min(d[k + 1] + 1.0);
+                }
+                if j + 1 < h {
+                    best = best.min(d[k + w] + 1.0);
+                    if i + 1 < w {
+                        best = best.min(d[k + w + 1] + diag);
+                    }
+                    if i > 0 {
+                        best = best.min(d[k + w - 1] + diag);
+                    }
+                }
+                d[k] = best;
+            }
+        }
+    }
+    d
+}
+
+/// The reachable floor: pixels within the brushes' reach of a robot centre that has room for half
+/// the body width and is 8-connected to the start's.
+fn reachable(grid: &CheckGrid, g: &Geometry, start: (f64, f64)) -> Result<Vec<bool>> {
+    let n = grid.width * grid.height;
+    let blocked: Vec<bool> = grid.free.iter().map(|f| !f).collect();
+    let everywhere = vec![true; n];
+    let clearance = chamfer(grid, &blocked, &everywhere);
+    let need = (g.half_width / grid.res - 0.5) as f32;
+    let centre_ok: Vec<bool> = clearance.iter().map(|&c| c >= need).collect();
+    // The start's pixel, or the nearest centre within half a metre.
+    let (su, sv) = grid.local(start.0, start.1);
+    let r = (0.5 / grid.res).ceil() as i64;
+    let mut seed = None;
+    let mut best = f64::MAX;
+    for dj in -r..=r {
+        for di in -r..=r {
+            let (i, j) = (su.floor() as i64 + di, sv.floor() as i64 + dj);
+            if i < 0 || j < 0 || i >= grid.width as i64 || j >= grid.height as i64 {
+                continue;
+            }
+            let k = j as usize * grid.width + i as usize;
+            let d = (di * di + dj * dj) as f64;
+            if centre_ok[k] && d < best {
+                best = d;
+                seed = Some(k);
+            }
+        }
+    }
+    let seed = seed
+        .ok_or_else(|| LemonError::EmptyMap("no room for the robot at the plan's start".into()))?;
+    let mut centres = vec![false; n];
+    let mut stack = vec![seed];
+    centres[seed] = true;
+    let w = grid.width as i64;
+    while let Some(k) = stack.pop() {
+        let (i, j) = ((k % grid.width) as i64, (k / grid.width) as i64);
+        for (di, dj) in [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ] {
+            let (a, b) = (i + di, j + dj);
+            if a < 0 || b < 0 || a >= w || b >= grid.height as i64 {
+                continue;
+            }
+            let m = (b * w + a) as usize;
+            if centre_ok[m] && !centres[m] {
+                centres[m] = true;
+                stack.push(m);
+            }
+        }
+    }
+    let from_centres = chamfer(grid, &centres, &grid.free);
+    let reach = (g.reach / grid.res) as f32;
+    Ok((0..n)
+        .map(|k| grid.free[k] && from_centres[k] <= reach)
+        .collect())
+}
+
+/// Marks the pixels whose centre lies in the convex quadrilateral `q` (map frame).
+fn paint(grid: &CheckGrid, painted: &mut [bool], q: [(f64, f64); 4]) {
+    let l: Vec<(f64, f64)> = q.iter().map(|p| grid.local(p.0, p.1)).collect();
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in &l {
+        u0 = u0.min(p.0);
+        v0 = v0.min(p.1);
+        u1 = u1.max(p.0);
+        v1 = v1.max(p.1);
+    }
+    let i0 = (u0.floor().max(0.0)) as usize;
+    let j0 = (v0.floor().max(0.0)) as usize;
+    let i1 = (u1.ceil().max(0.0) as usize).min(grid.width);
+    let j1 = (v1.ceil().max(0.0) as usize).min(grid.height);
+    // Area sign, so the quadrilateral may come in either orientation.
+    let area: f64 = (0..4)
+        .map(|a| {
+            let (p, r) = (l[a], l[(a + 1) % 4]);
+            p.0 * r.1 - r.0 * p.1
+        })
+        .sum();
+    if area.abs() < 1e-12 {
+        return;
+    }
+    for j in j0..j1 {
+        for i in i0..i1 {
+            let (x, y) = (i as f64 + 0.5, j as f64 + 0.5);
+            let inside = (0..4).all(|a| {
+                let (p, r) = (l[a], l[(a + 1) % 4]);
+                let cross = (r.0 - p.0) * (y - p.1) - (r.1 - p.1) * (x - p.0);
+                cross * area.signum() >= -1e-9
+            });
+            if inside {
+                painted[j * grid.width + i] = true;
+            }
+        }
+    }
+}
+
+fn body_hits(grid: &CheckGrid, g: &Geometry, x: f64, y: f64, t: f64) -> bool {
+    let (s, c) = t.sin_cos();
+    let (hl, hw) = (g.half_length, g.half_width);
+    let corners = [(hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw)]
+        .map(|(f, l)| grid.local(x + c * f - s * l, y + s * f + c * l));
+    let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in &corners {
+        u0 = u0.min(p.0);
+        v0 = v0.min(p.1);
+        u1 = u1.max(p.0);
+        v1 = v1.max(p.1);
+    }
+    if u0 < 0.0 || v0 < 0.0 || u1 > grid.width as f64 || v1 > grid.height as f64 {
+        return true;
+    }
+    let (cu, cv) = grid.local(x, y);
+    let rel = t - grid.yaw;
+    let (rs, rc) = rel.sin_cos();
+    let (hlp, hwp) = (hl / grid.res, hw / grid.res);
+    for j in (v0.floor() as usize)..(v1.ceil() as usize).min(grid.height) {
+        for i in (u0.floor() as usize)..(u1.ceil() as usize).min(grid.width) {
+            if grid.free[j * grid.width + i] {
+                continue;
+            }
+            let (du, dv) = (i as f64 + 0.5 - cu, j as f64 + 0.5 - cv);
+            let (f, l) = (rc * du + rs * dv, -rs * du + rc * dv);
+            if f.abs() < hlp && l.abs() < hwp {
+                return true;
+            }
+        }
+    }
+    false
+}
+
+/// Checks a plan document against the map.
+pub fn check_plan(doc: &Value, grid: &CheckGrid) -> Result<CheckReport> {
+    let g = geometry(doc)?;
+    let path = doc["path"].as_array().ok_or_else(|| LemonError::MapFile {
+        field: "path".into(),
+        reason: "must be an array of [x, y, theta, brush] samples".into(),
+    })?;
+    let mut samples = Vec::with_capacity(path.len());
+    for (k, s) in path.iter().enumerate() {
+        let what = format!("path[{k}]");
+        let brush = match s[3].as_str() {
+            Some("side") => Some(g.side),
+            Some("main") => Some(g.main),
+            Some("none") => None,
+            _ => {
+                return Err(LemonError::MapFile {
+                    field: what,
+                    reason: "brush must be side, main or none".into(),
+                })
+            }
+        };
+        samples.push((
+            num(&s[0], &what)?,
+            num(&s[1], &what)?,
+            num(&s[2], &what)?,
+            brush,
+        ));
+    }
+    let start = (
+        num(&doc["start"]["x"], "start.x")?,
+        num(&doc["start"]["y"], "start.y")?,
+    );
+    let reach = reachable(grid, &g, start)?;
+    let mut painted = vec![false; grid.free.len()];
+    let mut collisions = 0;
+    let mut max_gap: f64 = 0.0;
+    for (k, &(x, y, t, _)) in samples.iter().enumerate() {
+        if body_hits(grid, &g, x, y, t) {
+            collisions += 1;
+        }
+        if k == 0 {
+            continue;
+        }
+        let (px, py, pt, pb) = samples[k - 1];
+        let b = samples[k].3;
+        max_gap = max_gap.max((x - px).hypot(y - py));
+        // A joint sample carries the next piece's brush: a step is painted only when both of its
+        // ends brush, with the narrower of the two strips.
+        let band = match (pb, b) {
+            (Some(a), Some(b)) => {
+                if a.1 - a.0 <= b.1 - b.0 {
+                    a
+                } else {
+                    b
+                }
+            }
+            _ => continue,
+        };
+        let left = |x: f64, y: f64, t: f64, off: f64| (x - t.sin() * off, y + t.cos() * off);
+        paint(
+            grid,
+            &mut painted,
+            [
+                left(px, py, pt, band.0),
+                left(px, py, pt, band.1),
+                left(x, y, t, band.1),
+                left(x, y, t, band.0),
+            ],
+        );
+    }
+    let reachable_px = reach.iter().filter(|r| **r).count();
+    let cleaned_px = reach
+        .iter()
+        .zip(&painted)
+        .filter(|(r, p)| **r && **p)
+        .count();
+    let px_area = grid.res * grid.res;
+    Ok(CheckReport {
+        coverage: if reachable_px == 0 {
+            0.0
+        } else {
+            cleaned_px as f64 / reachable_px as f64
+        },
+        reachable_area_m2: reachable_px as f64 * px_area,
+        cleaned_area_m2: cleaned_px as f64 * px_area,
+        samples: samples.len(),
+        collision_samples: collisions,
+        max_sample_gap_m: max_gap,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    fn room(w: usize, h: usize) -> CheckGrid {
+        let rows = vec![vec![false; w]; h];
+        CheckGrid::from_source(&MapSource::Occupancy {
+            rows,
+            scale: 0.1,
+            origin: Point::new(0.0, 0.0),
+            yaw: 0.0,
+        })
+        .expect("grid")
+    }
+
+    fn doc(path: Vec<Value>) -> Value {
+        json!({
+            "robot": {"config": {"width": 0.6, "length": 0.8, "side_brush_reach": 0.0},
+                      "main_brush": {"lateral_min": -0.3, "lateral_max": 0.3},
+                      "side_brush": {"lateral_min": -0.3, "lateral_max": 0.3}},
+            "start": {"x": 1.0, "y": 1.0, "theta": 0.0},
+            "path": path,
+        })
+    }
+
+    #[test]
+    fn a_boustrophedon_covers_an_empty_room_and_a_wall_hit_is_counted() {
+        // 4 m x 3 m inside a one-pixel border: lanes every 0.5 m cover most of it.
+        let grid = room(42, 32);
+        let mut path = Vec::new();
+        for lane in 0..6 {
+            let y = 0.4 + 0.46 * lane as f64;
+            for k in 0..=62 {
+                let x = if lane % 2 == 0 {
+                    0.5 + 0.05 * k as f64
+                } else {
+                    3.6 - 0.05 * k as f64
+                };
+                let t = if lane % 2 == 0 {
+                    0.0
+                } else {
+                    std::f64::consts::PI
+                };
+                path.push(json!([x, y, t, "main"]));
+            }
+        }
+        let r = check_plan(&doc(path.clone()), &grid).expect("check");
+        assert_eq!(r.collision_samples, 0, "{r:?}");
+        assert!(r.coverage > 0.7 && r.coverage < 1.0, "{r:?}");
+        // Half of the samples without brush: less coverage.
+        let half: Vec<Value> = path
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                if k < path.len() / 2 {
+                    s.clone()
+                } else {
+                    json!([s[0], s[1], s[2], "none"])
+                }
+            })
+            .collect();
+        let r2 = check_plan(&doc(half), &grid).expect("check");
+        assert!(r2.coverage < 0.6 * r.coverage, "{r2:?}");
+        // A sample driven into the wall.
+        path.push(json!([4.1, 1.5, 0.0, "none"]));
+        let r3 = check_plan(&doc(path), &grid).expect("check");
+        assert_eq!(r3.collision_samples, 1);
+        assert!(r3.max_sample_gap_m > 0.5);
+    }
+
+    #[test]
+    fn reachability_ignores_a_closed_room_and_malformed_documents_are_refused() {
+        // A wall at x = 2 m splits the room: the far half is not reachable from the start.
+        let mut rows = vec![vec![false; 42]; 32];
+        for row in rows.iter_mut() {
+            row[20] = true;
+        }
+        let grid = CheckGrid::from_source(&MapSource::Occupancy {
+            rows,
+            scale: 0.1,
+            origin: Point::new(0.0, 0.0),
+            yaw: 0.0,
+        })
+        .expect("grid");
+        let r = check_plan(&doc(vec![]), &grid).expect("check");
+        assert!(
+            r.reachable_area_m2 > 4.0 && r.reachable_area_m2 < 6.5,
+            "{r:?}"
+        );
+        assert_eq!(r.coverage, 0.0);
+        let mut bad = doc(vec![json!([1, 1, 0, "mop"])]);
+        assert!(check_plan(&bad, &grid).is_err());
+        bad["robot"]["config"]["width"] = json!("wide");
+        assert!(check_plan(&bad, &grid)
+            .unwrap_err()
+            .to_string()
+            .contains("robot.config.width"));
+    }
+}
