@@ -12,4 +12,5 @@
 //! - `main.rs`: the loop on the bus, one plan at a time in a worker thread.
 
 pub mod answer;
+pub mod maps;
 pub mod request;

@@ -3,21 +3,26 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
-use std::sync::mpsc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{mpsc, Arc};
 use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use clap::Parser;
 use serde_json::Value;
-use transhumus_bus::{exit, main_with, CommonArgs, Shutdown};
+use transhumus_bus::{exit, main_with, CommonArgs, RefusalLog, Shutdown};
 use transhumus_lemon::output::PlanDocument;
 use transhumus_lemon::{build_bitmap, plan};
-use transhumus_lemon_service::{answer, request};
+use transhumus_lemon_service::answer;
+use transhumus_lemon_service::maps::MapsDir;
+use transhumus_lemon_service::request::{self, Limits, RequestError};
 use transhumus_proto::{HostId, Patch};
 
 /// LEMON coverage planner on the bus: watches the published state for a `plan_request` field (pushed
 /// by any module into a robot's state), plans the cleaning path, writes the full plan to a JSON file
 /// and pushes `plan` (status, metrics, a decimated path, the file) back into the same robot's state.
+/// Maps are inline obstacle points or named files of --maps-dir; requests over the pixel budget,
+/// the queue's length or naming anything else are refused with their reason.
 #[derive(Parser, Debug)]
 #[command(version)]
 struct Cli {
@@ -27,12 +32,39 @@ struct Cli {
     /// Folder where the full plan documents are written (plan-<host>-<id>.json).
     #[arg(long, env = "TRANSHUMUS_LEMON_OUT", default_value = "lemon-plans")]
     out_dir: PathBuf,
+    /// Folder of the maps a request may name (`map`): regular files only, by file name.
+    #[arg(long, env = "TRANSHUMUS_LEMON_MAPS")]
+    maps_dir: Option<PathBuf>,
+    /// Largest map file read, in bytes.
+    #[arg(long, default_value_t = 32 * 1024 * 1024)]
+    max_file_bytes: u64,
+    /// Most pixels of one request's grid (width × height).
+    #[arg(long, default_value_t = 6_000_000)]
+    max_pixels: usize,
+    /// Seconds of planning per request (a request may ask for less with `time_limit_s`); then the
+    /// planner stops searching and the best complete plan so far is answered.
+    #[arg(long, default_value_t = 10.0, value_parser = transhumus_bus::parse_positive)]
+    time_limit: f64,
+    /// Requests waiting for the worker at most; more are refused.
+    #[arg(long, default_value_t = 4)]
+    queue: usize,
     /// Bus endpoints and logging.
     #[command(flatten)]
     bus: CommonArgs,
 }
 
-type Outcome = (HostId, i64, Result<(PlanDocument, f64), String>);
+/// One request for the worker.
+struct Job {
+    host: HostId,
+    id: i64,
+    raw: Value,
+}
+
+/// What the worker sends back.
+enum Outcome {
+    Started(HostId, i64),
+    Done(HostId, i64, Result<Box<(PlanDocument, f64)>, RequestError>),
+}
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -43,21 +75,60 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
     let shutdown = Shutdown::install().context("install signal handlers")?;
     std::fs::create_dir_all(&cli.out_dir)
         .with_context(|| format!("create {}", cli.out_dir.display()))?;
+    if let Some(dir) = &cli.maps_dir {
+        anyhow::ensure!(dir.is_dir(), "--maps-dir {} is not a folder", dir.display());
+    }
     let Some(bus) = cli.bus.connect(&shutdown) else {
         return Ok(exit::OK);
     };
     let (pusher, subscriber) = (bus.pusher()?, bus.subscriber()?);
+    let limits = Limits {
+        maps: cli
+            .maps_dir
+            .as_ref()
+            .map(|d| MapsDir::new(d, cli.max_file_bytes)),
+        max_pixels: cli.max_pixels,
+    };
+    let cancel = Arc::new(AtomicBool::new(false));
+    let (job_tx, job_rx) = mpsc::sync_channel::<Job>(cli.queue);
     let (done_tx, done_rx) = mpsc::channel::<Outcome>();
+    let worker = {
+        let (cancel, time_limit) = (cancel.clone(), cli.time_limit);
+        std::thread::spawn(move || {
+            while let Ok(job) = job_rx.recv() {
+                let _ = done_tx.send(Outcome::Started(job.host, job.id));
+                let outcome = plan_one(&job.raw, &limits, time_limit, &cancel);
+                if done_tx
+                    .send(Outcome::Done(job.host, job.id, outcome))
+                    .is_err()
+                {
+                    break;
+                }
+            }
+        })
+    };
+    let mut refusals = RefusalLog::default();
     // The id last seen or answered per host, so each request is planned once (also across restarts:
     // the trajectory keeps the previous answer in the robot's state).
     let mut handled: BTreeMap<HostId, i64> = BTreeMap::new();
-    let mut busy = false;
-    tracing::info!(hosts = ?cli.hosts, out = %cli.out_dir.display(), "lemon-service waiting for plan requests");
+    let mut waiting = 0usize;
+    tracing::info!(hosts = ?cli.hosts, out = %cli.out_dir.display(), maps = ?cli.maps_dir, "lemon-service waiting for plan requests");
+    let push = |host: HostId, message: Value| {
+        if let Err(e) = pusher.send(host, &Patch::new().with_json("plan", message)) {
+            tracing::error!(host, "cannot push the plan answer: {e}");
+        }
+    };
     while !shutdown.requested() {
-        while let Ok((host, id, outcome)) = done_rx.try_recv() {
-            busy = false;
-            let message = match outcome {
-                Ok((document, seconds)) => {
+        refusals.flush();
+        while let Ok(outcome) = done_rx.try_recv() {
+            match outcome {
+                Outcome::Started(host, id) => {
+                    waiting = waiting.saturating_sub(1);
+                    tracing::info!(host, id, "planning");
+                    push(host, answer::planning(id));
+                }
+                Outcome::Done(host, id, Ok(planned)) => {
+                    let (document, seconds) = *planned;
                     let file = cli.out_dir.join(format!("plan-{host}-{id}.json"));
                     let written = serde_json::to_vec(&document)
                         .map_err(anyhow::Error::from)
@@ -73,25 +144,23 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
                         id,
                         seconds,
                         coverage = document.metrics.coverage,
+                        cut = ?document.metrics.cut,
                         "plan done"
                     );
-                    answer::done(id, &document, written.is_ok().then_some(file_text.as_str()))
+                    push(
+                        host,
+                        answer::done(id, &document, written.is_ok().then_some(file_text.as_str())),
+                    );
                 }
-                Err(e) => {
-                    tracing::warn!(host, id, "plan request refused: {e}");
-                    answer::failed(id, &e)
+                Outcome::Done(host, id, Err(e)) => {
+                    refusals.refuse(e.kind(), format_args!("host {host} request {id}: {e}"));
+                    push(host, answer::failed(id, &e.to_string()));
                 }
-            };
-            if let Err(e) = pusher.send(host, &Patch::new().with_json("plan", message)) {
-                tracing::error!(host, id, "cannot push the plan: {e}");
             }
         }
         let Some(snapshot) = subscriber.recv(Duration::from_millis(100))? else {
             continue;
         };
-        if busy {
-            continue;
-        }
         for (host, state) in &snapshot.agvs {
             if !cli.hosts.is_empty() && !cli.hosts.contains(host) {
                 continue;
@@ -100,7 +169,10 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
                 continue;
             };
             let Some(id) = request::request_id(raw) else {
-                // Without an id there is nothing to answer to; say so once per distinct content.
+                refusals.refuse(
+                    "plan_request without an integer id",
+                    format_args!("host {host}"),
+                );
                 continue;
             };
             let answered = state.extra.get("plan").and_then(request::request_id);
@@ -109,25 +181,55 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
                 continue;
             }
             handled.insert(*host, id);
-            busy = true;
-            let _ = pusher.send(*host, &Patch::new().with_json("plan", answer::planning(id)));
-            tracing::info!(host, id, "planning");
-            let (raw, host, tx) = (raw.clone(), *host, done_tx.clone());
-            std::thread::spawn(move || {
-                let _ = tx.send((host, id, plan_one(&raw)));
-            });
-            break;
+            let job = Job {
+                host: *host,
+                id,
+                raw: raw.clone(),
+            };
+            match job_tx.try_send(job) {
+                Ok(()) => {
+                    push(*host, answer::queued(id, waiting));
+                    waiting += 1;
+                }
+                Err(_) => {
+                    let reason = format!(
+                        "the planner is busy ({} requests waiting): send the request again later with a new id",
+                        cli.queue
+                    );
+                    refusals.refuse(
+                        "plan_request refused: queue full",
+                        format_args!("host {host} request {id}"),
+                    );
+                    push(*host, answer::failed(id, &reason));
+                }
+            }
         }
     }
+    // The plan in progress stops at its next question to the budget.
+    cancel.store(true, Ordering::Relaxed);
+    drop(job_tx);
+    let _ = worker.join();
     Ok(exit::OK)
 }
 
-/// Parses one request and runs the planner on it (in a worker thread: maps can take seconds).
-fn plan_one(raw: &Value) -> Result<(PlanDocument, f64), String> {
-    let req = request::parse(raw).map_err(|e| e.to_string())?;
+/// Parses one request and runs the planner on it within its time budget (in the worker thread).
+fn plan_one(
+    raw: &Value,
+    limits: &Limits,
+    time_limit: f64,
+    cancel: &AtomicBool,
+) -> Result<Box<(PlanDocument, f64)>, RequestError> {
     let started = Instant::now();
-    let bitmap = build_bitmap(&req.map, &req.plan.forbidden).map_err(|e| e.to_string())?;
-    let result = plan(bitmap, &req.plan, &mut |_, _| {}).map_err(|e| e.to_string())?;
+    let req = request::parse(raw, limits)?;
+    let seconds = req.time_limit_s.map_or(time_limit, |t| t.min(time_limit));
+    let deadline = started + Duration::from_secs_f64(seconds);
+    let budget = || cancel.load(Ordering::Relaxed) || Instant::now() >= deadline;
+    let content = |source| RequestError::Content {
+        name: "map".into(),
+        source,
+    };
+    let bitmap = build_bitmap(&req.map, &req.plan.forbidden).map_err(content)?;
+    let result = plan(bitmap, &req.plan, &mut |_, _| {}, &budget).map_err(content)?;
     let seconds = started.elapsed().as_secs_f64();
-    Ok((PlanDocument::new(&result, Some(seconds)), seconds))
+    Ok(Box::new((PlanDocument::new(&result, Some(seconds)), seconds)))
 }

@@ -599,6 +599,9 @@ pub fn retrace(history: &[CurveSeg], d: f64) -> Vec<CurveSeg> {
 /// path it has driven (`history`, known to be free) and/or reach the next lane further
 /// along it (`next_straight`: its length when straight) and back into its start: a wall
 /// lane can end in a slot too tight to turn in. `None` when nothing was found.
+// The map, robot, geodesic cache, both poses, the driven history, the next lane and the budget are
+// all independent inputs of one search.
+#[allow(clippy::too_many_arguments)]
 pub fn plan_link(
     bm: &Bitmap,
     robot: &RobotConfig,
@@ -849,7 +852,7 @@ pub fn hybrid_a_star(
     let substeps = (step / bm.res).ceil() as usize;
     while let Some(HeapItem { idx, .. }) = heap.pop() {
         expansions += 1;
-        if expansions > max_expansions || (expansions % 256 == 0 && budget.exhausted()) {
+        if expansions > max_expansions || (expansions.is_multiple_of(256) && budget.exhausted()) {
             return None;
         }
         let (q, g, rev) = (nodes[idx].pose, nodes[idx].g, nodes[idx].reverse);

@@ -202,8 +202,8 @@ pub fn parse_map_yaml(text: &str) -> Result<MapYaml> {
         None => false,
         Some(serde_norway::Value::Bool(b)) => *b,
         Some(v) => match number(v) {
-            Some(n) if n == 0.0 => false,
-            Some(n) if n == 1.0 => true,
+            Some(0.0) => false,
+            Some(1.0) => true,
             _ => return Err(bad("negate", "must be 0 or 1")),
         },
     };
