@@ -152,6 +152,8 @@ pub struct CheckReport {
     pub samples: usize,
     /// Samples where the body covers a pixel centre that is not floor.
     pub collision_samples: usize,
+    /// Indices in `path` of the first (at most 20) of those samples.
+    pub first_collisions: Vec<usize>,
     /// Largest gap between consecutive samples (m).
     pub max_sample_gap_m: f64,
 }
@@ -423,10 +425,14 @@ pub fn check_plan(doc: &Value, grid: &CheckGrid) -> Result<CheckReport> {
     let reach = reachable(grid, &g, start)?;
     let mut painted = vec![false; grid.free.len()];
     let mut collisions = 0;
+    let mut first_collisions = Vec::new();
     let mut max_gap: f64 = 0.0;
     for (k, &(x, y, t, _)) in samples.iter().enumerate() {
         if body_hits(grid, &g, x, y, t) {
             collisions += 1;
+            if first_collisions.len() < 20 {
+                first_collisions.push(k);
+            }
         }
         if k == 0 {
             continue;
@@ -475,6 +481,7 @@ pub fn check_plan(doc: &Value, grid: &CheckGrid) -> Result<CheckReport> {
         cleaned_area_m2: cleaned_px as f64 * px_area,
         samples: samples.len(),
         collision_samples: collisions,
+        first_collisions,
         max_sample_gap_m: max_gap,
     })
 }

@@ -12,6 +12,7 @@ pub mod cells;
 pub mod check;
 pub mod curves;
 pub mod error;
+pub mod floors;
 pub mod geom;
 pub mod hough;
 pub mod input;

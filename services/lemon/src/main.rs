@@ -1,5 +1,7 @@
 //! `lemon`: command-line front end of the LEMON coverage path planner.
 
+mod bench_cmd;
+
 use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
@@ -40,6 +42,11 @@ enum Command {
     /// Checks a plan independently of the planner: brush strips painted along the sampled path,
     /// reachable floor recomputed from the robot and the start, body collisions counted.
     Check(CheckArgs),
+    /// Plans and checks every map of the corpus (ROS maps, synthetic maps, generated floors) and
+    /// prints a Markdown table.
+    Bench(bench_cmd::BenchArgs),
+    /// Writes a generated floor of the corpus as a ROS map (PGM + YAML).
+    Floor(bench_cmd::FloorArgs),
 }
 
 /// Where the map comes from (exactly one of --map, --points, --image).
@@ -403,6 +410,12 @@ fn main() -> ExitCode {
     let outcome = match cli.command {
         Command::Plan(args) => run(args).map(|()| true),
         Command::Check(args) => check(args),
+        Command::Bench(args) => bench_cmd::bench(&args)
+            .map(|()| true)
+            .map_err(Failure::Other),
+        Command::Floor(args) => bench_cmd::floor(&args)
+            .map(|()| true)
+            .map_err(Failure::Other),
     };
     match outcome {
         Ok(true) => ExitCode::SUCCESS,

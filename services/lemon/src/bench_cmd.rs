@@ -1,0 +1,223 @@
+//! `lemon bench` and `lemon floor`: the corpus planned map by map, and generated floors written out.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use clap::Args;
+use transhumus_lemon::check::{check_plan, CheckGrid};
+use transhumus_lemon::output::PlanDocument;
+use transhumus_lemon::robot::{RobotConfig, PRESETS};
+use transhumus_lemon::{build_bitmap, floors, input, plan, rosmap, MapSource, PlanRequest};
+
+/// Options of `lemon bench`.
+#[derive(Args, Debug)]
+pub struct BenchArgs {
+    /// The corpus folder (ros/*.yaml and synthetic/*.png).
+    #[arg(long, default_value = concat!(env!("CARGO_MANIFEST_DIR"), "/corpus"))]
+    corpus: PathBuf,
+    /// Generated floors: seeds 1 to N.
+    #[arg(long, default_value_t = 30)]
+    seeds: u64,
+    /// Built-in robot.
+    #[arg(long, default_value = "scrubber", value_parser = clap::builder::PossibleValuesParser::new(PRESETS))]
+    preset: String,
+    /// Planning time limit per map (s).
+    #[arg(long, default_value_t = 10.0)]
+    time_limit: f64,
+    /// Only the maps whose name contains this.
+    #[arg(long)]
+    only: Option<String>,
+}
+
+/// Options of `lemon floor`.
+#[derive(Args, Debug)]
+pub struct FloorArgs {
+    /// Seed of the floor.
+    #[arg(long)]
+    seed: u64,
+    /// Folder to write floor-<seed>.pgm and floor-<seed>.yaml into.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// One map of the corpus.
+pub struct Entry {
+    /// Name in the table.
+    pub name: String,
+    /// The map.
+    pub source: MapSource,
+    /// Pillar radii to look for.
+    pub pillars: Vec<f64>,
+}
+
+/// The corpus: the ROS maps, the synthetic maps, then generated floors 1..=seeds.
+pub fn corpus(dir: &Path, seeds: u64) -> anyhow::Result<Vec<Entry>> {
+    let mut out = Vec::new();
+    let mut names: Vec<PathBuf> = std::fs::read_dir(dir.join("ros"))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
+        .collect();
+    names.sort();
+    for yaml in names {
+        let text = std::fs::read_to_string(&yaml)?;
+        let folder = yaml.parent().map(Path::to_path_buf).unwrap_or_default();
+        let source = input::ros_map(
+            &text,
+            &mut |image| {
+                std::fs::read(folder.join(image)).map_err(|e| transhumus_lemon::LemonError::Io {
+                    path: image.to_string(),
+                    source: e,
+                })
+            },
+            transhumus_lemon::bitmap::MAX_PIXELS,
+        )?;
+        out.push(Entry {
+            name: format!("ros/{}", stem(&yaml)),
+            source,
+            pillars: Vec::new(),
+        });
+    }
+    let mut pngs: Vec<PathBuf> = std::fs::read_dir(dir.join("synthetic"))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "png"))
+        .collect();
+    pngs.sort();
+    for png in pngs {
+        let rows = rosmap::decode_occupancy(
+            &std::fs::read(&png)?,
+            &rosmap::Thresholds::default(),
+            transhumus_lemon::bitmap::MAX_PIXELS,
+        )?;
+        let name = stem(&png);
+        let pillars = match name.as_str() {
+            "room_pillars" => vec![0.3],
+            "metro_platform" => vec![0.35],
+            _ => Vec::new(),
+        };
+        out.push(Entry {
+            name: format!("synthetic/{name}"),
+            source: MapSource::Occupancy {
+                rows,
+                scale: 0.05,
+                origin: transhumus_lemon::geom::Point::new(0.0, 0.0),
+                yaw: 0.0,
+            },
+            pillars,
+        });
+    }
+    for seed in 1..=seeds {
+        let f = floors::generate(seed);
+        out.push(Entry {
+            name: format!("floor-{seed} ({})", f.description),
+            source: f.source(),
+            pillars: Vec::new(),
+        });
+    }
+    Ok(out)
+}
+
+fn stem(p: &Path) -> String {
+    p.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// What one map gave.
+pub struct Row {
+    /// Pixels of the grid.
+    pub size: (usize, usize),
+    /// Seconds from the map to the document.
+    pub seconds: f64,
+    /// The plan document.
+    pub document: PlanDocument,
+    /// The checker's report.
+    pub check: transhumus_lemon::check::CheckReport,
+}
+
+/// Plans and checks one map within `time_limit` seconds.
+pub fn run_one(entry: &Entry, robot: &RobotConfig, time_limit: f64) -> anyhow::Result<Row> {
+    let t0 = Instant::now();
+    let deadline = t0 + Duration::from_secs_f64(time_limit);
+    let budget = move || Instant::now() >= deadline;
+    let bm = build_bitmap(&entry.source, &[])?;
+    let size = (bm.width, bm.height);
+    let req = PlanRequest {
+        robot: robot.clone(),
+        pillar_radii: entry.pillars.clone(),
+        ..Default::default()
+    };
+    let p = plan(bm, &req, &mut |_, _| {}, &budget)?;
+    let seconds = t0.elapsed().as_secs_f64();
+    let document = PlanDocument::new(&p, Some(seconds));
+    let doc_json = serde_json::to_value(&document)?;
+    let check = check_plan(&doc_json, &CheckGrid::from_source(&entry.source)?)?;
+    Ok(Row {
+        size,
+        seconds,
+        document,
+        check,
+    })
+}
+
+/// `lemon bench`: a Markdown table, one line per map.
+pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
+    let robot = RobotConfig::preset(&args.preset).unwrap_or_default();
+    println!(
+        "robot `{}`, time limit {} s\n",
+        args.preset, args.time_limit
+    );
+    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut |");
+    println!("|---|---|---|---|---|---|---|---|---|---|");
+    for entry in corpus(&args.corpus, args.seeds)? {
+        if args
+            .only
+            .as_ref()
+            .is_some_and(|o| !entry.name.contains(o.as_str()))
+        {
+            continue;
+        }
+        match run_one(&entry, &robot, args.time_limit) {
+            Ok(r) => {
+                let m = &r.document.metrics;
+                println!(
+                    "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} |",
+                    entry.name,
+                    r.size.0,
+                    r.size.1,
+                    r.seconds,
+                    m.coverage,
+                    r.check.coverage,
+                    r.check.collision_samples,
+                    m.path_length_m,
+                    m.cusps,
+                    m.dropped_lanes,
+                    if m.cut.is_empty() { "no" } else { "yes" }
+                );
+            }
+            Err(e) => println!("| {} | error: {e:#} | | | | | | | | |", entry.name),
+        }
+    }
+    if let Ok(status) = std::fs::read_to_string("/proc/self/status") {
+        if let Some(hwm) = status.lines().find(|l| l.starts_with("VmHWM")) {
+            println!(
+                "\npeak memory of the whole run: {}",
+                hwm.trim_start_matches("VmHWM:").trim()
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `lemon floor`: writes a generated floor as a ROS map.
+pub fn floor(args: &FloorArgs) -> anyhow::Result<()> {
+    let f = floors::generate(args.seed);
+    std::fs::create_dir_all(&args.out)?;
+    let image = format!("floor-{}.pgm", args.seed);
+    std::fs::write(args.out.join(&image), f.pgm())?;
+    std::fs::write(
+        args.out.join(format!("floor-{}.yaml", args.seed)),
+        f.yaml(&image),
+    )?;
+    println!("{}: {} rooms, {} doors", f.description, f.rooms, f.doors);
+    Ok(())
+}
