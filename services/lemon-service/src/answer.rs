@@ -122,8 +122,16 @@ mod tests {
         )
         .expect("plan");
         let document = PlanDocument::new(&p, Some(1.0));
-        assert!(document.path.len() > 10 * MAX_BUS_SAMPLES, "{}", document.path.len());
-        let answer = done(1, &document, Some("/var/lib/transhumus/plans/plan-2-1.json"));
+        assert!(
+            document.path.len() > 10 * MAX_BUS_SAMPLES,
+            "{}",
+            document.path.len()
+        );
+        let answer = done(
+            1,
+            &document,
+            Some("/var/lib/transhumus/plans/plan-2-1.json"),
+        );
         let bytes = serde_json::to_vec(&answer).expect("json").len();
         assert!(bytes <= MAX_ANSWER_BYTES, "{bytes} bytes");
         let path = answer["path"].as_array().expect("path");

@@ -11,6 +11,7 @@ use anyhow::Context;
 use clap::Parser;
 use serde_json::Value;
 use transhumus_bus::{exit, main_with, CommonArgs, RefusalLog, Shutdown};
+use transhumus_lemon::budget::Fraction;
 use transhumus_lemon::output::PlanDocument;
 use transhumus_lemon::{build_bitmap, plan};
 use transhumus_lemon_service::answer;
@@ -222,8 +223,13 @@ fn plan_one(
     let started = Instant::now();
     let req = request::parse(raw, limits)?;
     let seconds = req.time_limit_s.map_or(time_limit, |t| t.min(time_limit));
-    let deadline = started + Duration::from_secs_f64(seconds);
-    let budget = || cancel.load(Ordering::Relaxed) || Instant::now() >= deadline;
+    let budget = Fraction(|| {
+        if cancel.load(Ordering::Relaxed) {
+            1.0
+        } else {
+            started.elapsed().as_secs_f64() / seconds
+        }
+    });
     let content = |source| RequestError::Content {
         name: "map".into(),
         source,
@@ -231,5 +237,8 @@ fn plan_one(
     let bitmap = build_bitmap(&req.map, &req.plan.forbidden).map_err(content)?;
     let result = plan(bitmap, &req.plan, &mut |_, _| {}, &budget).map_err(content)?;
     let seconds = started.elapsed().as_secs_f64();
-    Ok(Box::new((PlanDocument::new(&result, Some(seconds)), seconds)))
+    Ok(Box::new((
+        PlanDocument::new(&result, Some(seconds)),
+        seconds,
+    )))
 }

@@ -112,6 +112,8 @@ struct Raw {
     #[serde(default)]
     single_direction: bool,
     #[serde(default)]
+    whole_floor: bool,
+    #[serde(default)]
     time_limit_s: Option<f64>,
 }
 
@@ -287,6 +289,7 @@ pub fn parse(value: &Value, limits: &Limits) -> Result<Request, RequestError> {
             forbidden: Vec::new(),
             pillar_radii: raw.pillar_radii,
             single_direction: raw.single_direction,
+            whole_floor: raw.whole_floor,
         },
     })
 }

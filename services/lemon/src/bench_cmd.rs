@@ -1,7 +1,8 @@
 //! `lemon bench` and `lemon floor`: the corpus planned map by map, and generated floors written out.
 
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Instant;
+use transhumus_lemon::budget::Fraction;
 
 use clap::Args;
 use transhumus_lemon::check::{check_plan, CheckGrid};
@@ -137,8 +138,7 @@ pub struct Row {
 /// Plans and checks one map within `time_limit` seconds.
 pub fn run_one(entry: &Entry, robot: &RobotConfig, time_limit: f64) -> anyhow::Result<Row> {
     let t0 = Instant::now();
-    let deadline = t0 + Duration::from_secs_f64(time_limit);
-    let budget = move || Instant::now() >= deadline;
+    let budget = Fraction(move || t0.elapsed().as_secs_f64() / time_limit);
     let bm = build_bitmap(&entry.source, &[])?;
     let size = (bm.width, bm.height);
     let req = PlanRequest {

@@ -11,6 +11,54 @@ use std::cell::Cell;
 pub trait Budget {
     /// True when the planner must stop searching and return what it has.
     fn exhausted(&self) -> bool;
+
+    /// Share of the budget used so far, 0 to 1 (1 = exhausted). The planner gives each stage a
+    /// share, so that an early stage cannot leave nothing to the links. Budgets that cannot tell
+    /// answer 0 until they are exhausted.
+    fn used(&self) -> f64 {
+        if self.exhausted() {
+            1.0
+        } else {
+            0.0
+        }
+    }
+}
+
+/// A budget from a closure returning the share used (elapsed / limit, say); exhausted at 1.
+pub struct Fraction<F: Fn() -> f64>(pub F);
+
+impl<F: Fn() -> f64> Budget for Fraction<F> {
+    fn exhausted(&self) -> bool {
+        self.used() >= 1.0
+    }
+    fn used(&self) -> f64 {
+        let u = (self.0)();
+        if u.is_nan() {
+            1.0
+        } else {
+            u.clamp(0.0, 1.0)
+        }
+    }
+}
+
+/// The part of `inner` up to `until` (a share, 0 to 1): exhausted once `inner` has used that much.
+pub struct Share<'a> {
+    /// The whole budget.
+    pub inner: &'a dyn Budget,
+    /// Share of `inner` after which this one is exhausted.
+    pub until: f64,
+}
+
+impl Budget for Share<'_> {
+    fn exhausted(&self) -> bool {
+        self.inner.exhausted() || self.inner.used() >= self.until
+    }
+    fn used(&self) -> f64 {
+        if self.until <= 0.0 {
+            return 1.0;
+        }
+        (self.inner.used() / self.until).min(1.0)
+    }
 }
 
 /// Never exhausted (the stages still have their own fixed bounds).
@@ -36,14 +84,20 @@ impl Steps {
     }
 }
 
-impl Budget for Steps {
-    fn exhausted(&self) -> bool {
+impl Steps {
+    fn consume(&self) -> bool {
         let left = self.left.get();
         if left == 0 {
             return true;
         }
         self.left.set(left - 1);
         false
+    }
+}
+
+impl Budget for Steps {
+    fn exhausted(&self) -> bool {
+        self.consume()
     }
 }
 
@@ -66,5 +120,20 @@ mod tests {
         let flag = std::sync::atomic::AtomicBool::new(true);
         let f = || flag.load(std::sync::atomic::Ordering::Relaxed);
         assert!(f.exhausted());
+        let half = std::cell::Cell::new(0.5);
+        let whole = Fraction(|| half.get());
+        let first = Share {
+            inner: &whole,
+            until: 0.4,
+        };
+        let second = Share {
+            inner: &whole,
+            until: 0.8,
+        };
+        assert!(first.exhausted() && !second.exhausted() && !whole.exhausted());
+        assert!((second.used() - 0.625).abs() < 1e-12);
+        half.set(1.5);
+        assert!(whole.exhausted() && second.exhausted() && whole.used() == 1.0);
+        assert!(Fraction(|| f64::NAN).exhausted());
     }
 }

@@ -3,7 +3,7 @@
 //! It reads the plan document as JSON (the sampled `path`, the robot's geometry and `start`) and the
 //! map again, and shares none of the planner's coverage code: its own grid (axis-aligned for point
 //! clouds), its own distance transform (a two-pass chamfer, not the planner's exact Euclidean one),
-//! its own reachability (robot centres with room for half the body width, 8-connected to the start,
+//! its own reachability (robot centres with room for half the body width, 4-connected to the start,
 //! grown by the brushes' reach through free pixels), its own painting of the brush strips between
 //! consecutive samples (pixel centres inside the strip's quadrilateral) and its own collision test
 //! (a pixel that is not floor whose centre lies inside the body rectangle at a sample).
@@ -254,13 +254,14 @@ fn chamfer(grid: &CheckGrid, sources: &[bool], pass: &[bool]) -> Vec<f32> {
 }
 
 /// The reachable floor: pixels within the brushes' reach of a robot centre that has room for half
-/// the body width and is 8-connected to the start's.
+/// the body width and is 4-connected to the start's.
 fn reachable(grid: &CheckGrid, g: &Geometry, start: (f64, f64)) -> Result<Vec<bool>> {
     let n = grid.width * grid.height;
     let blocked: Vec<bool> = grid.free.iter().map(|f| !f).collect();
     let everywhere = vec![true; n];
     let clearance = chamfer(grid, &blocked, &everywhere);
-    let need = (g.half_width / grid.res - 0.5) as f32;
+    // Room for the half width from the occupied cells' squares (their centres half a pixel farther).
+    let need = (g.half_width / grid.res + 0.5) as f32;
     let centre_ok: Vec<bool> = clearance.iter().map(|&c| c >= need).collect();
     // The start's pixel, or the nearest centre within half a metre.
     let (su, sv) = grid.local(start.0, start.1);

@@ -204,7 +204,7 @@ fn warehouse(
 /// turned by an odd angle.
 pub fn generate(seed: u64) -> Floor {
     let mut rng = Rng(seed.wrapping_mul(0x2545_F491_4F6C_DD1D) ^ 0x5EED);
-    let is_warehouse = seed % 4 == 0;
+    let is_warehouse = seed.is_multiple_of(4);
     let (bw, bh) = if is_warehouse {
         (rng.range(30.0, 55.0), rng.range(20.0, 40.0))
     } else {
@@ -354,7 +354,7 @@ mod tests {
             let (free, unknown, wall) = (count(FREE), count(UNKNOWN), count(WALL));
             assert!(free > w * h / 5, "{seed}: {free} free of {}", w * h);
             assert!(unknown > 0 && wall > 0, "{seed}");
-            if seed % 4 != 0 {
+            if !seed.is_multiple_of(4) {
                 assert!(
                     f.rooms >= 4 && f.doors >= f.rooms - 1,
                     "{seed}: {} rooms {} doors",

@@ -20,10 +20,11 @@ pub mod lanes;
 pub mod output;
 pub mod planner;
 pub mod robot;
+pub mod rooms;
 pub mod rosmap;
 
 use bitmap::{Bitmap, ForbiddenZone, CENTER_OK, CLEANED, REACHABLE};
-use budget::Budget;
+use budget::{Budget, Share};
 use cells::CellInfo;
 use curves::Curve;
 pub use error::{LemonError, Result};
@@ -97,6 +98,9 @@ pub struct PlanRequest {
     /// Sweep the whole surface in the dominant direction (the thesis' behaviour) instead of
     /// choosing a direction per cell.
     pub single_direction: bool,
+    /// Order the whole floor at once, every wall lane before the surface lanes (the thesis'
+    /// order), instead of room by room.
+    pub whole_floor: bool,
 }
 
 /// Brush state along a piece of path.
@@ -149,6 +153,10 @@ pub struct Plan {
     pub dominant_direction: f64,
     /// What the time budget cut short, one sentence per stage (empty: nothing was cut).
     pub cut: Vec<String>,
+    /// Rooms found at doors (1 with `whole_floor`).
+    pub rooms: usize,
+    /// Room of each piece's start (empty with `whole_floor`), for counting door crossings.
+    pub piece_rooms: Vec<u32>,
 }
 
 /// Builds and labels the bitmap (obstacles, forbidden zones, BOUNDARY, distance fields).
@@ -283,12 +291,16 @@ pub fn plan(
             }
         }
     }
+    // Each stage before the links has a share of the budget, so the links always have half.
     let walls = lanes::wall_lanes(
         &bm,
         &robot,
         &radii,
         &mut |f| progress("wall lanes", f),
-        budget,
+        &Share {
+            inner: budget,
+            until: 0.25,
+        },
     );
     if walls.cut_by_budget {
         cut.push(format!(
@@ -315,7 +327,10 @@ pub fn plan(
             &robot,
             walls.dominant_local,
             &walls.directions_local,
-            budget,
+            &Share {
+                inner: budget,
+                until: 0.35,
+            },
         );
         if cells_cut {
             cut.push(
@@ -326,60 +341,90 @@ pub fn plan(
         (surface, cells)
     };
     progress("surface lanes", 1.0);
-    // Ordering: wall lanes first, then surface lanes (thesis C.5).
+    // Ordering: room by room (wall lanes first in each room, then its surface lanes), or over the
+    // whole floor with every wall lane before the surface lanes (thesis C.5).
     let mut graph = CoarseGraph::new(&bm, &robot);
-    let wall_tasks: Vec<Task> = walls
+    let (room_labels, n_rooms) = if req.whole_floor {
+        (Vec::new(), 1)
+    } else {
+        rooms::segment_rooms(&bm)
+    };
+    let room_of = |bm: &Bitmap, p: &Pose| {
+        if room_labels.is_empty() {
+            0
+        } else {
+            rooms::room_at(bm, &room_labels, &p.point())
+        }
+    };
+    let n_wall = walls.lanes.len();
+    let tasks: Vec<Task> = walls
         .lanes
         .iter()
-        .map(|l| Task {
+        .map(|l| (l, false, 0))
+        .chain(surface.iter().map(|l| (l, true, 1)))
+        .map(|(l, reversible, rank)| Task {
             start: l.start(),
             end: l.end(),
-            reversible: false,
+            reversible,
+            room: room_of(&bm, &l.start()),
+            rank,
         })
         .collect();
-    let surf_tasks: Vec<Task> = surface
-        .iter()
-        .map(|l| Task {
-            start: l.start(),
-            end: l.end(),
-            reversible: true,
-        })
-        .collect();
-    let (wall_order, surf_order) = {
+    let order: Vec<(usize, bool)> = {
         let mut model = CostModel::new(&bm, &mut graph, &robot);
-        let (wo, wall_cut) = order_tasks(
-            &mut model,
-            &start,
-            &wall_tasks,
-            &mut |f| progress("ordering wall lanes", f),
-            budget,
-        );
-        let last = wo.last().map(|&(k, _)| wall_tasks[k].end).unwrap_or(start);
-        let (so, surf_cut) = order_tasks(
-            &mut model,
-            &last,
-            &surf_tasks,
-            &mut |f| progress("ordering surface lanes", f),
-            budget,
-        );
-        if wall_cut || surf_cut {
+        let ordering_budget = Share {
+            inner: budget,
+            until: 0.5,
+        };
+        let (order, ordering_cut) = if req.whole_floor {
+            let (wo, wall_cut) = order_tasks(
+                &mut model,
+                &start,
+                &tasks[..n_wall],
+                &mut |f| progress("ordering wall lanes", f),
+                &Share {
+                    inner: budget,
+                    until: 0.42,
+                },
+            );
+            let last = wo.last().map(|&(k, _)| tasks[k].end).unwrap_or(start);
+            let (so, surf_cut) = order_tasks(
+                &mut model,
+                &last,
+                &tasks[n_wall..],
+                &mut |f| progress("ordering surface lanes", f),
+                &ordering_budget,
+            );
+            let order = wo
+                .into_iter()
+                .chain(so.into_iter().map(|(k, r)| (k + n_wall, r)))
+                .collect();
+            (order, wall_cut || surf_cut)
+        } else {
+            order_tasks(
+                &mut model,
+                &start,
+                &tasks,
+                &mut |f| progress("ordering", f),
+                &ordering_budget,
+            )
+        };
+        if ordering_cut {
             cut.push(
                 "ordering: the tour search stopped early (the rest in straight-distance order)"
                     .into(),
             );
         }
-        (wo, so)
+        order
     };
     let mut sequence: Vec<Lane> = Vec::new();
-    for &(k, _) in &wall_order {
-        sequence.push(walls.lanes[k].clone());
-    }
-    for &(k, rev) in &surf_order {
-        sequence.push(if rev {
-            surface[k].reversed()
+    for &(k, rev) in &order {
+        let lane = if k < n_wall {
+            walls.lanes[k].clone()
         } else {
-            surface[k].clone()
-        });
+            surface[k - n_wall].clone()
+        };
+        sequence.push(if rev { lane.reversed() } else { lane });
     }
     // Links.
     let mut pieces = Vec::new();
@@ -403,6 +448,14 @@ pub fn plan(
     let mut dropped_by_budget = 0;
     while let Some(lane) = queue.pop_front() {
         k += 1;
+        // A fair slice of what is left for each lane (three lanes' worth), so that one hard
+        // lane cannot take the time of all the others.
+        let left = (queue.len() + 1 + if retry_round { 0 } else { deferred.len() }) as f64;
+        let used = budget.used();
+        let slice = Share {
+            inner: budget,
+            until: used + (1.0 - used) * (3.0 / left).min(1.0),
+        };
         match plan_link(
             &bm,
             &robot,
@@ -411,7 +464,7 @@ pub fn plan(
             &lane.start(),
             &history,
             straight_len(&lane),
-            budget,
+            &slice,
         ) {
             Some(link) => {
                 if !link.curve.segs.is_empty() {
@@ -432,7 +485,7 @@ pub fn plan(
             None => {
                 tracing::debug!(from = ?cur, to = ?lane.start(), kind = ?lane.kind, "no link found, lane dropped");
                 dropped += 1;
-                if budget.exhausted() {
+                if slice.exhausted() {
                     dropped_by_budget += 1;
                 }
             }
@@ -452,9 +505,9 @@ pub fn plan(
         }
     }
     progress("links", 1.0);
-    if budget.exhausted() {
+    if dropped_by_budget > 0 {
         cut.push(format!(
-            "links: the time limit was reached, searches around obstacles were skipped from then on and {dropped_by_budget} lanes left out for want of a direct link"
+            "links: {dropped_by_budget} lanes left out when their share of the time ran out before a link was found"
         ));
     }
     // Coverage of the final path only.
@@ -467,6 +520,17 @@ pub fn plan(
         }
     }
     let _ = CENTER_OK;
+    let piece_rooms: Vec<u32> = if room_labels.is_empty() {
+        Vec::new()
+    } else {
+        pieces
+            .iter()
+            .filter_map(|p| match p {
+                Piece::Lane(l) => Some(room_of(&bm, &l.start())),
+                Piece::Link { .. } => None,
+            })
+            .collect()
+    };
     Ok(Plan {
         dominant_direction: (walls.dominant_local + bm.angle).rem_euclid(std::f64::consts::PI),
         bitmap: bm,
@@ -477,6 +541,8 @@ pub fn plan(
         wall_stats: walls.stats,
         cells,
         cut,
+        rooms: n_rooms,
+        piece_rooms,
     })
 }
 

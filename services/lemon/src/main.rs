@@ -6,8 +6,9 @@ use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::time::{Duration, Instant};
+use std::time::Instant;
 use transhumus_lemon::bitmap::{self, ForbiddenZone};
+use transhumus_lemon::budget::Fraction;
 use transhumus_lemon::check::{check_plan, CheckGrid};
 use transhumus_lemon::geom::{Point, Pose};
 use transhumus_lemon::output::{plan_image, plan_svg, png_bytes, PlanDocument};
@@ -109,6 +110,10 @@ struct PlanArgs {
     /// Differential-drive robot: reversing costs no stop at cusps.
     #[arg(long)]
     differential: bool,
+    /// Order the whole floor at once, every wall lane before the surface lanes (the thesis'
+    /// order), instead of room by room (rooms are split at doors).
+    #[arg(long)]
+    whole_floor: bool,
     /// Seconds of planning after which every stage stops searching and the best complete plan
     /// found so far is written (its metrics' `cut` says what was cut short).
     #[arg(long, default_value_t = 10.0)]
@@ -290,8 +295,8 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
             "--time-limit must be a positive number of seconds"
         )));
     }
-    let deadline = t0 + Duration::from_secs_f64(args.time_limit.min(1e6));
-    let budget = move || Instant::now() >= deadline;
+    let limit = args.time_limit;
+    let budget = Fraction(move || t0.elapsed().as_secs_f64() / limit);
     let mut robot = match (&args.robot, &args.preset) {
         (Some(p), _) => {
             let text = String::from_utf8(read_input(p)?)
@@ -332,6 +337,7 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
         forbidden: args.forbid.clone(),
         pillar_radii: args.pillar_radius.clone(),
         single_direction: args.single_direction,
+        whole_floor: args.whole_floor,
     };
     let mut last_stage = String::new();
     let mut progress = |stage: &str, f: f64| {

@@ -145,6 +145,10 @@ pub struct Metrics {
     pub dominant_direction_deg: f64,
     /// What the time limit cut short (empty when the planner finished every stage).
     pub cut: Vec<String>,
+    /// Rooms found at doors (the lanes are ordered room by room).
+    pub rooms: usize,
+    /// Times the path goes from a lane in one room to a lane in another.
+    pub room_changes: usize,
 }
 
 /// The JSON plan document.
@@ -349,6 +353,8 @@ impl PlanDocument {
             circles_found: plan.wall_stats.circles_found,
             dominant_direction_deg: plan.dominant_direction.to_degrees(),
             cut: plan.cut.clone(),
+            rooms: plan.rooms,
+            room_changes: plan.piece_rooms.windows(2).filter(|w| w[0] != w[1]).count(),
         };
         let side = brush_band(Some(LaneKind::Wall), robot, 0.0).unwrap_or((0.0, 0.0));
         let main = brush_band(Some(LaneKind::Surface), robot, 0.0).unwrap_or((0.0, 0.0));

@@ -266,6 +266,11 @@ pub struct Task {
     pub end: Pose,
     /// True when the lane may be driven the other way.
     pub reversible: bool,
+    /// Room of the lane's start ([`crate::rooms`]): the greedy order finishes a room before it
+    /// leaves it. Zero everywhere when rooms are not used.
+    pub room: u32,
+    /// Within a room, lower ranks first (wall lanes 0, surface lanes 1).
+    pub rank: u8,
 }
 
 impl Task {
@@ -327,16 +332,29 @@ pub fn order_tasks(
     let mut used = vec![false; n];
     let mut tour = Vec::with_capacity(n);
     let mut cur = *from;
+    let mut room = tasks.first().map_or(0, |t| t.room);
     for step in 0..n {
         if budget.exhausted() {
             straight_order(tasks, &mut used, &mut tour, cur);
             return (tour, true);
         }
+        // The current room first, lowest rank first; when the room is done, any room (its lowest
+        // rank first once there).
+        let in_room = tasks
+            .iter()
+            .enumerate()
+            .filter(|(k, t)| !used[*k] && t.room == room)
+            .map(|(_, t)| t.rank)
+            .min();
+        let allowed = |t: &Task| match in_room {
+            Some(rank) => t.room == room && t.rank == rank,
+            None => true,
+        };
         // Candidates by straight distance, a lower bound of the cost: stop as soon as it
         // exceeds the best cost found.
         let mut cands: Vec<(f64, usize, bool)> = Vec::new();
         for (k, t) in tasks.iter().enumerate() {
-            if used[k] {
+            if used[k] || !allowed(t) {
                 continue;
             }
             for rev in [false, true] {
@@ -360,6 +378,9 @@ pub fn order_tasks(
         let Some((_, k, rev)) = best else { break };
         used[k] = true;
         tour.push((k, rev));
+        if in_room.is_none() {
+            room = tasks[k].room;
+        }
         cur = tasks[k].ends(rev).1;
         if step % 16 == 0 {
             progress(0.5 * step as f64 / n.max(1) as f64);
@@ -1020,6 +1041,8 @@ mod tests {
                 start: Pose::new(1.0, y, 0.0),
                 end: Pose::new(8.0, y, 0.0),
                 reversible: true,
+                room: 0,
+                rank: 0,
             })
             .collect();
         let from = Pose::new(1.0, 0.8, 0.0);
