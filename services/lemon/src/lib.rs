@@ -446,6 +446,7 @@ pub fn plan(
     let mut retry_round = false;
     let mut k = 0;
     let mut dropped_by_budget = 0;
+    let mut closed_rooms: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
     while let Some(lane) = queue.pop_front() {
         k += 1;
         // A fair slice of what is left for each lane (three lanes' worth), so that one hard
@@ -456,16 +457,28 @@ pub fn plan(
             inner: budget,
             until: used + (1.0 - used) * (3.0 / left).min(1.0),
         };
-        match plan_link(
-            &bm,
-            &robot,
-            &mut graph,
-            &cur,
-            &lane.start(),
-            &history,
-            straight_len(&lane),
-            &slice,
-        ) {
+        // A room that could not be entered from another one is not searched again from outside
+        // in this round (its lanes follow one another in the order).
+        let (from_room, to_room) = (room_of(&bm, &cur), room_of(&bm, &lane.start()));
+        let closed = from_room != to_room && closed_rooms.contains(&to_room);
+        let found = if closed {
+            None
+        } else {
+            plan_link(
+                &bm,
+                &robot,
+                &mut graph,
+                &cur,
+                &lane.start(),
+                &history,
+                straight_len(&lane),
+                &slice,
+            )
+        };
+        if found.is_none() && from_room != to_room && !room_labels.is_empty() {
+            closed_rooms.insert(to_room);
+        }
+        match found {
             Some(link) => {
                 if !link.curve.segs.is_empty() {
                     history.extend(link.curve.segs.iter().copied());
@@ -492,6 +505,7 @@ pub fn plan(
         }
         if queue.is_empty() && !retry_round {
             retry_round = true;
+            closed_rooms.clear();
             if budget.exhausted() {
                 // No time for the retry round: its lanes are dropped.
                 dropped += deferred.len();

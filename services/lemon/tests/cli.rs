@@ -121,3 +121,167 @@ fn exit_codes() {
         .unwrap();
     assert_eq!(st.status.code(), Some(66));
 }
+
+/// A ROS map of a 6 m × 4 m room at 5 cm, unknown (205) around it, origin (x0, y0).
+fn ros_room(name: &str, x0: f64, y0: f64) -> PathBuf {
+    let (pw, ph) = (140usize, 100usize);
+    let mut pgm = format!("P5\n{pw} {ph}\n255\n").into_bytes();
+    for j in 0..ph {
+        for i in 0..pw {
+            let edge = |k: usize, n: usize| k < 10 || k >= n - 10;
+            let wall = |k: usize, n: usize| k == 10 || k == n - 11;
+            pgm.push(if edge(i, pw) || edge(j, ph) {
+                205
+            } else if wall(i, pw) || wall(j, ph) {
+                0
+            } else {
+                254
+            });
+        }
+    }
+    std::fs::write(tmp(&format!("{name}.pgm")), pgm).unwrap();
+    let yaml = tmp(&format!("{name}.yaml"));
+    std::fs::write(
+        &yaml,
+        format!("image: {name}.pgm\nresolution: 0.05\norigin: [{x0}, {y0}, 0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n"),
+    )
+    .unwrap();
+    yaml
+}
+
+#[test]
+fn ros_maps_are_planned_in_their_frame_and_checked() {
+    let yaml = ros_room("ros_room", -3.5, -2.5);
+    let out = tmp("ros_plan.json");
+    let st = lemon()
+        .args(["plan", "--quiet", "--preset", "home", "--map"])
+        .arg(&yaml)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+    // The room's inside is -3..3 × -2..2 in the map frame; the unknown band is never entered.
+    for s in doc["path"].as_array().unwrap() {
+        let (x, y) = (s[0].as_f64().unwrap(), s[1].as_f64().unwrap());
+        assert!(x.abs() < 3.0 && y.abs() < 2.0, "{s}");
+    }
+    assert_eq!(doc["robot"]["config"]["width"], 0.35);
+    let check = lemon()
+        .arg("check")
+        .arg(&out)
+        .arg("--map")
+        .arg(&yaml)
+        .output()
+        .unwrap();
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&check.stdout).unwrap();
+    assert_eq!(report["collision_samples"], 0, "{report}");
+    assert!(report["coverage"].as_f64().unwrap() > 0.9, "{report}");
+    // A coverage the plan does not reach fails the check.
+    let strict = lemon()
+        .arg("check")
+        .arg(&out)
+        .arg("--map")
+        .arg(&yaml)
+        .args(["--min-coverage", "1.01"])
+        .output()
+        .unwrap();
+    assert_eq!(strict.status.code(), Some(1));
+    // A bad field exits 65 and names it; a missing image exits 66.
+    let bad = tmp("bad_map.yaml");
+    std::fs::write(
+        &bad,
+        std::fs::read_to_string(&yaml)
+            .unwrap()
+            .replace("resolution: 0.05", "resolution: fine"),
+    )
+    .unwrap();
+    let st = lemon()
+        .args(["plan", "--map"])
+        .arg(&bad)
+        .arg("--out")
+        .arg(tmp("o4.json"))
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(65));
+    assert!(String::from_utf8_lossy(&st.stderr).contains("`resolution`"));
+    let lost = tmp("lost_map.yaml");
+    std::fs::write(
+        &lost,
+        std::fs::read_to_string(&yaml)
+            .unwrap()
+            .replace("ros_room.pgm", "nowhere.pgm"),
+    )
+    .unwrap();
+    let st = lemon()
+        .args(["plan", "--map"])
+        .arg(&lost)
+        .arg("--out")
+        .arg(tmp("o5.json"))
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(66));
+}
+
+#[test]
+fn grey_is_not_floor_in_images_unless_the_thresholds_say_so() {
+    // A white 3 m × 3 m room in a grey (unknown) 6 m × 3 m image, framed by black.
+    let mut img = image::GrayImage::from_pixel(120, 60, image::Luma([205]));
+    for y in 0..60 {
+        for x in 0..120 {
+            let border = x == 0 || y == 0 || x == 119 || y == 59 || x == 60;
+            if border {
+                img.put_pixel(x, y, image::Luma([0]));
+            } else if x < 60 {
+                img.put_pixel(x, y, image::Luma([255]));
+            }
+        }
+    }
+    let png = tmp("grey.png");
+    img.save(&png).unwrap();
+    let reachable = |extra: &[&str]| {
+        let out = tmp("grey.json");
+        let st = lemon()
+            .args([
+                "plan",
+                "--quiet",
+                "--preset",
+                "home",
+                "--scale",
+                "0.05",
+                "--start",
+                "1.5,1.5,0",
+                "--image",
+            ])
+            .arg(&png)
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(
+            st.status.success(),
+            "{}",
+            String::from_utf8_lossy(&st.stderr)
+        );
+        let doc: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
+        doc["metrics"]["free_area_m2"].as_f64().unwrap()
+    };
+    let strict = reachable(&[]);
+    assert!(strict < 9.0, "grey counted as floor: {strict} m²");
+    let lenient = reachable(&["--free-thresh", "0.5"]);
+    assert!(
+        lenient > 15.0,
+        "grey not read as floor with --free-thresh 0.5: {lenient} m²"
+    );
+}

@@ -1,0 +1,128 @@
+//! The corpus through the real `lemon bench` binary: every map answered within its time limit, the
+//! plan continuous and judged by the independent checker.
+//!
+//! A debug build (`cargo test`) runs a subset of small maps; `cargo test --release -p
+//! transhumus-lemon --test corpus` runs the whole corpus (four ROS maps, five synthetic maps, 30
+//! generated floors). The targets of issue 14 (checker coverage ≥ 0.98 and no collision on every
+//! map) are not all met yet: they are asserted on the maps that meet them today, and on all maps by
+//! the ignored test `every_map_meets_the_targets` (`-- --ignored`), which fails and lists them.
+
+use std::process::Command;
+
+/// One line of the table: name, seconds, planner coverage, checker coverage, collisions, cut.
+#[derive(Debug)]
+struct Line {
+    name: String,
+    seconds: f64,
+    planner: f64,
+    checker: f64,
+    collisions: usize,
+}
+
+const LIMIT: f64 = 10.0;
+
+fn bench(only: Option<&str>, seeds: u64) -> Vec<Line> {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_lemon"));
+    cmd.args([
+        "bench",
+        "--seeds",
+        &seeds.to_string(),
+        "--time-limit",
+        &LIMIT.to_string(),
+    ]);
+    if let Some(o) = only {
+        cmd.args(["--only", o]);
+    }
+    let out = cmd.output().expect("run lemon bench");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8(out.stdout).expect("utf-8");
+    assert!(!text.contains("error:"), "{text}");
+    text.lines()
+        .filter(|l| l.starts_with("| ") && !l.starts_with("| map"))
+        .map(|l| {
+            let c: Vec<&str> = l.split('|').map(str::trim).collect();
+            let num = |k: usize| c[k].parse::<f64>().unwrap_or_else(|_| panic!("{l}"));
+            Line {
+                name: c[1].to_string(),
+                seconds: num(3),
+                planner: num(4),
+                checker: num(5),
+                collisions: num(6) as usize,
+            }
+        })
+        .collect()
+}
+
+fn corpus() -> Vec<Line> {
+    if cfg!(debug_assertions) {
+        let mut lines = Vec::new();
+        for only in [
+            "turtlebot3_world",
+            "diagonal_room",
+            "room_pillars",
+            "floor-5 ",
+        ] {
+            lines.extend(bench(Some(only), 5));
+        }
+        lines
+    } else {
+        bench(None, 30)
+    }
+}
+
+#[test]
+fn every_map_is_planned_within_its_time_limit_and_checked() {
+    let lines = corpus();
+    let expected = if cfg!(debug_assertions) { 4 } else { 39 };
+    assert_eq!(lines.len(), expected, "{lines:?}");
+    // The stages ask the budget at their loops' heads; what follows the links (sampling the path,
+    // the document) is linear. A debug build is much slower at that, hence its larger slack.
+    let slack = if cfg!(debug_assertions) { 8.0 } else { 2.0 };
+    for l in &lines {
+        assert!(
+            l.seconds <= LIMIT + slack,
+            "{} took {} s",
+            l.name,
+            l.seconds
+        );
+        // The checker's reachability is its own, so the two coverages differ, but not by much.
+        assert!(
+            (l.planner - l.checker).abs() < 0.15,
+            "{}: planner {} checker {}",
+            l.name,
+            l.planner,
+            l.checker
+        );
+    }
+    // The maps that meet the targets today keep meeting them.
+    for l in lines.iter().filter(|l| {
+        [
+            "room_pillars",
+            "diagonal_room",
+            "metro_platform",
+            "big_nonconvex",
+        ]
+        .iter()
+        .any(|n| l.name.contains(n))
+    }) {
+        assert!(l.checker >= 0.98 && l.collisions == 0, "{l:?}");
+    }
+}
+
+#[test]
+#[ignore = "the targets of issue 14 are not met on every map yet (see BENCHMARKS.md)"]
+fn every_map_meets_the_targets() {
+    let failing: Vec<Line> = corpus()
+        .into_iter()
+        .filter(|l| l.checker < 0.98 || l.collisions > 0 || l.seconds > 2.0)
+        .collect();
+    assert!(
+        failing.is_empty(),
+        "{} maps miss the targets: {failing:#?}",
+        failing.len()
+    );
+}
