@@ -661,13 +661,17 @@ pub fn plan_link(
             if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, b, 60_000, budget) {
                 let mut segs = back;
                 segs.extend(mid.curve.segs);
-                return Some(Link {
-                    curve: Curve {
-                        segs: merge_segs(segs),
-                        radius: r,
-                    },
-                    method: mid.method,
-                });
+                let curve = Curve {
+                    segs: merge_segs(segs),
+                    radius: r,
+                };
+                // Checked as driven from `a` (the pieces were checked from their own starts).
+                if curve_free(bm, robot, a, &curve) {
+                    return Some(Link {
+                        curve,
+                        method: mid.method,
+                    });
+                }
             }
             break;
         }
@@ -746,13 +750,16 @@ pub fn plan_link(
                     length: -shift,
                 });
             }
-            return Some(Link {
-                curve: Curve {
-                    segs: merge_segs(segs),
-                    radius: r,
-                },
-                method: mid.method,
-            });
+            let curve = Curve {
+                segs: merge_segs(segs),
+                radius: r,
+            };
+            if curve_free(bm, robot, a, &curve) {
+                return Some(Link {
+                    curve,
+                    method: mid.method,
+                });
+            }
         }
     }
     None
@@ -896,10 +903,15 @@ pub fn hybrid_a_star(
                     }
                     back.reverse();
                     back.append(&mut segs);
-                    return Some(Curve {
+                    let full = Curve {
                         segs: merge_segs(back),
                         radius: r,
-                    });
+                    };
+                    // The lattice checks the motions at its own sub-steps; the path is driven
+                    // (and sampled) from the start, so it is checked again as a whole.
+                    if curve_free(bm, robot, a, &full) {
+                        return Some(full);
+                    }
                 }
             }
         }
