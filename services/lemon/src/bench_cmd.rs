@@ -166,8 +166,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         "robot `{}`, time limit {} s\n",
         args.preset, args.time_limit
     );
-    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut |");
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     for entry in corpus(&args.corpus, args.seeds)? {
         if args
             .only
@@ -180,7 +180,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             Ok(r) => {
                 let m = &r.document.metrics;
                 println!(
-                    "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} |",
+                    "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} |",
                     entry.name,
                     r.size.0,
                     r.size.1,
@@ -191,10 +191,12 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
                     m.path_length_m,
                     m.cusps,
                     m.dropped_lanes,
-                    if m.cut.is_empty() { "no" } else { "yes" }
+                    if m.cut.is_empty() { "no" } else { "yes" },
+                    m.rooms,
+                    m.room_changes
                 );
             }
-            Err(e) => println!("| {} | error: {e:#} | | | | | | | | |", entry.name),
+            Err(e) => println!("| {} | error: {e:#} | | | | | | | | | | |", entry.name),
         }
     }
     if let Ok(status) = std::fs::read_to_string("/proc/self/status") {

@@ -449,13 +449,22 @@ pub fn plan(
     let mut closed_rooms: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
     while let Some(lane) = queue.pop_front() {
         k += 1;
-        // A fair slice of what is left for each lane (three lanes' worth), so that one hard
-        // lane cannot take the time of all the others.
+        // A fair slice of what is left for each lane, so that one hard lane cannot take the
+        // time of all the others: three times its share of the lanes left, by count or by
+        // length, whichever is larger (a long lane is worth more time than a short one).
         let left = (queue.len() + 1 + if retry_round { 0 } else { deferred.len() }) as f64;
+        let left_len: f64 = lane.length()
+            + queue.iter().map(Lane::length).sum::<f64>()
+            + if retry_round {
+                0.0
+            } else {
+                deferred.iter().map(Lane::length).sum::<f64>()
+            };
+        let share = (1.0 / left).max(lane.length() / left_len.max(1e-9));
         let used = budget.used();
         let slice = Share {
             inner: budget,
-            until: used + (1.0 - used) * (3.0 / left).min(1.0),
+            until: used + (1.0 - used) * (3.0 * share).min(1.0),
         };
         // A room that could not be entered from another one is not searched again from outside
         // in this round (its lanes follow one another in the order).
