@@ -7,9 +7,12 @@
 //! computation time is measured by the caller and passed to [`output::PlanDocument`].
 
 pub mod bitmap;
+pub mod budget;
 pub mod cells;
+pub mod check;
 pub mod curves;
 pub mod error;
+pub mod floors;
 pub mod geom;
 pub mod hough;
 pub mod input;
@@ -17,8 +20,11 @@ pub mod lanes;
 pub mod output;
 pub mod planner;
 pub mod robot;
+pub mod rooms;
+pub mod rosmap;
 
 use bitmap::{Bitmap, ForbiddenZone, CENTER_OK, CLEANED, REACHABLE};
+use budget::{Budget, Share};
 use cells::CellInfo;
 use curves::Curve;
 pub use error::{LemonError, Result};
@@ -37,13 +43,44 @@ pub enum MapSource {
         /// Pixel size (m).
         resolution: f64,
     },
-    /// Occupancy rows (top row first, `true` = obstacle) and the scale (m per pixel).
+    /// Occupancy rows (top row first, `true` = not floor: obstacle or unknown) and the scale
+    /// (m per pixel), placed in the map frame by `origin` and `yaw`.
     Occupancy {
         /// Rows of the image.
         rows: Vec<Vec<bool>>,
         /// Pixel size (m).
         scale: f64,
+        /// Map-frame position (m) of the bottom-left corner of the bottom-left pixel (a ROS
+        /// map's `origin` x, y; zero for a plain image).
+        origin: Point,
+        /// Rotation of the image about `origin` (rad; a ROS map's `origin` yaw).
+        yaw: f64,
     },
+}
+
+impl MapSource {
+    /// Pixels of the planner's grid for this map (the least-area rectangle of a point cloud, with
+    /// its margin): what a service compares with its pixel budget before building anything.
+    pub fn grid_pixels(&self) -> usize {
+        match self {
+            MapSource::Points { points, resolution } => {
+                if points.len() < 2 || !(resolution.is_finite() && *resolution > 0.0) {
+                    return 0;
+                }
+                let rect = geom::min_area_rect(points);
+                let side = |l: f64| ((l + 4.0 * resolution) / resolution).ceil() + 1.0;
+                let n = side(rect.width) * side(rect.height);
+                if n.is_finite() && n < usize::MAX as f64 {
+                    n as usize
+                } else {
+                    usize::MAX
+                }
+            }
+            MapSource::Occupancy { rows, .. } => {
+                rows.len().saturating_mul(rows.first().map_or(0, Vec::len))
+            }
+        }
+    }
 }
 
 /// What to plan and with which robot.
@@ -61,6 +98,9 @@ pub struct PlanRequest {
     /// Sweep the whole surface in the dominant direction (the thesis' behaviour) instead of
     /// choosing a direction per cell.
     pub single_direction: bool,
+    /// Order the whole floor at once, every wall lane before the surface lanes (the thesis'
+    /// order), instead of room by room.
+    pub whole_floor: bool,
 }
 
 /// Brush state along a piece of path.
@@ -111,13 +151,24 @@ pub struct Plan {
     pub cells: Vec<CellInfo>,
     /// Dominant direction in the map frame (rad, modulo pi).
     pub dominant_direction: f64,
+    /// What the time budget cut short, one sentence per stage (empty: nothing was cut).
+    pub cut: Vec<String>,
+    /// Rooms found at doors (1 with `whole_floor`).
+    pub rooms: usize,
+    /// Room of each piece's start (empty with `whole_floor`), for counting door crossings.
+    pub piece_rooms: Vec<u32>,
 }
 
 /// Builds and labels the bitmap (obstacles, forbidden zones, BOUNDARY, distance fields).
 pub fn build_bitmap(source: &MapSource, forbidden: &[ForbiddenZone]) -> Result<Bitmap> {
     let mut bm = match source {
         MapSource::Points { points, resolution } => Bitmap::from_points(points, *resolution)?,
-        MapSource::Occupancy { rows, scale } => Bitmap::from_occupancy_rows(rows, *scale)?,
+        MapSource::Occupancy {
+            rows,
+            scale,
+            origin,
+            yaw,
+        } => Bitmap::from_occupancy_rows_at(rows, *scale, *origin, *yaw)?,
     };
     for z in forbidden {
         bm.add_forbidden(z)?;
@@ -196,8 +247,16 @@ pub fn default_start(bm: &Bitmap) -> Pose {
     Pose::new(c.x, c.y, 0.0)
 }
 
-/// Runs the whole planner on a labelled bitmap.
-pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<Plan> {
+/// Runs the whole planner on a labelled bitmap. When `budget` is exhausted each stage stops its
+/// search and keeps what it has, so the result is always a complete plan (every lane kept is
+/// linked); [`Plan::cut`] says what was cut. Without a budget the stages still have fixed bounds.
+pub fn plan(
+    mut bm: Bitmap,
+    req: &PlanRequest,
+    progress: ProgressFn,
+    budget: &dyn Budget,
+) -> Result<Plan> {
+    let mut cut: Vec<String> = Vec::new();
     let robot = req.robot.clone();
     robot.validate()?;
     for (k, r) in req.pillar_radii.iter().enumerate() {
@@ -232,7 +291,24 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
             }
         }
     }
-    let walls = lanes::wall_lanes(&bm, &robot, &radii, &mut |f| progress("wall lanes", f));
+    // Each stage before the links has a share of the budget, so the links always have half.
+    let walls = lanes::wall_lanes(
+        &bm,
+        &robot,
+        &radii,
+        &mut |f| progress("wall lanes", f),
+        &Share {
+            inner: budget,
+            until: 0.25,
+        },
+    );
+    if walls.cut_by_budget {
+        cut.push(format!(
+            "wall lanes: the Hough search stopped after {} peaks ({} wall lanes kept)",
+            walls.stats.hough_iterations,
+            walls.lanes.len()
+        ));
+    }
     for l in &walls.lanes {
         if let Some((a, b)) = brush_band(Some(l.kind), &robot, bm.res) {
             bm.sweep_band(&l.poses, a, b, CLEANED, 0);
@@ -246,54 +322,109 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
             Vec::new(),
         )
     } else {
-        cells::cellular_surface_lanes(
+        let (surface, cells, cells_cut) = cells::cellular_surface_lanes(
             &mut bm,
             &robot,
             walls.dominant_local,
             &walls.directions_local,
-        )
+            &Share {
+                inner: budget,
+                until: 0.35,
+            },
+        );
+        if cells_cut {
+            cut.push(
+                "surface lanes: some cells kept the dominant direction without trying others"
+                    .into(),
+            );
+        }
+        (surface, cells)
     };
     progress("surface lanes", 1.0);
-    // Ordering: wall lanes first, then surface lanes (thesis C.5).
+    // Ordering: room by room (wall lanes first in each room, then its surface lanes), or over the
+    // whole floor with every wall lane before the surface lanes (thesis C.5).
     let mut graph = CoarseGraph::new(&bm, &robot);
-    let wall_tasks: Vec<Task> = walls
+    let (room_labels, n_rooms) = if req.whole_floor {
+        (Vec::new(), 1)
+    } else {
+        rooms::segment_rooms(&bm)
+    };
+    let room_of = |bm: &Bitmap, p: &Pose| {
+        if room_labels.is_empty() {
+            0
+        } else {
+            rooms::room_at(bm, &room_labels, &p.point())
+        }
+    };
+    let n_wall = walls.lanes.len();
+    let tasks: Vec<Task> = walls
         .lanes
         .iter()
-        .map(|l| Task {
+        .map(|l| (l, false, 0))
+        .chain(surface.iter().map(|l| (l, true, 1)))
+        .map(|(l, reversible, rank)| Task {
             start: l.start(),
             end: l.end(),
-            reversible: false,
+            reversible,
+            room: room_of(&bm, &l.start()),
+            rank,
         })
         .collect();
-    let surf_tasks: Vec<Task> = surface
-        .iter()
-        .map(|l| Task {
-            start: l.start(),
-            end: l.end(),
-            reversible: true,
-        })
-        .collect();
-    let (wall_order, surf_order) = {
+    let order: Vec<(usize, bool)> = {
         let mut model = CostModel::new(&bm, &mut graph, &robot);
-        let wo = order_tasks(&mut model, &start, &wall_tasks, &mut |f| {
-            progress("ordering wall lanes", f)
-        });
-        let last = wo.last().map(|&(k, _)| wall_tasks[k].end).unwrap_or(start);
-        let so = order_tasks(&mut model, &last, &surf_tasks, &mut |f| {
-            progress("ordering surface lanes", f)
-        });
-        (wo, so)
+        let ordering_budget = Share {
+            inner: budget,
+            until: 0.5,
+        };
+        let (order, ordering_cut) = if req.whole_floor {
+            let (wo, wall_cut) = order_tasks(
+                &mut model,
+                &start,
+                &tasks[..n_wall],
+                &mut |f| progress("ordering wall lanes", f),
+                &Share {
+                    inner: budget,
+                    until: 0.42,
+                },
+            );
+            let last = wo.last().map(|&(k, _)| tasks[k].end).unwrap_or(start);
+            let (so, surf_cut) = order_tasks(
+                &mut model,
+                &last,
+                &tasks[n_wall..],
+                &mut |f| progress("ordering surface lanes", f),
+                &ordering_budget,
+            );
+            let order = wo
+                .into_iter()
+                .chain(so.into_iter().map(|(k, r)| (k + n_wall, r)))
+                .collect();
+            (order, wall_cut || surf_cut)
+        } else {
+            order_tasks(
+                &mut model,
+                &start,
+                &tasks,
+                &mut |f| progress("ordering", f),
+                &ordering_budget,
+            )
+        };
+        if ordering_cut {
+            cut.push(
+                "ordering: the tour search stopped early (the rest in straight-distance order)"
+                    .into(),
+            );
+        }
+        order
     };
     let mut sequence: Vec<Lane> = Vec::new();
-    for &(k, _) in &wall_order {
-        sequence.push(walls.lanes[k].clone());
-    }
-    for &(k, rev) in &surf_order {
-        sequence.push(if rev {
-            surface[k].reversed()
+    for &(k, rev) in &order {
+        let lane = if k < n_wall {
+            walls.lanes[k].clone()
         } else {
-            surface[k].clone()
-        });
+            surface[k - n_wall].clone()
+        };
+        sequence.push(if rev { lane.reversed() } else { lane });
     }
     // Links.
     let mut pieces = Vec::new();
@@ -314,17 +445,49 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
     let mut queue: std::collections::VecDeque<Lane> = sequence.into_iter().collect();
     let mut retry_round = false;
     let mut k = 0;
+    let mut dropped_by_budget = 0;
+    let mut closed_rooms: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
     while let Some(lane) = queue.pop_front() {
         k += 1;
-        match plan_link(
-            &bm,
-            &robot,
-            &mut graph,
-            &cur,
-            &lane.start(),
-            &history,
-            straight_len(&lane),
-        ) {
+        // A fair slice of what is left for each lane, so that one hard lane cannot take the
+        // time of all the others: three times its share of the lanes left, by count or by
+        // length, whichever is larger (a long lane is worth more time than a short one).
+        let left = (queue.len() + 1 + if retry_round { 0 } else { deferred.len() }) as f64;
+        let left_len: f64 = lane.length()
+            + queue.iter().map(Lane::length).sum::<f64>()
+            + if retry_round {
+                0.0
+            } else {
+                deferred.iter().map(Lane::length).sum::<f64>()
+            };
+        let share = (1.0 / left).max(lane.length() / left_len.max(1e-9));
+        let used = budget.used();
+        let slice = Share {
+            inner: budget,
+            until: used + (1.0 - used) * (3.0 * share).min(1.0),
+        };
+        // A room that could not be entered from another one is not searched again from outside
+        // in this round (its lanes follow one another in the order).
+        let (from_room, to_room) = (room_of(&bm, &cur), room_of(&bm, &lane.start()));
+        let closed = from_room != to_room && closed_rooms.contains(&to_room);
+        let found = if closed {
+            None
+        } else {
+            plan_link(
+                &bm,
+                &robot,
+                &mut graph,
+                &cur,
+                &lane.start(),
+                &history,
+                straight_len(&lane),
+                &slice,
+            )
+        };
+        if found.is_none() && from_room != to_room && !room_labels.is_empty() {
+            closed_rooms.insert(to_room);
+        }
+        match found {
             Some(link) => {
                 if !link.curve.segs.is_empty() {
                     history.extend(link.curve.segs.iter().copied());
@@ -344,10 +507,20 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
             None => {
                 tracing::debug!(from = ?cur, to = ?lane.start(), kind = ?lane.kind, "no link found, lane dropped");
                 dropped += 1;
+                if slice.exhausted() {
+                    dropped_by_budget += 1;
+                }
             }
         }
         if queue.is_empty() && !retry_round {
             retry_round = true;
+            closed_rooms.clear();
+            if budget.exhausted() {
+                // No time for the retry round: its lanes are dropped.
+                dropped += deferred.len();
+                dropped_by_budget += deferred.len();
+                deferred.clear();
+            }
             queue.extend(deferred.drain(..));
         }
         if k % 8 == 0 {
@@ -355,6 +528,11 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
         }
     }
     progress("links", 1.0);
+    if dropped_by_budget > 0 {
+        cut.push(format!(
+            "links: {dropped_by_budget} lanes left out when their share of the time ran out before a link was found"
+        ));
+    }
     // Coverage of the final path only.
     bm.clear_flag_everywhere(CLEANED);
     for p in &pieces {
@@ -365,6 +543,17 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
         }
     }
     let _ = CENTER_OK;
+    let piece_rooms: Vec<u32> = if room_labels.is_empty() {
+        Vec::new()
+    } else {
+        pieces
+            .iter()
+            .filter_map(|p| match p {
+                Piece::Lane(l) => Some(room_of(&bm, &l.start())),
+                Piece::Link { .. } => None,
+            })
+            .collect()
+    };
     Ok(Plan {
         dominant_direction: (walls.dominant_local + bm.angle).rem_euclid(std::f64::consts::PI),
         bitmap: bm,
@@ -374,6 +563,9 @@ pub fn plan(mut bm: Bitmap, req: &PlanRequest, progress: ProgressFn) -> Result<P
         dropped_lanes: dropped,
         wall_stats: walls.stats,
         cells,
+        cut,
+        rooms: n_rooms,
+        piece_rooms,
     })
 }
 
