@@ -8,7 +8,9 @@
 # services/lemon-service/README.md). The dashboard draws the answered plan.
 #
 # TRANSHUMUS_LEMON_SITE: another LEMON site (default lemon-demo), for every service. Plans are written
-# to the `lemon-plans` volume (/var/lib/transhumus/plans).
+# to the `lemon-plans` volume (/var/lib/transhumus/plans). Maps planned by name (`"map": "hall.yaml"`:
+# ROS map_server YAML + image, PNG, or points files) are read from the `lemon-maps` volume
+# (/var/lib/transhumus/maps), nowhere else.
 # The Granier replays and the normaliser have no tree to serve here: they are in the `trees` profile.
 services:
   trajectory:
@@ -34,6 +36,7 @@ services:
     command: lemon-service --out-dir /var/lib/transhumus/plans
     environment:
       TRANSHUMUS_MAIN: trajectory
+      TRANSHUMUS_LEMON_MAPS: /var/lib/transhumus/maps
       TRANSHUMUS_SITE: ${TRANSHUMUS_LEMON_SITE:-lemon-demo}
       TRANSHUMUS_LOG_FORMAT: ${TRANSHUMUS_LOG_FORMAT:-text}
       RUST_LOG: ${RUST_LOG:-info}
@@ -41,6 +44,7 @@ services:
     depends_on: [trajectory]
     volumes:
       - lemon-plans:/var/lib/transhumus/plans
+      - lemon-maps:/var/lib/transhumus/maps:ro
     logging:
       driver: json-file
       options: { max-size: "10m", max-file: "3" }
@@ -53,3 +57,4 @@ services:
 
 volumes:
   lemon-plans: {}
+  lemon-maps: {}
