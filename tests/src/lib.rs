@@ -358,3 +358,24 @@ pub fn check_cli(exe: &str, words: &[&str]) {
         "{exe} must name the unknown flag"
     );
 }
+
+/// The value at fraction `p` (0..=1) of an ascending slice (NaN when empty), for benchmark tables.
+pub fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let index = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[index]
+}
+
+/// CPU time a process used so far, in clock ticks (`utime + stime` of `/proc/<pid>/stat`; 0 when
+/// it cannot be read), for benchmark tables.
+pub fn cpu_ticks(pid: u32) -> u64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // Fields after the command name (which is in parentheses): utime is 14th, stime 15th overall.
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let utime: u64 = fields.get(11).and_then(|v| v.parse().ok()).unwrap_or(0);
+    let stime: u64 = fields.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
+    utime + stime
+}

@@ -15,26 +15,9 @@ use transhumus_bus::KeyPair;
 use transhumus_bus::Pusher;
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bus_args, free_ports, keyed_bus, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, cpu_ticks, free_ports, keyed_bus, percentile, test_bus, trajectory_args, wait_state,
+    Proc,
 };
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let index = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[index]
-}
-
-fn cpu_ticks(pid: u32) -> u64 {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    // Fields after the command name (which is in parentheses): utime is 14th, stime 15th overall.
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let utime: u64 = fields.get(11).and_then(|v| v.parse().ok()).unwrap_or(0);
-    let stime: u64 = fields.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
-    utime + stime
-}
 
 /// Pushes small patches for `seconds` (at most `rate` per second if given, else as fast as possible),
 /// keeps the pushers open until the trajectory merged everything, and reports the absorbed rate and the

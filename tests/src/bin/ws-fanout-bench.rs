@@ -22,7 +22,9 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use serde_json::{json, Value};
 use socket2::{Domain, Socket, Type};
 use transhumus_proto::Patch;
-use transhumus_tests::{bus_args, free_port, free_ports, test_bus, trajectory_args, Proc};
+use transhumus_tests::{
+    bus_args, cpu_ticks, free_port, free_ports, percentile, test_bus, trajectory_args, Proc,
+};
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
 
@@ -129,22 +131,6 @@ fn latency_row(what: &str, sorted: &[f64], target: &str) {
         percentile(sorted, 0.99),
         sorted.last().copied().unwrap_or(f64::NAN)
     );
-}
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
-}
-
-fn cpu_ticks(pid: u32) -> u64 {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let utime: u64 = fields.get(11).and_then(|v| v.parse().ok()).unwrap_or(0);
-    let stime: u64 = fields.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
-    utime + stime
 }
 
 const TICKS_PER_SECOND: f64 = 100.0; // USER_HZ on Linux
