@@ -98,8 +98,9 @@ services:
     ports:
       - "${TRANSHUMUS_DASHBOARD_PORT:-8080}:8080"
     # Descriptors for the dashboard's connections (it caps them at --max-connections, 512, below this).
+    # 16384: a container cannot exceed the engine's own open-files limit (20000 on our CI machine).
     ulimits:
-      nofile: { soft: 65536, hard: 65536 }
+      nofile: { soft: 16384, hard: 16384 }
     # Healthy while /healthz answers and the bridge receives the bus.
     healthcheck:
       <<: *bus-health

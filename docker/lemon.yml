@@ -24,7 +24,7 @@ services:
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_LEMON_SITE:-lemon-demo}" }
   ws-bridge:
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_LEMON_SITE:-lemon-demo}" }
-    ulimits: { nofile: { soft: 65536, hard: 65536 } }
+    ulimits: { nofile: { soft: 16384, hard: 16384 } }
   granier-2: { profiles: [trees] }
   granier-3: { profiles: [trees] }
   granier-4: { profiles: [trees] }

@@ -41,7 +41,7 @@ services:
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_OFFROAD_SITE:-abattoirs-2014}" }
   ws-bridge:
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_OFFROAD_SITE:-abattoirs-2014}" }
-    ulimits: { nofile: { soft: 65536, hard: 65536 } }
+    ulimits: { nofile: { soft: 16384, hard: 16384 } }
   granier-2: { profiles: [trees] }
   granier-3: { profiles: [trees] }
   granier-4: { profiles: [trees] }

@@ -583,7 +583,7 @@ fn the_deployments_give_the_bridge_descriptors_beyond_its_connection_cap() {
             .collect::<Vec<_>>()
             .join("\n");
         assert!(
-            block.contains("nofile") && block.contains("65536"),
+            block.contains("nofile") && block.contains("16384"),
             "{compose}: the ws-bridge service has no nofile ulimit:\n{block}"
         );
     }
