@@ -1,18 +1,18 @@
-//! A `plan_request` as lemon-service reads it from the room. Requests naming a file are skipped:
-//! `parse` reads the files it is given, and a fuzzer must not open /dev/zero or a FIFO.
+//! A `plan_request` as lemon-service reads it from the bus. The service under fuzz has no maps
+//! folder, so a request naming a map is refused by name without opening anything: every request
+//! can be parsed.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use transhumus_lemon_service::request::{parse, request_id};
+use transhumus_lemon_service::request::{parse, request_id, Limits};
 
 fuzz_target!(|data: &[u8]| {
     let Ok(value) = serde_json::from_slice::<serde_json::Value>(data) else {
         return;
     };
     let _ = request_id(&value);
-    let names_a_file = value
-        .as_object()
-        .is_some_and(|o| o.keys().any(|k| k.contains("file") || k.contains("map")));
-    if !names_a_file {
-        let _ = parse(&value);
-    }
+    let limits = Limits {
+        maps: None,
+        max_pixels: 4_000_000,
+    };
+    let _ = parse(&value, &limits);
 });
