@@ -12,15 +12,22 @@ use transhumus_tests::{bus_args, free_ports, test_bus, trajectory_args, wait_sta
 
 /// Obstacle points every 5 cm along the walls of a `w` × `h` m room.
 fn room(w: f64, h: f64) -> Vec<[f64; 2]> {
+    room_every(w, h, 0.05)
+}
+
+/// Obstacle points every `step` metres along the walls of a `w` × `h` m room, rounded to the
+/// centimetre (an inline request must fit the trajectory's 24 KiB of unknown fields per host).
+fn room_every(w: f64, h: f64, step: f64) -> Vec<[f64; 2]> {
     let mut points = Vec::new();
-    let n = |len: f64| (len / 0.05).round() as usize;
+    let n = |len: f64| (len / step).round() as usize;
+    let cm = |v: f64| (v * 100.0).round() / 100.0;
     for i in 0..=n(w) {
-        let x = i as f64 * 0.05;
+        let x = cm(i as f64 * step);
         points.push([x, 0.0]);
         points.push([x, h]);
     }
     for j in 0..=n(h) {
-        let y = j as f64 * 0.05;
+        let y = cm(j as f64 * step);
         points.push([0.0, y]);
         points.push([w, y]);
     }
@@ -277,7 +284,8 @@ fn a_busy_planner_refuses_with_its_reason() {
     let (_trajectory, _service, bus, _out) = start(&["--hosts", "2,3", "--queue", "0"]);
     let sub = bus.subscriber().expect("subscriber");
     let pusher = bus.pusher().expect("pusher");
-    let long = json!({"id": 1, "points": room(60.0, 30.0), "time_limit_s": 5});
+    // 60 m x 30 m on a 10 cm grid: big enough to keep the planner busy, small enough to travel inline.
+    let long = json!({"id": 1, "points": room_every(60.0, 30.0, 0.1), "resolution": 0.1, "time_limit_s": 5});
     let started = wait_state(&sub, Duration::from_secs(20), |s| {
         let _ = pusher.send(2, &Patch::new().with_json("plan_request", long.clone()));
         plan_of(s, 2).is_some_and(|p| p["id"] == 1 && p["status"] == "planning")

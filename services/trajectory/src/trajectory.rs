@@ -307,8 +307,7 @@ impl Trajectory {
             .find(|s| s.host == host)
             .ok_or(Rejection::UnknownHost(host))?;
         let was_up = state.is_up;
-        let applied = state
-            .apply_limited(patch, &self.host_limits)
+        let applied = apply_answering(state, patch, &self.host_limits)
             .map_err(|error| Rejection::Patch { host, error })?;
         if state.stop {
             halt_wheels(state);
@@ -346,9 +345,7 @@ impl Trajectory {
             }
         }
         let was_up = agv.state.is_up;
-        let applied = agv
-            .state
-            .apply_limited(patch, &self.host_limits)
+        let applied = apply_answering(&mut agv.state, patch, &self.host_limits)
             .map_err(|error| Rejection::Patch { host, error })?;
         retire_answered_request(&mut agv.state);
         if applied.contains(&"destination") {
@@ -585,23 +582,46 @@ fn restore_host(
     Ok(state)
 }
 
+/// Whether `answer` is the final answer (`done` or `error`) to `request` (same `id`).
+fn answers(answer: &Value, request: &Value) -> bool {
+    let status = answer.get("status").and_then(Value::as_str);
+    matches!(status, Some("done" | "error"))
+        && answer.get("id").is_some()
+        && answer.get("id") == request.get("id")
+}
+
 /// A request that has its final answer is not state: once a host carries `plan` with status `done`
 /// or `error` for the id of its `plan_request` (LEMON), the request is removed, so it stops being
 /// republished every period (the answer stays until the next request replaces it).
 fn retire_answered_request(state: &mut AgvState) {
-    let answered = |answer: &Value, request: &Value| {
-        let status = answer.get("status").and_then(Value::as_str);
-        matches!(status, Some("done" | "error"))
-            && answer.get("id").is_some()
-            && answer.get("id") == request.get("id")
-    };
     if let (Some(answer), Some(request)) =
         (state.extra.get("plan"), state.extra.get("plan_request"))
     {
-        if answered(answer, request) {
+        if answers(answer, request) {
             state.extra.remove("plan_request");
         }
     }
+}
+
+/// Merges `patch` within `limits`; a patch that carries the final answer to the host's pending
+/// request is checked with the request already retired (else a large inline request could leave
+/// no room for its own answer). On refusal the request is put back.
+fn apply_answering(
+    state: &mut AgvState,
+    patch: &Map<String, Value>,
+    limits: &ExtraLimits,
+) -> Result<Vec<&'static str>, PatchError> {
+    let retired = match (patch.get("plan"), state.extra.get("plan_request")) {
+        (Some(answer), Some(request)) if answers(answer, request) => {
+            state.extra.remove("plan_request")
+        }
+        _ => None,
+    };
+    let applied = state.apply_limited(patch, limits);
+    if let (Err(_), Some(request)) = (&applied, retired) {
+        state.extra.insert("plan_request".to_owned(), request);
+    }
+    applied
 }
 
 /// Zeroes a piano's wheel orders (when it has any).
