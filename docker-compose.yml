@@ -16,6 +16,10 @@
 # Watch the bus:   docker compose run --rm tap      (the `tools` profile)
 # State file and probe logs are in the named volumes `state` and `probe-logs`: `down` then `up` keeps
 # the sap-flow maps; `down -v` forgets them.
+# The bus is authenticated (CURVE): the one-shot `keys` service makes every key the stack needs into
+# the volume `keys` on the first `up` (kept afterwards; `down -v` forgets them) and each service runs
+# with its own key (TRANSHUMUS_KEY) - see deploy/OPERATIONS.md, Security. A container without a key
+# gets nothing from the bus and its patches are refused.
 
 x-module: &module
   image: ${TRANSHUMUS_IMAGE:-transhumus:latest}
@@ -23,10 +27,15 @@ x-module: &module
   environment: &module-env
     TRANSHUMUS_MAIN: trajectory
     TRANSHUMUS_SITE: ${TRANSHUMUS_SITE:-venice-2015}
+    TRANSHUMUS_SERVER_KEY: /etc/transhumus-keys/trajectory.pub
     TRANSHUMUS_LOG_FORMAT: ${TRANSHUMUS_LOG_FORMAT:-text}
     RUST_LOG: ${RUST_LOG:-info}
+  volumes: &keys-volume
+    - keys:/etc/transhumus-keys:ro
   networks: [mesh]
-  depends_on: [trajectory]
+  depends_on: &after-keys
+    keys: { condition: service_completed_successfully }
+    trajectory: { condition: service_started }
   logging: &logging
     driver: json-file
     options: { max-size: "10m", max-file: "3" }
@@ -39,6 +48,18 @@ x-module: &module
     retries: 3
 
 services:
+  # Makes the keys of every service of this site once (existing keys are kept), then exits.
+  keys:
+    image: ${TRANSHUMUS_IMAGE:-transhumus:latest}
+    restart: "no"
+    command: ["bash", "-c", 'exec transhumus keygen --site "$$TRANSHUMUS_SITE" --out /etc/transhumus-keys']
+    environment:
+      TRANSHUMUS_SITE: ${TRANSHUMUS_SITE:-venice-2015}
+    volumes:
+      - keys:/etc/transhumus-keys
+    network_mode: none
+    logging: *logging
+
   trajectory:
     <<: *module
     build:
@@ -48,45 +69,58 @@ services:
         RUST_IMAGE: ${RUST_IMAGE:-rust:1-bookworm}
         RUNTIME_IMAGE: ${RUNTIME_IMAGE:-debian:bookworm-slim}
     command: >-
-      trajectory --bind * --insecure-bus --speed ${TRANSHUMUS_SPEED:-10}
+      trajectory --bind * --speed ${TRANSHUMUS_SPEED:-10}
       --state-file /var/lib/transhumus/venice.json
-    depends_on: []
+    environment:
+      <<: *module-env
+      TRANSHUMUS_KEY: /etc/transhumus-keys/trajectory.key
+      TRANSHUMUS_CLIENTS: /etc/transhumus-keys/clients.toml
+    depends_on:
+      keys: { condition: service_completed_successfully }
     volumes:
       - state:/var/lib/transhumus
+      - keys:/etc/transhumus-keys:ro
     healthcheck:
       <<: *bus-health
-      test: ["CMD", "timeout", "8", "tap", "--main", "127.0.0.1", "--count", "1"]
+      test: ["CMD", "timeout", "8", "tap", "--main", "127.0.0.1", "--key", "/etc/transhumus-keys/viewer.key",
+             "--count", "1"]
       interval: 15s
       start_period: 10s
 
   sim:
     <<: *module
+    environment: { <<: *module-env, TRANSHUMUS_KEY: /etc/transhumus-keys/sim.key }
     command: sim --speed ${TRANSHUMUS_SPEED:-10}
 
   # Three Granier replays of the shipped real week (data/sapflow/), one per tree, each starting on a
   # different day so the trees do not move in step (as the `transhumus` launcher does).
   granier-2:
     <<: *module
+    environment: { <<: *module-env, TRANSHUMUS_KEY: /etc/transhumus-keys/granier-2.key }
     command: &replay >-
       granier replay --host 2 --log /usr/share/transhumus/data/sapflow/hyytiala-2016-07-25_31.log
       --speed ${TRANSHUMUS_SPEED:-10} --loop --first-now --start-offset 8h
   granier-3:
     <<: *module
+    environment: { <<: *module-env, TRANSHUMUS_KEY: /etc/transhumus-keys/granier-3.key }
     command: >-
       granier replay --host 3 --log /usr/share/transhumus/data/sapflow/hyytiala-2016-07-25_31.log
       --speed ${TRANSHUMUS_SPEED:-10} --loop --first-now --start-offset 56h
   granier-4:
     <<: *module
+    environment: { <<: *module-env, TRANSHUMUS_KEY: /etc/transhumus-keys/granier-4.key }
     command: >-
       granier replay --host 4 --log /usr/share/transhumus/data/sapflow/hyytiala-2016-07-25_31.log
       --speed ${TRANSHUMUS_SPEED:-10} --loop --first-now --start-offset 104h
 
   normaliser:
     <<: *module
+    environment: { <<: *module-env, TRANSHUMUS_KEY: /etc/transhumus-keys/normaliser.key }
     command: normaliser
 
   is-up:
     <<: *module
+    environment: { <<: *module-env, TRANSHUMUS_KEY: /etc/transhumus-keys/is-up.key }
     command: is-up
 
   ws-bridge:
@@ -94,6 +128,7 @@ services:
     command: ws-bridge --listen 0.0.0.0:8080
     environment:
       <<: *module-env
+      TRANSHUMUS_KEY: /etc/transhumus-keys/ws-bridge.key
       TRANSHUMUS_OPERATOR_TOKEN: ${TRANSHUMUS_OPERATOR_TOKEN:-}
     ports:
       - "${TRANSHUMUS_DASHBOARD_PORT:-8080}:8080"
@@ -117,6 +152,7 @@ services:
   # `docker compose run --rm tap` prints the trees once a second (add --json, --host 2 ...).
   tap:
     <<: *module
+    environment: { <<: *module-env, TRANSHUMUS_KEY: /etc/transhumus-keys/viewer.key }
     profiles: [tools]
     restart: "no"
     command: tap
@@ -128,3 +164,4 @@ networks:
 volumes:
   state: {}
   probe-logs: {}
+  keys: {}

@@ -13,9 +13,11 @@
 # (/var/lib/transhumus/maps), nowhere else.
 # The Granier replays and the normaliser have no tree to serve here: they are in the `trees` profile.
 services:
+  keys:
+    environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_LEMON_SITE:-lemon-demo}" }
   trajectory:
     command: >-
-      trajectory --bind * --insecure-bus --speed ${TRANSHUMUS_SPEED:-10} --strategy destination
+      trajectory --bind * --speed ${TRANSHUMUS_SPEED:-10} --strategy destination
       --state-file /var/lib/transhumus/lemon.json
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_LEMON_SITE:-lemon-demo}" }
   sim:
@@ -38,11 +40,16 @@ services:
       TRANSHUMUS_MAIN: trajectory
       TRANSHUMUS_LEMON_MAPS: /var/lib/transhumus/maps
       TRANSHUMUS_SITE: ${TRANSHUMUS_LEMON_SITE:-lemon-demo}
+      TRANSHUMUS_KEY: /etc/transhumus-keys/lemon-service.key
+      TRANSHUMUS_SERVER_KEY: /etc/transhumus-keys/trajectory.pub
       TRANSHUMUS_LOG_FORMAT: ${TRANSHUMUS_LOG_FORMAT:-text}
       RUST_LOG: ${RUST_LOG:-info}
     networks: [mesh]
-    depends_on: [trajectory]
+    depends_on:
+      keys: { condition: service_completed_successfully }
+      trajectory: { condition: service_started }
     volumes:
+      - keys:/etc/transhumus-keys:ro
       - lemon-plans:/var/lib/transhumus/plans
       - lemon-maps:/var/lib/transhumus/maps:ro
     logging:

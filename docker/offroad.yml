@@ -13,13 +13,18 @@
 x-offroad-module: &offroad-module
   image: ${TRANSHUMUS_IMAGE:-transhumus:latest}
   restart: unless-stopped
-  environment:
+  environment: &offroad-env
     TRANSHUMUS_MAIN: trajectory
     TRANSHUMUS_SITE: ${TRANSHUMUS_OFFROAD_SITE:-abattoirs-2014}
+    TRANSHUMUS_SERVER_KEY: /etc/transhumus-keys/trajectory.pub
     TRANSHUMUS_LOG_FORMAT: ${TRANSHUMUS_LOG_FORMAT:-text}
     RUST_LOG: ${RUST_LOG:-info}
+  volumes:
+    - keys:/etc/transhumus-keys:ro
   networks: [mesh]
-  depends_on: [trajectory]
+  depends_on:
+    keys: { condition: service_completed_successfully }
+    trajectory: { condition: service_started }
   logging:
     driver: json-file
     options: { max-size: "10m", max-file: "3" }
@@ -31,8 +36,10 @@ x-offroad-module: &offroad-module
     retries: 3
 
 services:
+  keys:
+    environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_OFFROAD_SITE:-abattoirs-2014}" }
   trajectory:
-    command: trajectory --bind * --insecure-bus --speed 1 --state-file /var/lib/transhumus/offroad.json
+    command: trajectory --bind * --speed 1 --state-file /var/lib/transhumus/offroad.json
     environment: { TRANSHUMUS_SITE: "${TRANSHUMUS_OFFROAD_SITE:-abattoirs-2014}" }
   sim:
     command: sim --speed 1
@@ -49,8 +56,10 @@ services:
 
   wind:
     <<: *offroad-module
+    environment: { <<: *offroad-env, TRANSHUMUS_KEY: /etc/transhumus-keys/wind.key }
     command: wind gusty --seed ${TRANSHUMUS_WIND_SEED:-2014} --mean ${TRANSHUMUS_WIND_MEAN:-4}
 
   offroad:
     <<: *offroad-module
+    environment: { <<: *offroad-env, TRANSHUMUS_KEY: /etc/transhumus-keys/offroad.key }
     command: offroad

@@ -20,10 +20,15 @@ x-driver: &driver
   environment: &driver-env
     TRANSHUMUS_MAIN: trajectory
     TRANSHUMUS_SITE: ${TRANSHUMUS_SITE:-venice-2015}
+    TRANSHUMUS_SERVER_KEY: /etc/transhumus-keys/trajectory.pub
     TRANSHUMUS_LOG_FORMAT: ${TRANSHUMUS_LOG_FORMAT:-text}
     RUST_LOG: ${RUST_LOG:-info}
+  volumes: &driver-volumes
+    - keys:/etc/transhumus-keys:ro
   networks: [mesh]
-  depends_on: [trajectory]
+  depends_on:
+    keys: { condition: service_completed_successfully }
+    trajectory: { condition: service_started }
   logging:
     driver: json-file
     options: { max-size: "10m", max-file: "3" }
@@ -38,11 +43,12 @@ x-probe: &probe
   <<: *driver
   group_add: [dialout]
   volumes:
+    - keys:/etc/transhumus-keys:ro
     - probe-logs:/var/log/transhumus
 
 services:
   trajectory:
-    command: trajectory --bind * --insecure-bus --speed 1 --state-file /var/lib/transhumus/venice.json
+    command: trajectory --bind * --speed 1 --state-file /var/lib/transhumus/venice.json
     ports:
       - "1337:1337"
       - "1338:1338"
@@ -53,12 +59,15 @@ services:
 
   agv-driver-2:
     <<: *driver
+    environment: { <<: *driver-env, TRANSHUMUS_KEY: /etc/transhumus-keys/agv-driver-2.key }
     command: agv-driver --host 2 --agv ${TRANSHUMUS_AGV_2:?set TRANSHUMUS_AGV_2 to the AGV controller's address:port}
   agv-driver-3:
     <<: *driver
+    environment: { <<: *driver-env, TRANSHUMUS_KEY: /etc/transhumus-keys/agv-driver-3.key }
     command: agv-driver --host 3 --agv ${TRANSHUMUS_AGV_3:?set TRANSHUMUS_AGV_3 to the AGV controller's address:port}
   agv-driver-4:
     <<: *driver
+    environment: { <<: *driver-env, TRANSHUMUS_KEY: /etc/transhumus-keys/agv-driver-4.key }
     command: agv-driver --host 4 --agv ${TRANSHUMUS_AGV_4:?set TRANSHUMUS_AGV_4 to the AGV controller's address:port}
 
   uwb:
@@ -66,24 +75,29 @@ services:
     command: uwb --listen 0.0.0.0:1336 --speed 1
     environment:
       <<: *driver-env
+      TRANSHUMUS_KEY: /etc/transhumus-keys/uwb.key
       TRANSHUMUS_UWB_CONFIG: ${TRANSHUMUS_UWB_CONFIG:-}
       # The Ubisense module's address as uwb sees it (required: uwb refuses to listen on 0.0.0.0
       # without it; behind the port mapping it may be the bridge's gateway).
       TRANSHUMUS_UWB_ALLOW_FROM: ${TRANSHUMUS_UWB_ALLOW_FROM:-}
     volumes:
+      - keys:/etc/transhumus-keys:ro
       - ${TRANSHUMUS_CONFIG_DIR:-./docker/site-config}:/etc/transhumus:ro
     ports:
       - "1336:1336"
 
   granier-serial-2:
     <<: *probe
+    environment: { <<: *driver-env, TRANSHUMUS_KEY: /etc/transhumus-keys/granier-2.key }
     command: granier-serial --host 2 --device /dev/ttyUSB0 --log-dir /var/log/transhumus
     devices: ["${TRANSHUMUS_GRANIER_2_DEVICE:-/dev/ttyUSB0}:/dev/ttyUSB0"]
   granier-serial-3:
     <<: *probe
+    environment: { <<: *driver-env, TRANSHUMUS_KEY: /etc/transhumus-keys/granier-3.key }
     command: granier-serial --host 3 --device /dev/ttyUSB0 --log-dir /var/log/transhumus
     devices: ["${TRANSHUMUS_GRANIER_3_DEVICE:-/dev/ttyUSB1}:/dev/ttyUSB0"]
   granier-serial-4:
     <<: *probe
+    environment: { <<: *driver-env, TRANSHUMUS_KEY: /etc/transhumus-keys/granier-4.key }
     command: granier-serial --host 4 --device /dev/ttyUSB0 --log-dir /var/log/transhumus
     devices: ["${TRANSHUMUS_GRANIER_4_DEVICE:-/dev/ttyUSB2}:/dev/ttyUSB0"]

@@ -27,7 +27,7 @@ fail() { log "FAIL: $*"; exit 1; }
 command -v docker >/dev/null && docker info >/dev/null 2>&1 || { log "no docker daemon"; exit 69; }
 base_id="$(docker image inspect --format '{{.Id}}' "$RUNTIME_IMAGE" 2>/dev/null | cut -c8-19)" \
     || { log "base image $RUNTIME_IMAGE missing (docker/make-base-image.sh)"; exit 69; }
-BINS=(trajectory sim granier normaliser is-up ws-bridge tap send)
+BINS=(transhumus trajectory sim granier normaliser is-up ws-bridge tap send)
 for b in "${BINS[@]}"; do [ -x "$BIN_DIR/$b" ] || { log "$BIN_DIR/$b missing (build it first)"; exit 69; }; done
 
 image="transhumus-systemd-test:$base_id"
@@ -85,13 +85,16 @@ for h in 2 3 4; do
     on sh -c "sed 's/^TRANSHUMUS_REPLAY_OFFSET=.*/TRANSHUMUS_REPLAY_OFFSET=$(( 8 + 48 * (h - 2) ))h/' \
         /opt/transhumus/deploy/granier.env.example > /etc/transhumus/granier-$h.env"
 done
-units="transhumus-trajectory transhumus-sim transhumus-granier-replay@2 transhumus-granier-replay@3 transhumus-granier-replay@4 transhumus-normaliser transhumus-is-up transhumus-ws-bridge"
+units="transhumus-keys transhumus-trajectory transhumus-sim transhumus-granier-replay@2 transhumus-granier-replay@3 transhumus-granier-replay@4 transhumus-normaliser transhumus-is-up transhumus-ws-bridge"
 # shellcheck disable=SC2086
 on systemctl enable --now $units transhumus.target >"$work/enable.log" 2>&1 || { cat "$work/enable.log"; fail "enable --now"; }
 log "enabled: $units"
 
+# The staff's tools on the authenticated bus: the viewer key made by transhumus-keys.service.
+keys=/var/lib/transhumus/keys
+tap_() { on env TRANSHUMUS_KEY=$keys/viewer.key TRANSHUMUS_SERVER_KEY=$keys/trajectory.pub timeout 5 tap "$@"; }
 trees_up() {
-    on timeout 5 tap --json --count 1 --fields is_up,granier 2>/dev/null | python3 -c '
+    tap_ --json --count 1 --fields is_up,granier 2>/dev/null | python3 -c '
 import json, sys
 state = json.loads(sys.stdin.readline())
 trees = {h: s for h, s in state.items() if h.isdigit()}
@@ -106,6 +109,15 @@ for u in $units; do
 done
 on journalctl -u transhumus-trajectory.service --no-pager | grep 'trajectory running' >/dev/null \
     || fail "the trajectory's start-up line is not in the journal"
+# Authenticated: without a key nothing is heard; the simulator's module key cannot lift a stop.
+on test -s $keys/clients.toml || fail "transhumus-keys.service wrote no allowlist"
+if on timeout 5 tap --count 1 >/dev/null 2>&1; then fail "a tap without a key received the state"; fi
+on env TRANSHUMUS_KEY=$keys/sim.key TRANSHUMUS_SERVER_KEY=$keys/trajectory.pub send --host 2 --json '{"stop": false}' \
+    >/dev/null 2>&1 || true
+refused() { on journalctl -u transhumus-trajectory.service --no-pager | grep 'client `sim` (role module) may not set operator field `stop`' >/dev/null; }
+for _ in $(seq 20); do refused && break; sleep 0.5; done
+refused || fail "the trajectory did not refuse an operator field from the simulator's key"
+log "bus authenticated with the keys made at install: a keyless tap hears nothing, a module key's stop is refused"
 healthz() {
     on bash -c 'exec 3<>/dev/tcp/127.0.0.1/8080 && printf "GET /healthz HTTP/1.0\r\n\r\n" >&3 && timeout 5 cat <&3' \
         2>/dev/null | grep '"bus":true' >/dev/null
@@ -124,7 +136,7 @@ done
 [ "$n" = "$((n0 + 1))" ] || fail "trajectory not restarted after SIGKILL (NRestarts $n0 -> $n)"
 # The restarted trajectory restores is_up and the probes from its state file: prove the simulator
 # reconnected by its fresh poses (last_seen_agv changing), and every tree up again.
-seen() { on timeout 5 tap --json --count 1 --fields last_seen_agv 2>/dev/null || true; }
+seen() { tap_ --json --count 1 --fields last_seen_agv 2>/dev/null || true; }
 fresh=""
 for _ in $(seq 30); do
     a="$(seen)"; sleep 1; b="$(seen)"

@@ -221,9 +221,22 @@ docker unpause "$(cid sim)" >/dev/null
 python3 tests/docker/ws_watch.py "$ws" up 30 >/dev/null || fail "is-up did not report the trees up again"
 log "is-up reconnected (trees down while sim was paused, up again after)"
 for s in $services; do
-    docker exec "$(cid "$s")" timeout 8 tap --count 1 >/dev/null 2>&1 || fail "$s: the bus is not reachable from its container"
+    # The trajectory's own key is no client key: its container's tools use the viewer key.
+    key=(); [ "$s" = trajectory ] && key=(--key /etc/transhumus-keys/viewer.key)
+    docker exec "$(cid "$s")" timeout 8 tap "${key[@]}" --count 1 >/dev/null 2>&1 || fail "$s: the bus is not reachable from its container"
 done
-log "the bus is reachable from every container (tap --count 1 in each)"
+log "the bus is reachable from every container (tap --count 1 in each, each with its own key)"
+
+# The bus is authenticated: without a key a container on the mesh network hears nothing, and a module's
+# key cannot set an operator field (the trajectory refuses it and says who tried).
+if docker exec "$(cid sim)" env -u TRANSHUMUS_KEY -u TRANSHUMUS_SERVER_KEY timeout 6 tap --count 1 >/dev/null 2>&1; then
+    fail "a tap without a key received the state: the bus is not authenticated"
+fi
+docker exec "$(cid sim)" send --host 2 --json '{"boost": true}' >/dev/null 2>&1 || true
+refused() { dc logs --no-color trajectory 2>&1 | grep 'client `sim` (role module) may not set operator field `boost`' >/dev/null; }
+for _ in $(seq 20); do refused && break; sleep 0.5; done
+refused || fail "the trajectory did not refuse an operator field from the simulator's module key"
+log "authenticated bus: a keyless tap hears nothing, a module key's operator field is refused"
 
 others_never_restarted
 
