@@ -17,6 +17,8 @@
 //! - [`geometry`]: polygons (winding-number inside test), segment distances.
 //! - [`kinematics`]: eq. D-1 (turret targets from (v, θ, ω)), speed scaling, the rigid-body twist that the
 //!   three turrets actually produce.
+//! - [`views`]: planner views and plan answers, published when they change and every 5 s rather than
+//!   in every frame; the subscriber's cache that keeps the last one.
 //! - [`turret`]: what the AGV software does with the targets (slew limit, wheel reversal, stop, back, boost).
 
 pub mod auth;
@@ -27,6 +29,7 @@ pub mod refusals;
 pub mod room;
 pub mod site;
 pub mod turret;
+pub mod views;
 pub mod wire;
 
 pub use wire::{AgvState, HostId, Patch, PatchError, Snapshot, Timestamp};

@@ -2,7 +2,8 @@
 //!
 //! Two frames exist, both a single ZeroMQ frame of UTF-8 JSON, exactly as the original Python modules of
 //! annex 2 sent them (`send_json`):
-//! - pushed to the trajectory's PULL socket: `[host_id, {patch}]`, `host_id` an integer;
+//! - pushed to the trajectory's PULL socket: `[host_id, {patch}]`, `host_id` an integer (or a batch
+//!   of such pairs, `[[host_id, {patch}], ...]`, an addition of this implementation: see [`decode_frames`]);
 //! - published on the trajectory's PUB socket: `{"<host_id>": {full state}, ..., "trajectory": "<name>"}`.
 //!
 //! The per-AGV state is the dictionary of code source 2-1, typed here as [`AgvState`]. Fields this crate
@@ -559,8 +560,15 @@ pub fn json_schema() -> Value {
         "$id": "transhumus.schema.json",
         "title": "transhumus bus frames",
         "description": "One ZeroMQ frame of UTF-8 JSON. Pushed to the trajectory's PULL socket: a patch. Published on its PUB socket: the state of every AGV.",
-        "oneOf": [{"$ref": "#/$defs/push"}, {"$ref": "#/$defs/room_push"}, {"$ref": "#/$defs/published"}],
+        "oneOf": [{"$ref": "#/$defs/push"}, {"$ref": "#/$defs/room_push"}, {"$ref": "#/$defs/batch_push"}, {"$ref": "#/$defs/published"}],
         "$defs": {
+            "batch_push": {
+                "description": "[[host_id, {patch}] or [\"room\", {patch}], ...]: several patches in one message, merged in order, each applied or refused on its own as if pushed alone (a malformed pair refuses the whole frame). An addition of this implementation: the original modules push one pair per message.",
+                "type": "array",
+                "items": {"oneOf": [{"$ref": "#/$defs/push"}, {"$ref": "#/$defs/room_push"}]},
+                "minItems": 1,
+                "maxItems": MAX_BATCH
+            },
             "room_push": {
                 "description": "[\"room\", {patch}]: fields merged into the room shared by the site (wind, visitors, planner views).",
                 "type": "array",
@@ -674,9 +682,14 @@ pub fn encode_room_push(patch: &Patch) -> Vec<u8> {
 /// Decodes any pushed frame: to a host or to the room.
 pub fn decode_frame(bytes: &[u8]) -> Result<(Target, Map<String, Value>), FrameError> {
     let value: Value = serde_json::from_slice(bytes)?;
-    let Value::Array(mut items) = value else {
+    let Value::Array(items) = value else {
         return Err(FrameError::WrongShape(preview(&value)));
     };
+    decode_pair(items)
+}
+
+/// One `[target, {patch}]` pair, already parsed.
+fn decode_pair(mut items: Vec<Value>) -> Result<Addressed, FrameError> {
     if items.len() != 2 || !items[1].is_object() {
         return Err(FrameError::WrongShape(preview(&Value::Array(items))));
     }
@@ -694,6 +707,59 @@ pub fn decode_frame(bytes: &[u8]) -> Result<(Target, Map<String, Value>), FrameE
         unreachable!("checked above that the second element is an object")
     };
     Ok((target, patch))
+}
+
+/// One decoded patch and whom it is addressed to.
+pub type Addressed = (Target, Map<String, Value>);
+
+/// Most patches one batch frame may carry (see [`decode_frames`]).
+pub const MAX_BATCH: usize = 4096;
+
+/// Decodes a pushed frame that may be a batch: a single `[target, {patch}]` pair gives one patch, a
+/// batch `[[target, {patch}], [target, {patch}], ...]` (1 to [`MAX_BATCH`] pairs) gives them in
+/// order. A batch lets a busy module send several patches in one message, which matters on an
+/// authenticated bus where each message costs one encryption and one decryption. Any malformed pair
+/// refuses the whole frame (nothing of it is applied); each well-formed patch is then merged, or
+/// refused, on its own, exactly as if it had been pushed alone.
+pub fn decode_frames(bytes: &[u8]) -> Result<Vec<Addressed>, FrameError> {
+    let value: Value = serde_json::from_slice(bytes)?;
+    let Value::Array(items) = value else {
+        return Err(FrameError::WrongShape(preview(&value)));
+    };
+    if !items.first().is_some_and(Value::is_array) {
+        return decode_pair(items).map(|pair| vec![pair]);
+    }
+    if items.len() > MAX_BATCH {
+        return Err(FrameError::WrongShape(format!(
+            "a batch of {} patches (at most {MAX_BATCH})",
+            items.len()
+        )));
+    }
+    items
+        .into_iter()
+        .map(|item| match item {
+            Value::Array(pair) => decode_pair(pair),
+            other => Err(FrameError::WrongShape(format!(
+                "batch item {} is not a [host_id, {{patch}}] pair",
+                preview(&other)
+            ))),
+        })
+        .collect()
+}
+
+/// Encodes a batch frame `[[target, {patch}], ...]` (see [`decode_frames`]).
+pub fn encode_batch<'a>(patches: impl IntoIterator<Item = (Target, &'a Patch)>) -> Vec<u8> {
+    let items: Vec<Value> = patches
+        .into_iter()
+        .map(|(target, patch)| {
+            let target = match target {
+                Target::Host(host) => Value::from(host),
+                Target::Room => Value::from(ROOM_KEY),
+            };
+            Value::Array(vec![target, Value::Object(patch.0.clone())])
+        })
+        .collect();
+    serde_json::to_vec(&items).unwrap_or_default()
 }
 
 /// Encodes a pushed frame `[host, {patch}]`.
@@ -874,6 +940,51 @@ mod tests {
         let b = Timestamp::parse("2015-05-05 10:30:00.250000").expect("fraction");
         assert_eq!(b.to_string(), "2015-05-05 10:30:00.250000");
         assert!(Timestamp::parse("05/05/2015").is_none());
+    }
+
+    #[test]
+    fn a_batch_frame_gives_its_patches_in_order_and_a_bad_pair_refuses_it_whole() {
+        let a = Patch::new().with("vm", 0.5);
+        let b = Patch::new().with("wind", 3.0);
+        let bytes = encode_batch([
+            (Target::Host(3), &a),
+            (Target::Room, &b),
+            (Target::Host(2), &a),
+        ]);
+        let decoded = decode_frames(&bytes).expect("batch");
+        let targets: Vec<Target> = decoded.iter().map(|(t, _)| *t).collect();
+        assert_eq!(
+            targets,
+            vec![Target::Host(3), Target::Room, Target::Host(2)]
+        );
+        assert_eq!(decoded[0].1, a.0);
+        assert_eq!(decoded[1].1, b.0);
+        // A single pair is a batch of one.
+        let single = decode_frames(&encode_push(7, &a)).expect("single");
+        assert_eq!(single, vec![(Target::Host(7), a.0.clone())]);
+        for bad in [
+            &br#"[[2, {}], [3]]"#[..],
+            br#"[[2, {}], 5]"#,
+            br#"[[2, {}], [-1, {}]]"#,
+            br#"[[]]"#,
+            br#"[[2, {}], ["hall", {}]]"#,
+        ] {
+            assert!(
+                decode_frames(bad).is_err(),
+                "{:?} accepted",
+                String::from_utf8_lossy(bad)
+            );
+        }
+        let too_many = format!("[{}]", vec!["[2, {}]"; MAX_BATCH + 1].join(","));
+        let error = decode_frames(too_many.as_bytes()).expect_err("over the batch limit");
+        assert!(error.to_string().contains("at most 4096"), "{error}");
+        let at_limit = format!("[{}]", vec!["[2, {}]"; MAX_BATCH].join(","));
+        assert_eq!(
+            decode_frames(at_limit.as_bytes())
+                .expect("at the limit")
+                .len(),
+            MAX_BATCH
+        );
     }
 
     #[test]

@@ -267,16 +267,21 @@ fn offroad_drives_the_pianos_of_a_real_trajectory() {
     }
     thread::sleep(Duration::from_millis(500));
     assert_eq!(offroad.wait_exit(Duration::ZERO), None, "offroad died");
-    let (fresh, _, last) = watch(&sub, Duration::from_secs(2));
+    let (fresh, _, _) = watch(&sub, Duration::from_secs(2));
     assert_eq!(
         fresh.len(),
         3,
         "orders go on after malformed data: {fresh:?}"
     );
-    assert!(
-        last.room.extra["offroad"]["fields"].is_object(),
-        "the view is back"
-    );
+    // The view is published when it changes (each push, every second) and at each refresh, not in
+    // every frame.
+    wait_state(&sub, Duration::from_secs(6), |s| {
+        s.room
+            .extra
+            .get("offroad")
+            .is_some_and(|v| v["fields"].is_object())
+    })
+    .expect("the view is back");
 
     // A camera that freezes: its piano stops with stale_pose, the others go on.
     cameras.freeze(23);

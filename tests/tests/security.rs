@@ -146,6 +146,18 @@ fn nobody_but_an_operator_can_lift_a_stop_on_a_keyed_bus() {
         s.agvs[&3].granier == [1.0, 2.0, 3.0]
     });
     assert!(echoed.is_some(), "a module's own field was not merged");
+    // A batch from the module: its own field is merged, the operator field in the same message
+    // refused, each on its own.
+    let batch = br#"[[3, {"stop": false, "boost": true}], [3, {"granier": [4.0, 5.0, 6.0]}]]"#;
+    let batched = wait_state(&screen, Duration::from_secs(5), |s| {
+        let _ = module.send_raw(batch);
+        s.agvs[&3].granier == [4.0, 5.0, 6.0]
+    })
+    .expect("the module's patch in a batch was not merged");
+    assert!(
+        batched.agvs[&3].stop && !batched.agvs[&3].boost,
+        "a batch lifted the stop"
+    );
     let resumed = wait_state(&screen, Duration::from_secs(5), |s| {
         let _ = stop.send(3, &Patch::new().with("stop", false));
         !s.agvs[&3].stop

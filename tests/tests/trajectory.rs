@@ -308,3 +308,58 @@ fn help_explains_and_bad_flags_fail_with_usage_code() {
     assert_eq!(unknown_site.status.code(), Some(78));
     assert!(String::from_utf8_lossy(&unknown_site.stderr).contains("unknown site `atlantis`"));
 }
+
+#[test]
+fn a_planner_view_travels_once_not_in_every_frame_and_batches_merge() {
+    let (pull, publish) = free_ports();
+    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let bus = test_bus(pull, publish);
+    let sub = bus.subscriber().expect("subscriber");
+    let pusher = bus.pusher().expect("pusher");
+    wait_state(&sub, Duration::from_secs(5), |_| true).expect("first state");
+    // A 12 kB view (the size of offroad's) and a plan answer, in one batch message.
+    let cells: Vec<String> = (0..2400).map(|i| format!("{}.25", i % 97)).collect();
+    let batch = format!(
+        "[[\"room\", {{\"offroad\": {{\"fields\": [{}]}}}}], [4, {{\"plan\": {{\"id\": 3, \"status\": \"done\"}}}}], [2, {{\"my_field\": 7}}]]",
+        cells.join(",")
+    );
+    assert!(batch.len() > 12_000);
+    pusher.send_raw(batch.as_bytes()).expect("push batch");
+    let (mut frames, mut with_view, mut with_plan, mut bytes) = (0, 0, 0, 0);
+    let end = std::time::Instant::now() + Duration::from_millis(2500);
+    while std::time::Instant::now() < end {
+        let Some(raw) = sub.recv_raw(Duration::from_millis(200)).expect("recv") else {
+            continue;
+        };
+        let state: serde_json::Value = serde_json::from_slice(&raw).expect("json frame");
+        frames += 1;
+        bytes += raw.len();
+        if state["room"].get("offroad").is_some() {
+            with_view += 1;
+        }
+        if state["4"].get("plan").is_some() {
+            with_plan += 1;
+        }
+        assert_eq!(
+            state["2"]["my_field"],
+            serde_json::json!(7),
+            "the batch's state patch"
+        );
+    }
+    assert!(frames >= 15, "{frames} frames in 2.5 s");
+    assert!(
+        (1..=2).contains(&with_view) && (1..=2).contains(&with_plan),
+        "view in {with_view}, plan in {with_plan} of {frames} frames"
+    );
+    assert!(
+        bytes / frames < 4000,
+        "{} bytes per frame on average",
+        bytes / frames
+    );
+    // Late joiners get it at the next refresh (every 5 s).
+    let late = bus.subscriber().expect("late subscriber");
+    let refreshed = wait_state(&late, Duration::from_secs(7), |s| {
+        s.room.extra.contains_key("offroad") && s.agvs[&4].extra.contains_key("plan")
+    });
+    assert!(refreshed.is_some(), "no refresh of the views within 7 s");
+}

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 use transhumus_bus::{BusError, Hub, RefusalLog, Shutdown};
 use transhumus_proto::auth::{Allowlist, ClientPolicy};
 use transhumus_proto::wire::Target;
+use transhumus_proto::HostId;
 
 use crate::persist;
 use crate::trajectory::{Rejection, Trajectory};
@@ -84,7 +85,9 @@ pub fn run(
     let mut last_tick = Instant::now();
     let mut next_tick = last_tick + config.period;
     let mut last_save = last_tick;
-    hub.publish(&trajectory.snapshot().encode())?;
+    let started = last_tick;
+    let clock = move || started.elapsed().as_secs_f64();
+    hub.publish(&trajectory.publication(clock()).encode())?;
     while !shutdown.requested() {
         let now = Instant::now();
         if let Some(warning) = &config.insecure_warning {
@@ -99,7 +102,7 @@ pub fn run(
             let elapsed = now.duration_since(last_tick).min(config.period * 5);
             last_tick = now;
             trajectory.tick(elapsed.as_secs_f64() * config.speed);
-            hub.publish(&trajectory.snapshot().encode())?;
+            hub.publish(&trajectory.publication(clock()).encode())?;
             stats.ticks += 1;
             next_tick += config.period;
             if next_tick <= now {
@@ -132,35 +135,48 @@ pub fn run(
                 .as_deref()
                 .or(inbound.peer.as_deref())
                 .unwrap_or("an unknown peer");
-            let result = match sender {
-                Ok(policy) => trajectory.handle_frame_as(&inbound.bytes, policy),
-                Err(name) => Err(Rejection::Unauthorised(
+            let results = match sender {
+                Ok(policy) => trajectory
+                    .handle_frames_as(&inbound.bytes, policy)
+                    .unwrap_or_else(|unreadable| vec![Err(unreadable)]),
+                Err(name) => vec![Err(Rejection::Unauthorised(
                     transhumus_proto::auth::AuthError::Unknown {
                         client: name.clone(),
                     },
-                )),
+                ))],
             };
-            match result {
-                Ok(accepted) => {
-                    stats.accepted += 1;
-                    if let (true, Target::Host(host)) = (accepted.urgent, accepted.target) {
-                        hub.publish(&trajectory.snapshot().encode())?;
-                        stats.urgent += 1;
-                        let state = trajectory.state(host);
-                        tracing::info!(
-                            host,
-                            stop = state.is_some_and(|s| s.stop),
-                            is_up = state.is_some_and(|s| s.is_up),
-                            "safety change published at once"
-                        );
+            // Safety news is published once per frame, after all of a batch is merged.
+            let mut urgent: Vec<HostId> = Vec::new();
+            for result in results {
+                match result {
+                    Ok(accepted) => {
+                        stats.accepted += 1;
+                        if let (true, Target::Host(host)) = (accepted.urgent, accepted.target) {
+                            if !urgent.contains(&host) {
+                                urgent.push(host);
+                            }
+                        }
+                    }
+                    Err(rejection) => {
+                        stats.rejected += 1;
+                        if matches!(rejection, Rejection::Unauthorised(_)) {
+                            stats.unauthorised += 1;
+                        }
+                        log_rejection(&mut rejects, &rejection, who);
                     }
                 }
-                Err(rejection) => {
-                    stats.rejected += 1;
-                    if matches!(rejection, Rejection::Unauthorised(_)) {
-                        stats.unauthorised += 1;
-                    }
-                    log_rejection(&mut rejects, &rejection, who);
+            }
+            if !urgent.is_empty() {
+                hub.publish(&trajectory.publication(clock()).encode())?;
+                stats.urgent += 1;
+                for host in urgent {
+                    let state = trajectory.state(host);
+                    tracing::info!(
+                        host,
+                        stop = state.is_some_and(|s| s.stop),
+                        is_up = state.is_some_and(|s| s.is_up),
+                        "safety change published at once"
+                    );
                 }
             }
         }

@@ -14,8 +14,9 @@ use transhumus_proto::kinematics::turret_targets;
 use transhumus_proto::limits::ExtraLimits;
 use transhumus_proto::room::RoomState;
 use transhumus_proto::site::{AgvConfig, Site};
+use transhumus_proto::views::ViewThinner;
 use transhumus_proto::wire::KNOWN_FIELDS;
-use transhumus_proto::wire::{decode_frame, FrameError, PatchError, Target};
+use transhumus_proto::wire::{decode_frame, decode_frames, FrameError, PatchError, Target};
 use transhumus_proto::{AgvState, HostId, Snapshot};
 
 use crate::goal::{choose_goal, GoalKind, Memory, Surroundings, ZoneGrid};
@@ -150,6 +151,8 @@ pub struct Trajectory {
     /// Caps on each host's unknown fields: [`ExtraLimits::HOST`], lowered for a site with so many
     /// hosts that the frame budget would not hold them all at that cap.
     host_limits: ExtraLimits,
+    /// Which planner views and plan answers changed since the last published frame.
+    views: ViewThinner,
 }
 
 /// The per-host caps for a site of `hosts` hosts, so that every host at its cap plus the room at its
@@ -213,6 +216,7 @@ impl Trajectory {
             room: RoomState::default(),
             mission_time: 0.0,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            views: ViewThinner::default(),
         }
     }
 
@@ -275,23 +279,59 @@ impl Trajectory {
         sender: Option<&ClientPolicy>,
     ) -> Result<Accepted, Rejection> {
         let (target, patch) = decode_frame(frame)?;
+        self.handle_patch_as(target, patch, sender)
+    }
+
+    /// Decodes one pushed frame that may be a batch (`[[target, {patch}], ...]`, see
+    /// [`transhumus_proto::wire::decode_frames`]) and merges its patches in order, each authorised,
+    /// merged or refused on its own: one outcome per patch. `Err` when the frame cannot be read at
+    /// all (then nothing of it is applied).
+    pub fn handle_frames_as(
+        &mut self,
+        frame: &[u8],
+        sender: Option<&ClientPolicy>,
+    ) -> Result<Vec<Result<Accepted, Rejection>>, Rejection> {
+        Ok(decode_frames(frame)?
+            .into_iter()
+            .map(|(target, patch)| self.handle_patch_as(target, patch, sender))
+            .collect())
+    }
+
+    /// Checks that `sender` may change what `patch` names, and merges it into `target`.
+    fn handle_patch_as(
+        &mut self,
+        target: Target,
+        patch: Map<String, Value>,
+        sender: Option<&ClientPolicy>,
+    ) -> Result<Accepted, Rejection> {
         if let Some(policy) = sender {
             policy
                 .authorise(target, &patch)
                 .map_err(Rejection::Unauthorised)?;
         }
-        match (target, patch) {
-            (Target::Host(host), patch) => self.apply_patch(host, &patch),
-            (Target::Room, patch) => {
+        let accepted = match target {
+            Target::Host(host) => self.apply_patch(host, &patch)?,
+            Target::Room => {
                 self.room
                     .apply_limited(&patch, &ExtraLimits::ROOM)
                     .map_err(Rejection::Room)?;
-                Ok(Accepted {
+                Accepted {
                     target: Target::Room,
                     urgent: false,
-                })
+                }
             }
-        }
+        };
+        self.views.touched(target, &patch);
+        Ok(accepted)
+    }
+
+    /// The frame to publish now (`now`: seconds on a monotonic clock): [`Trajectory::snapshot`]
+    /// with the planner views and plan answers that did not change since the previous frame left
+    /// out, except every [`transhumus_proto::views::REFRESH_SECONDS`] (see [`transhumus_proto::views`]).
+    pub fn publication(&mut self, now: f64) -> Snapshot {
+        let mut snapshot = self.snapshot();
+        self.views.thin(&mut snapshot, now);
+        snapshot
     }
 
     /// Merges a patch into a passive host (a piano): no goal, no motion; a stop zeroes its wheel
@@ -892,6 +932,80 @@ mod tests {
             .advance(&twist, dt);
             (agv.state.x, agv.state.y, agv.state.a) = (pose.x, pose.y, pose.a);
         }
+    }
+
+    #[test]
+    fn a_planner_view_is_published_when_it_changes_and_at_each_refresh() {
+        let mut t = venice();
+        let view = br#"["room", {"offroad": {"fields": [1, 2, 3]}, "wind": {"speed_m_s": 2.0, "direction_deg": 90.0, "acceleration_m_s2": 0.0, "at": "2014-06-01 10:00:00.000000"}}]"#;
+        t.handle_frame(view).expect("room view");
+        let first = t.publication(0.0);
+        assert!(first.room.extra.contains_key("offroad"));
+        let quiet = t.publication(0.1);
+        assert!(
+            !quiet.room.extra.contains_key("offroad"),
+            "unchanged view repeated"
+        );
+        assert!(
+            quiet.room.wind.is_some(),
+            "the wind is state: in every frame"
+        );
+        assert!(t.room().extra.contains_key("offroad"), "still in the state");
+        t.handle_frame(view).expect("pushed again");
+        assert!(t.publication(0.2).room.extra.contains_key("offroad"));
+        assert!(!t.publication(0.3).room.extra.contains_key("offroad"));
+        t.handle_frame(br#"[2, {"plan": {"id": 1, "status": "done"}}]"#)
+            .expect("plan");
+        let answered = t.publication(0.4);
+        assert!(answered.agvs[&2].extra.contains_key("plan"));
+        assert!(!t.publication(0.5).agvs[&2].extra.contains_key("plan"));
+        let refresh = t.publication(5.0);
+        assert!(refresh.room.extra.contains_key("offroad"));
+        assert!(refresh.agvs[&2].extra.contains_key("plan"));
+    }
+
+    #[test]
+    fn a_batch_merges_each_patch_on_its_own_and_authorises_each() {
+        let mut t = venice();
+        let module = ClientPolicy {
+            name: "granier-2".into(),
+            role: transhumus_proto::auth::Role::Module,
+            hosts: Some([2].into_iter().collect()),
+            room: false,
+            fields: None,
+        };
+        let frame = br#"[[2, {"granier": [0.4, 0.5, 0.6]}], [2, {"stop": false}], [3, {"granier": [0.1, 0.1, 0.1]}], [2, {"vm": "fast"}], [2, {"phase": 7}]]"#;
+        let outcomes = t
+            .handle_frames_as(frame, Some(&module))
+            .expect("a readable batch");
+        assert_eq!(outcomes.len(), 5, "one outcome per patch");
+        assert!(outcomes[0].is_ok(), "{:?}", outcomes[0]);
+        assert!(
+            matches!(outcomes[1], Err(Rejection::Unauthorised(_))),
+            "an operator field from a module: {:?}",
+            outcomes[1]
+        );
+        assert!(
+            matches!(outcomes[2], Err(Rejection::Unauthorised(_))),
+            "another host: {:?}",
+            outcomes[2]
+        );
+        assert!(
+            matches!(outcomes[3], Err(Rejection::Patch { host: 2, .. })),
+            "a wrong type: {:?}",
+            outcomes[3]
+        );
+        assert!(outcomes[4].is_ok(), "{:?}", outcomes[4]);
+        let two = t.state(2).expect("host 2");
+        assert_eq!(two.granier, [0.4, 0.5, 0.6]);
+        assert_eq!(two.extra.get("phase"), Some(&serde_json::json!(7)));
+        assert_eq!(t.state(3).expect("host 3").granier, [0.0; 3]);
+        // A malformed pair refuses the whole frame: nothing of it is applied.
+        let before = t.snapshot();
+        assert!(t
+            .handle_frames_as(br#"[[2, {"vm": 0.5}], [2]]"#, None)
+            .is_err());
+        assert_eq!(t.snapshot(), before);
     }
 
     #[test]

@@ -17,6 +17,7 @@ use tracing::{info, warn};
 use transhumus_bus::RefusalLog;
 use transhumus_proto::kinematics::Pose;
 use transhumus_proto::site::Site;
+use transhumus_proto::views::ViewCache;
 use transhumus_proto::wire::{HostId, Patch, Snapshot, Timestamp};
 
 use crate::command::{parse_command, request_id, Command, Refusal, Token};
@@ -91,6 +92,10 @@ struct Inner {
     /// The last `room.offroad.fields` seen and its version (bumped at each change), so a page gets
     /// the heat maps only when they changed rather than at every state.
     fields: (u64, Option<Value>),
+    /// The last planner views and plan answers seen (the trajectory leaves unchanged ones out of
+    /// most frames), and the bridge clock's origin for it.
+    views: ViewCache,
+    views_epoch: Instant,
 }
 
 /// Which version of `room.offroad.fields` a page has already received (one per websocket session).
@@ -158,6 +163,8 @@ impl Bridge {
                 adopted: false,
                 seen: BTreeMap::new(),
                 fields: (0, None),
+                views: ViewCache::default(),
+                views_epoch: Instant::now(),
             }),
             throttle: Mutex::new(TokenThrottle::new(config.throttle)),
             refusals: Mutex::new(RefusalLog::default()),
@@ -182,8 +189,12 @@ impl Bridge {
     }
 
     /// Takes a published state seen at `now` (bridge clock).
-    pub fn observe(&self, snapshot: Snapshot, now: Instant, wall: f64) {
+    pub fn observe(&self, mut snapshot: Snapshot, now: Instant, wall: f64) {
         let mut inner = self.lock();
+        let clock = now
+            .saturating_duration_since(inner.views_epoch)
+            .as_secs_f64();
+        inner.views.fill(&mut snapshot, clock);
         for state in snapshot.agvs.values() {
             inner.history.record(state, wall);
             let changed = inner

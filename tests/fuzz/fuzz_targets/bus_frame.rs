@@ -1,13 +1,18 @@
-//! A frame pushed to the trajectory (`[host, {patch}]` or `["room", {patch}]`), applied to a state
-//! as the trajectory does, and a published snapshot as every subscriber reads it.
+//! A frame pushed to the trajectory (`[host, {patch}]`, `["room", {patch}]` or a batch of them),
+//! applied to a state as the trajectory does, and a published snapshot as every subscriber reads it.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 use transhumus_proto::room::RoomState;
-use transhumus_proto::wire::{decode_frame, Target};
+use transhumus_proto::wire::{decode_frame, decode_frames, Target};
 use transhumus_proto::{AgvState, Snapshot};
 
 fuzz_target!(|data: &[u8]| {
-    if let Ok((target, patch)) = decode_frame(data) {
+    // A single pair reads the same through both decoders.
+    if let Ok(pair) = decode_frame(data) {
+        let batch = decode_frames(data).expect("a pair is a batch of one");
+        assert_eq!(batch, vec![pair]);
+    }
+    for (target, patch) in decode_frames(data).unwrap_or_default() {
         match target {
             Target::Host(host) => {
                 let mut state = AgvState::new(host);

@@ -4,11 +4,14 @@
 //! Run: `cargo build --release --workspace --bins && target/release/mesh-bench`
 //!
 //! 1. Throughput: pushers blast small patches at the trajectory for a few seconds; how many it absorbed
-//!    and how regular its 0.1 s publish period stayed meanwhile.
+//!    and how regular its 0.1 s publish period stayed meanwhile. With CURVE, also with the patches
+//!    sent in batch frames (`[[host, {patch}], ...]`, 32 per message), since each message costs one
+//!    encryption and one decryption.
 //! 2. Push→publish latency of an ordinary patch (uniform over one period by design) and of `stop`
 //!    (published at once).
 //! 3. Resident memory and CPU of each idle service over 10 s.
 
+use std::fmt::Write as _;
 use std::time::{Duration, Instant};
 
 use transhumus_bus::KeyPair;
@@ -21,8 +24,8 @@ use transhumus_tests::{
 
 /// Pushes small patches for `seconds` (at most `rate` per second if given, else as fast as possible),
 /// keeps the pushers open until the trajectory merged everything, and reports the absorbed rate and the
-/// publish period observed meanwhile.
-fn throughput(pushers: usize, rate: Option<f64>, seconds: f64, curve: bool) {
+/// publish period observed meanwhile. `batch` > 1 sends that many patches per message.
+fn throughput(pushers: usize, rate: Option<f64>, seconds: f64, curve: bool, batch: usize) {
     let (pull, publish) = free_ports();
     let keys = tempfile::tempdir().expect("tempdir");
     let mut args = trajectory_args(pull, publish, None, &[]);
@@ -59,10 +62,28 @@ fn throughput(pushers: usize, rate: Option<f64>, seconds: f64, curve: bool) {
                 let field = format!("bench_{k}");
                 let mut n: i64 = 0;
                 let start = Instant::now();
+                let mut frame = String::new();
                 while Instant::now() < stop_at {
-                    for _ in 0..1000 {
-                        if pusher.send(2, &Patch::new().with(&field, n + 1)).is_ok() {
-                            n += 1;
+                    if batch > 1 {
+                        for _ in 0..1000 / batch {
+                            frame.clear();
+                            frame.push('[');
+                            for i in 0..batch as i64 {
+                                if i > 0 {
+                                    frame.push(',');
+                                }
+                                let _ = write!(frame, "[2,{{\"{field}\":{}}}]", n + 1 + i);
+                            }
+                            frame.push(']');
+                            if pusher.send_raw(frame.as_bytes()).is_ok() {
+                                n += batch as i64;
+                            }
+                        }
+                    } else {
+                        for _ in 0..1000 {
+                            if pusher.send(2, &Patch::new().with(&field, n + 1)).is_ok() {
+                                n += 1;
+                            }
                         }
                     }
                     if let Some(r) = per_pusher {
@@ -108,6 +129,9 @@ fn throughput(pushers: usize, rate: Option<f64>, seconds: f64, curve: bool) {
     };
     if curve {
         label.push_str(", CURVE");
+    }
+    if batch > 1 {
+        label.push_str(&format!(", {batch} patches per message"));
     }
     println!(
         "| throughput, {pushers} pusher(s), {label} | {:.0} patches/s absorbed ({} merged{}) | period mean {:.2} ms, {:.0} % of periods within ±2 ms, p1 {:.2} ms, p99 {:.2} ms |",
@@ -229,12 +253,14 @@ fn main() {
     println!("|---|---|---|");
     let only_curve = std::env::args().any(|a| a == "--curve-only");
     if !only_curve {
-        throughput(1, Some(550_000.0), 5.0, false);
-        throughput(1, None, 5.0, false);
-        throughput(2, None, 5.0, false);
+        throughput(1, Some(550_000.0), 5.0, false, 1);
+        throughput(1, None, 5.0, false, 1);
+        throughput(2, None, 5.0, false, 1);
     }
-    throughput(1, Some(550_000.0), 5.0, true);
-    throughput(1, None, 5.0, true);
+    throughput(1, Some(550_000.0), 5.0, true, 1);
+    throughput(1, None, 5.0, true, 1);
+    throughput(1, Some(550_000.0), 5.0, true, 32);
+    throughput(1, None, 5.0, true, 32);
     if only_curve {
         return;
     }
