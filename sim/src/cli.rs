@@ -17,7 +17,7 @@ use crate::visitors::{VisitorWalk, DEFAULT_VISITORS};
 /// software does (stop, back, boost, reversal, slew limits), integrates each platform's pose from its
 /// three turrets, and pushes x, y, a, vm, tm, nt, reversed, vc, tc, last_seen_agv, status and errors.
 ///
-/// On an offroad site (one with an [offroad] table, such as abattoirs-2014) it also stands in for the
+/// On an offroad site (one with an `[offroad]` table, such as abattoirs-2014) it also stands in for the
 /// pianos' motors and accelerometers and for the ceiling cameras: each piano executes its `wheels`
 /// (eq. B-1) while `orders_at` keeps changing, walls and other pianos are solid, contacts count
 /// `shocks`, and simulated visitors are pushed as the room's `visitors` ten times a second.

@@ -4,6 +4,8 @@
 //! The binaries are the ones `cargo test --workspace` builds into the target directory next to the test
 //! executable; nothing here mocks a service.
 
+pub mod webdriver;
+
 use std::net::TcpListener;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};

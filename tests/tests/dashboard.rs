@@ -5,22 +5,17 @@
 //! Needs Debian's `chromium` and `chromium-driver` (`apt-get install -y chromium chromium-driver`); the
 //! test fails, saying so, when they are missing. Screenshots go to `target/dashboard-screenshots/`.
 
-// The WebDriver client lives in the bridge crate (std + serde_json only) so no new dependency is needed.
-#[path = "../../services/ws-bridge/src/webdriver.rs"]
-#[allow(dead_code)]
-mod webdriver;
-
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use transhumus_proto::site::Site;
+use transhumus_tests::webdriver::{self, Session};
 use transhumus_tests::{
     bin_dir, bus_args, eventually, free_port, free_ports, test_bus, trajectory_args, wait_state,
     Proc,
 };
-use webdriver::Session;
 
 const SPEED: &str = "20";
 const TOKEN: &str = "test-operator-token";

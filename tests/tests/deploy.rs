@@ -40,7 +40,7 @@ fn the_biennale_units_run_under_systemd() {
     let engine = Command::new("docker").arg("info").output();
     assert!(
         engine.as_ref().is_ok_and(|o| o.status.success()),
-        "no Docker engine: install docker.io and start dockerd (see .ci/run)"
+        "no Docker engine: install docker.io and start dockerd (tests/setup-machine.sh does)"
     );
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
     let status = Command::new("bash")

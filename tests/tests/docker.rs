@@ -10,7 +10,7 @@
 //!
 //! The Biennale runs with Compose v2 (`docker compose`, when installed) and with Debian's Compose 1.29
 //! (`docker-compose`), the offroad room with 1.29, the LEMON hall with v2. Needs a running Docker engine, both
-//! Compose versions and the base image (`docker/make-base-image.sh`); `.ci/run` provides them. Without
+//! Compose versions and the base image (`docker/make-base-image.sh`); `tests/setup-machine.sh` provides them. Without
 //! them this test fails and says so.
 
 use std::path::PathBuf;
@@ -23,7 +23,7 @@ fn the_compose_stack_runs_and_survives_a_trajectory_crash() {
     let engine = Command::new("docker").arg("info").output();
     assert!(
         engine.as_ref().is_ok_and(|o| o.status.success()),
-        "no Docker engine: install docker.io and docker-compose and start dockerd (see .ci/run), \
+        "no Docker engine: install docker.io and docker-compose and start dockerd (tests/setup-machine.sh does), \
          then make the base image with docker/make-base-image.sh"
     );
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
@@ -80,7 +80,7 @@ fn every_override_file_is_valid_for_both_compose_versions() {
                 command.env(format!("TRANSHUMUS_AGV_{host}"), "127.0.0.1:9000");
             }
             let output = command.arg("config").output().unwrap_or_else(|e| {
-                panic!("{compose:?} not runnable ({e}): install docker.io, docker-compose and Compose v2 (see .ci/run)")
+                panic!("{compose:?} not runnable ({e}): install docker.io, docker-compose and Compose v2 (tests/setup-machine.sh does)")
             });
             assert!(
                 output.status.success(),

@@ -186,14 +186,36 @@ fn the_launcher_starts_restarts_and_stops_the_mesh() {
     });
     assert!(back.is_some(), "sim was not restarted");
 
-    // Ctrl-C stops everything, the trajectory saving its state on the way.
+    // Ctrl-C stops everything, the trajectory saving its state on the way. The children are listed
+    // while the launcher runs (once it exited they would belong to init and `pgrep -P` would see
+    // nothing, whatever they do); afterwards none of them may be alive.
+    let children: Vec<u32> = String::from_utf8_lossy(
+        &Command::new("pgrep")
+            .args(["-P", &launcher.pid().to_string()])
+            .output()
+            .expect("pgrep")
+            .stdout,
+    )
+    .split_whitespace()
+    .filter_map(|pid| pid.parse().ok())
+    .collect();
+    assert!(
+        children.len() >= 7,
+        "the launcher runs {} children: {children:?}",
+        children.len()
+    );
     launcher.signal("INT");
     assert_eq!(launcher.wait_exit(Duration::from_secs(10)), Some(0));
-    let leftovers = Command::new("pgrep")
-        .args(["-P", &launcher.pid().to_string()])
-        .output()
-        .expect("pgrep");
-    assert!(leftovers.stdout.is_empty(), "children left running");
+    let alive = |pid: &u32| {
+        // A zombie (state Z) has exited; its parent, now init, reaps it.
+        std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|stat| {
+            stat.rsplit(')')
+                .next()
+                .is_some_and(|r| !r.trim_start().starts_with('Z'))
+        })
+    };
+    let leftovers: Vec<u32> = children.iter().copied().filter(alive).collect();
+    assert!(leftovers.is_empty(), "children left running: {leftovers:?}");
     assert!(
         dir.path().join("venice-2015.state.json").exists(),
         "no state file saved"

@@ -16,7 +16,7 @@ use crate::service::Config;
 pub const DEFAULT_AGV_ADDRESS: &str = "192.168.1.10:8001";
 
 /// Driver of one real AGV: reads the trajectory's turret targets for --host from the bus, orders the
-/// AGV controller over its TCP ASCII protocol (getSpeedAndPosition, setSpeedAndPosition[Calibration],
+/// AGV controller over its TCP ASCII protocol (getSpeedAndPosition, setSpeedAndPosition(Calibration),
 /// stop, getErrors) every --period, and pushes vm, tm, nt, vc, tc, reversed, errors, status and
 /// last_seen_agv. Stops the AGV when the bus is silent for --bus-silence-stop.
 #[derive(Debug, Clone, Parser)]

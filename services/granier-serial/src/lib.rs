@@ -6,7 +6,7 @@
 //! values inside the probe range are pushed as `granier`. It is not the normaliser and not the replay.
 //!
 //! # Layout
-//! - [`line`]: the pure line splitter and serial-line parser (reusing the replay parser).
+//! - [`line`](mod@line): the pure line splitter and serial-line parser (reusing the replay parser).
 //! - [`service`]: the adapter that owns the port (`serialport`), reopens it after an unplug, writes
 //!   the log and hands samples to a push callback.
 //! - [`cli`]: the binary's flags.

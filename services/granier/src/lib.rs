@@ -6,7 +6,7 @@
 //! the serial reader of code source 2-12 (the line parser is ready for it).
 //!
 //! # Layout
-//! - [`line`]: the pure logger-line parser and the accepted [`ProbeRange`].
+//! - [`line`](mod@line): the pure logger-line parser and the accepted [`ProbeRange`].
 //! - [`schedule`]: the pure pacing ([`Pacer`]) and the duration / speed parsers of the flags.
 //! - [`replay`]: a parsed log, the start offset and looping.
 //! - [`random`]: the seeded random walk.

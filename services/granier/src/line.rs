@@ -276,14 +276,14 @@ mod tests {
     }
 
     #[test]
-    fn the_shared_log_parses_entirely() {
+    fn the_shipped_log_parses_entirely() {
+        // The real week shipped in the repository's data/ (a copy of ../shared/data, see data/README.md).
         let path = concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/data/sapflow/hyytiala-2016-07-25_31.log"
+            "/../../data/sapflow/hyytiala-2016-07-25_31.log"
         );
-        let Ok(text) = std::fs::read_to_string(path) else {
-            return; // the shared data folder is not part of the repository
-        };
+        let text = std::fs::read_to_string(path)
+            .unwrap_or_else(|e| panic!("the shipped sap-flow log {path} is missing: {e}"));
         let samples: Vec<Sample> = text
             .lines()
             .filter_map(|l| parse_line(l, &range()).expect("every shipped line is valid"))

@@ -30,7 +30,7 @@ struct Cli {
     /// Answer requests of these hosts only (comma-separated ids; default: every host).
     #[arg(long, env = "TRANSHUMUS_HOSTS", value_delimiter = ',')]
     hosts: Vec<HostId>,
-    /// Folder where the full plan documents are written (plan-<host>-<id>.json).
+    /// Folder where the full plan documents are written (`plan-HOST-ID.json`).
     #[arg(long, env = "TRANSHUMUS_LEMON_OUT", default_value = "lemon-plans")]
     out_dir: PathBuf,
     /// Folder of the maps a request may name (`map`): regular files only, by file name.

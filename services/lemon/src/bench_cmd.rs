@@ -36,7 +36,7 @@ pub struct FloorArgs {
     /// Seed of the floor.
     #[arg(long)]
     seed: u64,
-    /// Folder to write floor-<seed>.pgm and floor-<seed>.yaml into.
+    /// Folder to write `floor-SEED.pgm` and `floor-SEED.yaml` into.
     #[arg(long)]
     out: PathBuf,
 }

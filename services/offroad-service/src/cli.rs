@@ -24,7 +24,7 @@ pub struct Cli {
     /// Bus endpoints and log format.
     #[command(flatten)]
     pub bus: CommonArgs,
-    /// Offroad site: a built-in name (abattoirs-2014) or a site TOML file with an [offroad] table.
+    /// Offroad site: a built-in name (abattoirs-2014) or a site TOML file with an `[offroad]` table.
     #[arg(long, env = "TRANSHUMUS_SITE", default_value = "abattoirs-2014")]
     pub site: String,
     /// Planner step: orders are computed and pushed this often (seconds, or 500ms); below 1 s, as a

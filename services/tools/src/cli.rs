@@ -32,7 +32,7 @@ pub struct TapCli {
 
 /// Pushes one patch to an AGV's state, e.g. `send --host 3 stop=true destination=[12,9]`.
 ///
-/// Each value is read as JSON when it parses (true, 12.5, [12,9], "text"), else as a plain string.
+/// Each value is read as JSON when it parses (`true`, `12.5`, `[12,9]`, `"text"`), else as a plain string.
 /// Known fields are checked against the AGV state types first: a wrong type is reported and nothing
 /// is sent (exit status 65).
 #[derive(Debug, Parser)]

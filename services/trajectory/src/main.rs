@@ -69,7 +69,7 @@ struct Args {
     /// Simulated seconds per wall second: 1 on site, the simulator's --speed in simulation.
     #[arg(long, env = "TRANSHUMUS_SPEED", default_value_t = 1.0, value_parser = parse_positive)]
     speed: f64,
-    /// State file (maps and per-AGV state). Default: transhumus-<site>.state.json in the working directory.
+    /// State file (maps and per-AGV state). Default: `transhumus-SITE.state.json` in the working directory.
     #[arg(long, env = "TRANSHUMUS_STATE_FILE")]
     state_file: Option<PathBuf>,
     /// Keep no state file at all.

@@ -17,7 +17,6 @@
 //! - [`guard`]: the pure bookkeeping behind those defences (caps, token back-off, origin check).
 //! - [`busio`]: the blocking subscriber and pusher threads (with the fail-safe stop re-push).
 //! - [`cli`]: the binary's flags.
-//! - [`webdriver`]: a tiny std-only WebDriver client used by the browser tests in `tests/`.
 
 pub mod bridge;
 pub mod busio;
@@ -28,7 +27,6 @@ pub mod history;
 pub mod listen;
 pub mod offroad;
 pub mod server;
-pub mod webdriver;
 
 pub use bridge::{Bridge, BridgeConfig};
 pub use command::{parse_command, Command, Refusal, Token};

@@ -11,7 +11,7 @@
 //!   which the session keeps alive with pings and drops when dead (see `server`).
 //!
 //! The count is released when the socket is dropped, whether it served one request or became a
-//! websocket (the upgraded stream is the same [`Counted`] stream).
+//! websocket (the upgraded stream is the same `Counted` stream).
 
 use std::future::Future;
 use std::net::{IpAddr, SocketAddr};

@@ -10,10 +10,10 @@ use transhumus_proto::HostId;
 use crate::controller::Fault;
 
 /// AGV controller emulator: a TCP server speaking the AGV controller's ASCII protocol
-/// (getSpeedAndPosition, setSpeedAndPosition[Calibration], stop, getErrors) with the simulator's
-/// platform kinematics and a 1 s order watchdog. Faults are injected with --fault at start or on the
-/// --control channel (one command per line: fault NAME, clear [NAME], slow MS, garble on|off,
-/// drop [SECONDS], state).
+/// (getSpeedAndPosition, setSpeedAndPosition and setSpeedAndPositionCalibration, stop, getErrors) with
+/// the simulator's platform kinematics and a 1 s order watchdog. Faults are injected with --fault at
+/// start or on the --control channel (one command per line: fault NAME, clear, clear NAME, slow MS,
+/// garble on|off, drop, drop SECONDS, state).
 #[derive(Debug, Clone, Parser)]
 #[command(name = "agv-emulator", version)]
 pub struct Args {

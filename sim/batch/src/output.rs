@@ -22,7 +22,7 @@ pub enum OutputError {
     },
 }
 
-/// The names of the files [`write`] produces, in order.
+/// The names of the files [`write()`] produces, in order.
 pub const FILES: &[&str] = &[
     "summary.json",
     "summary.txt",

@@ -7,7 +7,7 @@
 //!
 //! 1. `VIEWERS` (200) websocket pages read the states at 10 Hz while one more page, "the browser",
 //!    records when each marker pushed on the bus (`bench_seq` on tree 2, every 250 ms at random phases)
-//!    shows up in its states. Measured over `SECONDS` (30): the bridge's CPU (from /proc/<pid>/stat) and
+//!    shows up in its states. Measured over `SECONDS` (30): the bridge's CPU (from `/proc/PID/stat`) and
 //!    RSS, `/healthz` latency (one request every 20 ms from 127.0.0.2, each on a new connection), the
 //!    marker's push→page latency, and its trajectory-publish→page latency (the bridge's own share).
 //! 2. The attack of issue 13: `SILENT_PAGES` (2,000) pages that never read (with the caps raised to let them in): CPU and
@@ -28,10 +28,7 @@ use transhumus_tests::{
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
 
-// The std-only WebDriver client of the bridge crate, as in tests/tests/dashboard.rs.
-#[path = "../../../services/ws-bridge/src/webdriver.rs"]
-#[allow(dead_code)]
-mod webdriver;
+use transhumus_tests::webdriver;
 
 /// A headless Chromium (through chromedriver) with the dashboard open, when both are installed.
 struct Browser {

@@ -1,9 +1,8 @@
 //! A tiny WebDriver client (W3C protocol over HTTP/1.1), for the dashboard's browser tests.
 //!
-//! Test utility, not used by the bridge itself. It depends on nothing but `std` and `serde_json`, so the
-//! workspace tests can compile this very file with `#[path]` without a new dependency. It speaks just
-//! enough of the protocol to drive chromedriver: sessions, navigation, scripts, elements, pointer
-//! actions, window size and screenshots.
+//! Part of the test harness (used by `tests/tests/dashboard.rs` and `ws-fanout-bench`), std-only
+//! besides `serde_json`. It speaks just enough of the protocol to drive chromedriver: sessions,
+//! navigation, scripts, elements, pointer actions, window size and screenshots.
 
 use std::fmt;
 use std::io::{Read, Write};
