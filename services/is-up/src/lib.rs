@@ -12,8 +12,10 @@
 //! # Layout
 //! - [`Watch`]: the pure core (states and `now` in, `is_up` values to push out).
 //! - [`cli`]: the flags of the `is-up` binary, and [`parse_seconds`] for its durations.
+//! - [`service`]: the loop on the bus (subscribe, observe, push), called by the binary.
 
 pub mod cli;
+pub mod service;
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};

@@ -17,8 +17,10 @@
 //! - [`Normaliser`]: the pure per-AGV computation.
 //! - [`Tracker`]: the pure per-mesh core (published states and `now` in, values to push out).
 //! - [`cli`]: the flags of the `normaliser` binary.
+//! - [`service`]: the loop on the bus (subscribe, observe, push), called by the binary.
 
 pub mod cli;
+pub mod service;
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
