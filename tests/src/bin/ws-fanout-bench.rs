@@ -20,14 +20,13 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use serde_json::{json, Value};
-use socket2::{Domain, Socket, Type};
 use transhumus_proto::Patch;
 use transhumus_tests::{
     bus_args, cpu_ticks, free_port, free_ports, percentile, test_bus, trajectory_args, Proc,
 };
-use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
 
+use transhumus_tests::web::{connect_from, ws_connect};
 use transhumus_tests::webdriver;
 
 /// A headless Chromium (through chromedriver) with the dashboard open, when both are installed.
@@ -138,25 +137,13 @@ fn wall_ms() -> f64 {
         .map_or(0.0, |d| d.as_secs_f64() * 1000.0)
 }
 
-fn connect_from(from: Ipv4Addr, to: SocketAddr) -> std::io::Result<TcpStream> {
-    let socket = Socket::new(Domain::IPV4, Type::STREAM, None)?;
-    socket.bind(&SocketAddr::from((from, 0)).into())?;
-    socket.connect_timeout(&to.into(), Duration::from_secs(2))?;
-    Ok(socket.into())
-}
-
 fn page(addr: SocketAddr) -> WebSocket<TcpStream> {
     try_page(addr).expect("websocket handshake")
 }
 
 /// A websocket page, or `None` when the bridge refused it (a cap).
 fn try_page(addr: SocketAddr) -> Option<WebSocket<TcpStream>> {
-    let stream = TcpStream::connect(addr).ok()?;
-    stream.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
-    let request = format!("ws://{addr}/ws").into_client_request().ok()?;
-    tungstenite::client::client(request, stream)
-        .map(|(s, _)| s)
-        .ok()
+    ws_connect(addr, None).ok()
 }
 
 /// `/healthz` on a new connection from 127.0.0.2; its latency in ms, or `None` when it failed.
