@@ -245,7 +245,36 @@ fn bad_flags_fail_with_a_message() {
         .args(["run", "--from", "2016-01-01", "--out", "/nonexistent/never"])
         .output()
         .expect("start sim-batch");
-    assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(
+        output.status.code(),
+        Some(78),
+        "a bad run configuration: {stderr}"
+    );
     assert!(stderr.contains("2016-01-01"), "{stderr}");
+    // A sap-flow log that cannot be used is bad data (65); an unwritable output folder a failure (1).
+    let dir = tempfile::tempdir().expect("tempdir");
+    let missing = dir.path().join("no-such.log");
+    let output = Command::new(bin("sim-batch"))
+        .args(["run", "--days", "1", "--log"])
+        .arg(&missing)
+        .args(["--out"])
+        .arg(dir.path().join("out"))
+        .output()
+        .expect("start sim-batch");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(65), "{stderr}");
+    assert!(stderr.contains("no-such.log"), "{stderr}");
+    let blocker = dir.path().join("a-file");
+    std::fs::write(&blocker, "not a folder").expect("write");
+    let output = Command::new(bin("sim-batch"))
+        .args(["run", "--days", "1", "--quiet", "--log"])
+        .arg(sapflow_log())
+        .args(["--out"])
+        .arg(blocker.join("out"))
+        .output()
+        .expect("start sim-batch");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("writing"), "{stderr}");
 }

@@ -1,6 +1,7 @@
 //! `sim-batch`: whole days and seasons of the trees in virtual time (see the crate docs and README).
 
 use std::io::IsTerminal;
+use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
@@ -12,21 +13,41 @@ use transhumus_batch::{output, Exhibition, Overrides, Summary};
 /// Steps between two progress-bar updates (one simulated hour at dt = 1 s).
 const PROGRESS_CHUNK: u64 = 3_600;
 
-fn simulate(args: &RunArgs, overrides: &Overrides, label: &str) -> anyhow::Result<Exhibition> {
-    let config = args.config(overrides).context("invalid run")?;
+/// Exit codes, the same as every transhumus binary's (sysexits-style; see the README).
+mod exit {
+    /// A runtime failure (an output folder that cannot be written).
+    pub const FAILURE: u8 = 1;
+    /// Bad input data (a sap-flow log that cannot be used).
+    pub const DATA: u8 = 65;
+    /// Bad configuration (site, overrides, flag values that contradict each other).
+    pub const CONFIG: u8 = 78;
+}
+
+/// An error and the exit code it means.
+type Failure = (u8, anyhow::Error);
+
+fn simulate(args: &RunArgs, overrides: &Overrides, label: &str) -> Result<Exhibition, Failure> {
+    let config = args
+        .config(overrides)
+        .context("invalid run")
+        .map_err(|e| (exit::CONFIG, e))?;
     let source = args
         .source(&config.site)
-        .context("invalid sap-flow source")?;
-    let mut run = Exhibition::new(config, source).context("cannot start the run")?;
+        .context("invalid sap-flow source")
+        .map_err(|e| (exit::DATA, e))?;
+    let mut run = Exhibition::new(config, source)
+        .context("cannot start the run")
+        .map_err(|e| (exit::CONFIG, e))?;
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
     } else {
         ProgressBar::new(run.total_ticks())
     };
-    bar.set_style(
+    if let Ok(style) =
         ProgressStyle::with_template("{prefix} {bar:40} {percent:>3}% simulated {msg} eta {eta}")
-            .context("progress template")?,
-    );
+    {
+        bar.set_style(style);
+    }
     bar.set_prefix(label.to_owned());
     let started = std::time::Instant::now();
     while run.advance(PROGRESS_CHUNK) > 0 {
@@ -45,7 +66,7 @@ fn simulate(args: &RunArgs, overrides: &Overrides, label: &str) -> anyhow::Resul
     Ok(run)
 }
 
-fn main() -> anyhow::Result<()> {
+fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -53,15 +74,30 @@ fn main() -> anyhow::Result<()> {
         )
         .with_writer(std::io::stderr)
         .init();
-    match Cli::parse().command {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err((code, error)) => {
+            tracing::error!("{error:#}");
+            ExitCode::from(code)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), Failure> {
+    let written = |dir: &std::path::Path, e: anyhow::Error| {
+        (
+            exit::FAILURE,
+            e.context(format!("writing {}", dir.display())),
+        )
+    };
+    match cli.command {
         Command::Run {
             run,
             overrides,
             out,
         } => {
             let exhibition = simulate(&run, &overrides, "run")?;
-            let summary = output::write(&out, &exhibition)
-                .with_context(|| format!("writing {}", out.display()))?;
+            let summary = output::write(&out, &exhibition).map_err(|e| written(&out, e.into()))?;
             print!("{}", summary.table());
         }
         Command::Compare { run, a, b, out } => {
@@ -69,8 +105,10 @@ fn main() -> anyhow::Result<()> {
             for (label, set) in [("a", &a), ("b", &b)] {
                 let exhibition = simulate(&run, set, label)?;
                 summaries.push(match &out {
-                    Some(dir) => output::write(&dir.join(label), &exhibition)
-                        .with_context(|| format!("writing {}", dir.join(label).display()))?,
+                    Some(dir) => {
+                        let dir = dir.join(label);
+                        output::write(&dir, &exhibition).map_err(|e| written(&dir, e.into()))?
+                    }
                     None => Summary::of(&exhibition),
                 });
             }
