@@ -12,6 +12,7 @@
 //!   well under every subscriber's maximum message size.
 //! - [`refusals`]: counting refused input so a flood costs one log line per reason per interval.
 //! - [`site`]: the typed site file (zones, AGVs, obstacles, translation-only regions) and the shipped sites.
+//! - [`audit`]: the trajectory's audit of inputs (each pushed frame merged or refused, with its sender).
 //! - [`auth`]: roles of the bus's clients (operator, module, viewer), the operator fields, the client
 //!   allowlist and the field-level authorisation the trajectory applies.
 //! - [`geometry`]: polygons (winding-number inside test), segment distances.
@@ -19,6 +20,7 @@
 //!   three turrets actually produce.
 //! - [`turret`]: what the AGV software does with the targets (slew limit, wheel reversal, stop, back, boost).
 
+pub mod audit;
 pub mod auth;
 pub mod geometry;
 pub mod kinematics;

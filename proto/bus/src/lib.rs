@@ -30,5 +30,5 @@ pub use service::{
     ExitError, LogFormat, Shutdown,
 };
 pub use socket::{
-    Bus, BusError, BusOptions, Endpoints, Hub, Inbound, Pusher, Security, Subscriber,
+    Bus, BusError, BusOptions, Endpoints, Hub, Inbound, Publisher, Pusher, Security, Subscriber,
 };

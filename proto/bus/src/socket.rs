@@ -21,6 +21,11 @@ use crate::zap;
 pub const DEFAULT_PULL_PORT: u16 = 1337;
 /// Default port of the trajectory's PUB socket (state).
 pub const DEFAULT_PUB_PORT: u16 = 1338;
+/// Default port of the trajectory's audit PUB socket (every pushed frame, merged or refused, with its
+/// sender; see `transhumus_proto::audit`).
+pub const DEFAULT_AUDIT_PORT: u16 = 1339;
+/// Messages an audit or recording socket queues per peer: a burst of patches is kept, not conflated.
+pub const RECORDING_QUEUE: i32 = 10_000;
 /// Default largest accepted message, bytes (1 MiB): what every subscriber accepts.
 pub const DEFAULT_MAX_MESSAGE_SIZE: i64 = 1 << 20;
 /// Default largest patch the trajectory's PULL socket accepts, bytes (256 KiB): a patch is small, and a
@@ -295,15 +300,27 @@ impl Bus {
         Ok(Connection { socket, monitor })
     }
 
-    fn connect_sub(&self) -> Result<Connection, BusError> {
+    fn connect_sub(&self, feed: Feed) -> Result<Connection, BusError> {
         let socket = self.socket(zmq::SUB, "sub")?;
-        socket
-            .set_conflate(true)
-            .map_err(zmq_err("set conflate on sub"))?;
+        match feed {
+            Feed::Latest => socket
+                .set_conflate(true)
+                .map_err(zmq_err("set conflate on sub"))?,
+            Feed::Every { .. } => socket
+                .set_rcvhwm(RECORDING_QUEUE)
+                .map_err(zmq_err("set rcvhwm on sub"))?,
+        }
         socket
             .set_subscribe(b"")
             .map_err(zmq_err("subscribe on sub"))?;
-        let url = self.endpoints.sub_url();
+        let url = match feed {
+            Feed::Latest => self.endpoints.sub_url(),
+            Feed::Every { port } => Endpoints {
+                pub_port: port,
+                ..self.endpoints.clone()
+            }
+            .sub_url(),
+        };
         let monitor = spawn_monitor(&self.context, &socket, Role::Subscriber, &url)?;
         socket
             .connect(&url)
@@ -314,7 +331,12 @@ impl Bus {
     /// A PUSH socket connected to the trajectory's PULL socket. Never blocks, even if nobody listens yet.
     pub fn pusher(&self) -> Result<Pusher, BusError> {
         Ok(Pusher {
-            link: Box::new(Link::new(self.clone(), self.connect_push()?, Role::Pusher)),
+            link: Box::new(Link::new(
+                self.clone(),
+                self.connect_push()?,
+                Role::Pusher,
+                Feed::Latest,
+            )),
             dropped: Arc::new(AtomicU64::new(0)),
         })
     }
@@ -327,9 +349,44 @@ impl Bus {
         Ok(Subscriber {
             link: Box::new(Link::new(
                 self.clone(),
-                self.connect_sub()?,
+                self.connect_sub(Feed::Latest)?,
                 Role::Subscriber,
+                Feed::Latest,
             )),
+        })
+    }
+
+    /// A SUB socket connected to the PUB socket on `port` of the trajectory's host that keeps every
+    /// message (up to [`RECORDING_QUEUE`] queued), for the recorder and the audit: nothing is
+    /// conflated away.
+    pub fn recording_subscriber(&self, port: u16) -> Result<Subscriber, BusError> {
+        let feed = Feed::Every { port };
+        Ok(Subscriber {
+            link: Box::new(Link::new(
+                self.clone(),
+                self.connect_sub(feed)?,
+                Role::Subscriber,
+                feed,
+            )),
+        })
+    }
+
+    /// A PUB socket bound on `bind`:`port` with this bus's server-side security (on a CURVE bus it is
+    /// checked by the ZAP handler of this bus's [`Hub`], which must be open), queueing `queue`
+    /// messages per subscriber. The trajectory's audit socket; `replay`'s own state socket.
+    pub fn publisher(&self, bind: &str, port: u16, queue: i32) -> Result<Publisher, BusError> {
+        let socket = self.socket(zmq::PUB, "pub")?;
+        socket
+            .set_sndhwm(queue)
+            .map_err(zmq_err("set sndhwm on pub"))?;
+        let url = format!("tcp://{}:{}", bracket(bind), port);
+        let monitor = spawn_monitor(&self.context, &socket, Role::Publish, &url)?;
+        socket
+            .bind(&url)
+            .map_err(zmq_err(format!("bind pub on {url}")))?;
+        Ok(Publisher {
+            socket,
+            _monitor: monitor,
         })
     }
 
@@ -365,6 +422,15 @@ impl Bus {
     }
 }
 
+/// What a SUB socket keeps.
+#[derive(Debug, Clone, Copy)]
+enum Feed {
+    /// Only the newest state, on the trajectory's state port.
+    Latest,
+    /// Every message, on this port.
+    Every { port: u16 },
+}
+
 /// One client socket and its monitor.
 struct Connection {
     socket: zmq::Socket,
@@ -377,6 +443,7 @@ struct Connection {
 struct Link {
     bus: Bus,
     role: Role,
+    feed: Feed,
     current: RefCell<Connection>,
     recreations: Cell<u64>,
     next_attempt: Cell<Instant>,
@@ -384,10 +451,11 @@ struct Link {
 }
 
 impl Link {
-    fn new(bus: Bus, connection: Connection, role: Role) -> Link {
+    fn new(bus: Bus, connection: Connection, role: Role, feed: Feed) -> Link {
         Link {
             bus,
             role,
+            feed,
             current: RefCell::new(connection),
             recreations: Cell::new(0),
             next_attempt: Cell::new(Instant::now()),
@@ -410,7 +478,7 @@ impl Link {
         }
         let fresh = match self.role {
             Role::Pusher => self.bus.connect_push(),
-            _ => self.bus.connect_sub(),
+            _ => self.bus.connect_sub(self.feed),
         };
         match fresh {
             Ok(connection) => {
@@ -578,6 +646,25 @@ impl Subscriber {
     /// How many times the socket was re-created after libzmq abandoned it.
     pub fn recreations(&self) -> u64 {
         self.link.recreations.get()
+    }
+}
+
+/// A bound PUB socket apart from the [`Hub`]'s (the audit socket, `replay`'s state socket).
+pub struct Publisher {
+    socket: zmq::Socket,
+    _monitor: MonitorHandle,
+}
+
+impl Publisher {
+    /// Publishes a frame to every subscriber. Never blocks: a subscriber whose queue is full misses it.
+    pub fn publish(&self, frame: &[u8]) -> Result<(), BusError> {
+        match self.socket.send(frame, zmq::DONTWAIT) {
+            Ok(()) | Err(zmq::Error::EAGAIN | zmq::Error::EINTR) => Ok(()),
+            Err(source) => Err(BusError::Zmq {
+                what: "publish".into(),
+                source,
+            }),
+        }
     }
 }
 

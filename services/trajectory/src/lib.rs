@@ -10,8 +10,10 @@
 //! - [`motion`]: eqs. D-2 and D-3, speed smoothing of D.4.3.
 //! - [`trajectory`]: the pure core [`Trajectory`]: patches in, `tick(dt)`, snapshot out, save/restore.
 //! - [`persist`]: the atomic state file.
+//! - [`audit`]: the audit socket (every pulled frame, merged or refused, with its sender).
 //! - [`service`]: the loop on real sockets and the wall clock.
 
+pub mod audit;
 pub mod goal;
 pub mod motion;
 pub mod persist;

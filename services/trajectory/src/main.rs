@@ -12,6 +12,7 @@ use transhumus_bus::{
 };
 use transhumus_proto::auth::Allowlist;
 use transhumus_proto::site::Site;
+use transhumus_trajectory::audit::Audit;
 use transhumus_trajectory::service::{run, LoopConfig};
 use transhumus_trajectory::{persist, Strategy, Trajectory};
 
@@ -56,6 +57,12 @@ struct Args {
     /// Port of the PUB socket.
     #[arg(long, env = "TRANSHUMUS_PUB_PORT", default_value_t = transhumus_bus::socket::DEFAULT_PUB_PORT)]
     pub_port: u16,
+    /// Port of the audit PUB socket: every pushed frame, merged or refused (with the reason), with its
+    /// sender's address and key name (see proto/schema/audit.schema.json). Bound like the state
+    /// socket, with the same keys. 0: no audit. A port that cannot be bound is logged as an error and
+    /// the trajectory runs without audit (the audit never keeps the trees from moving).
+    #[arg(long, env = "TRANSHUMUS_AUDIT_PORT", default_value_t = transhumus_bus::socket::DEFAULT_AUDIT_PORT)]
+    audit_port: u16,
     /// Largest accepted patch in bytes; a peer sending more is disconnected before it is read.
     #[arg(long, env = "TRANSHUMUS_MAX_PATCH_SIZE", default_value_t = transhumus_bus::socket::DEFAULT_MAX_PATCH_SIZE)]
     max_patch_size: i64,
@@ -214,6 +221,7 @@ fn serve(args: Args) -> Result<(), (u8, anyhow::Error)> {
         .hub(&bind)
         .context("open the trajectory's sockets (is another trajectory running on these ports?)")
         .map_err(|e| (exit::UNAVAILABLE, e))?;
+    let audit = open_audit(&bus, &bind, args.audit_port);
     let authenticated = clients.is_some();
     let config = LoopConfig {
         period: Duration::from_secs_f64(args.period),
@@ -230,13 +238,14 @@ fn serve(args: Args) -> Result<(), (u8, anyhow::Error)> {
         authenticated,
         pull = args.pull_port,
         publish = args.pub_port,
+        audit = audit.is_some().then_some(args.audit_port),
         period = args.period,
         speed = args.speed,
         hosts = ?trajectory.site().all_hosts(),
         "trajectory running"
     );
     let stats =
-        run(&mut trajectory, &hub, &config, &shutdown).map_err(|e| (exit::FAILURE, e.into()))?;
+        run(&mut trajectory, &hub, audit.as_ref(), &config, &shutdown).map_err(|e| (exit::FAILURE, e.into()))?;
     tracing::info!(
         accepted = stats.accepted,
         rejected = stats.rejected,
@@ -245,6 +254,24 @@ fn serve(args: Args) -> Result<(), (u8, anyhow::Error)> {
         "trajectory stopped, state saved"
     );
     Ok(())
+}
+
+/// The audit socket, or `None` (port 0, or a port that cannot be bound: logged, not fatal).
+fn open_audit(bus: &Bus, bind: &str, port: u16) -> Option<Audit> {
+    if port == 0 {
+        return None;
+    }
+    match bus.publisher(bind, port, transhumus_bus::socket::RECORDING_QUEUE) {
+        Ok(publisher) => Some(Audit::new(publisher)),
+        Err(e) => {
+            tracing::error!(
+                port,
+                "cannot open the audit socket, running WITHOUT audit of inputs (recorders will see no \
+                 patches): {e}"
+            );
+            None
+        }
+    }
 }
 
 /// Restores the state file, failing safe: a file that cannot be read or trusted is kept for

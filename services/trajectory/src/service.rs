@@ -8,6 +8,7 @@ use transhumus_bus::{BusError, Hub, RefusalLog, Shutdown};
 use transhumus_proto::auth::{Allowlist, ClientPolicy};
 use transhumus_proto::wire::Target;
 
+use crate::audit::Audit;
 use crate::persist;
 use crate::trajectory::{Rejection, Trajectory};
 
@@ -66,10 +67,12 @@ pub fn save_state(trajectory: &Trajectory, config: &LoopConfig) {
 ///
 /// Every period: the frames that arrived are merged (all of them, however many), the strategy runs, and
 /// the state is published. A `stop` or a change of `is_up` is published as soon as it is merged, not at
-/// the next period.
+/// the next period. With an `audit` socket, every frame handled is republished there with its verdict
+/// and sender.
 pub fn run(
     trajectory: &mut Trajectory,
     hub: &Hub,
+    audit: Option<&Audit>,
     config: &LoopConfig,
     shutdown: &Shutdown,
 ) -> Result<LoopStats, BusError> {
@@ -140,6 +143,9 @@ pub fn run(
                     },
                 )),
             };
+            if let Some(audit) = audit {
+                audit.record(&inbound, &result)?;
+            }
             match result {
                 Ok(accepted) => {
                     stats.accepted += 1;

@@ -1,0 +1,92 @@
+//! The audit of inputs: every frame pulled, merged or refused, republished with its sender on the
+//! audit PUB socket (default port 1339; the message is `transhumus_proto::audit::AuditRecord`).
+
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use transhumus_bus::{BusError, Inbound, Publisher};
+use transhumus_proto::audit::{AuditRecord, Sender};
+
+use crate::trajectory::{Accepted, Rejection};
+
+/// The audit socket of the trajectory.
+pub struct Audit {
+    publisher: Publisher,
+}
+
+impl Audit {
+    /// Audits on `publisher` (bound with the bus's security, see `Bus::publisher`).
+    pub fn new(publisher: Publisher) -> Audit {
+        Audit { publisher }
+    }
+
+    /// Publishes the record of one handled frame. Never blocks: a subscriber that lags misses records.
+    pub fn record(
+        &self,
+        inbound: &Inbound,
+        result: &Result<Accepted, Rejection>,
+    ) -> Result<(), BusError> {
+        self.publisher
+            .publish(&record(inbound, result, unix_now()).encode())
+    }
+}
+
+/// The audit record of `inbound` handled with `result` at `at` (Unix seconds).
+pub fn record(inbound: &Inbound, result: &Result<Accepted, Rejection>, at: f64) -> AuditRecord {
+    let sender = Sender {
+        peer: inbound.peer.clone(),
+        client: inbound.client.clone(),
+    };
+    match result {
+        Ok(accepted) => AuditRecord::accepted(&inbound.bytes, at, &sender, accepted.urgent),
+        Err(rejection) => AuditRecord::refused(
+            &inbound.bytes,
+            at,
+            &sender,
+            rejection.kind(),
+            rejection.to_string(),
+        ),
+    }
+}
+
+fn unix_now() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use transhumus_proto::audit::Verdict;
+    use transhumus_proto::site::Site;
+
+    use crate::{Strategy, Trajectory};
+
+    #[test]
+    fn records_say_what_was_done_and_by_whom() {
+        let site = Site::load("venice-2015").expect("built-in site");
+        let host = site.all_hosts()[0];
+        let mut trajectory = Trajectory::new(site, Strategy::Destination, 0);
+        let inbound = |bytes: Vec<u8>| Inbound {
+            bytes,
+            client: Some("operator".into()),
+            peer: Some("127.0.0.1".into()),
+        };
+        let stop = inbound(format!("[{host},{{\"stop\":true}}]").into_bytes());
+        let result = trajectory.handle_frame_as(&stop.bytes, None);
+        let accepted = record(&stop, &result, 5.0);
+        assert_eq!(accepted.verdict, Verdict::Accepted);
+        assert!(accepted.urgent);
+        assert_eq!(accepted.client.as_deref(), Some("operator"));
+        assert_eq!(accepted.peer.as_deref(), Some("127.0.0.1"));
+        assert_eq!(accepted.at, 5.0);
+
+        let bad = inbound(format!("[{host},{{\"v\":\"fast\"}}]").into_bytes());
+        let result = trajectory.handle_frame_as(&bad.bytes, None);
+        let refused = record(&bad, &result, 6.0);
+        assert_eq!(refused.verdict, Verdict::Refused);
+        assert_eq!(refused.kind.as_deref(), Some(format!("patch:{host}:v").as_str()));
+        assert!(refused.reason.as_deref().is_some_and(|r| r.contains('v')));
+        assert_eq!(refused.fields(), ["v"]);
+    }
+}
