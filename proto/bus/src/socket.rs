@@ -386,7 +386,7 @@ impl Bus {
             .map_err(zmq_err(format!("bind pub on {url}")))?;
         Ok(Publisher {
             socket,
-            _monitor: monitor,
+            monitor,
         })
     }
 
@@ -652,7 +652,7 @@ impl Subscriber {
 /// A bound PUB socket apart from the [`Hub`]'s (the audit socket, `replay`'s state socket).
 pub struct Publisher {
     socket: zmq::Socket,
-    _monitor: MonitorHandle,
+    monitor: MonitorHandle,
 }
 
 impl Publisher {
@@ -665,6 +665,11 @@ impl Publisher {
                 source,
             }),
         }
+    }
+
+    /// Whether at least one subscriber is connected right now (from socket events).
+    pub fn has_subscribers(&self) -> bool {
+        self.monitor.connected()
     }
 }
 
