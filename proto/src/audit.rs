@@ -228,8 +228,10 @@ mod tests {
 
     #[test]
     fn decode_names_what_is_wrong() {
-        let err = AuditRecord::decode(br#"{"verdict":"maybe","at":1,"peer":null,"client":null,"frame":null}"#)
-            .expect_err("bad verdict");
+        let err = AuditRecord::decode(
+            br#"{"verdict":"maybe","at":1,"peer":null,"client":null,"frame":null}"#,
+        )
+        .expect_err("bad verdict");
         assert!(err.to_string().contains("maybe"), "{err}");
     }
 

@@ -384,10 +384,7 @@ impl Bus {
         socket
             .bind(&url)
             .map_err(zmq_err(format!("bind pub on {url}")))?;
-        Ok(Publisher {
-            socket,
-            monitor,
-        })
+        Ok(Publisher { socket, monitor })
     }
 
     /// The trajectory's side: PULL and PUB sockets bound on `bind` (e.g. `*` or `127.0.0.1`). With

@@ -5,9 +5,7 @@ use std::time::Duration;
 /// Parses `text` as a duration of at least zero, for clap's `value_parser`. A bare number is seconds.
 pub fn parse_duration(text: &str) -> Result<Duration, String> {
     let t = text.trim();
-    let split = t
-        .find(|c: char| c.is_ascii_alphabetic())
-        .unwrap_or(t.len());
+    let split = t.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(t.len());
     let (number, unit) = t.split_at(split);
     let scale = match unit {
         "ms" => 1e-3,

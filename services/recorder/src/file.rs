@@ -202,9 +202,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, FileError> {
     let stream =
         mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
             .map_err(|source| FileError::Mcap {
-                path: input.to_owned(),
-                source,
-            })?;
+            path: input.to_owned(),
+            source,
+        })?;
     let mut out = Recording::create(output)?;
     let mut truncated = false;
     for message in stream {
@@ -304,7 +304,11 @@ mod tests {
         assert!(String::from_utf8_lossy(&states[5].data).contains("\"x\":5"));
         let summary = mcap::Summary::read(&bytes).expect("summary").expect("some");
         assert_eq!(summary.channels.len(), 2);
-        assert!(summary.chunk_indexes.len() >= 14, "{}", summary.chunk_indexes.len());
+        assert!(
+            summary.chunk_indexes.len() >= 14,
+            "{}",
+            summary.chunk_indexes.len()
+        );
         for schema in summary.schemas.values() {
             assert_eq!(schema.encoding, "jsonschema");
             let _: Value = serde_json::from_slice(&schema.data).expect("schema is json");

@@ -29,7 +29,8 @@ impl Rotation {
     /// Whether a file opened at `opened` (ns) with `bytes` on disk is done at `now` (ns).
     pub fn due(&self, opened: u64, now: u64, bytes: u64) -> bool {
         let age = Duration::from_nanos(now.saturating_sub(opened));
-        self.every.is_some_and(|every| age >= every) || self.max_bytes.is_some_and(|max| bytes >= max)
+        self.every.is_some_and(|every| age >= every)
+            || self.max_bytes.is_some_and(|max| bytes >= max)
     }
 }
 
@@ -41,8 +42,10 @@ pub fn rotated_path(out: &Path, opened: u64, seq: u32) -> PathBuf {
         .file_stem()
         .map_or_else(|| "transhumus".into(), |s| s.to_string_lossy().into_owned());
     let secs = i64::try_from(opened / 1_000_000_000).unwrap_or(i64::MAX);
-    let stamp = chrono::DateTime::from_timestamp(secs, 0)
-        .map_or_else(|| "unknown-time".to_owned(), |t| t.format("%Y%m%dT%H%M%SZ").to_string());
+    let stamp = chrono::DateTime::from_timestamp(secs, 0).map_or_else(
+        || "unknown-time".to_owned(),
+        |t| t.format("%Y%m%dT%H%M%SZ").to_string(),
+    );
     out.with_file_name(format!("{stem}-{stamp}-{seq:04}.mcap"))
 }
 

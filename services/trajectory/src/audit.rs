@@ -85,7 +85,10 @@ mod tests {
         let result = trajectory.handle_frame_as(&bad.bytes, None);
         let refused = record(&bad, &result, 6.0);
         assert_eq!(refused.verdict, Verdict::Refused);
-        assert_eq!(refused.kind.as_deref(), Some(format!("patch:{host}:v").as_str()));
+        assert_eq!(
+            refused.kind.as_deref(),
+            Some(format!("patch:{host}:v").as_str())
+        );
         assert!(refused.reason.as_deref().is_some_and(|r| r.contains('v')));
         assert_eq!(refused.fields(), ["v"]);
     }

@@ -244,8 +244,8 @@ fn serve(args: Args) -> Result<(), (u8, anyhow::Error)> {
         hosts = ?trajectory.site().all_hosts(),
         "trajectory running"
     );
-    let stats =
-        run(&mut trajectory, &hub, audit.as_ref(), &config, &shutdown).map_err(|e| (exit::FAILURE, e.into()))?;
+    let stats = run(&mut trajectory, &hub, audit.as_ref(), &config, &shutdown)
+        .map_err(|e| (exit::FAILURE, e.into()))?;
     tracing::info!(
         accepted = stats.accepted,
         rejected = stats.rejected,

@@ -1,0 +1,365 @@
+//! The black box on real processes (README, Black box): a keyed trajectory with the simulator, `record`
+//! killed with `kill -9`, the file read back by an independent MCAP reader (the Python `mcap`
+//! package), and `replay` at ×10 heard by a subscriber.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use serde_json::Value;
+use transhumus_bus::Bus;
+use transhumus_proto::{Patch, Snapshot};
+use transhumus_tests::{
+    bin, bus_args, eventually, free_port, free_ports, keyed_bus, trajectory_args, Proc,
+};
+
+/// Reads an MCAP file with the Python `mcap` package and prints one JSON object: its channels with
+/// their schemas, every message (topic, log time, data as text), and how many messages the streaming
+/// reader got from `argv[2]` (a file cut short by a crash) before it hit the cut.
+const READ_MCAP: &str = r#"
+import json, sys
+from mcap.reader import make_reader, NonSeekingReader
+from mcap.exceptions import EndOfFile
+out = {"channels": {}, "messages": []}
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f)
+    summary = reader.get_summary()
+    for ch in summary.channels.values():
+        schema = summary.schemas[ch.schema_id]
+        json.loads(schema.data)
+        out["channels"][ch.topic] = {"encoding": ch.message_encoding, "schema": schema.name,
+                                     "schema_encoding": schema.encoding}
+    for schema, channel, message in reader.iter_messages(log_time_order=False):
+        out["messages"].append({"topic": channel.topic, "log_time": message.log_time,
+                                "data": message.data.decode("utf-8")})
+streamed = 0
+with open(sys.argv[2], "rb") as f:
+    try:
+        for _ in NonSeekingReader(f).iter_messages(log_time_order=False):
+            streamed += 1
+    except EndOfFile:
+        out["cut_short"] = True
+out["streamed"] = streamed
+print(json.dumps(out))
+"#;
+
+fn keygen(dir: &Path) -> PathBuf {
+    let keys = dir.join("keys");
+    let status = Command::new(bin("transhumus"))
+        .args(["keygen", "--out"])
+        .arg(&keys)
+        .args([
+            "--operator",
+            "ws-bridge",
+            "--module",
+            "mod-any",
+            "--viewer",
+            "recorder,screen",
+        ])
+        .status()
+        .expect("run keygen");
+    assert!(status.success(), "keygen failed");
+    keys
+}
+
+fn key_args(keys: &Path, name: &str) -> Vec<String> {
+    vec![
+        "--key".into(),
+        keys.join(format!("{name}.key")).display().to_string(),
+        "--server-key".into(),
+        keys.join("trajectory.pub").display().to_string(),
+    ]
+}
+
+fn as_client(keys: &Path, name: &str, pull: u16, publish: u16) -> Bus {
+    keyed_bus(
+        pull,
+        publish,
+        &keys.join(format!("{name}.key")),
+        &keys.join("trajectory.pub"),
+    )
+}
+
+fn unix_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .expect("clock after 1970")
+        .as_nanos() as u64
+}
+
+/// Collects every frame a non-conflating subscriber on `port` receives, with its receive time, until
+/// `stop` is set.
+fn collect(
+    bus: Bus,
+    port: u16,
+    stop: Arc<AtomicBool>,
+) -> std::thread::JoinHandle<Vec<(u64, Vec<u8>)>> {
+    std::thread::spawn(move || {
+        let sub = bus.recording_subscriber(port).expect("subscribe");
+        let mut got = Vec::new();
+        while !stop.load(Ordering::Relaxed) {
+            if let Some(bytes) = sub.recv_raw(Duration::from_millis(50)).expect("receive") {
+                got.push((unix_ns(), bytes));
+            }
+        }
+        got
+    })
+}
+
+/// Whether `needle` appears in `haystack` in order (not necessarily contiguous).
+fn is_subsequence(needle: &[&[u8]], haystack: &[&[u8]]) -> bool {
+    let mut it = haystack.iter();
+    needle.iter().all(|n| it.any(|h| h == n))
+}
+
+#[test]
+fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_replays() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let keys = keygen(dir.path());
+    let (pull, publish) = free_ports();
+    let audit = free_port();
+    let mut args = trajectory_args(pull, publish, None, &["--audit-port", &audit.to_string()]);
+    args.extend([
+        "--key".into(),
+        keys.join("trajectory.key").display().to_string(),
+        "--clients".into(),
+        keys.join("clients.toml").display().to_string(),
+    ]);
+    let _trajectory = Proc::start("trajectory", &args);
+    let mut sim_args = bus_args(pull, publish);
+    sim_args.extend(["--hosts", "2,3", "--speed", "10", "--seed", "5"].map(String::from));
+    sim_args.extend(key_args(&keys, "mod-any"));
+    let _sim = Proc::start("sim", &sim_args);
+
+    // What a viewer hears, from before the recorder starts to its kill.
+    let stop_listening = Arc::new(AtomicBool::new(false));
+    let heard = collect(
+        as_client(&keys, "screen", pull, publish),
+        publish,
+        stop_listening.clone(),
+    );
+    let out = dir.path().join("biennale.mcap");
+    let mut rec_args = bus_args(pull, publish);
+    rec_args.extend(["--audit-port".into(), audit.to_string()]);
+    rec_args.extend(["--out".into(), out.display().to_string()]);
+    rec_args.extend(key_args(&keys, "recorder"));
+    let mut recorder = Proc::start("record", &rec_args);
+    assert!(
+        eventually(Duration::from_secs(10), || out.exists().then_some(())).is_some(),
+        "the recorder wrote no file"
+    );
+    std::thread::sleep(Duration::from_secs(2));
+
+    // The operator stops tree 2; a module tries to lift the stop and is refused.
+    let operator = as_client(&keys, "ws-bridge", pull, publish)
+        .pusher()
+        .expect("operator pusher");
+    let module = as_client(&keys, "mod-any", pull, publish)
+        .pusher()
+        .expect("module pusher");
+    let watcher = as_client(&keys, "screen", pull, publish)
+        .subscriber()
+        .expect("viewer");
+    let moving = transhumus_tests::wait_state(&watcher, Duration::from_secs(10), |s| {
+        s.agvs.get(&2).is_some_and(|a| !a.stop)
+    });
+    assert!(moving.is_some(), "tree 2 never came up");
+    operator
+        .send(2, &Patch::new().with("stop", true))
+        .expect("push stop");
+    let stopped = transhumus_tests::wait_state(&watcher, Duration::from_secs(10), |s| {
+        s.agvs.get(&2).is_some_and(|a| a.stop)
+    });
+    assert!(stopped.is_some(), "the operator's stop was not published");
+    module
+        .send(2, &Patch::new().with("stop", false))
+        .expect("push resume");
+    std::thread::sleep(Duration::from_secs(3));
+
+    // kill -9 while recording.
+    recorder.signal("KILL");
+    let killed_at = unix_ns();
+    assert!(recorder.wait_exit(Duration::from_secs(5)).is_some());
+    stop_listening.store(true, Ordering::Relaxed);
+    let heard = heard.join().expect("listener");
+
+    // The documented path for a file cut short: `record recover`.
+    let recovered = dir.path().join("biennale.recovered.mcap");
+    let mut recover = Proc::start("record", &["recover".into(), out.display().to_string()]);
+    assert_eq!(recover.wait_exit(Duration::from_secs(20)), Some(0));
+    assert!(recovered.exists());
+
+    let read = Command::new("python3")
+        .args(["-c", READ_MCAP])
+        .arg(&recovered)
+        .arg(&out)
+        .output()
+        .expect("python3 with the mcap package (pip install mcap)");
+    assert!(
+        read.status.success(),
+        "python mcap reader failed: {}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let file: Value = serde_json::from_slice(&read.stdout).expect("reader output is JSON");
+    for (topic, schema) in [
+        ("state", "transhumus.published"),
+        ("patches", "transhumus.audit"),
+    ] {
+        let channel = &file["channels"][topic];
+        assert_eq!(channel["encoding"], "json", "{topic}: {channel}");
+        assert_eq!(channel["schema"], schema, "{topic}: {channel}");
+        assert_eq!(
+            channel["schema_encoding"], "jsonschema",
+            "{topic}: {channel}"
+        );
+    }
+    let messages = file["messages"].as_array().expect("messages");
+    let states: Vec<(u64, &str)> = messages
+        .iter()
+        .filter(|m| m["topic"] == "state")
+        .map(|m| {
+            (
+                m["log_time"].as_u64().expect("ns"),
+                m["data"].as_str().expect("text"),
+            )
+        })
+        .collect();
+    let patches: Vec<Value> = messages
+        .iter()
+        .filter(|m| m["topic"] == "patches")
+        .map(|m| serde_json::from_str(m["data"].as_str().expect("text")).expect("audit json"))
+        .collect();
+    // The streaming reader tolerates the cut file up to the cut and sees the same messages.
+    assert_eq!(
+        file["cut_short"], true,
+        "the killed file should have no footer"
+    );
+    assert_eq!(file["streamed"].as_u64(), Some(messages.len() as u64));
+
+    // The recorded states are the very bytes the viewer received, in order, and at most about one
+    // second before the kill is lost.
+    assert!(states.len() >= 40, "only {} states recorded", states.len());
+    let heard_bytes: Vec<&[u8]> = heard.iter().map(|(_, b)| b.as_slice()).collect();
+    let recorded_bytes: Vec<&[u8]> = states.iter().map(|(_, s)| s.as_bytes()).collect();
+    assert!(
+        is_subsequence(&recorded_bytes, &heard_bytes),
+        "recorded states are not the frames a subscriber received, in order"
+    );
+    let last = states.iter().map(|(t, _)| *t).max().expect("states");
+    let lost = killed_at.saturating_sub(last);
+    assert!(
+        lost < 1_600_000_000,
+        "{} ms lost before the kill",
+        lost / 1_000_000
+    );
+    let heard_before_last = heard
+        .iter()
+        .filter(|(t, _)| *t <= last && *t >= states[0].0)
+        .count();
+    assert!(
+        states.len() + 3 >= heard_before_last,
+        "{} states recorded, {heard_before_last} heard over the same time",
+        states.len()
+    );
+
+    // The operator's stop, with its sender; the module's refused resume, with the reason.
+    let stop = patches
+        .iter()
+        .find(|p| p["frame"] == serde_json::json!([2, {"stop": true}]))
+        .unwrap_or_else(|| panic!("no stop in patches: {patches:?}"));
+    assert_eq!(stop["verdict"], "accepted");
+    assert_eq!(stop["client"], "ws-bridge");
+    assert_eq!(stop["peer"], "127.0.0.1");
+    assert_eq!(stop["urgent"], true);
+    let refused = patches
+        .iter()
+        .find(|p| p["frame"] == serde_json::json!([2, {"stop": false}]))
+        .unwrap_or_else(|| panic!("no refused resume in patches: {patches:?}"));
+    assert_eq!(refused["verdict"], "refused");
+    assert_eq!(refused["client"], "mod-any");
+    assert!(
+        refused["kind"]
+            .as_str()
+            .is_some_and(|k| k.starts_with("unauthorised")),
+        "{refused}"
+    );
+    // The simulator's own patches are there too, under its key's name.
+    assert!(patches
+        .iter()
+        .any(|p| p["client"] == "mod-any" && p["verdict"] == "accepted"));
+    // Tree 2 moved with stop false before the stop's log time, and is stopped in every later state.
+    let stop_line = messages
+        .iter()
+        .find(|m| {
+            m["topic"] == "patches"
+                && m["data"]
+                    .as_str()
+                    .is_some_and(|d| d.contains("\"client\":\"ws-bridge\""))
+        })
+        .and_then(|m| m["log_time"].as_u64())
+        .expect("stop log time");
+    let tree2 = |s: &str| Snapshot::decode(s.as_bytes()).expect("state").agvs[&2].stop;
+    assert!(states.iter().any(|(t, s)| *t < stop_line && !tree2(s)));
+    let after: Vec<bool> = states
+        .iter()
+        .filter(|(t, _)| *t > stop_line + 200_000_000)
+        .map(|(_, s)| tree2(s))
+        .collect();
+    assert!(
+        !after.is_empty() && after.iter().all(|s| *s),
+        "tree 2 not stopped after the stop"
+    );
+
+    // Replay at ×10 on its own port: a subscriber hears the recorded frames, in order.
+    let port = free_port();
+    let stop_replay_listener = Arc::new(AtomicBool::new(false));
+    let replay_bus = Bus::new(
+        transhumus_bus::Endpoints {
+            main: "127.0.0.1".into(),
+            pull_port: free_port(),
+            pub_port: port,
+        },
+        transhumus_bus::BusOptions::default(),
+    );
+    let replayed = collect(replay_bus, port, stop_replay_listener.clone());
+    let started = Instant::now();
+    let mut replay = Proc::start(
+        "replay",
+        &[
+            recovered.display().to_string(),
+            "--rate".into(),
+            "10".into(),
+            "--pub-port".into(),
+            port.to_string(),
+        ],
+    );
+    assert_eq!(
+        replay.wait_exit(Duration::from_secs(30)),
+        Some(0),
+        "replay failed"
+    );
+    let took = started.elapsed();
+    stop_replay_listener.store(true, Ordering::Relaxed);
+    let replayed = replayed.join().expect("replay listener");
+    let replayed_bytes: Vec<&[u8]> = replayed.iter().map(|(_, b)| b.as_slice()).collect();
+    assert!(
+        replayed_bytes.len() * 10 >= recorded_bytes.len() * 9,
+        "{} of {} frames replayed",
+        replayed_bytes.len(),
+        recorded_bytes.len()
+    );
+    assert!(
+        recorded_bytes.ends_with(&replayed_bytes),
+        "the replayed frames are not the recorded ones in order"
+    );
+    // Paced, not dumped: ×10 of the recorded span (a lower bound only; never faster).
+    let span = Duration::from_nanos(last - states[0].0);
+    assert!(took >= span / 10, "replayed {span:?} in {took:?} at ×10");
+    let replay_span = Duration::from_nanos(replayed.last().expect("some").0 - replayed[0].0);
+    assert!(
+        replay_span >= span / 20,
+        "replayed frames came in {replay_span:?} for {span:?}"
+    );
+}
