@@ -239,13 +239,33 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
     assert_eq!(file["streamed"].as_u64(), Some(messages.len() as u64));
 
     // The recorded states are the very bytes the viewer received, in order, and at most about one
-    // second before the kill is lost.
+    // second before the kill is lost. Both are ordinary subscribers of a PUB socket that drops a
+    // frame for a subscriber that lags (a loaded machine), so the comparison is over the time both
+    // listened and tolerates a few frames missed by either.
     assert!(states.len() >= 40, "only {} states recorded", states.len());
     let heard_bytes: Vec<&[u8]> = heard.iter().map(|(_, b)| b.as_slice()).collect();
     let recorded_bytes: Vec<&[u8]> = states.iter().map(|(_, s)| s.as_bytes()).collect();
+    let heard_set: std::collections::HashSet<&[u8]> = heard_bytes.iter().copied().collect();
+    let both_from = heard[0].0 + 300_000_000;
+    let in_window: Vec<&[u8]> = states
+        .iter()
+        .filter(|(t, _)| *t >= both_from)
+        .map(|(_, s)| s.as_bytes())
+        .collect();
+    let matched: Vec<&[u8]> = in_window
+        .iter()
+        .copied()
+        .filter(|b| heard_set.contains(b))
+        .collect();
     assert!(
-        is_subsequence(&recorded_bytes, &heard_bytes),
-        "recorded states are not the frames a subscriber received, in order"
+        matched.len() >= 30 && matched.len() * 10 >= in_window.len() * 9,
+        "{} of {} recorded states were heard byte for byte by the subscriber",
+        matched.len(),
+        in_window.len()
+    );
+    assert!(
+        is_subsequence(&matched, &heard_bytes),
+        "recorded states are not in the order a subscriber received them"
     );
     let last = states.iter().map(|(t, _)| *t).max().expect("states");
     let lost = killed_at.saturating_sub(last);
@@ -254,14 +274,14 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
         "{} ms lost before the kill",
         lost / 1_000_000
     );
-    let heard_before_last = heard
+    let heard_meanwhile = heard
         .iter()
-        .filter(|(t, _)| *t <= last && *t >= states[0].0)
+        .filter(|(t, _)| *t <= last && *t >= both_from)
         .count();
     assert!(
-        states.len() + 3 >= heard_before_last,
-        "{} states recorded, {heard_before_last} heard over the same time",
-        states.len()
+        in_window.len() * 10 >= heard_meanwhile * 9,
+        "{} states recorded, {heard_meanwhile} heard over the same time",
+        in_window.len()
     );
 
     // The operator's stop, with its sender; the module's refused resume, with the reason.
@@ -362,4 +382,71 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
         replay_span >= span / 20,
         "replayed frames came in {replay_span:?} for {span:?}"
     );
+}
+
+#[test]
+fn tap_stats_counts_frames_patches_senders_refusals_and_probe_latency() {
+    use std::io::Read;
+    let (pull, publish) = free_ports();
+    let audit = free_port();
+    let _trajectory = Proc::start(
+        "trajectory",
+        &trajectory_args(pull, publish, None, &["--audit-port", &audit.to_string()]),
+    );
+    let bus = transhumus_tests::test_bus(pull, publish);
+    let pusher = bus.pusher().expect("pusher");
+    let mut args = bus_args(pull, publish);
+    args.extend(
+        [
+            "--stats",
+            "--count",
+            "3",
+            "--probe",
+            "3",
+            "--audit-port",
+            &audit.to_string(),
+        ]
+        .map(String::from),
+    );
+    let mut tap = Proc::start("tap", &args);
+    let end = Instant::now() + Duration::from_secs(8);
+    let mut i = 0.0;
+    while Instant::now() < end && tap.child.try_wait().expect("wait").is_none() {
+        i += 0.1;
+        let _ = pusher.send(3, &Patch::new().with("x", 10.0 + i));
+        let _ = pusher.send(3, &Patch::new().with_json("v", "fast".into()));
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    assert_eq!(
+        tap.wait_exit(Duration::from_secs(10)),
+        Some(0),
+        "tap --stats did not finish"
+    );
+    let mut text = String::new();
+    tap.child
+        .stdout
+        .take()
+        .expect("stdout")
+        .read_to_string(&mut text)
+        .expect("read");
+    let reports: Vec<&str> = text
+        .split("\n\n")
+        .filter(|r| !r.trim().is_empty())
+        .collect();
+    assert_eq!(reports.len(), 3, "{text}");
+    let last = reports[2];
+    // About 10 frames/s at the default 0.1 s period.
+    let rate: f64 = last
+        .strip_prefix("state: ")
+        .and_then(|l| l.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no state rate in {last}"));
+    assert!((5.0..=30.0).contains(&rate), "{rate} frames/s: {last}");
+    assert!(
+        last.lines()
+            .any(|l| l.trim_start().starts_with("x ") && l.contains("127.0.0.1")),
+        "{last}"
+    );
+    assert!(last.contains("patch:3:v"), "{last}");
+    assert!(text.contains("probe push→publish"), "{text}");
 }

@@ -28,6 +28,19 @@ pub struct TapCli {
     /// Print at most one state per this many seconds (default 1 for the table, 0 for JSON).
     #[arg(long, env = "TRANSHUMUS_TAP_EVERY")]
     pub every: Option<f64>,
+    /// Print bus statistics each second instead of the state (like `ros2 topic hz`/`bw`): state
+    /// frames per second and their sizes, merged patches per host, per field and sender, refused
+    /// ones by reason (from the trajectory's audit socket). With --count, exit after that many
+    /// reports.
+    #[arg(long, conflicts_with = "json")]
+    pub stats: bool,
+    /// Port of the trajectory's audit PUB socket (for --stats).
+    #[arg(long, env = "TRANSHUMUS_AUDIT_PORT", default_value_t = transhumus_bus::socket::DEFAULT_AUDIT_PORT)]
+    pub audit_port: u16,
+    /// With --stats: push a probe patch `{"tap_probe": n}` to this host each second and report the
+    /// push→publish latency (needs push rights on a keyed bus; the field is removed on exit).
+    #[arg(long, requires = "stats")]
+    pub probe: Option<HostId>,
 }
 
 /// Pushes one patch to an AGV's state, e.g. `send --host 3 stop=true destination=[12,9]`.

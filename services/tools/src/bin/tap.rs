@@ -7,8 +7,10 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use tracing::{error, warn};
-use transhumus_bus::{exit, main_with, Shutdown};
+use transhumus_bus::{exit, main_with, Bus, Shutdown};
+use transhumus_proto::Patch;
 use transhumus_tools::cli::TapCli;
+use transhumus_tools::stats::Stats;
 use transhumus_tools::view::Selection;
 
 /// How long without a state before warning that the trajectory may be down.
@@ -41,6 +43,9 @@ fn run(cli: &TapCli) -> anyhow::Result<u8> {
     let Some(bus) = cli.bus.connect(&shutdown) else {
         return Ok(exit::OK);
     };
+    if cli.stats {
+        return run_stats(cli, &bus, &shutdown);
+    }
     let subscriber = bus.subscriber()?;
     let url = bus.endpoints.sub_url();
     let (mut printed, mut last_print, mut heard) = (0u64, None::<Instant>, Instant::now());
@@ -87,4 +92,87 @@ fn run(cli: &TapCli) -> anyhow::Result<u8> {
     }
     drop(subscriber);
     Ok(exit::OK)
+}
+
+/// The probe patch `n` is in `frame` (compact JSON: `"tap_probe":n` then `,` or `}`).
+fn has_probe(frame: &[u8], n: u64) -> bool {
+    let needle = format!("\"tap_probe\":{n}");
+    frame
+        .windows(needle.len() + 1)
+        .any(|w| w.starts_with(needle.as_bytes()) && matches!(w[needle.len()], b',' | b'}'))
+}
+
+/// `tap --stats`: a report each second from every state frame and every audit message.
+fn run_stats(cli: &TapCli, bus: &Bus, shutdown: &Shutdown) -> anyhow::Result<u8> {
+    let states = bus.recording_subscriber(cli.bus.pub_port)?;
+    let audit = bus.recording_subscriber(cli.audit_port)?;
+    let pusher = match cli.probe {
+        Some(_) => Some(bus.pusher()?),
+        None => None,
+    };
+    let mut stats = Stats::default();
+    let mut window = Instant::now();
+    let mut reports = 0u64;
+    let mut probe: Option<(u64, Instant)> = None;
+    let mut next_probe = Instant::now() + Duration::from_millis(500);
+    let mut probes = 0u64;
+    let mut stdout = std::io::stdout().lock();
+    while !shutdown.requested() && cli.count.is_none_or(|n| reports < n) {
+        if let (Some(host), Some(pusher)) = (cli.probe, &pusher) {
+            if Instant::now() >= next_probe {
+                probes += 1;
+                match pusher.send(host, &Patch::new().with_json("tap_probe", probes.into())) {
+                    Ok(()) => probe = Some((probes, Instant::now())),
+                    Err(e) => warn!("probe not sent: {e}"),
+                }
+                next_probe = Instant::now() + Duration::from_secs(1);
+            }
+        }
+        if let Some(frame) = states.recv_raw(Duration::from_millis(20))? {
+            if let Some((n, sent)) = probe {
+                if has_probe(&frame, n) {
+                    stats.on_latency(sent.elapsed());
+                    probe = None;
+                }
+            }
+            stats.on_state(&frame);
+        }
+        while let Some(message) = audit.recv_raw(Duration::ZERO)? {
+            stats.on_audit(&message);
+        }
+        if window.elapsed() >= Duration::from_secs(1) {
+            let text = stats.report(window.elapsed()) + "\n";
+            if stdout
+                .write_all(text.as_bytes())
+                .and_then(|()| stdout.flush())
+                .is_err()
+            {
+                break;
+            }
+            reports += 1;
+            stats = Stats::default();
+            window = Instant::now();
+        }
+    }
+    if let (Some(host), Some(pusher)) = (cli.probe, &pusher) {
+        // A null deletes the probe field from the state.
+        let _ = pusher.send(
+            host,
+            &Patch::new().with_json("tap_probe", serde_json::Value::Null),
+        );
+    }
+    Ok(exit::OK)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::has_probe;
+
+    #[test]
+    fn probe_is_matched_exactly() {
+        assert!(has_probe(br#"{"3":{"tap_probe":12,"x":1}}"#, 12));
+        assert!(has_probe(br#"{"3":{"x":1,"tap_probe":12}}"#, 12));
+        assert!(!has_probe(br#"{"3":{"tap_probe":123}}"#, 12));
+        assert!(!has_probe(br#"{"3":{"tap_probe":1}}"#, 12));
+    }
 }
