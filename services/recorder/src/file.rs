@@ -30,6 +30,12 @@ pub enum FileError {
         /// What the OS said.
         source: std::io::Error,
     },
+    /// The file does not start with the MCAP magic bytes.
+    #[error("{path}: not an MCAP file (no MCAP magic at its start)")]
+    NotMcap {
+        /// The file.
+        path: PathBuf,
+    },
     /// The MCAP writer or reader failed.
     #[error("{path}: {source}")]
     Mcap {
@@ -199,6 +205,11 @@ pub fn recover(input: &Path, output: &Path) -> Result<Recovered, FileError> {
         path: input.to_owned(),
         source,
     })?;
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(FileError::NotMcap {
+            path: input.to_owned(),
+        });
+    }
     let stream =
         mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
             .map_err(|source| FileError::Mcap {
@@ -248,6 +259,11 @@ pub struct Read {
 /// Reads every message of a file in file order, stopping (and saying so) at a cut-short end.
 /// Returns the messages and whether the file was truncated.
 pub fn read_all(bytes: &[u8], path: &Path) -> Result<(Vec<Read>, bool), FileError> {
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(FileError::NotMcap {
+            path: path.to_owned(),
+        });
+    }
     let stream =
         mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())
             .map_err(|source| FileError::Mcap {

@@ -68,7 +68,10 @@ fn run_recover(input: &std::path::Path, out: Option<&PathBuf>) -> anyhow::Result
             .map_or_else(|| "recording".into(), |s| s.to_string_lossy().into_owned());
         input.with_file_name(format!("{stem}.recovered.mcap"))
     });
-    let recovered = recover(input, &out)?;
+    let recovered = recover(input, &out).map_err(|e| transhumus_bus::ExitError {
+        code: exit::DATA,
+        message: format!("cannot recover: {e}"),
+    })?;
     tracing::info!(
         input = %input.display(),
         out = %out.display(),

@@ -61,7 +61,10 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {
     let shutdown = Shutdown::install().context("install signal handlers")?;
-    let (frames, truncated) = read_states(&cli.file)?;
+    let (frames, truncated) = read_states(&cli.file).map_err(|e| transhumus_bus::ExitError {
+        code: exit::DATA,
+        message: format!("cannot replay: {e}"),
+    })?;
     if truncated {
         tracing::warn!(file = %cli.file.display(), "the recording was cut short (a crash?): replaying up to the cut");
     }
