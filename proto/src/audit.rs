@@ -102,6 +102,32 @@ impl AuditRecord {
         }
     }
 
+    /// The message of a merged frame, encoded without parsing the frame again: its bytes are spliced
+    /// in as they came. Only for a frame the trajectory decoded as JSON (every merged frame is);
+    /// decodes to the same record as [`AuditRecord::accepted`].
+    pub fn encode_accepted(frame: &[u8], at: f64, sender: &Sender, urgent: bool) -> Vec<u8> {
+        let text = |value: &Option<String>| {
+            // A string or null always serialises.
+            serde_json::to_string(value).expect("a string serialises")
+        };
+        let at = serde_json::Number::from_f64(at).map_or_else(|| "0".to_owned(), |n| n.to_string());
+        let mut out = Vec::with_capacity(frame.len() + 128);
+        out.extend_from_slice(b"{\"verdict\":\"accepted\",\"at\":");
+        out.extend_from_slice(at.as_bytes());
+        out.extend_from_slice(b",\"peer\":");
+        out.extend_from_slice(text(&sender.peer).as_bytes());
+        out.extend_from_slice(b",\"client\":");
+        out.extend_from_slice(text(&sender.client).as_bytes());
+        out.extend_from_slice(b",\"frame\":");
+        out.extend_from_slice(frame);
+        out.extend_from_slice(if urgent {
+            b",\"urgent\":true}"
+        } else {
+            b",\"urgent\":false}"
+        });
+        out
+    }
+
     /// The JSON message published on the audit socket.
     pub fn encode(&self) -> Vec<u8> {
         // Serialising a struct of strings, numbers and JSON values cannot fail (no map with non-string
@@ -202,6 +228,27 @@ mod tests {
         assert!(back.urgent);
         let text = String::from_utf8(record.encode()).expect("utf-8");
         assert!(!text.contains("\"reason\""), "{text}");
+    }
+
+    #[test]
+    fn the_spliced_encoding_decodes_to_the_same_record() {
+        let sender = Sender {
+            peer: Some("127.0.0.1".into()),
+            client: Some("a \"quoted\" name".into()),
+        };
+        for (frame, urgent) in [
+            (&br#"[3,{"stop":true,"x":1.5e3}]"#[..], true),
+            (&b" [\"room\", {\"wind\": null}]\n"[..], false),
+        ] {
+            let fast = AuditRecord::encode_accepted(frame, 1797588656.768_038, &sender, urgent);
+            let slow = AuditRecord::accepted(frame, 1797588656.768_038, &sender, urgent);
+            assert_eq!(AuditRecord::decode(&fast).expect("decode"), slow);
+        }
+        let plain = AuditRecord::encode_accepted(b"[2,{}]", 1.0, &Sender::default(), false);
+        assert_eq!(
+            AuditRecord::decode(&plain).expect("decode"),
+            AuditRecord::accepted(b"[2,{}]", 1.0, &Sender::default(), false)
+        );
     }
 
     #[test]

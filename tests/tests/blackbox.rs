@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use serde_json::Value;
@@ -449,4 +449,85 @@ fn tap_stats_counts_frames_patches_senders_refusals_and_probe_latency() {
     );
     assert!(last.contains("patch:3:v"), "{last}");
     assert!(text.contains("probe push→publish"), "{text}");
+}
+
+#[test]
+fn the_ring_writes_an_incident_file_when_a_tree_is_stopped() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let incidents = dir.path().join("incidents");
+    let (pull, publish) = free_ports();
+    let audit = free_port();
+    let _trajectory = Proc::start(
+        "trajectory",
+        &trajectory_args(pull, publish, None, &["--audit-port", &audit.to_string()]),
+    );
+    let mut args = bus_args(pull, publish);
+    args.extend(["--audit-port".into(), audit.to_string()]);
+    args.extend(["--ring", "1m", "--after", "1s", "--dump-on-alert"].map(String::from));
+    args.push(incidents.display().to_string());
+    let mut recorder = Proc::start("record", &args);
+    let bus = transhumus_tests::test_bus(pull, publish);
+    let pusher = bus.pusher().expect("pusher");
+    let watcher = bus.subscriber().expect("subscriber");
+    // Some ordinary traffic first, seen in the state.
+    let seen = transhumus_tests::wait_state(&watcher, Duration::from_secs(10), |s| {
+        let _ = pusher.send(3, &Patch::new().with_json("errors", "-".into()));
+        s.agvs.get(&3).is_some_and(|a| a.errors == "-")
+    });
+    assert!(seen.is_some(), "the trajectory did not merge the patch");
+    std::thread::sleep(Duration::from_secs(1));
+    assert!(
+        std::fs::read_dir(&incidents)
+            .expect("incident folder")
+            .next()
+            .is_none(),
+        "an incident file without an alert"
+    );
+    pusher
+        .send(3, &Patch::new().with("stop", true))
+        .expect("stop");
+    let file = eventually(Duration::from_secs(10), || {
+        std::fs::read_dir(&incidents)
+            .ok()?
+            .filter_map(Result::ok)
+            .map(|e| e.path())
+            .find(|p| p.to_string_lossy().ends_with("-3-stop.mcap"))
+    })
+    .expect("no incident file for the stop of tree 3");
+    let read = Command::new("python3")
+        .args(["-c", READ_MCAP])
+        .arg(&file)
+        .arg(&file)
+        .output()
+        .expect("python3 with mcap");
+    assert!(
+        read.status.success(),
+        "{}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let content: Value = serde_json::from_slice(&read.stdout).expect("json");
+    assert!(
+        content.get("cut_short").is_none(),
+        "an incident file is complete"
+    );
+    let messages = content["messages"].as_array().expect("messages");
+    let stops: Vec<bool> = messages
+        .iter()
+        .filter(|m| m["topic"] == "state")
+        .map(|m| {
+            Snapshot::decode(m["data"].as_str().expect("text").as_bytes())
+                .expect("state")
+                .agvs[&3]
+                .stop
+        })
+        .collect();
+    // The lead-up (moving) and what followed (stopped), with the command in between.
+    assert!(stops.len() >= 15, "{} states", stops.len());
+    assert!(!stops[0] && *stops.last().expect("some"), "{stops:?}");
+    assert!(messages.iter().any(|m| m["topic"] == "patches"
+        && m["data"]
+            .as_str()
+            .is_some_and(|d| d.contains(r#""frame":[3,{"stop":true}]"#))));
+    recorder.signal("TERM");
+    assert_eq!(recorder.wait_exit(Duration::from_secs(10)), Some(0));
 }

@@ -15,9 +15,11 @@
 //! - [`recorder`]: the recording policy: which file is open, when chunks are closed (at least every
 //!   second) and when files rotate (`--split-every`, `--max-bytes`). Time is passed in.
 //! - [`replay`]: reading the `state` channel back and when each frame is due at a given rate.
+//! - [`ring`]: the black-box mode: the last minutes in memory and the alerts that dump them.
 //! - [`duration`]: `15m`, `1h`, `90s` on the command line.
 
 pub mod duration;
 pub mod file;
 pub mod recorder;
 pub mod replay;
+pub mod ring;

@@ -20,22 +20,31 @@ impl Audit {
     }
 
     /// Publishes the record of one handled frame. Never blocks: a subscriber that lags misses records.
+    /// Costs nothing while nobody subscribes; a merged frame is spliced in, not parsed again.
     pub fn record(
         &self,
         inbound: &Inbound,
         result: &Result<Accepted, Rejection>,
     ) -> Result<(), BusError> {
-        self.publisher
-            .publish(&record(inbound, result, unix_now()).encode())
+        if !self.publisher.has_subscribers() {
+            return Ok(());
+        }
+        let message = match result {
+            Ok(accepted) => AuditRecord::encode_accepted(
+                &inbound.bytes,
+                unix_now(),
+                &sender(inbound),
+                accepted.urgent,
+            ),
+            Err(_) => record(inbound, result, unix_now()).encode(),
+        };
+        self.publisher.publish(&message)
     }
 }
 
 /// The audit record of `inbound` handled with `result` at `at` (Unix seconds).
 pub fn record(inbound: &Inbound, result: &Result<Accepted, Rejection>, at: f64) -> AuditRecord {
-    let sender = Sender {
-        peer: inbound.peer.clone(),
-        client: inbound.client.clone(),
-    };
+    let sender = sender(inbound);
     match result {
         Ok(accepted) => AuditRecord::accepted(&inbound.bytes, at, &sender, accepted.urgent),
         Err(rejection) => AuditRecord::refused(
@@ -45,6 +54,13 @@ pub fn record(inbound: &Inbound, result: &Result<Accepted, Rejection>, at: f64) 
             rejection.kind(),
             rejection.to_string(),
         ),
+    }
+}
+
+fn sender(inbound: &Inbound) -> Sender {
+    Sender {
+        peer: inbound.peer.clone(),
+        client: inbound.client.clone(),
     }
 }
 

@@ -11,8 +11,9 @@ use clap::{Parser, Subcommand};
 use transhumus_bus::socket::DEFAULT_AUDIT_PORT;
 use transhumus_bus::{exit, main_with, Bus, CommonArgs, Shutdown};
 use transhumus_recorder::duration::{parse_bytes, parse_duration};
-use transhumus_recorder::file::{recover, Channel};
+use transhumus_recorder::file::{recover, Channel, Recording};
 use transhumus_recorder::recorder::{Recorder, Rotation};
+use transhumus_recorder::ring::{incident_path, Alert, AlertWatch, Ring};
 
 /// Records the bus to MCAP: channel `state` (every published frame, bytes unchanged) and channel
 /// `patches` (every pushed frame the trajectory merged or refused, with its sender), JSON with the
@@ -38,6 +39,70 @@ struct Cli {
     /// Start a new file once the current one reaches this size (bytes, or 512M, 2G).
     #[arg(long, env = "TRANSHUMUS_RECORD_MAX_BYTES", value_parser = parse_bytes)]
     max_bytes: Option<u64>,
+    /// Black-box mode: keep the last D of the bus in memory (15m) and write it to an incident file
+    /// in --dump-on-alert whenever an alert fires (a stop, an anomaly, is_up going false, a new
+    /// error, localisation lost, a refused operator command). With or without --out.
+    #[arg(long, env = "TRANSHUMUS_RECORD_RING", value_parser = parse_duration, requires = "dump_on_alert")]
+    ring: Option<Duration>,
+    /// Folder of the incident files `incident-<UTC time>-<host>-<kind>.mcap`.
+    #[arg(long, env = "TRANSHUMUS_RECORD_INCIDENTS", requires = "ring")]
+    dump_on_alert: Option<PathBuf>,
+    /// How long after an alert the incident file is written, so it shows what followed too.
+    #[arg(long, default_value = "10s", value_parser = parse_duration)]
+    after: Duration,
+    /// Most bytes of messages the ring holds (the oldest go first).
+    #[arg(long, default_value = "256M", value_parser = parse_bytes)]
+    ring_max_bytes: u64,
+}
+
+/// The black-box mode's state: the ring, the alert watch, the incident waiting to be written.
+struct BlackBox {
+    ring: Ring,
+    watch: AlertWatch,
+    dir: PathBuf,
+    after: Duration,
+    /// The first alert of the pending incident, when it fired, and when the file is due.
+    pending: Option<(Alert, u64, u64)>,
+    written: u64,
+}
+
+impl BlackBox {
+    fn on_message(&mut self, channel: Channel, at: u64, bytes: Vec<u8>) {
+        let alerts = match channel {
+            Channel::State => self.watch.on_state(&bytes),
+            Channel::Patches => self.watch.on_audit(&bytes).into_iter().collect(),
+        };
+        self.ring.push(channel, at, bytes);
+        for alert in alerts {
+            tracing::warn!(host = %alert.host, kind = alert.kind, "alert: {}", alert.detail);
+            if self.pending.is_none() {
+                let due =
+                    at.saturating_add(u64::try_from(self.after.as_nanos()).unwrap_or(u64::MAX));
+                self.pending = Some((alert, at, due));
+            }
+        }
+    }
+
+    /// Writes the pending incident if it is due at `now` (or at once with `force`).
+    fn tick(&mut self, now: u64, force: bool) -> anyhow::Result<()> {
+        let Some((alert, at, due)) = &self.pending else {
+            return Ok(());
+        };
+        if now < *due && !force {
+            return Ok(());
+        }
+        let path = incident_path(&self.dir, *at, alert);
+        let mut file = Recording::create(&path)?;
+        for (channel, t, data) in self.ring.items() {
+            file.write(*channel, *t, data)?;
+        }
+        let messages = file.messages();
+        file.finish()?;
+        self.written += 1;
+        tracing::warn!(file = %path.display(), messages, host = %alert.host, kind = alert.kind, "incident file written");
+        self.pending = None;
+        Ok(())
+    }
 }
 
 #[derive(Subcommand, Debug)]
@@ -117,15 +182,39 @@ fn receive(
 }
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {
-    let Some(out) = cli.out.clone() else {
+    if cli.out.is_none() && cli.ring.is_none() {
         return Err(transhumus_bus::config_error(
-            "give --out FILE.mcap (or TRANSHUMUS_RECORD_OUT), or `record recover FILE`",
+            "give --out FILE.mcap (or TRANSHUMUS_RECORD_OUT), --ring with --dump-on-alert, or \
+             `record recover FILE`",
         ));
-    };
-    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent)
-            .with_context(|| format!("create the folder of {}", out.display()))?;
     }
+    if let Some(parent) = cli
+        .out
+        .as_deref()
+        .and_then(|o| o.parent())
+        .filter(|p| !p.as_os_str().is_empty())
+    {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("create the folder of {}", parent.display()))?;
+    }
+    let mut black_box = match (&cli.ring, &cli.dump_on_alert) {
+        (Some(window), Some(dir)) => {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("create the incident folder {}", dir.display()))?;
+            Some(BlackBox {
+                ring: Ring::new(
+                    u64::try_from(window.as_nanos()).unwrap_or(u64::MAX),
+                    usize::try_from(cli.ring_max_bytes).unwrap_or(usize::MAX),
+                ),
+                watch: AlertWatch::default(),
+                dir: dir.clone(),
+                after: cli.after,
+                pending: None,
+                written: 0,
+            })
+        }
+        _ => None,
+    };
     let shutdown = Shutdown::install().context("install signal handlers")?;
     let Some(bus) = cli.bus.connect(&shutdown) else {
         return Ok(exit::OK);
@@ -134,7 +223,7 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
         every: cli.split_every.filter(|d| !d.is_zero()),
         max_bytes: cli.max_bytes,
     };
-    let mut recorder = Recorder::new(out.clone(), rotation);
+    let mut recorder = cli.out.clone().map(|out| Recorder::new(out, rotation));
     // Bounded: if the disk stalls, the receivers block and libzmq's queues (then the trajectory's
     // PUB) drop, never the trajectory waiting for us.
     let (tx, rx) = mpsc::sync_channel(10_000);
@@ -158,7 +247,9 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
         main = %cli.bus.main,
         state = cli.bus.pub_port,
         audit = cli.audit_port,
-        out = %out.display(),
+        out = ?cli.out,
+        ring = ?cli.ring,
+        incidents = ?cli.dump_on_alert,
         split_every = ?rotation.every,
         max_bytes = ?rotation.max_bytes,
         "recording"
@@ -167,19 +258,40 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
     while !shutdown.requested() {
         match rx.recv_timeout(Duration::from_millis(100)) {
             Ok((channel, at, bytes)) => {
-                recorder.record(channel, at, &bytes)?;
+                if let Some(recorder) = recorder.as_mut() {
+                    recorder.record(channel, at, &bytes)?;
+                }
+                if let Some(black_box) = black_box.as_mut() {
+                    black_box.on_message(channel, at, bytes);
+                }
                 counts[usize::from(channel == Channel::Patches)] += 1;
             }
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
         }
-        recorder.tick(now_ns())?;
+        let now = now_ns();
+        if let Some(recorder) = recorder.as_mut() {
+            recorder.tick(now)?;
+        }
+        if let Some(black_box) = black_box.as_mut() {
+            black_box.tick(now, false)?;
+        }
     }
-    // Keep what is still queued, then complete the file.
+    // Keep what is still queued, then complete the files.
     while let Ok((channel, at, bytes)) = rx.try_recv() {
-        recorder.record(channel, at, &bytes)?;
+        if let Some(recorder) = recorder.as_mut() {
+            recorder.record(channel, at, &bytes)?;
+        }
+        if let Some(black_box) = black_box.as_mut() {
+            black_box.on_message(channel, at, bytes);
+        }
     }
-    recorder.close()?;
+    if let Some(recorder) = recorder.as_mut() {
+        recorder.close()?;
+    }
+    if let Some(black_box) = black_box.as_mut() {
+        black_box.tick(now_ns(), true)?;
+    }
     for thread in threads {
         match thread.join() {
             Ok(result) => result?,
@@ -189,7 +301,8 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
     tracing::info!(
         states = counts[0],
         patches = counts[1],
-        files = recorder.closed().len(),
+        files = recorder.as_ref().map_or(0, |r| r.closed().len()),
+        incidents = black_box.as_ref().map_or(0, |b| b.written),
         "recording stopped, files complete"
     );
     Ok(exit::OK)
