@@ -5,7 +5,9 @@
 //! frame the trajectory merged or refused, with its sender (`transhumus_proto::audit`). Messages are JSON
 //! with the JSON Schema of `proto/schema` attached, so Foxglove, Lichtblick or the `mcap` CLI and
 //! Python package read them without anything of ours. `replay` republishes the `state` channel on a PUB
-//! socket of its own, with the recorded pacing: it never pushes, so a replay cannot move a tree.
+//! socket of its own, with the recorded pacing: it never pushes, so a replay cannot move a tree. In
+//! black-box mode (`--ring`) `record` keeps the last minutes in memory and writes an incident file
+//! when an alert fires.
 //!
 //! It is not a state store (the trajectory's state file is) and it does not decide anything.
 //!
