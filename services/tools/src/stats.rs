@@ -79,11 +79,7 @@ impl Stats {
         let secs = window.as_secs_f64().max(1e-9);
         let rate = |n: u64| n as f64 / secs;
         let mut out = String::new();
-        let avg = if self.frames == 0 {
-            0
-        } else {
-            self.frame_bytes / self.frames
-        };
+        let avg = self.frame_bytes.checked_div(self.frames).unwrap_or(0);
         // Writing to a String cannot fail.
         let _ = writeln!(
             out,
