@@ -531,3 +531,90 @@ fn the_ring_writes_an_incident_file_when_a_tree_is_stopped() {
     recorder.signal("TERM");
     assert_eq!(recorder.wait_exit(Duration::from_secs(10)), Some(0));
 }
+
+#[test]
+fn sim_batch_records_the_simulated_days_that_replay_plays() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let file = dir.path().join("season.mcap");
+    let mut batch = Proc::start(
+        "sim-batch",
+        &["run", "--days", "1", "--hours", "0.1", "--quiet", "--out"]
+            .iter()
+            .map(|s| s.to_string())
+            .chain([
+                dir.path().join("out").display().to_string(),
+                "--record".into(),
+                file.display().to_string(),
+            ])
+            .collect::<Vec<_>>(),
+    );
+    assert_eq!(
+        batch.wait_exit(Duration::from_secs(60)),
+        Some(0),
+        "sim-batch failed"
+    );
+    let read = Command::new("python3")
+        .args(["-c", READ_MCAP])
+        .arg(&file)
+        .arg(&file)
+        .output()
+        .expect("python3 with mcap");
+    assert!(
+        read.status.success(),
+        "{}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    let content: Value = serde_json::from_slice(&read.stdout).expect("json");
+    let messages = content["messages"].as_array().expect("messages");
+    let states: Vec<u64> = messages
+        .iter()
+        .filter(|m| m["topic"] == "state")
+        .map(|m| m["log_time"].as_u64().expect("ns"))
+        .collect();
+    // 6 simulated minutes at one step a second, stamped from 2015-05-05 10:00:01 UTC.
+    assert_eq!(states.len(), 360);
+    assert_eq!(states[0], 1_430_820_001_000_000_000);
+    assert!(states.windows(2).all(|w| w[1] - w[0] == 1_000_000_000));
+    assert!(messages.iter().any(|m| m["topic"] == "patches"
+        && m["data"]
+            .as_str()
+            .is_some_and(|d| d.contains(r#""client":"sim""#))));
+
+    // Replayed at ×360 (a simulated minute in 1/6 s): heard in order.
+    let port = free_port();
+    let stop = Arc::new(AtomicBool::new(false));
+    let heard = collect(
+        transhumus_tests::test_bus(free_port(), port),
+        port,
+        stop.clone(),
+    );
+    let mut replay = Proc::start(
+        "replay",
+        &[
+            file.display().to_string(),
+            "--rate".into(),
+            "360".into(),
+            "--pub-port".into(),
+            port.to_string(),
+        ],
+    );
+    assert_eq!(replay.wait_exit(Duration::from_secs(30)), Some(0));
+    stop.store(true, Ordering::Relaxed);
+    let heard = heard.join().expect("listener");
+    assert!(
+        heard.len() >= 324,
+        "{} of 360 simulated states replayed",
+        heard.len()
+    );
+    let times: Vec<f64> = heard
+        .iter()
+        .map(|(_, b)| {
+            let s = Snapshot::decode(b).expect("state");
+            s.agvs[&2].last_seen_agv.0.and_utc().timestamp_micros() as f64
+        })
+        .collect();
+    assert!(
+        times.windows(2).all(|w| w[1] >= w[0]),
+        "replayed out of order"
+    );
+}

@@ -42,6 +42,12 @@ pub enum Command {
         /// Output folder (created if needed).
         #[arg(long, short, default_value = "batch-out")]
         out: PathBuf,
+        /// Also record the run to this MCAP file (never overwritten), as `record` records the live
+        /// bus: channel `state` (one state per step) and `patches` (every patch merged or refused,
+        /// `client` naming the module that would have pushed it), in simulated time, so `replay`
+        /// plays the simulated days.
+        #[arg(long)]
+        record: Option<PathBuf>,
     },
     /// Simulate two parameter sets on the same inputs and print their summaries side by side.
     Compare {

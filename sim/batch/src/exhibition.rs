@@ -98,6 +98,61 @@ pub struct Tree {
     last_granier: Option<[f64; 3]>,
 }
 
+/// What a run publishes, for a recorder (`sim-batch run --record`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Published {
+    /// The state after a step: the bytes the live trajectory would publish.
+    State,
+    /// A patch merged or refused: an audit message (`transhumus_proto::audit`) whose `client` names
+    /// the live module that would have pushed it (`granier`, `normaliser`, `sim`).
+    Patch,
+}
+
+/// Receives what a run publishes, with the simulated time (UTC).
+pub type PublishSink = Box<dyn FnMut(Published, chrono::NaiveDateTime, Vec<u8>)>;
+
+/// Merges `patch` into `host` as `source` would push it, counting a refusal, and tells `sink`.
+fn merge(
+    trajectory: &mut Trajectory,
+    sink: &mut Option<PublishSink>,
+    rejected: &mut u64,
+    at: chrono::NaiveDateTime,
+    source: &'static str,
+    host: HostId,
+    patch: &Map<String, Value>,
+) {
+    let result = trajectory.apply_patch(host, patch);
+    if result.is_err() {
+        *rejected += 1;
+    }
+    let Some(sink) = sink.as_mut() else {
+        return;
+    };
+    let frame = transhumus_proto::wire::encode_push(host, &Patch(patch.clone()));
+    let sender = transhumus_proto::audit::Sender {
+        peer: None,
+        client: Some(source.to_owned()),
+    };
+    let seconds = at.and_utc().timestamp_micros() as f64 / 1e6;
+    let record = match &result {
+        Ok(accepted) => transhumus_proto::audit::AuditRecord::encode_accepted(
+            &frame,
+            seconds,
+            &sender,
+            accepted.urgent,
+        ),
+        Err(rejection) => transhumus_proto::audit::AuditRecord::refused(
+            &frame,
+            seconds,
+            &sender,
+            rejection.kind(),
+            rejection.to_string(),
+        )
+        .encode(),
+    };
+    sink(Published::Patch, at, record);
+}
+
 /// A whole run: the cores, the clock, and what was measured.
 pub struct Exhibition {
     config: RunConfig,
@@ -116,9 +171,15 @@ pub struct Exhibition {
     ticks: u64,
     elapsed: f64,
     rejected: u64,
+    sink: Option<PublishSink>,
 }
 
 impl Exhibition {
+    /// Hands every published state and every merged or refused patch to `sink` from now on.
+    pub fn publish_to(&mut self, sink: PublishSink) {
+        self.sink = Some(sink);
+    }
+
     /// Every tree of the site at its start pose, nothing driven yet.
     pub fn new(config: RunConfig, source: SapflowSource) -> Result<Exhibition, BatchError> {
         if config.days.is_empty() {
@@ -187,6 +248,7 @@ impl Exhibition {
             ticks: 0,
             elapsed: 0.0,
             rejected: 0,
+            sink: None,
         })
     }
 
@@ -239,32 +301,53 @@ impl Exhibition {
             if tree.last_granier != Some(value) {
                 tree.last_granier = Some(value);
                 let patch = Patch::new().with("granier", value);
-                if self.trajectory.apply_patch(tree.host, &patch.0).is_err() {
-                    self.rejected += 1;
-                }
+                merge(
+                    &mut self.trajectory,
+                    &mut self.sink,
+                    &mut self.rejected,
+                    now.0,
+                    "granier",
+                    tree.host,
+                    &patch.0,
+                );
                 fresh = true;
             }
         }
         if fresh {
             for (host, normalised) in self.normaliser.observe(&self.trajectory.snapshot()) {
-                if self
-                    .trajectory
-                    .apply_patch(host, &normalised.patch().0)
-                    .is_err()
-                {
-                    self.rejected += 1;
-                }
+                merge(
+                    &mut self.trajectory,
+                    &mut self.sink,
+                    &mut self.rejected,
+                    now.0,
+                    "normaliser",
+                    host,
+                    &normalised.patch().0,
+                );
             }
         }
         // 2. What the platforms and the localisation report.
         for reading in self.simulator.readings() {
             let patch: Map<String, Value> = reading.to_patch(now).0;
-            if self.trajectory.apply_patch(reading.host, &patch).is_err() {
-                self.rejected += 1;
-            }
+            merge(
+                &mut self.trajectory,
+                &mut self.sink,
+                &mut self.rejected,
+                now.0,
+                "sim",
+                reading.host,
+                &patch,
+            );
         }
         // 3. The central loop.
         self.trajectory.tick(dt);
+        if let Some(sink) = self.sink.as_mut() {
+            sink(
+                Published::State,
+                day.at(second + dt),
+                self.trajectory.snapshot().encode(),
+            );
+        }
         // 4. The platforms execute the published targets.
         let commands: BTreeMap<HostId, AgvCommand> = self
             .trees
@@ -396,5 +479,64 @@ impl Exhibition {
     /// Patches the trajectory refused (0 unless a core changed its contract).
     pub fn rejected(&self) -> u64 {
         self.rejected
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::RefCell;
+    use std::rc::Rc;
+
+    use super::*;
+    use crate::calendar::Calendar;
+    use crate::sapflow::RandomProbes;
+    use transhumus_granier::ProbeRange;
+    use transhumus_proto::audit::{AuditRecord, Verdict};
+
+    #[test]
+    fn a_sink_gets_one_state_per_step_and_every_patch_in_simulated_time() {
+        let site = Site::load("venice-2015").expect("site");
+        let calendar = Calendar::venice_2015().with_hours(0.05).expect("hours");
+        let config = RunConfig {
+            days: calendar.days(Some(1)),
+            seconds_open: calendar.seconds_open,
+            site,
+            overrides: Overrides::default(),
+            dt: 1.0,
+            seed: 5,
+            strategy: Strategy::Sapflow,
+            alert: OperatorAlert { after: 600.0 },
+            trace_step: 0.05,
+        };
+        let opens = config.days[0].opens;
+        let range = ProbeRange::new(0.0, 5.0).expect("range");
+        let source = SapflowSource::Random(RandomProbes::new(3, range, 5));
+        let mut run = Exhibition::new(config, source).expect("run");
+        let seen = Rc::new(RefCell::new(Vec::new()));
+        let sink = seen.clone();
+        run.publish_to(Box::new(move |what, at, bytes| {
+            sink.borrow_mut().push((what, at, bytes))
+        }));
+        run.run();
+        let seen = seen.borrow();
+        let states: Vec<_> = seen.iter().filter(|s| s.0 == Published::State).collect();
+        assert_eq!(states.len() as u64, run.total_ticks());
+        assert_eq!(states[0].1, opens + chrono::TimeDelta::seconds(1));
+        assert!(states.windows(2).all(|w| w[1].1 > w[0].1));
+        let snapshot = transhumus_proto::Snapshot::decode(&states[9].2).expect("state");
+        assert_eq!(snapshot.agvs.len(), 3);
+        let clients: std::collections::BTreeSet<String> = seen
+            .iter()
+            .filter(|s| s.0 == Published::Patch)
+            .map(|s| {
+                let record = AuditRecord::decode(&s.2).expect("audit");
+                assert_eq!(record.verdict, Verdict::Accepted);
+                record.client.expect("client")
+            })
+            .collect();
+        assert_eq!(
+            clients.into_iter().collect::<Vec<_>>(),
+            ["granier", "normaliser", "sim"]
+        );
     }
 }

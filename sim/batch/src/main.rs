@@ -1,23 +1,65 @@
 //! `sim-batch`: whole days and seasons of the trees in virtual time (see the crate docs and README).
 
+use std::cell::RefCell;
 use std::io::IsTerminal;
+use std::path::Path;
+use std::rc::Rc;
 
 use anyhow::Context;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 use transhumus_batch::cli::{Cli, Command, RunArgs};
+use transhumus_batch::exhibition::Published;
 use transhumus_batch::summary::side_by_side;
 use transhumus_batch::{output, Exhibition, Overrides, Summary};
+use transhumus_recorder::file::Channel;
 
 /// Steps between two progress-bar updates (one simulated hour at dt = 1 s).
 const PROGRESS_CHUNK: u64 = 3_600;
 
-fn simulate(args: &RunArgs, overrides: &Overrides, label: &str) -> anyhow::Result<Exhibition> {
+/// The recording of a run (`run --record`): the file, and the first write error.
+type Recording = Rc<RefCell<(Option<transhumus_recorder::file::Recording>, Option<String>)>>;
+
+/// Hands what `run` publishes to a new MCAP file at `path`.
+fn record_to(run: &mut Exhibition, path: &Path) -> anyhow::Result<Recording> {
+    let file = transhumus_recorder::file::Recording::create(path)?;
+    let recording: Recording = Rc::new(RefCell::new((Some(file), None)));
+    let sink = recording.clone();
+    run.publish_to(Box::new(move |what, at, bytes| {
+        let (Some(file), error @ None) = &mut *sink.borrow_mut() else {
+            return;
+        };
+        let channel = match what {
+            Published::State => Channel::State,
+            Published::Patch => Channel::Patches,
+        };
+        let ns = at
+            .and_utc()
+            .timestamp_nanos_opt()
+            .and_then(|n| u64::try_from(n).ok())
+            .unwrap_or(0);
+        if let Err(e) = file.write(channel, ns, &bytes) {
+            *error = Some(e.to_string());
+        }
+    }));
+    Ok(recording)
+}
+
+fn simulate(
+    args: &RunArgs,
+    overrides: &Overrides,
+    label: &str,
+    record: Option<&Path>,
+) -> anyhow::Result<Exhibition> {
     let config = args.config(overrides).context("invalid run")?;
     let source = args
         .source(&config.site)
         .context("invalid sap-flow source")?;
     let mut run = Exhibition::new(config, source).context("cannot start the run")?;
+    let recording = record
+        .map(|path| record_to(&mut run, path))
+        .transpose()
+        .context("cannot record the run")?;
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
     } else {
@@ -34,6 +76,17 @@ fn simulate(args: &RunArgs, overrides: &Overrides, label: &str) -> anyhow::Resul
         bar.set_message(format!("day {}", run.days_done() + 1));
     }
     bar.finish_and_clear();
+    if let Some(recording) = recording {
+        let (file, error) = &mut *recording.borrow_mut();
+        if let Some(error) = error.take() {
+            anyhow::bail!("recording the run failed: {error}");
+        }
+        if let Some(file) = file.take() {
+            let messages = file.messages();
+            let path = file.finish().context("complete the recording")?;
+            tracing::info!(file = %path.display(), messages, "run recorded");
+        }
+    }
     let wall = started.elapsed().as_secs_f64();
     tracing::info!(
         label,
@@ -58,8 +111,9 @@ fn main() -> anyhow::Result<()> {
             run,
             overrides,
             out,
+            record,
         } => {
-            let exhibition = simulate(&run, &overrides, "run")?;
+            let exhibition = simulate(&run, &overrides, "run", record.as_deref())?;
             let summary = output::write(&out, &exhibition)
                 .with_context(|| format!("writing {}", out.display()))?;
             print!("{}", summary.table());
@@ -67,7 +121,7 @@ fn main() -> anyhow::Result<()> {
         Command::Compare { run, a, b, out } => {
             let mut summaries: Vec<Summary> = Vec::new();
             for (label, set) in [("a", &a), ("b", &b)] {
-                let exhibition = simulate(&run, set, label)?;
+                let exhibition = simulate(&run, set, label, None)?;
                 summaries.push(match &out {
                     Some(dir) => output::write(&dir.join(label), &exhibition)
                         .with_context(|| format!("writing {}", dir.join(label).display()))?,
