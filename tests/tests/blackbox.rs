@@ -618,3 +618,139 @@ fn sim_batch_records_the_simulated_days_that_replay_plays() {
         "replayed out of order"
     );
 }
+
+/// A GET on 127.0.0.1:`port` with a plain TCP socket; the body, or `None` if nothing answered.
+fn http_get(port: u16, path: &str) -> Option<String> {
+    use std::io::{Read, Write};
+    let mut stream = std::net::TcpStream::connect(("127.0.0.1", port)).ok()?;
+    stream.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    write!(stream, "GET {path} HTTP/1.0\r\nHost: 127.0.0.1\r\n\r\n").ok()?;
+    let mut text = String::new();
+    stream.read_to_string(&mut text).ok()?;
+    let (head, body) = text.split_once("\r\n\r\n")?;
+    head.starts_with("HTTP/1.").then(|| body.to_owned())
+}
+
+#[test]
+fn a_real_prometheus_scrapes_metrics_and_loads_the_alert_rules() {
+    let prometheus = ["/usr/bin/prometheus", "/usr/local/bin/prometheus"]
+        .into_iter()
+        .find(|p| Path::new(p).exists())
+        .expect("prometheus (Debian's `prometheus` package; .ci/run installs it)");
+    let rules =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../deploy/prometheus/transhumus-rules.yml");
+    let check = Command::new(Path::new(prometheus).with_file_name("promtool"))
+        .args(["check", "rules"])
+        .arg(&rules)
+        .output()
+        .expect("promtool");
+    assert!(
+        check.status.success(),
+        "{}",
+        String::from_utf8_lossy(&check.stdout)
+    );
+
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (pull, publish) = free_ports();
+    let audit = free_port();
+    let _trajectory = Proc::start(
+        "trajectory",
+        &trajectory_args(pull, publish, None, &["--audit-port", &audit.to_string()]),
+    );
+    let metrics_port = free_port();
+    let mut args = bus_args(pull, publish);
+    args.extend([
+        "--audit-port".into(),
+        audit.to_string(),
+        "--listen".into(),
+        format!("127.0.0.1:{metrics_port}"),
+    ]);
+    let _metrics = Proc::start("metrics", &args);
+    let bus = transhumus_tests::test_bus(pull, publish);
+    let pusher = bus.pusher().expect("pusher");
+    // Our own endpoint first: it counts the frames and the refused patch.
+    let text = eventually(Duration::from_secs(10), || {
+        let _ = pusher.send(3, &Patch::new().with("stop", true));
+        let _ = pusher.send(3, &Patch::new().with_json("v", "fast".into()));
+        http_get(metrics_port, "/metrics").filter(|t| {
+            t.contains("transhumus_host_stop{host=\"3\"} 1")
+                && t.contains("transhumus_refused_total{reason=\"patch\"}")
+        })
+    })
+    .expect("/metrics never showed the stop and the refusal");
+    assert!(
+        text.contains("# TYPE transhumus_frames_total counter"),
+        "{text}"
+    );
+    assert!(http_get(metrics_port, "/other").is_some_and(|b| b.contains("only GET /metrics")));
+
+    let prom_port = free_port();
+    let config = dir.path().join("prometheus.yml");
+    std::fs::write(
+        &config,
+        format!(
+            "global: {{scrape_interval: 1s, evaluation_interval: 1s}}\n\
+             rule_files: [\"{}\"]\n\
+             scrape_configs:\n  - job_name: transhumus\n    static_configs:\n      - targets: [\"127.0.0.1:{metrics_port}\"]\n",
+            rules.display()
+        ),
+    )
+    .expect("write config");
+    let server = Command::new(prometheus)
+        .arg(format!("--config.file={}", config.display()))
+        .arg(format!(
+            "--storage.tsdb.path={}",
+            dir.path().join("tsdb").display()
+        ))
+        .arg(format!("--web.listen-address=127.0.0.1:{prom_port}"))
+        .stdout(std::process::Stdio::null())
+        .stderr(std::fs::File::create(dir.path().join("prometheus.log")).expect("log"))
+        .spawn()
+        .expect("start prometheus");
+    let _server = Proc {
+        child: server,
+        name: "prometheus".into(),
+    };
+    // Read the series back through Prometheus's HTTP API.
+    let stop = eventually(Duration::from_secs(30), || {
+        let body = http_get(prom_port, "/api/v1/query?query=transhumus_host_stop")?;
+        let answer: Value = serde_json::from_str(&body).ok()?;
+        answer["data"]["result"]
+            .as_array()?
+            .iter()
+            .find(|r| r["metric"]["host"] == "3")
+            .map(|r| r["value"][1].clone())
+    });
+    assert_eq!(
+        stop,
+        Some(Value::from("1")),
+        "prometheus never scraped tree 3's stop: {}",
+        std::fs::read_to_string(dir.path().join("prometheus.log")).unwrap_or_default()
+    );
+    let frames = http_get(prom_port, "/api/v1/query?query=transhumus_frames_total")
+        .and_then(|b| serde_json::from_str::<Value>(&b).ok())
+        .expect("query frames");
+    let count: f64 = frames["data"]["result"][0]["value"][1]
+        .as_str()
+        .and_then(|v| v.parse().ok())
+        .expect("a frame count");
+    assert!(count >= 10.0, "{frames}");
+    // The rules are loaded and the stopped tree fires its alert.
+    let firing = eventually(Duration::from_secs(20), || {
+        let body = http_get(prom_port, "/api/v1/alerts")?;
+        let answer: Value = serde_json::from_str(&body).ok()?;
+        answer["data"]["alerts"]
+            .as_array()?
+            .iter()
+            .any(|a| a["labels"]["alertname"] == "TreeStopped" && a["labels"]["host"] == "3")
+            .then_some(())
+    });
+    assert!(firing.is_some(), "the TreeStopped alert did not fire");
+    let rules_loaded = http_get(prom_port, "/api/v1/rules").expect("rules");
+    for name in ["TreeNotSeen", "LocalisationLost", "TrajectorySilent"] {
+        assert!(
+            rules_loaded.contains(name),
+            "{name} not loaded: {rules_loaded}"
+        );
+    }
+}

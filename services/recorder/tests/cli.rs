@@ -20,6 +20,10 @@ fn help_version_and_usage_errors() {
         env!("CARGO_BIN_EXE_replay"),
         &["--rate", "--start-offset", "--loop", "--bind", "--pub-port"],
     );
+    transhumus_tests::check_cli(
+        env!("CARGO_BIN_EXE_metrics"),
+        &["--listen", "--audit-port", "--pub-port"],
+    );
 }
 
 #[test]
