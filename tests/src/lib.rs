@@ -227,7 +227,8 @@ impl Drop for Proc {
     }
 }
 
-/// Arguments of a `trajectory` on 127.0.0.1 with these ports and state file (`None`: no state file).
+/// Arguments of a `trajectory` on 127.0.0.1 with these ports and state file (`None`: no state file),
+/// without audit socket unless `extra` gives `--audit-port`.
 pub fn trajectory_args(
     pull: u16,
     publish: u16,
@@ -245,6 +246,11 @@ pub fn trajectory_args(
     match state_file {
         Some(path) => args.extend(["--state-file".to_owned(), path.display().to_string()]),
         None => args.push("--no-state".into()),
+    }
+    // No audit socket unless the test asks for one on its own port: parallel trajectories would all
+    // try the default 1339.
+    if !extra.contains(&"--audit-port") {
+        args.extend(["--audit-port".to_owned(), "0".to_owned()]);
     }
     args.extend(extra.iter().map(|s| s.to_string()));
     args
