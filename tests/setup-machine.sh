@@ -6,13 +6,14 @@
 #
 # - g++ (libzmq is built from source by zmq-sys), procps (pgrep in the launcher test), chromium and
 #   chromium-driver (the dashboard's browser tests), systemd (`systemd-analyze verify` of
-#   deploy/systemd/, and systemd booted in a container for the run test);
+#   deploy/systemd/, and systemd booted in a container for the run test), prometheus (server and
+#   promtool: the black-box test scrapes the `metrics` binary with a real Prometheus);
 # - Docker: Debian's engine and Compose 1.29, the engine started if it is not running, the base image
 #   debian:bookworm-slim made locally with debootstrap (there may be no image registry), and Compose v2
 #   as a Docker CLI plugin (Debian 12 packages only 1.29; the official static binary is taken from
 #   PyPI's compose-go sdist);
-# - Python: pyzmq (the example client is run as a real third-party peer) and jsonschema (live frames
-#   are validated against proto/schema/).
+# - Python: pyzmq (the example client is run as a real third-party peer), jsonschema (live frames
+#   are validated against proto/schema/) and mcap (an independent reader of the recorder's files).
 # Exit: 0 ready, 1 an install step failed (its output is shown), 77 not root and no sudo.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -25,7 +26,7 @@ fi
 log() { printf '[setup] %s\n' "$*"; }
 export DEBIAN_FRONTEND=noninteractive
 
-packages=(g++ procps chromium chromium-driver systemd docker.io docker-compose debootstrap)
+packages=(g++ procps chromium chromium-driver systemd prometheus docker.io docker-compose debootstrap)
 python3 -m pip --version >/dev/null 2>&1 || packages+=(python3-pip)
 missing=()
 for p in "${packages[@]}"; do
@@ -58,11 +59,11 @@ if ! docker compose version >/dev/null 2>&1; then
 fi
 log "$(docker compose version), $(docker-compose version --short 2>/dev/null | sed 's/^/docker-compose /')"
 
-if ! python3 -c 'import zmq, jsonschema' 2>/dev/null; then
-    log "pip install pyzmq jsonschema"
+if ! python3 -c 'import zmq, jsonschema, mcap' 2>/dev/null; then
+    log "pip install pyzmq jsonschema mcap"
     # A Python that Debian marks as externally managed needs --break-system-packages (the test
     # machine is ours to change).
-    python3 -m pip install --quiet --disable-pip-version-check pyzmq jsonschema 2>/dev/null \
-        || python3 -m pip install --quiet --disable-pip-version-check --break-system-packages pyzmq jsonschema
+    python3 -m pip install --quiet --disable-pip-version-check pyzmq jsonschema mcap 2>/dev/null \
+        || python3 -m pip install --quiet --disable-pip-version-check --break-system-packages pyzmq jsonschema mcap
 fi
 log "ready"

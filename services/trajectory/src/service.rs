@@ -9,6 +9,7 @@ use transhumus_proto::auth::{Allowlist, ClientPolicy};
 use transhumus_proto::wire::Target;
 use transhumus_proto::HostId;
 
+use crate::audit::Audit;
 use crate::persist;
 use crate::trajectory::{Rejection, Trajectory};
 
@@ -67,10 +68,12 @@ pub fn save_state(trajectory: &Trajectory, config: &LoopConfig) {
 ///
 /// Every period: the frames that arrived are merged (all of them, however many), the strategy runs, and
 /// the state is published. A `stop` or a change of `is_up` is published as soon as it is merged, not at
-/// the next period.
+/// the next period. With an `audit` socket, every frame handled is republished there with its verdict
+/// and sender.
 pub fn run(
     trajectory: &mut Trajectory,
     hub: &Hub,
+    audit: Option<&Audit>,
     config: &LoopConfig,
     shutdown: &Shutdown,
 ) -> Result<LoopStats, BusError> {
@@ -145,6 +148,9 @@ pub fn run(
                     },
                 ))],
             };
+            if let Some(audit) = audit {
+                audit.record_all(&inbound, &results)?;
+            }
             // Safety news is published once per frame, after all of a batch is merged.
             let mut urgent: Vec<HostId> = Vec::new();
             for result in results {

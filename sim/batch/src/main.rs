@@ -1,14 +1,19 @@
 //! `sim-batch`: whole days and seasons of the trees in virtual time (see the crate docs and README).
 
+use std::cell::RefCell;
 use std::io::IsTerminal;
+use std::path::Path;
 use std::process::ExitCode;
+use std::rc::Rc;
 
 use anyhow::Context;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
 use transhumus_batch::cli::{Cli, Command, RunArgs};
+use transhumus_batch::exhibition::Published;
 use transhumus_batch::summary::side_by_side;
 use transhumus_batch::{output, Exhibition, Overrides, Summary};
+use transhumus_recorder::file::Channel;
 
 /// Steps between two progress-bar updates (one simulated hour at dt = 1 s).
 const PROGRESS_CHUNK: u64 = 3_600;
@@ -26,7 +31,40 @@ mod exit {
 /// An error and the exit code it means.
 type Failure = (u8, anyhow::Error);
 
-fn simulate(args: &RunArgs, overrides: &Overrides, label: &str) -> Result<Exhibition, Failure> {
+/// The recording of a run (`run --record`): the file, and the first write error.
+type Recording = Rc<RefCell<(Option<transhumus_recorder::file::Recording>, Option<String>)>>;
+
+/// Hands what `run` publishes to a new MCAP file at `path`.
+fn record_to(run: &mut Exhibition, path: &Path) -> anyhow::Result<Recording> {
+    let file = transhumus_recorder::file::Recording::create(path)?;
+    let recording: Recording = Rc::new(RefCell::new((Some(file), None)));
+    let sink = recording.clone();
+    run.publish_to(Box::new(move |what, at, bytes| {
+        let (Some(file), error @ None) = &mut *sink.borrow_mut() else {
+            return;
+        };
+        let channel = match what {
+            Published::State => Channel::State,
+            Published::Patch => Channel::Patches,
+        };
+        let ns = at
+            .and_utc()
+            .timestamp_nanos_opt()
+            .and_then(|n| u64::try_from(n).ok())
+            .unwrap_or(0);
+        if let Err(e) = file.write(channel, ns, &bytes) {
+            *error = Some(e.to_string());
+        }
+    }));
+    Ok(recording)
+}
+
+fn simulate(
+    args: &RunArgs,
+    overrides: &Overrides,
+    label: &str,
+    record: Option<&Path>,
+) -> Result<Exhibition, Failure> {
     let config = args
         .config(overrides)
         .context("invalid run")
@@ -38,6 +76,11 @@ fn simulate(args: &RunArgs, overrides: &Overrides, label: &str) -> Result<Exhibi
     let mut run = Exhibition::new(config, source)
         .context("cannot start the run")
         .map_err(|e| (exit::CONFIG, e))?;
+    let recording = record
+        .map(|path| record_to(&mut run, path))
+        .transpose()
+        .context("cannot record the run")
+        .map_err(|e| (exit::FAILURE, e))?;
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
     } else {
@@ -55,6 +98,23 @@ fn simulate(args: &RunArgs, overrides: &Overrides, label: &str) -> Result<Exhibi
         bar.set_message(format!("day {}", run.days_done() + 1));
     }
     bar.finish_and_clear();
+    if let Some(recording) = recording {
+        let (file, error) = &mut *recording.borrow_mut();
+        if let Some(error) = error.take() {
+            return Err((
+                exit::FAILURE,
+                anyhow::anyhow!("recording the run failed: {error}"),
+            ));
+        }
+        if let Some(file) = file.take() {
+            let messages = file.messages();
+            let path = file
+                .finish()
+                .context("complete the recording")
+                .map_err(|e| (exit::FAILURE, e))?;
+            tracing::info!(file = %path.display(), messages, "run recorded");
+        }
+    }
     let wall = started.elapsed().as_secs_f64();
     tracing::info!(
         label,
@@ -95,15 +155,16 @@ fn run(cli: Cli) -> Result<(), Failure> {
             run,
             overrides,
             out,
+            record,
         } => {
-            let exhibition = simulate(&run, &overrides, "run")?;
+            let exhibition = simulate(&run, &overrides, "run", record.as_deref())?;
             let summary = output::write(&out, &exhibition).map_err(|e| written(&out, e.into()))?;
             print!("{}", summary.table());
         }
         Command::Compare { run, a, b, out } => {
             let mut summaries: Vec<Summary> = Vec::new();
             for (label, set) in [("a", &a), ("b", &b)] {
-                let exhibition = simulate(&run, set, label)?;
+                let exhibition = simulate(&run, set, label, None)?;
                 summaries.push(match &out {
                     Some(dir) => {
                         let dir = dir.join(label);
