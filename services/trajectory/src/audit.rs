@@ -75,6 +75,7 @@ impl Audit {
 
 /// The pairs of a batch frame, when `bytes` is one (a JSON array whose first element is an array).
 fn batch_items(bytes: &[u8]) -> Option<Vec<serde_json::Value>> {
+    let bytes = bytes.trim_ascii_start();
     if !bytes.starts_with(b"[") || !bytes[1..].trim_ascii_start().starts_with(b"[") {
         return None;
     }
@@ -121,6 +122,18 @@ mod tests {
     use transhumus_proto::site::Site;
 
     use crate::{Strategy, Trajectory};
+
+    #[test]
+    fn a_batch_is_audited_pair_by_pair_and_a_single_frame_whole() {
+        let items = batch_items(br#" [[2, {"vm": [1, 1, 1]}], ["room", {"x": 1}]]"#);
+        assert_eq!(items.map(|i| i.len()), Some(2), "with leading white space");
+        let items = batch_items(br#"[ [2, {"a": 1}], ["room", {"x": 1}]]"#).expect("batch");
+        assert_eq!(items.len(), 2);
+        assert_eq!(items[1], serde_json::json!(["room", {"x": 1}]));
+        assert!(batch_items(br#"[2, {"a": 1}]"#).is_none());
+        assert!(batch_items(b"[[garbage").is_none());
+        assert!(batch_items(b"").is_none());
+    }
 
     #[test]
     fn records_say_what_was_done_and_by_whom() {
