@@ -28,6 +28,10 @@ pub struct BenchArgs {
     /// Only the maps whose name contains this.
     #[arg(long)]
     only: Option<String>,
+    /// Time the planning on the wall clock instead of the planning thread's CPU time (the CPU time
+    /// is one core's work, whatever else the machine runs).
+    #[arg(long)]
+    wall_clock: bool,
 }
 
 /// Options of `lemon floor`.
@@ -135,10 +139,60 @@ pub struct Row {
     pub check: transhumus_lemon::check::CheckReport,
 }
 
-/// Plans and checks one map within `time_limit` seconds.
-pub fn run_one(entry: &Entry, robot: &RobotConfig, time_limit: f64) -> anyhow::Result<Row> {
+/// CPU time (s) of the calling thread, from `/proc/thread-self/stat` (user + system ticks of
+/// 10 ms); `None` where that file cannot be read.
+fn thread_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    // Fields after the command name in parentheses: state is field 3, utime 14, stime 15.
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
+/// A clock of the planning thread's CPU time: the tick counter is read at most every 10 ms of
+/// wall time, and in between the CPU time is bounded by the wall time elapsed since the last
+/// read (a thread cannot run faster than the wall clock), so it never lags behind.
+struct CpuClock {
+    start: f64,
+    last: std::cell::Cell<(Instant, f64)>,
+}
+
+impl CpuClock {
+    fn new() -> Option<CpuClock> {
+        let c = thread_cpu_seconds()?;
+        Some(CpuClock {
+            start: c,
+            last: std::cell::Cell::new((Instant::now(), c)),
+        })
+    }
+    fn seconds(&self) -> f64 {
+        let (at, c) = self.last.get();
+        let dt = at.elapsed().as_secs_f64();
+        if dt < 0.01 {
+            return c + dt - self.start;
+        }
+        let now = thread_cpu_seconds().unwrap_or(c + dt);
+        self.last.set((Instant::now(), now));
+        now - self.start
+    }
+}
+
+/// Plans and checks one map within `time_limit` seconds (of the thread's CPU time unless
+/// `wall_clock`, or where the CPU time cannot be read).
+pub fn run_one(
+    entry: &Entry,
+    robot: &RobotConfig,
+    time_limit: f64,
+    wall_clock: bool,
+) -> anyhow::Result<Row> {
     let t0 = Instant::now();
-    let budget = Fraction(move || t0.elapsed().as_secs_f64() / time_limit);
+    let cpu = if wall_clock { None } else { CpuClock::new() };
+    let elapsed = || match &cpu {
+        Some(c) => c.seconds(),
+        None => t0.elapsed().as_secs_f64(),
+    };
+    let budget = Fraction(|| elapsed() / time_limit);
     let bm = build_bitmap(&entry.source, &[])?;
     let size = (bm.width, bm.height);
     let req = PlanRequest {
@@ -147,7 +201,7 @@ pub fn run_one(entry: &Entry, robot: &RobotConfig, time_limit: f64) -> anyhow::R
         ..Default::default()
     };
     let p = plan(bm, &req, &mut |_, _| {}, &budget)?;
-    let seconds = t0.elapsed().as_secs_f64();
+    let seconds = elapsed();
     let document = PlanDocument::new(&p, Some(seconds));
     let doc_json = serde_json::to_value(&document)?;
     let check = check_plan(&doc_json, &CheckGrid::from_source(&entry.source)?)?;
@@ -163,8 +217,14 @@ pub fn run_one(entry: &Entry, robot: &RobotConfig, time_limit: f64) -> anyhow::R
 pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     let robot = RobotConfig::preset(&args.preset).unwrap_or_default();
     println!(
-        "robot `{}`, time limit {} s\n",
-        args.preset, args.time_limit
+        "robot `{}`, time limit {} s ({})\n",
+        args.preset,
+        args.time_limit,
+        if args.wall_clock {
+            "wall clock"
+        } else {
+            "CPU time of the planning thread"
+        }
     );
     println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
@@ -176,7 +236,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         {
             continue;
         }
-        match run_one(&entry, &robot, args.time_limit) {
+        match run_one(&entry, &robot, args.time_limit, args.wall_clock) {
             Ok(r) => {
                 let m = &r.document.metrics;
                 println!(
