@@ -56,6 +56,9 @@ pub struct Bitmap {
     pub manhattan: Vec<u32>,
     /// Euclidean distance (m) from each pixel centre to the nearest obstacle pixel centre.
     pub clearance: Vec<f32>,
+    /// Obstacle pixels before each column of each row (`(width + 1)` entries a row), for the
+    /// exact footprint test: a row of the footprint is one subtraction.
+    obstacle_prefix: Vec<u32>,
     cos_a: f64,
     sin_a: f64,
 }
@@ -83,6 +86,7 @@ impl Bitmap {
             labels: vec![0; n],
             manhattan: Vec::new(),
             clearance: Vec::new(),
+            obstacle_prefix: Vec::new(),
             cos_a,
             sin_a,
         })
@@ -357,6 +361,16 @@ impl Bitmap {
         self.manhattan = manhattan_transform(&obstacles, w, h);
         let d2 = euclidean_transform_sq(&obstacles, w, h);
         self.clearance = d2.iter().map(|&d| (d.sqrt() * self.res) as f32).collect();
+        let mut prefix = vec![0u32; (w + 1) * h];
+        for j in 0..h {
+            let mut n = 0u32;
+            for i in 0..w {
+                prefix[j * (w + 1) + i] = n;
+                n += u32::from(self.labels[j * w + i] & OBSTACLE != 0);
+            }
+            prefix[j * (w + 1) + w] = n;
+        }
+        self.obstacle_prefix = prefix;
     }
 
     /// Clearance (m) at the pixel holding the point, or 0 outside the grid.
@@ -392,7 +406,61 @@ impl Bitmap {
         if c + slack < half_w.min(half_l) {
             return false;
         }
-        // Exact scan of the pixels under the footprint.
+        if self.obstacle_prefix.len() != (self.width + 1) * self.height {
+            return self.footprint_scan(q, half_l, half_w);
+        }
+        // Exact test, row by row: the pixel centres of row j inside the rectangle form one
+        // interval of columns, found from the two slabs |f| <= half_l and |l| <= half_w, and its
+        // obstacle count is a difference of the row's prefix sums.
+        let (cu, cv) = self.to_local(&q.point());
+        let (s, co) = (q.theta - self.angle).sin_cos();
+        let ext_u = half_l * co.abs() + half_w * s.abs();
+        let ext_v = half_l * s.abs() + half_w * co.abs();
+        let i0 = ((cu - ext_u) / self.res - 0.5).floor();
+        let i1 = ((cu + ext_u) / self.res - 0.5).ceil();
+        let j0 = ((cv - ext_v) / self.res - 0.5).floor();
+        let j1 = ((cv + ext_v) / self.res - 0.5).ceil();
+        if i0 < 0.0 || j0 < 0.0 || i1 >= self.width as f64 || j1 >= self.height as f64 {
+            return false;
+        }
+        let row_len = self.width + 1;
+        for j in j0 as usize..=j1 as usize {
+            let dv = (j as f64 + 0.5) * self.res - cv;
+            // du * co in [-half_l - dv s, half_l - dv s]; du * s in [dv co - half_w, dv co + half_w].
+            let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+            for (k, a, b) in [
+                (co, -half_l - dv * s, half_l - dv * s),
+                (s, dv * co - half_w, dv * co + half_w),
+            ] {
+                if k.abs() < 1e-12 {
+                    if a > 0.0 || b < 0.0 {
+                        lo = f64::INFINITY;
+                    }
+                } else {
+                    let (x, y) = (a / k, b / k);
+                    lo = lo.max(x.min(y));
+                    hi = hi.min(x.max(y));
+                }
+            }
+            if lo > hi {
+                continue;
+            }
+            let ia = ((cu + lo) / self.res - 0.5).ceil().max(i0) as usize;
+            let ib = ((cu + hi) / self.res - 0.5).floor().min(i1);
+            if ib < ia as f64 {
+                continue;
+            }
+            let ib = ib as usize;
+            let row = &self.obstacle_prefix[j * row_len..(j + 1) * row_len];
+            if row[ib + 1] > row[ia] {
+                return false;
+            }
+        }
+        true
+    }
+
+    /// The exact footprint test pixel by pixel (before the distance fields exist).
+    fn footprint_scan(&self, q: &Pose, half_l: f64, half_w: f64) -> bool {
         let (s, co) = q.theta.sin_cos();
         let ext_x = half_l * co.abs() + half_w * s.abs();
         let ext_y = half_l * s.abs() + half_w * co.abs();
@@ -828,5 +896,47 @@ mod tests {
         // Turned across the wall, the 0.5 m half length collides at 0.45 m.
         assert!(!bm.footprint_free(&Pose::new(5.0, 0.45, std::f64::consts::FRAC_PI_2), &robot));
         assert!(!bm.footprint_free(&Pose::new(-3.0, 3.0, 0.0), &robot));
+    }
+
+    #[test]
+    fn row_interval_footprint_test_agrees_with_the_pixel_scan() {
+        // A turned grid with speckle and walls: the fast test and the scan agree everywhere.
+        let mut pts = box_points(8.0, 5.0);
+        let mut x = 0.37f64;
+        for k in 0..25 {
+            x = (x * 3.7 + 0.113).fract();
+            let y = ((k as f64) * 0.618).fract();
+            pts.push(Point::new(0.2 + 7.6 * x, 0.2 + 4.6 * y));
+        }
+        for k in 0..60 {
+            pts.push(Point::new(4.0 + 0.01 * k as f64, 1.0 + 0.05 * k as f64));
+        }
+        let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
+        bm.compute_fields();
+        let robot = RobotConfig::default();
+        let (mut free, mut blocked) = (0, 0);
+        let mut r = 0.71f64;
+        for _ in 0..20_000 {
+            let mut next = || {
+                r = (r * 9.31 + 0.377).fract();
+                r
+            };
+            let q = Pose::new(-0.5 + 9.0 * next(), -0.5 + 6.0 * next(), 7.0 * next() - 3.5);
+            for margin in [0.0, 0.002, 0.1] {
+                let fast = bm.footprint_free_with_margin(&q, &robot, margin);
+                let slow =
+                    bm.footprint_scan(&q, robot.length / 2.0 + margin, robot.width / 2.0 + margin);
+                assert_eq!(fast, slow, "{q:?} margin {margin}");
+                if fast {
+                    free += 1;
+                } else {
+                    blocked += 1;
+                }
+            }
+        }
+        assert!(
+            free > 1000 && blocked > 1000,
+            "{free} free, {blocked} blocked"
+        );
     }
 }

@@ -314,7 +314,8 @@ pub fn wall_lanes(
                 acc.vote(i as f64 + 0.5, j as f64 + 0.5, -1);
             }
             stats.boundary_cleaned += removed.len();
-            pts = points_of(&rem);
+            // The points left, in the same order as a fresh scan of the mask.
+            pts.retain(|p| rem.mask[p.1 as usize * rem.width + p.0 as usize]);
         }
         let _ = inliers;
         progress(stats.boundary_cleaned as f64 / total_f);

@@ -293,6 +293,9 @@ pub struct CostModel<'a> {
     graph: &'a mut CoarseGraph,
     radius: f64,
     cusp_m: f64,
+    // Curve part of the cost by the exact bits of both poses: the local search asks for the same
+    // pairs pass after pass.
+    memo: HashMap<[u64; 6], f64>,
 }
 
 impl<'a> CostModel<'a> {
@@ -303,15 +306,24 @@ impl<'a> CostModel<'a> {
             graph,
             radius: robot.turning_radius,
             cusp_m: robot.effective_cusp_time() * robot.speed,
+            memo: HashMap::new(),
         }
     }
     /// Estimated link cost from `a` to `b` (m).
     pub fn cost(&mut self, a: &Pose, b: &Pose) -> f64 {
-        let rs = reeds_shepp(a, b, self.radius);
-        let mut c = rs.length() + rs.cusps() as f64 * self.cusp_m;
-        if rs.cusps() > 0 && self.cusp_m > 0.0 {
-            c = c.min(dubins(a, b, self.radius).length());
-        }
+        let key = [a.x, a.y, a.theta, b.x, b.y, b.theta].map(f64::to_bits);
+        let c = match self.memo.get(&key) {
+            Some(&c) => c,
+            None => {
+                let rs = reeds_shepp(a, b, self.radius);
+                let mut c = rs.length() + rs.cusps() as f64 * self.cusp_m;
+                if rs.cusps() > 0 && self.cusp_m > 0.0 {
+                    c = c.min(dubins(a, b, self.radius).length());
+                }
+                self.memo.insert(key, c);
+                c
+            }
+        };
         let g = self.graph.distance(self.bm, a, b);
         c.max(g)
     }
@@ -587,9 +599,18 @@ pub struct Link {
 /// True when the robot can drive the curve from `a` without collision (checked every
 /// pixel of travel).
 pub fn curve_free(bm: &Bitmap, robot: &RobotConfig, a: &Pose, c: &Curve) -> bool {
-    c.sample(a, bm.res)
+    let samples = c.sample(a, bm.res);
+    // Coarse to fine: a curve that collides usually does so over many samples, so one sample in
+    // eight finds most collisions at an eighth of the cost; the answer is the same.
+    samples
         .iter()
+        .step_by(8)
         .all(|(q, _)| bm.footprint_free(q, robot))
+        && samples
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| k % 8 != 0)
+            .all(|(_, (q, _))| bm.footprint_free(q, robot))
 }
 
 fn time_cost(c: &Curve, robot: &RobotConfig) -> f64 {
