@@ -460,15 +460,31 @@ pub fn plan(
             } else {
                 deferred.iter().map(Lane::length).sum::<f64>()
             };
-        let share = (1.0 / left).max(lane.length() / left_len.max(1e-9));
+        let mut share = (1.0 / left).max(lane.length() / left_len.max(1e-9));
+        // A room that could not be entered from another one is not searched again from outside
+        // in this round (its lanes follow one another in the order).
+        let (from_room, to_room) = (room_of(&bm, &cur), room_of(&bm, &lane.start()));
+        if from_room != to_room {
+            // Going through a door opens the whole room: the link is worth the lanes of the room
+            // that follow in the order, by count or by length.
+            let (mut count, mut len) = (1.0, lane.length());
+            for l in queue
+                .iter()
+                .take_while(|l| room_of(&bm, &l.start()) == to_room)
+            {
+                count += 1.0;
+                len += l.length();
+            }
+            share = share
+                .max(count / left)
+                .max(len / left_len.max(1e-9))
+                .min(1.0);
+        }
         let used = budget.used();
         let slice = Share {
             inner: budget,
             until: used + (1.0 - used) * (3.0 * share).min(1.0),
         };
-        // A room that could not be entered from another one is not searched again from outside
-        // in this round (its lanes follow one another in the order).
-        let (from_room, to_room) = (room_of(&bm, &cur), room_of(&bm, &lane.start()));
         let closed = from_room != to_room && closed_rooms.contains(&to_room);
         let found = if closed {
             None
