@@ -290,6 +290,7 @@ pub fn parse(value: &Value, limits: &Limits) -> Result<Request, RequestError> {
             pillar_radii: raw.pillar_radii,
             single_direction: raw.single_direction,
             whole_floor: raw.whole_floor,
+            no_corner_shortcut: false,
         },
     })
 }

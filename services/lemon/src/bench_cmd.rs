@@ -32,6 +32,9 @@ pub struct BenchArgs {
     /// is one core's work, whatever else the machine runs).
     #[arg(long)]
     wall_clock: bool,
+    /// Without the C.6 corner shortcut, for comparison.
+    #[arg(long)]
+    no_corner_shortcut: bool,
 }
 
 /// Options of `lemon floor`.
@@ -185,6 +188,7 @@ pub fn run_one(
     robot: &RobotConfig,
     time_limit: f64,
     wall_clock: bool,
+    no_corner_shortcut: bool,
 ) -> anyhow::Result<Row> {
     let t0 = Instant::now();
     let cpu = if wall_clock { None } else { CpuClock::new() };
@@ -198,6 +202,7 @@ pub fn run_one(
     let req = PlanRequest {
         robot: robot.clone(),
         pillar_radii: entry.pillars.clone(),
+        no_corner_shortcut,
         ..Default::default()
     };
     let p = plan(bm, &req, &mut |_, _| {}, &budget)?;
@@ -226,8 +231,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             "CPU time of the planning thread"
         }
     );
-    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes | wall corners | cusps / corner | shortcuts |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for entry in corpus(&args.corpus, args.seeds)? {
         if args
             .only
@@ -236,11 +241,17 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         {
             continue;
         }
-        match run_one(&entry, &robot, args.time_limit, args.wall_clock) {
+        match run_one(
+            &entry,
+            &robot,
+            args.time_limit,
+            args.wall_clock,
+            args.no_corner_shortcut,
+        ) {
             Ok(r) => {
                 let m = &r.document.metrics;
                 println!(
-                    "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} |",
+                    "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {:.2} | {} |",
                     entry.name,
                     r.size.0,
                     r.size.1,
@@ -253,10 +264,16 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
                     m.dropped_lanes,
                     if m.cut.is_empty() { "no" } else { "yes" },
                     m.rooms,
-                    m.room_changes
+                    m.room_changes,
+                    m.wall_corners,
+                    m.cusps_per_wall_corner,
+                    m.corner_shortcuts
                 );
             }
-            Err(e) => println!("| {} | error: {e:#} | | | | | | | | | | |", entry.name),
+            Err(e) => println!(
+                "| {} | error: {e:#} | | | | | | | | | | | | | |",
+                entry.name
+            ),
         }
     }
     if let Ok(status) = std::fs::read_to_string("/proc/self/status") {

@@ -101,6 +101,10 @@ pub struct PlanRequest {
     /// Order the whole floor at once, every wall lane before the surface lanes (the thesis'
     /// order), instead of room by room.
     pub whole_floor: bool,
+    /// Link consecutive wall lanes at a corner with any curve (as before the thesis' C.6), instead
+    /// of cutting the corner: truncating both lanes and joining them with a Dubins curve driven
+    /// with the side brush out.
+    pub no_corner_shortcut: bool,
 }
 
 /// Brush state along a piece of path.
@@ -178,6 +182,87 @@ pub fn build_bitmap(source: &MapSource, forbidden: &[ForbiddenZone]) -> Result<B
         return Err(LemonError::EmptyMap("no free pixel in the map".into()));
     }
     Ok(bm)
+}
+
+/// True when `next` follows the wall lane `prev` round a corner: both straight wall lanes, the
+/// heading turning by at least 20°, and the next start within two robot lengths and two turning
+/// radii of the previous end.
+pub fn is_wall_corner(prev: &Lane, next: &Lane, robot: &RobotConfig) -> bool {
+    let straight_wall = |l: &Lane| l.kind == LaneKind::Wall && l.shape == lanes::LaneShape::Line;
+    if !(straight_wall(prev) && straight_wall(next)) || prev.poses.len() < 2 || next.poses.len() < 2
+    {
+        return false;
+    }
+    let (a, b) = (prev.end(), next.start());
+    a.point().dist(&b.point()) <= 2.0 * (robot.length + robot.turning_radius)
+        && geom::wrap_angle(b.theta - a.theta).abs() >= 20f64.to_radians()
+}
+
+/// The C.6 corner shortcut between wall lanes `prev` and `next`: the least total truncation (end
+/// of `prev`, start of `next`, each at most half the lane) whose shortest Dubins curve is
+/// collision-free and makes no detour. Returns the index of the last pose of `prev` kept, the
+/// curve from it, and the index of the pose of `next` where it lands.
+pub fn corner_shortcut(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    prev: &Lane,
+    next: &Lane,
+) -> Option<(usize, Curve, usize)> {
+    const CUTS: [f64; 9] = [0.0, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3];
+    let r = robot.turning_radius;
+    // Pose index `d` metres back from the end of `prev` / into `next` (poses are evenly spaced).
+    let back = |l: &Lane, d: f64| -> Option<usize> {
+        let len = l.length();
+        if d > 0.5 * len {
+            return None;
+        }
+        let n = l.poses.len() - 1;
+        Some(n - ((d / len) * n as f64).round() as usize)
+    };
+    let into = |l: &Lane, d: f64| -> Option<usize> {
+        let len = l.length();
+        if d > 0.5 * len {
+            return None;
+        }
+        Some(((d / len) * (l.poses.len() - 1) as f64).round() as usize)
+    };
+    let mut pairs: Vec<(f64, f64)> = CUTS
+        .iter()
+        .flat_map(|&a| CUTS.iter().map(move |&b| (a, b)))
+        .collect();
+    pairs.sort_by(|x, y| {
+        (x.0 + x.1)
+            .total_cmp(&(y.0 + y.1))
+            .then((x.0 - x.1).abs().total_cmp(&(y.0 - y.1).abs()))
+            .then(x.0.total_cmp(&y.0))
+    });
+    for (d1, d2) in pairs {
+        let (Some(k1), Some(k2)) = (back(prev, d1), into(next, d2)) else {
+            continue;
+        };
+        let (a, b) = (prev.poses[k1], next.poses[k2]);
+        let c = curves::dubins(&a, &b, r);
+        let turn = geom::wrap_angle(b.theta - a.theta).abs();
+        if c.segs.is_empty()
+            || c.length() > d1 + d2 + a.point().dist(&b.point()) + turn * r + 0.5
+            || !planner::curve_free(bm, robot, &a, &c)
+        {
+            continue;
+        }
+        return Some((k1, c, k2));
+    }
+    None
+}
+
+/// True when the last piece is a corner shortcut that ends where `lane` starts.
+fn shortcut_taken(pieces: &[Piece], cur: &Pose, lane: &Lane) -> bool {
+    match pieces.last() {
+        Some(Piece::Link { from, link }) if link.method == planner::LinkMethod::CornerShortcut => {
+            link.curve.end(from).point().dist(&lane.start().point()) < 1e-6
+                && cur.point().dist(&lane.start().point()) < 1e-9
+        }
+        _ => false,
+    }
 }
 
 /// Most open place of the map, heading along +x of the map frame, preferring places the
@@ -486,7 +571,49 @@ pub fn plan(
             until: used + (1.0 - used) * (3.0 * share).min(1.0),
         };
         let closed = from_room != to_room && closed_rooms.contains(&to_room);
-        let found = if closed {
+        // Thesis C.6: at a corner between two wall lanes, cut the end of the one and the start of
+        // the other and join them with a Dubins curve, brushing, so the corner needs no manoeuvre.
+        let mut lane = lane;
+        let shortcut = match pieces.last() {
+            Some(Piece::Lane(prev))
+                if !req.no_corner_shortcut
+                    && is_wall_corner(prev, &lane, &robot)
+                    && !budget.exhausted() =>
+            {
+                corner_shortcut(&bm, &robot, prev, &lane)
+            }
+            _ => None,
+        };
+        if let Some((keep, curve, resume)) = shortcut {
+            let Some(Piece::Lane(mut prev)) = pieces.pop() else {
+                unreachable!("the last piece is the previous lane")
+            };
+            prev.poses.truncate(keep + 1);
+            if let Some(h) = history.last_mut() {
+                h.length = prev.length();
+            }
+            let from = prev.end();
+            pieces.push(Piece::Lane(prev));
+            history.extend(curve.segs.iter().copied());
+            pieces.push(Piece::Link {
+                from,
+                link: Link {
+                    curve,
+                    method: planner::LinkMethod::CornerShortcut,
+                },
+            });
+            lane.poses.drain(..resume);
+            cur = lane.start();
+        }
+        let found = if shortcut_taken(&pieces, &cur, &lane) {
+            Some(Link {
+                curve: Curve {
+                    segs: Vec::new(),
+                    radius: robot.turning_radius,
+                },
+                method: planner::LinkMethod::CornerShortcut,
+            })
+        } else if closed {
             None
         } else {
             plan_link(
@@ -552,10 +679,24 @@ pub fn plan(
     // Coverage of the final path only.
     bm.clear_flag_everywhere(CLEANED);
     for p in &pieces {
-        if let Piece::Lane(l) = p {
-            if let Some((a, b)) = brush_band(Some(l.kind), &robot, bm.res) {
-                bm.sweep_band(&l.poses, a, b, CLEANED, 0);
+        match p {
+            Piece::Lane(l) => {
+                if let Some((a, b)) = brush_band(Some(l.kind), &robot, bm.res) {
+                    bm.sweep_band(&l.poses, a, b, CLEANED, 0);
+                }
             }
+            Piece::Link { from, link } if link.method == planner::LinkMethod::CornerShortcut => {
+                if let Some((a, b)) = brush_band(Some(LaneKind::Wall), &robot, bm.res) {
+                    let poses: Vec<Pose> = link
+                        .curve
+                        .sample(from, bm.res / 2.0)
+                        .into_iter()
+                        .map(|(q, _)| q)
+                        .collect();
+                    bm.sweep_band(&poses, a, b, CLEANED, 0);
+                }
+            }
+            Piece::Link { .. } => {}
         }
     }
     let _ = CENTER_OK;
@@ -593,6 +734,10 @@ impl Plan {
                 LaneKind::Wall | LaneKind::Pillar => Brush::Side,
                 LaneKind::Surface => Brush::Main,
             },
+            // A corner shortcut is driven along the walls with the side brush out (C.6).
+            Piece::Link { link, .. } if link.method == planner::LinkMethod::CornerShortcut => {
+                Brush::Side
+            }
             Piece::Link { .. } => Brush::None,
         }
     }

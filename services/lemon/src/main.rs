@@ -114,6 +114,10 @@ struct PlanArgs {
     /// order), instead of room by room (rooms are split at doors).
     #[arg(long)]
     whole_floor: bool,
+    /// Link wall lanes at corners with any curve instead of the C.6 corner shortcut (both lanes
+    /// cut short and joined by a brushing Dubins curve), for comparison.
+    #[arg(long)]
+    no_corner_shortcut: bool,
     /// Seconds of planning after which every stage stops searching and the best complete plan
     /// found so far is written (its metrics' `cut` says what was cut short).
     #[arg(long, default_value_t = 10.0)]
@@ -338,6 +342,7 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
         pillar_radii: args.pillar_radius.clone(),
         single_direction: args.single_direction,
         whole_floor: args.whole_floor,
+        no_corner_shortcut: args.no_corner_shortcut,
     };
     let mut last_stage = String::new();
     let mut progress = |stage: &str, f: f64| {

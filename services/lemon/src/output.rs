@@ -149,6 +149,14 @@ pub struct Metrics {
     pub rooms: usize,
     /// Times the path goes from a lane in one room to a lane in another.
     pub room_changes: usize,
+    /// Corners between consecutive wall lanes ([`crate::is_wall_corner`]).
+    pub wall_corners: usize,
+    /// Cusps of the links at those corners.
+    pub wall_corner_cusps: usize,
+    /// `wall_corner_cusps / wall_corners` (0 without corners): the C.6 metric.
+    pub cusps_per_wall_corner: f64,
+    /// Corners cut by the C.6 shortcut (a Dubins curve with the side brush out).
+    pub corner_shortcuts: usize,
 }
 
 /// The JSON plan document.
@@ -315,6 +323,27 @@ impl PlanDocument {
             segments.push(doc);
         }
         let cusps = dirs.windows(2).filter(|w| w[0] != w[1]).count();
+        let (mut wall_corners, mut wall_corner_cusps, mut corner_shortcuts) = (0, 0, 0);
+        let mut last_lane: Option<&crate::lanes::Lane> = None;
+        let mut cusps_since = 0;
+        for piece in &plan.pieces {
+            match piece {
+                Piece::Lane(l) => {
+                    if last_lane.is_some_and(|p| crate::is_wall_corner(p, l, robot)) {
+                        wall_corners += 1;
+                        wall_corner_cusps += cusps_since;
+                    }
+                    last_lane = Some(l);
+                    cusps_since = 0;
+                }
+                Piece::Link { link, .. } => {
+                    cusps_since += link.curve.cusps();
+                    if link.method == LinkMethod::CornerShortcut {
+                        corner_shortcuts += 1;
+                    }
+                }
+            }
+        }
         let px = bm.res * bm.res;
         let reach = bm.count(REACHABLE);
         let cleaned = bm.count(REACHABLE | CLEANED);
@@ -355,6 +384,14 @@ impl PlanDocument {
             cut: plan.cut.clone(),
             rooms: plan.rooms,
             room_changes: plan.piece_rooms.windows(2).filter(|w| w[0] != w[1]).count(),
+            wall_corners,
+            wall_corner_cusps,
+            cusps_per_wall_corner: if wall_corners > 0 {
+                wall_corner_cusps as f64 / wall_corners as f64
+            } else {
+                0.0
+            },
+            corner_shortcuts,
         };
         let side = brush_band(Some(LaneKind::Wall), robot, 0.0).unwrap_or((0.0, 0.0));
         let main = brush_band(Some(LaneKind::Surface), robot, 0.0).unwrap_or((0.0, 0.0));

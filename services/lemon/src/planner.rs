@@ -585,6 +585,9 @@ pub enum LinkMethod {
     ReedsShepp,
     /// Hybrid A* search on the bitmap, ended by an analytic curve.
     HybridAStar,
+    /// Thesis C.6: a Dubins curve between two wall lanes cut short at a corner, driven with the
+    /// side brush out.
+    CornerShortcut,
 }
 
 /// A collision-free connection between two poses.

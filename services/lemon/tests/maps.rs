@@ -292,3 +292,56 @@ fn random_rooms_plan_safely() {
         );
     }
 }
+
+/// Thesis C.6: in an empty 8 m × 6 m room the four wall corners are cut by brushing Dubins curves
+/// (no cusp at a corner), the independent checker finds no collision and at least the coverage of
+/// the plan without the shortcut; `no_corner_shortcut` gives the manoeuvres back.
+#[test]
+fn corner_shortcut_removes_the_cusps_at_wall_corners() {
+    use transhumus_lemon::check::{check_plan, CheckGrid};
+    let (w, h) = (160, 120);
+    let rows: Vec<Vec<bool>> = (0..h)
+        .map(|j| {
+            (0..w)
+                .map(|i| i < 2 || j < 2 || i >= w - 2 || j >= h - 2)
+                .collect()
+        })
+        .collect();
+    let source = MapSource::Occupancy {
+        rows,
+        scale: 0.05,
+        origin: Point::new(0.0, 0.0),
+        yaw: 0.0,
+    };
+    let grid = CheckGrid::from_source(&source).unwrap();
+    let run = |off: bool| {
+        let req = PlanRequest {
+            start: Some(Pose::new(4.0, 3.0, 0.0)),
+            no_corner_shortcut: off,
+            ..Default::default()
+        };
+        let p = plan(
+            build_bitmap(&source, &[]).unwrap(),
+            &req,
+            &mut |_, _| {},
+            &transhumus_lemon::budget::Unlimited,
+        )
+        .unwrap();
+        let doc = check_path(&p);
+        let report = check_plan(&serde_json::to_value(&doc).unwrap(), &grid).unwrap();
+        (doc.metrics, report)
+    };
+    let (with, with_check) = run(false);
+    let (without, without_check) = run(true);
+    println!("with: {with:?} {with_check:?}\nwithout: {without:?} {without_check:?}");
+    assert!(with.wall_corners >= 3, "{with:?}");
+    assert_eq!(with.corner_shortcuts, with.wall_corners);
+    assert_eq!(with.wall_corner_cusps, 0);
+    assert_eq!(with.cusps_per_wall_corner, 0.0);
+    assert_eq!(without.corner_shortcuts, 0);
+    assert!(without.wall_corner_cusps > 0, "{without:?}");
+    assert_eq!(with_check.collision_samples, 0);
+    assert_eq!(without_check.collision_samples, 0);
+    assert!(with_check.coverage + 1e-3 >= without_check.coverage);
+    assert!(with.cusps < without.cusps);
+}
