@@ -587,10 +587,11 @@ impl Bitmap {
         Ok(())
     }
 
-    /// Marks with `flag` the pixels under the lateral band `[left_min, left_max]` (metres to
-    /// the left of the centre, negative to the right) along consecutive poses, which must be
-    /// at most half a pixel apart. Returns how many pixels holding `count_mask` were newly
-    /// flagged.
+    /// Marks with `flag` the pixels whose centre lies under the lateral band
+    /// `[left_min, left_max]` (metres to the left of the centre, negative to the right) along
+    /// consecutive poses, which must be at most half a pixel apart: a pixel only grazed by the
+    /// band's edge is not swept (the checker's rule). Returns how many pixels holding
+    /// `count_mask` were newly flagged.
     pub fn sweep_band(
         &mut self,
         poses: &[Pose],
@@ -603,6 +604,7 @@ impl Bitmap {
         let step = self.res * 0.5;
         let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
         for q in poses {
+            let (sin_q, cos_q) = q.theta.sin_cos();
             for t in 0..=n {
                 let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
                 let p = q.local_to_world(0.0, lat);
@@ -610,6 +612,11 @@ impl Bitmap {
                     let k = self.idx(i, j);
                     let l = self.labels[k];
                     if l & flag == 0 {
+                        let c = self.pixel_center(i, j);
+                        let lat_c = -(c.x - q.x) * sin_q + (c.y - q.y) * cos_q;
+                        if lat_c < left_min - 1e-9 || lat_c > left_max + 1e-9 {
+                            continue;
+                        }
                         if l & count_mask == count_mask {
                             newly += 1;
                         }

@@ -393,6 +393,27 @@ fn body_hits(grid: &CheckGrid, g: &Geometry, x: f64, y: f64, t: f64) -> bool {
 
 /// Checks a plan document against the map.
 pub fn check_plan(doc: &Value, grid: &CheckGrid) -> Result<CheckReport> {
+    check_plan_pixels(doc, grid).map(|(r, _)| r)
+}
+
+/// What the checker decided for each pixel of the grid (row 0 at the bottom).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PixelVerdict {
+    /// Not floor.
+    Blocked,
+    /// Floor the robot cannot reach.
+    Unreachable,
+    /// Reachable floor no brush swept.
+    Missed,
+    /// Reachable floor swept.
+    Cleaned,
+}
+
+/// As [`check_plan`], with the verdict of every pixel (for a picture of what was missed).
+pub fn check_plan_pixels(
+    doc: &Value,
+    grid: &CheckGrid,
+) -> Result<(CheckReport, Vec<PixelVerdict>)> {
     let g = geometry(doc)?;
     let path = doc["path"].as_array().ok_or_else(|| LemonError::MapFile {
         field: "path".into(),
@@ -472,7 +493,15 @@ pub fn check_plan(doc: &Value, grid: &CheckGrid) -> Result<CheckReport> {
         .filter(|(r, p)| **r && **p)
         .count();
     let px_area = grid.res * grid.res;
-    Ok(CheckReport {
+    let verdicts = (0..grid.free.len())
+        .map(|k| match (grid.free[k], reach[k], painted[k]) {
+            (false, _, _) => PixelVerdict::Blocked,
+            (true, false, _) => PixelVerdict::Unreachable,
+            (true, true, false) => PixelVerdict::Missed,
+            (true, true, true) => PixelVerdict::Cleaned,
+        })
+        .collect();
+    let report = CheckReport {
         coverage: if reachable_px == 0 {
             0.0
         } else {
@@ -484,7 +513,8 @@ pub fn check_plan(doc: &Value, grid: &CheckGrid) -> Result<CheckReport> {
         collision_samples: collisions,
         first_collisions,
         max_sample_gap_m: max_gap,
-    })
+    };
+    Ok((report, verdicts))
 }
 
 #[cfg(test)]

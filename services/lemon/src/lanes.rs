@@ -518,10 +518,11 @@ fn follow_line(
 ) -> Vec<Lane> {
     let res = bm.res;
     let (w, h) = (bm.width as f64 * res, bm.height as f64 * res);
-    // Brush tip on the line through boundary pixel centres, body to its left. (Putting
-    // the tip half a pixel further, on the wall surface, would bring the body so close that
-    // single noisy obstacle pixels split the lanes.)
-    let off = robot.side_brush_offset();
+    // Brush tip a third of a pixel beyond the line through boundary pixel centres, body to its
+    // left, so that the strip holds those centres. (Putting the tip half a pixel further, on
+    // the wall surface, would bring the body so close that single noisy obstacle pixels split
+    // the lanes.)
+    let off = robot.side_brush_offset() - res / 3.0;
     let stations: Vec<Station> = line(l.rho * res, l.theta, sigma, tol.step, w, h)
         .into_iter()
         .map(|(u, v, hd)| {
@@ -599,10 +600,11 @@ fn follow_arc(
 pub fn brush_band(kind: Option<LaneKind>, robot: &RobotConfig, res: f64) -> Option<(f64, f64)> {
     let m = robot.main_brush_width / 2.0;
     match kind {
-        // The side strip is counted up to one pixel beyond the tip line, which absorbs the
-        // pixelisation of the wall (boundary pixels straddle the fitted line).
+        // The side strip up to the brush tip, as the robot is described in the plan document
+        // (the checker's strip); `res` is kept for callers that widen nothing.
         Some(LaneKind::Wall) | Some(LaneKind::Pillar) => {
-            Some((-(robot.side_brush_offset() + res), m))
+            let _ = res;
+            Some((-robot.side_brush_offset(), m))
         }
         Some(LaneKind::Surface) => Some((-m, m)),
         None => None,
@@ -691,10 +693,14 @@ pub fn surface_lanes(
                     e += 1;
                 }
                 if (last - s) as f64 * step >= min_len {
+                    // One pixel more at each end (still valid stations): the strip painted
+                    // between samples starts at the first sample, so the first pixel with a gain
+                    // would otherwise keep the half before its centre.
+                    let (s0, e0) = (s.saturating_sub(2), (last + 2).min(run.len() - 1));
                     let lane = Lane {
                         kind: LaneKind::Surface,
                         shape: LaneShape::Line,
-                        poses: run[s..=last].to_vec(),
+                        poses: run[s0..=e0].to_vec(),
                         reversible: true,
                         cell: None,
                     };

@@ -9,7 +9,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 use transhumus_lemon::bitmap::{self, ForbiddenZone};
 use transhumus_lemon::budget::Fraction;
-use transhumus_lemon::check::{check_plan, CheckGrid};
+use transhumus_lemon::check::{check_plan_pixels, CheckGrid, PixelVerdict};
 use transhumus_lemon::geom::{Point, Pose};
 use transhumus_lemon::output::{plan_image, plan_svg, png_bytes, PlanDocument};
 use transhumus_lemon::robot::PRESETS;
@@ -145,6 +145,10 @@ struct CheckArgs {
     /// Exit with status 1 when the coverage is below this share (collisions always fail).
     #[arg(long, default_value_t = 0.0)]
     min_coverage: f64,
+    /// A PNG of the checker's verdicts: missed reachable floor red, swept floor green,
+    /// unreachable floor grey, not floor black.
+    #[arg(long)]
+    png: Option<PathBuf>,
 }
 
 fn parse_numbers(s: &str) -> Result<Vec<f64>, String> {
@@ -284,7 +288,21 @@ fn check(args: CheckArgs) -> Result<bool, Failure> {
     })?;
     let source = load_map(&args.map)?;
     let grid = CheckGrid::from_source(&source).map_err(data)?;
-    let report = check_plan(&doc, &grid).map_err(data)?;
+    let (report, verdicts) = check_plan_pixels(&doc, &grid).map_err(data)?;
+    if let Some(path) = &args.png {
+        let (w, h) = (grid.width as u32, grid.height as u32);
+        let img = image::RgbImage::from_fn(w, h, |x, y| {
+            let k = (grid.height - 1 - y as usize) * grid.width + x as usize;
+            image::Rgb(match verdicts[k] {
+                PixelVerdict::Blocked => [0, 0, 0],
+                PixelVerdict::Unreachable => [150, 150, 150],
+                PixelVerdict::Missed => [230, 30, 30],
+                PixelVerdict::Cleaned => [120, 210, 120],
+            })
+        });
+        img.save(path)
+            .map_err(|e| Failure::Other(anyhow::anyhow!("{}: {e}", path.display())))?;
+    }
     println!(
         "{}",
         serde_json::to_string_pretty(&report).map_err(|e| Failure::Other(e.into()))?
