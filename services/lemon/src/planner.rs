@@ -602,7 +602,13 @@ pub struct Link {
 /// True when the robot can drive the curve from `a` without collision (checked every
 /// pixel of travel).
 pub fn curve_free(bm: &Bitmap, robot: &RobotConfig, a: &Pose, c: &Curve) -> bool {
-    let samples = c.sample(a, bm.res);
+    let mut samples = c.sample(a, bm.res);
+    // The plan document samples links from their start every `PATH_STEP`: on a map whose pixels
+    // are smaller, those poses fall between the ones above and are checked too (on a 3 cm map the
+    // checker found a body corner on an occupied cell between two 3 cm samples).
+    if (bm.res - crate::output::PATH_STEP).abs() > 1e-12 {
+        samples.extend(c.sample(a, crate::output::PATH_STEP));
+    }
     // Coarse to fine: a curve that collides usually does so over many samples, so one sample in
     // eight finds most collisions at an eighth of the cost; the answer is the same.
     samples
