@@ -3,9 +3,11 @@
 //!
 //! A debug build (`cargo test`) runs a subset of small maps; `cargo test --release -p
 //! transhumus-lemon --test corpus` runs the whole corpus (four ROS maps, five synthetic maps, 30
-//! generated floors). The targets of issue 14 (checker coverage ≥ 0.98 and no collision on every
-//! map) are not all met yet: they are asserted on the maps that meet them today, and on all maps by
-//! the ignored test `every_map_meets_the_targets` (`-- --ignored`), which fails and lists them.
+//! generated floors). No path sample may touch an occupied cell on any map. The other targets of
+//! issue 14 (checker coverage ≥ 0.98, ≤ 2 s) are not all met yet: they are asserted on the maps
+//! that meet them today, and on all maps by the ignored test `every_map_meets_the_targets`
+//! (`-- --ignored`), which fails and lists them. Times are the planning thread's CPU time (`lemon
+//! bench`'s clock), so a loaded machine does not change the plans.
 
 use std::process::Command;
 
@@ -89,20 +91,24 @@ fn every_map_is_planned_within_its_time_limit_and_checked() {
             l.name,
             l.seconds
         );
-        // The checker's reachability is its own, so the two coverages differ, but not by much.
+        // The checker's reachability is its own (a disc of the body width, not the rectangle), so
+        // the two coverages differ, but not by much: both count a pixel swept when its centre is
+        // under a brush strip.
         assert!(
-            (l.planner - l.checker).abs() < 0.15,
+            (l.planner - l.checker).abs() < 0.08,
             "{}: planner {} checker {}",
             l.name,
             l.planner,
             l.checker
         );
+        assert_eq!(l.collisions, 0, "{l:?}");
     }
     // The maps that meet the targets today keep meeting them.
     for l in lines.iter().filter(|l| {
         [
             "room_pillars",
             "diagonal_room",
+            "l_corridor",
             "metro_platform",
             "big_nonconvex",
         ]
