@@ -12,7 +12,7 @@
 //! It is not a state store (the trajectory's state file is) and it does not decide anything.
 //!
 //! # Layout
-//! - [`file`]: one MCAP file ([`file::Recording`]): channels, schemas, compressed chunks closed on
+//! - [`file`](mod@file): one MCAP file ([`file::Recording`]): channels, schemas, compressed chunks closed on
 //!   demand, and [`file::recover`] for a file cut short by a crash.
 //! - [`recorder`]: the recording policy: which file is open, when chunks are closed (at least every
 //!   second) and when files rotate (`--split-every`, `--max-bytes`). Time is passed in.
