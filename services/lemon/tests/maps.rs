@@ -1,4 +1,5 @@
-//! End-to-end planning on the shared maps and on a Fields2Cover-style rectangle.
+//! End-to-end planning on the synthetic maps of the corpus (services/lemon/corpus/synthetic) and on a
+//! Fields2Cover-style rectangle.
 
 use std::path::PathBuf;
 use transhumus_lemon::bitmap::{Bitmap, REACHABLE};
@@ -8,18 +9,13 @@ use transhumus_lemon::robot::RobotConfig;
 use transhumus_lemon::{build_bitmap, input, plan, MapSource, Plan, PlanRequest};
 
 fn maps_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data/maps")
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("corpus/synthetic")
 }
 
-fn read_map(name: &str) -> Option<String> {
+fn read_map(name: &str) -> String {
     let p = maps_dir().join(name);
-    match std::fs::read_to_string(&p) {
-        Ok(t) => Some(t),
-        Err(_) => {
-            println!("skipping: shared map {} is absent", p.display());
-            None
-        }
-    }
+    std::fs::read_to_string(&p)
+        .unwrap_or_else(|e| panic!("the corpus map {} is missing: {e}", p.display()))
 }
 
 /// Every path sample is collision-free, samples are at most 5 cm apart, and the document
@@ -45,9 +41,7 @@ fn check_path(plan: &Plan) -> PlanDocument {
 
 #[test]
 fn room_pillars_is_covered() {
-    let Some(text) = read_map("room_pillars.points.txt") else {
-        return;
-    };
+    let text = read_map("room_pillars.points.txt");
     let pts = input::parse_points(&text).unwrap();
     let bm = build_bitmap(
         &MapSource::Points {
@@ -102,10 +96,8 @@ fn downsample(rows: &[Vec<bool>], f: usize) -> Vec<Vec<bool>> {
 #[test]
 fn big_nonconvex_reaches_the_other_half() {
     let p = maps_dir().join("big_nonconvex.png");
-    let Ok(bytes) = std::fs::read(&p) else {
-        println!("skipping: shared map {} is absent", p.display());
-        return;
-    };
+    let bytes = std::fs::read(&p)
+        .unwrap_or_else(|e| panic!("the corpus map {} is missing: {e}", p.display()));
     // Downsampled to 0.2 m per pixel to keep the debug-build test short; the full-size map
     // is exercised by the benchmark.
     let rows = downsample(&input::decode_floor_plan(&bytes).unwrap(), 4);

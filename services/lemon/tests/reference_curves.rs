@@ -1,4 +1,4 @@
-//! Reeds–Shepp and Dubins lengths against the shared OMPL reference (1e-6 m).
+//! Reeds–Shepp and Dubins lengths against the OMPL reference lengths in tests/data (1e-6 m).
 
 use std::path::PathBuf;
 use transhumus_lemon::curves::{dubins, reeds_shepp};
@@ -6,12 +6,9 @@ use transhumus_lemon::geom::Pose;
 
 #[test]
 fn lengths_match_reference_csv() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data/curves/rs_dubins_reference.csv");
-    let Ok(text) = std::fs::read_to_string(&path) else {
-        println!("skipping: reference file {} is absent", path.display());
-        return;
-    };
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/rs_dubins_reference.csv");
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("the reference file {} is missing: {e}", path.display()));
     let mut n = 0;
     let (mut worst_rs, mut worst_du) = (0.0f64, 0.0f64);
     for (i, line) in text.lines().enumerate().skip(1) {
