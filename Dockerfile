@@ -19,16 +19,16 @@ ARG RUNTIME_IMAGE=debian:bookworm-slim
 
 # ---- common runtime layer -------------------------------------------------------------------------
 FROM ${RUNTIME_IMAGE} AS runtime-base
-# Non-root user; dialout for granier-serial's /dev/ttyUSB*. The state, plan, probe-log and key directories
-# are created here so that named volumes mounted on them start owned by the user.
+# Non-root user; dialout for granier-serial's /dev/ttyUSB*. The state, plan, recording, probe-log and key
+# directories are created here so that named volumes mounted on them start owned by the user.
 RUN set -eu; \
     (getent group dialout >/dev/null || groupadd --system dialout); \
     useradd --system --uid 10001 --user-group --groups dialout \
         --home-dir /var/lib/transhumus --shell /usr/sbin/nologin transhumus; \
-    mkdir -p /var/lib/transhumus/plans /var/log/transhumus /etc/transhumus /usr/share/transhumus \
-        /etc/transhumus-keys; \
-    chown transhumus:transhumus /var/lib/transhumus /var/lib/transhumus/plans /var/log/transhumus \
-        /etc/transhumus-keys; \
+    mkdir -p /var/lib/transhumus/plans /var/lib/transhumus/recordings /var/log/transhumus \
+        /etc/transhumus /usr/share/transhumus /etc/transhumus-keys; \
+    chown transhumus:transhumus /var/lib/transhumus /var/lib/transhumus/plans \
+        /var/lib/transhumus/recordings /var/log/transhumus /etc/transhumus-keys; \
     chmod 0700 /etc/transhumus-keys
 COPY web/ /usr/share/transhumus/web/
 COPY data/ /usr/share/transhumus/data/
@@ -68,12 +68,12 @@ RUN set -eu; \
         -p transhumus-trajectory -p transhumus-sim -p transhumus-granier -p transhumus-normaliser \
         -p transhumus-is-up -p transhumus-ws-bridge -p transhumus-tools -p transhumus-agv-driver \
         -p transhumus-uwb -p transhumus-granier-serial -p transhumus-lemon-service \
-        -p transhumus-offroad-service -p transhumus-wind -p transhumus; \
+        -p transhumus-offroad-service -p transhumus-wind -p transhumus -p transhumus-recorder; \
     dir="target/${CARGO_PROFILE}"; \
     if [ "${CARGO_PROFILE}" = dev ]; then dir=target/debug; fi; \
     mkdir -p /out; \
     for b in trajectory sim granier normaliser is-up ws-bridge tap send agv-driver uwb granier-serial \
-             lemon-service offroad wind transhumus; do \
+             lemon-service offroad wind transhumus record replay metrics; do \
         install -m 0755 "$dir/$b" /out/; \
     done
 

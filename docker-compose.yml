@@ -14,8 +14,8 @@
 # site.yml: the real drivers instead of the simulator; offroad.yml (+ offroad-site.yml): the pianos
 # of abattoirs-2014; lemon.yml: the LEMON cleaning robot and planner) - see deploy/OPERATIONS.md.
 # Watch the bus:   docker compose run --rm tap      (the `tools` profile)
-# State file and probe logs are in the named volumes `state` and `probe-logs`: `down` then `up` keeps
-# the sap-flow maps; `down -v` forgets them.
+# State file, probe logs and the black box's recordings are in the named volumes `state`, `probe-logs`
+# and `recordings`: `down` then `up` keeps them; `down -v` forgets them.
 # The bus is authenticated (CURVE): the one-shot `keys` service makes every key the stack needs into
 # the volume `keys` on the first `up` (kept afterwards; `down -v` forgets them) and each service runs
 # with its own key (TRANSHUMUS_KEY) - see deploy/OPERATIONS.md, Security. A container without a key
@@ -149,6 +149,19 @@ services:
           timeout 5 cat <&3 | grep -q '"bus":true'
       interval: 15s
 
+  # The black box: every state frame and every audited patch to hourly MCAP files in the volume
+  # `recordings`, and an incident file (the 15 minutes before, 10 s after) whenever an alert fires,
+  # in `recordings/incidents` (deploy/OPERATIONS.md section 10: find and replay an incident).
+  recorder:
+    <<: *module
+    command: >-
+      record --out /var/lib/transhumus/recordings/mesh.mcap --split-every 1h
+      --ring 15m --dump-on-alert /var/lib/transhumus/recordings/incidents
+    environment: { <<: *module-env, TRANSHUMUS_KEY: /etc/transhumus-keys/recorder.key }
+    volumes:
+      - keys:/etc/transhumus-keys:ro
+      - recordings:/var/lib/transhumus/recordings
+
   # `docker compose run --rm tap` prints the trees once a second (add --json, --host 2 ...).
   tap:
     <<: *module
@@ -165,3 +178,4 @@ volumes:
   state: {}
   probe-logs: {}
   keys: {}
+  recordings: {}

@@ -8,11 +8,11 @@
 #   cargo build --bins -p transhumus-trajectory -p transhumus-sim -p transhumus-granier \
 #     -p transhumus-normaliser -p transhumus-is-up -p transhumus-ws-bridge -p transhumus-tools \
 #     -p transhumus-agv-driver -p transhumus-uwb -p transhumus-granier-serial -p transhumus-lemon-service \
-#     -p transhumus-offroad-service -p transhumus-wind -p transhumus
+#     -p transhumus-offroad-service -p transhumus-wind -p transhumus -p transhumus-recorder
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BINS=(trajectory sim granier normaliser is-up ws-bridge tap send agv-driver uwb granier-serial lemon-service
-      offroad wind transhumus)
+      offroad wind transhumus record replay metrics)
 complete() { local b; for b in "${BINS[@]}"; do [ -x "$1/$b" ] || return 1; done; }
 dir="${1:-}"
 if [ -z "$dir" ]; then

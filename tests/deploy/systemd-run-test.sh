@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The systemd units for real: boot systemd (PID 1) in a container, install the built binaries, the units
 # of deploy/systemd/ and the example configuration as deploy/OPERATIONS.md says, enable the simulated
-# Biennale (trajectory, sim, three Granier replays, normaliser, is-up, ws-bridge), and check that every
+# Biennale (trajectory, sim, three Granier replays, normaliser, is-up, ws-bridge, recorder) on the
+# bus keys made by transhumus-keys.service, and check that every
 # tree comes up with probe values, that logs reach the journal, that a SIGKILLed trajectory is
 # restarted by Restart=always and the modules reconnect, and that stopping transhumus.target stops
 # every unit. The container is removed on exit, success or not.
@@ -27,7 +28,7 @@ fail() { log "FAIL: $*"; exit 1; }
 command -v docker >/dev/null && docker info >/dev/null 2>&1 || { log "no docker daemon"; exit 69; }
 base_id="$(docker image inspect --format '{{.Id}}' "$RUNTIME_IMAGE" 2>/dev/null | cut -c8-19)" \
     || { log "base image $RUNTIME_IMAGE missing (docker/make-base-image.sh)"; exit 69; }
-BINS=(transhumus trajectory sim granier normaliser is-up ws-bridge tap send)
+BINS=(transhumus trajectory sim granier normaliser is-up ws-bridge tap send record)
 for b in "${BINS[@]}"; do [ -x "$BIN_DIR/$b" ] || { log "$BIN_DIR/$b missing (build it first)"; exit 69; }; done
 
 image="transhumus-systemd-test:$base_id"
@@ -85,7 +86,7 @@ for h in 2 3 4; do
     on sh -c "sed 's/^TRANSHUMUS_REPLAY_OFFSET=.*/TRANSHUMUS_REPLAY_OFFSET=$(( 8 + 48 * (h - 2) ))h/' \
         /opt/transhumus/deploy/granier.env.example > /etc/transhumus/granier-$h.env"
 done
-units="transhumus-keys transhumus-trajectory transhumus-sim transhumus-granier-replay@2 transhumus-granier-replay@3 transhumus-granier-replay@4 transhumus-normaliser transhumus-is-up transhumus-ws-bridge"
+units="transhumus-keys transhumus-trajectory transhumus-sim transhumus-granier-replay@2 transhumus-granier-replay@3 transhumus-granier-replay@4 transhumus-normaliser transhumus-is-up transhumus-ws-bridge transhumus-recorder"
 # shellcheck disable=SC2086
 on systemctl enable --now $units transhumus.target >"$work/enable.log" 2>&1 || { cat "$work/enable.log"; fail "enable --now"; }
 log "enabled: $units"
@@ -118,6 +119,9 @@ refused() { on journalctl -u transhumus-trajectory.service --no-pager | grep 'cl
 for _ in $(seq 20); do refused && break; sleep 0.5; done
 refused || fail "the trajectory did not refuse an operator field from the simulator's key"
 log "bus authenticated with the keys made at install: a keyless tap hears nothing, a module key's stop is refused"
+on sh -c 'test -s "$(ls /var/lib/transhumus/recordings/venice-*.mcap | head -1)"' 2>/dev/null \
+    || fail "transhumus-recorder.service wrote no recording"
+log "the black box records into /var/lib/transhumus/recordings"
 healthz() {
     on bash -c 'exec 3<>/dev/tcp/127.0.0.1/8080 && printf "GET /healthz HTTP/1.0\r\n\r\n" >&3 && timeout 5 cat <&3' \
         2>/dev/null | grep '"bus":true' >/dev/null

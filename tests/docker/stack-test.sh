@@ -95,7 +95,7 @@ dc build >"$work/build.log" 2>&1 || { tail -30 "$work/build.log"; fail "build"; 
 log "up (project $COMPOSE_PROJECT_NAME, dashboard on 127.0.0.1:$TRANSHUMUS_DASHBOARD_PORT, speed $TRANSHUMUS_SPEED)"
 dc up -d >"$work/up.log" 2>&1 || { cat "$work/up.log"; fail "up"; }
 
-services="trajectory sim granier-2 granier-3 granier-4 normaliser is-up ws-bridge"
+services="trajectory sim granier-2 granier-3 granier-4 normaliser is-up ws-bridge recorder"
 [ "$STACK" = offroad ] && services="trajectory sim wind offroad is-up ws-bridge"
 [ "$STACK" = lemon ] && services="trajectory sim is-up ws-bridge lemon-service"
 cid() { dc ps -q "$1"; }
@@ -237,6 +237,16 @@ refused() { dc logs --no-color trajectory 2>&1 | grep 'client `sim` (role module
 for _ in $(seq 20); do refused && break; sleep 0.5; done
 refused || fail "the trajectory did not refuse an operator field from the simulator's module key"
 log "authenticated bus: a keyless tap hears nothing, a module key's operator field is refused"
+
+# The black box records by default: hourly files in the `recordings` volume, and an incident file for
+# the trees that went down while the simulator was paused (written 10 s after the alert).
+rec() { docker exec "$(cid recorder)" sh -c "$1" 2>/dev/null; }
+rec 'test -s "$(ls /var/lib/transhumus/recordings/mesh-*.mcap | head -1)"' \
+    || fail "the recorder wrote no recording into its volume"
+for _ in $(seq 40); do rec 'ls /var/lib/transhumus/recordings/incidents/incident-*.mcap' >/dev/null && break; sleep 1; done
+incident="$(rec 'ls /var/lib/transhumus/recordings/incidents/ | head -1')" || true
+case "$incident" in incident-*.mcap) ;; *) fail "no incident file after the trees went down (got '$incident')" ;; esac
+log "black box: recording in the volume, incident file $incident"
 
 others_never_restarted
 

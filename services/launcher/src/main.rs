@@ -105,6 +105,8 @@ fn deployment_specs(site: &Site) -> Vec<KeySpec> {
         KeySpec::new("ws-bridge", Role::Operator),
         KeySpec::new(OPERATOR_KEY_NAME, Role::Operator),
         KeySpec::new(VIEWER_KEY_NAME, Role::Viewer),
+        // The black box: reads the state and the audit, pushes nothing.
+        KeySpec::new("recorder", Role::Viewer),
     ];
     for name in [
         "sim",
