@@ -277,6 +277,9 @@ pub fn launcher_args(
         publish.to_string(),
         "--dashboard".into(),
         "127.0.0.1:0".into(),
+        // Parallel launched meshes must not share the default audit port 1339.
+        "--audit-port".into(),
+        free_port().to_string(),
     ];
     args.extend(extra.iter().map(|s| s.to_string()));
     args

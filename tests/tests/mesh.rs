@@ -160,6 +160,18 @@ fn the_launcher_starts_restarts_and_stops_the_mesh() {
         running.is_some(),
         "the launched mesh never reported every tree up with probe values"
     );
+    // The black box records by default into the run folder.
+    let recording = eventually(Duration::from_secs(10), || {
+        std::fs::read_dir(dir.path().join("recordings"))
+            .ok()?
+            .flatten()
+            .find(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                name.starts_with("venice-2015-") && name.ends_with(".mcap")
+            })
+            .filter(|e| e.metadata().is_ok_and(|m| m.len() > 0))
+    });
+    assert!(recording.is_some(), "no recording in the run folder");
 
     // A crashed child is restarted: kill the simulator and watch the trees come back up.
     let sim_pid = || {

@@ -37,6 +37,7 @@ pub const MESH_PACKAGES: &[&str] = &[
     "transhumus-ws-bridge",
     "transhumus-wind",
     "transhumus-offroad-service",
+    "transhumus-recorder",
 ];
 
 /// Seed of the synthetic gusty wind on an offroad site (the same seed gives the same wind, hence the
@@ -83,6 +84,11 @@ pub struct MeshConfig {
     pub operator_token: String,
     /// Folder of the bus keys ([`keyset`]); `None` runs a plaintext bus.
     pub keys: Option<PathBuf>,
+    /// The trajectory's audit port (every pulled patch with its verdict and sender).
+    pub audit_port: u16,
+    /// Folder of the black box's recordings (`record`: hourly MCAP files, `incidents/`); `None`
+    /// records nothing.
+    pub recordings: Option<PathBuf>,
 }
 
 /// Name of the operator key the launcher makes for `send` (and any staff tool).
@@ -104,6 +110,8 @@ pub fn key_specs(children: &[ChildSpec]) -> Vec<keyset::KeySpec> {
                 .and_then(|h| h.parse::<transhumus_proto::HostId>().ok());
             match (c.name.as_str(), host) {
                 ("ws-bridge", _) => keyset::KeySpec::new(&c.name, Role::Operator),
+                // The black box reads the state and the audit, and pushes nothing.
+                ("recorder", _) => keyset::KeySpec::new(&c.name, Role::Viewer),
                 (_, Some(host)) => keyset::KeySpec {
                     name: c.name.clone(),
                     role: Role::Module,
@@ -191,6 +199,8 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
             speed.clone(),
             "--state-file".into(),
             config.state_file.display().to_string(),
+            "--audit-port".into(),
+            config.audit_port.to_string(),
         ],
     }];
     children.push(ChildSpec {
@@ -263,6 +273,27 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
                 listen.clone(),
                 "--token".into(),
                 config.operator_token.clone(),
+            ]),
+        });
+    }
+    if let Some(dir) = &config.recordings {
+        let site_name = Path::new(&config.site)
+            .file_stem()
+            .map_or_else(|| "mesh".into(), |s| s.to_string_lossy().into_owned());
+        children.push(ChildSpec {
+            name: "recorder".into(),
+            program: "record".into(),
+            args: with_bus(vec![
+                "--audit-port".into(),
+                config.audit_port.to_string(),
+                "--out".into(),
+                dir.join(format!("{site_name}.mcap")).display().to_string(),
+                "--split-every".into(),
+                "1h".into(),
+                "--ring".into(),
+                "15m".into(),
+                "--dump-on-alert".into(),
+                dir.join("incidents").display().to_string(),
             ]),
         });
     }
@@ -479,7 +510,49 @@ mod tests {
             sapflow_log: "run/sapflow.log".into(),
             dashboard: None,
             operator_token: "secret".into(),
+            audit_port: 1339,
+            recordings: None,
         }
+    }
+
+    #[test]
+    fn the_recorder_records_the_audit_of_this_trajectory_with_a_viewer_key() {
+        let site = Site::load("venice-2015").expect("site");
+        let recording = MeshConfig {
+            recordings: Some("run/recordings".into()),
+            audit_port: 4339,
+            keys: Some("run/keys".into()),
+            ..config()
+        };
+        let children = super::plan(&recording, &site);
+        let trajectory = &children[0];
+        assert!(trajectory
+            .args
+            .windows(2)
+            .any(|w| w == ["--audit-port", "4339"]));
+        let recorder = children
+            .iter()
+            .find(|c| c.name == "recorder")
+            .expect("a recorder child");
+        assert_eq!(recorder.program, "record");
+        for pair in [
+            ["--audit-port", "4339"],
+            ["--out", "run/recordings/venice-2015.mcap"],
+            ["--dump-on-alert", "run/recordings/incidents"],
+            ["--key", "run/keys/recorder.key"],
+        ] {
+            assert!(
+                recorder.args.windows(2).any(|w| w == pair),
+                "{pair:?} in {:?}",
+                recorder.args
+            );
+        }
+        let specs = key_specs(&children);
+        let spec = specs.iter().find(|s| s.name == "recorder").expect("key");
+        assert_eq!(spec.role, transhumus_proto::auth::Role::Viewer);
+        assert!(super::plan(&config(), &site)
+            .iter()
+            .all(|c| c.name != "recorder"));
     }
 
     #[test]

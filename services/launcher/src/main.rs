@@ -66,6 +66,13 @@ struct Args {
     /// stays on loopback unless --bind says otherwise, which the trajectory refuses without keys.
     #[arg(long)]
     no_keys: bool,
+    /// The trajectory's audit port (every pulled patch with its verdict and sender, for the recorder).
+    #[arg(long, env = "TRANSHUMUS_AUDIT_PORT", default_value_t = 1339)]
+    audit_port: u16,
+    /// Do not run the black box (by default `record` writes hourly MCAP files and incident files into
+    /// <run-dir>/recordings when its binary is built).
+    #[arg(long)]
+    no_record: bool,
     /// Log line format.
     #[arg(long, value_enum, default_value = "text")]
     log_format: LogFormat,
@@ -291,6 +298,9 @@ fn launch(args: Args) -> Result<(), (u8, anyhow::Error)> {
         sapflow_log,
         dashboard: dashboard.clone(),
         operator_token: operator_token.clone(),
+        audit_port: args.audit_port,
+        recordings: (!args.no_record && dir.join("record").exists())
+            .then(|| args.run_dir.join("recordings")),
     };
     let mut children = plan(&config, &site);
     if let Some(dir) = &keys {
@@ -316,6 +326,13 @@ fn launch(args: Args) -> Result<(), (u8, anyhow::Error)> {
         None => println!("  dashboard: not built (no ws-bridge binary); watch with `tap`"),
     }
     println!("  state file: {}", config.state_file.display());
+    match &config.recordings {
+        Some(dir) => println!(
+            "  black box: {} (hourly MCAP files, incidents/ on alerts; replay FILE to watch)",
+            dir.display()
+        ),
+        None => println!("  black box: off"),
+    }
     match &keys {
         Some(dir) => {
             let folder = KeyFolder { dir: dir.clone() };
