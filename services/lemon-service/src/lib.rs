@@ -9,8 +9,11 @@
 //! # Layout
 //! - [`request`]: the `plan_request` message, parsed and checked (pure).
 //! - [`answer`]: turning a planner result into the `plan` message (pure).
-//! - `main.rs`: the loop on the bus, one plan at a time in a worker thread.
+//! - [`cli`]: the flags of the binary.
+//! - [`service`]: the loop on the bus, one plan at a time in a worker thread.
 
 pub mod answer;
+pub mod cli;
 pub mod maps;
 pub mod request;
+pub mod service;
