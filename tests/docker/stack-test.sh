@@ -163,8 +163,10 @@ print(json.dumps({"plan_request": {"id": 1, "points": pts, "start": [1.0, 1.0, 0
     dc exec -T lemon-service send --host 10 --json "$request" >/dev/null || fail "send the plan request"
     plan=""
     for _ in $(seq 120); do
-        plan="$(dc exec -T lemon-service timeout 5 tap --host 10 --fields plan --json --count 1 2>/dev/null \
-            | python3 -c 'import json,sys; p=json.loads(sys.stdin.readline())["10"].get("plan") or {}; print(p.get("status", ""), p.get("metrics", {}).get("coverage", ""), p.get("file", ""))' 2>/dev/null || true)"
+        # The plan answer travels when it changes and every 5 s (proto's views): read 7 s of states,
+        # tap keeps the last plan it saw in every line it prints.
+        plan="$(dc exec -T lemon-service timeout 10 tap --host 10 --fields plan --json --every 1 --count 7 2>/dev/null \
+            | tail -n 1 | python3 -c 'import json,sys; p=json.loads(sys.stdin.readline())["10"].get("plan") or {}; print(p.get("status", ""), p.get("metrics", {}).get("coverage", ""), p.get("file", ""))' 2>/dev/null || true)"
         case "$plan" in done*|error*) break ;; esac
         sleep 1
     done

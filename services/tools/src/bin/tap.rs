@@ -8,6 +8,7 @@ use anyhow::Context;
 use clap::Parser;
 use tracing::{error, warn};
 use transhumus_bus::{exit, main_with, Bus, Shutdown};
+use transhumus_proto::views::ViewCache;
 use transhumus_proto::Patch;
 use transhumus_tools::cli::TapCli;
 use transhumus_tools::stats::Stats;
@@ -49,9 +50,12 @@ fn run(cli: &TapCli) -> anyhow::Result<u8> {
     let subscriber = bus.subscriber()?;
     let url = bus.endpoints.sub_url();
     let (mut printed, mut last_print, mut heard) = (0u64, None::<Instant>, Instant::now());
+    // Planner views and plan answers travel only when they change and every 5 s: keep the last ones
+    // seen so every printed state shows them (proto's `views`).
+    let (mut views, started) = (ViewCache::default(), Instant::now());
     let mut stdout = std::io::stdout().lock();
     while !shutdown.requested() && cli.count.is_none_or(|n| printed < n) {
-        let snapshot = match subscriber.recv(Duration::from_millis(200)) {
+        let mut snapshot = match subscriber.recv(Duration::from_millis(200)) {
             Ok(Some(snapshot)) => snapshot,
             Ok(None) => {
                 if heard.elapsed() >= SILENCE {
@@ -72,6 +76,7 @@ fn run(cli: &TapCli) -> anyhow::Result<u8> {
             }
         };
         heard = Instant::now();
+        views.fill(&mut snapshot, started.elapsed().as_secs_f64());
         if last_print.is_some_and(|t| t.elapsed() < every) {
             continue;
         }
