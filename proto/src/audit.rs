@@ -284,17 +284,7 @@ mod tests {
 
     #[test]
     fn schema_file_is_current() {
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schema/audit.schema.json");
-        let generated = serde_json::to_string_pretty(&json_schema()).expect("schema") + "\n";
-        if std::env::var_os("TRANSHUMUS_WRITE_SCHEMA").is_some() {
-            std::fs::write(&path, &generated).expect("write schema");
-        }
-        let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
-        assert!(
-            on_disk == generated,
-            "proto/schema/audit.schema.json is stale: run TRANSHUMUS_WRITE_SCHEMA=1 cargo test -p transhumus-proto"
-        );
+        crate::assert_schema_file_current("audit.schema.json", &json_schema());
         // Every field of the record is described, and nothing else is allowed.
         let record = AuditRecord::refused(b"x", 0.0, &Sender::default(), "k".into(), "r".into());
         let value: Value = serde_json::from_slice(&record.encode()).expect("json");

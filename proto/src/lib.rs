@@ -35,3 +35,21 @@ pub mod views;
 pub mod wire;
 
 pub use wire::{AgvState, HostId, Patch, PatchError, Snapshot, Timestamp};
+
+/// Test support: checks that `proto/schema/<file>` holds `schema` as generated (rewriting it first
+/// when `TRANSHUMUS_WRITE_SCHEMA` is set), so the shipped schema files cannot drift from the types.
+#[cfg(test)]
+pub(crate) fn assert_schema_file_current(file: &str, schema: &serde_json::Value) {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("schema")
+        .join(file);
+    let generated = serde_json::to_string_pretty(schema).expect("schema") + "\n";
+    if std::env::var_os("TRANSHUMUS_WRITE_SCHEMA").is_some() {
+        std::fs::write(&path, &generated).expect("write schema");
+    }
+    let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
+    assert!(
+        on_disk == generated,
+        "proto/schema/{file} is stale: run TRANSHUMUS_WRITE_SCHEMA=1 cargo test -p transhumus-proto"
+    );
+}

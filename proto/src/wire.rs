@@ -1073,17 +1073,7 @@ mod tests {
 
     #[test]
     fn schema_file_is_current() {
-        let path =
-            std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("schema/transhumus.schema.json");
-        let generated = serde_json::to_string_pretty(&json_schema()).expect("schema") + "\n";
-        if std::env::var_os("TRANSHUMUS_WRITE_SCHEMA").is_some() {
-            std::fs::write(&path, &generated).expect("write schema");
-        }
-        let on_disk = std::fs::read_to_string(&path).unwrap_or_default();
-        assert!(
-            on_disk == generated,
-            "proto/schema/transhumus.schema.json is stale: run TRANSHUMUS_WRITE_SCHEMA=1 cargo test -p transhumus-proto"
-        );
+        crate::assert_schema_file_current("transhumus.schema.json", &json_schema());
         let schema = json_schema();
         assert_eq!(schema["$defs"]["state"]["properties"]["vt"]["maxItems"], 3);
         assert_eq!(

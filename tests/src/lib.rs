@@ -110,6 +110,38 @@ pub fn launched_key_args(run_dir: &std::path::Path, name: &str) -> Vec<String> {
     ]
 }
 
+/// Makes CURVE keys in `dir/keys` with the real `transhumus keygen`: the given operator, module and
+/// viewer names (comma-separated lists, as the flags take them), the trajectory's key and the
+/// allowlist. Returns the key folder.
+pub fn keygen(dir: &std::path::Path, operators: &str, modules: &str, viewers: &str) -> PathBuf {
+    let keys = dir.join("keys");
+    let status = Command::new(bin("transhumus"))
+        .args(["keygen", "--out"])
+        .arg(&keys)
+        .args([
+            "--operator",
+            operators,
+            "--module",
+            modules,
+            "--viewer",
+            viewers,
+        ])
+        .status()
+        .expect("run keygen");
+    assert!(status.success(), "keygen failed");
+    keys
+}
+
+/// `--key KEYS/NAME.key --server-key KEYS/trajectory.pub`: the flags of a client with key `name`.
+pub fn key_args(keys: &std::path::Path, name: &str) -> Vec<String> {
+    vec![
+        "--key".into(),
+        keys.join(format!("{name}.key")).display().to_string(),
+        "--server-key".into(),
+        keys.join("trajectory.pub").display().to_string(),
+    ]
+}
+
 /// A client-side bus for the test, joining a launched (authenticated) mesh with the launcher's key
 /// `name` (`operator` may push anything, `viewer` only reads).
 pub fn launched_bus(run_dir: &std::path::Path, pull: u16, publish: u16, name: &str) -> Bus {

@@ -2,7 +2,7 @@
 //! killed with `kill -9`, the file read back by an independent MCAP reader (the Python `mcap`
 //! package), and `replay` at ×10 heard by a subscriber.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
@@ -12,7 +12,7 @@ use serde_json::Value;
 use transhumus_bus::Bus;
 use transhumus_proto::{Patch, Snapshot};
 use transhumus_tests::{
-    bin, bus_args, eventually, free_port, free_ports, keyed_bus, trajectory_args, Proc,
+    bus_args, eventually, free_port, free_ports, key_args, keyed_bus, keygen, trajectory_args, Proc,
 };
 
 /// Reads an MCAP file with the Python `mcap` package and prints one JSON object: its channels with
@@ -45,32 +45,21 @@ out["streamed"] = streamed
 print(json.dumps(out))
 "#;
 
-fn keygen(dir: &Path) -> PathBuf {
-    let keys = dir.join("keys");
-    let status = Command::new(bin("transhumus"))
-        .args(["keygen", "--out"])
-        .arg(&keys)
-        .args([
-            "--operator",
-            "ws-bridge",
-            "--module",
-            "mod-any",
-            "--viewer",
-            "recorder,screen",
-        ])
-        .status()
-        .expect("run keygen");
-    assert!(status.success(), "keygen failed");
-    keys
-}
-
-fn key_args(keys: &Path, name: &str) -> Vec<String> {
-    vec![
-        "--key".into(),
-        keys.join(format!("{name}.key")).display().to_string(),
-        "--server-key".into(),
-        keys.join("trajectory.pub").display().to_string(),
-    ]
+/// Runs [`READ_MCAP`] with the Python `mcap` package on `file` (and `cut`, read with the streaming
+/// reader); its JSON output.
+fn read_mcap(file: &Path, cut: &Path) -> Value {
+    let read = Command::new("python3")
+        .args(["-c", READ_MCAP])
+        .arg(file)
+        .arg(cut)
+        .output()
+        .expect("python3 with the mcap package (pip install mcap)");
+    assert!(
+        read.status.success(),
+        "python mcap reader failed: {}",
+        String::from_utf8_lossy(&read.stderr)
+    );
+    serde_json::from_slice(&read.stdout).expect("reader output is JSON")
 }
 
 fn as_client(keys: &Path, name: &str, pull: u16, publish: u16) -> Bus {
@@ -117,7 +106,7 @@ fn is_subsequence(needle: &[&[u8]], haystack: &[&[u8]]) -> bool {
 #[test]
 fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_replays() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let keys = keygen(dir.path());
+    let keys = keygen(dir.path(), "ws-bridge", "mod-any", "recorder,screen");
     let (pull, publish) = free_ports();
     let audit = free_port();
     let mut args = trajectory_args(pull, publish, None, &["--audit-port", &audit.to_string()]);
@@ -191,18 +180,7 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
     assert_eq!(recover.wait_exit(Duration::from_secs(20)), Some(0));
     assert!(recovered.exists());
 
-    let read = Command::new("python3")
-        .args(["-c", READ_MCAP])
-        .arg(&recovered)
-        .arg(&out)
-        .output()
-        .expect("python3 with the mcap package (pip install mcap)");
-    assert!(
-        read.status.success(),
-        "python mcap reader failed: {}",
-        String::from_utf8_lossy(&read.stderr)
-    );
-    let file: Value = serde_json::from_slice(&read.stdout).expect("reader output is JSON");
+    let file = read_mcap(&recovered, &out);
     for (topic, schema) in [
         ("state", "transhumus.published"),
         ("patches", "transhumus.audit"),
@@ -494,18 +472,7 @@ fn the_ring_writes_an_incident_file_when_a_tree_is_stopped() {
             .find(|p| p.to_string_lossy().ends_with("-3-stop.mcap"))
     })
     .expect("no incident file for the stop of tree 3");
-    let read = Command::new("python3")
-        .args(["-c", READ_MCAP])
-        .arg(&file)
-        .arg(&file)
-        .output()
-        .expect("python3 with mcap");
-    assert!(
-        read.status.success(),
-        "{}",
-        String::from_utf8_lossy(&read.stderr)
-    );
-    let content: Value = serde_json::from_slice(&read.stdout).expect("json");
+    let content = read_mcap(&file, &file);
     assert!(
         content.get("cut_short").is_none(),
         "an incident file is complete"
@@ -553,18 +520,7 @@ fn sim_batch_records_the_simulated_days_that_replay_plays() {
         Some(0),
         "sim-batch failed"
     );
-    let read = Command::new("python3")
-        .args(["-c", READ_MCAP])
-        .arg(&file)
-        .arg(&file)
-        .output()
-        .expect("python3 with mcap");
-    assert!(
-        read.status.success(),
-        "{}",
-        String::from_utf8_lossy(&read.stderr)
-    );
-    let content: Value = serde_json::from_slice(&read.stdout).expect("json");
+    let content = read_mcap(&file, &file);
     let messages = content["messages"].as_array().expect("messages");
     let states: Vec<u64> = messages
         .iter()

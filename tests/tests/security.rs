@@ -9,29 +9,8 @@ use std::time::{Duration, Instant};
 use transhumus_bus::{Bus, BusOptions, Endpoints};
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bin, bus_args, free_port, free_ports, keyed_bus, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, free_port, free_ports, keyed_bus, keygen, test_bus, trajectory_args, wait_state, Proc,
 };
-
-/// Makes keys with the real `transhumus keygen`: an operator (the bridge), a module limited to
-/// host 2, a module for anything, and a viewer.
-fn keygen(dir: &Path) -> PathBuf {
-    let keys = dir.join("keys");
-    let status = Command::new(bin("transhumus"))
-        .args(["keygen", "--out"])
-        .arg(&keys)
-        .args([
-            "--operator",
-            "ws-bridge",
-            "--module",
-            "sim,mod-any",
-            "--viewer",
-            "screen",
-        ])
-        .status()
-        .expect("run keygen");
-    assert!(status.success(), "keygen failed");
-    keys
-}
 
 fn keyed_trajectory(keys: &Path, pull: u16, publish: u16, log: &Path) -> Proc {
     let mut args = trajectory_args(pull, publish, None, &[]);
@@ -77,7 +56,7 @@ print(read)
 #[test]
 fn nobody_but_an_operator_can_lift_a_stop_on_a_keyed_bus() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let keys = keygen(dir.path());
+    let keys = keygen(dir.path(), "ws-bridge", "sim,mod-any", "screen");
     let (pull, publish) = free_ports();
     let log = dir.path().join("trajectory.log");
     let _trajectory = keyed_trajectory(&keys, pull, publish, &log);
@@ -180,7 +159,7 @@ fn nobody_but_an_operator_can_lift_a_stop_on_a_keyed_bus() {
 #[test]
 fn pyzmq_clients_join_a_keyed_bus_with_keys_and_only_with_keys() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let keys = keygen(dir.path());
+    let keys = keygen(dir.path(), "ws-bridge", "sim,mod-any", "screen");
     let (pull, publish) = free_ports();
     let _trajectory = keyed_trajectory(&keys, pull, publish, &dir.path().join("t.log"));
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../proto/examples/client.py");

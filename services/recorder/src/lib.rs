@@ -18,11 +18,13 @@
 //!   second) and when files rotate (`--split-every`, `--max-bytes`). Time is passed in.
 //! - [`replay`]: reading the `state` channel back and when each frame is due at a given rate.
 //! - [`ring`]: the black-box mode: the last minutes in memory and the alerts that dump them.
+//! - [`listen`]: the receiving thread of `record` and `metrics` (one per socket).
 //! - [`metrics`]: the mesh's health in the Prometheus text format (the `metrics` binary).
 //! - [`duration`]: `15m`, `1h`, `90s` on the command line.
 
 pub mod duration;
 pub mod file;
+pub mod listen;
 pub mod metrics;
 pub mod recorder;
 pub mod replay;

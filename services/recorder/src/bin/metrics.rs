@@ -10,7 +10,8 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use anyhow::Context;
 use clap::Parser;
 use transhumus_bus::socket::DEFAULT_AUDIT_PORT;
-use transhumus_bus::{exit, main_with, Bus, CommonArgs, Shutdown};
+use transhumus_bus::{exit, main_with, CommonArgs, Shutdown};
+use transhumus_recorder::listen::spawn_receiver;
 use transhumus_recorder::metrics::Metrics;
 
 /// Default address of the HTTP endpoint.
@@ -41,35 +42,6 @@ fn now() -> f64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())
-}
-
-fn receive(
-    bus: Bus,
-    port: u16,
-    state: bool,
-    metrics: Arc<Mutex<Metrics>>,
-    shutdown: Shutdown,
-) -> std::thread::JoinHandle<anyhow::Result<()>> {
-    std::thread::spawn(move || {
-        let subscriber = bus
-            .recording_subscriber(port)
-            .with_context(|| format!("subscribe to port {port}"))?;
-        while !shutdown.requested() {
-            match subscriber.recv_raw(Duration::from_millis(200)) {
-                Ok(Some(bytes)) => {
-                    let Ok(mut m) = metrics.lock() else { break };
-                    if state {
-                        m.on_state(&bytes, now());
-                    } else {
-                        m.on_audit(&bytes, now());
-                    }
-                }
-                Ok(None) => {}
-                Err(e) => tracing::warn!(port, "receive failed: {e}"),
-            }
-        }
-        Ok(())
-    })
 }
 
 /// Answers one HTTP request: the metrics for `GET /metrics`, 404 otherwise.
@@ -115,20 +87,31 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
         return Ok(exit::OK);
     };
     let metrics = Arc::new(Mutex::new(Metrics::default()));
+    let receiver = |metrics: Arc<Mutex<Metrics>>, state: bool| {
+        move |bytes: Vec<u8>| {
+            let Ok(mut m) = metrics.lock() else {
+                return false;
+            };
+            if state {
+                m.on_state(&bytes, now());
+            } else {
+                m.on_audit(&bytes, now());
+            }
+            true
+        }
+    };
     let threads = [
-        receive(
+        spawn_receiver(
             bus.clone(),
             cli.bus.pub_port,
-            true,
-            metrics.clone(),
             shutdown.clone(),
+            receiver(metrics.clone(), true),
         ),
-        receive(
+        spawn_receiver(
             bus,
             cli.audit_port,
-            false,
-            metrics.clone(),
             shutdown.clone(),
+            receiver(metrics.clone(), false),
         ),
     ];
     tracing::info!(listen = %cli.listen, state = cli.bus.pub_port, audit = cli.audit_port, "serving /metrics");

@@ -9,9 +9,10 @@ use std::time::{Duration, SystemTime, UNIX_EPOCH};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 use transhumus_bus::socket::DEFAULT_AUDIT_PORT;
-use transhumus_bus::{exit, main_with, Bus, CommonArgs, Shutdown};
+use transhumus_bus::{exit, main_with, CommonArgs, Shutdown};
 use transhumus_recorder::duration::{parse_bytes, parse_duration};
 use transhumus_recorder::file::{recover, Channel, Recording};
+use transhumus_recorder::listen::spawn_receiver;
 use transhumus_recorder::recorder::{Recorder, Rotation};
 use transhumus_recorder::ring::{incident_path, Alert, AlertWatch, Ring};
 
@@ -154,33 +155,6 @@ fn now_ns() -> u64 {
         .map_or(0, |d| u64::try_from(d.as_nanos()).unwrap_or(u64::MAX))
 }
 
-/// Receives on one socket in its own thread, stamping each message as it arrives.
-fn receive(
-    bus: Bus,
-    port: u16,
-    channel: Channel,
-    tx: mpsc::SyncSender<(Channel, u64, Vec<u8>)>,
-    shutdown: Shutdown,
-) -> std::thread::JoinHandle<anyhow::Result<()>> {
-    std::thread::spawn(move || {
-        let subscriber = bus
-            .recording_subscriber(port)
-            .with_context(|| format!("subscribe to port {port}"))?;
-        while !shutdown.requested() {
-            match subscriber.recv_raw(Duration::from_millis(200)) {
-                Ok(Some(bytes)) => {
-                    if tx.send((channel, now_ns(), bytes)).is_err() {
-                        break;
-                    }
-                }
-                Ok(None) => {}
-                Err(e) => tracing::warn!(port, "receive failed: {e}"),
-            }
-        }
-        Ok(())
-    })
-}
-
 fn run(cli: &Cli) -> anyhow::Result<u8> {
     if cli.out.is_none() && cli.ring.is_none() {
         return Err(transhumus_bus::config_error(
@@ -227,20 +201,21 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
     // Bounded: if the disk stalls, the receivers block and libzmq's queues (then the trajectory's
     // PUB) drop, never the trajectory waiting for us.
     let (tx, rx) = mpsc::sync_channel(10_000);
+    let receiver = |channel: Channel, tx: mpsc::SyncSender<(Channel, u64, Vec<u8>)>| {
+        move |bytes: Vec<u8>| tx.send((channel, now_ns(), bytes)).is_ok()
+    };
     let threads = [
-        receive(
+        spawn_receiver(
             bus.clone(),
             cli.bus.pub_port,
-            Channel::State,
-            tx.clone(),
             shutdown.clone(),
+            receiver(Channel::State, tx.clone()),
         ),
-        receive(
+        spawn_receiver(
             bus.clone(),
             cli.audit_port,
-            Channel::Patches,
-            tx,
             shutdown.clone(),
+            receiver(Channel::Patches, tx),
         ),
     ];
     tracing::info!(
