@@ -73,7 +73,7 @@ RUN set -eu; \
     if [ "${CARGO_PROFILE}" = dev ]; then dir=target/debug; fi; \
     mkdir -p /out; \
     for b in trajectory sim granier normaliser is-up ws-bridge tap send agv-driver uwb granier-serial \
-             lemon-service offroad wind transhumus record replay metrics; do \
+             lemon-service offroad-service wind transhumus record replay metrics; do \
         install -m 0755 "$dir/$b" /out/; \
     done
 

@@ -5,7 +5,7 @@
 #   docker compose -f docker-compose.yml -f docker/lemon.yml exec lemon-service \
 #     send --host 10 --json '{"plan_request": {"id": 1, "points": [[x, y], ...], "start": [2, 2, 0]}}'
 # (`points`: the hall's obstacle points in metres, e.g. a laser scan; the request's fields are in
-# services/lemon-service/README.md). The dashboard draws the answered plan.
+# services/planners/lemon-service/README.md). The dashboard draws the answered plan.
 #
 # TRANSHUMUS_LEMON_SITE: another LEMON site (default lemon-demo), for every service. Plans are written
 # to the `lemon-plans` volume (/var/lib/transhumus/plans). Maps planned by name (`"map": "hall.yaml"`:

@@ -62,4 +62,4 @@ services:
   offroad:
     <<: *offroad-module
     environment: { <<: *offroad-env, TRANSHUMUS_KEY: /etc/transhumus-keys/offroad.key }
-    command: offroad
+    command: offroad-service

@@ -12,7 +12,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BINS=(trajectory sim granier normaliser is-up ws-bridge tap send agv-driver uwb granier-serial lemon-service
-      offroad wind transhumus record replay metrics)
+      offroad-service wind transhumus record replay metrics)
 complete() { local b; for b in "${BINS[@]}"; do [ -x "$1/$b" ] || return 1; done; }
 dir="${1:-}"
 if [ -z "$dir" ]; then

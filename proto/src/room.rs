@@ -266,7 +266,7 @@ impl RoomState {
                     "additionalProperties": false
                 },
                 "offroad": {
-                    "description": "What the offroad planner publishes: the piano outline, per-piano potentials and a heat map of the field (see services/offroad-service/README.md).",
+                    "description": "What the offroad planner publishes: the piano outline, per-piano potentials and a heat map of the field (see services/planners/offroad-service/README.md).",
                     "type": "object"
                 }
             },

@@ -2,7 +2,7 @@
 //!
 //! Pure: each visitor is a deterministic walker, a function of simulated time
 //! ([`transhumus_offroad::sim::visitor_at`], the loops the offline simulator uses), so a run is
-//! reproducible and the planner sees the same people in `offroad-sim` and in the live mesh.
+//! reproducible and the planner sees the same people in `offroad` and in the live mesh.
 
 use transhumus_offroad::footprint::Ring;
 use transhumus_offroad::sim::visitor_at;

@@ -1,7 +1,7 @@
 //! The real `sim-batch` binary on short exhibitions: the output files, the specification's invariants
 //! read back from `summary.json`, byte-identical reruns, and `compare`.
 //!
-//! Run alone with `cargo build -p transhumus-batch && cargo test -p transhumus-tests --test batch`.
+//! Run alone with `cargo build -p transhumus-sim-batch && cargo test -p transhumus-tests --test batch`.
 //! Debug builds simulate about 1000× real time, so the runs are a few opening hours long; the whole
 //! season is the benchmark's job (sim/batch/BENCHMARKS.md).
 

@@ -1,4 +1,4 @@
-//! The real `offroad` binary on the bus: with a real `trajectory` (site abattoirs-2014) and the test
+//! The real `offroad-service` binary on the bus: with a real `trajectory` (site abattoirs-2014) and the test
 //! playing the cameras and the weather station, and against a test that plays the trajectory and
 //! publishes malformed states.
 //!
@@ -183,7 +183,7 @@ fn offroad_drives_the_pianos_of_a_real_trajectory() {
     // --status: this test has no simulator writing the pianos' status, so the planner may.
     let mut args = offroad_args(pull, publish);
     args.push("--status".into());
-    let mut offroad = Proc::start("offroad", &args);
+    let mut offroad = Proc::start("offroad-service", &args);
     let cameras = Cameras::start(pull, publish);
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("subscriber");
@@ -349,7 +349,7 @@ fn offroad_drives_the_pianos_of_a_real_trajectory() {
 fn malformed_published_states_do_not_crash_it_and_silence_pushes_nothing() {
     let (pull, publish) = free_ports();
     let hub = test_bus(pull, publish).hub("127.0.0.1").expect("hub");
-    let mut offroad = Proc::start("offroad", &offroad_args(pull, publish));
+    let mut offroad = Proc::start("offroad-service", &offroad_args(pull, publish));
     let good = |t: f64| {
         let stamp = format!("2014-06-01 10:00:{t:09.6}");
         let mut frame = serde_json::Map::new();

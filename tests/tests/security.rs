@@ -421,7 +421,7 @@ fn subscribers_hear_again_after_an_oversized_frame() {
                 &format!("127.0.0.1:{uwb_port}"),
             ]),
         ),
-        ("offroad", with_bus(&["--site", "abattoirs-2014"])),
+        ("offroad-service", with_bus(&["--site", "abattoirs-2014"])),
         ("lemon-service", with_bus(&["--out-dir", &plans])),
     ];
     let mut logs: Vec<(String, PathBuf, Proc)> = services

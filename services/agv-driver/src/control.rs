@@ -14,7 +14,7 @@ use transhumus_proto::turret::{orders, OrderFlags, SlewLimits, TurretOrders};
 use transhumus_proto::wire::N_TURRETS;
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
 
-use crate::protocol::{AgvError, Command, ErrorCode, Measurement, Orders};
+use transhumus_agv_protocol::{AgvError, Command, ErrorCode, Measurement, Orders};
 
 /// Default time between two cycles: two trajectory periods, as the original driver.
 pub const DEFAULT_PERIOD: Duration = Duration::from_millis(200);

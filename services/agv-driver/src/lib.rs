@@ -7,18 +7,16 @@
 //! the AGV (that is `uwb`) and holds no trajectory logic.
 //!
 //! # Layout
-//! - [`protocol`]: the pure protocol core: commands to bytes, bytes to [`protocol::Reply`] or
-//!   [`protocol::ReplyError::Incomplete`] or invalid; error codes and their operator messages.
 //! - [`control`]: the pure driver core: which command each cycle, bus-silence handling, status and
 //!   patch. `now` is passed in.
 //! - [`link`]: the thin TCP adapter (reply framing by quiet gap, timeouts) and the reconnection backoff.
 //! - [`service`]: the loop the binary runs: the only part that touches the bus and the clock.
 //! - [`cli`]: the binary's flags.
 //!
-//! The AGV controller emulator (`transhumus-agv-emulator`) reuses [`protocol`] for its side.
+//! The protocol itself (commands to bytes, bytes to replies, error codes and their operator messages)
+//! is the sans-IO codec `transhumus-agv-protocol`, shared with the controller emulator.
 
 pub mod cli;
 pub mod control;
 pub mod link;
-pub mod protocol;
 pub mod service;

@@ -8,7 +8,7 @@ use std::io::{ErrorKind, Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
 
-use crate::protocol::{parse_reply, Command, Reply, ReplyError};
+use transhumus_agv_protocol::{parse_reply, Command, Reply, ReplyError};
 
 /// Default quiet time that ends a reply.
 pub const DEFAULT_REPLY_GAP: Duration = Duration::from_millis(30);

@@ -13,7 +13,7 @@ use transhumus_proto::Timestamp;
 
 use crate::control::{Config as ControlConfig, Controller};
 use crate::link::{Backoff, Link, LinkError, Timing};
-use crate::protocol::{Command, Reply};
+use transhumus_agv_protocol::{Command, Reply};
 
 /// Longest wait on the subscriber before looking at the clock again.
 const POLL: Duration = Duration::from_millis(20);

@@ -6,13 +6,11 @@
 //! values inside the probe range are pushed as `granier`. It is not the normaliser and not the replay.
 //!
 //! # Layout
-//! - [`line`](mod@line): the pure line splitter and serial-line parser (reusing the replay parser).
+//! The line splitter and the serial-line parser are `transhumus-granier-protocol`'s (module `serial`).
+//!
 //! - [`service`]: the adapter that owns the port (`serialport`), reopens it after an unplug, writes
 //!   the log and hands samples to a push callback.
 //! - [`cli`]: the binary's flags.
 
 pub mod cli;
-pub mod line;
 pub mod service;
-
-pub use line::{parse_serial_line, LineSplitter, SerialError, SerialSample};

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Parser;
 use transhumus_bus::{config_error, exit, main_with, Shutdown};
-use transhumus_granier::ProbeRange;
+use transhumus_granier_protocol::ProbeRange;
 use transhumus_granier_serial::cli::Args;
 use transhumus_granier_serial::service::{run, Config};
 use transhumus_proto::site::Site;

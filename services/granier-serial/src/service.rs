@@ -9,10 +9,12 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use transhumus_bus::{RefusalLog, Shutdown};
-use transhumus_granier::ProbeRange;
+use transhumus_granier_protocol::ProbeRange;
 use transhumus_proto::wire::N_PROBES;
 
-use crate::line::{out_of_range, parse_serial_line, LineSplitter, Piece, SerialError};
+use transhumus_granier_protocol::serial::{
+    out_of_range, parse_serial_line, LineSplitter, Piece, SerialError,
+};
 
 /// Baud rate of the Granier logger.
 pub const BAUD: u32 = 38_400;

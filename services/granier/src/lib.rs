@@ -2,11 +2,11 @@
 //!
 //! It pushes `granier: [v1, v2, v3]` for one AGV, from one of two sources: a bounded random walk (the
 //! simulated probe of code source 2-13) or the replay of a logger file `dd-mm-yy;HH:MM:SS;v1;v2;v3`
-//! paced by its recorded timestamps. It is not the normaliser (`gm` is computed elsewhere) and not yet
-//! the serial reader of code source 2-12 (the line parser is ready for it).
+//! paced by its recorded timestamps. It is not the normaliser (`gm` is computed elsewhere) and not the
+//! serial reader of code source 2-12 (`granier-serial`). The line format itself is
+//! `transhumus-granier-protocol`'s.
 //!
 //! # Layout
-//! - [`line`](mod@line): the pure logger-line parser and the accepted [`ProbeRange`].
 //! - [`schedule`]: the pure pacing ([`Pacer`]) and the duration / speed parsers of the flags.
 //! - [`replay`]: a parsed log, the start offset and looping.
 //! - [`random`]: the seeded random walk.
@@ -14,13 +14,11 @@
 //! - [`cli`]: the command-line flags of the `granier` binary.
 
 pub mod cli;
-pub mod line;
 pub mod random;
 pub mod replay;
 pub mod run;
 pub mod schedule;
 
-pub use line::{parse_line, LineError, ProbeRange, Sample};
 pub use random::RandomWalk;
 pub use replay::{read_log, LogContents, Replay, ReplayError};
 pub use schedule::{parse_duration, Pacer};

@@ -10,7 +10,8 @@ use transhumus_bus::{exit, main_with, Shutdown};
 use transhumus_granier::cli::{Cli, Source};
 use transhumus_granier::run::{prepare_replay, run_random, run_replay, RANDOM_PERIOD};
 use transhumus_granier::schedule::scaled;
-use transhumus_granier::{ProbeRange, RandomWalk};
+use transhumus_granier::RandomWalk;
+use transhumus_granier_protocol::ProbeRange;
 use transhumus_proto::Patch;
 
 fn main() -> ExitCode {

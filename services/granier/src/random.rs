@@ -8,7 +8,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use transhumus_proto::wire::N_PROBES;
 
-use crate::line::ProbeRange;
+use transhumus_granier_protocol::logger::ProbeRange;
 
 /// Largest change of one probe per step (half-width of the uniform step, as the original's `/ 10`).
 pub const STEP: f64 = 0.05;

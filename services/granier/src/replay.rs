@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use chrono::{NaiveDateTime, TimeDelta};
 
-use crate::line::{parse_line, LineError, ProbeRange, Sample};
+use transhumus_granier_protocol::logger::{parse_line, LineError, ProbeRange, Sample};
 
 /// A line of the log that was refused.
 #[derive(Debug, Clone, PartialEq)]

@@ -9,10 +9,10 @@ use std::time::{Duration, Instant};
 use transhumus_bus::Shutdown;
 use transhumus_proto::wire::N_PROBES;
 
-use crate::line::ProbeRange;
 use crate::random::RandomWalk;
 use crate::replay::{read_log, LogContents, Replay, ReplayError};
 use crate::schedule::{scaled, Pacer};
+use transhumus_granier_protocol::logger::ProbeRange;
 
 /// Period of the original simulated probe (code source 2-13), seconds of real time at speed 1.
 pub const RANDOM_PERIOD: Duration = Duration::from_secs(25);

@@ -253,7 +253,7 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
         });
         children.push(ChildSpec {
             name: "offroad".into(),
-            program: "offroad".into(),
+            program: "offroad-service".into(),
             args: with_bus(vec!["--site".into(), config.site.clone()]),
         });
     }

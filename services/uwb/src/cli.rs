@@ -10,9 +10,9 @@ use transhumus_proto::site::{Site, SiteError};
 use transhumus_proto::HostId;
 
 use crate::admission::FeedRules;
-use crate::config::{ConfigError, UwbConfig};
 use crate::localisation::{Localisation, Output};
 use crate::service::{Config, DEFAULT_PORT, DEFAULT_READ_BUDGET};
+use transhumus_ubisense_protocol::config::{ConfigError, UwbConfig};
 
 /// Ubisense localisation driver: a TCP server for the Ubisense module's UTF-16LE feed; fits each tree's
 /// pose from its tags, fuses it with the wheel odometry (vm, tm) in an EKF that refuses impossible

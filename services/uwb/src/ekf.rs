@@ -8,8 +8,7 @@ use nalgebra::{Matrix3, Vector3};
 use transhumus_proto::geometry::wrap_pi;
 use transhumus_proto::kinematics::{Pose, Twist};
 
-/// χ² with 3 degrees of freedom at 99.9 %: a correct fix is refused once in a thousand.
-pub const GATE_999: f64 = 16.27;
+pub use transhumus_ubisense_protocol::config::GATE_999;
 
 /// A fix refused by the gate.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]

@@ -9,13 +9,13 @@
 //!
 //! It is not a trajectory generator and does not talk to the AGVs.
 //!
+//! The feed's records and the tag layout file are `transhumus-ubisense-protocol`'s.
+//!
 //! # Layout
-//! - [`record`]: the pure incremental parser of the feed (bytes in, records out) and its encoder.
 //! - [`fit`]: the rigid-body least-squares pose from a tree's tags.
 //! - [`ekf`]: the filter over (x, y, a) with its Mahalanobis gate.
 //! - [`tracker`]: one tree: records and odometry in, estimate and quality out, `now` passed in.
 //! - [`localisation`]: every tree, the odometry taken from published states, the pushed patches.
-//! - [`config`]: the TOML tag layout and filter tuning, and the defaults.
 //! - [`admission`]: who may feed uwb (`--allow-from`, no takeover of a live feed) and when a
 //!   connection ends (silent, or only garbage); instants passed in.
 //! - [`service`]: the only part with sockets and a clock: the TCP server and the bus loop.
@@ -23,15 +23,11 @@
 
 pub mod admission;
 pub mod cli;
-pub mod config;
 pub mod ekf;
 pub mod fit;
 pub mod localisation;
-pub mod record;
 pub mod service;
 pub mod tracker;
 
-pub use config::{AgvTags, FilterConfig, Tag, UwbConfig};
 pub use localisation::{Localisation, Output};
-pub use record::{encode_record, parse_record, Record, RecordError, RecordParser};
 pub use tracker::{Estimate, Tracker};

@@ -7,9 +7,9 @@ use transhumus_proto::kinematics::{body_twist, SpeedLimits, TurretLayout};
 use transhumus_proto::site::Site;
 use transhumus_proto::{HostId, Patch, Snapshot, Timestamp};
 
-use crate::config::UwbConfig;
-use crate::record::Record;
 use crate::tracker::{Bounds, Estimate, FixOutcome, Tracker, TrackerStats};
+use transhumus_ubisense_protocol::config::UwbConfig;
+use transhumus_ubisense_protocol::record::Record;
 
 /// Text of `loc_status` (and the operators' view) while the localisation is lost.
 pub const LOST_TEXT: &str = "Localisation lost";
@@ -318,9 +318,9 @@ pub fn patch(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::record::encode_record;
-    use crate::record::RecordParser;
     use transhumus_proto::AgvState;
+    use transhumus_ubisense_protocol::record::encode_record;
+    use transhumus_ubisense_protocol::record::RecordParser;
 
     fn localisation(output: Output) -> Localisation {
         let config = UwbConfig::default_for(&[2, 3]).expect("valid");

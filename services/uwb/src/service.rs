@@ -16,8 +16,8 @@ use transhumus_bus::{Bus, BusError, RefusalLog, Shutdown};
 
 use crate::admission::{FeedClock, FeedRules};
 use crate::localisation::{Localisation, LOST_TEXT};
-use crate::record::RecordParser;
 use crate::tracker::FixOutcome;
+use transhumus_ubisense_protocol::record::RecordParser;
 
 /// Default TCP port the Ubisense module connects to.
 pub const DEFAULT_PORT: u16 = 1336;

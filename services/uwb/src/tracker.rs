@@ -11,10 +11,10 @@ use std::collections::BTreeMap;
 use nalgebra::{Matrix3, Vector3};
 use transhumus_proto::kinematics::{Pose, Twist};
 
-use crate::config::{AgvTags, FilterConfig};
 use crate::ekf::Ekf;
 use crate::fit::{fit_pose, FitError, TagObservation};
-use crate::record::Record;
+use transhumus_ubisense_protocol::config::{AgvTags, FilterConfig};
+use transhumus_ubisense_protocol::record::Record;
 
 /// What the tracker says about its tree at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -293,7 +293,7 @@ impl Tracker {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::UwbConfig;
+    use transhumus_ubisense_protocol::config::UwbConfig;
 
     fn tracker() -> Tracker {
         let config = UwbConfig::default_for(&[2]).expect("valid");

@@ -3,9 +3,9 @@
 
 use std::time::{Duration, Instant};
 
-use transhumus_offroad::wind::WindReading;
 use transhumus_proto::room::{Wind, MAX_WIND_M_S};
 use transhumus_proto::Timestamp;
+use transhumus_weather_protocol::WindReading;
 
 /// Readings closer than this (source time) share the previous acceleration rather than dividing by a
 /// near-zero interval (serial lines read in one chunk carry the same reception time).

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::Parser;
 use transhumus_bus::{config_error, exit, main_with, LogFormat, Shutdown};
-use transhumus_offroad::wind::parse_replay;
+use transhumus_weather_protocol::parse_replay;
 use transhumus_wind::cli::{check_mean, Cli, Command, PushArgs};
 use transhumus_wind::service::run;
 use transhumus_wind::source::{Gusty, Replay, Serial, Source};

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use transhumus_offroad::wind::WindReading;
+use transhumus_weather_protocol::WindReading;
 
 /// Why a replay cannot be paced.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

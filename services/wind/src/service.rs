@@ -6,9 +6,9 @@
 use std::time::{Duration, Instant};
 
 use transhumus_bus::{RefusalLog, Shutdown};
-use transhumus_offroad::wind::WindLineError;
 use transhumus_proto::room::Wind;
 use transhumus_proto::Timestamp;
+use transhumus_weather_protocol::WindLineError;
 
 use crate::feed::Feed;
 use crate::source::{Event, Source};
@@ -107,7 +107,7 @@ mod tests {
     use super::*;
     use crate::pacing::Schedule;
     use crate::source::Replay;
-    use transhumus_offroad::wind::{parse_replay, WindReading};
+    use transhumus_weather_protocol::{parse_replay, WindReading};
 
     /// A source handing out fixed events, then ending.
     struct Script(Vec<Event>);

@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use transhumus_bus::Shutdown;
-use transhumus_offroad::wind::{
+use transhumus_weather_protocol::{
     GustyWind, SerialWindParser, WindLineError, WindReading, WindSource,
 };
 

@@ -6,7 +6,7 @@ use std::fmt;
 use std::str::FromStr;
 use std::time::{Duration, Instant};
 
-use transhumus_agv_driver::protocol::{
+use transhumus_agv_protocol::{
     encode_error, encode_measurement, Command, ErrorCode, Measurement, Orders,
 };
 use transhumus_proto::geometry::wrap_2pi;
@@ -265,7 +265,7 @@ impl Emulator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use transhumus_agv_driver::protocol::{parse_reply, Expect, Reply};
+    use transhumus_agv_protocol::{parse_reply, Expect, Reply};
     use transhumus_proto::site::Site;
 
     fn emulator() -> (Emulator, Site) {
@@ -312,7 +312,7 @@ mod tests {
         for fault in Fault::ALL {
             e.set_fault(fault, true);
             let reply = e.handle(&go(), t0);
-            let expected = Reply::Refused(transhumus_agv_driver::protocol::AgvError {
+            let expected = Reply::Refused(transhumus_agv_protocol::AgvError {
                 code: fault.code(),
                 text: fault.code().controller_text().into(),
             });

@@ -14,7 +14,7 @@
 //!   and the control-channel commands.
 //! - [`cli`]: the binary's flags.
 //!
-//! The protocol encoding is shared with the driver ([`transhumus_agv_driver::protocol`]).
+//! The protocol encoding is shared with the driver ([`transhumus_agv_protocol`]).
 
 pub mod cli;
 pub mod controller;

@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use transhumus_agv_driver::protocol::{parse_command, CommandError};
+use transhumus_agv_protocol::{parse_command, CommandError};
 use transhumus_bus::{Bus, Shutdown};
 use transhumus_proto::{HostId, Patch};
 

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use chrono::NaiveDate;
 use clap::{Args, Parser, Subcommand};
 use transhumus_granier::cli::RANDOM_RANGE;
-use transhumus_granier::ProbeRange;
+use transhumus_granier_protocol::ProbeRange;
 use transhumus_proto::site::{Site, SiteError};
 use transhumus_trajectory::Strategy;
 

@@ -490,7 +490,7 @@ mod tests {
     use super::*;
     use crate::calendar::Calendar;
     use crate::sapflow::RandomProbes;
-    use transhumus_granier::ProbeRange;
+    use transhumus_granier_protocol::ProbeRange;
     use transhumus_proto::audit::{AuditRecord, Verdict};
 
     #[test]

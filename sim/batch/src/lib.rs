@@ -1,4 +1,4 @@
-//! transhumus-batch: exhibition-scale simulation (issue 6, thesis D.5.2).
+//! transhumus-sim-batch: exhibition-scale simulation (issue 6, thesis D.5.2).
 //!
 //! Runs the live mesh's pure cores — the trajectory ([`transhumus_trajectory::Trajectory`]), the
 //! simulated platforms ([`transhumus_sim::Simulator`]), the normaliser

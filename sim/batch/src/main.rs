@@ -9,11 +9,11 @@ use std::rc::Rc;
 use anyhow::Context;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
-use transhumus_batch::cli::{Cli, Command, RunArgs};
-use transhumus_batch::exhibition::Published;
-use transhumus_batch::summary::side_by_side;
-use transhumus_batch::{output, Exhibition, Overrides, Summary};
 use transhumus_recorder::file::Channel;
+use transhumus_sim_batch::cli::{Cli, Command, RunArgs};
+use transhumus_sim_batch::exhibition::Published;
+use transhumus_sim_batch::summary::side_by_side;
+use transhumus_sim_batch::{output, Exhibition, Overrides, Summary};
 
 /// Steps between two progress-bar updates (one simulated hour at dt = 1 s).
 const PROGRESS_CHUNK: u64 = 3_600;

@@ -11,7 +11,8 @@
 //! Pure: file contents come in as text, time comes in as (day, second of the day).
 
 use chrono::{NaiveDate, Timelike};
-use transhumus_granier::{read_log, ProbeRange, RandomWalk};
+use transhumus_granier::{read_log, RandomWalk};
+use transhumus_granier_protocol::ProbeRange;
 use transhumus_proto::wire::N_PROBES;
 
 /// Simulated seconds between two steps of the random walk (the live `granier random` period).

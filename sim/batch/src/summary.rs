@@ -441,7 +441,7 @@ mod tests {
     use crate::exhibition::RunConfig;
     use crate::metrics::OperatorAlert;
     use crate::sapflow::{RandomProbes, SapflowSource};
-    use transhumus_granier::ProbeRange;
+    use transhumus_granier_protocol::ProbeRange;
     use transhumus_proto::site::Site;
     use transhumus_trajectory::Strategy;
 

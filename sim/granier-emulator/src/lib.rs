@@ -12,5 +12,5 @@
 
 pub mod lines;
 
-pub use lines::{bytes_for, serial_line, Faults};
+pub use lines::{bytes_for, Faults};
 pub use transhumus_pty::{Pty, PtyError, WhenFull};

@@ -1,15 +1,5 @@
 //! What the emulated logger writes: replay-format lines turned into serial lines, with the faults of
-//! a real link. Pure.
-
-/// Turns a replay-format line `dd-mm-yy;HH:MM:SS;v1;v2;v3` into the serial form
-/// `dd-mm-yy HH:MM:SS v1 v2 v3`; `None` for a blank line.
-pub fn serial_line(replay_line: &str) -> Option<String> {
-    let fields: Vec<&str> = replay_line.trim().split(';').map(str::trim).collect();
-    if fields.iter().all(|f| f.is_empty()) {
-        return None;
-    }
-    Some(fields.join(" "))
-}
+//! a real link (the line itself is `transhumus-granier-protocol`'s). Pure.
 
 /// Faults mixed into the stream.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -53,15 +43,6 @@ pub fn bytes_for(index: u64, line: &str, faults: &Faults) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn replay_lines_become_serial_lines() {
-        assert_eq!(
-            serial_line("25-07-16;00:10:00;6.992;5.630;5.294\n").as_deref(),
-            Some("25-07-16 00:10:00 6.992 5.630 5.294")
-        );
-        assert_eq!(serial_line("  \r"), None);
-    }
 
     #[test]
     fn faults_are_mixed_in() {

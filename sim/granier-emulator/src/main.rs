@@ -7,7 +7,8 @@ use std::time::Duration;
 use anyhow::Context;
 use clap::Parser;
 use transhumus_bus::{exit, main_with, LogFormat, Shutdown};
-use transhumus_granier_emulator::{bytes_for, serial_line, Faults, Pty, WhenFull};
+use transhumus_granier_emulator::{bytes_for, Faults, Pty, WhenFull};
+use transhumus_granier_protocol::serial_line;
 
 /// Granier logger emulator: plays a replay-format log as serial lines into a pseudo-terminal, printing
 /// `PTY <slave path>` on stdout each time a pty is opened, optionally unplugging and replugging it.

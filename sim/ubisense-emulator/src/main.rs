@@ -9,7 +9,7 @@ use transhumus_proto::site::Site;
 use transhumus_ubisense_emulator::cli::{Args, Source};
 use transhumus_ubisense_emulator::service::{run, Poses};
 use transhumus_ubisense_emulator::Scene;
-use transhumus_uwb::UwbConfig;
+use transhumus_ubisense_protocol::UwbConfig;
 
 fn main() -> ExitCode {
     let args = Args::parse();

@@ -11,8 +11,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use transhumus_proto::kinematics::Pose;
 use transhumus_proto::HostId;
-use transhumus_uwb::record::{encode_record, encode_utf16le};
-use transhumus_uwb::UwbConfig;
+use transhumus_ubisense_protocol::record::{encode_record, encode_utf16le};
+use transhumus_ubisense_protocol::UwbConfig;
 
 /// A window of time, seconds on the emulator's clock.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -195,7 +195,7 @@ pub fn scripted_pose(start: Pose, radius: f64, speed: f64, t: f64) -> Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use transhumus_uwb::RecordParser;
+    use transhumus_ubisense_protocol::RecordParser;
 
     fn scene(faults: Faults) -> Scene {
         Scene::new(UwbConfig::default_for(&[2, 3]).expect("valid"), faults, 7)

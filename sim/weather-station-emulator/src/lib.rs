@@ -11,5 +11,5 @@
 
 pub mod lines;
 
-pub use lines::{bytes_for, garbage_line, station_line, GARBAGE_KINDS};
+pub use lines::{bytes_for, garbage_line, GARBAGE_KINDS};
 pub use transhumus_pty::{Pty, PtyError, WhenFull};

@@ -1,12 +1,10 @@
-//! What the emulated station writes. Pure.
+//! What the emulated station writes: the protocol's lines (`transhumus-weather-protocol`) with the
+//! faults of a real link. Pure.
+
+use transhumus_weather_protocol::station_line;
 
 /// How many kinds of malformed line [`garbage_line`] cycles through.
 pub const GARBAGE_KINDS: u64 = 6;
-
-/// The station's line for one reading: `W <speed_m_s> <direction_deg>\r\n` (2 and 1 decimals).
-pub fn station_line(speed: f64, direction: f64) -> String {
-    format!("W {speed:.2} {direction:.1}\r\n")
-}
 
 /// The `k`-th malformed line (cycling): a wrong tag, a word for a number, out-of-range values, an
 /// overlong line, binary noise, a missing field. None of them is a valid reading.
@@ -39,7 +37,7 @@ pub fn bytes_for(index: u64, speed: f64, direction: f64, garbage_every: u64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use transhumus_offroad::wind::SerialWindParser;
+    use transhumus_weather_protocol::SerialWindParser;
 
     #[test]
     fn station_lines_parse_back() {

@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use clap::Parser;
 use transhumus_bus::{config_error, exit, main_with, LogFormat, Shutdown};
-use transhumus_offroad::wind::{GustyWind, WindSource};
+use transhumus_weather_protocol::{GustyWind, WindSource};
 use transhumus_weather_station_emulator::{bytes_for, Pty, WhenFull};
 
 /// Weather station emulator: opens a pseudo-terminal, prints `PTY <slave path>` on stdout, and

@@ -2,7 +2,7 @@
 //! re-implementation): a parsed command re-encodes to bytes that parse to the same command.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use transhumus_agv_driver::protocol::parse_command;
+use transhumus_agv_protocol::parse_command;
 
 fuzz_target!(|data: &[u8]| {
     if let Ok((command, used)) = parse_command(data) {

@@ -2,7 +2,7 @@
 //! reply the driver can be waiting for (the first byte picks it).
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use transhumus_agv_driver::protocol::{parse_reply, Expect};
+use transhumus_agv_protocol::{parse_reply, Expect};
 
 fuzz_target!(|data: &[u8]| {
     let Some((&pick, bytes)) = data.split_first() else {

@@ -1,7 +1,8 @@
 //! A Granier log file (`dd-mm-yy;HH:MM:SS;v1;v2;v3` lines) as `granier replay` reads it.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use transhumus_granier::{parse_line, read_log, ProbeRange};
+use transhumus_granier::read_log;
+use transhumus_granier_protocol::{parse_line, ProbeRange};
 
 fuzz_target!(|data: &[u8]| {
     let text = String::from_utf8_lossy(data);

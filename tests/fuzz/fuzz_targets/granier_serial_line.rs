@@ -2,8 +2,8 @@
 //! lines as granier-serial does; a line that reads gives a replay line that reads the same.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use transhumus_granier::{parse_line, ProbeRange};
-use transhumus_granier_serial::line::{parse_serial_line, LineSplitter, Piece, MAX_LINE};
+use transhumus_granier_protocol::{parse_line, ProbeRange};
+use transhumus_granier_protocol::serial::{parse_serial_line, LineSplitter, Piece, MAX_LINE};
 
 fuzz_target!(|data: &[u8]| {
     let everything = ProbeRange::new(f64::MIN, f64::MAX).expect("a valid range");

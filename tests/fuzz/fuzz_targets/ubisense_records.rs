@@ -5,8 +5,9 @@ use std::sync::OnceLock;
 
 use libfuzzer_sys::fuzz_target;
 use transhumus_proto::site::Site;
-use transhumus_uwb::record::{RecordParser, MAX_RECORD_CHARS};
-use transhumus_uwb::{Localisation, Output, UwbConfig};
+use transhumus_ubisense_protocol::record::{RecordParser, MAX_RECORD_CHARS};
+use transhumus_ubisense_protocol::UwbConfig;
+use transhumus_uwb::{Localisation, Output};
 
 fn base() -> &'static (Site, UwbConfig) {
     static BASE: OnceLock<(Site, UwbConfig)> = OnceLock::new();

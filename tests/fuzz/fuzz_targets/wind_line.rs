@@ -1,7 +1,7 @@
 //! The weather station's serial stream, cut at an arbitrary point, and a wind record file.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use transhumus_offroad::wind::{parse_replay, SerialWindParser};
+use transhumus_weather_protocol::{parse_replay, SerialWindParser};
 
 fuzz_target!(|data: &[u8]| {
     let Some((&cut, bytes)) = data.split_first() else {

@@ -8,8 +8,8 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Parser;
-use transhumus_batch::cli::RunArgs;
-use transhumus_batch::{Exhibition, Overrides, Summary};
+use transhumus_sim_batch::cli::RunArgs;
+use transhumus_sim_batch::{Exhibition, Overrides, Summary};
 
 /// Times a batch run without writing its outputs.
 #[derive(Debug, Parser)]
@@ -48,10 +48,10 @@ fn main() -> anyhow::Result<()> {
         let summary = Summary::of(&run);
         let mut bytes = summary.to_json().len();
         for figure in [
-            transhumus_batch::figures::paths(&run),
-            transhumus_batch::figures::wheels(&run),
-            transhumus_batch::figures::coverage(&run),
-            transhumus_batch::figures::sapflow(&run),
+            transhumus_sim_batch::figures::paths(&run),
+            transhumus_sim_batch::figures::wheels(&run),
+            transhumus_sim_batch::figures::coverage(&run),
+            transhumus_sim_batch::figures::sapflow(&run),
         ] {
             bytes += figure.svg().len() + figure.png().len();
         }
