@@ -6,9 +6,9 @@
 //! # Layout
 //! - [`wire`]: host ids, timestamps, the per-AGV state dictionary of annex 2 (code source 2-1), patch
 //!   validation, the pushed `[host, {patch}]` and published `{"<host>": state, "trajectory": name}` frames.
-//! - [`room`]: the state shared by a whole site (wind, visitors, planner views), pushed as
+//! - [`room`] (part of [`wire`], re-exported): the state shared by a whole site (wind, visitors, planner views), pushed as
 //!   `["room", {patch}]` and published under `"room"`.
-//! - [`limits`]: caps on unknown fields (per host, the room, strings) that keep the published frame
+//! - [`limits`] (part of [`wire`], re-exported): caps on unknown fields (per host, the room, strings) that keep the published frame
 //!   well under every subscriber's maximum message size.
 //! - [`refusals`]: counting refused input so a flood costs one log line per reason per interval.
 //! - [`site`]: the typed site file (zones, AGVs, obstacles, translation-only regions) and the shipped sites.
@@ -26,15 +26,15 @@ pub mod audit;
 pub mod auth;
 pub mod geometry;
 pub mod kinematics;
-pub mod limits;
+pub use wire::limits;
 pub mod refusals;
-pub mod room;
+pub use wire::room;
 pub mod site;
 pub mod turret;
 pub mod views;
 pub mod wire;
 
-pub use wire::{AgvState, HostId, Patch, PatchError, Snapshot, Timestamp};
+pub use wire::{AgvState, GoalState, HostId, Patch, PatchError, Snapshot, Timestamp};
 
 /// Test support: checks that `proto/schema/<file>` holds `schema` as generated (rewriting it first
 /// when `TRANSHUMUS_WRITE_SCHEMA` is set), so the shipped schema files cannot drift from the types.

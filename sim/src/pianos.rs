@@ -163,16 +163,16 @@ impl PianoReading {
     /// fell (`errors` then names the area, else `-` as the simulated trees say).
     pub fn to_patch(&self, now: Timestamp) -> Patch {
         let mut patch = Patch::new()
-            .with("x", self.pose.x)
-            .with("y", self.pose.y)
-            .with("a", self.pose.heading)
-            .with("last_seen_agv", now)
-            .with("status", self.status.text())
-            .with("errors", "-".to_owned())
-            .with("shocks", i64::from(self.shocks));
+            .x(self.pose.x)
+            .y(self.pose.y)
+            .a(self.pose.heading)
+            .last_seen_agv(now)
+            .status(self.status.text())
+            .errors("-".to_owned())
+            .shocks(i64::from(self.shocks));
         if matches!(self.status, PianoStatus::Fell(_)) {
-            patch.set("anomaly", true);
-            patch.set("errors", self.status.text());
+            patch = patch.anomaly(true);
+            patch = patch.errors(self.status.text());
         }
         patch
     }

@@ -158,18 +158,18 @@ impl Reading {
     /// The patch pushed for this reading, stamped `now` (`last_seen_agv`, the reporter's clock).
     pub fn to_patch(&self, now: Timestamp) -> Patch {
         Patch::new()
-            .with("x", self.pose.x)
-            .with("y", self.pose.y)
-            .with("a", self.pose.a)
-            .with("vm", self.vm)
-            .with("tm", self.tm)
-            .with("nt", self.nt)
-            .with("reversed", self.reversed)
-            .with("vc", self.vc)
-            .with("tc", self.tc)
-            .with("last_seen_agv", now)
-            .with("status", self.status.as_str().to_owned())
-            .with("errors", "-".to_owned())
+            .x(self.pose.x)
+            .y(self.pose.y)
+            .a(self.pose.a)
+            .vm(self.vm)
+            .tm(self.tm)
+            .nt(self.nt)
+            .reversed(self.reversed)
+            .vc(self.vc)
+            .tc(self.tc)
+            .last_seen_agv(now)
+            .status(self.status.as_str().to_owned())
+            .errors("-".to_owned())
     }
 }
 

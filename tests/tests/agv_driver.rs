@@ -385,7 +385,7 @@ fn killing_the_bus_makes_the_driver_stop_the_agv() {
     let count = |state: &Value, key: &str| state[key].as_u64().unwrap_or(0);
     // Under way and steady: orders keep coming and no stop() for a whole second.
     let steady = eventually(Duration::from_secs(40), || {
-        let _ = pusher.send(HOST, &Patch::new().with("boost", true));
+        let _ = pusher.send(HOST, &Patch::new().boost(true));
         let before = emulator.control.state();
         let rolling = numbers(&before["speed"]).iter().any(|s| s.abs() > 1.0);
         if !rolling {

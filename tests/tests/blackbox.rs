@@ -156,14 +156,14 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
     });
     assert!(moving.is_some(), "tree 2 never came up");
     operator
-        .send(2, &Patch::new().with("stop", true))
+        .send(2, &Patch::new().stop(true))
         .expect("push stop");
     let stopped = transhumus_tests::wait_state(&watcher, Duration::from_secs(10), |s| {
         s.agvs.get(&2).is_some_and(|a| a.stop)
     });
     assert!(stopped.is_some(), "the operator's stop was not published");
     module
-        .send(2, &Patch::new().with("stop", false))
+        .send(2, &Patch::new().stop(false))
         .expect("push resume");
     std::thread::sleep(Duration::from_secs(3));
 
@@ -391,7 +391,7 @@ fn tap_stats_counts_frames_patches_senders_refusals_and_probe_latency() {
     let mut i = 0.0;
     while Instant::now() < end && tap.child.try_wait().expect("wait").is_none() {
         i += 0.1;
-        let _ = pusher.send(3, &Patch::new().with("x", 10.0 + i));
+        let _ = pusher.send(3, &Patch::new().x(10.0 + i));
         let _ = pusher.send(3, &Patch::new().with_json("v", "fast".into()));
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -461,9 +461,7 @@ fn the_ring_writes_an_incident_file_when_a_tree_is_stopped() {
             .is_none(),
         "an incident file without an alert"
     );
-    pusher
-        .send(3, &Patch::new().with("stop", true))
-        .expect("stop");
+    pusher.send(3, &Patch::new().stop(true)).expect("stop");
     let file = eventually(Duration::from_secs(10), || {
         std::fs::read_dir(&incidents)
             .ok()?
@@ -626,7 +624,7 @@ fn a_real_prometheus_scrapes_metrics_and_loads_the_alert_rules() {
     let pusher = bus.pusher().expect("pusher");
     // Our own endpoint first: it counts the frames and the refused patch.
     let text = eventually(Duration::from_secs(10), || {
-        let _ = pusher.send(3, &Patch::new().with("stop", true));
+        let _ = pusher.send(3, &Patch::new().stop(true));
         let _ = pusher.send(3, &Patch::new().with_json("v", "fast".into()));
         http_get(metrics_port, "/metrics").filter(|t| {
             t.contains("transhumus_host_stop{host=\"3\"} 1")

@@ -44,7 +44,7 @@ fn module_started_first_connects_when_the_trajectory_appears() {
     let start = Instant::now();
     for _ in 0..100 {
         // Queued (or refused when full), never blocking.
-        let _ = pusher.send(3, &Patch::new().with("early_bird", true));
+        let _ = pusher.send(3, &Patch::new().with_field("early_bird", true));
     }
     assert!(
         start.elapsed() < Duration::from_secs(1),
@@ -78,7 +78,7 @@ fn pushers_and_subscribers_recover_within_two_seconds_of_a_restart() {
     let mut n = 0i64;
     let mut push_next = |pusher: &transhumus_bus::Pusher| {
         n += 1;
-        let _ = pusher.send(2, &Patch::new().with("counter", n));
+        let _ = pusher.send(2, &Patch::new().with_field("counter", n));
         n
     };
     assert!(wait_state(&sub, Duration::from_secs(5), |s| {
@@ -128,10 +128,10 @@ fn a_stalled_subscriber_is_bounded_and_blocks_nobody() {
     // Each published state carries ~170 kB (near the room's and a host's caps on unknown fields):
     // 1.7 MB/s at 10 Hz towards a peer that never reads.
     pusher
-        .send_room(&Patch::new().with("ballast", "x".repeat(150_000)))
+        .send_room(&Patch::new().with_field("ballast", "x".repeat(150_000)))
         .expect("push room ballast");
     pusher
-        .send(4, &Patch::new().with("ballast", "x".repeat(20_000)))
+        .send(4, &Patch::new().with_field("ballast", "x".repeat(20_000)))
         .expect("push ballast");
     // A subscriber that completes the ZMTP handshake, subscribes to everything, then never reads.
     let mut stalled = TcpStream::connect(("127.0.0.1", publish)).expect("connect pub");
@@ -265,7 +265,7 @@ fn hostile_bytes_are_dropped_and_the_loop_goes_on() {
         .expect("queue the big frame");
     let after = Instant::now();
     let seen = wait_state(&sub, Duration::from_secs(8), |s| {
-        let _ = pusher.send(2, &Patch::new().with("after_big", true));
+        let _ = pusher.send(2, &Patch::new().with_field("after_big", true));
         has(s, 2, "after_big", json!(true))
     })
     .expect("the pusher recovered after its oversized message was refused");
@@ -299,7 +299,7 @@ fn closing_a_pusher_delivers_what_it_queued() {
         assert!(eventually(Duration::from_secs(5), || pusher.connected().then_some(())).is_some());
         for n in 1..=20_000i64 {
             pusher
-                .send(3, &Patch::new().with("counter", n))
+                .send(3, &Patch::new().with_field("counter", n))
                 .expect("queue");
         }
         // Dropping the pusher and its bus here waits for the queue to drain (linger).
@@ -329,7 +329,7 @@ fn heartbeats_detect_a_frozen_trajectory() {
         "a frozen trajectory was not detected by heartbeats"
     );
     let back = wait_state(&sub, Duration::from_secs(6), |s| {
-        let _ = pusher.send(2, &Patch::new().with("after_freeze", true));
+        let _ = pusher.send(2, &Patch::new().with_field("after_freeze", true));
         has(s, 2, "after_freeze", json!(true))
     });
     assert!(

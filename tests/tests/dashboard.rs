@@ -384,7 +384,7 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     pusher
         .send(
             2,
-            &transhumus_proto::Patch::new().with("old_trajectory", true),
+            &transhumus_proto::Patch::new().with_field("old_trajectory", true),
         )
         .expect("mark");
     wait_state(&sub, Duration::from_secs(5), |s| {

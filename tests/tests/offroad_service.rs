@@ -70,12 +70,7 @@ impl Cameras {
                     if f.lock().expect("lock").contains(host) {
                         continue;
                     }
-                    let patch = Patch::new()
-                        .with("x", x)
-                        .with("y", y)
-                        .with("a", a)
-                        .with("last_seen_agv", now)
-                        .with("shocks", 0_i64);
+                    let patch = Patch::new().x(x).y(y).a(a).last_seen_agv(now).shocks(0_i64);
                     let _ = pusher.send(*host, &patch);
                 }
                 let wind = json!({"speed_m_s": 5.0, "direction_deg": 0.0,
@@ -295,7 +290,7 @@ fn offroad_drives_the_pianos_of_a_real_trajectory() {
     // The operator stops one moving piano: zero, operator_stop; the other keeps moving.
     let (stopped, other) = (22, 21);
     pusher
-        .send(stopped, &Patch::new().with("stop", true))
+        .send(stopped, &Patch::new().stop(true))
         .expect("push stop");
     wait_state(&sub, Duration::from_secs(5), |s| {
         restraint(s, stopped).as_deref() == Some("operator_stop")
@@ -330,7 +325,7 @@ fn offroad_drives_the_pianos_of_a_real_trajectory() {
 
     // Resume.
     pusher
-        .send(stopped, &Patch::new().with("stop", false))
+        .send(stopped, &Patch::new().stop(false))
         .expect("push resume");
     wait_state(&sub, Duration::from_secs(5), |s| {
         restraint(s, stopped).as_deref() != Some("operator_stop")

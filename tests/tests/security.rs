@@ -66,7 +66,7 @@ fn nobody_but_an_operator_can_lift_a_stop_on_a_keyed_bus() {
         .expect("viewer subscribes");
     let stop = operator.pusher().expect("operator pusher");
     let stopped = wait_state(&screen, Duration::from_secs(10), |s| {
-        let _ = stop.send(3, &Patch::new().with("stop", true));
+        let _ = stop.send(3, &Patch::new().stop(true));
         s.agvs[&3].stop
     });
     assert!(stopped.is_some(), "the operator's stop was not published");
@@ -90,9 +90,9 @@ fn nobody_but_an_operator_can_lift_a_stop_on_a_keyed_bus() {
         .pusher()
         .expect("viewer pusher");
     let resume = Patch::new()
-        .with("stop", false)
-        .with("destination", [20.0, 10.0])
-        .with("boost", true);
+        .stop(false)
+        .destination([20.0, 10.0])
+        .boost(true);
     let end = Instant::now() + Duration::from_secs(4);
     let (mut states, mut moving) = (0, 0);
     while Instant::now() < end {
@@ -121,7 +121,7 @@ fn nobody_but_an_operator_can_lift_a_stop_on_a_keyed_bus() {
 
     // A module may still set its own fields; the operator may resume.
     let echoed = wait_state(&screen, Duration::from_secs(5), |s| {
-        let _ = module.send(3, &Patch::new().with("granier", [1.0, 2.0, 3.0]));
+        let _ = module.send(3, &Patch::new().granier([1.0, 2.0, 3.0]));
         s.agvs[&3].granier == [1.0, 2.0, 3.0]
     });
     assert!(echoed.is_some(), "a module's own field was not merged");
@@ -138,7 +138,7 @@ fn nobody_but_an_operator_can_lift_a_stop_on_a_keyed_bus() {
         "a batch lifted the stop"
     );
     let resumed = wait_state(&screen, Duration::from_secs(5), |s| {
-        let _ = stop.send(3, &Patch::new().with("stop", false));
+        let _ = stop.send(3, &Patch::new().stop(false));
         !s.agvs[&3].stop
     });
     assert!(resumed.is_some(), "the operator could not resume");
@@ -232,26 +232,26 @@ fn oversized_state_is_refused_and_null_deletes() {
     // Above the PULL socket's 256 KiB: the sender is disconnected before anything is read.
     let junk = "j".repeat(600_000);
     pusher
-        .send(2, &Patch::new().with("junk", junk.clone()))
+        .send(2, &Patch::new().with_field("junk", junk.clone()))
         .expect("queue");
     pusher
-        .send(2, &Patch::new().with("junk2", junk))
+        .send(2, &Patch::new().with_field("junk2", junk))
         .expect("queue");
     // Under it, but over the host's 24 KiB of unknown fields, or too many of them.
     let other = bus.pusher().expect("pusher");
     other
-        .send(2, &Patch::new().with("junk", "j".repeat(200_000)))
+        .send(2, &Patch::new().with_field("junk", "j".repeat(200_000)))
         .expect("queue");
     let mut many = Patch::new();
     for i in 0..100 {
-        many.set(&format!("f{i}"), i as f64);
+        many.set_field(&format!("f{i}"), i as f64);
     }
     other.send(2, &many).expect("queue");
     other
-        .send(2, &Patch::new().with("status", "s".repeat(5_000)))
+        .send(2, &Patch::new().status("s".repeat(5_000)))
         .expect("queue");
     let kept = wait_state(&sub, Duration::from_secs(5), |s| {
-        let _ = other.send(2, &Patch::new().with("note", "x".repeat(10_000)));
+        let _ = other.send(2, &Patch::new().with_field("note", "x".repeat(10_000)));
         s.agvs[&2].extra.contains_key("note")
     })
     .expect("a 10 kB field fits");

@@ -39,8 +39,8 @@ impl Planner {
         if let Some(wheels) = self.orders {
             if self.last_push.is_none_or(|t| t.elapsed() >= ORDERS_EVERY) {
                 let patch = Patch::new()
-                    .with("wheels", wheels)
-                    .with("orders_at", Timestamp::now_local());
+                    .wheels(wheels)
+                    .orders_at(Timestamp::now_local());
                 self.pusher.send(DRIVEN, &patch).expect("push orders");
                 self.last_push = Some(Instant::now());
             }
@@ -85,7 +85,7 @@ impl Planner {
 
     fn stop(&mut self, stop: bool) {
         self.pusher
-            .send(DRIVEN, &Patch::new().with("stop", stop))
+            .send(DRIVEN, &Patch::new().stop(stop))
             .expect("push stop");
     }
 }

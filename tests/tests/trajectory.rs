@@ -51,7 +51,7 @@ fn malformed_frames_are_rejected_logged_and_do_not_disturb_the_loop() {
     assert!(!after.agvs[&2].stop);
     // And a good patch from the same pusher still goes through.
     let good = wait_state(&sub, Duration::from_secs(8), |s| {
-        let _ = pusher.send(2, &Patch::new().with("x", 6.5));
+        let _ = pusher.send(2, &Patch::new().x(6.5));
         s.agvs[&2].x == 6.5
     });
     assert!(
@@ -124,23 +124,15 @@ fn published_and_pushed_frames_match_the_json_schema() {
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("subscriber");
     let pusher = bus.pusher().expect("pusher");
-    let _ = pusher.send(
-        2,
-        &Patch::new()
-            .with("stop", true)
-            .with("destination", [6.0, 6.0]),
-    );
+    let _ = pusher.send(2, &Patch::new().stop(true).destination([6.0, 6.0]));
     wait_state(&sub, Duration::from_secs(5), |s| s.agvs[&2].stop).expect("state");
     let frame = loop {
         if let Some(raw) = sub.recv_raw(Duration::from_secs(1)).expect("recv") {
             break String::from_utf8(raw).expect("utf-8");
         }
     };
-    let pushed = String::from_utf8(transhumus_proto::wire::encode_push(
-        2,
-        &Patch::new().with("x", 1.0),
-    ))
-    .expect("utf-8");
+    let pushed = String::from_utf8(transhumus_proto::wire::encode_push(2, &Patch::new().x(1.0)))
+        .expect("utf-8");
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../proto/examples/validate.py");
     let mut child = Command::new("python3")
         .arg(&script)
@@ -182,10 +174,7 @@ fn maps_and_state_survive_a_kill_and_a_restart() {
         .into_iter()
         .enumerate()
     {
-        let patch = Patch::new()
-            .with("x", x)
-            .with("y", y)
-            .with("gm", [0.4, 0.5, 0.1 * k as f64]);
+        let patch = Patch::new().x(x).y(y).gm([0.4, 0.5, 0.1 * k as f64]);
         let seen = wait_state(&sub, Duration::from_secs(5), |s| {
             let _ = pusher.send(2, &patch);
             s.agvs[&2].x == x && s.agvs[&2].y == y
@@ -193,7 +182,7 @@ fn maps_and_state_survive_a_kill_and_a_restart() {
         assert!(seen.is_some(), "pose {x},{y} never published");
         std::thread::sleep(Duration::from_millis(150));
     }
-    let _ = pusher.send(3, &Patch::new().with("stop", true));
+    let _ = pusher.send(3, &Patch::new().stop(true));
     let before = wait_state(&sub, Duration::from_secs(5), |s| {
         s.agvs[&3].stop && s.agvs[&2].explored > 0.0
     })
@@ -266,7 +255,7 @@ fn a_corrupt_state_file_is_kept_aside_and_every_host_starts_held() {
     assert!(later.agvs.values().all(|t| t.stop && t.v == 0.0));
     let pusher = bus.pusher().expect("pusher");
     let resumed = wait_state(&sub, Duration::from_secs(5), |s| {
-        let _ = pusher.send(3, &Patch::new().with("stop", false));
+        let _ = pusher.send(3, &Patch::new().stop(false));
         !s.agvs[&3].stop
     });
     assert!(resumed.is_some(), "an operator can resume a held tree");

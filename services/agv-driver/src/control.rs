@@ -331,20 +331,20 @@ impl Controller {
     /// `last_seen_agv`, written only when the controller answered this cycle).
     pub fn report(&self, now: Instant, stamp: Timestamp) -> Patch {
         let mut patch = Patch::new()
-            .with("status", self.status(now).to_string())
-            .with("errors", self.errors());
+            .status(self.status(now).to_string())
+            .errors(self.errors());
         if self.link_down.is_some() || !self.measured_this_cycle {
             return patch;
         }
         if let Some(m) = &self.measurement {
-            patch.set("vm", m.speed);
-            patch.set("tm", m.tm());
-            patch.set("nt", m.nt());
+            patch = patch.vm(m.speed);
+            patch = patch.tm(m.tm());
+            patch = patch.nt(m.nt());
         }
-        patch.set("vc", self.ordered.speed);
-        patch.set("tc", self.ordered.orientation);
-        patch.set("reversed", self.reversed);
-        patch.set("last_seen_agv", stamp);
+        patch = patch.vc(self.ordered.speed);
+        patch = patch.tc(self.ordered.orientation);
+        patch = patch.reversed(self.reversed);
+        patch = patch.last_seen_agv(stamp);
         patch
     }
 }

@@ -6,6 +6,7 @@
 //!
 //! # Layout
 //! - [`socket`]: [`Bus`] (context, options, endpoints) and the roles [`Pusher`], [`Subscriber`], [`Hub`].
+//! - `error`: [`BusError`], shared by the sockets and their monitors (re-exported by [`socket`]).
 //! - [`keys`]: CURVE key pairs and the key files `transhumus keygen` writes.
 //! - `zap`: the trajectory's ZAP handler (which keys may connect, under which name).
 //! - `monitor`: socket-event threads that log dropped peers and count connections.
@@ -16,6 +17,7 @@
 //! The backend is libzmq through the `zmq` crate; see README.md for why, and for the six properties the
 //! tests in `tests/` prove on real processes.
 
+mod error;
 pub mod keys;
 mod monitor;
 pub mod refusals;

@@ -7,8 +7,8 @@ use std::sync::{Arc, OnceLock};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use crate::error::BusError;
 use crate::refusals::RefusalLog;
-use crate::socket::BusError;
 
 /// Milliseconds since a process-wide origin (so an instant fits an atomic); never 0.
 fn now_ms() -> u64 {

@@ -10,9 +10,11 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use transhumus_proto::auth::{Allowlist, Z85Key};
-use transhumus_proto::wire::{encode_push, Patch, Snapshot, SnapshotError};
+use transhumus_proto::wire::{encode_push, Patch, Snapshot};
 use transhumus_proto::HostId;
 
+use crate::error::zmq_err;
+pub use crate::error::BusError;
 use crate::keys::KeyPair;
 use crate::monitor::{spawn_monitor, MonitorHandle, Role};
 use crate::zap;
@@ -164,30 +166,6 @@ fn bracket(host: &str) -> String {
     } else {
         host.to_owned()
     }
-}
-
-/// What can go wrong on the bus.
-#[derive(Debug, thiserror::Error)]
-pub enum BusError {
-    /// A ZeroMQ call failed.
-    #[error("{what}: {source}")]
-    Zmq {
-        /// What was being done ("bind tcp://*:1337").
-        what: String,
-        /// libzmq's error.
-        source: zmq::Error,
-    },
-    /// The outgoing queue is full (the trajectory is away or slower than us): the message was dropped.
-    #[error("outgoing queue full, message dropped (is the trajectory running?)")]
-    QueueFull,
-    /// A published frame could not be decoded.
-    #[error(transparent)]
-    Snapshot(#[from] SnapshotError),
-}
-
-fn zmq_err(what: impl Into<String>) -> impl FnOnce(zmq::Error) -> BusError {
-    let what = what.into();
-    move |source| BusError::Zmq { what, source }
 }
 
 fn millis(d: Duration) -> i32 {

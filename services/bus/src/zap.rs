@@ -11,8 +11,8 @@ use std::thread::JoinHandle;
 
 use transhumus_proto::auth::{Allowlist, Role};
 
+use crate::error::BusError;
 use crate::refusals::RefusalLog;
-use crate::socket::BusError;
 
 /// ZAP domain set on the trajectory's PULL socket.
 pub(crate) const PULL_DOMAIN: &str = "transhumus-pull";

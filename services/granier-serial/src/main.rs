@@ -36,8 +36,8 @@ fn start(args: &Args) -> anyhow::Result<u8> {
     tracing::info!(host, device = %config.device.display(), log = %config.log.display(), min = range.min(), max = range.max(), "granier-serial starting");
     let counters = run(&config, &shutdown, |values, counters| {
         let patch = Patch::new()
-            .with("granier", values)
-            .with("granier_skipped", counters.skipped() as i64);
+            .granier(values)
+            .with_field("granier_skipped", counters.skipped() as i64);
         if let Err(e) = pusher.send(host, &patch) {
             tracing::warn!(host, "granier not pushed: {e}");
         }

@@ -39,7 +39,7 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
     };
     let pusher = bus.pusher().context("open the push socket")?;
     let host = common.host;
-    let push = |values: [f64; 3]| match pusher.send(host, &Patch::new().with("granier", values)) {
+    let push = |values: [f64; 3]| match pusher.send(host, &Patch::new().granier(values)) {
         Ok(()) => debug!(host, ?values, "pushed granier"),
         Err(e) => warn!(host, "granier not pushed: {e}"),
     };

@@ -38,7 +38,7 @@ pub fn run(cli: &Cli, shutdown: &Shutdown) -> anyhow::Result<u8> {
             if previous.insert(host, up) != Some(up) {
                 info!(host, is_up = up, "is_up changed");
             }
-            if let Err(e) = pusher.send(host, &Patch::new().with("is_up", up)) {
+            if let Err(e) = pusher.send(host, &Patch::new().is_up(up)) {
                 warn!(host, "is_up not pushed: {e}");
             }
         }

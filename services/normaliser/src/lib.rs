@@ -51,10 +51,7 @@ pub struct Normalised {
 impl Normalised {
     /// The patch `{gmi, gma, gm}`.
     pub fn patch(&self) -> Patch {
-        Patch::new()
-            .with("gmi", self.gmi)
-            .with("gma", self.gma)
-            .with("gm", self.gm)
+        Patch::new().gmi(self.gmi).gma(self.gma).gm(self.gm)
     }
 }
 

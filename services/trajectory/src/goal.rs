@@ -3,41 +3,15 @@
 
 use serde::{Deserialize, Serialize};
 use transhumus_proto::geometry::{pt, segment_segment_distance, Point, Polygon};
+use transhumus_proto::GoalState;
 
-/// What a goal was chosen for; the number is the `state` published on the bus.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum GoalKind {
-    /// The cell visited least recently, or never (`state` 0).
-    Unexplored,
-    /// The cell where the normalised probe s3 was lowest: lowest ΔT, fastest sap — the sun (`state` 1).
-    Sun,
-    /// The cell where s3 was highest: slow sap — the shade (`state` 2).
-    Shade,
-    /// A destination given by an operator (`state` 3).
-    Operator,
-    /// A goal drawn by the `random` strategy (`state` 4).
-    Random,
-}
-
-impl GoalKind {
-    /// The value published as `state`.
-    pub fn state(self) -> i64 {
-        match self {
-            GoalKind::Unexplored => 0,
-            GoalKind::Sun => 1,
-            GoalKind::Shade => 2,
-            GoalKind::Operator => 3,
-            GoalKind::Random => 4,
-        }
-    }
-
-    /// The kind the state machine of algorithm D-3 uses for `state` (1 → argmin, 2 → argmax, else visits).
-    pub fn from_machine_state(state: u8) -> GoalKind {
-        match state % 3 {
-            1 => GoalKind::Sun,
-            2 => GoalKind::Shade,
-            _ => GoalKind::Unexplored,
-        }
+/// The kind the state machine of algorithm D-3 uses for its machine state (1 → argmin, 2 → argmax,
+/// else visits).
+pub fn kind_for_machine_state(state: u8) -> GoalState {
+    match state % 3 {
+        1 => GoalState::Sun,
+        2 => GoalState::Shade,
+        _ => GoalState::Unexplored,
     }
 }
 
@@ -164,23 +138,23 @@ impl Memory {
 
     /// Candidate cells ordered best first for `kind` (ties broken by distance: farthest first, then
     /// index, so the choice is deterministic). `None` when the kind has no data yet.
-    pub fn ranked(&self, grid: &ZoneGrid, kind: GoalKind, from: Point) -> Option<Vec<usize>> {
+    pub fn ranked(&self, grid: &ZoneGrid, kind: GoalState, from: Point) -> Option<Vec<usize>> {
         let cells = (0..grid.len()).filter(|&i| grid.candidate[i]);
         let mut keyed: Vec<(f64, f64, usize)> = match kind {
-            GoalKind::Sun | GoalKind::Shade => {
-                let sign = if kind == GoalKind::Sun { 1.0 } else { -1.0 };
+            GoalState::Sun | GoalState::Shade => {
+                let sign = if kind == GoalState::Sun { 1.0 } else { -1.0 };
                 cells
                     .filter_map(|i| self.sapflow[i].map(|s| (sign * s, i)))
                     .map(|(k, i)| (k, -(grid.centre(i) - from).norm(), i))
                     .collect()
             }
-            GoalKind::Unexplored => cells
+            GoalState::Unexplored => cells
                 .map(|i| {
                     let time = self.visited[i].unwrap_or(f64::NEG_INFINITY);
                     (time, -(grid.centre(i) - from).norm(), i)
                 })
                 .collect(),
-            GoalKind::Operator | GoalKind::Random => return None,
+            GoalState::NoGoal | GoalState::Operator | GoalState::Random => return None,
         };
         if keyed.is_empty() {
             return None;
@@ -243,7 +217,7 @@ pub struct Chosen {
     /// The goal, metres.
     pub goal: Point,
     /// Why it was chosen.
-    pub kind: GoalKind,
+    pub kind: GoalState,
     /// The state machine's value after the search (the next kind to try).
     pub next_state: u8,
 }
@@ -267,12 +241,12 @@ pub fn choose_goal(
 ) -> (Option<Chosen>, u8) {
     let mut state = state % 3;
     for _ in 0..tries {
-        let kind = GoalKind::from_machine_state(state);
+        let kind = kind_for_machine_state(state);
         state = (state + 1) % 3;
         let (kind, ranked) = match memory.ranked(grid, kind, from) {
             Some(r) => (kind, r),
-            None => match memory.ranked(grid, GoalKind::Unexplored, from) {
-                Some(r) => (GoalKind::Unexplored, r),
+            None => match memory.ranked(grid, GoalState::Unexplored, from) {
+                Some(r) => (GoalState::Unexplored, r),
                 None => return (None, state),
             },
         };
@@ -342,15 +316,15 @@ mod tests {
         let from = pt(5.5, 5.5);
         let (sun, state) = choose_goal(&memory, &grid, &around, from, 1, 10, 1.0);
         let sun = sun.expect("sun goal");
-        assert_eq!(sun.kind, GoalKind::Sun);
+        assert_eq!(sun.kind, GoalState::Sun);
         assert_eq!(sun.goal, pt(2.5, 2.5));
         let (shade, state) = choose_goal(&memory, &grid, &around, from, state, 10, 1.0);
         let shade = shade.expect("shade goal");
-        assert_eq!(shade.kind, GoalKind::Shade);
+        assert_eq!(shade.kind, GoalState::Shade);
         assert_eq!(shade.goal, pt(7.5, 7.5));
         let (unexplored, state) = choose_goal(&memory, &grid, &around, from, state, 10, 1.0);
         let unexplored = unexplored.expect("unexplored goal");
-        assert_eq!(unexplored.kind, GoalKind::Unexplored);
+        assert_eq!(unexplored.kind, GoalState::Unexplored);
         assert!(memory.visited[grid.cell_of(unexplored.goal).expect("cell")].is_none());
         assert_eq!(state, 1);
     }
@@ -409,7 +383,7 @@ mod tests {
         };
         let from = pt(2.5, 2.5);
         let best = memory
-            .ranked(&grid, GoalKind::Unexplored, from)
+            .ranked(&grid, GoalState::Unexplored, from)
             .expect("cells")[0];
         assert!(
             !around.path_clear(from, grid.centre(best)),

@@ -19,8 +19,9 @@ use transhumus_proto::wire::KNOWN_FIELDS;
 use transhumus_proto::wire::{decode_frame, decode_frames, FrameError, PatchError, Target};
 use transhumus_proto::{AgvState, HostId, Snapshot};
 
-use crate::goal::{choose_goal, GoalKind, Memory, Surroundings, ZoneGrid};
+use crate::goal::{choose_goal, Memory, Surroundings, ZoneGrid};
 use crate::motion::{direction_to_goal, smooth, speeds_from_probes, Velocity};
+use transhumus_proto::GoalState;
 
 /// How goals are chosen.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -124,7 +125,7 @@ struct Agv {
     grid: ZoneGrid,
     state: AgvState,
     memory: Memory,
-    goal: Option<(Point, GoalKind)>,
+    goal: Option<(Point, GoalState)>,
     machine_state: u8,
     wait_until: Option<f64>,
     waiting_since: Option<f64>,
@@ -390,7 +391,7 @@ impl Trajectory {
         retire_answered_request(&mut agv.state);
         if applied.contains(&"destination") {
             let [x, y] = agv.state.destination;
-            agv.goal = Some((pt(x, y), GoalKind::Operator));
+            agv.goal = Some((pt(x, y), GoalState::Operator));
             agv.wait_until = None;
             agv.waiting_since = None;
             agv.hold_since = None;
@@ -590,7 +591,7 @@ pub struct SavedAgv {
     /// Its maps.
     pub memory: Memory,
     /// The goal it was driving to.
-    pub goal: Option<([f64; 2], GoalKind)>,
+    pub goal: Option<([f64; 2], GoalState)>,
     /// The state machine's next value.
     pub machine_state: u8,
 }
@@ -711,7 +712,7 @@ fn process_speed(
                     .total_cmp(&(agv.grid.centre(b) - position).norm())
             });
         if let Some(cell) = nearest {
-            agv.goal = Some((agv.grid.centre(cell), GoalKind::Unexplored));
+            agv.goal = Some((agv.grid.centre(cell), GoalState::Unexplored));
         }
     }
     let reached = agv
@@ -754,7 +755,7 @@ fn process_speed(
                     let goal = agv.grid.centre(cells[rng.gen_range(0..cells.len())]);
                     around
                         .path_clear(position, goal)
-                        .then_some((goal, GoalKind::Random))
+                        .then_some((goal, GoalState::Random))
                 })
             }
             Strategy::Destination => None,
@@ -819,7 +820,7 @@ fn process_speed(
     agv.state.tg = goal_t;
     if let Some((goal, kind)) = agv.goal {
         agv.state.goal = [goal.x, goal.y];
-        agv.state.state = kind.state();
+        agv.state.state = kind;
     }
     agv.state.waiting = agv.waiting_since.map_or(0.0, |since| time - since);
     agv.state.explored = agv.memory.explored(&agv.grid);
@@ -1174,7 +1175,7 @@ mod tests {
         t.tick(0.1);
         let s = t.state(4).expect("host");
         assert_eq!(s.goal, [-14.0, 6.0]);
-        assert_eq!(s.state, GoalKind::Operator.state());
+        assert_eq!(s.state, GoalState::Operator);
         let err = t
             .handle_frame(br#"[4, {"destination": [10.0, 6.0]}]"#)
             .expect_err("esplanade");
@@ -1201,7 +1202,7 @@ mod tests {
                     0.5 + 0.4 * (phase * 0.7 + k as f64).cos(),
                     0.5 + 0.5 * (phase * 0.3).sin(),
                 ];
-                let patch = transhumus_proto::Patch::new().with("gm", gm);
+                let patch = transhumus_proto::Patch::new().gm(gm);
                 t.apply_patch(*host, &patch.0).expect("probes");
             }
             t.tick(dt);
@@ -1241,11 +1242,8 @@ mod tests {
         let court = t.site.translation_only[0].polygon.clone();
         let mut on_court = 0;
         for _ in 0..(6 * 3600) {
-            t.apply_patch(
-                3,
-                &transhumus_proto::Patch::new().with("gm", [0.9, 1.0, 0.5]).0,
-            )
-            .expect("probes");
+            t.apply_patch(3, &transhumus_proto::Patch::new().gm([0.9, 1.0, 0.5]).0)
+                .expect("probes");
             t.tick(1.0);
             ideal_move(&mut t, 1.0);
             let s = t.state(3).expect("3");

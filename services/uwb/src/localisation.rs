@@ -225,8 +225,8 @@ impl Localisation {
                 let lost_changed = (tree.lost != Some(estimate.lost)).then_some(estimate.lost);
                 tree.lost = Some(estimate.lost);
                 let mut patch = patch(&estimate, &tree.tracker.stats(), output, lost_changed);
-                patch.set("loc_odometry_refused", tree.odometry.refused as i64);
-                patch.set("loc_odometry_clamped", tree.odometry.clamped as i64);
+                patch.set_field("loc_odometry_refused", tree.odometry.refused as i64);
+                patch.set_field("loc_odometry_clamped", tree.odometry.clamped as i64);
                 Report {
                     host: *host,
                     patch,
@@ -281,9 +281,9 @@ pub fn patch(
     lost_changed: Option<bool>,
 ) -> Patch {
     let mut patch = Patch::new()
-        .with("loc_quality", estimate.quality)
-        .with("loc_lost", estimate.lost)
-        .with(
+        .with_field("loc_quality", estimate.quality)
+        .with_field("loc_lost", estimate.lost)
+        .with_field(
             "loc_status",
             if estimate.lost {
                 LOST_TEXT.to_owned()
@@ -291,26 +291,26 @@ pub fn patch(
                 "Localisation OK".to_owned()
             },
         )
-        .with("loc_accepted", stats.accepted as i64)
-        .with("loc_rejected", (stats.gated + stats.inconsistent) as i64)
-        .with("loc_out_of_bounds", stats.out_of_bounds as i64);
+        .with_field("loc_accepted", stats.accepted as i64)
+        .with_field("loc_rejected", (stats.gated + stats.inconsistent) as i64)
+        .with_field("loc_out_of_bounds", stats.out_of_bounds as i64);
     if estimate.sigma.is_finite() {
-        patch.set("loc_sigma", estimate.sigma);
+        patch.set_field("loc_sigma", estimate.sigma);
     }
     if estimate.fix_age.is_finite() {
-        patch.set("loc_fix_age", estimate.fix_age);
+        patch.set_field("loc_fix_age", estimate.fix_age);
     }
     if let Some(pose) = estimate.pose {
         let names = match output {
             Output::Pose => ["x", "y", "a"],
             Output::Shadow => ["loc_x", "loc_y", "loc_a"],
         };
-        patch.set(names[0], pose.x);
-        patch.set(names[1], pose.y);
-        patch.set(names[2], pose.a);
+        patch.set_field(names[0], pose.x);
+        patch.set_field(names[1], pose.y);
+        patch.set_field(names[2], pose.a);
     }
     if let (Output::Pose, Some(lost)) = (output, lost_changed) {
-        patch.set("anomaly", lost);
+        patch = patch.anomaly(lost);
     }
     patch
 }

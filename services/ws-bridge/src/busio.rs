@@ -59,7 +59,7 @@ pub fn run_pusher(
             next_hold = Instant::now() + period;
             for host in bridge.held() {
                 debug!(host, "holding stop");
-                if let Err(e) = pusher.send(host, &Patch::new().with("stop", true)) {
+                if let Err(e) = pusher.send(host, &Patch::new().stop(true)) {
                     warn!(host, "held stop not pushed: {e}");
                 }
             }

@@ -87,12 +87,12 @@ impl Command {
             Command::StopAll => site
                 .all_hosts()
                 .into_iter()
-                .map(|h| (h, Patch::new().with("stop", true)))
+                .map(|h| (h, Patch::new().stop(true)))
                 .collect(),
             Command::ResumeAll => site
                 .all_hosts()
                 .into_iter()
-                .map(|h| (h, Patch::new().with("stop", false)))
+                .map(|h| (h, Patch::new().stop(false)))
                 .collect(),
         }
     }
@@ -294,9 +294,9 @@ fn check_set(object: &Map<String, Value>, site: &Site, host: HostId) -> Result<P
                 expected: "a boolean",
                 got: preview(value),
             })?;
-            patch.set(field, flag);
+            patch.set_field(field, flag);
         } else if field == DESTINATION {
-            patch.set(field, check_destination(value, site, host)?);
+            patch.set_field(field, check_destination(value, site, host)?);
         } else {
             return Err(Refusal::NotOperatorField(field.clone()));
         }
@@ -390,7 +390,7 @@ mod tests {
             ok,
             Command::Set {
                 host: 2,
-                patch: Patch::new().with("destination", [x, y])
+                patch: Patch::new().destination([x, y])
             }
         );
         // A point of another AGV's zone is outside this one's.
@@ -527,7 +527,7 @@ mod tests {
                 cmd,
                 Command::Set {
                     host,
-                    patch: Patch::new().with("stop", true)
+                    patch: Patch::new().stop(true)
                 }
             );
         }

@@ -147,9 +147,9 @@ fn push_pose(host: HostId, prefix: &str, bus: &Bus, handle: &Handle, shutdown: &
     while !shutdown.sleep(POSE_PERIOD) {
         let pose = lock(handle).emulator.platform().pose;
         let patch = Patch::new()
-            .with(&format!("{prefix}x"), pose.x)
-            .with(&format!("{prefix}y"), pose.y)
-            .with(&format!("{prefix}a"), pose.a);
+            .with_field(&format!("{prefix}x"), pose.x)
+            .with_field(&format!("{prefix}y"), pose.y)
+            .with_field(&format!("{prefix}a"), pose.a);
         if let Err(e) = pusher.send(host, &patch) {
             tracing::debug!("pose not pushed: {e}");
         }

@@ -300,7 +300,7 @@ impl Exhibition {
         for (tree, value) in self.trees.iter_mut().zip(values) {
             if tree.last_granier != Some(value) {
                 tree.last_granier = Some(value);
-                let patch = Patch::new().with("granier", value);
+                let patch = Patch::new().granier(value);
                 merge(
                     &mut self.trajectory,
                     &mut self.sink,

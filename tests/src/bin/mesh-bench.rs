@@ -81,7 +81,10 @@ fn throughput(pushers: usize, rate: Option<f64>, seconds: f64, curve: bool, batc
                         }
                     } else {
                         for _ in 0..1000 {
-                            if pusher.send(2, &Patch::new().with(&field, n + 1)).is_ok() {
+                            if pusher
+                                .send(2, &Patch::new().with_field(&field, n + 1))
+                                .is_ok()
+                            {
                                 n += 1;
                             }
                         }
@@ -159,7 +162,7 @@ fn latency(samples: usize) {
         std::thread::sleep(Duration::from_micros(13_000 + (k as u64 * 7_919) % 50_000));
         let sent = Instant::now();
         pusher
-            .send(3, &Patch::new().with("probe", k as i64))
+            .send(3, &Patch::new().with_field("probe", k as i64))
             .expect("send");
         if wait_state(&sub, Duration::from_secs(2), |s| {
             s.agvs[&3].extra.get("probe").and_then(|v| v.as_i64()) == Some(k as i64)
@@ -170,9 +173,7 @@ fn latency(samples: usize) {
         }
         let wanted = k % 2 == 0;
         let sent = Instant::now();
-        pusher
-            .send(3, &Patch::new().with("stop", wanted))
-            .expect("send");
+        pusher.send(3, &Patch::new().stop(wanted)).expect("send");
         if wait_state(&sub, Duration::from_secs(2), |s| s.agvs[&3].stop == wanted).is_some() {
             stop.push(sent.elapsed().as_secs_f64() * 1000.0);
         }

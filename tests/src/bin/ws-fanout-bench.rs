@@ -300,7 +300,7 @@ fn fan_out(viewers: usize, seconds: u64) {
             seq += 1;
             pushed.push((seq, wall_ms()));
             pusher
-                .send(2, &Patch::new().with("bench_seq", seq))
+                .send(2, &Patch::new().with_field("bench_seq", seq))
                 .expect("push");
             // 250 ms plus a pseudo-random 0–100 ms, so pushes fall at every phase of the periods.
             phase ^= phase << 13;

@@ -39,12 +39,12 @@ pub fn status_line(order: &PianoOrder) -> String {
 /// is smaller than eq. B-3 asked, if it is, and (when `status`) the [`status_line`].
 pub fn order_patch(order: &PianoOrder, at: Timestamp, status: bool) -> Patch {
     let mut patch = Patch::new()
-        .with("wheels", [order.wheels.left, order.wheels.right])
-        .with("drive", [order.body.linear, order.body.angular])
-        .with("orders_at", at)
-        .with("restraint", order.restraint.as_str().to_owned());
+        .wheels([order.wheels.left, order.wheels.right])
+        .drive([order.body.linear, order.body.angular])
+        .orders_at(at)
+        .restraint(order.restraint.as_str().to_owned());
     if status {
-        patch.set("status", status_line(order));
+        patch = patch.status(status_line(order));
     }
     patch
 }

@@ -9,7 +9,7 @@
 
 use serde_json::{Map, Value};
 
-use crate::wire::{preview, PatchError};
+use super::values::{preview, PatchError};
 
 /// What every subscriber accepts by default, bytes (the bus's `--max-message-size`).
 pub const SUBSCRIBER_MAX_MESSAGE: usize = 1 << 20;

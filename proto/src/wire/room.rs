@@ -11,7 +11,7 @@
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 
-use crate::wire::{preview, PatchError, Timestamp, WireValue};
+use super::values::{preview, PatchError, Timestamp, WireValue};
 
 /// The key of the room, in place of a host id, in both frames.
 pub const ROOM_KEY: &str = "room";
@@ -178,7 +178,7 @@ impl RoomState {
     pub fn apply_limited(
         &mut self,
         patch: &Map<String, Value>,
-        limits: &crate::limits::ExtraLimits,
+        limits: &super::limits::ExtraLimits,
     ) -> Result<Vec<String>, PatchError> {
         let touches_extra = patch.keys().any(|k| k != "wind" && k != "visitors");
         if touches_extra {
@@ -194,7 +194,7 @@ impl RoomState {
                     }
                 }
             }
-            crate::limits::check_extra(&after, limits, "the room")?;
+            super::limits::check_extra(&after, limits, "the room")?;
         }
         self.apply(patch)
     }
