@@ -275,7 +275,7 @@ agv_state! {
 }
 
 impl AgvState {
-    /// Reads a full published state (as found under its host key in a [`Snapshot`]).
+    /// Reads a full published state (as found under its host key in a [`Snapshot`](super::Snapshot)).
     pub fn from_json(host: HostId, object: &Map<String, Value>) -> Result<AgvState, PatchError> {
         let mut state = AgvState::new(host);
         state.apply(object)?;
