@@ -6,6 +6,8 @@
 //! driver turns its turret targets into motion.
 //!
 //! # Layout
+//! - [`decide`]: one tick's decision for one tree, pure: algorithm D-3's goals and waits and the
+//!   safety rules around them, over the [`decide::Goal`] enum.
 //! - [`goal`]: the zone grid, the sap-flow and visit maps, goal selection of algorithm D-3.
 //! - [`motion`]: eqs. D-2 and D-3, speed smoothing of D.4.3.
 //! - [`trajectory`]: the pure core [`Trajectory`]: patches in, `tick(dt)`, snapshot out, save/restore.
@@ -14,6 +16,7 @@
 //! - [`service`]: the loop on real sockets and the wall clock.
 
 pub mod audit;
+pub mod decide;
 pub mod goal;
 pub mod motion;
 pub mod persist;

@@ -1,10 +1,11 @@
 //! The trajectory core (annex 2, code source 2-9; figure D-6): every AGV's state, the patches merged into
-//! it, and each period `inside → process_speed → smooth_speed → process_turrets`.
+//! it, and each period `inside → process_speed ([`decide`](crate::decide::decide)) → smooth_speed →
+//! process_turrets`.
 //!
 //! Pure: no socket, no clock. Frames come in as bytes, time comes in as `dt` (simulated seconds), the
 //! published frame goes out as bytes.
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
@@ -19,8 +20,9 @@ use transhumus_proto::wire::KNOWN_FIELDS;
 use transhumus_proto::wire::{decode_frame, decode_frames, FrameError, PatchError, Target};
 use transhumus_proto::{AgvState, HostId, Snapshot};
 
-use crate::goal::{choose_goal, Memory, Surroundings, ZoneGrid};
-use crate::motion::{direction_to_goal, smooth, speeds_from_probes, Velocity};
+use crate::decide::{decide, obstacle_polygons, Decision, Goal, Pursuit, TreeView, World};
+use crate::goal::{Memory, Surroundings, ZoneGrid};
+use crate::motion::{smooth, Velocity};
 use transhumus_proto::GoalState;
 
 /// How goals are chosen.
@@ -125,11 +127,7 @@ struct Agv {
     grid: ZoneGrid,
     state: AgvState,
     memory: Memory,
-    goal: Option<(Point, GoalState)>,
-    machine_state: u8,
-    wait_until: Option<f64>,
-    waiting_since: Option<f64>,
-    hold_since: Option<f64>,
+    pursuit: Pursuit,
 }
 
 impl Agv {
@@ -169,9 +167,6 @@ pub fn host_limits_for(hosts: usize) -> ExtraLimits {
     }
 }
 
-/// Margin added to the separation before a tree holds still rather than closing in, metres.
-const HOLD_MARGIN: f64 = 0.5;
-
 impl Trajectory {
     /// A trajectory for every AGV of `site`, each at its start pose, nothing remembered yet.
     pub fn new(site: Site, strategy: Strategy, seed: u64) -> Trajectory {
@@ -198,11 +193,7 @@ impl Trajectory {
                     zone_name: zone.name.clone(),
                     grid,
                     state,
-                    goal: None,
-                    machine_state: 1,
-                    wait_until: None,
-                    waiting_since: None,
-                    hold_since: None,
+                    pursuit: Pursuit::start(),
                 }
             })
             .collect();
@@ -391,10 +382,7 @@ impl Trajectory {
         retire_answered_request(&mut agv.state);
         if applied.contains(&"destination") {
             let [x, y] = agv.state.destination;
-            agv.goal = Some((pt(x, y), GoalState::Operator));
-            agv.wait_until = None;
-            agv.waiting_since = None;
-            agv.hold_since = None;
+            agv.pursuit = agv.pursuit.operator_destination(pt(x, y));
         }
         // Safety news goes out at once: an operator stop, or an AGV going silent (or coming back).
         let urgent = applied.contains(&"stop") || agv.state.is_up != was_up;
@@ -418,7 +406,7 @@ impl Trajectory {
                 .filter(|(j, other)| *j != i && other.config.zone == self.agvs[i].config.zone)
                 .map(|(_, other)| {
                     let p = other.position();
-                    (p, other.goal.map_or(p, |(g, _)| g))
+                    (p, other.pursuit.goal.target().map_or(p, |(g, _)| g))
                 })
                 .collect();
             let strategy = self.strategy;
@@ -479,8 +467,8 @@ impl Trajectory {
                     host: a.config.host,
                     state: a.state.to_json(),
                     memory: a.memory.clone(),
-                    goal: a.goal.map(|(g, k)| ([g.x, g.y], k)),
-                    machine_state: a.machine_state,
+                    goal: a.pursuit.goal.target().map(|(g, k)| ([g.x, g.y], k)),
+                    machine_state: a.pursuit.machine_state,
                 })
                 .collect(),
             pianos: self
@@ -528,8 +516,14 @@ impl Trajectory {
                     entry.host
                 ));
             }
-            agv.goal = entry.goal.map(|([x, y], k)| (pt(x, y), k));
-            agv.machine_state = entry.machine_state % 3;
+            agv.pursuit.goal = match entry.goal {
+                Some(([x, y], kind)) => Goal::Driving {
+                    goal: pt(x, y),
+                    kind,
+                },
+                None => Goal::Choosing,
+            };
+            agv.pursuit.machine_state = entry.machine_state % 3;
         }
         for entry in saved.pianos {
             let Some(state) = self.passive.iter_mut().find(|s| s.host == entry.host) else {
@@ -682,7 +676,8 @@ fn halt(state: &mut AgvState) {
     state.vt = [0.0; 3];
 }
 
-/// Chooses the goal and the goal speeds (vg, wg, tg) of one AGV for this period.
+/// Records the probe where the AGV stands, then applies this period's [`decide`] to its state: the
+/// goal, the goal speeds (vg, wg, tg) and what is published about them.
 fn process_speed(
     agv: &mut Agv,
     site: &Site,
@@ -691,138 +686,45 @@ fn process_speed(
     time: f64,
     rng: &mut ChaCha8Rng,
 ) {
-    let motion = &site.motion;
     let position = agv.position();
-    let (s1_speed, s2_speed) = speeds_from_probes(agv.state.gm);
     if agv.state.inside {
         agv.memory
             .record(&agv.grid, position, agv.state.gm[2], time);
     }
-    if agv.state.stop {
-        halt(&mut agv.state);
-        return;
-    }
-    // Back inside first: the nearest valid cell, whatever the strategy.
-    if !agv.state.inside {
-        let nearest = (0..agv.grid.len())
-            .filter(|&c| agv.grid.candidate[c])
-            .min_by(|&a, &b| {
-                (agv.grid.centre(a) - position)
-                    .norm()
-                    .total_cmp(&(agv.grid.centre(b) - position).norm())
-            });
-        if let Some(cell) = nearest {
-            agv.goal = Some((agv.grid.centre(cell), GoalState::Unexplored));
-        }
-    }
-    let reached = agv
-        .goal
-        .is_none_or(|(g, _)| (g - position).norm() < motion.goal_reached);
-    let waiting = agv.wait_until.is_some_and(|until| time < until);
-    if reached && !waiting {
-        agv.goal = None;
-        agv.wait_until = None;
-        let obstacles: Vec<&Polygon> = site.obstacles.iter().map(|o| &o.polygon).collect();
-        let around = Surroundings {
+    let obstacles = obstacle_polygons(site);
+    let world = World {
+        site,
+        strategy,
+        grid: &agv.grid,
+        memory: &agv.memory,
+        around: Surroundings {
             zone: &agv.zone,
             obstacles: &obstacles,
             others,
-            margin: motion.border_margin,
-            separation: motion.separation,
-        };
-        let chosen = match strategy {
-            Strategy::Sapflow => {
-                let (chosen, next) = choose_goal(
-                    &agv.memory,
-                    &agv.grid,
-                    &around,
-                    position,
-                    agv.machine_state,
-                    motion.goal_tries,
-                    motion.goal_reached,
-                );
-                agv.machine_state = next;
-                chosen.map(|c| (c.goal, c.kind))
-            }
-            Strategy::Random => {
-                let cells: Vec<usize> = (0..agv.grid.len())
-                    .filter(|&c| agv.grid.candidate[c])
-                    .collect();
-                (0..motion.goal_tries).find_map(|_| {
-                    if cells.is_empty() {
-                        return None;
-                    }
-                    let goal = agv.grid.centre(cells[rng.gen_range(0..cells.len())]);
-                    around
-                        .path_clear(position, goal)
-                        .then_some((goal, GoalState::Random))
-                })
-            }
-            Strategy::Destination => None,
-        };
-        match chosen {
-            Some(goal) => {
-                agv.goal = Some(goal);
-                agv.waiting_since = None;
-            }
-            None => {
-                agv.wait_until = Some(time + motion.wait);
-                agv.waiting_since.get_or_insert(time);
-            }
+            margin: site.motion.border_margin,
+            separation: site.motion.separation,
+        },
+        trunk: agv.config.limits.trunk / 1000.0,
+    };
+    let drive = match decide(&TreeView::of(&agv.state), &world, agv.pursuit, time, rng) {
+        Decision::Halt => {
+            halt(&mut agv.state);
+            return;
         }
+        Decision::Drive(drive) => drive,
+    };
+    agv.pursuit = drive.pursuit;
+    if drive.stop_rotation {
+        agv.state.w = 0.0;
     }
-    let mut goal_v = s1_speed;
-    let mut goal_w = s2_speed;
-    let mut goal_t = agv.state.tg;
-    match agv.goal {
-        Some((goal, _)) if agv.wait_until.is_none() => {
-            goal_t = direction_to_goal(position, agv.state.a, goal);
-        }
-        // Lines 19–22: no reachable goal, wait in place, still turning with the probe.
-        _ => goal_v = 0.0,
-    }
-    // Never close in on another tree of the zone: hold, and look for another goal after a while.
-    let heading = agv.state.a + agv.state.t;
-    let closing = others.iter().any(|&(other, _)| {
-        let to_other = other - position;
-        to_other.norm() < motion.separation + HOLD_MARGIN
-            && to_other.dot(&pt(heading.cos(), heading.sin())) > 0.0
-    });
-    if closing && goal_v > 0.0 {
-        goal_v = 0.0;
-        let since = *agv.hold_since.get_or_insert(time);
-        if time - since > motion.wait {
-            agv.goal = None;
-            agv.hold_since = None;
-        }
-    } else {
-        agv.hold_since = None;
-    }
-    // No rotation in or near a translation-only region (the MONA tennis court).
-    let trunk = agv.config.limits.trunk / 1000.0;
-    let braking = agv.state.w.abs() / motion.ramp_w * agv.state.v.max(goal_v) * trunk;
-    let near_court = site.translation_only.iter().any(|r| {
-        r.polygon.contains(position)
-            || r.polygon.boundary_distance(position) < motion.translation_margin + braking
-    });
-    if near_court {
-        goal_w = 0.0;
-        if site
-            .translation_only
-            .iter()
-            .any(|r| r.polygon.contains(position))
-        {
-            agv.state.w = 0.0;
-        }
-    }
-    agv.state.vg = goal_v;
-    agv.state.wg = goal_w;
-    agv.state.tg = goal_t;
-    if let Some((goal, kind)) = agv.goal {
+    agv.state.vg = drive.speeds.v;
+    agv.state.wg = drive.speeds.w;
+    agv.state.tg = drive.speeds.t;
+    if let Some((goal, kind)) = agv.pursuit.goal.target() {
         agv.state.goal = [goal.x, goal.y];
         agv.state.state = kind;
     }
-    agv.state.waiting = agv.waiting_since.map_or(0.0, |since| time - since);
+    agv.state.waiting = drive.waiting;
     agv.state.explored = agv.memory.explored(&agv.grid);
 }
 
