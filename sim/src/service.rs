@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use transhumus_bus::{Bus, BusError, Shutdown};
+use transhumus_bus::{config_error, exit, exit_error, Bus, BusError, Shutdown};
 use transhumus_proto::{HostId, Snapshot, Timestamp};
 
 use crate::pianos::{PianoEvent, PianoOrders, PianoWorld};
@@ -129,6 +129,54 @@ impl PianoInbox {
     pub fn orders(&self) -> &BTreeMap<HostId, PianoOrders> {
         &self.latest
     }
+}
+
+/// What the `sim` binary runs: sets up the simulated platforms, pianos and visitors from the flags
+/// (exit 78 when they do not fit the site), connects to the bus and runs [`run`] until `shutdown`.
+pub fn serve(args: &crate::cli::Args, shutdown: &Shutdown) -> anyhow::Result<u8> {
+    let seed = args.seed.unwrap_or_else(rand::random);
+    let sims = args
+        .setup(seed)
+        .map_err(|e| config_error(format!("cannot start the simulation: {e}")))?;
+    for (host, p) in sims.trees.iter().flat_map(|sim| sim.platforms()) {
+        let (x, y, a) = (p.pose.x, p.pose.y, p.pose.a);
+        tracing::info!(host, x, y, a, "simulating AGV from its start pose");
+    }
+    for reading in sims.pianos.iter().flat_map(|world| world.readings()) {
+        let (host, x, y, a) = (
+            reading.host,
+            reading.pose.x,
+            reading.pose.y,
+            reading.pose.heading,
+        );
+        tracing::info!(
+            host,
+            piano = reading.name,
+            x,
+            y,
+            a,
+            "simulating piano from its start pose"
+        );
+    }
+    if let Some(walk) = &sims.visitors {
+        tracing::info!(visitors = walk.count(), "simulating visitors");
+    }
+    let config = args.config();
+    tracing::info!(
+        site = args.site,
+        speed = config.speed.factor(),
+        period = ?config.period,
+        seed,
+        pose_noise = args.pose_noise,
+        main = args.bus.main,
+        "sim starting"
+    );
+    let Some(bus) = args.bus.connect(shutdown) else {
+        return Ok(exit::OK);
+    };
+    run(&config, sims, &bus, shutdown)
+        .map_err(|e| exit_error(exit::UNAVAILABLE, format!("bus failure: {e}")))?;
+    Ok(exit::OK)
 }
 
 /// Runs the simulation until `shutdown` is requested. Never blocks on the bus.

@@ -28,8 +28,8 @@ mod zap;
 pub use keys::{KeyError, KeyPair, PublicKey};
 pub use refusals::RefusalLog;
 pub use service::{
-    config_error, exit, init_tracing, main_with, parse_positive, parse_seconds, CommonArgs,
-    ExitError, LogFormat, Shutdown,
+    config_error, exit, exit_error, init_tracing, main_with, parse_positive, parse_seconds,
+    CommonArgs, ExitError, LogFormat, Shutdown,
 };
 pub use socket::{
     Bus, BusError, BusOptions, Endpoints, Hub, Inbound, Publisher, Pusher, Security, Subscriber,

@@ -190,8 +190,14 @@ pub struct ExitError {
 /// A configuration error (bad site, flags that do not fit together): [`main_with`] logs it and exits
 /// with `exit::CONFIG`. For `?`: `Site::load(&cli.site).map_err(config_error)?`.
 pub fn config_error(error: impl std::fmt::Display) -> anyhow::Error {
+    exit_error(exit::CONFIG, error)
+}
+
+/// An error that [`main_with`] logs and turns into exit `code` (e.g. `exit::UNAVAILABLE` for a port
+/// in use or a device missing).
+pub fn exit_error(code: u8, error: impl std::fmt::Display) -> anyhow::Error {
     anyhow::Error::new(ExitError {
-        code: exit::CONFIG,
+        code,
         message: error.to_string(),
     })
 }

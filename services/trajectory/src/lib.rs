@@ -14,13 +14,17 @@
 //! - [`persist`]: the atomic state file.
 //! - [`audit`]: the audit socket (every pulled frame, merged or refused, with its sender).
 //! - [`service`]: the loop on real sockets and the wall clock.
+//! - [`start`]: from the flags to a running loop (keys, bind policy, state file, sockets).
+//! - [`cli`]: the binary's flags.
 
 pub mod audit;
+pub mod cli;
 pub mod decide;
 pub mod goal;
 pub mod motion;
 pub mod persist;
 pub mod service;
+pub mod start;
 pub mod trajectory;
 
 pub use trajectory::{Accepted, Rejection, SavedState, Strategy, Trajectory};

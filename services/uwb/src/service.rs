@@ -12,7 +12,7 @@ use std::io::{ErrorKind, Read};
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::time::{Duration, Instant};
 
-use transhumus_bus::{Bus, BusError, RefusalLog, Shutdown};
+use transhumus_bus::{config_error, exit, exit_error, Bus, BusError, RefusalLog, Shutdown};
 
 use crate::admission::{FeedClock, FeedRules};
 use crate::localisation::{Localisation, LOST_TEXT};
@@ -54,6 +54,48 @@ struct Feed {
     peer: SocketAddr,
     parser: RecordParser,
     clock: FeedClock,
+}
+
+/// What the `uwb` binary runs: builds the localisation and the service configuration from the
+/// flags (exit 78 when they do not fit), binds the TCP server (exit 69 when it cannot; prints
+/// `LISTENING <addr>` so a test or an operator using port 0 knows where to connect), connects to the
+/// bus and runs [`run`] until `shutdown`.
+pub fn serve(args: &crate::cli::Args, shutdown: &Shutdown) -> anyhow::Result<u8> {
+    let (localisation, uwb_config) = args
+        .localisation()
+        .map_err(|e| config_error(format!("cannot start uwb: {e}")))?;
+    for agv in &uwb_config.agv {
+        let tags: Vec<&str> = agv.tags.iter().map(|t| t.name.as_str()).collect();
+        tracing::info!(
+            host = agv.host,
+            ?tags,
+            angle_correction = agv.angle_correction,
+            "localising"
+        );
+    }
+    let service_config = args
+        .service_config()
+        .map_err(|e| config_error(format!("cannot start uwb: {e}")))?;
+    let listener = TcpListener::bind(args.listen).map_err(|e| {
+        exit_error(
+            exit::UNAVAILABLE,
+            format!(
+                "cannot listen for the Ubisense module on {}: {e}",
+                args.listen
+            ),
+        )
+    })?;
+    match listener.local_addr() {
+        Ok(addr) => println!("LISTENING {addr}"),
+        Err(e) => tracing::warn!("cannot read the bound address: {e}"),
+    }
+    tracing::info!(listen = %args.listen, allow_from = ?args.allow_from, output = ?args.output, speed = args.speed, main = args.bus.main, "uwb starting");
+    let Some(bus) = args.bus.connect(shutdown) else {
+        return Ok(exit::OK);
+    };
+    run(&service_config, localisation, listener, &bus, shutdown)
+        .map_err(|e| exit_error(exit::UNAVAILABLE, format!("bus failure: {e}")))?;
+    Ok(exit::OK)
 }
 
 /// Runs until `shutdown` is requested. Fails only when a bus socket cannot be created.

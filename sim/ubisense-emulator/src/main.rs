@@ -4,7 +4,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use transhumus_bus::{exit, init_tracing, Shutdown};
+use transhumus_bus::{config_error, exit, main_with, Shutdown};
 use transhumus_proto::site::Site;
 use transhumus_ubisense_emulator::cli::{Args, Source};
 use transhumus_ubisense_emulator::service::{run, Poses};
@@ -13,26 +13,19 @@ use transhumus_ubisense_protocol::UwbConfig;
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    init_tracing(args.bus.log_format);
-    match start(&args) {
-        Ok(code) => ExitCode::from(code),
-        Err(e) => {
-            tracing::error!("{e:#}");
-            ExitCode::from(exit::CONFIG)
-        }
-    }
+    main_with(args.bus.log_format, || start(&args))
 }
 
 fn start(args: &Args) -> anyhow::Result<u8> {
-    let site = Site::load(&args.site).context("load the site")?;
+    let site = Site::load(&args.site).map_err(|e| config_error(format!("load the site: {e}")))?;
     let hosts = if args.hosts.is_empty() {
         site.hosts()
     } else {
         args.hosts.clone()
     };
     let config = match &args.config {
-        Some(path) => UwbConfig::load(path)?,
-        None => UwbConfig::default_for(&hosts)?,
+        Some(path) => UwbConfig::load(path).map_err(config_error)?,
+        None => UwbConfig::default_for(&hosts).map_err(config_error)?,
     };
     let shutdown = Shutdown::install().context("install signal handlers")?;
     let poses = match args.source {
@@ -42,7 +35,7 @@ fn start(args: &Args) -> anyhow::Result<u8> {
                 .map(|h| {
                     site.agv(*h)
                         .map(|a| (*h, a.start_pose()))
-                        .with_context(|| format!("host {h} is not an AGV of the site"))
+                        .ok_or_else(|| config_error(format!("host {h} is not an AGV of the site")))
                 })
                 .collect::<anyhow::Result<_>>()?;
             Poses::Script(starts, args.script_radius, args.script_speed)
