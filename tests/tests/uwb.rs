@@ -531,3 +531,55 @@ fn listening_beyond_loopback_needs_an_allow_list() {
         "{stderr}"
     );
 }
+
+/// Issue 15: the original installation had one tag per tree, named so that it ends with the digit
+/// `host - 1`, and no configuration file. The default layout takes such a lone tag as the tree's
+/// centre with the record's own heading.
+#[test]
+fn the_original_one_tag_per_tree_is_localised_without_a_config_file() {
+    let (pull, publish) = free_ports();
+    let bus = bus_args(pull, publish);
+    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
+    let listen = format!("127.0.0.1:{}", free_port());
+    let mut uwb = uwb_alone(&listen, &bus, &[]);
+    let comma = |v: f64| format!("{v:.3}").replace('.', ",");
+    // `tag2`: digit 2, host 3, at (16.0, 8.5) heading 0.5 rad.
+    let record = format!(
+        "tag2 {} {} {} 2026-01-01 12:00:00C",
+        comma(16.0),
+        comma(8.5),
+        comma(0.5)
+    );
+    let bytes: Vec<u8> = record.encode_utf16().flat_map(u16::to_le_bytes).collect();
+    let mut stream = None;
+    let end = Instant::now() + Duration::from_secs(20);
+    let mut localised = None;
+    while Instant::now() < end && localised.is_none() {
+        if stream.is_none() {
+            stream = TcpStream::connect(&listen).ok();
+        }
+        if let Some(s) = stream.as_mut() {
+            if s.write_all(&bytes).is_err() {
+                stream = None;
+            }
+        }
+        if let Some((3, p)) = next_patch(&hub, Duration::from_millis(100)) {
+            if p.get("loc_lost") == Some(&false.into()) {
+                localised = Some(p);
+            }
+        }
+    }
+    let p = localised.expect("host 3 localised from its lone tag");
+    let (x, y, a) = (field(&p, "x"), field(&p, "y"), field(&p, "a"));
+    assert!(
+        (x - 16.0).abs() < 0.05 && (y - 8.5).abs() < 0.05,
+        "pose ({x}, {y})"
+    );
+    assert!((a - 0.5).abs() < 0.05, "heading {a} from the record");
+    uwb.signal("TERM");
+    assert_eq!(
+        uwb.wait_exit(Duration::from_secs(10)),
+        Some(0),
+        "clean exit"
+    );
+}

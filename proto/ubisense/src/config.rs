@@ -10,6 +10,7 @@
 //! [[agv]]
 //! host = 2
 //! angle_correction = 0.0   # radians, subtracted from the `a` of every record of this AGV
+//! lone_tags = false        # true: any other tag of this tree is a lone tag at the centre
 //! tags = [
 //!   { name = "tag1-1", position = [0.9, 0.0] },     # metres, platform frame
 //!   { name = "tag2-1", position = [-0.45, 0.78] },
@@ -56,6 +57,12 @@ pub struct AgvTags {
     pub angle_correction: f64,
     /// The tags on the platform.
     pub tags: Vec<Tag>,
+    /// Also accept a record of this tree from a tag not listed above, as a single tag at the
+    /// platform centre whose heading is the record's own: the original installation's convention
+    /// (one tag per tree, named so that it ends with the digit `host - 1`). On in the default
+    /// layout; off unless asked for in a file.
+    #[serde(default)]
+    pub lone_tags: bool,
 }
 
 /// One tag on a platform.
@@ -167,7 +174,9 @@ impl UwbConfig {
     }
 
     /// The default layout for `hosts`: three tags per tree on a 0.9 m circle at 0°, 120°, 240°,
-    /// named `tag<k>-<host-1>`, no angle correction. The real offsets must be measured on site.
+    /// named `tag<k>-<host-1>`, no angle correction (the real offsets must be measured on site),
+    /// and, as the original installation had, any other tag ending with the tree's digit taken as a
+    /// lone tag at the centre ([`AgvTags::lone_tags`]).
     pub fn default_for(hosts: &[HostId]) -> Result<UwbConfig, ConfigError> {
         let agv = hosts
             .iter()
@@ -186,6 +195,7 @@ impl UwbConfig {
                         }
                     })
                     .collect(),
+                lone_tags: true,
             })
             .collect();
         let config = UwbConfig {

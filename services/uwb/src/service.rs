@@ -48,6 +48,25 @@ pub struct Config {
     pub read_budget: usize,
 }
 
+/// Tag names already warned about, so a feed full of foreign tags costs one line per name.
+#[derive(Debug, Default)]
+struct UnknownTags(std::collections::BTreeSet<String>);
+
+impl UnknownTags {
+    /// At most this many names are remembered (a forged feed could invent millions); past it, new
+    /// names are only logged at debug level.
+    const MAX_NAMES: usize = 256;
+
+    /// True the first time `tag` is seen (while fewer than [`UnknownTags::MAX_NAMES`] were).
+    fn first_time(&mut self, tag: &str) -> bool {
+        if self.0.len() >= Self::MAX_NAMES || self.0.contains(tag) {
+            return false;
+        }
+        self.0.insert(tag.to_owned());
+        true
+    }
+}
+
 /// The module's connection.
 struct Feed {
     stream: TcpStream,
@@ -117,6 +136,7 @@ pub fn run(
     let mut buf = vec![0u8; 8192];
     let mut next_tick = start;
     let mut refusals = RefusalLog::default();
+    let mut unknown_tags = UnknownTags::default();
     while !shutdown.requested() {
         accept(&listener, &mut feed, &config.rules, &mut refusals);
         if let Some(f) = feed.as_mut() {
@@ -127,6 +147,7 @@ pub fn run(
                 &mut localisation,
                 clock(Instant::now()),
                 &mut refusals,
+                &mut unknown_tags,
             );
             match read.map(|()| config.rules.ending(&f.clock, Instant::now())) {
                 Ok(None) => {}
@@ -248,6 +269,7 @@ fn read_feed(
     localisation: &mut Localisation,
     now: f64,
     refusals: &mut RefusalLog,
+    unknown_tags: &mut UnknownTags,
 ) -> Result<(), String> {
     let mut left = budget.max(1);
     while left > 0 {
@@ -263,11 +285,16 @@ fn read_feed(
                 for record in feed.parser.push(&buf[..n]) {
                     read_any = true;
                     if !localisation.record(&record, now) {
-                        tracing::debug!(
-                            tag = record.tag,
-                            host = record.host,
-                            "record of a tag not configured, or outside the site"
-                        );
+                        if unknown_tags.first_time(&record.tag) {
+                            tracing::warn!(
+                                tag = record.tag,
+                                host = record.host,
+                                "records of this tag are ignored: not in the tag layout (or outside \
+                                 the site); see --config (said once per tag name)"
+                            );
+                        } else {
+                            tracing::debug!(tag = record.tag, host = record.host, "record ignored");
+                        }
                     }
                 }
                 if read_any {
@@ -307,5 +334,22 @@ fn log_outcome(host: u32, outcome: &FixOutcome, refusals: &mut RefusalLog) {
             format_args!("({:e}, {:e})", p.x, p.y),
         ),
         FixOutcome::Accepted => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::UnknownTags;
+
+    #[test]
+    fn an_unknown_tag_is_reported_once_and_the_memory_is_bounded() {
+        let mut seen = UnknownTags::default();
+        assert!(seen.first_time("tag7"));
+        assert!(!seen.first_time("tag7"));
+        for k in 0..UnknownTags::MAX_NAMES * 2 {
+            seen.first_time(&format!("forged{k}"));
+        }
+        assert_eq!(seen.0.len(), UnknownTags::MAX_NAMES);
+        assert!(!seen.first_time("yet-another"));
     }
 }

@@ -133,20 +133,25 @@ impl Tracker {
     }
 
     /// Takes one record of this tree seen at `now`. Returns false for a tag the tree does not carry
-    /// or a position outside the bounds (both counted).
+    /// (unless its layout takes lone tags: then it stands at the centre) or a position outside the
+    /// bounds (both counted).
     pub fn observe(&mut self, record: &Record, now: f64) -> bool {
-        let Some(tag) = self.tags.tags.iter().find(|t| t.name == record.tag) else {
-            self.stats.unknown_tags += 1;
-            return false;
+        let position = match self.tags.tags.iter().find(|t| t.name == record.tag) {
+            Some(tag) => tag.position,
+            None if self.tags.lone_tags => [0.0, 0.0],
+            None => {
+                self.stats.unknown_tags += 1;
+                return false;
+            }
         };
         if !self.inside(record.x, record.y) || !record.a.is_finite() {
             self.stats.out_of_bounds += 1;
             return false;
         }
         self.pending.insert(
-            tag.name.clone(),
+            record.tag.clone(),
             TagObservation {
-                platform: (tag.position[0], tag.position[1]),
+                platform: (position[0], position[1]),
                 site: (record.x, record.y),
                 heading: record.a - self.tags.angle_correction,
             },
@@ -298,6 +303,14 @@ mod tests {
     fn tracker() -> Tracker {
         let config = UwbConfig::default_for(&[2]).expect("valid");
         Tracker::new(config.agv[0].clone(), config.filter)
+    }
+
+    /// The default layout of host 2 without lone tags (as a configuration file gives by default).
+    fn strict_tracker() -> Tracker {
+        let config = UwbConfig::default_for(&[2]).expect("valid");
+        let mut tags = config.agv[0].clone();
+        tags.lone_tags = false;
+        Tracker::new(tags, config.filter)
     }
 
     /// The records the three default tags of host 2 give at `pose`, shifted by `offset`.
@@ -461,8 +474,44 @@ mod tests {
     }
 
     #[test]
-    fn unknown_tags_are_counted_not_used() {
+    fn the_original_lone_tag_per_tree_localises_with_its_own_heading() {
+        // The 2015 set-up: one tag per tree, `tag1` on host 2, its pose the tree's.
         let mut tr = tracker();
+        let pose = Pose {
+            x: 4.0,
+            y: -3.0,
+            a: 0.7,
+        };
+        let lone = Record {
+            tag: "tag1".into(),
+            host: 2,
+            x: pose.x,
+            y: pose.y,
+            a: pose.a,
+            day: "d".into(),
+            hour: "h".into(),
+        };
+        assert!(tr.observe(&lone, 0.0), "accepted by the default layout");
+        // A lone tag never completes a three-tag fix: it is fused when the window elapses.
+        let (outcome, estimate) = tr.step(1.0);
+        assert!(
+            matches!(outcome, Some(FixOutcome::Initialised(_))),
+            "{outcome:?}"
+        );
+        let fused = estimate.pose.expect("localised");
+        assert!((fused.x - pose.x).abs() < 1e-6 && (fused.y - pose.y).abs() < 1e-6);
+        assert!((fused.a - pose.a).abs() < 1e-6, "heading from the record");
+        // A layout from a file takes only its own tags unless it says otherwise.
+        let mut strict = UwbConfig::default_for(&[2]).expect("valid").agv[0].clone();
+        strict.lone_tags = false;
+        let mut tr = Tracker::new(strict, UwbConfig::default_for(&[2]).expect("valid").filter);
+        assert!(!tr.observe(&lone, 0.0));
+        assert_eq!(tr.stats().unknown_tags, 1);
+    }
+
+    #[test]
+    fn unknown_tags_are_counted_not_used() {
+        let mut tr = strict_tracker();
         let mut r = records(&tr, Pose::default(), (0.0, 0.0)).remove(0);
         r.tag = "other-1".into();
         assert!(!tr.observe(&r, 0.0));
