@@ -114,10 +114,17 @@ def main():
                         return 0
                     why = f"pianos not rolling yet: {still}; room lacks {lacking}"
                 elif mode == "moved":
+                    # Driven: moved 5 cm, or turned 0.05 rad (with s1 = 0 a tree stands still but
+                    # keeps turning with omega = 2 s2 - 1: the mesh is alive, eq. D-2 says so).
                     for h, s in agvs.items():
-                        first.setdefault(h, (s["x"], s["y"]))
-                    still = [h for h, s in agvs.items()
-                             if ((s["x"] - first[h][0]) ** 2 + (s["y"] - first[h][1]) ** 2) ** 0.5 < 0.05]
+                        first.setdefault(h, (s["x"], s["y"], s.get("a")))
+                    def driven(h, s):
+                        x0, y0, a0 = first[h]
+                        if ((s["x"] - x0) ** 2 + (s["y"] - y0) ** 2) ** 0.5 >= 0.05:
+                            return True
+                        a = s.get("a")
+                        return a is not None and a0 is not None and abs(a - a0) >= 0.05
+                    still = [h for h, s in agvs.items() if not driven(h, s)]
                     if not still:
                         print(json.dumps({"agvs": last})); return 0
                     why = f"not moved yet: {still}"
