@@ -11,8 +11,14 @@
 //! - [`Backoff`]: how long to wait before restarting a child that exited (pure).
 //! - [`supervise`]: spawning, log prefixing, restarts and shutdown.
 //! - [`keyset`]: the CURVE keys of an authenticated mesh and the trajectory's allowlist.
+//! - [`keygen`]: `transhumus keygen`, the keys of a deployment.
+//! - [`launch`]: the binary's default command: build, start, print, supervise.
+//! - [`cli`]: the binary's flags.
 
+pub mod cli;
+pub mod keygen;
 pub mod keyset;
+pub mod launch;
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
