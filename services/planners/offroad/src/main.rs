@@ -5,7 +5,7 @@ use anyhow::Context;
 use clap::{Parser, ValueEnum};
 use std::path::PathBuf;
 use std::process::ExitCode;
-use transhumus_bus::{exit, init_tracing, LogFormat};
+use transhumus_bus::{config_error, exit, exit_error, main_with, LogFormat};
 use transhumus_offroad::sim::{simulate, trajectories_svg, SimOptions};
 use transhumus_offroad::site::Site;
 use transhumus_weather_protocol::{parse_replay, GustyWind, WindReplay, WindSource};
@@ -60,27 +60,23 @@ enum WindKind {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    init_tracing(cli.log_format);
+    main_with(cli.log_format, || run(&cli))
+}
+
+fn run(cli: &Cli) -> anyhow::Result<u8> {
     if !(cli.hours.is_finite() && cli.hours > 0.0 && cli.step.is_finite() && cli.step > 0.0) {
-        eprintln!("offroad: --hours and --step must be positive");
-        return ExitCode::from(exit::USAGE);
+        return Err(exit_error(
+            exit::USAGE,
+            "--hours and --step must be positive",
+        ));
     }
-    let site = match Site::load(&cli.site) {
-        Ok(site) => site,
-        Err(error) => {
-            tracing::error!("{error}");
-            return ExitCode::from(exit::CONFIG);
-        }
-    };
+    let site = Site::load(&cli.site).map_err(config_error)?;
     let mut wind: Box<dyn WindSource> = match cli.wind {
         WindKind::Gusty => Box::new(GustyWind::new(cli.seed, cli.mean_wind)),
-        WindKind::Replay => match load_replay(cli.replay.as_ref()) {
-            Ok(replay) => Box::new(replay),
-            Err(error) => {
-                tracing::error!("{error:#}");
-                return ExitCode::from(exit::DATA);
-            }
-        },
+        WindKind::Replay => Box::new(
+            load_replay(cli.replay.as_ref())
+                .map_err(|error| exit_error(exit::DATA, format!("{error:#}")))?,
+        ),
     };
     let options = SimOptions {
         duration_s: cli.hours * 3600.0,
@@ -92,14 +88,10 @@ fn main() -> ExitCode {
     let summary = simulate(&site, wind.as_mut(), &options);
     print!("{summary}");
     if let Some(path) = &cli.svg {
-        if let Err(error) = std::fs::write(path, trajectories_svg(&site, &summary))
-            .with_context(|| format!("write {}", path.display()))
-        {
-            tracing::error!("{error:#}");
-            return ExitCode::from(exit::FAILURE);
-        }
+        std::fs::write(path, trajectories_svg(&site, &summary))
+            .with_context(|| format!("write {}", path.display()))?;
     }
-    ExitCode::from(exit::OK)
+    Ok(exit::OK)
 }
 
 fn load_replay(path: Option<&PathBuf>) -> anyhow::Result<WindReplay> {
