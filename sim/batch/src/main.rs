@@ -9,6 +9,7 @@ use std::rc::Rc;
 use anyhow::Context;
 use clap::Parser;
 use indicatif::{ProgressBar, ProgressStyle};
+use transhumus_bus::{exit, exit_error, main_with, LogFormat};
 use transhumus_recorder::file::Channel;
 use transhumus_sim_batch::cli::{Cli, Command, RunArgs};
 use transhumus_sim_batch::exhibition::Published;
@@ -17,19 +18,6 @@ use transhumus_sim_batch::{output, Exhibition, Overrides, Summary};
 
 /// Steps between two progress-bar updates (one simulated hour at dt = 1 s).
 const PROGRESS_CHUNK: u64 = 3_600;
-
-/// Exit codes, the same as every transhumus binary's (sysexits-style; see the README).
-mod exit {
-    /// A runtime failure (an output folder that cannot be written).
-    pub const FAILURE: u8 = 1;
-    /// Bad input data (a sap-flow log that cannot be used).
-    pub const DATA: u8 = 65;
-    /// Bad configuration (site, overrides, flag values that contradict each other).
-    pub const CONFIG: u8 = 78;
-}
-
-/// An error and the exit code it means.
-type Failure = (u8, anyhow::Error);
 
 /// The recording of a run (`run --record`): the file, and the first write error.
 type Recording = Rc<RefCell<(Option<transhumus_recorder::file::Recording>, Option<String>)>>;
@@ -64,23 +52,23 @@ fn simulate(
     overrides: &Overrides,
     label: &str,
     record: Option<&Path>,
-) -> Result<Exhibition, Failure> {
+) -> anyhow::Result<Exhibition> {
     let config = args
         .config(overrides)
         .context("invalid run")
-        .map_err(|e| (exit::CONFIG, e))?;
+        .map_err(|e| exit_error(exit::CONFIG, format!("{e:#}")))?;
     let source = args
         .source(&config.site)
         .context("invalid sap-flow source")
-        .map_err(|e| (exit::DATA, e))?;
+        .map_err(|e| exit_error(exit::DATA, format!("{e:#}")))?;
     let mut run = Exhibition::new(config, source)
         .context("cannot start the run")
-        .map_err(|e| (exit::CONFIG, e))?;
+        .map_err(|e| exit_error(exit::CONFIG, format!("{e:#}")))?;
     let recording = record
         .map(|path| record_to(&mut run, path))
         .transpose()
         .context("cannot record the run")
-        .map_err(|e| (exit::FAILURE, e))?;
+        .map_err(|e| exit_error(exit::FAILURE, format!("{e:#}")))?;
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
     } else {
@@ -101,17 +89,14 @@ fn simulate(
     if let Some(recording) = recording {
         let (file, error) = &mut *recording.borrow_mut();
         if let Some(error) = error.take() {
-            return Err((
-                exit::FAILURE,
-                anyhow::anyhow!("recording the run failed: {error}"),
-            ));
+            return Err(anyhow::anyhow!("recording the run failed: {error}"));
         }
         if let Some(file) = file.take() {
             let messages = file.messages();
             let path = file
                 .finish()
                 .context("complete the recording")
-                .map_err(|e| (exit::FAILURE, e))?;
+                .map_err(|e| exit_error(exit::FAILURE, format!("{e:#}")))?;
             tracing::info!(file = %path.display(), messages, "run recorded");
         }
     }
@@ -127,29 +112,13 @@ fn simulate(
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    match run(Cli::parse()) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err((code, error)) => {
-            tracing::error!("{error:#}");
-            ExitCode::from(code)
-        }
-    }
+    let cli = Cli::parse();
+    main_with(LogFormat::Text, || run(cli))
 }
 
-fn run(cli: Cli) -> Result<(), Failure> {
-    let written = |dir: &std::path::Path, e: anyhow::Error| {
-        (
-            exit::FAILURE,
-            e.context(format!("writing {}", dir.display())),
-        )
-    };
+fn run(cli: Cli) -> anyhow::Result<u8> {
+    let written =
+        |dir: &std::path::Path, e: anyhow::Error| e.context(format!("writing {}", dir.display()));
     match cli.command {
         Command::Run {
             run,
@@ -176,5 +145,5 @@ fn run(cli: Cli) -> Result<(), Failure> {
             print!("{}", side_by_side(&summaries[0], &summaries[1]));
         }
     }
-    Ok(())
+    Ok(exit::OK)
 }
