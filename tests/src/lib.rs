@@ -56,6 +56,76 @@ pub fn free_ports() -> (u16, u16) {
     }
 }
 
+/// The ports a trajectory bound, as it printed them (`LISTENING pull=P pub=Q audit=R`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BoundPorts {
+    /// The PULL socket's port.
+    pub pull: u16,
+    /// The PUB socket's port.
+    pub publish: u16,
+    /// The audit socket's port (0: no audit).
+    pub audit: u16,
+}
+
+/// Starts a `trajectory` on ephemeral ports (`--pull-port 0 --pub-port 0`, no race with another
+/// test between choosing a port and binding it) and returns it with the ports it bound, read from
+/// its stdout. `args` are the other flags (see [`trajectory_args`], whose ports are overridden).
+pub fn start_trajectory(args: &[String]) -> (Proc, BoundPorts) {
+    let mut args = args.to_vec();
+    for flag in ["--pull-port", "--pub-port"] {
+        match args.iter().position(|a| a == flag) {
+            Some(i) if i + 1 < args.len() => args[i + 1] = "0".into(),
+            _ => args.extend([flag.to_owned(), "0".to_owned()]),
+        }
+    }
+    let mut proc = Proc::start("trajectory", &args);
+    let stdout = proc
+        .child
+        .stdout
+        .take()
+        .expect("trajectory stdout is piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        // Keeps reading to the end so the trajectory never blocks on a full pipe.
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if let Some(ports) = parse_listening(&line) {
+                let _ = tx.send(ports);
+            }
+        }
+    });
+    let ports = rx
+        .recv_timeout(Duration::from_secs(30))
+        .unwrap_or_else(|_| {
+            panic!("trajectory printed no LISTENING line within 30 s (did it start?)")
+        });
+    (proc, ports)
+}
+
+/// Reads `LISTENING pull=P pub=Q audit=R`.
+fn parse_listening(line: &str) -> Option<BoundPorts> {
+    let rest = line.strip_prefix("LISTENING ")?;
+    let mut ports = BoundPorts {
+        pull: 0,
+        publish: 0,
+        audit: 0,
+    };
+    for field in rest.split_whitespace() {
+        let (key, value) = field.split_once('=')?;
+        let value: u16 = value.parse().ok()?;
+        match key {
+            "pull" => ports.pull = value,
+            "pub" => ports.publish = value,
+            "audit" => ports.audit = value,
+            _ => {}
+        }
+    }
+    (ports.pull != 0 && ports.publish != 0).then_some(ports)
+}
+
 /// The bus flags for a mesh on 127.0.0.1 with these ports.
 pub fn bus_args(pull: u16, publish: u16) -> Vec<String> {
     vec![
@@ -422,4 +492,24 @@ pub fn cpu_ticks(pid: u32) -> u64 {
     let utime: u64 = fields.get(11).and_then(|v| v.parse().ok()).unwrap_or(0);
     let stime: u64 = fields.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
     utime + stime
+}
+
+#[cfg(test)]
+mod listening_tests {
+    use super::*;
+
+    #[test]
+    fn the_listening_line_gives_the_bound_ports() {
+        assert_eq!(
+            parse_listening("LISTENING pull=4100 pub=4101 audit=0"),
+            Some(BoundPorts {
+                pull: 4100,
+                publish: 4101,
+                audit: 0
+            })
+        );
+        assert_eq!(parse_listening("LISTENING pull=0 pub=4101 audit=0"), None);
+        assert_eq!(parse_listening("listening on 4100"), None);
+        assert_eq!(parse_listening("LISTENING pull=x pub=1"), None);
+    }
 }

@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 use serde_json::json;
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    count_states, eventually, free_ports, test_bus, trajectory_args, wait_state, Proc,
+    count_states, eventually, free_ports, start_trajectory, test_bus, trajectory_args, wait_state,
+    Proc,
 };
 
 fn has(
@@ -112,8 +113,8 @@ fn pushers_and_subscribers_recover_within_two_seconds_of_a_restart() {
 /// holds a few states at most, and since it no longer answers heartbeats it is dropped.
 #[test]
 fn a_stalled_subscriber_is_bounded_and_blocks_nobody() {
-    let (pull, publish) = free_ports();
-    let trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let (trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let pusher = bus.pusher().expect("pusher");
     let healthy = bus.subscriber().expect("subscriber");
@@ -217,8 +218,8 @@ fn closed_by_peer(stream: &mut TcpStream, timeout: Duration) -> bool {
 /// or stall the trajectory: the connection is dropped and the loop goes on.
 #[test]
 fn hostile_bytes_are_dropped_and_the_loop_goes_on() {
-    let (pull, publish) = free_ports();
-    let mut trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let (mut trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("subscriber");
     assert!(sub.recv(Duration::from_secs(5)).expect("recv").is_some());
@@ -288,8 +289,8 @@ fn hostile_bytes_are_dropped_and_the_loop_goes_on() {
 /// Property 5: A clean shutdown delivers what was accepted for sending (bounded linger).
 #[test]
 fn closing_a_pusher_delivers_what_it_queued() {
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let watcher = test_bus(pull, publish);
     let sub = watcher.subscriber().expect("subscriber");
     assert!(sub.recv(Duration::from_secs(5)).expect("recv").is_some());
@@ -312,8 +313,8 @@ fn closing_a_pusher_delivers_what_it_queued() {
 /// open, the half-open case) is noticed by its peers, which resume when it comes back.
 #[test]
 fn heartbeats_detect_a_frozen_trajectory() {
-    let (pull, publish) = free_ports();
-    let trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let (trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("subscriber");
     let pusher = bus.pusher().expect("pusher");

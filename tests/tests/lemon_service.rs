@@ -8,7 +8,9 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use transhumus_proto::Patch;
-use transhumus_tests::{bus_args, free_ports, test_bus, trajectory_args, wait_state, Proc};
+use transhumus_tests::{
+    bus_args, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
+};
 
 /// Obstacle points every 5 cm along the walls of a `w` × `h` m room.
 fn room(w: f64, h: f64) -> Vec<[f64; 2]> {
@@ -41,11 +43,9 @@ fn plan_of(snapshot: &transhumus_proto::Snapshot, host: u32) -> Option<&Value> {
 /// A trajectory (robots keep still) and a lemon-service with these extra flags.
 fn start(extra: &[&str]) -> (Proc, Proc, transhumus_bus::Bus, tempfile::TempDir) {
     let out = tempfile::tempdir().expect("tempdir");
-    let (pull, publish) = free_ports();
-    let trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--strategy", "destination"]),
-    );
+    let (trajectory, ports) =
+        start_trajectory(&trajectory_args(0, 0, None, &["--strategy", "destination"]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let mut args = bus_args(pull, publish);
     args.extend(["--out-dir", &out.path().display().to_string()].map(String::from));
     args.extend(extra.iter().map(|s| s.to_string()));

@@ -14,7 +14,9 @@ use std::time::{Duration, Instant};
 use serde_json::{json, Value};
 use transhumus_proto::wire::decode_push;
 use transhumus_proto::{AgvState, HostId, Patch, Snapshot, Timestamp};
-use transhumus_tests::{bus_args, free_ports, test_bus, trajectory_args, wait_state, Proc};
+use transhumus_tests::{
+    bus_args, free_ports, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
+};
 
 const PIANOS: [HostId; 3] = [21, 22, 23];
 /// Start poses of abattoirs-2014 (x, y, heading).
@@ -170,11 +172,9 @@ fn restraint(snapshot: &Snapshot, host: HostId) -> Option<String> {
 
 #[test]
 fn offroad_drives_the_pianos_of_a_real_trajectory() {
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--site", "abattoirs-2014"]),
-    );
+    let (_trajectory, ports) =
+        start_trajectory(&trajectory_args(0, 0, None, &["--site", "abattoirs-2014"]));
+    let (pull, publish) = (ports.pull, ports.publish);
     // --status: this test has no simulator writing the pianos' status, so the planner may.
     let mut args = offroad_args(pull, publish);
     args.push("--status".into());

@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 use transhumus_bus::{Bus, BusOptions, Endpoints};
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bus_args, free_port, free_ports, keyed_bus, keygen, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, free_port, free_ports, keyed_bus, keygen, start_trajectory, test_bus,
+    trajectory_args, wait_state, Proc,
 };
 
 fn keyed_trajectory(keys: &Path, pull: u16, publish: u16, log: &Path) -> Proc {
@@ -282,8 +283,8 @@ fn oversized_state_is_refused_and_null_deletes() {
 /// bounded, and SIGTERM is honoured at once.
 #[test]
 fn a_flood_of_large_frames_neither_delays_publication_nor_grows_memory() {
-    let (pull, publish) = free_ports();
-    let mut trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let (mut trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let sub = test_bus(pull, publish).subscriber().expect("sub");
     assert!(wait_state(&sub, Duration::from_secs(5), |_| true).is_some());
     let flood = |size: usize, count: usize| {

@@ -15,7 +15,7 @@ use transhumus_offroad::footprint::{inside_clearance, Footprint, Ring};
 use transhumus_offroad::site::Site;
 use transhumus_proto::geometry::pt;
 use transhumus_proto::{AgvState, HostId, Patch, Snapshot, Timestamp};
-use transhumus_tests::{bus_args, free_ports, test_bus, trajectory_args, Proc};
+use transhumus_tests::{bus_args, start_trajectory, test_bus, trajectory_args, Proc};
 
 /// Simulated seconds per wall second.
 const SPEED: f64 = 5.0;
@@ -121,11 +121,9 @@ fn simulated_pianos_obey_eq_b1_walls_watchdog_and_stop() {
         .map(|p| (p.host, p.start_pose()))
         .collect();
 
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--site", "abattoirs-2014"]),
-    );
+    let (_trajectory, ports) =
+        start_trajectory(&trajectory_args(0, 0, None, &["--site", "abattoirs-2014"]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let mut args = bus_args(pull, publish);
     args.extend(["--site", "abattoirs-2014", "--speed", "5"].map(String::from));
     let mut sim = Proc::start("sim", &args);

@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bin, count_states, free_ports, test_bus, trajectory_args, wait_state, Proc,
+    bin, count_states, free_ports, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
 };
 
 #[test]
@@ -83,8 +83,8 @@ fn malformed_frames_are_rejected_logged_and_do_not_disturb_the_loop() {
 
 #[test]
 fn the_python_client_round_trips() {
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../proto/examples/client.py");
     let output = Command::new("python3")
         .arg(&script)
@@ -119,8 +119,8 @@ fn the_python_client_round_trips() {
 
 #[test]
 fn published_and_pushed_frames_match_the_json_schema() {
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("subscriber");
     let pusher = bus.pusher().expect("pusher");
@@ -222,11 +222,8 @@ fn a_corrupt_state_file_is_kept_aside_and_every_host_starts_held() {
     let dir = tempfile::tempdir().expect("tempdir");
     let state_file = dir.path().join("venice.state.json");
     std::fs::write(&state_file, b"{ this is half a state file").expect("write");
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, Some(&state_file), &[]),
-    );
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, Some(&state_file), &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("subscriber");
     let first = wait_state(&sub, Duration::from_secs(5), |_| true).expect("state");
@@ -300,8 +297,8 @@ fn help_explains_and_bad_flags_fail_with_usage_code() {
 
 #[test]
 fn a_planner_view_travels_once_not_in_every_frame_and_batches_merge() {
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("subscriber");
     let pusher = bus.pusher().expect("pusher");

@@ -160,6 +160,22 @@ impl Endpoints {
     }
 }
 
+/// The URL a server socket binds: port 0 asks libzmq for an ephemeral port (`tcp://host:*`); the
+/// bound one is read back with [`bound_port`].
+fn bind_url(bind: &str, port: u16) -> String {
+    if port == 0 {
+        format!("tcp://{}:*", bracket(bind))
+    } else {
+        format!("tcp://{}:{}", bracket(bind), port)
+    }
+}
+
+/// The port a bound socket listens on (from libzmq's last endpoint, `tcp://host:port`).
+fn bound_port(socket: &zmq::Socket) -> Option<u16> {
+    let endpoint = socket.get_last_endpoint().ok()?.ok()?;
+    endpoint.rsplit(':').next()?.parse().ok()
+}
+
 fn bracket(host: &str) -> String {
     if host.contains(':') && !host.starts_with('[') {
         format!("[{host}]")
@@ -357,7 +373,7 @@ impl Bus {
         socket
             .set_sndhwm(queue)
             .map_err(zmq_err("set sndhwm on pub"))?;
-        let url = format!("tcp://{}:{}", bracket(bind), port);
+        let url = bind_url(bind, port);
         let monitor = spawn_monitor(&self.context, &socket, Role::Publish, &url)?;
         socket
             .bind(&url)
@@ -366,7 +382,8 @@ impl Bus {
     }
 
     /// The trajectory's side: PULL and PUB sockets bound on `bind` (e.g. `*` or `127.0.0.1`). With
-    /// [`Security::Server`], a ZAP handler accepts only the allowlisted keys.
+    /// [`Security::Server`], a ZAP handler accepts only the allowlisted keys. A port of 0 binds an
+    /// ephemeral port ([`Hub::ports`] tells which).
     pub fn hub(&self, bind: &str) -> Result<Hub, BusError> {
         let zap = match &self.options.security {
             Security::Server { clients, .. } => Some(zap::spawn(&self.context, clients.clone())?),
@@ -379,8 +396,8 @@ impl Bus {
         publish
             .set_sndhwm(self.options.publish_queue)
             .map_err(zmq_err("set sndhwm on pub"))?;
-        let pull_url = format!("tcp://{}:{}", bracket(bind), self.endpoints.pull_port);
-        let pub_url = format!("tcp://{}:{}", bracket(bind), self.endpoints.pub_port);
+        let pull_url = bind_url(bind, self.endpoints.pull_port);
+        let pub_url = bind_url(bind, self.endpoints.pub_port);
         let pull_monitor = spawn_monitor(&self.context, &pull, Role::Pull, &pull_url)?;
         let pub_monitor = spawn_monitor(&self.context, &publish, Role::Publish, &pub_url)?;
         pull.bind(&pull_url)
@@ -631,6 +648,11 @@ pub struct Publisher {
 }
 
 impl Publisher {
+    /// The port actually bound (the ephemeral one when asked for port 0).
+    pub fn port(&self) -> u16 {
+        bound_port(&self.socket).unwrap_or(0)
+    }
+
     /// Publishes a frame to every subscriber. Never blocks: a subscriber whose queue is full misses it.
     pub fn publish(&self, frame: &[u8]) -> Result<(), BusError> {
         match self.socket.send(frame, zmq::DONTWAIT) {
@@ -657,6 +679,14 @@ pub struct Hub {
 }
 
 impl Hub {
+    /// The ports actually bound, (PULL, PUB): the configured ones, or the ephemeral ones for port 0.
+    pub fn ports(&self) -> (u16, u16) {
+        (
+            bound_port(&self.pull).unwrap_or(0),
+            bound_port(&self.publish).unwrap_or(0),
+        )
+    }
+
     /// Waits up to `timeout` for pushed input; true when at least one frame is ready.
     pub fn wait_input(&self, timeout: Duration) -> Result<bool, BusError> {
         let timeout_ms = i64::try_from(timeout.as_millis()).unwrap_or(i64::MAX);

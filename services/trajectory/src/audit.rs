@@ -19,6 +19,11 @@ impl Audit {
         Audit { publisher }
     }
 
+    /// The port the audit is published on.
+    pub fn port(&self) -> u16 {
+        self.publisher.port()
+    }
+
     /// Publishes the record of one handled frame. Never blocks: a subscriber that lags misses records.
     /// Costs nothing while nobody subscribes; a merged frame is spliced in, not parsed again.
     pub fn record(

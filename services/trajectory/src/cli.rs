@@ -42,10 +42,11 @@ pub struct Cli {
     /// minute.
     #[arg(long, env = "TRANSHUMUS_INSECURE_BUS")]
     pub insecure_bus: bool,
-    /// Port of the PULL socket.
+    /// Port of the PULL socket (0: an ephemeral port; the bound ports are printed on stdout as
+    /// `LISTENING pull=P pub=Q audit=R`).
     #[arg(long, env = "TRANSHUMUS_PULL_PORT", default_value_t = transhumus_bus::socket::DEFAULT_PULL_PORT)]
     pub pull_port: u16,
-    /// Port of the PUB socket.
+    /// Port of the PUB socket (0: an ephemeral port, see --pull-port).
     #[arg(long, env = "TRANSHUMUS_PUB_PORT", default_value_t = transhumus_bus::socket::DEFAULT_PUB_PORT)]
     pub pub_port: u16,
     /// Port of the audit PUB socket: every pushed frame, merged or refused (with the reason), with its

@@ -116,6 +116,13 @@ pub fn serve(args: &Cli, shutdown: &Shutdown) -> anyhow::Result<u8> {
             )
         })?;
     let audit = open_audit(&bus, &bind, args.audit_port);
+    let (pull_port, pub_port) = hub.ports();
+    let audit_port = audit.as_ref().map(Audit::port);
+    // The bound ports on stdout, so a test (or a supervisor) that asked for port 0 knows them.
+    println!(
+        "LISTENING pull={pull_port} pub={pub_port} audit={}",
+        audit_port.unwrap_or(0)
+    );
     let authenticated = clients.is_some();
     let config = LoopConfig {
         period: Duration::from_secs_f64(args.period),
@@ -130,9 +137,9 @@ pub fn serve(args: &Cli, shutdown: &Shutdown) -> anyhow::Result<u8> {
         strategy = strategy.name(),
         bind = %bind,
         authenticated,
-        pull = args.pull_port,
-        publish = args.pub_port,
-        audit = audit.is_some().then_some(args.audit_port),
+        pull = pull_port,
+        publish = pub_port,
+        audit = audit_port,
         period = args.period,
         speed = args.speed,
         hosts = ?trajectory.site().all_hosts(),
