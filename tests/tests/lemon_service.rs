@@ -8,9 +8,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use transhumus_proto::Patch;
-use transhumus_tests::{
-    bus_args, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
-};
+use transhumus_tests::{bus_args, start_trajectory, test_bus, trajectory_args, wait_state, Proc};
 
 /// Obstacle points every 5 cm along the walls of a `w` × `h` m room.
 fn room(w: f64, h: f64) -> Vec<[f64; 2]> {

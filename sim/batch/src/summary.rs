@@ -25,6 +25,29 @@ pub const SEPARATION_TOLERANCE: f64 = 0.0;
 /// twist of three wheels still settling their orientation.
 pub const STILL_ROTATION: f64 = 1e-6;
 
+/// A measured maximum against its limit, as the summary prints it: `0.991 m/min (limit 0.990, over by
+/// 0.10 %)` when over, `0.985 m/min (limit 0.990)` otherwise. `digits` decimals for both figures.
+pub fn against_max(value: f64, limit: f64, unit: &str, digits: usize) -> String {
+    let mut text = format!("{value:.digits$} {unit} (limit {limit:.digits$}");
+    if value > limit && limit > 0.0 {
+        let over = (value - limit) / limit * 100.0;
+        text.push_str(&format!(", over by {over:.2} %"));
+    }
+    text.push(')');
+    text
+}
+
+/// A measured minimum against the least it may be: `4.80 m (keep 5 m, short by 4.00 %)` when short.
+pub fn against_min(value: f64, least: f64, unit: &str) -> String {
+    let mut text = format!("{value:.2} {unit} (keep {least} {unit}");
+    if value < least && least > 0.0 {
+        let short = (least - value) / least * 100.0;
+        text.push_str(&format!(", short by {short:.2} %"));
+    }
+    text.push(')');
+    text
+}
+
 /// The summary of one run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
@@ -322,17 +345,16 @@ impl Summary {
             rows.push((format!("{p} distance"), format!("{:.1} m", t.distance_m)));
             rows.push((
                 format!("{p} max trunk speed"),
-                format!(
-                    "{:.3} m/min (limit {:.3})",
-                    t.max_trunk_speed_m_per_min, t.trunk_limit_m_per_min
+                against_max(
+                    t.max_trunk_speed_m_per_min,
+                    t.trunk_limit_m_per_min,
+                    "m/min",
+                    3,
                 ),
             ));
             rows.push((
                 format!("{p} max turret slew"),
-                format!(
-                    "{:.4} rad/s (limit {})",
-                    t.max_slew_rad_s, t.slew_limit_rad_s
-                ),
+                against_max(t.max_slew_rad_s, t.slew_limit_rad_s, "rad/s", 4),
             ));
             rows.push((
                 format!("{p} zone exits"),
@@ -375,7 +397,7 @@ impl Summary {
         for p in &self.pairs {
             rows.push((
                 format!("min distance {}–{}", p.hosts[0], p.hosts[1]),
-                format!("{:.2} m (keep {} m)", p.min_distance_m, p.separation_m),
+                against_min(p.min_distance_m, p.separation_m, "m"),
             ));
         }
         let i = &self.invariants;
@@ -437,6 +459,27 @@ pub fn side_by_side(a: &Summary, b: &Summary) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_figure_over_its_limit_says_by_how_much() {
+        assert_eq!(
+            against_max(0.991, 0.990, "m/min", 3),
+            "0.991 m/min (limit 0.990, over by 0.10 %)"
+        );
+        assert_eq!(
+            against_max(0.985, 0.990, "m/min", 3),
+            "0.985 m/min (limit 0.990)"
+        );
+        assert_eq!(
+            against_max(0.990, 0.990, "m/min", 3),
+            "0.990 m/min (limit 0.990)"
+        );
+        assert_eq!(
+            against_min(4.8, 5.0, "m"),
+            "4.80 m (keep 5 m, short by 4.00 %)"
+        );
+        assert_eq!(against_min(6.1, 5.0, "m"), "6.10 m (keep 5 m)");
+    }
     use crate::calendar::Calendar;
     use crate::exhibition::RunConfig;
     use crate::metrics::OperatorAlert;
