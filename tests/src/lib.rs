@@ -105,6 +105,30 @@ pub fn start_trajectory(args: &[String]) -> (Proc, BoundPorts) {
     (proc, ports)
 }
 
+/// Starts `name` and waits for the `LISTENING <address>` line it prints on stdout once its server
+/// is bound (uwb does, so a test gives it port 0 and no other test can take the port first). Returns
+/// the process and the bound address.
+pub fn start_listening(name: &str, args: &[String]) -> (Proc, String) {
+    let mut proc = Proc::start(name, args);
+    let stdout = proc.child.stdout.take().expect("stdout is piped");
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        use std::io::BufRead;
+        for line in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if let Some(address) = line.strip_prefix("LISTENING ") {
+                let _ = tx.send(address.trim().to_owned());
+            }
+        }
+    });
+    let address = rx
+        .recv_timeout(Duration::from_secs(30))
+        .unwrap_or_else(|_| panic!("{name} printed no LISTENING line within 30 s (did it start?)"));
+    (proc, address)
+}
+
 /// Reads `LISTENING pull=P pub=Q audit=R`.
 fn parse_listening(line: &str) -> Option<BoundPorts> {
     let rest = line.strip_prefix("LISTENING ")?;

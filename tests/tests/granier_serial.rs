@@ -7,7 +7,7 @@
 use std::collections::BTreeSet;
 use std::time::{Duration, Instant};
 
-use transhumus_tests::{bus_args, eventually, free_ports, test_bus, Proc};
+use transhumus_tests::{bus_args, eventually, test_bus, Proc};
 
 fn sapflow_log() -> String {
     std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -20,8 +20,8 @@ fn sapflow_log() -> String {
 fn probe_values_come_through_the_tty_and_survive_an_unplug() {
     let dir = tempfile::tempdir().expect("tempdir");
     let link = dir.path().join("ttyUSB0");
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("test hub");
+    let (pull, publish) = hub.ports();
     let _emulator = Proc::start(
         "granier-emulator",
         &[
@@ -137,8 +137,8 @@ fn a_burst_of_garbage_lines_is_counted_but_logged_once() {
     let log = dir.path().join("granier-serial.log");
     let mut pty = Pty::open(WhenFull::Wait).expect("pty");
     pty.link(&link).expect("link");
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("test hub");
+    let (pull, publish) = hub.ports();
     let mut args = bus_args(pull, publish);
     args.extend(
         [

@@ -9,7 +9,7 @@ use serde_json::{json, Map, Value};
 use transhumus_bus::Hub;
 use transhumus_proto::wire::decode_push;
 use transhumus_proto::{AgvState, HostId, Snapshot, Timestamp};
-use transhumus_tests::{bus_args, free_ports, shared_data, test_bus, Proc};
+use transhumus_tests::{bus_args, shared_data, test_bus, Proc};
 
 /// Every push received within `timeout`, stopping early once `enough` have arrived.
 fn pushes(hub: &Hub, timeout: Duration, enough: usize) -> Vec<(HostId, Map<String, Value>)> {
@@ -78,8 +78,8 @@ fn granier_replay_pushes_the_first_rows_in_order() {
             [f[0], f[1], f[2]]
         })
         .collect();
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind hub");
+    let (pull, publish) = hub.ports();
     let log = log.display().to_string();
     // 6000×: ten recorded minutes are 0.1 s.
     let _granier = Proc::start(
@@ -124,8 +124,8 @@ fn granier_replay_skips_bad_and_out_of_range_lines() {
          25-07-16;00:50:00;6.5;5.5;5.0\n",
     )
     .expect("write log");
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind hub");
+    let (pull, publish) = hub.ports();
     let path = log.display().to_string();
     let mut granier = Proc::start(
         "granier",
@@ -188,8 +188,8 @@ fn gm_of(patch: &Map<String, Value>, field: &str) -> Vec<f64> {
 
 #[test]
 fn normaliser_scales_to_the_unit_interval_and_resumes_after_a_restart() {
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind hub");
+    let (pull, publish) = hub.ports();
     let flags = args(&["--hosts", "3", "--period", "0.2"], pull, publish);
     let normaliser = Proc::start("normaliser", &flags);
     let (mut gmi, mut gma) = ([0.0; 3], [0.0; 3]);
@@ -227,8 +227,8 @@ fn normaliser_scales_to_the_unit_interval_and_resumes_after_a_restart() {
 
 #[test]
 fn is_up_follows_changes_of_last_seen_not_the_clock() {
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind hub");
+    let (pull, publish) = hub.ports();
     let _is_up = Proc::start("is-up", &args(&["--hosts", "3"], pull, publish));
     // The AGV's clock is stuck in 2001: only the changes of its timestamp matter.
     let snapshot_at = |tick: u64| {
@@ -279,8 +279,8 @@ fn is_up_follows_changes_of_last_seen_not_the_clock() {
 
 #[test]
 fn granier_random_walks_in_range_and_stops_on_sigterm() {
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind hub");
+    let (pull, publish) = hub.ports();
     // 250×: a step every 0.1 s.
     let mut granier = Proc::start(
         "granier",

@@ -14,9 +14,7 @@ use std::time::{Duration, Instant};
 use serde_json::{json, Value};
 use transhumus_proto::wire::decode_push;
 use transhumus_proto::{AgvState, HostId, Patch, Snapshot, Timestamp};
-use transhumus_tests::{
-    bus_args, free_ports, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
-};
+use transhumus_tests::{bus_args, start_trajectory, test_bus, trajectory_args, wait_state, Proc};
 
 const PIANOS: [HostId; 3] = [21, 22, 23];
 /// Start poses of abattoirs-2014 (x, y, heading).
@@ -342,8 +340,8 @@ fn offroad_drives_the_pianos_of_a_real_trajectory() {
 
 #[test]
 fn malformed_published_states_do_not_crash_it_and_silence_pushes_nothing() {
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("hub");
+    let (pull, publish) = hub.ports();
     let mut offroad = Proc::start("offroad-service", &offroad_args(pull, publish));
     let good = |t: f64| {
         let stamp = format!("2014-06-01 10:00:{t:09.6}");

@@ -41,8 +41,8 @@ fn mesh(hosts: &[u32]) -> Snapshot {
 
 #[test]
 fn send_pushes_the_typed_patch() {
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind hub");
+    let (pull, publish) = hub.ports();
     let mut send = Proc::start(
         "send",
         &args(
@@ -67,8 +67,8 @@ fn send_pushes_the_typed_patch() {
 
 #[test]
 fn send_refuses_a_wrong_type_and_sends_nothing() {
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind hub");
+    let (pull, publish) = hub.ports();
     let mut send = Proc::start(
         "send",
         &args(&["--host", "3", "x=1", "stop=yes"], pull, publish),
@@ -83,8 +83,8 @@ fn send_refuses_a_wrong_type_and_sends_nothing() {
 
 #[test]
 fn send_wait_echo_sees_the_published_values() {
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind hub");
+    let (pull, publish) = hub.ports();
     let mut send = Proc::start(
         "send",
         &args(
@@ -116,8 +116,8 @@ fn send_wait_echo_sees_the_published_values() {
 
 #[test]
 fn tap_json_prints_the_selected_hosts_and_fields() {
-    let (pull, publish) = free_ports();
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("bind hub");
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind hub");
+    let (pull, publish) = hub.ports();
     let mut tap = Proc::start(
         "tap",
         &args(

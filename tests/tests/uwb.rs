@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use transhumus_proto::{AgvState, Snapshot};
 use transhumus_tests::{
-    bus_args, free_port, free_ports, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, free_ports, start_listening, start_trajectory, test_bus, trajectory_args, wait_state,
+    Proc,
 };
 
 fn with(mut args: Vec<String>, extra: &[&str]) -> Vec<String> {
@@ -33,17 +34,22 @@ fn error(state: &AgvState) -> Option<f64> {
 
 #[test]
 fn the_fused_pose_tracks_the_tags_and_a_five_metre_glitch_moves_it_less_than_30_cm() {
-    let (pull, publish) = free_ports();
-    let bus = bus_args(pull, publish);
-    let uwb_port = free_port();
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let bus = bus_args(ports.pull, ports.publish);
+    let (pull, publish) = (ports.pull, ports.publish);
     let _sim = Proc::start("sim", &with(bus.clone(), &["--hosts", "2", "--seed", "1"]));
-    let listen = format!("127.0.0.1:{uwb_port}");
-    let _uwb = Proc::start(
+    let (_uwb, listen) = start_listening(
         "uwb",
         &with(
             bus.clone(),
-            &["--hosts", "2", "--listen", &listen, "--output", "shadow"],
+            &[
+                "--hosts",
+                "2",
+                "--listen",
+                "127.0.0.1:0",
+                "--output",
+                "shadow",
+            ],
         ),
     );
     // Noisy tags, a few outliers and dropped records, garbage, and a 5 m glitch for 2 s at t = 12 s.
@@ -130,14 +136,12 @@ fn the_fused_pose_tracks_the_tags_and_a_five_metre_glitch_moves_it_less_than_30_
 
 #[test]
 fn a_dropped_feed_is_flagged_lost_and_a_reconnected_one_recovers() {
-    let (pull, publish) = free_ports();
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("test hub");
+    let (pull, publish) = hub.ports();
     let bus = bus_args(pull, publish);
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
-    let uwb_port = free_port();
-    let listen = format!("127.0.0.1:{uwb_port}");
-    let _uwb = Proc::start(
+    let (_uwb, listen) = start_listening(
         "uwb",
-        &with(bus.clone(), &["--hosts", "3", "--listen", &listen]),
+        &with(bus.clone(), &["--hosts", "3", "--listen", "127.0.0.1:0"]),
     );
     let emulator_args = with(
         bus.clone(),
@@ -307,10 +311,11 @@ fn forge(from: &str, to: &str, host: u32, (x, y): (f64, f64), seconds: f64) -> (
     (closed, longest)
 }
 
-fn uwb_alone(listen: &str, bus: &[String], extra: &[&str]) -> Proc {
-    let mut args = with(bus.to_vec(), &["--hosts", "3", "--listen", listen]);
+/// `uwb` for host 3 on an ephemeral loopback port; returns it and the address it listens on.
+fn uwb_alone(bus: &[String], extra: &[&str]) -> (Proc, String) {
+    let mut args = with(bus.to_vec(), &["--hosts", "3", "--listen", "127.0.0.1:0"]);
     args.extend(extra.iter().map(|s| s.to_string()));
-    Proc::start("uwb", &args)
+    start_listening("uwb", &args)
 }
 
 fn scripted_emulator(listen: &str, bus: &[String]) -> Proc {
@@ -352,11 +357,10 @@ fn wait_localised_near(hub: &transhumus_bus::Hub, x: f64, y: f64, radius: f64, t
 /// address while the module's feed is live; the believed pose stays on the module's.
 #[test]
 fn a_forged_feed_cannot_take_over_the_live_one() {
-    let (pull, publish) = free_ports();
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("test hub");
+    let (pull, publish) = hub.ports();
     let bus = bus_args(pull, publish);
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
-    let listen = format!("127.0.0.1:{}", free_port());
-    let _uwb = uwb_alone(&listen, &bus, &["--allow-from", "127.0.0.1"]);
+    let (_uwb, listen) = uwb_alone(&bus, &["--allow-from", "127.0.0.1"]);
     let _emulator = scripted_emulator(&listen, &bus);
     // Host 3 starts at (17, 9) in venice-2015 and runs a 2 m circle from there.
     wait_localised_near(&hub, 17.0, 9.0, 0.5, Duration::from_secs(15));
@@ -401,11 +405,10 @@ fn a_forged_feed_cannot_take_over_the_live_one() {
 /// period, and closes a connection that sends only garbage; the module then connects and localises.
 #[test]
 fn a_flood_of_random_bytes_neither_freezes_the_pushes_nor_keeps_the_port() {
-    let (pull, publish) = free_ports();
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("test hub");
+    let (pull, publish) = hub.ports();
     let bus = bus_args(pull, publish);
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
-    let listen = format!("127.0.0.1:{}", free_port());
-    let _uwb = uwb_alone(&listen, &bus, &["--garbage-timeout", "4"]);
+    let (_uwb, listen) = uwb_alone(&bus, &["--garbage-timeout", "4"]);
     next_patch(&hub, Duration::from_secs(10)).expect("uwb pushes before any feed");
 
     let mut flood = TcpStream::connect(&listen).expect("connect the flood");
@@ -463,11 +466,10 @@ fn a_flood_of_random_bytes_neither_freezes_the_pushes_nor_keeps_the_port() {
 /// limit is clamped to it (and counted), so the pose stays on the tags.
 #[test]
 fn absurd_odometry_is_clamped_and_the_pose_stays_on_the_tags() {
-    let (pull, publish) = free_ports();
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("test hub");
+    let (pull, publish) = hub.ports();
     let bus = bus_args(pull, publish);
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
-    let listen = format!("127.0.0.1:{}", free_port());
-    let _uwb = uwb_alone(&listen, &bus, &[]);
+    let (_uwb, listen) = uwb_alone(&bus, &[]);
     let _emulator = scripted_emulator(&listen, &bus);
     wait_localised_near(&hub, 17.0, 9.0, 0.5, Duration::from_secs(15));
     // The largest finite wheel speeds, opposite on two turrets, with a fresh last_seen_agv each time.
@@ -537,11 +539,10 @@ fn listening_beyond_loopback_needs_an_allow_list() {
 /// centre with the record's own heading.
 #[test]
 fn the_original_one_tag_per_tree_is_localised_without_a_config_file() {
-    let (pull, publish) = free_ports();
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("test hub");
+    let (pull, publish) = hub.ports();
     let bus = bus_args(pull, publish);
-    let hub = test_bus(pull, publish).hub("127.0.0.1").expect("test hub");
-    let listen = format!("127.0.0.1:{}", free_port());
-    let mut uwb = uwb_alone(&listen, &bus, &[]);
+    let (mut uwb, listen) = uwb_alone(&bus, &[]);
     let comma = |v: f64| format!("{v:.3}").replace('.', ",");
     // `tag2`: digit 2, host 3, at (16.0, 8.5) heading 0.5 rad.
     let record = format!(
