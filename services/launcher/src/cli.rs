@@ -61,7 +61,7 @@ pub struct Args {
     #[arg(long, env = "TRANSHUMUS_AUDIT_PORT", default_value_t = 1339)]
     pub audit_port: u16,
     /// Do not run the black box (by default `record` writes hourly MCAP files and incident files into
-    /// <run-dir>/recordings when its binary is built).
+    /// `<run-dir>/recordings` when its binary is built).
     #[arg(long)]
     pub no_record: bool,
     /// Log line format.
