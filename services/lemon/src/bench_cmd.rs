@@ -231,9 +231,11 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             "CPU time of the planning thread"
         }
     );
-    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes | wall corners | cusps / corner | shortcuts |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-    for entry in corpus(&args.corpus, args.seeds)? {
+    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes | wall corners | cusps / corner | shortcuts | peak MB |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let entries = corpus(&args.corpus, args.seeds)?;
+    let baseline = peak_rss_kb(true);
+    for entry in entries {
         if args
             .only
             .as_ref()
@@ -241,17 +243,21 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         {
             continue;
         }
-        match run_one(
+        // The high-water mark is reset to the current resident set before each map.
+        peak_rss_kb(true);
+        let result = run_one(
             &entry,
             &robot,
             args.time_limit,
             args.wall_clock,
             args.no_corner_shortcut,
-        ) {
+        );
+        let peak = peak_rss_kb(false);
+        match result {
             Ok(r) => {
                 let m = &r.document.metrics;
                 println!(
-                    "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {:.2} | {} |",
+                    "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} |",
                     entry.name,
                     r.size.0,
                     r.size.1,
@@ -267,24 +273,42 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
                     m.room_changes,
                     m.wall_corners,
                     m.cusps_per_wall_corner,
-                    m.corner_shortcuts
+                    m.corner_shortcuts,
+                    peak.map_or("?".to_string(), |kb| format!("{:.0}", kb as f64 / 1024.0))
                 );
             }
             Err(e) => println!(
-                "| {} | error: {e:#} | | | | | | | | | | | | | |",
+                "| {} | error: {e:#} | | | | | | | | | | | | | | |",
                 entry.name
             ),
         }
     }
-    if let Ok(status) = std::fs::read_to_string("/proc/self/status") {
-        if let Some(hwm) = status.lines().find(|l| l.starts_with("VmHWM")) {
-            println!(
-                "\npeak memory of the whole run: {}",
-                hwm.trim_start_matches("VmHWM:").trim()
-            );
-        }
+    if let Some(kb) = baseline {
+        println!(
+            "\npeak MB: the process's peak resident set while the map was planned and checked (the \
+             high-water mark reset before each map), including the corpus held in memory (the maps' \
+             occupancy) and the allocator's retained pages: {:.0} MB with the corpus loaded",
+            kb as f64 / 1024.0
+        );
     }
     Ok(())
+}
+
+/// The process's peak resident set (kB, `VmHWM` of `/proc/self/status`), after resetting it to the
+/// current resident set first when `reset` (Linux: `5` written to `/proc/self/clear_refs`). `None`
+/// where those files are missing.
+fn peak_rss_kb(reset: bool) -> Option<u64> {
+    if reset {
+        std::fs::write("/proc/self/clear_refs", "5").ok()?;
+    }
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.trim_start_matches("VmHWM:")
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()
 }
 
 /// `lemon floor`: writes a generated floor as a ROS map.

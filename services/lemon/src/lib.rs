@@ -11,6 +11,7 @@ pub mod budget;
 pub mod cells;
 pub mod check;
 pub mod curves;
+pub mod doors;
 pub mod error;
 pub mod floors;
 pub mod geom;
@@ -30,8 +31,14 @@ use curves::Curve;
 pub use error::{LemonError, Result};
 use geom::{Point, Pose};
 use lanes::{brush_band, Lane, LaneKind, WallStats};
-use planner::{order_tasks, plan_link, CoarseGraph, CostModel, Link, Task};
+use planner::{order_tasks, CoarseGraph, CostModel, Link, Task};
 use robot::RobotConfig;
+
+/// Expansion bound of a link's hybrid A* in the first round (a lane whose link is not found is
+/// retried at the end with 60 000), and of the search across the floor for a link into another
+/// room that the door graph could not plan (before the door graph: 60 000 every time, and a failed
+/// link took about 4 s).
+const FIRST_EXPANSIONS: usize = 20_000;
 
 /// Where the map comes from.
 #[derive(Debug, Clone)]
@@ -441,6 +448,16 @@ pub fn plan(
             rooms::room_at(bm, &room_labels, &p.point())
         }
     };
+    let mut door_graph =
+        (!room_labels.is_empty()).then(|| doors::DoorGraph::new(&bm, &robot, &room_labels));
+    if let Some(dg) = &door_graph {
+        tracing::debug!(
+            rooms = n_rooms,
+            doors = dg.doors,
+            crossings = dg.crossings.len(),
+            "room/door graph"
+        );
+    }
     let n_wall = walls.lanes.len();
     let tasks: Vec<Task> = walls
         .lanes
@@ -616,16 +633,39 @@ pub fn plan(
         } else if closed {
             None
         } else {
-            plan_link(
-                &bm,
-                &robot,
-                &mut graph,
-                &cur,
-                &lane.start(),
-                &history,
-                straight_len(&lane),
-                &slice,
-            )
+            // Into another room: door by door when the door graph has a route (a bounded search
+            // in each room); the search across the floor only when it has none.
+            let via_doors = match door_graph.as_mut() {
+                Some(dg) if from_room != to_room => dg.link(
+                    &bm,
+                    &robot,
+                    &mut graph,
+                    (&cur, from_room),
+                    (&lane.start(), to_room),
+                    &history,
+                    straight_len(&lane),
+                    &slice,
+                ),
+                _ => None,
+            };
+            match via_doors {
+                Some(Some(found)) => Some(found),
+                Some(None) | None => planner::plan_link_bounded(
+                    &bm,
+                    &robot,
+                    &mut graph,
+                    &cur,
+                    &lane.start(),
+                    &history,
+                    straight_len(&lane),
+                    &slice,
+                    if (door_graph.is_some() && from_room != to_room) || !retry_round {
+                        FIRST_EXPANSIONS
+                    } else {
+                        60_000
+                    },
+                ),
+            }
         };
         if found.is_none() && from_room != to_room && !room_labels.is_empty() {
             closed_rooms.insert(to_room);

@@ -588,6 +588,9 @@ pub enum LinkMethod {
     /// Thesis C.6: a Dubins curve between two wall lanes cut short at a corner, driven with the
     /// side brush out.
     CornerShortcut,
+    /// Between rooms, door by door ([`crate::doors`]): searches inside each room joined by
+    /// straight crossings of the doors.
+    Doors,
 }
 
 /// A collision-free connection between two poses.
@@ -663,7 +666,34 @@ pub fn plan_link(
     next_straight: Option<f64>,
     budget: &dyn Budget,
 ) -> Option<Link> {
-    if let Some(l) = plan_link_direct(bm, robot, graph, a, b, 60_000, budget) {
+    plan_link_bounded(
+        bm,
+        robot,
+        graph,
+        a,
+        b,
+        history,
+        next_straight,
+        budget,
+        60_000,
+    )
+}
+
+/// [`plan_link`] with the hybrid A* of the first search bounded by `expansions` (the searches
+/// after an escape by 5/12 of it): the legs of a link through doors stay in one room.
+#[allow(clippy::too_many_arguments)]
+pub fn plan_link_bounded(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    graph: &mut CoarseGraph,
+    a: &Pose,
+    b: &Pose,
+    history: &[CurveSeg],
+    next_straight: Option<f64>,
+    budget: &dyn Budget,
+    expansions: usize,
+) -> Option<Link> {
+    if let Some(l) = plan_link_direct(bm, robot, graph, a, b, expansions, budget) {
         return Some(l);
     }
     let r = robot.turning_radius;
@@ -688,7 +718,7 @@ pub fn plan_link(
                 radius: r,
             }
             .end(a);
-            if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, b, 60_000, budget) {
+            if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, b, expansions, budget) {
                 let mut segs = back;
                 segs.extend(mid.curve.segs);
                 let curve = Curve {
@@ -771,7 +801,8 @@ pub fn plan_link(
         let shift = entries[ni].1;
         // Positive shift: past the start along the lane; negative: behind it.
         let b2 = advance(b, SegKind::Straight, shift, r);
-        if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, &b2, 25_000, budget) {
+        if let Some(mid) = plan_link_direct(bm, robot, graph, &a2, &b2, expansions * 5 / 12, budget)
+        {
             let mut segs = back.clone();
             segs.extend(mid.curve.segs);
             if shift != 0.0 {
@@ -991,7 +1022,7 @@ pub fn hybrid_a_star(
     None
 }
 
-fn merge_segs(segs: Vec<CurveSeg>) -> Vec<CurveSeg> {
+pub(crate) fn merge_segs(segs: Vec<CurveSeg>) -> Vec<CurveSeg> {
     let mut out: Vec<CurveSeg> = Vec::with_capacity(segs.len());
     for s in segs {
         if s.length.abs() < 1e-12 {
