@@ -35,6 +35,10 @@ pub struct BenchArgs {
     /// Without the C.6 corner shortcut, for comparison.
     #[arg(long)]
     no_corner_shortcut: bool,
+    /// Internal: plan only map number K of the corpus, in this process (the parent runs one child
+    /// process per map to measure each map's peak memory).
+    #[arg(long, hide = true, value_name = "K")]
+    child: Option<usize>,
 }
 
 /// Options of `lemon floor`.
@@ -58,15 +62,25 @@ pub struct Entry {
     pub pillars: Vec<f64>,
 }
 
-/// The corpus: the ROS maps, the synthetic maps, then generated floors 1..=seeds.
-pub fn corpus(dir: &Path, seeds: u64) -> anyhow::Result<Vec<Entry>> {
+/// The corpus: the ROS maps, the synthetic maps, then generated floors 1..=seeds; with `only`, just
+/// the map of that index (the others are not loaded).
+pub fn corpus(dir: &Path, seeds: u64, only: Option<usize>) -> anyhow::Result<Vec<Entry>> {
     let mut out = Vec::new();
+    let mut index = 0usize;
+    // True when the next map is to be skipped.
+    let mut skip = || {
+        index += 1;
+        only.is_some_and(|k| k != index - 1)
+    };
     let mut names: Vec<PathBuf> = std::fs::read_dir(dir.join("ros"))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|e| e == "yaml"))
         .collect();
     names.sort();
     for yaml in names {
+        if skip() {
+            continue;
+        }
         let text = std::fs::read_to_string(&yaml)?;
         let folder = yaml.parent().map(Path::to_path_buf).unwrap_or_default();
         let source = input::ros_map(
@@ -91,6 +105,9 @@ pub fn corpus(dir: &Path, seeds: u64) -> anyhow::Result<Vec<Entry>> {
         .collect();
     pngs.sort();
     for png in pngs {
+        if skip() {
+            continue;
+        }
         let rows = rosmap::decode_occupancy(
             &std::fs::read(&png)?,
             &rosmap::Thresholds::default(),
@@ -114,6 +131,9 @@ pub fn corpus(dir: &Path, seeds: u64) -> anyhow::Result<Vec<Entry>> {
         });
     }
     for seed in 1..=seeds {
+        if skip() {
+            continue;
+        }
         let f = floors::generate(seed);
         out.push(Entry {
             name: format!("floor-{seed} ({})", f.description),
@@ -218,9 +238,12 @@ pub fn run_one(
     })
 }
 
-/// `lemon bench`: a Markdown table, one line per map.
+/// `lemon bench`: a Markdown table, one line per map. Each map is planned and checked in a child
+/// process of its own (the same binary, `--child K`), so that its peak resident set is its own.
 pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
-    let robot = RobotConfig::preset(&args.preset).unwrap_or_default();
+    if let Some(k) = args.child {
+        return bench_child(args, k);
+    }
     println!(
         "robot `{}`, time limit {} s ({})\n",
         args.preset,
@@ -233,74 +256,103 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
     );
     println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes | wall corners | cusps / corner | shortcuts | peak MB |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
-    let entries = corpus(&args.corpus, args.seeds)?;
-    let baseline = peak_rss_kb(true);
-    for entry in entries {
+    let names: Vec<String> = corpus(&args.corpus, args.seeds, None)?
+        .into_iter()
+        .map(|e| e.name)
+        .collect();
+    let exe = std::env::current_exe()?;
+    for (k, name) in names.iter().enumerate() {
         if args
             .only
             .as_ref()
-            .is_some_and(|o| !entry.name.contains(o.as_str()))
+            .is_some_and(|o| !name.contains(o.as_str()))
         {
             continue;
         }
-        // The high-water mark is reset to the current resident set before each map.
-        peak_rss_kb(true);
-        let result = run_one(
-            &entry,
-            &robot,
-            args.time_limit,
-            args.wall_clock,
-            args.no_corner_shortcut,
-        );
-        let peak = peak_rss_kb(false);
-        match result {
-            Ok(r) => {
-                let m = &r.document.metrics;
+        let mut cmd = std::process::Command::new(&exe);
+        cmd.arg("bench")
+            .arg("--corpus")
+            .arg(&args.corpus)
+            .args(["--seeds", &args.seeds.to_string()])
+            .args(["--preset", &args.preset])
+            .args(["--time-limit", &args.time_limit.to_string()])
+            .args(["--child", &k.to_string()]);
+        if args.wall_clock {
+            cmd.arg("--wall-clock");
+        }
+        if args.no_corner_shortcut {
+            cmd.arg("--no-corner-shortcut");
+        }
+        let out = cmd.output()?;
+        let line = String::from_utf8_lossy(&out.stdout);
+        match line.lines().find(|l| l.starts_with("| ")) {
+            Some(l) if out.status.success() => println!("{l}"),
+            _ => {
                 println!(
-                    "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} |",
-                    entry.name,
-                    r.size.0,
-                    r.size.1,
-                    r.seconds,
-                    m.coverage,
-                    r.check.coverage,
-                    r.check.collision_samples,
-                    m.path_length_m,
-                    m.cusps,
-                    m.dropped_lanes,
-                    if m.cut.is_empty() { "no" } else { "yes" },
-                    m.rooms,
-                    m.room_changes,
-                    m.wall_corners,
-                    m.cusps_per_wall_corner,
-                    m.corner_shortcuts,
-                    peak.map_or("?".to_string(), |kb| format!("{:.0}", kb as f64 / 1024.0))
-                );
+                "| {name} | error: the child process failed ({}): {} | | | | | | | | | | | | | | |",
+                out.status,
+                String::from_utf8_lossy(&out.stderr).trim().replace('\n', " ")
+            )
             }
-            Err(e) => println!(
-                "| {} | error: {e:#} | | | | | | | | | | | | | | |",
-                entry.name
-            ),
         }
     }
-    if let Some(kb) = baseline {
-        println!(
-            "\npeak MB: the process's peak resident set while the map was planned and checked (the \
-             high-water mark reset before each map), including the corpus held in memory (the maps' \
-             occupancy) and the allocator's retained pages: {:.0} MB with the corpus loaded",
-            kb as f64 / 1024.0
-        );
+    println!(
+        "\npeak MB: the peak resident set (`VmHWM`) of the process that loaded, planned and checked \
+         that map alone"
+    );
+    Ok(())
+}
+
+/// One map of the corpus (index `k`), in a process of its own: its line of the table.
+fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
+    let robot = RobotConfig::preset(&args.preset).unwrap_or_default();
+    let entry = corpus(&args.corpus, args.seeds, Some(k))?
+        .into_iter()
+        .next()
+        .ok_or_else(|| anyhow::anyhow!("no map #{k} in the corpus"))?;
+    let result = run_one(
+        &entry,
+        &robot,
+        args.time_limit,
+        args.wall_clock,
+        args.no_corner_shortcut,
+    );
+    let peak = peak_rss_kb();
+    match result {
+        Ok(r) => {
+            let m = &r.document.metrics;
+            println!(
+                "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} |",
+                entry.name,
+                r.size.0,
+                r.size.1,
+                r.seconds,
+                m.coverage,
+                r.check.coverage,
+                r.check.collision_samples,
+                m.path_length_m,
+                m.cusps,
+                m.dropped_lanes,
+                if m.cut.is_empty() { "no" } else { "yes" },
+                m.rooms,
+                m.room_changes,
+                m.wall_corners,
+                m.cusps_per_wall_corner,
+                m.corner_shortcuts,
+                peak.map_or("?".to_string(), |kb| format!("{:.0}", kb as f64 / 1024.0))
+            );
+        }
+        Err(e) => println!(
+            "| {} | error: {e:#} | | | | | | | | | | | | | | |",
+            entry.name
+        ),
     }
     Ok(())
 }
 
-/// The process's peak resident set (kB, `VmHWM` of `/proc/self/status`), after resetting it to the
-/// current resident set first when `reset` (Linux: `5` written to `/proc/self/clear_refs`). `None`
-/// where those files are missing.
-fn peak_rss_kb(reset: bool) -> Option<u64> {
-    if reset {
-        std::fs::write("/proc/self/clear_refs", "5").ok()?;
-    }
+/// The process's peak resident set (kB, `VmHWM` of `/proc/self/status`); `None` where that file is
+/// missing.
+fn peak_rss_kb() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     line.trim_start_matches("VmHWM:")

@@ -425,13 +425,13 @@ fn crossing_at(
         d
     };
     let mut best: Option<(f64, f64)> = None;
-    for k in -20..=20i32 {
+    // Nearest the normal first, so that ties keep the direction nearest it.
+    for k in (0..=40i32).map(|k| if k % 2 == 0 { k / 2 } else { -(k + 1) / 2 }) {
         let theta = normal + (k as f64).to_radians();
         if !bm.footprint_free(&Pose::new(p.x, p.y, theta), robot) {
             continue;
         }
         let score = run(theta, 1.0).min(run(theta, -1.0));
-        // Ties: the direction nearest the normal.
         if best.is_none_or(|b| score > b.0 + 1e-9) {
             best = Some((score, theta));
         }
@@ -471,5 +471,121 @@ impl PartialOrd for Item {
 impl Ord for Item {
     fn cmp(&self, o: &Self) -> std::cmp::Ordering {
         o.0.total_cmp(&self.0).then_with(|| o.1.cmp(&self.1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bitmap::tests_support::box_points;
+    use crate::budget::Unlimited;
+    use crate::rooms::{room_at, segment_rooms};
+
+    /// Three rooms in a row, 8 m × 6 m each, joined by 1 m doors at different heights.
+    fn three_rooms() -> (Bitmap, RobotConfig) {
+        let mut pts = box_points(24.0, 6.0);
+        for (x, door) in [(8.0, 1.0..=2.0), (16.0, 4.0..=5.0)] {
+            for k in 0..=300 {
+                let y = k as f64 * 0.02;
+                if !door.contains(&y) {
+                    pts.push(Point::new(x, y));
+                }
+            }
+        }
+        let mut bm = Bitmap::from_points(&pts, 0.05).expect("bitmap");
+        bm.compute_fields();
+        let robot = RobotConfig::default();
+        bm.compute_reachable(&Pose::new(3.0, 3.0, 0.0), &robot)
+            .expect("reachable");
+        (bm, robot)
+    }
+
+    #[test]
+    fn doors_are_found_and_crossed_straight() {
+        let (bm, robot) = three_rooms();
+        let (labels, rooms) = segment_rooms(&bm);
+        assert_eq!(rooms, 3);
+        let dg = DoorGraph::new(&bm, &robot, &labels);
+        assert_eq!(dg.doors, 2);
+        assert_eq!(dg.crossings.len(), 4);
+        for c in &dg.crossings {
+            // Through the door: horizontal, near the door's middle height, collision-free.
+            assert!(c.entry.theta.cos().abs() > 0.99, "{c:?}");
+            let door_y = if (c.entry.x - 8.0).abs() < 2.0 {
+                1.5
+            } else {
+                4.5
+            };
+            assert!((c.entry.y - door_y).abs() < 0.1, "{c:?}");
+            let exit = c.exit(robot.turning_radius);
+            assert_eq!(room_at(&bm, &labels, &c.entry.point()), c.from);
+            assert_eq!(room_at(&bm, &labels, &exit.point()), c.to);
+            assert!(c.length >= 0.4 * robot.length, "{c:?}");
+        }
+    }
+
+    #[test]
+    fn a_link_two_rooms_away_goes_door_by_door_and_is_cached() {
+        let (bm, robot) = three_rooms();
+        let (labels, _) = segment_rooms(&bm);
+        let mut dg = DoorGraph::new(&bm, &robot, &labels);
+        let mut graph = CoarseGraph::new(&bm, &robot);
+        let a = Pose::new(3.0, 3.0, 0.0);
+        let b = Pose::new(21.0, 2.0, std::f64::consts::PI);
+        let (ra, rb) = (
+            room_at(&bm, &labels, &a.point()),
+            room_at(&bm, &labels, &b.point()),
+        );
+        let link = dg
+            .link(
+                &bm,
+                &robot,
+                &mut graph,
+                (&a, ra),
+                (&b, rb),
+                &[],
+                None,
+                &Unlimited,
+            )
+            .expect("a route exists")
+            .expect("and is driven");
+        assert_eq!(link.method, LinkMethod::Doors);
+        assert!(planner::curve_free(&bm, &robot, &a, &link.curve));
+        let end = link.curve.end(&a);
+        assert!(end.point().dist(&b.point()) < 1e-6, "{end:?}");
+        assert!(wrap_angle(end.theta - b.theta).abs() < 1e-6);
+        // Through both doors: at least the way from door to door (8 m apart, 3 m up).
+        assert!(link.curve.length() > 18.0, "{}", link.curve.length());
+        // The leg between the doors is cached: one leg, found.
+        assert_eq!(dg.legs.len(), 1);
+        assert!(dg.legs.values().all(Option::is_some));
+        // The same room pair again reuses it.
+        let c = Pose::new(4.0, 4.0, 0.0);
+        dg.link(
+            &bm,
+            &robot,
+            &mut graph,
+            (&c, ra),
+            (&b, rb),
+            &[],
+            None,
+            &Unlimited,
+        )
+        .expect("a route")
+        .expect("driven");
+        assert_eq!(dg.legs.len(), 1);
+        // No route into a room that is not a room.
+        assert!(dg
+            .link(
+                &bm,
+                &robot,
+                &mut graph,
+                (&a, ra),
+                (&b, NO_ROOM),
+                &[],
+                None,
+                &Unlimited
+            )
+            .is_none());
     }
 }
