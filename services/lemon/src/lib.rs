@@ -31,13 +31,13 @@ use curves::Curve;
 pub use error::{LemonError, Result};
 use geom::{Point, Pose};
 use lanes::{brush_band, Lane, LaneKind, WallStats};
-use planner::{order_tasks, CoarseGraph, CostModel, Link, Task};
+use planner::{order_tasks, plan_link_bounded, CoarseGraph, CostModel, Link, Task};
 use robot::RobotConfig;
 
 /// Expansion bound of a link's hybrid A* in the first round (a lane whose link is not found is
-/// retried at the end with 60 000), and of the search across the floor for a link into another
-/// room that the door graph could not plan (before the door graph: 60 000 every time, and a failed
-/// link took about 4 s).
+/// retried at the end with 60 000, and so is the next link from a place where one failed), also
+/// for the search across the floor into another room that the door graph could not plan (before:
+/// 60 000 every time, and a failed link took about 4 s).
 const FIRST_EXPANSIONS: usize = 20_000;
 
 /// Where the map comes from.
@@ -259,6 +259,67 @@ pub fn corner_shortcut(
         return Some((k1, c, k2));
     }
     None
+}
+
+/// A link from `a` (in room `ra`) to the start of `lane` (in room `rb`): door by door when the rooms
+/// differ and the door graph has a route (a bounded search in each room), else one search bounded
+/// by `expansions`.
+#[allow(clippy::too_many_arguments)]
+fn link_between(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    graph: &mut CoarseGraph,
+    door_graph: Option<&mut doors::DoorGraph>,
+    (a, ra): (&Pose, u32),
+    (lane, rb): (&Lane, u32),
+    history: &[curves::CurveSeg],
+    budget: &dyn Budget,
+    expansions: usize,
+) -> Option<Link> {
+    let straight = (lane.shape == lanes::LaneShape::Line).then(|| lane.length());
+    let via_doors = match door_graph {
+        Some(dg) if ra != rb => dg.link(
+            bm,
+            robot,
+            graph,
+            (a, ra),
+            (&lane.start(), rb),
+            history,
+            straight,
+            budget,
+        ),
+        _ => None,
+    };
+    match via_doors {
+        Some(Some(found)) => Some(found),
+        Some(None) | None => plan_link_bounded(
+            bm,
+            robot,
+            graph,
+            a,
+            &lane.start(),
+            history,
+            straight,
+            budget,
+            expansions,
+        ),
+    }
+}
+
+/// The motions that drive the last lane of `pieces` and the link before it backwards (from the
+/// history of driven motions, which ends with them); `None` when the path does not end with a lane.
+fn back_out_link(pieces: &[Piece], history: &[curves::CurveSeg]) -> Option<Vec<curves::CurveSeg>> {
+    let mut d = 0.0;
+    let mut it = pieces.iter().rev();
+    match it.next()? {
+        Piece::Lane(l) if l.shape == lanes::LaneShape::Line => d += l.length(),
+        _ => return None,
+    }
+    if let Some(Piece::Link { link, .. }) = it.next() {
+        d += link.curve.segs.iter().map(|s| s.length.abs()).sum::<f64>();
+    }
+    let driven: f64 = history.iter().map(|s| s.length.abs()).sum();
+    (driven + 1e-9 >= d).then(|| planner::retrace(history, d))
 }
 
 /// True when the last piece is a corner shortcut that ends where `lane` starts.
@@ -546,6 +607,8 @@ pub fn plan(
     let mut deferred: Vec<Lane> = Vec::new();
     let mut queue: std::collections::VecDeque<Lane> = sequence.into_iter().collect();
     let mut retry_round = false;
+    // Where the last link search started, when it failed.
+    let mut stuck_at: Option<Pose> = None;
     let mut k = 0;
     let mut dropped_by_budget = 0;
     let mut closed_rooms: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
@@ -622,7 +685,7 @@ pub fn plan(
             lane.poses.drain(..resume);
             cur = lane.start();
         }
-        let found = if shortcut_taken(&pieces, &cur, &lane) {
+        let mut found = if shortcut_taken(&pieces, &cur, &lane) {
             Some(Link {
                 curve: Curve {
                     segs: Vec::new(),
@@ -633,43 +696,64 @@ pub fn plan(
         } else if closed {
             None
         } else {
-            // Into another room: door by door when the door graph has a route (a bounded search
-            // in each room); the search across the floor only when it has none.
-            let via_doors = match door_graph.as_mut() {
-                Some(dg) if from_room != to_room => dg.link(
-                    &bm,
-                    &robot,
-                    &mut graph,
-                    (&cur, from_room),
-                    (&lane.start(), to_room),
-                    &history,
-                    straight_len(&lane),
-                    &slice,
-                ),
-                _ => None,
-            };
-            match via_doors {
-                Some(Some(found)) => Some(found),
-                Some(None) | None => planner::plan_link_bounded(
-                    &bm,
-                    &robot,
-                    &mut graph,
-                    &cur,
-                    &lane.start(),
-                    &history,
-                    straight_len(&lane),
-                    &slice,
-                    if (door_graph.is_some() && from_room != to_room) || !retry_round {
-                        FIRST_EXPANSIONS
-                    } else {
-                        60_000
-                    },
-                ),
-            }
+            link_between(
+                &bm,
+                &robot,
+                &mut graph,
+                door_graph.as_mut(),
+                (&cur, from_room),
+                (&lane, to_room),
+                &history,
+                &slice,
+                // The full search in the retry round, or when the last link from here failed too
+                // (the lane may end in a slot that takes a long search to leave).
+                if retry_round || stuck_at == Some(cur) {
+                    60_000
+                } else {
+                    FIRST_EXPANSIONS
+                },
+            )
         };
         if found.is_none() && from_room != to_room && !room_labels.is_empty() {
             closed_rooms.insert(to_room);
         }
+        // Stuck: the second link in a row that cannot leave this place (a lane can end in a slot
+        // too tight to turn in or to search out of). Back out the way the robot came in (its last
+        // lane and the link before it, driven backwards: free) and search from there.
+        if found.is_none() && stuck_at == Some(cur) && !closed && !slice.exhausted() {
+            found = back_out_link(&pieces, &history)
+                .filter(|back| !back.is_empty())
+                .and_then(|back| {
+                    let out = Curve {
+                        segs: back.clone(),
+                        radius: robot.turning_radius,
+                    };
+                    let from = out.end(&cur);
+                    let from_room = room_of(&bm, &from);
+                    let link = link_between(
+                        &bm,
+                        &robot,
+                        &mut graph,
+                        door_graph.as_mut(),
+                        (&from, from_room),
+                        (&lane, to_room),
+                        &[],
+                        &slice,
+                        60_000,
+                    )?;
+                    let mut segs = back;
+                    segs.extend(link.curve.segs);
+                    let curve = Curve {
+                        segs: planner::merge_segs(segs),
+                        radius: robot.turning_radius,
+                    };
+                    planner::curve_free(&bm, &robot, &cur, &curve).then_some(Link {
+                        curve,
+                        method: link.method,
+                    })
+                });
+        }
+        stuck_at = found.is_none().then_some(cur);
         match found {
             Some(link) => {
                 if !link.curve.segs.is_empty() {
