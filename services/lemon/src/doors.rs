@@ -155,7 +155,9 @@ impl DoorGraph {
     }
 
     /// Plans a link from `a` (room `ra`) to `b` (room `rb`, another room) through doors: the
-    /// cheapest route whose legs are found, among up to three. `None` when no route exists
+    /// cheapest route whose legs are found, among up to three; the first leg's search (out of the
+    /// place where the last lane ended) is bounded by `first_expansions`, the others by
+    /// [`LEG_EXPANSIONS`]. `None` when no route exists
     /// (`Some(None)`: routes existed and every one failed).
     // The map, robot, geodesic cache, both poses and rooms, the driven history, the next lane and
     // the budget are all independent inputs of one search.
@@ -170,6 +172,7 @@ impl DoorGraph {
         history: &[CurveSeg],
         next_straight: Option<f64>,
         budget: &dyn Budget,
+        first_expansions: usize,
     ) -> Option<Option<Link>> {
         if ra == NO_ROOM || rb == NO_ROOM || ra == rb {
             return None;
@@ -201,7 +204,7 @@ impl DoorGraph {
                 history,
                 Some(self.crossings[first].length),
                 budget,
-                LEG_EXPANSIONS,
+                first_expansions,
             ) else {
                 banned_first.insert(first);
                 continue;
@@ -546,6 +549,7 @@ mod tests {
                 &[],
                 None,
                 &Unlimited,
+                LEG_EXPANSIONS,
             )
             .expect("a route exists")
             .expect("and is driven");
@@ -570,6 +574,7 @@ mod tests {
             &[],
             None,
             &Unlimited,
+            LEG_EXPANSIONS,
         )
         .expect("a route")
         .expect("driven");
@@ -584,7 +589,8 @@ mod tests {
                 (&b, NO_ROOM),
                 &[],
                 None,
-                &Unlimited
+                &Unlimited,
+                LEG_EXPANSIONS
             )
             .is_none());
     }

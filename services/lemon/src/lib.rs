@@ -287,6 +287,11 @@ fn link_between(
             history,
             straight,
             budget,
+            if expansions > FIRST_EXPANSIONS {
+                expansions
+            } else {
+                doors::LEG_EXPANSIONS
+            },
         ),
         _ => None,
     };
@@ -306,20 +311,33 @@ fn link_between(
     }
 }
 
-/// The motions that drive the last lane of `pieces` and the link before it backwards (from the
-/// history of driven motions, which ends with them); `None` when the path does not end with a lane.
-fn back_out_link(pieces: &[Piece], history: &[curves::CurveSeg]) -> Option<Vec<curves::CurveSeg>> {
+/// The motions that drive the last `lanes` straight lanes of `pieces` and the links between and
+/// before them backwards (from the history of driven motions, which ends with them); `None` when
+/// the path does not end with a straight lane or the history is shorter.
+fn back_out_link(
+    pieces: &[Piece],
+    history: &[curves::CurveSeg],
+    lanes: usize,
+) -> Option<Vec<curves::CurveSeg>> {
     let mut d = 0.0;
-    let mut it = pieces.iter().rev();
-    match it.next()? {
-        Piece::Lane(l) if l.shape == lanes::LaneShape::Line => d += l.length(),
-        _ => return None,
-    }
-    if let Some(Piece::Link { link, .. }) = it.next() {
-        d += link.curve.segs.iter().map(|s| s.length.abs()).sum::<f64>();
+    let mut counted = 0;
+    for p in pieces.iter().rev() {
+        match p {
+            Piece::Lane(l) if l.shape == lanes::LaneShape::Line => {
+                if counted == lanes {
+                    break;
+                }
+                d += l.length();
+                counted += 1;
+            }
+            Piece::Lane(_) => break,
+            Piece::Link { link, .. } => {
+                d += link.curve.segs.iter().map(|s| s.length.abs()).sum::<f64>();
+            }
+        }
     }
     let driven: f64 = history.iter().map(|s| s.length.abs()).sum();
-    (driven + 1e-9 >= d).then(|| planner::retrace(history, d))
+    (counted > 0).then(|| planner::retrace(history, d.min(driven)))
 }
 
 /// True when the last piece is a corner shortcut that ends where `lane` starts.
@@ -609,6 +627,8 @@ pub fn plan(
     let mut retry_round = false;
     // Where the last link search started, when it failed.
     let mut stuck_at: Option<Pose> = None;
+    // How many lanes back the robot backs out when stuck there (doubled at each failure).
+    let mut back_depth = 0usize;
     let mut k = 0;
     let mut dropped_by_budget = 0;
     let mut closed_rooms: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
@@ -719,9 +739,18 @@ pub fn plan(
         }
         // Stuck: the second link in a row that cannot leave this place (a lane can end in a slot
         // too tight to turn in or to search out of). Back out the way the robot came in (its last
-        // lane and the link before it, driven backwards: free) and search from there.
+        // lanes and the links before them, driven backwards: free) and search from there.
         if found.is_none() && stuck_at == Some(cur) && !closed && !slice.exhausted() {
-            found = back_out_link(&pieces, &history)
+            // Further back at each failure from here: 1, 2, 4, ... lanes, up to 32.
+            back_depth = (back_depth * 2).max(1);
+        }
+        if found.is_none()
+            && stuck_at == Some(cur)
+            && !closed
+            && !slice.exhausted()
+            && back_depth <= 32
+        {
+            found = back_out_link(&pieces, &history, back_depth)
                 .filter(|back| !back.is_empty())
                 .and_then(|back| {
                     let out = Curve {
@@ -754,6 +783,9 @@ pub fn plan(
                 });
         }
         stuck_at = found.is_none().then_some(cur);
+        if stuck_at.is_none() {
+            back_depth = 0;
+        }
         match found {
             Some(link) => {
                 if !link.curve.segs.is_empty() {

@@ -24,6 +24,10 @@ struct Line {
 const LIMIT: f64 = 10.0;
 
 fn bench(only: Option<&str>, seeds: u64) -> Vec<Line> {
+    bench_preset(only, seeds, "scrubber")
+}
+
+fn bench_preset(only: Option<&str>, seeds: u64, preset: &str) -> Vec<Line> {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_lemon"));
     cmd.args([
         "bench",
@@ -31,6 +35,8 @@ fn bench(only: Option<&str>, seeds: u64) -> Vec<Line> {
         &seeds.to_string(),
         "--time-limit",
         &LIMIT.to_string(),
+        "--preset",
+        preset,
     ]);
     if let Some(o) = only {
         cmd.args(["--only", o]);
@@ -103,6 +109,20 @@ fn every_map_is_planned_within_its_time_limit_and_checked() {
         );
         assert_eq!(l.collisions, 0, "{l:?}");
     }
+    if !cfg!(debug_assertions) {
+        // Links between rooms door by door (the room/door graph): the generated floors' mean
+        // checker coverage was 0.651 before it, 0.728 with it (BENCHMARKS.md).
+        let floors: Vec<f64> = lines
+            .iter()
+            .filter(|l| l.name.starts_with("floor-"))
+            .map(|l| l.checker)
+            .collect();
+        let mean = floors.iter().sum::<f64>() / floors.len() as f64;
+        assert!(
+            floors.len() == 30 && mean >= 0.70,
+            "mean {mean}: {lines:#?}"
+        );
+    }
     // The maps that meet the targets today keep meeting them.
     for l in lines.iter().filter(|l| {
         [
@@ -131,4 +151,19 @@ fn every_map_meets_the_targets() {
         "{} maps miss the targets: {failing:#?}",
         failing.len()
     );
+}
+
+/// The home robot on the first ten generated floors (offices and warehouses): every one at ≥ 0.90
+/// of its reachable floor by the checker (0.165–0.957 before the room/door graph, 0.939–0.969
+/// with it), no collision. Release build only: a debug build does a fraction of the work in the
+/// same CPU time.
+#[test]
+#[cfg_attr(debug_assertions, ignore = "release build only (cargo test --release)")]
+fn the_home_robot_covers_the_generated_floors() {
+    let lines = bench_preset(Some("floor-"), 10, "home");
+    assert_eq!(lines.len(), 10, "{lines:?}");
+    for l in &lines {
+        assert!(l.checker >= 0.90 && l.collisions == 0, "{l:?}");
+        assert!(l.seconds <= LIMIT + 2.0, "{l:?}");
+    }
 }
