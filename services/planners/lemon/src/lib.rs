@@ -11,6 +11,7 @@ pub mod budget;
 pub mod cells;
 pub mod check;
 pub mod curves;
+pub mod doors;
 pub mod error;
 pub mod floors;
 pub mod geom;
@@ -30,8 +31,14 @@ use curves::Curve;
 pub use error::{LemonError, Result};
 use geom::{Point, Pose};
 use lanes::{brush_band, Lane, LaneKind, WallStats};
-use planner::{order_tasks, plan_link, CoarseGraph, CostModel, Link, Task};
+use planner::{order_tasks, plan_link_bounded, CoarseGraph, CostModel, Link, Task};
 use robot::RobotConfig;
+
+/// Expansion bound of a link's hybrid A* in the first round (a lane whose link is not found is
+/// retried at the end with 60 000, and so is the next link from a place where one failed), also
+/// for the search across the floor into another room that the door graph could not plan (before:
+/// 60 000 every time, and a failed link took about 4 s).
+const FIRST_EXPANSIONS: usize = 20_000;
 
 /// Where the map comes from.
 #[derive(Debug, Clone)]
@@ -254,6 +261,85 @@ pub fn corner_shortcut(
     None
 }
 
+/// A link from `a` (in room `ra`) to the start of `lane` (in room `rb`): door by door when the rooms
+/// differ and the door graph has a route (a bounded search in each room), else one search bounded
+/// by `expansions`.
+#[allow(clippy::too_many_arguments)]
+fn link_between(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    graph: &mut CoarseGraph,
+    door_graph: Option<&mut doors::DoorGraph>,
+    (a, ra): (&Pose, u32),
+    (lane, rb): (&Lane, u32),
+    history: &[curves::CurveSeg],
+    budget: &dyn Budget,
+    expansions: usize,
+) -> Option<Link> {
+    let straight = (lane.shape == lanes::LaneShape::Line).then(|| lane.length());
+    let via_doors = match door_graph {
+        Some(dg) if ra != rb => dg.link(
+            bm,
+            robot,
+            graph,
+            (a, ra),
+            (&lane.start(), rb),
+            history,
+            straight,
+            budget,
+            if expansions > FIRST_EXPANSIONS {
+                expansions
+            } else {
+                doors::LEG_EXPANSIONS
+            },
+        ),
+        _ => None,
+    };
+    match via_doors {
+        Some(Some(found)) => Some(found),
+        Some(None) | None => plan_link_bounded(
+            bm,
+            robot,
+            graph,
+            a,
+            &lane.start(),
+            history,
+            straight,
+            budget,
+            expansions,
+        ),
+    }
+}
+
+/// The motions that drive the last `lanes` straight lanes of `pieces` and the links between and
+/// before them backwards (from the history of driven motions, which ends with them); `None` when
+/// the path does not end with a straight lane or the history is shorter.
+fn back_out_link(
+    pieces: &[Piece],
+    history: &[curves::CurveSeg],
+    lanes: usize,
+) -> Option<Vec<curves::CurveSeg>> {
+    let mut d = 0.0;
+    let mut counted = 0;
+    for p in pieces.iter().rev() {
+        match p {
+            Piece::Lane(l) if l.shape == lanes::LaneShape::Line => {
+                if counted == lanes {
+                    break;
+                }
+                d += l.length();
+                counted += 1;
+            }
+            Piece::Lane(_) => break,
+            Piece::Link { link, .. } => {
+                d += link.curve.segs.iter().map(|s| s.length.abs()).sum::<f64>();
+            }
+        }
+    }
+    let driven: f64 = history.iter().map(|s| s.length.abs()).sum();
+    (counted > 0).then(|| planner::retrace(history, d.min(driven)))
+}
+
 /// True when the last piece is a corner shortcut that ends where `lane` starts.
 fn shortcut_taken(pieces: &[Piece], cur: &Pose, lane: &Lane) -> bool {
     match pieces.last() {
@@ -441,6 +527,16 @@ pub fn plan(
             rooms::room_at(bm, &room_labels, &p.point())
         }
     };
+    let mut door_graph =
+        (!room_labels.is_empty()).then(|| doors::DoorGraph::new(&bm, &robot, &room_labels));
+    if let Some(dg) = &door_graph {
+        tracing::debug!(
+            rooms = n_rooms,
+            doors = dg.doors,
+            crossings = dg.crossings.len(),
+            "room/door graph"
+        );
+    }
     let n_wall = walls.lanes.len();
     let tasks: Vec<Task> = walls
         .lanes
@@ -529,6 +625,10 @@ pub fn plan(
     let mut deferred: Vec<Lane> = Vec::new();
     let mut queue: std::collections::VecDeque<Lane> = sequence.into_iter().collect();
     let mut retry_round = false;
+    // Where the last link search started, when it failed.
+    let mut stuck_at: Option<Pose> = None;
+    // How many lanes back the robot backs out when stuck there (doubled at each failure).
+    let mut back_depth = 0usize;
     let mut k = 0;
     let mut dropped_by_budget = 0;
     let mut closed_rooms: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
@@ -605,7 +705,7 @@ pub fn plan(
             lane.poses.drain(..resume);
             cur = lane.start();
         }
-        let found = if shortcut_taken(&pieces, &cur, &lane) {
+        let mut found = if shortcut_taken(&pieces, &cur, &lane) {
             Some(Link {
                 curve: Curve {
                     segs: Vec::new(),
@@ -616,19 +716,75 @@ pub fn plan(
         } else if closed {
             None
         } else {
-            plan_link(
+            link_between(
                 &bm,
                 &robot,
                 &mut graph,
-                &cur,
-                &lane.start(),
+                door_graph.as_mut(),
+                (&cur, from_room),
+                (&lane, to_room),
                 &history,
-                straight_len(&lane),
                 &slice,
+                // The full search in the retry round, or when the last link from here failed too
+                // (the lane may end in a slot that takes a long search to leave).
+                if retry_round || stuck_at == Some(cur) {
+                    60_000
+                } else {
+                    FIRST_EXPANSIONS
+                },
             )
         };
         if found.is_none() && from_room != to_room && !room_labels.is_empty() {
             closed_rooms.insert(to_room);
+        }
+        // Stuck: the second link in a row that cannot leave this place (a lane can end in a slot
+        // too tight to turn in or to search out of). Back out the way the robot came in (its last
+        // lanes and the links before them, driven backwards: free) and search from there.
+        if found.is_none() && stuck_at == Some(cur) && !closed && !slice.exhausted() {
+            // Further back at each failure from here: 1, 2, 4, ... lanes, up to 32.
+            back_depth = (back_depth * 2).max(1);
+        }
+        if found.is_none()
+            && stuck_at == Some(cur)
+            && !closed
+            && !slice.exhausted()
+            && back_depth <= 32
+        {
+            found = back_out_link(&pieces, &history, back_depth)
+                .filter(|back| !back.is_empty())
+                .and_then(|back| {
+                    let out = Curve {
+                        segs: back.clone(),
+                        radius: robot.turning_radius,
+                    };
+                    let from = out.end(&cur);
+                    let from_room = room_of(&bm, &from);
+                    let link = link_between(
+                        &bm,
+                        &robot,
+                        &mut graph,
+                        door_graph.as_mut(),
+                        (&from, from_room),
+                        (&lane, to_room),
+                        &[],
+                        &slice,
+                        60_000,
+                    )?;
+                    let mut segs = back;
+                    segs.extend(link.curve.segs);
+                    let curve = Curve {
+                        segs: planner::merge_segs(segs),
+                        radius: robot.turning_radius,
+                    };
+                    planner::curve_free(&bm, &robot, &cur, &curve).then_some(Link {
+                        curve,
+                        method: link.method,
+                    })
+                });
+        }
+        stuck_at = found.is_none().then_some(cur);
+        if stuck_at.is_none() {
+            back_depth = 0;
         }
         match found {
             Some(link) => {

@@ -1,4 +1,4 @@
-//! End-to-end planning on the synthetic maps of the corpus (services/lemon/corpus/synthetic) and on a
+//! End-to-end planning on the synthetic maps of the corpus (services/planners/lemon/corpus/synthetic) and on a
 //! Fields2Cover-style rectangle.
 
 use std::path::PathBuf;
