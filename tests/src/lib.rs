@@ -106,27 +106,43 @@ pub fn start_trajectory(args: &[String]) -> (Proc, BoundPorts) {
 }
 
 /// Starts `name` and waits for the `LISTENING <address>` line it prints on stdout once its server
-/// is bound (uwb does, so a test gives it port 0 and no other test can take the port first). Returns
-/// the process and the bound address.
+/// is bound (uwb and agv-emulator do, so a test gives them port 0 and no other test can take the
+/// port first). Returns the process and the bound address.
 pub fn start_listening(name: &str, args: &[String]) -> (Proc, String) {
+    let (proc, mut lines) = start_printing(name, args, &["LISTENING"]);
+    (proc, lines.remove(0))
+}
+
+/// Starts `name` and waits (30 s at most) for one stdout line starting with each of `keys`
+/// (`LISTENING 127.0.0.1:4100`, `CONTROL ...`); returns the process and each line's value, in the
+/// order of `keys`. The rest of stdout is drained so the child never blocks on the pipe.
+pub fn start_printing(name: &str, args: &[String], keys: &[&str]) -> (Proc, Vec<String>) {
     let mut proc = Proc::start(name, args);
     let stdout = proc.child.stdout.take().expect("stdout is piped");
-    let (tx, rx) = std::sync::mpsc::channel();
+    let (tx, rx) = std::sync::mpsc::channel::<(String, String)>();
     std::thread::spawn(move || {
         use std::io::BufRead;
         for line in std::io::BufReader::new(stdout)
             .lines()
             .map_while(Result::ok)
         {
-            if let Some(address) = line.strip_prefix("LISTENING ") {
-                let _ = tx.send(address.trim().to_owned());
+            if let Some((key, value)) = line.split_once(' ') {
+                let _ = tx.send((key.to_owned(), value.trim().to_owned()));
             }
         }
     });
-    let address = rx
-        .recv_timeout(Duration::from_secs(30))
-        .unwrap_or_else(|_| panic!("{name} printed no LISTENING line within 30 s (did it start?)"));
-    (proc, address)
+    let mut values: Vec<Option<String>> = vec![None; keys.len()];
+    let end = Instant::now() + Duration::from_secs(30);
+    while values.iter().any(Option::is_none) {
+        let left = end.saturating_duration_since(Instant::now());
+        let Ok((key, value)) = rx.recv_timeout(left) else {
+            panic!("{name} did not print {keys:?} on stdout within 30 s (did it start?)");
+        };
+        if let Some(i) = keys.iter().position(|k| *k == key) {
+            values[i] = Some(value);
+        }
+    }
+    (proc, values.into_iter().flatten().collect())
 }
 
 /// Reads `LISTENING pull=P pub=Q audit=R`.

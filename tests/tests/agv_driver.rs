@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 use transhumus_proto::{Patch, Snapshot};
 use transhumus_tests::{
-    bus_args, eventually, free_ports, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, eventually, free_ports, start_printing, test_bus, trajectory_args, wait_state, Proc,
 };
 
 /// The MONA site has a single AGV, so one driver and one emulator make the whole fleet.
@@ -64,12 +64,11 @@ struct Emulator {
 }
 
 fn start_emulator(bus: &[String], extra: &[&str]) -> Emulator {
-    let (port, control_port) = free_ports();
     let mut args: Vec<String> = [
         "--listen",
-        &format!("127.0.0.1:{port}"),
+        "127.0.0.1:0",
         "--control",
-        &format!("127.0.0.1:{control_port}"),
+        "127.0.0.1:0",
         "--site",
         SITE,
         "--host",
@@ -79,8 +78,15 @@ fn start_emulator(bus: &[String], extra: &[&str]) -> Emulator {
     .to_vec();
     args.extend(bus.iter().cloned());
     args.extend(extra.iter().map(|s| s.to_string()));
-    let proc = Proc::start("agv-emulator", &args);
-    let control = Control::connect(control_port);
+    let (proc, bound) = start_printing("agv-emulator", &args, &["LISTENING", "CONTROL"]);
+    let port_of = |addr: &str| -> u16 {
+        addr.rsplit(':')
+            .next()
+            .and_then(|p| p.parse().ok())
+            .expect("a port")
+    };
+    let port = port_of(&bound[0]);
+    let control = Control::connect(port_of(&bound[1]));
     Emulator {
         _proc: proc,
         port,

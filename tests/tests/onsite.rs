@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 use transhumus_proto::geometry::pt;
 use transhumus_proto::site::Site;
 use transhumus_tests::{
-    bus_args, eventually, free_port, free_ports, test_bus, trajectory_args, Proc,
+    bus_args, eventually, start_listening, start_trajectory, test_bus, trajectory_args, Proc,
 };
 
 const HOST: u32 = 3;
@@ -41,27 +41,22 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
     let site = Site::load("mona-2017").expect("site");
     let start = site.agv(HOST).expect("host").start_pose();
     let dir = tempfile::tempdir().expect("tempdir");
-    let (pull, publish) = free_ports();
-    let bus = bus_args(pull, publish);
     let mona = ["--site", "mona-2017"];
-
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(
-            pull,
-            publish,
-            None,
-            &["--site", "mona-2017", "--speed", SPEED],
-        ),
-    );
-    let agv_port = free_port();
-    let _controller = Proc::start(
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(
+        0,
+        0,
+        None,
+        &["--site", "mona-2017", "--speed", SPEED],
+    ));
+    let (pull, publish) = (ports.pull, ports.publish);
+    let bus = bus_args(pull, publish);
+    let (_controller, agv_address) = start_listening(
         "agv-emulator",
         &args(
             &bus,
             &[
                 "--listen",
-                &format!("127.0.0.1:{agv_port}"),
+                "127.0.0.1:0",
                 "--site",
                 "mona-2017",
                 "--host",
@@ -78,18 +73,10 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
         "agv-driver",
         &args(
             &bus,
-            &[
-                "--host",
-                "3",
-                "--agv",
-                &format!("127.0.0.1:{agv_port}"),
-                "--site",
-                "mona-2017",
-            ],
+            &["--host", "3", "--agv", &agv_address, "--site", "mona-2017"],
         ),
     );
-    let uwb_port = free_port();
-    let _uwb = Proc::start(
+    let (_uwb, uwb_address) = start_listening(
         "uwb",
         &args(
             &bus,
@@ -97,7 +84,7 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
                 "--site",
                 "mona-2017",
                 "--listen",
-                &format!("127.0.0.1:{uwb_port}"),
+                "127.0.0.1:0",
                 "--output",
                 "pose",
             ],
@@ -109,7 +96,7 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
             &bus,
             &[
                 "--connect",
-                &format!("127.0.0.1:{uwb_port}"),
+                &uwb_address,
                 "--site",
                 "mona-2017",
                 "--source",

@@ -47,6 +47,15 @@ fn body(args: &Args) -> anyhow::Result<u8> {
         Ok(control) => control,
         Err(()) => return Ok(exit::UNAVAILABLE),
     };
+    // The bound addresses on stdout, so a test (or an operator) using port 0 knows where to connect.
+    for (line, bound) in [
+        ("LISTENING", Some(&listener)),
+        ("CONTROL", control.as_ref()),
+    ] {
+        if let Some(Ok(addr)) = bound.map(TcpListener::local_addr) {
+            println!("{line} {addr}");
+        }
+    }
     let shutdown = Shutdown::install().context("install signal handlers")?;
     let bus = if args.pose_to_bus {
         match args.bus.connect(&shutdown) {
