@@ -278,3 +278,88 @@ fn bad_flags_fail_with_a_message() {
     assert_eq!(output.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("writing"), "{stderr}");
 }
+
+/// Issue 15: `run --trace` writes one published state per simulated second, and every one of them
+/// validates against the published frame of the JSON Schema (checked by Python's `jsonschema`, not
+/// by our own code).
+#[test]
+fn the_state_trace_has_a_state_per_simulated_second_that_the_schema_accepts() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let trace = tmp.path().join("trace.jsonl");
+    let out = tmp.path().join("out");
+    sim_batch(&[
+        "run",
+        "--days",
+        "1",
+        "--hours",
+        "0.25",
+        "--quiet",
+        "--out",
+        &out.display().to_string(),
+        "--trace",
+        &trace.display().to_string(),
+    ]);
+    let text = std::fs::read_to_string(&trace).expect("trace written");
+    let lines: Vec<Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("each line is JSON"))
+        .collect();
+    // A quarter of an hour: 900 s, one line at t = 0 and one per second after.
+    assert!(
+        (899..=901).contains(&lines.len()),
+        "{} lines for 900 simulated seconds",
+        lines.len()
+    );
+    let times: Vec<f64> = lines.iter().map(|l| f(l, "t")).collect();
+    assert_eq!(times[0], 0.0);
+    assert!(
+        times
+            .windows(2)
+            .all(|w| w[1] - w[0] >= 1.0 - 1e-9 && w[1] - w[0] < 2.0),
+        "one line per simulated second"
+    );
+    assert!(lines.iter().all(|l| l["state"]["trajectory"] == "sapflow"));
+    assert!(
+        lines.last().expect("lines")["state"]["2"]["x"] != lines[0]["state"]["2"]["x"],
+        "the tree moved during the trace"
+    );
+    let states: String = lines.iter().map(|l| format!("{}\n", l["state"])).collect();
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../proto/examples/validate.py");
+    let mut child = Command::new("python3")
+        .arg(&script)
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 (pip install jsonschema)");
+    use std::io::Write;
+    child
+        .stdin
+        .take()
+        .expect("stdin")
+        .write_all(states.as_bytes())
+        .expect("feed the validator");
+    let output = child.wait_with_output().expect("validator ran");
+    let report = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "the schema refused a traced state: {}",
+        report.lines().find(|l| !l.ends_with("valid")).unwrap_or("")
+    );
+    assert_eq!(
+        report.lines().filter(|l| l.ends_with(": valid")).count(),
+        lines.len()
+    );
+    // Never overwritten.
+    let again = Command::new(bin("sim-batch"))
+        .args(["run", "--days", "1", "--hours", "0.1", "--quiet", "--out"])
+        .arg(tmp.path().join("out2"))
+        .arg("--trace")
+        .arg(&trace)
+        .output()
+        .expect("sim-batch");
+    assert_eq!(
+        again.status.code(),
+        Some(1),
+        "an existing trace is not overwritten"
+    );
+}

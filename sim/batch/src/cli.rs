@@ -48,6 +48,12 @@ pub enum Command {
         /// plays the simulated days.
         #[arg(long)]
         record: Option<PathBuf>,
+        /// Also write this JSON-lines file (never overwritten): once per simulated second
+        /// `{"t": <simulated seconds since the start>, "state": <the frame the live trajectory would
+        /// publish>}`, for any tool to check the run (the state validates against the published
+        /// frame of proto/schema/transhumus.schema.json).
+        #[arg(long)]
+        trace: Option<PathBuf>,
     },
     /// Simulate two parameter sets on the same inputs and print their summaries side by side.
     Compare {

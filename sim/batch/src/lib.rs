@@ -17,6 +17,7 @@
 //! - [`exhibition`]: the lockstep loop ([`Exhibition`]) and its [`RunConfig`].
 //! - [`metrics`]: per-step accumulators (distance, speed, slew, exits, cusps, waits, coverage).
 //! - [`trace`]: bounded polylines of trunks and wheels.
+//! - [`state_trace`]: `run --trace`, one published state per simulated second as JSON lines.
 //! - [`summary`]: the [`Summary`] (JSON and table), the invariants, `compare`'s side-by-side table.
 //! - [`plot`]: shapes drawn to SVG (our own writer) and PNG (`image`).
 //! - [`figures`]: the paths (D-10), wheel marks (D-12), coverage and sap-flow maps.
@@ -32,6 +33,7 @@ pub mod output;
 pub mod overrides;
 pub mod plot;
 pub mod sapflow;
+pub mod state_trace;
 pub mod summary;
 pub mod trace;
 

@@ -1,8 +1,10 @@
 //! `sim-batch`: whole days and seasons of the trees in virtual time (see the crate docs and README).
 
 use std::cell::RefCell;
+use std::fs::File;
 use std::io::IsTerminal;
-use std::path::Path;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::rc::Rc;
 
@@ -13,38 +15,104 @@ use transhumus_bus::{exit, exit_error, main_with, LogFormat};
 use transhumus_recorder::file::Channel;
 use transhumus_sim_batch::cli::{Cli, Command, RunArgs};
 use transhumus_sim_batch::exhibition::Published;
+use transhumus_sim_batch::state_trace::StateTrace;
 use transhumus_sim_batch::summary::side_by_side;
 use transhumus_sim_batch::{output, Exhibition, Overrides, Summary};
 
 /// Steps between two progress-bar updates (one simulated hour at dt = 1 s).
 const PROGRESS_CHUNK: u64 = 3_600;
 
-/// The recording of a run (`run --record`): the file, and the first write error.
-type Recording = Rc<RefCell<(Option<transhumus_recorder::file::Recording>, Option<String>)>>;
+/// Where a run's published messages go besides the summary: the MCAP recording (`--record`) and
+/// the state trace (`--trace`), and the first write error.
+#[derive(Default)]
+struct Outputs {
+    recording: Option<transhumus_recorder::file::Recording>,
+    trace: Option<(StateTrace, BufWriter<File>, PathBuf)>,
+    error: Option<String>,
+}
 
-/// Hands what `run` publishes to a new MCAP file at `path`.
-fn record_to(run: &mut Exhibition, path: &Path) -> anyhow::Result<Recording> {
-    let file = transhumus_recorder::file::Recording::create(path)?;
-    let recording: Recording = Rc::new(RefCell::new((Some(file), None)));
-    let sink = recording.clone();
-    run.publish_to(Box::new(move |what, at, bytes| {
-        let (Some(file), error @ None) = &mut *sink.borrow_mut() else {
+impl Outputs {
+    /// Takes one published message at simulated time `at`.
+    fn take(&mut self, what: Published, at: chrono::NaiveDateTime, bytes: &[u8]) {
+        if self.error.is_some() {
             return;
-        };
-        let channel = match what {
-            Published::State => Channel::State,
-            Published::Patch => Channel::Patches,
-        };
-        let ns = at
-            .and_utc()
-            .timestamp_nanos_opt()
-            .and_then(|n| u64::try_from(n).ok())
-            .unwrap_or(0);
-        if let Err(e) = file.write(channel, ns, &bytes) {
-            *error = Some(e.to_string());
         }
+        if let Some(file) = &mut self.recording {
+            let channel = match what {
+                Published::State => Channel::State,
+                Published::Patch => Channel::Patches,
+            };
+            let ns = at
+                .and_utc()
+                .timestamp_nanos_opt()
+                .and_then(|n| u64::try_from(n).ok())
+                .unwrap_or(0);
+            if let Err(e) = file.write(channel, ns, bytes) {
+                self.error = Some(format!("recording the run failed: {e}"));
+            }
+        }
+        if let (Some((trace, out, path)), Published::State) = (&mut self.trace, what) {
+            if let Some(line) = trace.line(at, bytes) {
+                if let Err(e) = writeln!(out, "{line}") {
+                    self.error = Some(format!("writing the trace {}: {e}", path.display()));
+                }
+            }
+        }
+    }
+
+    /// Completes the files; the first error, if any write failed.
+    fn finish(self) -> anyhow::Result<()> {
+        if let Some(error) = self.error {
+            anyhow::bail!(error);
+        }
+        if let Some(file) = self.recording {
+            let messages = file.messages();
+            let path = file.finish().context("complete the recording")?;
+            tracing::info!(file = %path.display(), messages, "run recorded");
+        }
+        if let Some((_, mut out, path)) = self.trace {
+            out.flush()
+                .with_context(|| format!("write the trace {}", path.display()))?;
+            tracing::info!(file = %path.display(), "state trace written");
+        }
+        Ok(())
+    }
+}
+
+/// Opens the outputs a run asks for (never overwriting a file) and hands them what `run` publishes.
+fn attach_outputs(
+    run: &mut Exhibition,
+    record: Option<&Path>,
+    trace: Option<&Path>,
+) -> anyhow::Result<Option<Rc<RefCell<Outputs>>>> {
+    if record.is_none() && trace.is_none() {
+        return Ok(None);
+    }
+    let mut outputs = Outputs::default();
+    if let Some(path) = record {
+        outputs.recording = Some(
+            transhumus_recorder::file::Recording::create(path).context("cannot record the run")?,
+        );
+    }
+    if let Some(path) = trace {
+        let file = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(path)
+            .with_context(|| {
+                format!(
+                    "cannot create the trace {} (never overwritten)",
+                    path.display()
+                )
+            })?;
+        outputs.trace = Some((StateTrace::new(1.0), BufWriter::new(file), path.to_owned()));
+    }
+    let shared = Rc::new(RefCell::new(outputs));
+    let sink = shared.clone();
+    run.publish_to(Box::new(move |what, at, bytes| {
+        sink.borrow_mut().take(what, at, &bytes);
     }));
-    Ok(recording)
+    Ok(Some(shared))
 }
 
 fn simulate(
@@ -52,6 +120,7 @@ fn simulate(
     overrides: &Overrides,
     label: &str,
     record: Option<&Path>,
+    trace: Option<&Path>,
 ) -> anyhow::Result<Exhibition> {
     let config = args
         .config(overrides)
@@ -64,11 +133,7 @@ fn simulate(
     let mut run = Exhibition::new(config, source)
         .context("cannot start the run")
         .map_err(|e| exit_error(exit::CONFIG, format!("{e:#}")))?;
-    let recording = record
-        .map(|path| record_to(&mut run, path))
-        .transpose()
-        .context("cannot record the run")
-        .map_err(|e| exit_error(exit::FAILURE, format!("{e:#}")))?;
+    let outputs = attach_outputs(&mut run, record, trace)?;
     let bar = if args.quiet || !std::io::stderr().is_terminal() {
         ProgressBar::hidden()
     } else {
@@ -86,19 +151,10 @@ fn simulate(
         bar.set_message(format!("day {}", run.days_done() + 1));
     }
     bar.finish_and_clear();
-    if let Some(recording) = recording {
-        let (file, error) = &mut *recording.borrow_mut();
-        if let Some(error) = error.take() {
-            return Err(anyhow::anyhow!("recording the run failed: {error}"));
-        }
-        if let Some(file) = file.take() {
-            let messages = file.messages();
-            let path = file
-                .finish()
-                .context("complete the recording")
-                .map_err(|e| exit_error(exit::FAILURE, format!("{e:#}")))?;
-            tracing::info!(file = %path.display(), messages, "run recorded");
-        }
+    if let Some(outputs) = outputs {
+        // The run keeps its sink (a handle on the same outputs): take the files out of it.
+        let done = std::mem::take(&mut *outputs.borrow_mut());
+        done.finish()?;
     }
     let wall = started.elapsed().as_secs_f64();
     tracing::info!(
@@ -125,15 +181,17 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             overrides,
             out,
             record,
+            trace,
         } => {
-            let exhibition = simulate(&run, &overrides, "run", record.as_deref())?;
+            let exhibition =
+                simulate(&run, &overrides, "run", record.as_deref(), trace.as_deref())?;
             let summary = output::write(&out, &exhibition).map_err(|e| written(&out, e.into()))?;
             print!("{}", summary.table());
         }
         Command::Compare { run, a, b, out } => {
             let mut summaries: Vec<Summary> = Vec::new();
             for (label, set) in [("a", &a), ("b", &b)] {
-                let exhibition = simulate(&run, set, label, None)?;
+                let exhibition = simulate(&run, set, label, None, None)?;
                 summaries.push(match &out {
                     Some(dir) => {
                         let dir = dir.join(label);
