@@ -39,14 +39,18 @@ pub const CUSP_SPEED: f64 = 0.05;
 /// D.4.3 smoothing of one period: `current` moves towards `goal` by at most the ramps × `dt`.
 ///
 /// While the direction is far from the goal direction the speed goal is reduced by the cosine of the
-/// difference, so the tree slows down before a sharp turn; a cusp (more than 2π/3) is taken only once the
-/// tree is almost still, by jumping the direction (the AGV side then reverses the wheels instead of
+/// difference, so the tree slows down before a sharp turn. A requested change of more than 2π/3 is a
+/// cusp, decided when it is requested (D.4.3): the direction is held while the tree slows down (it
+/// does not turn part of the way, which would bring the change under 2π/3 and turn the long way
+/// round), then, once the tree is almost still, it jumps (the AGV side reverses the wheels instead of
 /// turning them by more than π/3).
 pub fn smooth(current: Velocity, goal: Velocity, motion: &Motion, dt: f64) -> Velocity {
     let mut next = current;
     let turn = wrap_pi(goal.t - current.t);
-    if turn.abs() > CUSP_ANGLE && current.v < CUSP_SPEED {
-        next.t = goal.t;
+    if turn.abs() > CUSP_ANGLE {
+        if current.v < CUSP_SPEED {
+            next.t = goal.t;
+        }
     } else {
         next.t = wrap_pi(current.t + turn.clamp(-motion.ramp_t * dt, motion.ramp_t * dt));
     }
@@ -114,6 +118,57 @@ mod tests {
     }
 
     #[test]
+    fn a_change_over_two_thirds_of_pi_at_full_speed_is_reversed_not_turned() {
+        // Issue 15: at full speed a 150° change used to be turned the long way while slowing down.
+        let motion = Motion::default();
+        for degrees in [125.0_f64, 150.0, 170.0] {
+            let goal = Velocity {
+                v: 1.0,
+                w: 0.0,
+                t: degrees.to_radians(),
+            };
+            let mut state = Velocity {
+                v: 1.0,
+                w: 0.0,
+                t: 0.0,
+            };
+            let mut flipped = false;
+            for _ in 0..10_000 {
+                let next = smooth(state, goal, &motion, 0.1);
+                let change = wrap_pi(next.t - state.t).abs();
+                if change > 0.0 {
+                    assert!(
+                        change > CUSP_ANGLE,
+                        "{degrees}°: turned by {change} rad instead of reversing"
+                    );
+                    assert!(
+                        state.v < CUSP_SPEED,
+                        "{degrees}°: flipped at speed {}",
+                        state.v
+                    );
+                    flipped = true;
+                    break;
+                }
+                state = next;
+            }
+            assert!(flipped, "{degrees}°: never reversed");
+        }
+        // Under 2π/3 it turns, by the ramp.
+        let goal = Velocity {
+            v: 1.0,
+            w: 0.0,
+            t: 110.0_f64.to_radians(),
+        };
+        let moving = Velocity {
+            v: 1.0,
+            w: 0.0,
+            t: 0.0,
+        };
+        let next = smooth(moving, goal, &motion, 0.1);
+        assert!((next.t - motion.ramp_t * 0.1).abs() < 1e-12);
+    }
+
+    #[test]
     fn cusps_slow_down_then_flip() {
         let motion = Motion::default();
         let moving = Velocity {
@@ -128,7 +183,7 @@ mod tests {
         };
         let next = smooth(moving, reversed_goal, &motion, 1.0);
         assert!(next.v < moving.v, "slows down before the cusp");
-        assert!((next.t - moving.t).abs() <= motion.ramp_t + 1e-12);
+        assert_eq!(next.t, moving.t, "holds its direction while it slows down");
         let still = Velocity {
             v: 0.01,
             w: 0.0,
