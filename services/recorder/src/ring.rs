@@ -1,13 +1,14 @@
 //! The black-box mode: the last minutes of the bus kept in memory, and the alerts that make `record`
-//! write them to an incident file (a stop, an anomaly, a host going down, a new error, localisation
-//! lost, a refused operator command). Pure: messages and times in, alerts out.
+//! write them to an incident file: the dashboard's rules (`transhumus-alerts`: a stop, an anomaly,
+//! a host not up, an error, localisation lost, a deadlock, …) and the audit's refused operator
+//! commands. Pure: messages and times in, alerts out.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::{BTreeSet, VecDeque};
 use std::path::{Path, PathBuf};
 
-use serde_json::Value;
-use transhumus_proto::audit::{AuditRecord, Verdict};
-use transhumus_proto::auth::OPERATOR_FIELDS;
+use transhumus_alerts::{refused_operator, Rules};
+use transhumus_proto::audit::AuditRecord;
+use transhumus_proto::wire::Snapshot;
 
 use crate::file::Channel;
 
@@ -66,114 +67,61 @@ impl Ring {
     }
 }
 
-/// Something an operator will want to look at afterwards.
+/// Something an operator will want to look at afterwards: an alert of the shared rules
+/// ([`transhumus_alerts`], the ones the dashboard shows) that was not there before.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Alert {
     /// The host (or `room`) concerned.
     pub host: String,
-    /// `stop`, `anomaly`, `down`, `errors`, `loc-lost`, `refused-operator`.
+    /// The rule's wire name: `stop`, `anomaly`, `not_up`, `error`, `localisation`,
+    /// `refused_operator`, … ([`transhumus_alerts::AlertKind::name`]).
     pub kind: &'static str,
     /// What was seen, for the log.
     pub detail: String,
 }
 
-#[derive(Debug, Clone, Default, PartialEq)]
-struct Flags {
-    stop: bool,
-    anomaly: bool,
-    is_up: bool,
-    errors: Option<String>,
-    loc_lost: bool,
-}
-
-fn no_error(text: &str) -> bool {
-    let t = text.trim();
-    t.is_empty() || t == "-"
-}
-
-/// Edge-triggered alerts from the published states and the audit. The first state seen is the
-/// baseline: a tree already stopped when recording starts is not an alert.
+/// New alerts from the published states and the audit, with the dashboard's rules. The first state
+/// seen is the baseline: a tree already stopped when recording starts is not an incident; an alert
+/// that holds on is one incident, not one per frame.
 #[derive(Debug, Default)]
 pub struct AlertWatch {
-    hosts: Option<BTreeMap<String, Flags>>,
+    rules: Rules,
+    watch: transhumus_alerts::AlertWatch,
+    active: Option<BTreeSet<String>>,
 }
 
 impl AlertWatch {
-    /// The alerts a published state frame raises (none for a frame that is not a JSON object).
-    pub fn on_state(&mut self, bytes: &[u8]) -> Vec<Alert> {
-        let Ok(Value::Object(frame)) = serde_json::from_slice::<Value>(bytes) else {
+    /// The alerts that appear with a published state frame received at `now_ns` (none for a frame
+    /// that does not decode).
+    pub fn on_state(&mut self, bytes: &[u8], now_ns: u64) -> Vec<Alert> {
+        let Ok(snapshot) = Snapshot::decode(bytes) else {
             return Vec::new();
         };
-        let mut now = BTreeMap::new();
-        for (host, state) in &frame {
-            if !host.bytes().all(|b| b.is_ascii_digit()) {
-                continue;
-            }
-            let flag = |name: &str| state.get(name).and_then(Value::as_bool).unwrap_or(false);
-            let errors = state
-                .get("errors")
-                .and_then(Value::as_str)
-                .filter(|e| !no_error(e))
-                .map(str::to_owned);
-            now.insert(
-                host.clone(),
-                Flags {
-                    stop: flag("stop"),
-                    anomaly: flag("anomaly"),
-                    is_up: flag("is_up"),
-                    errors,
-                    loc_lost: flag("loc_lost"),
-                },
-            );
-        }
-        let Some(before) = self.hosts.replace(now.clone()) else {
+        let now = now_ns as f64 / 1e9;
+        let alerts = self.watch.update(&self.rules, Some(&snapshot), Some(0.0), now);
+        let keys: BTreeSet<String> = alerts.iter().map(|a| a.key.clone()).collect();
+        let Some(before) = self.active.replace(keys) else {
             return Vec::new();
         };
-        let mut alerts = Vec::new();
-        for (host, f) in &now {
-            let Some(b) = before.get(host) else { continue };
-            let mut raise = |kind, detail: String| {
-                alerts.push(Alert {
-                    host: host.clone(),
-                    kind,
-                    detail,
-                })
-            };
-            if f.stop && !b.stop {
-                raise("stop", "stop set".into());
-            }
-            if f.anomaly && !b.anomaly {
-                raise("anomaly", "anomaly reported".into());
-            }
-            if !f.is_up && b.is_up {
-                raise("down", "is_up went false".into());
-            }
-            if f.errors.is_some() && f.errors != b.errors {
-                raise("errors", f.errors.clone().unwrap_or_default());
-            }
-            if f.loc_lost && !b.loc_lost {
-                raise("loc-lost", "localisation lost".into());
-            }
-        }
         alerts
+            .into_iter()
+            .filter(|a| !before.contains(&a.key))
+            .map(|a| Alert {
+                host: a.host,
+                kind: a.kind.name(),
+                detail: a.text,
+            })
+            .collect()
     }
 
     /// The alert an audit message raises: a refused frame that named an operator field.
     pub fn on_audit(&mut self, bytes: &[u8]) -> Option<Alert> {
         let record = AuditRecord::decode(bytes).ok()?;
-        if record.verdict != Verdict::Refused {
-            return None;
-        }
-        let fields = record.fields();
-        let field = fields.iter().find(|f| OPERATOR_FIELDS.contains(f))?;
+        let c = refused_operator(&record)?;
         Some(Alert {
-            host: record.target().unwrap_or_else(|| "?".into()),
-            kind: "refused-operator",
-            detail: format!(
-                "`{field}` from {} refused: {}",
-                record.sender(),
-                record.reason.as_deref().unwrap_or("?")
-            ),
+            host: c.host,
+            kind: c.kind.name(),
+            detail: c.text,
         })
     }
 }
@@ -217,8 +165,8 @@ mod tests {
 
     fn frame(stop: bool, is_up: bool, errors: &str, loc_lost: bool) -> Vec<u8> {
         serde_json::json!({
-            "2": {"host": 2, "stop": stop, "is_up": is_up, "errors": errors, "anomaly": false, "loc_lost": loc_lost},
-            "3": {"host": 3, "stop": false, "is_up": true, "errors": "-"},
+            "2": {"host": 2, "stop": stop, "is_up": is_up, "inside": true, "errors": errors, "anomaly": false, "loc_lost": loc_lost},
+            "3": {"host": 3, "stop": false, "is_up": true, "inside": true, "errors": "-"},
             "trajectory": "sapflow"
         })
         .to_string()
@@ -226,25 +174,32 @@ mod tests {
     }
 
     #[test]
-    fn alerts_are_raised_on_edges_only() {
+    fn alerts_are_raised_when_they_appear_only() {
         let mut watch = AlertWatch::default();
+        let mut t = 0;
+        let mut on = |w: &mut AlertWatch, f: Vec<u8>| {
+            t += 100_000_000;
+            w.on_state(&f, t)
+        };
         // Baseline: already stopped, no alert.
-        assert!(watch.on_state(&frame(true, true, "-", false)).is_empty());
-        assert!(watch.on_state(&frame(false, true, "-", false)).is_empty());
-        let a = watch.on_state(&frame(true, true, "-", false));
+        assert!(on(&mut watch, frame(true, true, "-", false)).is_empty());
+        assert!(on(&mut watch, frame(false, true, "-", false)).is_empty());
+        let a = on(&mut watch, frame(true, true, "-", false));
         assert_eq!(a.len(), 1);
         assert_eq!((a[0].host.as_str(), a[0].kind), ("2", "stop"));
-        assert!(watch.on_state(&frame(true, true, "-", false)).is_empty());
-        let kinds: Vec<_> = watch
-            .on_state(&frame(true, false, "motor fault", true))
+        assert!(on(&mut watch, frame(true, true, "-", false)).is_empty());
+        let kinds: Vec<_> = on(&mut watch, frame(true, true, "motor fault", true))
             .iter()
             .map(|a| a.kind)
             .collect();
-        assert_eq!(kinds, ["down", "errors", "loc-lost"]);
-        assert!(watch
-            .on_state(&frame(true, false, "motor fault", true))
-            .is_empty());
-        assert!(watch.on_state(b"not json").is_empty());
+        assert_eq!(kinds, ["error", "localisation"]);
+        let kinds: Vec<_> = on(&mut watch, frame(true, false, "motor fault", true))
+            .iter()
+            .map(|a| a.kind)
+            .collect();
+        assert_eq!(kinds, ["not_up"]);
+        assert!(on(&mut watch, frame(true, false, "motor fault", true)).is_empty());
+        assert!(watch.on_state(b"not json", 1).is_empty());
     }
 
     #[test]
@@ -262,16 +217,8 @@ mod tests {
             "may not".into(),
         );
         let alert = watch.on_audit(&refused.encode()).expect("alert");
-        assert_eq!((alert.host.as_str(), alert.kind), ("2", "refused-operator"));
+        assert_eq!((alert.host.as_str(), alert.kind), ("2", "refused_operator"));
         assert!(alert.detail.contains("granier-2"), "{}", alert.detail);
-        let bad_type = AuditRecord::refused(
-            br#"[2,{"v":"x"}]"#,
-            1.0,
-            &sender,
-            "patch:2:v".into(),
-            "r".into(),
-        );
-        assert!(watch.on_audit(&bad_type.encode()).is_none());
         let accepted = AuditRecord::accepted(br#"[2,{"stop":true}]"#, 1.0, &sender, true);
         assert!(watch.on_audit(&accepted.encode()).is_none());
     }

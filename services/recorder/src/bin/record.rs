@@ -41,8 +41,9 @@ struct Cli {
     #[arg(long, env = "TRANSHUMUS_RECORD_MAX_BYTES", value_parser = parse_bytes)]
     max_bytes: Option<u64>,
     /// Black-box mode: keep the last D of the bus in memory (15m) and write it to an incident file
-    /// in --dump-on-alert whenever an alert fires (a stop, an anomaly, is_up going false, a new
-    /// error, localisation lost, a refused operator command). With or without --out.
+    /// in --dump-on-alert whenever an alert appears: the dashboard's alert rules (a stop, an anomaly,
+    /// is_up false, an error, localisation lost, a deadlock…) and a refused operator command. With or
+    /// without --out.
     #[arg(long, env = "TRANSHUMUS_RECORD_RING", value_parser = parse_duration, requires = "dump_on_alert")]
     ring: Option<Duration>,
     /// Folder of the incident files `incident-<UTC time>-<host>-<kind>.mcap`.
@@ -70,7 +71,7 @@ struct BlackBox {
 impl BlackBox {
     fn on_message(&mut self, channel: Channel, at: u64, bytes: Vec<u8>) {
         let alerts = match channel {
-            Channel::State => self.watch.on_state(&bytes),
+            Channel::State => self.watch.on_state(&bytes, at),
             Channel::Patches => self.watch.on_audit(&bytes).into_iter().collect(),
         };
         self.ring.push(channel, at, bytes);
