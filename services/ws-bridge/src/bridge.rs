@@ -20,10 +20,14 @@ use transhumus_proto::site::Site;
 use transhumus_proto::views::ViewCache;
 use transhumus_proto::wire::{HostId, Patch, Snapshot, Timestamp};
 
+use transhumus_alerts::{Acknowledgement, AlertBoard, AlertWatch, Role, Rules};
+
+use crate::alertstore::AlertStore;
 use crate::command::{parse_command, request_id, Command, Refusal, Token};
 use crate::guard::{ThrottleConfig, TokenThrottle};
 use crate::history::{Decimation, History};
 use crate::offroad;
+use crate::replay::{Control, Playhead};
 
 /// Default state rate to browsers, Hz.
 pub const DEFAULT_RATE: f64 = 10.0;
@@ -55,6 +59,9 @@ pub struct BridgeConfig {
     pub stale_after: f64,
     /// Back-off and disconnect after wrong tokens.
     pub throttle: ThrottleConfig,
+    /// Replay mode: the recording's timeline as the page draws it (file, start, end, incidents);
+    /// `None` for a live bridge.
+    pub replay: Option<Value>,
 }
 
 impl BridgeConfig {
@@ -69,7 +76,27 @@ impl BridgeConfig {
             deadlock_wait: DEFAULT_DEADLOCK_WAIT,
             stale_after: DEFAULT_STALE_AFTER,
             throttle: ThrottleConfig::default(),
+            replay: None,
         }
+    }
+
+    /// The alert rules for this site and these thresholds (trees with their zones, pianos with
+    /// their names).
+    pub fn alert_rules(&self) -> Rules {
+        let mut rules = Rules::new(self.stale_after, self.deadlock_wait);
+        for agv in &self.site.agvs {
+            rules.roles.insert(
+                agv.host,
+                Role::Tree {
+                    zone: agv.zone.clone(),
+                },
+            );
+        }
+        for host in self.site.piano_hosts() {
+            let name = offroad::piano_name(&self.site, host).unwrap_or_else(|| format!("piano {host}"));
+            rules.roles.insert(host, Role::Piano { name });
+        }
+        rules
     }
 
     /// Time between two states sent to a page.
@@ -96,6 +123,17 @@ struct Inner {
     /// most frames), and the bridge clock's origin for it.
     views: ViewCache,
     views_epoch: Instant,
+    /// Replay mode: the receive time (ns) of the recorded frame shown.
+    recorded_at: Option<u64>,
+}
+
+/// The alert rules' memory and the shared board.
+#[derive(Debug)]
+struct Alerts {
+    rules: Rules,
+    watch: AlertWatch,
+    board: AlertBoard,
+    store: Option<AlertStore>,
 }
 
 /// Which version of `room.offroad.fields` a page has already received (one per websocket session).
@@ -120,6 +158,9 @@ pub struct Bridge {
     throttle: Mutex<TokenThrottle>,
     refusals: Mutex<RefusalLog>,
     updated: tokio::sync::Notify,
+    alerts: Mutex<Alerts>,
+    /// Replay mode's playhead; `None` for a live bridge.
+    playhead: Option<Mutex<Playhead>>,
 }
 
 /// What became of one browser message.
@@ -165,7 +206,15 @@ impl Bridge {
                 fields: (0, None),
                 views: ViewCache::default(),
                 views_epoch: Instant::now(),
+                recorded_at: None,
             }),
+            alerts: Mutex::new(Alerts {
+                rules: config.alert_rules(),
+                watch: AlertWatch::default(),
+                board: AlertBoard::default(),
+                store: None,
+            }),
+            playhead: None,
             throttle: Mutex::new(TokenThrottle::new(config.throttle)),
             refusals: Mutex::new(RefusalLog::default()),
             updated: tokio::sync::Notify::new(),
@@ -174,6 +223,115 @@ impl Bridge {
             outbox: Mutex::new(outbox),
             bus_connected: AtomicBool::new(false),
         }
+    }
+
+    /// The same bridge keeping its alert board in `store`, starting from `board` (what the store
+    /// held); alerts still active keep their start time, so their acknowledgements still match.
+    pub fn with_alert_store(self, store: AlertStore, board: AlertBoard) -> Bridge {
+        {
+            let mut alerts = self.alerts();
+            alerts.watch = AlertWatch::resume(board.active_since());
+            alerts.board = board;
+            alerts.store = Some(store);
+        }
+        self
+    }
+
+    /// The same bridge in replay mode, its playhead at `playhead`.
+    pub fn with_playhead(mut self, playhead: Playhead) -> Bridge {
+        self.playhead = Some(Mutex::new(playhead));
+        self
+    }
+
+    /// Whether the bridge replays a recording.
+    pub fn replaying(&self) -> bool {
+        self.playhead.is_some()
+    }
+
+    fn alerts(&self) -> MutexGuard<'_, Alerts> {
+        self.alerts
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn head(&self) -> Option<MutexGuard<'_, Playhead>> {
+        self.playhead
+            .as_ref()
+            .map(|m| m.lock().unwrap_or_else(std::sync::PoisonError::into_inner))
+    }
+
+    /// Replay mode: the recorded time (ns) under the playhead at `now`, and the seek counter.
+    pub fn replay_position(&self, now: Instant) -> Option<(u64, u64)> {
+        self.head().map(|h| (h.position(now), h.generation()))
+    }
+
+    /// Replay mode: takes a recorded frame received at `log_time` (ns), fed at `now`.
+    pub fn observe_recorded(&self, snapshot: Snapshot, now: Instant, log_time: u64) {
+        self.observe(snapshot, now, log_time as f64 / 1e9);
+        self.lock().recorded_at = Some(log_time);
+    }
+
+    /// Replay mode, after a seek: forgets the traces, the state and the alerts, as the recording
+    /// starts over from elsewhere.
+    pub fn rewind(&self) {
+        {
+            let mut inner = self.lock();
+            inner.history = History::new(self.config.decimation);
+            inner.latest = None;
+            inner.received = None;
+            inner.recorded_at = None;
+            inner.seen.clear();
+        }
+        let mut alerts = self.alerts();
+        alerts.watch = AlertWatch::default();
+        alerts.board = AlertBoard::default();
+    }
+
+    /// The clock the page and the alerts see at `now`: the wall clock live, the recorded time under
+    /// the playhead in replay; and how old the newest state is on that clock.
+    fn clock(&self, inner: &Inner, now: Instant, wall: f64) -> (f64, Option<f64>) {
+        match self.replay_position(now) {
+            Some((position, _)) => (
+                position as f64 / 1e9,
+                inner
+                    .recorded_at
+                    .map(|t| position.saturating_sub(t) as f64 / 1e9),
+            ),
+            None => (
+                wall,
+                inner.received.map(|t| now.duration_since(t).as_secs_f64()),
+            ),
+        }
+    }
+
+    /// Runs the alert rules over the newest state at `now` (called every period, pages or not);
+    /// saves the board when it changed.
+    pub fn evaluate_alerts(&self, now: Instant, wall: f64) {
+        let (snapshot, clock, age) = {
+            let inner = self.lock();
+            let (clock, age) = self.clock(&inner, now, wall);
+            (inner.latest.clone(), clock, age)
+        };
+        let mut alerts = self.alerts();
+        let Alerts {
+            rules,
+            watch,
+            board,
+            store,
+        } = &mut *alerts;
+        let active = watch.update(rules, snapshot.as_ref(), age, clock);
+        if board.update(&active) {
+            if let Some(store) = store {
+                if let Err(e) = store.save(&board.saved()) {
+                    warn!("{e}");
+                }
+            }
+        }
+    }
+
+    /// The `{"type":"alerts"}` message: the shared board, newest first.
+    pub fn alerts_message(&self) -> Value {
+        json!({"type": "alerts", "alerts": self.alerts().board.entries()})
     }
 
     /// The configuration.
@@ -307,10 +465,11 @@ impl Bridge {
                 agvs.insert(host.to_string(), Value::Object(object));
             }
         }
+        let (time, age) = self.clock(&inner, now, wall);
         let mut message = json!({
             "type": "state",
-            "time": wall,
-            "age": inner.received.map(|t| now.duration_since(t).as_secs_f64()),
+            "time": time,
+            "age": age,
             "bus": self.bus_connected.load(Ordering::Relaxed),
             "trajectory": inner.latest.as_ref().map(|s| s.trajectory.clone()),
             "held": inner.held.iter().collect::<Vec<_>>(),
@@ -333,6 +492,16 @@ impl Bridge {
             }
             message["room"] = Value::Object(room);
         }
+        if let Some(head) = self.head() {
+            message["replay"] = json!({
+                "position": head.position(now) as f64 / 1e9,
+                "playing": head.playing(now),
+                "speed": head.speed(),
+                "frame_time": inner.recorded_at,
+            });
+        }
+        drop(inner);
+        message["alerts"] = json!(self.alerts().board.entries());
         message
     }
 
@@ -382,7 +551,23 @@ impl Bridge {
             );
             return refused(message, disconnect);
         }
-        let command = match parse_command(text, &self.config.site, self.config.token.as_ref()) {
+        let parsed = parse_command(text, &self.config.site, self.config.token.as_ref());
+        let parsed = match (parsed, self.replaying()) {
+            (Ok(Command::Replay(control)), true) => {
+                if let Some(mut head) = self.head() {
+                    control.apply(&mut head, now);
+                }
+                return Handled {
+                    reply: json!({"type": "ack", "id": id, "command": "replay", "replay": control_name(control)}),
+                    disconnect: false,
+                };
+            }
+            (Ok(Command::Replay(_)), false) => Err(Refusal::NotReplaying),
+            (Ok(_), true) => Err(Refusal::Replaying),
+            (Err(e), true) if e.is_access() => Err(Refusal::Replaying),
+            (other, _) => other,
+        };
+        let command = match parsed {
             Ok(command) => command,
             Err(Refusal::WrongToken) => {
                 let failure = self.throttle().failed(peer, now);
@@ -411,6 +596,12 @@ impl Bridge {
         };
         if self.config.token.is_some() {
             self.throttle().succeeded(peer);
+        }
+        if let Some(reply) = self.acknowledge(&command, peer, id.clone()) {
+            return Handled {
+                reply,
+                disconnect: false,
+            };
         }
         let peer = peer.to_string();
         let peer = peer.as_str();
@@ -451,11 +642,54 @@ impl Bridge {
             }
             Command::StopAll => ("stop_all", Value::Null, json!({"stop": true})),
             Command::ResumeAll => ("resume_all", Value::Null, json!({"stop": false})),
+            Command::Acknowledge { .. } | Command::AcknowledgeAll { .. } | Command::Replay(_) => {
+                ("none", Value::Null, Value::Null)
+            }
         };
         Handled {
             reply: json!({"type": "ack", "id": id, "command": kind, "host": host, "set": set}),
             disconnect: false,
         }
+    }
+
+    /// Handles an acknowledgement (the reply), or `None` for another command.
+    fn acknowledge(&self, command: &Command, peer: IpAddr, id: Value) -> Option<Value> {
+        let (operator, key, since) = match command {
+            Command::Acknowledge {
+                key,
+                since,
+                operator,
+            } => (operator, Some(key), *since),
+            Command::AcknowledgeAll { operator } => (operator, None, None),
+            _ => return None,
+        };
+        let ack = Acknowledgement {
+            by: operator
+                .clone()
+                .unwrap_or_else(|| format!("page from {peer}")),
+            at: wall_seconds(),
+        };
+        let mut alerts = self.alerts();
+        let result = match key {
+            Some(key) => alerts.board.acknowledge(key, since, &ack),
+            None => Ok(alerts.board.acknowledge_all(&ack)),
+        };
+        let count = match result {
+            Ok(count) => count,
+            Err(miss) => {
+                drop(alerts);
+                self.refuse(&format!("acknowledgement from {peer}"), &miss);
+                return Some(json!({"type": "error", "id": id, "message": miss.to_string()}));
+            }
+        };
+        info!(by = ack.by, key = ?key, count, "alerts acknowledged");
+        if let Some(store) = &alerts.store {
+            if let Err(e) = store.save(&alerts.board.saved()) {
+                warn!("{e}");
+            }
+        }
+        let command = if key.is_some() { "ack_alert" } else { "ack_all" };
+        Some(json!({"type": "ack", "id": id, "command": command, "key": key, "count": count, "by": ack.by}))
     }
 
     /// A small JSON for `/healthz`.
@@ -469,6 +703,15 @@ impl Bridge {
             "held": inner.held.iter().collect::<Vec<_>>(),
             "view_only": self.config.token.is_none(),
         })
+    }
+}
+
+fn control_name(control: Control) -> Value {
+    match control {
+        Control::Play => json!("play"),
+        Control::Pause => json!("pause"),
+        Control::Seek(at) => json!({"seek": at}),
+        Control::Speed(speed) => json!({"speed": speed}),
     }
 }
 
@@ -521,9 +764,12 @@ fn site_message(config: &BridgeConfig) -> Value {
                 "history_max_interval": config.decimation.max_interval,
                 "deadlock_wait": config.deadlock_wait,
                 "stale_after": config.stale_after,
-                "view_only": config.token.is_none(),
+                "view_only": config.token.is_none() || config.replay.is_some(),
             }),
         );
+        if let Some(replay) = &config.replay {
+            object.insert("replay".into(), replay.clone());
+        }
     }
     message
 }

@@ -88,6 +88,22 @@ pub struct Cli {
     /// one up to 60 s, seconds.
     #[arg(long, env = "TRANSHUMUS_DASHBOARD_TOKEN_BACKOFF", default_value = "1", value_parser = parse_seconds)]
     pub token_backoff: Duration,
+    /// Keep the shared alert board (who acknowledged which alert, when) in this file, so it
+    /// survives a restart; written atomically. A file that cannot be read is reported and the
+    /// board starts empty.
+    #[arg(long, env = "TRANSHUMUS_DASHBOARD_ALERTS_STATE")]
+    pub alerts_state: Option<PathBuf>,
+    /// Replay mode: serve this recording (`record`'s MCAP) instead of the bus, with a timeline; no
+    /// bus connection is opened and every command is refused.
+    #[arg(long, env = "TRANSHUMUS_DASHBOARD_REPLAY")]
+    pub replay: Option<PathBuf>,
+    /// Replay mode: the speed it starts at (1, 10, 60 or 600 recorded seconds per second).
+    #[arg(long, default_value_t = 1.0, requires = "replay", value_parser = parse_speed)]
+    pub replay_speed: f64,
+    /// The recorder's incident folder (`record --dump-on-alert DIR`), listed on /api/incidents and
+    /// on the page.
+    #[arg(long, env = "TRANSHUMUS_DASHBOARD_INCIDENTS")]
+    pub incidents: Option<PathBuf>,
     /// Wrong tokens from one address after which its pages are closed.
     #[arg(long, env = "TRANSHUMUS_DASHBOARD_TOKEN_DISCONNECT", default_value_t = DEFAULT_DISCONNECT_AFTER, value_parser = clap::value_parser!(u32).range(1..))]
     pub token_disconnect_after: u32,
@@ -147,6 +163,7 @@ impl Cli {
             ping_interval: self.ping_interval,
             send_timeout: self.send_timeout,
             allow_origins: self.allow_origins.clone(),
+            incidents: self.incidents.clone(),
         };
         (options, (!notes.is_empty()).then(|| notes.join("; ")))
     }
@@ -159,6 +176,16 @@ impl Cli {
                 "the operator token is {length} characters long: use at least {MIN_TOKEN_CHARS} random                  characters (the launcher draws 26, 130 bits)"
             )
         })
+    }
+}
+
+fn parse_speed(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(x) if crate::replay::SPEEDS.contains(&x) => Ok(x),
+        _ => Err(format!(
+            "`{text}` is not a replay speed (one of {:?})",
+            crate::replay::SPEEDS
+        )),
     }
 }
 

@@ -10,6 +10,7 @@ use transhumus_proto::site::Site;
 use transhumus_proto::wire::{preview, HostId, Patch};
 
 use crate::offroad::{is_piano, piano_name};
+use crate::replay::{Control, SPEEDS};
 
 /// The boolean fields an operator may set (the trajectory's operator fields, thesis D.5.1).
 pub const OPERATOR_BOOLS: &[&str] = &[
@@ -77,6 +78,22 @@ pub enum Command {
     StopAll,
     /// Release every held stop and set `stop=false` on every AGV and piano.
     ResumeAll,
+    /// Acknowledge one alert of the shared board (for every page).
+    Acknowledge {
+        /// The alert's `host:kind`.
+        key: String,
+        /// Its start time (seconds since the Unix epoch), to acknowledge that occurrence only.
+        since: Option<f64>,
+        /// The operator's name as the page gave it.
+        operator: Option<String>,
+    },
+    /// Acknowledge every alert of the board.
+    AcknowledgeAll {
+        /// The operator's name as the page gave it.
+        operator: Option<String>,
+    },
+    /// Move the replay's playhead (replay mode only; needs no token, it moves nothing real).
+    Replay(Control),
 }
 
 impl Command {
@@ -94,6 +111,9 @@ impl Command {
                 .into_iter()
                 .map(|h| (h, Patch::new().with("stop", false)))
                 .collect(),
+            Command::Acknowledge { .. } | Command::AcknowledgeAll { .. } | Command::Replay(_) => {
+                Vec::new()
+            }
         }
     }
 }
@@ -111,7 +131,7 @@ pub enum Refusal {
     #[error("command must be a JSON object, got {0}")]
     NotObject(String),
     /// `type` missing or unknown.
-    #[error("unknown command type {0} (expected \"command\", \"stop_all\" or \"resume_all\")")]
+    #[error("unknown command type {0} (expected \"command\", \"stop_all\", \"resume_all\", \"ack_alert\", \"ack_all\" or \"replay\")")]
     UnknownType(String),
     /// A key of the envelope that this command type does not take.
     #[error("unexpected key `{0}` in the command")]
@@ -170,6 +190,21 @@ pub enum Refusal {
         /// What was sent, shortened.
         got: String,
     },
+    /// An operator name that is not a short line of text.
+    #[error("`operator` must be a name of 1 to {MAX_OPERATOR_CHARS} printable characters, got {0}")]
+    BadOperator(String),
+    /// `key` missing or not a string, or `since` not a number.
+    #[error("`key` must be the alert's \"host:kind\" and `since` a number, got {0}")]
+    BadAlert(String),
+    /// A replay control that is not play, pause, seek or speed.
+    #[error("replay control must be {{\"action\": \"play\"|\"pause\"}}, {{\"action\": \"seek\", \"at\": seconds}} or {{\"action\": \"speed\", \"speed\": one of {SPEEDS:?}}}, got {0}")]
+    BadControl(String),
+    /// Any command to a replaying bridge.
+    #[error("this dashboard replays a recording: commands are refused (nothing is pushed to any trajectory)")]
+    Replaying,
+    /// A replay control to a live bridge.
+    #[error("this dashboard is live: there is no replay to control")]
+    NotReplaying,
     /// A destination outside the AGV's zone.
     #[error("destination [{x}, {y}] is outside zone `{zone}` of AGV {host}")]
     OutsideZone {
@@ -220,20 +255,79 @@ pub fn parse_command(text: &str, site: &Site, token: Option<&Token>) -> Result<C
     let allowed: &[&str] = match kind {
         "command" => &["type", "id", "token", "host", "set"],
         "stop_all" | "resume_all" => &["type", "id", "token"],
+        "ack_alert" => &["type", "id", "token", "key", "since", "operator"],
+        "ack_all" => &["type", "id", "token", "operator"],
+        "replay" => &["type", "id", "token", "action", "at", "speed"],
         other => return Err(Refusal::UnknownType(format!("\"{other}\""))),
     };
     if let Some(key) = object.keys().find(|k| !allowed.contains(&k.as_str())) {
         return Err(Refusal::UnexpectedKey(key.clone()));
     }
-    check_token(&object, token)?;
+    match kind {
+        "replay" => return check_control(&object).map(Command::Replay),
+        // A view-only bridge lets anybody acknowledge (by address); otherwise the token is needed.
+        "ack_alert" | "ack_all" if token.is_none() => {}
+        _ => check_token(&object, token)?,
+    }
     match kind {
         "stop_all" => Ok(Command::StopAll),
         "resume_all" => Ok(Command::ResumeAll),
+        "ack_all" => Ok(Command::AcknowledgeAll {
+            operator: check_operator(&object)?,
+        }),
+        "ack_alert" => {
+            let key = object
+                .get("key")
+                .and_then(Value::as_str)
+                .filter(|k| k.contains(':') && k.len() <= 64)
+                .ok_or_else(|| Refusal::BadAlert(preview(object.get("key").unwrap_or(&Value::Null))))?;
+            let since = match object.get("since") {
+                None | Some(Value::Null) => None,
+                Some(v) => Some(v.as_f64().ok_or_else(|| Refusal::BadAlert(preview(v)))?),
+            };
+            Ok(Command::Acknowledge {
+                key: key.to_owned(),
+                since,
+                operator: check_operator(&object)?,
+            })
+        }
         _ => {
             let host = check_host(&object, site)?;
             let patch = check_set(&object, site, host)?;
             Ok(Command::Set { host, patch })
         }
+    }
+}
+
+/// Longest operator name, characters.
+pub const MAX_OPERATOR_CHARS: usize = 40;
+
+fn check_operator(object: &Map<String, Value>) -> Result<Option<String>, Refusal> {
+    match object.get("operator") {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::String(s)) if s.trim().is_empty() => Ok(None),
+        Some(Value::String(s))
+            if s.trim().chars().count() <= MAX_OPERATOR_CHARS
+                && !s.chars().any(char::is_control) =>
+        {
+            Ok(Some(s.trim().to_owned()))
+        }
+        Some(other) => Err(Refusal::BadOperator(preview(other))),
+    }
+}
+
+fn check_control(object: &Map<String, Value>) -> Result<Control, Refusal> {
+    let bad = || Refusal::BadControl(preview(&Value::Object(object.clone())));
+    let number = |name: &str| object.get(name).and_then(Value::as_f64).filter(|x| x.is_finite());
+    match object.get("action").and_then(Value::as_str) {
+        Some("play") => Ok(Control::Play),
+        Some("pause") => Ok(Control::Pause),
+        Some("seek") => number("at").map(Control::Seek).ok_or_else(bad),
+        Some("speed") => number("speed")
+            .filter(|s| SPEEDS.contains(s))
+            .map(Control::Speed)
+            .ok_or_else(bad),
+        _ => Err(bad()),
     }
 }
 

@@ -2,15 +2,19 @@
 
 use std::process::ExitCode;
 use std::sync::{mpsc, Arc};
+use std::time::Instant;
 
 use anyhow::Context;
 use clap::Parser;
 use tracing::{error, info, warn};
-use transhumus_bus::{config_error, exit, main_with, Shutdown};
+use transhumus_alerts::AlertBoard;
+use transhumus_bus::{config_error, exit, main_with, ExitError, Shutdown};
 use transhumus_proto::site::Site;
+use transhumus_ws_bridge::alertstore::AlertStore;
 use transhumus_ws_bridge::busio::{run_pusher, run_subscriber};
 use transhumus_ws_bridge::cli::Cli;
 use transhumus_ws_bridge::guard::open_files_limit;
+use transhumus_ws_bridge::replay::{run_player, Playhead, Timeline};
 use transhumus_ws_bridge::{Assets, Bridge, Server};
 
 fn main() -> ExitCode {
@@ -43,22 +47,78 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
             return Ok(exit::UNAVAILABLE);
         }
     };
-    let Some(bus) = cli.bus.connect(&shutdown) else {
-        return Ok(exit::OK);
-    };
-    let (pusher, subscriber) = (bus.pusher()?, bus.subscriber()?);
     let (outbox, queued) = mpsc::channel();
-    let bridge = Arc::new(Bridge::new(cli.config(site), outbox));
-    let threads = [
-        std::thread::spawn({
+    let mut config = cli.config(site);
+    let mut threads = Vec::new();
+    let mut bus = None;
+    let bridge = if let Some(path) = &cli.replay {
+        // Replay mode: no bus at all, so nothing can reach a live trajectory.
+        let timeline = Timeline::load(path, &config.alert_rules()).map_err(|e| {
+            anyhow::Error::new(ExitError {
+                code: exit::DATA,
+                message: e.to_string(),
+            })
+        })?;
+        if timeline.cut_short {
+            warn!(file = %path.display(), "the recording was cut short: replaying it up to the cut");
+        }
+        info!(
+            file = %path.display(),
+            frames = timeline.frames.len(),
+            incidents = timeline.incidents.len(),
+            seconds = (timeline.end() - timeline.start()) as f64 / 1e9,
+            "replay mode: commands are refused"
+        );
+        config.replay = Some(timeline.info());
+        let head = Playhead::new(timeline.start(), timeline.end(), cli.replay_speed, Instant::now());
+        drop(queued);
+        let bridge = Arc::new(Bridge::new(config, outbox).with_playhead(head));
+        let timeline = Arc::new(timeline);
+        threads.push(std::thread::spawn({
+            let (bridge, shutdown) = (bridge.clone(), shutdown.clone());
+            move || run_player(timeline, bridge, shutdown)
+        }));
+        bridge
+    } else {
+        let Some(connected) = cli.bus.connect(&shutdown) else {
+            return Ok(exit::OK);
+        };
+        let (pusher, subscriber) = (connected.pusher()?, connected.subscriber()?);
+        bus = Some(connected);
+        let mut bridge = Bridge::new(config, outbox);
+        if let Some(path) = &cli.alerts_state {
+            let store = AlertStore::new(path);
+            let board = match store.load() {
+                Ok(saved) => saved.map(AlertBoard::restore).unwrap_or_default(),
+                Err(e) => {
+                    let mut aside = path.as_os_str().to_owned();
+                    aside.push(".bad");
+                    let moved = std::fs::rename(path, &aside).is_ok();
+                    warn!(
+                        "{e}; starting with an empty alert board{}",
+                        if moved {
+                            format!(" (the bad file is kept as {})", aside.to_string_lossy())
+                        } else {
+                            String::new()
+                        }
+                    );
+                    AlertBoard::default()
+                }
+            };
+            info!(file = %path.display(), alerts = board.entries().len(), "shared alert board");
+            bridge = bridge.with_alert_store(store, board);
+        }
+        let bridge = Arc::new(bridge);
+        threads.push(std::thread::spawn({
             let (bridge, shutdown) = (bridge.clone(), shutdown.clone());
             move || run_subscriber(subscriber, bridge, shutdown)
-        }),
-        std::thread::spawn({
+        }));
+        threads.push(std::thread::spawn({
             let (bridge, shutdown) = (bridge.clone(), shutdown.clone());
             move || run_pusher(pusher, queued, bridge, shutdown)
-        }),
-    ];
+        }));
+        bridge
+    };
     let assets = cli.web_dir.clone().map_or(Assets::Embedded, Assets::Dir);
     let address = listener.local_addr().context("listening address")?;
     info!(

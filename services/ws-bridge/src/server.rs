@@ -93,6 +93,8 @@ pub struct ServerOptions {
     pub send_timeout: Duration,
     /// Origins accepted for websockets besides the dashboard's own (normalised).
     pub allow_origins: Vec<String>,
+    /// The folder of the recorder's incident files, listed on `/api/incidents`.
+    pub incidents: Option<PathBuf>,
 }
 
 impl Default for ServerOptions {
@@ -107,6 +109,7 @@ impl Default for ServerOptions {
             ping_interval: DEFAULT_PING_INTERVAL,
             send_timeout: DEFAULT_SEND_TIMEOUT,
             allow_origins: Vec::new(),
+            incidents: None,
         }
     }
 }
@@ -178,7 +181,7 @@ impl Server {
     }
 
     /// The whole app: `/` and the files of `web/`, `/ws`, `/api/site`, `/api/state`, `/api/history`,
-    /// `/healthz`.
+    /// `/api/alerts`, `/api/incidents`, `/healthz`.
     pub fn router(&self) -> Router {
         Router::new()
             .route("/", get(index))
@@ -186,6 +189,8 @@ impl Server {
             .route("/api/site", get(api_site))
             .route("/api/state", get(api_state))
             .route("/api/history", get(api_history))
+            .route("/api/alerts", get(api_alerts))
+            .route("/api/incidents", get(api_incidents))
             .route("/healthz", get(healthz))
             .route("/{file}", get(file))
             .with_state(self.app.clone())
@@ -253,6 +258,8 @@ async fn broadcast(
         if shutdown.requested() {
             break;
         }
+        // Alerts exist whether a page is open or not.
+        bridge.evaluate_alerts(Instant::now(), wall_seconds());
         if pages.load(Ordering::Relaxed) == 0 {
             // Nobody to serve: build nothing, and let a page that opens later wait for a fresh state.
             if frames.borrow().is_some() {
@@ -320,6 +327,56 @@ async fn api_state(State(app): State<App>) -> Json<Value> {
 
 async fn api_history(State(app): State<App>) -> Json<Value> {
     Json(app.bridge.history_message())
+}
+
+async fn api_alerts(State(app): State<App>) -> Json<Value> {
+    Json(app.bridge.alerts_message())
+}
+
+/// The incident files of `--incidents` (`*.mcap`), newest first: name, bytes, modification time.
+async fn api_incidents(State(app): State<App>) -> Response {
+    let Some(dir) = app.options.incidents.clone() else {
+        return Json(json!({"type": "incidents", "dir": null, "files": []})).into_response();
+    };
+    let listed = tokio::task::spawn_blocking(move || list_incidents(&dir).map(|f| (dir, f))).await;
+    match listed {
+        Ok(Ok((dir, files))) => {
+            Json(json!({"type": "incidents", "dir": dir.display().to_string(), "files": files}))
+                .into_response()
+        }
+        Ok(Err(e)) => (
+            StatusCode::SERVICE_UNAVAILABLE,
+            Json(json!({"type": "incidents", "error": e})),
+        )
+            .into_response(),
+        Err(e) => (StatusCode::INTERNAL_SERVER_ERROR, format!("{e}\n")).into_response(),
+    }
+}
+
+/// The `.mcap` files of `dir`, newest first.
+pub fn list_incidents(dir: &std::path::Path) -> Result<Vec<Value>, String> {
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| format!("cannot list the incident folder {}: {e}", dir.display()))?;
+    let mut files: Vec<(f64, Value)> = entries
+        .filter_map(Result::ok)
+        .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+        .filter_map(|e| {
+            let meta = e.metadata().ok()?;
+            let modified = meta
+                .modified()
+                .ok()?
+                .duration_since(std::time::UNIX_EPOCH)
+                .ok()?
+                .as_secs_f64();
+            let name = e.file_name().to_string_lossy().into_owned();
+            Some((
+                modified,
+                json!({"name": name, "bytes": meta.len(), "modified": modified}),
+            ))
+        })
+        .collect();
+    files.sort_by(|a, b| b.0.total_cmp(&a.0));
+    Ok(files.into_iter().map(|(_, v)| v).collect())
 }
 
 async fn healthz(State(app): State<App>) -> Json<Value> {
