@@ -6,6 +6,7 @@ import { drawSapflow } from "./chart.js";
 import { OffroadView, pianoState } from "./offroad.js";
 
 const TOKEN_KEY = "transhumus.operatorToken";
+const OPERATOR_KEY = "transhumus.operatorName";
 const GOAL_STATES = { "-1": "no goal yet", 0: "seeking unexplored", 1: "seeking sun", 2: "seeking shade", 3: "operator destination", 4: "random" };
 const TOGGLES = [
   ["stop", "Stopped", "Stop", "stop"],
@@ -20,8 +21,11 @@ const $ = (sel) => document.querySelector(sel);
 const model = {
   site: null, agvs: {}, history: {}, held: [], age: null, bus: false, time: null,
   connection: "connecting", token: localStorage.getItem(TOKEN_KEY) || "",
-  selected: null, alerts: [], active: new Set(), lastMessage: 0, nextId: 1, pending: new Map(),
-  frozen: {},
+  operator: localStorage.getItem(OPERATOR_KEY) || "",
+  // The shared alert board, as the bridge computes it (the same on every tablet).
+  selected: null, alerts: [], lastMessage: 0, nextId: 1, pending: new Map(),
+  // Replay mode: the recording's timeline (site.replay) and where the playhead is (state.replay).
+  replay: null, playhead: null,
 };
 window.dashboard = { model, map: null, toScreen: (x, y) => map.toScreen(x, y) };
 
@@ -75,6 +79,7 @@ function handle(m) {
     case "site": setSite(m); break;
     case "history": setHistory(m); break;
     case "state": setState(m); break;
+    case "alerts": renderAlerts(m.alerts); break;
     case "ack": onAck(m); break;
     case "error": onError(m); break;
   }
@@ -94,6 +99,8 @@ function setSite(site) {
     $("#map-hint").textContent = "Pianos follow the potential field: use Stop on a panel to stop one.";
   }
   document.body.classList.toggle("offroad", !!site.offroad);
+  setReplay(site.replay || null);
+  refreshIncidents();
   buildPanels(site);
   if (site.offroad) buildPianoPanels(site);
   if (model.selected === null && site.agvs.length) select(site.agvs[0].host);
@@ -114,6 +121,7 @@ function setHistory(h) {
 }
 
 function setState(m) {
+  if (model.replay && model.time !== null && m.time < model.time - 1) clearTraces();
   model.agvs = m.agvs; model.held = m.held || []; model.age = m.age; model.bus = m.bus; model.time = m.time;
   const dash = model.site.dashboard;
   const stale = isStale();
@@ -134,7 +142,8 @@ function setState(m) {
       if (s) updatePianoPanel(piano, s, stale);
     }
   }
-  evaluateAlerts(m, dash);
+  if (m.alerts) renderAlerts(m.alerts);
+  if (m.replay) updateTimeline(m);
   refreshControls();
 }
 
@@ -314,7 +323,7 @@ function updatePanel(agv, s, stale) {
 }
 
 function canCommand() {
-  return model.connection === "connected" && !!model.token && model.site && !model.site.dashboard.view_only;
+  return model.connection === "connected" && !!model.token && model.site && !model.site.dashboard.view_only && !model.replay;
 }
 
 function refreshControls() {
@@ -322,14 +331,14 @@ function refreshControls() {
   for (const b of document.querySelectorAll(".controls button")) b.disabled = !ok;
   $("#stop-all").disabled = !ok;
   $("#resume-all").disabled = !ok;
-  $("#token-state").textContent = model.site?.dashboard.view_only ? "View only (bridge)" : model.token ? "Operator" : "View only";
+  $("#token-state").textContent = model.replay ? "Replay" : model.site?.dashboard.view_only ? "View only (bridge)" : model.token ? "Operator" : "View only";
 }
 
 // ---------- commands ----------
-function send(message, describe) {
+function send(message, describe, quiet = false) {
   if (!socket || socket.readyState !== WebSocket.OPEN) { toast("Not connected: command not sent", true); return; }
   const id = model.nextId++;
-  model.pending.set(id, describe);
+  model.pending.set(id, { describe, quiet });
   socket.send(JSON.stringify({ ...message, id, token: model.token }));
 }
 
@@ -343,9 +352,9 @@ function toggle(host, field) {
 }
 
 function onAck(m) {
-  const what = model.pending.get(m.id) || m.command;
+  const pending = model.pending.get(m.id);
   model.pending.delete(m.id);
-  toast(`Done: ${what}`);
+  if (!pending?.quiet) toast(`Done: ${pending?.describe || m.command}`);
 }
 
 function onError(m) {
@@ -392,9 +401,14 @@ $("#resume-all").addEventListener("click", () => {
 });
 $("#token-button").addEventListener("click", () => {
   $("#token-input").value = model.token;
+  $("#operator-input").value = model.operator;
   const dialog = $("#token-dialog");
   dialog.onclose = () => {
-    if (dialog.returnValue === "save") model.token = $("#token-input").value.trim();
+    if (dialog.returnValue === "save") {
+      model.token = $("#token-input").value.trim();
+      model.operator = $("#operator-input").value.trim();
+      if (model.operator) localStorage.setItem(OPERATOR_KEY, model.operator); else localStorage.removeItem(OPERATOR_KEY);
+    }
     if (dialog.returnValue === "forget") model.token = "";
     if (model.token) localStorage.setItem(TOKEN_KEY, model.token); else localStorage.removeItem(TOKEN_KEY);
     refreshControls();
@@ -409,76 +423,133 @@ $("#show-traces").addEventListener("change", (e) => map.setTraces(e.target.check
 $("#show-wheels").addEventListener("change", (e) => map.setWheels(e.target.checked));
 
 // ---------- alerts ----------
-function evaluateAlerts(m, dash) {
-  const now = new Date();
-  const conditions = [];
-  if (m.age !== null && m.age > dash.stale_after) conditions.push(["bridge", "no_state", `No state from the trajectory for ${m.age.toFixed(0)} s`]);
-  for (const agv of model.site.agvs) {
-    const s = m.agvs[agv.host];
-    if (!s) continue;
-    const h = agv.host;
-    if (!s.is_up) conditions.push([h, "not_up", `AGV ${h} not seen (is_up false)`]);
-    if (s.is_up && !s.inside) conditions.push([h, "outside", `AGV ${h} outside its zone ${agv.zone}`]);
-    const err = (s.errors || "").trim();
-    if (s.is_up && err && err !== "-" && err !== "Not connected") conditions.push([h, "error", `AGV ${h} error: ${err}`]);
-    if (s.waiting > dash.deadlock_wait) conditions.push([h, "deadlock", `AGV ${h} waiting for ${s.waiting.toFixed(0)} s (deadlock?) — tap the map to give it a destination`]);
-    if (/locali[sz]|ubisense|lost/i.test(`${s.status} ${s.errors}`)) conditions.push([h, "localisation", `AGV ${h} localisation lost: ${s.status}`]);
-    // A pose that does not change while the wheels turn means the localisation stopped updating.
-    const f = (model.frozen[h] ||= { x: s.x, y: s.y, since: performance.now() });
-    const driving = s.vm.some((v) => Math.abs(v) > 1);
-    if (Math.hypot(s.x - f.x, s.y - f.y) > 1e-4 || !driving) model.frozen[h] = { x: s.x, y: s.y, since: performance.now() };
-    else if (s.is_up && performance.now() - f.since > Math.max(10, 3 * dash.stale_after) * 1000)
-      conditions.push([h, "localisation", `AGV ${h} pose frozen while its wheels turn (localisation lost, or stuck)`]);
-  }
-  if (offroad && model.site.offroad) conditions.push(...offroad.alertConditions(m));
-  const nowActive = new Set();
-  for (const [host, kind, text] of conditions) {
-    const key = `${host}:${kind}`;
-    nowActive.add(key);
-    const existing = model.alerts.find((a) => a.key === key);
-    if (existing) { existing.text = text; existing.active = true; continue; }
-    if (!model.active.has(key)) model.alerts.unshift({ key, host, kind, text, since: now, active: true });
-  }
-  for (const a of model.alerts) if (!nowActive.has(a.key)) a.active = false;
-  model.active = nowActive;
-  renderAlerts();
-}
+// The bridge runs the alert rules (transhumus-alerts) and sends the board with every state: an alert
+// stays until acknowledged and cleared; who acknowledged it, and when, is the same on every tablet.
+const clock = (t) => new Date(t * 1000).toLocaleTimeString();
 
-function renderAlerts() {
+function renderAlerts(entries) {
+  model.alerts = entries;
   const ul = $("#alerts");
-  const count = model.alerts.length;
-  $("#alert-count").textContent = count;
-  $("#alert-count").classList.toggle("hot", count > 0);
-  $("#ack-all").disabled = count === 0;
-  if (!count) { ul.innerHTML = '<li class="empty muted">No alert.</li>'; return; }
-  const signature = model.alerts.map((a) => `${a.key}${a.active}${a.text}`).join("|");
+  const open = entries.filter((a) => !a.acknowledged).length;
+  $("#alert-count").textContent = open;
+  $("#alert-count").classList.toggle("hot", open > 0);
+  $("#ack-all").disabled = open === 0 || !!model.replay;
+  if (!entries.length) { ul.innerHTML = '<li class="empty muted">No alert.</li>'; ul.dataset.signature = ""; return; }
+  const signature = entries.map((a) => `${a.key}${a.since}${a.active}${a.text}${a.acknowledged?.by}`).join("|");
   if (ul.dataset.signature === signature) return;
   ul.dataset.signature = signature;
-  ul.replaceChildren(...model.alerts.map((a) => {
+  ul.replaceChildren(...entries.map((a) => {
     const li = document.createElement("li");
-    li.className = `alert${a.active ? "" : " cleared"}`;
+    li.className = `alert${a.active ? "" : " cleared"}${a.acknowledged ? " acknowledged" : ""}`;
     li.dataset.kind = a.kind;
     li.dataset.host = a.host;
+    li.dataset.key = a.key;
     const what = document.createElement("div");
     what.className = "what";
     what.textContent = a.text + (a.active ? "" : " (cleared)");
     const time = document.createElement("time");
-    time.textContent = `since ${a.since.toLocaleTimeString()}`;
+    time.textContent = `since ${clock(a.since)}`;
     what.appendChild(time);
+    if (a.acknowledged) {
+      const by = document.createElement("span");
+      by.className = "ack-by";
+      by.textContent = `acknowledged by ${a.acknowledged.by} at ${clock(a.acknowledged.at)}`;
+      what.appendChild(by);
+      li.append(what);
+      return li;
+    }
     const ack = document.createElement("button");
-    ack.className = "small";
+    ack.className = "small ack";
     ack.textContent = "Acknowledge";
-    ack.addEventListener("click", () => acknowledge(a.key));
+    ack.disabled = !!model.replay;
+    ack.addEventListener("click", () => acknowledge(a));
     li.append(what, ack);
     return li;
   }));
 }
 
-function acknowledge(key) {
-  model.alerts = model.alerts.filter((a) => a.key !== key);
-  renderAlerts();
+function acknowledge(a) {
+  send({ type: "ack_alert", key: a.key, since: a.since, operator: model.operator || null }, `acknowledged ${a.text}`);
 }
-$("#ack-all").addEventListener("click", () => { model.alerts = []; renderAlerts(); });
+$("#ack-all").addEventListener("click", () => send({ type: "ack_all", operator: model.operator || null }, "acknowledged every alert"));
+
+// ---------- replay ----------
+// `ws-bridge --replay FILE.mcap`: the page shows a recording; commands are greyed out (and the bridge
+// refuses them anyway); the timeline plays, pauses, changes speed and seeks on the bridge, for every page.
+let seeking = false;
+
+function setReplay(replay) {
+  model.replay = replay;
+  document.body.classList.toggle("replay", !!replay);
+  $("#replay-banner").hidden = !replay;
+  $("#timeline").hidden = !replay;
+  if (!replay) return;
+  $("#replay-file").textContent = replay.file + (replay.cut_short ? " (cut short)" : "");
+  const seek = $("#replay-seek");
+  seek.min = replay.start; seek.max = replay.end;
+  const speeds = $("#replay-speed");
+  speeds.replaceChildren(...replay.speeds.map((x) => {
+    const o = document.createElement("option");
+    o.value = x; o.textContent = `×${x}`;
+    return o;
+  }));
+  const span = Math.max(replay.end - replay.start, 1e-3);
+  $("#replay-marks").replaceChildren(...replay.incidents.map((i) => {
+    const mark = document.createElement("span");
+    mark.className = "incident-mark";
+    mark.style.left = `${(100 * (i.at - replay.start)) / span}%`;
+    mark.dataset.at = i.at;
+    mark.dataset.kind = i.kind;
+    mark.title = `${new Date(i.at * 1000).toISOString().slice(11, 19)} UTC — ${i.text}`;
+    mark.addEventListener("click", () => control({ action: "seek", at: Math.max(replay.start, i.at - 5) }));
+    return mark;
+  }));
+  $("#map-hint").textContent = "Replay of a recording: commands are disabled.";
+}
+
+function control(c) {
+  send({ type: "replay", ...c }, `replay: ${c.action}`, true);
+}
+
+function updateTimeline(m) {
+  const r = m.replay;
+  model.playhead = r;
+  $("#replay-time").textContent = `${new Date(r.position * 1000).toISOString().replace("T", " ").slice(0, 19)} UTC`;
+  $("#replay-time").dataset.position = r.position;
+  if (!seeking) $("#replay-seek").value = r.position;
+  $("#replay-play").textContent = r.playing ? "Pause" : "Play";
+  $("#replay-play").dataset.playing = r.playing;
+  $("#replay-speed").value = r.speed;
+  const left = model.replay.end - r.position;
+  $("#replay-clock").textContent = `${Math.floor(left / 60)} min ${Math.round(left % 60)} s left`;
+}
+
+function clearTraces() {
+  for (const host of Object.keys(model.history)) {
+    model.history[host] = [];
+    map.setTrace(Number(host), []);
+  }
+}
+
+$("#replay-play").addEventListener("click", () => control({ action: model.playhead?.playing ? "pause" : "play" }));
+$("#replay-speed").addEventListener("change", (e) => control({ action: "speed", speed: Number(e.target.value) }));
+$("#replay-seek").addEventListener("input", () => { seeking = true; });
+$("#replay-seek").addEventListener("change", (e) => { seeking = false; control({ action: "seek", at: Number(e.target.value) }); });
+
+// ---------- incident files (record --dump-on-alert, listed by the bridge with --incidents) ----------
+async function refreshIncidents() {
+  let listing;
+  try { listing = await (await fetch("/api/incidents")).json(); } catch { return; }
+  const files = listing.files || [];
+  $("#incidents-wrap").hidden = !listing.dir;
+  $("#incidents").replaceChildren(...(files.length ? files : [{ name: "No incident file." }]).map((f) => {
+    const li = document.createElement("li");
+    li.textContent = f.bytes === undefined ? f.name : `${f.name} (${(f.bytes / 1024).toFixed(0)} KiB)`;
+    if (f.bytes !== undefined) li.dataset.file = f.name;
+    return li;
+  }));
+}
+setInterval(refreshIncidents, 30000);
 
 // ---------- misc ----------
 let toastTimer = null;

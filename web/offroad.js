@@ -331,22 +331,4 @@ export class OffroadView {
     // Image row j holds y0 + j·step: with the y flip it is drawn upwards from y0.
     ctx.drawImage(this.cells, f.x0, f.y0, f.nx * f.step, f.ny * f.step);
   }
-
-  // Alert conditions [host, kind, text] of the offroad site (same mechanism as the trees').
-  alertConditions(m) {
-    const out = [];
-    for (const [host, item] of this.pianos) {
-      const s = m.agvs[host];
-      if (!s) continue;
-      const who = `Piano ${host} (${item.piano.name})`;
-      if (!s.is_up) out.push([host, "not_up", `${who} not seen (is_up false)`]);
-      if (s.anomaly) {
-        const err = (s.errors || "").trim();
-        const why = err && err !== "-" && err !== "Not connected" ? err : s.restraint && s.restraint !== "none" ? `restraint ${s.restraint}` : "";
-        out.push([host, "anomaly", `${who} anomaly${why ? ": " + why : ""}`]);
-      }
-    }
-    if (this.windStale) out.push(["room", "wind_stale", `Wind stale: no new reading for ${(this.windAge || 0).toFixed(0)} s`]);
-    return out;
-  }
 }

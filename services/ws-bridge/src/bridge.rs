@@ -1079,4 +1079,75 @@ mod tests {
             json!(frame.fields_version.expect("version"))
         );
     }
+
+    #[test]
+    fn alerts_are_on_the_bridge_and_acknowledgements_are_shared() {
+        let (b, rx) = bridge();
+        let t0 = Instant::now();
+        let mut s = snapshot(&[(3, false)]);
+        if let Some(a) = s.agvs.get_mut(&3) {
+            a.is_up = false;
+        }
+        b.observe(s, t0, 100.0);
+        b.evaluate_alerts(t0, 100.0);
+        let m = b.state_message(t0, 100.5);
+        assert_eq!(m["alerts"][0]["key"], "3:not_up", "{m}");
+        assert_eq!(m["alerts"][0]["since"], 100.0);
+        let reply = handle(
+            &b,
+            r#"{"type":"ack_alert","key":"3:not_up","since":100.0,"operator":"Anna","token":"t"}"#,
+        );
+        assert_eq!((reply["type"].as_str(), reply["count"].as_u64()), (Some("ack"), Some(1)), "{reply}");
+        // Every page sees who acknowledged it.
+        let board = b.alerts_message();
+        assert_eq!(board["alerts"][0]["acknowledged"]["by"], "Anna");
+        // Without a name, the connection's address; without the token, refused.
+        let reply = handle(&b, r#"{"type":"ack_all","token":"wrong"}"#);
+        assert_eq!(reply["type"], "error");
+        let reply = handle(&b, r#"{"type":"ack_alert","key":"9:stop","token":"t"}"#);
+        assert!(reply["message"].as_str().is_some_and(|m| m.contains("9:stop")), "{reply}");
+        assert!(rx.try_recv().is_err(), "an acknowledgement pushes nothing");
+        // A replay control to a live bridge is refused.
+        let reply = handle(&b, r#"{"type":"replay","action":"pause"}"#);
+        assert!(reply["message"].as_str().is_some_and(|m| m.contains("live")), "{reply}");
+    }
+
+    #[test]
+    fn a_replaying_bridge_refuses_every_command_and_moves_its_playhead() {
+        let (tx, rx) = mpsc::channel();
+        let site = Site::load("venice-2015").expect("site");
+        let t0 = Instant::now();
+        let s = 1_000_000_000;
+        let config = BridgeConfig {
+            replay: Some(json!({"file": "x.mcap"})),
+            ..BridgeConfig::new(site, Token::new("t"))
+        };
+        let b = Bridge::new(config, tx)
+            .with_playhead(Playhead::new(100 * s, 200 * s, 10.0, t0));
+        for text in [
+            r#"{"type":"stop_all","token":"t"}"#,
+            r#"{"type":"stop_all"}"#,
+            r#"{"type":"command","host":3,"token":"t","set":{"stop":true}}"#,
+            r#"{"type":"ack_all","token":"t"}"#,
+        ] {
+            let reply = handle(&b, text);
+            assert!(
+                reply["message"].as_str().is_some_and(|m| m.contains("replays a recording")),
+                "{text}: {reply}"
+            );
+        }
+        assert!(rx.try_recv().is_err());
+        let reply = b.handle(r#"{"type":"replay","action":"seek","at":150}"#, PEER, t0).reply;
+        assert_eq!(reply["type"], "ack", "{reply}");
+        assert_eq!(b.replay_position(t0), Some((150 * s, 1)));
+        let reply = handle(&b, r#"{"type":"replay","action":"speed","speed":7}"#);
+        assert_eq!(reply["type"], "error");
+        b.observe_recorded(snapshot(&[(3, false)]), t0, 149 * s);
+        let m = b.state_message(t0, 0.0);
+        assert_eq!(m["time"], 150.0, "the recorded clock");
+        assert_eq!(m["age"], 1.0);
+        assert_eq!(m["replay"]["frame_time"], 149 * s);
+        assert_eq!(b.site_message()["dashboard"]["view_only"], true);
+        assert_eq!(b.site_message()["replay"]["file"], "x.mcap");
+    }
 }
