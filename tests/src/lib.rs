@@ -4,6 +4,7 @@
 //! The binaries are the ones `cargo test --workspace` builds into the target directory next to the test
 //! executable; nothing here mocks a service.
 
+pub mod browser;
 pub mod web;
 pub mod webdriver;
 

@@ -11,7 +11,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use transhumus_proto::site::Site;
-use transhumus_tests::webdriver::{self, Session};
+use transhumus_tests::browser::{open_browser, raw_command, save_screenshot, tool, wait_js};
+use transhumus_tests::webdriver::Session;
 use transhumus_tests::{
     bin_dir, bus_args, eventually, free_port, free_ports, test_bus, trajectory_args, wait_state,
     Proc,
@@ -20,29 +21,9 @@ use transhumus_tests::{
 const SPEED: &str = "20";
 const TOKEN: &str = "test-operator-token";
 
-fn tool(env: &str, default: &str) -> String {
-    let path = std::env::var(env).unwrap_or_else(|_| default.to_owned());
-    assert!(
-        Path::new(&path).exists(),
-        "{path} not found: the dashboard browser tests need Debian's chromium and chromedriver \
-         (`apt-get install -y chromium chromium-driver`), or set {env}"
-    );
-    path
-}
-
 fn with(mut args: Vec<String>, extra: &[&str]) -> Vec<String> {
     args.extend(extra.iter().map(|s| s.to_string()));
     args
-}
-
-fn screenshot_dir() -> PathBuf {
-    // target/debug -> target/dashboard-screenshots
-    let dir = bin_dir()
-        .parent()
-        .map(|t| t.join("dashboard-screenshots"))
-        .unwrap_or_else(|| PathBuf::from("dashboard-screenshots"));
-    std::fs::create_dir_all(&dir).expect("create the screenshot folder");
-    dir
 }
 
 fn bridge(pull: u16, publish: u16, port: u16) -> Proc {
@@ -66,99 +47,6 @@ fn bridge_on(site: &str, pull: u16, publish: u16, port: u16) -> Proc {
             ],
         ),
     )
-}
-
-/// Polls a page expression (a `return ...;` script) until it is truthy; its last value.
-fn wait_js(session: &Session, script: &str, timeout: Duration, what: &str) -> Value {
-    let mut last = Value::Null;
-    let found = eventually(timeout, || match session.execute(script, vec![]) {
-        Ok(v) => {
-            let truthy = !(v.is_null() || v == json!(false) || v == json!(0) || v == json!(""));
-            last = v.clone();
-            truthy.then_some(v)
-        }
-        Err(e) => {
-            last = json!(e.to_string());
-            None
-        }
-    });
-    found.unwrap_or_else(|| panic!("{what}: still not true after {timeout:?} (last value {last})"))
-}
-
-fn save_screenshot(session: &Session, name: &str) -> PathBuf {
-    let png = session.screenshot().expect("screenshot");
-    assert!(png.starts_with(b"\x89PNG"), "screenshot is not a PNG");
-    let path = screenshot_dir().join(name);
-    std::fs::write(&path, png).expect("write screenshot");
-    eprintln!("screenshot: {}", path.display());
-    path
-}
-
-/// A command sent from the page's origin on a fresh websocket, as a script could; the first reply.
-fn raw_command(session: &Session, command: Value) -> Value {
-    let script = r#"
-        const [command, done] = arguments;
-        const ws = new WebSocket(`ws://${location.host}/ws`);
-        ws.onopen = () => ws.send(JSON.stringify(command));
-        ws.onmessage = (e) => {
-            const m = JSON.parse(e.data);
-            if (m.type === "error" || m.type === "ack") { ws.close(); done(m); }
-        };
-        setTimeout(() => done(null), 8000);
-    "#;
-    session
-        .execute_async(script, vec![command])
-        .expect("raw websocket command")
-}
-
-/// A headless Chromium driven through chromedriver, both killed when dropped.
-struct Browser {
-    session: Session,
-    _driver: Proc,
-    _profile: tempfile::TempDir,
-}
-
-/// Starts chromedriver on a free loopback port and opens a Chromium session on a fresh profile.
-fn open_browser(chromium: &str, chromedriver: &str) -> Browser {
-    let driver_port = free_port();
-    let driver_proc = Proc {
-        child: std::process::Command::new(chromedriver)
-            .arg(format!("--port={driver_port}"))
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .unwrap_or_else(|e| panic!("start {chromedriver}: {e}")),
-        name: "chromedriver".into(),
-    };
-    let driver: SocketAddr = format!("127.0.0.1:{driver_port}").parse().expect("addr");
-    eventually(Duration::from_secs(20), || {
-        webdriver::request(driver, "GET", "/status", None)
-            .ok()
-            .filter(|v| v["ready"] == json!(true))
-    })
-    .expect("chromedriver never became ready");
-    let profile = tempfile::tempdir().expect("profile dir");
-    let args: Vec<String> = [
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--disable-dev-shm-usage",
-        "--disable-background-networking",
-        "--no-first-run",
-        "--disable-component-update",
-        "--disable-sync",
-        "--window-size=1366,900",
-    ]
-    .iter()
-    .map(|s| s.to_string())
-    .chain([format!("--user-data-dir={}", profile.path().display())])
-    .collect();
-    let session = Session::chromium(driver, chromium, &args).expect("open a chromium session");
-    Browser {
-        session,
-        _driver: driver_proc,
-        _profile: profile,
-    }
 }
 
 #[test]

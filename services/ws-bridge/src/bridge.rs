@@ -497,7 +497,8 @@ impl Bridge {
                 "position": head.position(now) as f64 / 1e9,
                 "playing": head.playing(now),
                 "speed": head.speed(),
-                "frame_time": inner.recorded_at,
+                // Seconds: ns since the epoch do not fit a JavaScript number.
+                "frame_time": inner.recorded_at.map(|t| t as f64 / 1e9),
             });
         }
         drop(inner);
@@ -1146,7 +1147,7 @@ mod tests {
         let m = b.state_message(t0, 0.0);
         assert_eq!(m["time"], 150.0, "the recorded clock");
         assert_eq!(m["age"], 1.0);
-        assert_eq!(m["replay"]["frame_time"], 149 * s);
+        assert_eq!(m["replay"]["frame_time"], 149.0);
         assert_eq!(b.site_message()["dashboard"]["view_only"], true);
         assert_eq!(b.site_message()["replay"]["file"], "x.mcap");
     }
