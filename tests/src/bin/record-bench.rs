@@ -3,7 +3,12 @@
 //! `record` for a while, and reports the recorder's CPU (% of one core), its peak resident memory and
 //! the bytes on disk per hour, as a Markdown row for BENCHMARKS.md.
 //!
-//! Run: `cargo build --release --workspace --bins && target/release/record-bench [SECONDS]` (default 120).
+//! With `--ring`, `record` runs in black-box mode only (`--ring 15m --dump-on-alert DIR`, no --out):
+//! the row is its CPU and peak RSS while the ring fills (the ring holds the last 15 min, so run it
+//! 900 s or more to see the plateau).
+//!
+//! Run: `cargo build --release --workspace --bins && target/release/record-bench [SECONDS] [--ring]`
+//! (default 120 s).
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -13,8 +18,10 @@ use transhumus_tests::{
 };
 
 fn main() {
+    let ring = std::env::args().any(|a| a == "--ring");
     let seconds: u64 = std::env::args()
-        .nth(1)
+        .skip(1)
+        .find(|a| a != "--ring")
         .map(|s| s.parse().expect("SECONDS must be a whole number"))
         .unwrap_or(120);
     let run = tempfile::tempdir().expect("tempdir");
@@ -36,7 +43,13 @@ fn main() {
     let out = run.path().join("bench.mcap");
     let mut args = bus_args(pull, publish);
     args.extend(["--audit-port".into(), audit.to_string()]);
-    args.extend(["--out".into(), out.display().to_string()]);
+    let incidents = run.path().join("incidents");
+    if ring {
+        args.extend(["--ring", "15m", "--dump-on-alert"].map(String::from));
+        args.push(incidents.display().to_string());
+    } else {
+        args.extend(["--out".into(), out.display().to_string()]);
+    }
     args.extend(launched_key_args(run.path(), "viewer"));
     let mut recorder = Proc::start("record", &args);
     // Let the mesh settle (every module connected) before measuring.
@@ -53,6 +66,16 @@ fn main() {
     let ticks = cpu_ticks(recorder.pid()) - ticks0;
     recorder.signal("TERM");
     assert_eq!(recorder.wait_exit(Duration::from_secs(10)), Some(0));
+    if ring {
+        let cpu = ticks as f64 / 100.0 / elapsed * 100.0;
+        println!("| recorder | trees | seconds | CPU (% of a core) | peak RSS |");
+        println!("|---|---|---|---|---|");
+        println!(
+            "| `record --ring 15m --dump-on-alert` (no --out), simulated Biennale at --speed 1 | 3 | {elapsed:.0} | {cpu:.2} % | {:.1} MB |",
+            peak_rss as f64 / 1024.0
+        );
+        return;
+    }
     let size = std::fs::metadata(&out).expect("recording").len();
     // Clock ticks are 1/100 s on Linux (`getconf CLK_TCK`).
     let cpu = ticks as f64 / 100.0 / elapsed * 100.0;
