@@ -28,9 +28,14 @@ fn main() {
     let (pull, publish) = free_ports();
     let audit = free_port();
     // The launcher's trajectory takes its audit port from the environment.
+    // The launcher's trajectory publishes its audit on `audit` (launcher_args picks a free port of
+    // its own: replace it), and the launcher's own recorder stays off so only ours is measured.
+    let mut launch = launcher_args(run.path(), pull, publish, &["--speed", "1", "--no-record"]);
+    if let Some(i) = launch.iter().position(|a| a == "--audit-port") {
+        launch[i + 1] = audit.to_string();
+    }
     let launcher = Command::new(bin("transhumus"))
-        .args(launcher_args(run.path(), pull, publish, &["--speed", "1"]))
-        .env("TRANSHUMUS_AUDIT_PORT", audit.to_string())
+        .args(launch)
         .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
         .stdout(Stdio::null())
