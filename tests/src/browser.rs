@@ -127,4 +127,3 @@ pub fn open_browser(chromium: &str, chromedriver: &str) -> Browser {
         _profile: profile,
     }
 }
-

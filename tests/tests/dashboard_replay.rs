@@ -142,7 +142,10 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
 
     // 3. The timeline moves at about ×10 (14 s of recording last 1.4 s: start again from the start).
     let start = frames[0].log_time as f64 / 1e9;
-    let reply = raw_command(session, json!({"type": "replay", "action": "seek", "at": start}));
+    let reply = raw_command(
+        session,
+        json!({"type": "replay", "action": "seek", "at": start}),
+    );
     assert_eq!(reply["type"], "ack", "{reply}");
     let position = |s: &transhumus_tests::webdriver::Session| {
         s.execute("return window.dashboard.model.playhead.position;", vec![])
@@ -152,7 +155,9 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
     };
     wait_js(
         session,
-        &format!("const r = window.dashboard.model.playhead; return r && r.position < {start} + 3;"),
+        &format!(
+            "const r = window.dashboard.model.playhead; return r && r.position < {start} + 3;"
+        ),
         Duration::from_secs(5),
         "the page follows the seek back to the start",
     );
@@ -173,7 +178,10 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
         "an incident mark for the stop",
     );
     let mark = mark.as_f64().expect("mark time");
-    assert!((mark - stopped_at).abs() < 1.0, "mark {mark}, stop {stopped_at}");
+    assert!(
+        (mark - stopped_at).abs() < 1.0,
+        "mark {mark}, stop {stopped_at}"
+    );
 
     // 5. Seek: clicking the mark jumps to 5 s before it; pause there.
     session
@@ -221,7 +229,10 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
     for tree in trees {
         let host = u32::try_from(tree["host"].as_u64().expect("host")).expect("host id");
         let state = &recorded.agvs[&host];
-        let (x, y) = (tree["x"].as_f64().unwrap_or(f64::NAN), tree["y"].as_f64().unwrap_or(f64::NAN));
+        let (x, y) = (
+            tree["x"].as_f64().unwrap_or(f64::NAN),
+            tree["y"].as_f64().unwrap_or(f64::NAN),
+        );
         assert!(
             (x - state.x).abs() < 1e-9 && (y - state.y).abs() < 1e-9,
             "tree {host} drawn at ({x}, {y}), recorded at ({}, {})",
@@ -303,16 +314,25 @@ fn acknowledgements_are_shared_by_every_page_and_survive_a_bridge_restart() {
     let mut b = eventually(Duration::from_secs(5), || ws_connect(addr, None).ok()).expect("page B");
     let ack = json!({"type": "ack_alert", "id": 1, "key": "2:not_up", "since": since,
                      "operator": "Anna", "token": "an-operator-token-for-alerts"});
-    a.send(tungstenite::Message::text(ack.to_string())).expect("send");
+    a.send(tungstenite::Message::text(ack.to_string()))
+        .expect("send");
     let reply = eventually(Duration::from_secs(5), || {
         let m: Value = serde_json::from_str(a.read().ok()?.to_text().ok()?).ok()?;
         (m["type"] == "ack" || m["type"] == "error").then_some(m)
     })
     .expect("a reply");
-    assert_eq!((reply["type"].as_str(), reply["by"].as_str()), (Some("ack"), Some("Anna")), "{reply}");
+    assert_eq!(
+        (reply["type"].as_str(), reply["by"].as_str()),
+        (Some("ack"), Some("Anna")),
+        "{reply}"
+    );
     let seen_by_b = eventually(Duration::from_secs(5), || {
         let m: Value = serde_json::from_str(b.read().ok()?.to_text().ok()?).ok()?;
-        let entry = m["alerts"].as_array()?.iter().find(|e| e["key"] == "2:not_up")?.clone();
+        let entry = m["alerts"]
+            .as_array()?
+            .iter()
+            .find(|e| e["key"] == "2:not_up")?
+            .clone();
         entry["acknowledged"]["by"].as_str().map(str::to_owned)
     });
     assert_eq!(seen_by_b.as_deref(), Some("Anna"));
@@ -324,7 +344,11 @@ fn acknowledgements_are_shared_by_every_page_and_survive_a_bridge_restart() {
     assert!(state.exists(), "no alert board file");
     let mut bridge = live_bridge(pull, publish, port, &state);
     let by = eventually(Duration::from_secs(20), || acknowledged_by(port));
-    assert_eq!(by.as_deref(), Some("Anna"), "the acknowledgement was lost in the restart");
+    assert_eq!(
+        by.as_deref(),
+        Some("Anna"),
+        "the acknowledgement was lost in the restart"
+    );
     let board = api(port, "/api/alerts").expect("board");
     let entry = board["alerts"]
         .as_array()
@@ -348,5 +372,8 @@ fn acknowledgements_are_shared_by_every_page_and_survive_a_bridge_restart() {
     })
     .expect("the alert is back");
     assert_eq!(fresh["acknowledged"], Value::Null, "{fresh}");
-    assert!(dir.path().join("alerts.json.bad").exists(), "the bad file was not kept aside");
+    assert!(
+        dir.path().join("alerts.json.bad").exists(),
+        "the bad file was not kept aside"
+    );
 }

@@ -98,7 +98,9 @@ impl AlertWatch {
             return Vec::new();
         };
         let now = now_ns as f64 / 1e9;
-        let alerts = self.watch.update(&self.rules, Some(&snapshot), Some(0.0), now);
+        let alerts = self
+            .watch
+            .update(&self.rules, Some(&snapshot), Some(0.0), now);
         let keys: BTreeSet<String> = alerts.iter().map(|a| a.key.clone()).collect();
         let Some(before) = self.active.replace(keys) else {
             return Vec::new();

@@ -93,7 +93,8 @@ impl BridgeConfig {
             );
         }
         for host in self.site.piano_hosts() {
-            let name = offroad::piano_name(&self.site, host).unwrap_or_else(|| format!("piano {host}"));
+            let name =
+                offroad::piano_name(&self.site, host).unwrap_or_else(|| format!("piano {host}"));
             rules.roles.insert(host, Role::Piano { name });
         }
         rules
@@ -689,8 +690,14 @@ impl Bridge {
                 warn!("{e}");
             }
         }
-        let command = if key.is_some() { "ack_alert" } else { "ack_all" };
-        Some(json!({"type": "ack", "id": id, "command": command, "key": key, "count": count, "by": ack.by}))
+        let command = if key.is_some() {
+            "ack_alert"
+        } else {
+            "ack_all"
+        };
+        Some(
+            json!({"type": "ack", "id": id, "command": command, "key": key, "count": count, "by": ack.by}),
+        )
     }
 
     /// A small JSON for `/healthz`.
@@ -1098,7 +1105,11 @@ mod tests {
             &b,
             r#"{"type":"ack_alert","key":"3:not_up","since":100.0,"operator":"Anna","token":"t"}"#,
         );
-        assert_eq!((reply["type"].as_str(), reply["count"].as_u64()), (Some("ack"), Some(1)), "{reply}");
+        assert_eq!(
+            (reply["type"].as_str(), reply["count"].as_u64()),
+            (Some("ack"), Some(1)),
+            "{reply}"
+        );
         // Every page sees who acknowledged it.
         let board = b.alerts_message();
         assert_eq!(board["alerts"][0]["acknowledged"]["by"], "Anna");
@@ -1106,11 +1117,21 @@ mod tests {
         let reply = handle(&b, r#"{"type":"ack_all","token":"wrong"}"#);
         assert_eq!(reply["type"], "error");
         let reply = handle(&b, r#"{"type":"ack_alert","key":"9:stop","token":"t"}"#);
-        assert!(reply["message"].as_str().is_some_and(|m| m.contains("9:stop")), "{reply}");
+        assert!(
+            reply["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("9:stop")),
+            "{reply}"
+        );
         assert!(rx.try_recv().is_err(), "an acknowledgement pushes nothing");
         // A replay control to a live bridge is refused.
         let reply = handle(&b, r#"{"type":"replay","action":"pause"}"#);
-        assert!(reply["message"].as_str().is_some_and(|m| m.contains("live")), "{reply}");
+        assert!(
+            reply["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("live")),
+            "{reply}"
+        );
     }
 
     #[test]
@@ -1123,8 +1144,7 @@ mod tests {
             replay: Some(json!({"file": "x.mcap"})),
             ..BridgeConfig::new(site, Token::new("t"))
         };
-        let b = Bridge::new(config, tx)
-            .with_playhead(Playhead::new(100 * s, 200 * s, 10.0, t0));
+        let b = Bridge::new(config, tx).with_playhead(Playhead::new(100 * s, 200 * s, 10.0, t0));
         for text in [
             r#"{"type":"stop_all","token":"t"}"#,
             r#"{"type":"stop_all"}"#,
@@ -1133,12 +1153,16 @@ mod tests {
         ] {
             let reply = handle(&b, text);
             assert!(
-                reply["message"].as_str().is_some_and(|m| m.contains("replays a recording")),
+                reply["message"]
+                    .as_str()
+                    .is_some_and(|m| m.contains("replays a recording")),
                 "{text}: {reply}"
             );
         }
         assert!(rx.try_recv().is_err());
-        let reply = b.handle(r#"{"type":"replay","action":"seek","at":150}"#, PEER, t0).reply;
+        let reply = b
+            .handle(r#"{"type":"replay","action":"seek","at":150}"#, PEER, t0)
+            .reply;
         assert_eq!(reply["type"], "ack", "{reply}");
         assert_eq!(b.replay_position(t0), Some((150 * s, 1)));
         let reply = handle(&b, r#"{"type":"replay","action":"speed","speed":7}"#);

@@ -191,7 +191,9 @@ pub enum Refusal {
         got: String,
     },
     /// An operator name that is not a short line of text.
-    #[error("`operator` must be a name of 1 to {MAX_OPERATOR_CHARS} printable characters, got {0}")]
+    #[error(
+        "`operator` must be a name of 1 to {MAX_OPERATOR_CHARS} printable characters, got {0}"
+    )]
     BadOperator(String),
     /// `key` missing or not a string, or `since` not a number.
     #[error("`key` must be the alert's \"host:kind\" and `since` a number, got {0}")]
@@ -280,7 +282,9 @@ pub fn parse_command(text: &str, site: &Site, token: Option<&Token>) -> Result<C
                 .get("key")
                 .and_then(Value::as_str)
                 .filter(|k| k.contains(':') && k.len() <= 64)
-                .ok_or_else(|| Refusal::BadAlert(preview(object.get("key").unwrap_or(&Value::Null))))?;
+                .ok_or_else(|| {
+                    Refusal::BadAlert(preview(object.get("key").unwrap_or(&Value::Null)))
+                })?;
             let since = match object.get("since") {
                 None | Some(Value::Null) => None,
                 Some(v) => Some(v.as_f64().ok_or_else(|| Refusal::BadAlert(preview(v)))?),
@@ -318,7 +322,12 @@ fn check_operator(object: &Map<String, Value>) -> Result<Option<String>, Refusal
 
 fn check_control(object: &Map<String, Value>) -> Result<Control, Refusal> {
     let bad = || Refusal::BadControl(preview(&Value::Object(object.clone())));
-    let number = |name: &str| object.get(name).and_then(Value::as_f64).filter(|x| x.is_finite());
+    let number = |name: &str| {
+        object
+            .get(name)
+            .and_then(Value::as_f64)
+            .filter(|x| x.is_finite())
+    };
     match object.get("action").and_then(Value::as_str) {
         Some("play") => Ok(Control::Play),
         Some("pause") => Ok(Control::Pause),
@@ -667,5 +676,54 @@ mod tests {
         assert_eq!(request_id(r#"{"id": "a"}"#), json!("a"));
         assert_eq!(request_id(r#"{"id": {"x": 1}}"#), Value::Null);
         assert_eq!(request_id("garbage"), Value::Null);
+    }
+
+    #[test]
+    fn acknowledgements_and_replay_controls_are_checked() {
+        let ack = parse(
+            json!({"type": "ack_alert", "key": "3:not_up", "since": 12.5,
+                               "operator": " Anna ", "token": "s3cret"}),
+        );
+        assert_eq!(
+            ack,
+            Ok(Command::Acknowledge {
+                key: "3:not_up".into(),
+                since: Some(12.5),
+                operator: Some("Anna".into())
+            })
+        );
+        assert!(parse(json!({"type": "ack_all", "token": "s3cret"})).is_ok());
+        assert_eq!(
+            parse(json!({"type": "ack_all"})),
+            Err(Refusal::MissingToken),
+            "a bridge with a token wants it for acknowledgements"
+        );
+        let open = parse_command(r#"{"type":"ack_all","operator":"Ben"}"#, &venice(), None);
+        assert!(open.is_ok(), "a view-only bridge lets anybody acknowledge");
+        for bad in [
+            json!({"type": "ack_alert", "key": "nocolon", "token": "s3cret"}),
+            json!({"type": "ack_alert", "key": "3:stop", "since": "x", "token": "s3cret"}),
+            json!({"type": "ack_alert", "key": "3:stop", "operator": "a\u{7}b", "token": "s3cret"}),
+            json!({"type": "ack_alert", "key": "3:stop", "operator": "x".repeat(41), "token": "s3cret"}),
+            json!({"type": "ack_alert", "key": "3:stop", "set": {}, "token": "s3cret"}),
+        ] {
+            assert!(parse(bad.clone()).is_err(), "{bad}");
+        }
+        assert_eq!(
+            parse(json!({"type": "replay", "action": "speed", "speed": 60})),
+            Ok(Command::Replay(Control::Speed(60.0)))
+        );
+        assert_eq!(
+            parse(json!({"type": "replay", "action": "seek", "at": 100.5})),
+            Ok(Command::Replay(Control::Seek(100.5)))
+        );
+        for bad in [
+            json!({"type": "replay", "action": "speed", "speed": 3}),
+            json!({"type": "replay", "action": "seek"}),
+            json!({"type": "replay", "action": "rewind"}),
+        ] {
+            let e = parse(bad.clone()).expect_err("refused");
+            assert!(matches!(e, Refusal::BadControl(_)), "{bad}: {e}");
+        }
     }
 }

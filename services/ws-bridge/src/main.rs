@@ -70,7 +70,12 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
             "replay mode: commands are refused"
         );
         config.replay = Some(timeline.info());
-        let head = Playhead::new(timeline.start(), timeline.end(), cli.replay_speed, Instant::now());
+        let head = Playhead::new(
+            timeline.start(),
+            timeline.end(),
+            cli.replay_speed,
+            Instant::now(),
+        );
         drop(queued);
         let bridge = Arc::new(Bridge::new(config, outbox).with_playhead(head));
         let timeline = Arc::new(timeline);

@@ -68,9 +68,10 @@ impl Timeline {
     /// Reads `path` and marks its incidents with `rules`.
     pub fn load(path: &Path, rules: &Rules) -> Result<Timeline, TimelineError> {
         let (frames, cut_short) = read_states(path)?;
-        let name = path
-            .file_name()
-            .map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
+        let name = path.file_name().map_or_else(
+            || path.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
         if frames.is_empty() {
             return Err(TimelineError::Empty(path.display().to_string()));
         }
@@ -318,10 +319,18 @@ mod tests {
         head.set_speed(60.0, t0 + Duration::from_secs(9));
         head.play(t0 + Duration::from_secs(10));
         assert_eq!(head.position(t0 + Duration::from_secs(11)), 180 * S);
-        assert_eq!(head.position(t0 + Duration::from_secs(60)), 200 * S, "stops at the end");
+        assert_eq!(
+            head.position(t0 + Duration::from_secs(60)),
+            200 * S,
+            "stops at the end"
+        );
         assert!(!head.playing(t0 + Duration::from_secs(60)));
         Control::Seek(50.0).apply(&mut head, t0 + Duration::from_secs(60));
-        assert_eq!(head.position(t0 + Duration::from_secs(60)), 100 * S, "clamped");
+        assert_eq!(
+            head.position(t0 + Duration::from_secs(60)),
+            100 * S,
+            "clamped"
+        );
         assert_eq!(head.generation(), 1);
         // Play at the end starts over.
         let mut done = Playhead::new(0, S, 1.0, t0);

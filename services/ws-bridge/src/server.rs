@@ -678,4 +678,56 @@ mod tests {
         );
         let _ = std::fs::remove_dir_all(dir);
     }
+
+    #[tokio::test]
+    async fn incident_files_are_listed_newest_first() {
+        let dir = std::env::temp_dir().join(format!("ws-bridge-incidents-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        std::fs::write(dir.join("incident-a-2-stop.mcap"), b"12345").expect("write");
+        std::fs::write(dir.join("notes.txt"), b"not listed").expect("write");
+        let (_, bridge) = app();
+        let options = ServerOptions {
+            incidents: Some(dir.clone()),
+            ..ServerOptions::default()
+        };
+        let router = Server::new(
+            bridge.clone(),
+            Assets::Embedded,
+            Shutdown::manual(),
+            options,
+        )
+        .router();
+        let (status, _, body) = get(router, "/api/incidents").await;
+        assert_eq!(status, StatusCode::OK);
+        let listing: Value = serde_json::from_str(&body).expect("json");
+        assert_eq!(
+            listing["files"].as_array().map(Vec::len),
+            Some(1),
+            "{listing}"
+        );
+        assert_eq!(listing["files"][0]["name"], "incident-a-2-stop.mcap");
+        assert_eq!(listing["files"][0]["bytes"], 5);
+        let options = ServerOptions {
+            incidents: Some(dir.join("missing")),
+            ..ServerOptions::default()
+        };
+        let router = Server::new(
+            bridge.clone(),
+            Assets::Embedded,
+            Shutdown::manual(),
+            options,
+        )
+        .router();
+        let (status, _, body) = get(router, "/api/incidents").await;
+        assert_eq!(status, StatusCode::SERVICE_UNAVAILABLE);
+        assert!(body.contains("cannot list the incident folder"), "{body}");
+        let (status, _, body) = get(router_of(bridge), "/api/alerts").await;
+        assert_eq!(status, StatusCode::OK);
+        assert!(body.contains(r#""type":"alerts""#), "{body}");
+        let _ = std::fs::remove_dir_all(dir);
+    }
+
+    fn router_of(bridge: Arc<Bridge>) -> Router {
+        router(bridge, Assets::Embedded, Shutdown::manual())
+    }
 }

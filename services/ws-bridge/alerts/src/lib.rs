@@ -638,7 +638,10 @@ mod tests {
     fn no_state_after_the_stale_age() {
         let c = conditions(&rules(), None, Some(4.2));
         assert_eq!(c.len(), 1);
-        assert_eq!((c[0].host.as_str(), c[0].kind), ("bridge", AlertKind::NoState));
+        assert_eq!(
+            (c[0].host.as_str(), c[0].kind),
+            ("bridge", AlertKind::NoState)
+        );
         assert_eq!(c[0].text, "No state from the trajectory for 4 s");
         assert!(conditions(&rules(), None, Some(2.9)).is_empty());
         assert!(conditions(&rules(), None, None).is_empty());
@@ -673,7 +676,10 @@ mod tests {
     fn errors_other_than_the_placeholders() {
         assert_eq!(kinds(&tree(|s| s.errors = "motor fault".into())), ["error"]);
         for quiet in ["", " - ", "Not connected"] {
-            assert!(kinds(&tree(|s| s.errors = quiet.into())).is_empty(), "{quiet:?}");
+            assert!(
+                kinds(&tree(|s| s.errors = quiet.into())).is_empty(),
+                "{quiet:?}"
+            );
         }
     }
 
@@ -693,7 +699,11 @@ mod tests {
             "ubisense silent",
             "tag lost",
         ] {
-            assert_eq!(kinds(&tree(|s| s.status = status.into())), ["localisation"], "{status}");
+            assert_eq!(
+                kinds(&tree(|s| s.status = status.into())),
+                ["localisation"],
+                "{status}"
+            );
         }
         assert_eq!(
             kinds(&tree(|s| {
@@ -760,7 +770,10 @@ mod tests {
         assert!(w.update(&r, Some(&first), Some(0.0), 0.0).is_empty());
         assert!(w.update(&r, Some(&first), Some(0.0), 5.0).is_empty());
         let a = w.update(&r, Some(&first), Some(0.0), 6.0);
-        assert_eq!((a[0].host.as_str(), a[0].kind), ("room", AlertKind::WindStale));
+        assert_eq!(
+            (a[0].host.as_str(), a[0].kind),
+            ("room", AlertKind::WindStale)
+        );
         let next = windy("2014-06-01 10:00:06.000000");
         assert!(w.update(&r, Some(&next), Some(0.0), 6.5).is_empty());
     }
@@ -775,7 +788,10 @@ mod tests {
         assert!(w.update(&r, Some(&tree(|_| {})), Some(0.0), 3.0).is_empty());
         assert_eq!(w.update(&r, Some(&stopped), Some(0.0), 4.0)[0].since, 4.0);
         let mut resumed = AlertWatch::resume([("2:stop".to_owned(), 0.5)]);
-        assert_eq!(resumed.update(&r, Some(&stopped), Some(0.0), 9.0)[0].since, 0.5);
+        assert_eq!(
+            resumed.update(&r, Some(&stopped), Some(0.0), 9.0)[0].since,
+            0.5
+        );
     }
 
     #[test]
@@ -794,8 +810,13 @@ mod tests {
         let c = refused_operator(&refused).expect("alert");
         assert_eq!((c.host.as_str(), c.kind), ("2", AlertKind::RefusedOperator));
         assert!(c.text.contains("granier-2"), "{}", c.text);
-        let bad_type =
-            AuditRecord::refused(br#"[2,{"v":"x"}]"#, 1.0, &sender, "patch:2:v".into(), "r".into());
+        let bad_type = AuditRecord::refused(
+            br#"[2,{"v":"x"}]"#,
+            1.0,
+            &sender,
+            "patch:2:v".into(),
+            "r".into(),
+        );
         assert!(refused_operator(&bad_type).is_none());
         let accepted = AuditRecord::accepted(br#"[2,{"stop":true}]"#, 1.0, &sender, true);
         assert!(refused_operator(&accepted).is_none());
