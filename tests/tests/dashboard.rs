@@ -5,17 +5,14 @@
 //! Needs Debian's `chromium` and `chromium-driver` (`apt-get install -y chromium chromium-driver`); the
 //! test fails, saying so, when they are missing. Screenshots go to `target/dashboard-screenshots/`.
 
-use std::net::SocketAddr;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use transhumus_proto::site::Site;
 use transhumus_tests::browser::{open_browser, raw_command, save_screenshot, tool, wait_js};
-use transhumus_tests::webdriver::Session;
 use transhumus_tests::{
-    bin_dir, bus_args, eventually, free_port, free_ports, test_bus, trajectory_args, wait_state,
-    Proc,
+    bus_args, free_port, free_ports, test_bus, trajectory_args, wait_state, Proc,
 };
 
 const SPEED: &str = "20";
