@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::time::Duration;
 
-use crate::file::{read_all, FileError, STATE_TOPIC};
+use crate::file::{read_all, FileError, PATCHES_TOPIC, STATE_TOPIC};
 
 /// One recorded state frame.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -17,22 +17,47 @@ pub struct Frame {
 /// The state frames of a recording, in receive order (a file cut short by a crash is read up to the
 /// crash). The whole file is read in memory: replay hourly files (`record --split-every 1h`).
 pub fn read_states(path: &Path) -> Result<(Vec<Frame>, bool), FileError> {
+    read_recording(path).map(|r| (r.states, r.truncated))
+}
+
+/// Both channels of a recording.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Recorded {
+    /// The `state` frames, in receive order.
+    pub states: Vec<Frame>,
+    /// The `patches` (audit) messages, in receive order.
+    pub patches: Vec<Frame>,
+    /// Whether the file was cut short (read up to the cut).
+    pub truncated: bool,
+}
+
+/// Reads both channels of a recording, each in receive order (whole file in memory).
+pub fn read_recording(path: &Path) -> Result<Recorded, FileError> {
     let bytes = std::fs::read(path).map_err(|source| FileError::Io {
         path: path.to_owned(),
         source,
     })?;
     let (messages, truncated) = read_all(&bytes, path)?;
-    let mut frames: Vec<Frame> = messages
-        .into_iter()
-        .filter(|m| m.topic == STATE_TOPIC)
-        .map(|m| Frame {
+    let (mut states, mut patches) = (Vec::new(), Vec::new());
+    for m in messages {
+        let frame = Frame {
             log_time: m.log_time,
             bytes: m.data,
-        })
-        .collect();
+        };
+        match m.topic.as_str() {
+            STATE_TOPIC => states.push(frame),
+            PATCHES_TOPIC => patches.push(frame),
+            _ => {}
+        }
+    }
     // Chunks are written in receive order; a stable sort keeps equal times in file order.
-    frames.sort_by_key(|f| f.log_time);
-    Ok((frames, truncated))
+    states.sort_by_key(|f| f.log_time);
+    patches.sort_by_key(|f| f.log_time);
+    Ok(Recorded {
+        states,
+        patches,
+        truncated,
+    })
 }
 
 /// How a recording is played.

@@ -14,11 +14,12 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 use serde_json::{json, Value};
 use tracing::warn;
-use transhumus_alerts::{AlertWatch, Rules};
+use transhumus_alerts::{refused_operator, AlertWatch, Rules};
 use transhumus_bus::Shutdown;
+use transhumus_proto::audit::AuditRecord;
 use transhumus_proto::wire::Snapshot;
 use transhumus_recorder::file::FileError;
-use transhumus_recorder::replay::{read_states, Frame};
+use transhumus_recorder::replay::{read_recording, Frame};
 
 use crate::bridge::Bridge;
 
@@ -67,7 +68,8 @@ pub enum TimelineError {
 impl Timeline {
     /// Reads `path` and marks its incidents with `rules`.
     pub fn load(path: &Path, rules: &Rules) -> Result<Timeline, TimelineError> {
-        let (frames, cut_short) = read_states(path)?;
+        let recorded = read_recording(path)?;
+        let (frames, cut_short) = (recorded.states, recorded.truncated);
         let name = path.file_name().map_or_else(
             || path.display().to_string(),
             |n| n.to_string_lossy().into_owned(),
@@ -75,7 +77,7 @@ impl Timeline {
         if frames.is_empty() {
             return Err(TimelineError::Empty(path.display().to_string()));
         }
-        let incidents = incidents(&frames, rules);
+        let incidents = incidents(&frames, &recorded.patches, rules);
         Ok(Timeline {
             name,
             frames,
@@ -115,9 +117,10 @@ impl Timeline {
     }
 }
 
-/// The incident marks: where an alert key appears that the previous frame did not have (the first
-/// frame is the baseline, as for `record --dump-on-alert`).
-pub fn incidents(frames: &[Frame], rules: &Rules) -> Vec<Incident> {
+/// The incident marks, in time order: where an alert key appears that the previous frame did not
+/// have (the first frame is the baseline), and each refused operator command of the audit — what
+/// `record --dump-on-alert` writes an incident file for.
+pub fn incidents(frames: &[Frame], patches: &[Frame], rules: &Rules) -> Vec<Incident> {
     let mut watch = AlertWatch::default();
     let mut before: Option<BTreeSet<String>> = None;
     let mut out = Vec::new();
@@ -142,6 +145,23 @@ pub fn incidents(frames: &[Frame], rules: &Rules) -> Vec<Incident> {
         }
         before = Some(keys);
     }
+    for patch in patches {
+        let Some(c) = AuditRecord::decode(&patch.bytes)
+            .ok()
+            .and_then(|r| refused_operator(&r))
+        else {
+            continue;
+        };
+        if out.len() < MAX_INCIDENTS {
+            out.push(Incident {
+                at: patch.log_time as f64 / 1e9,
+                key: c.key(),
+                kind: c.kind.name(),
+                text: c.text,
+            });
+        }
+    }
+    out.sort_by(|a, b| a.at.total_cmp(&b.at));
     out
 }
 
@@ -360,9 +380,25 @@ mod tests {
             frame(3 * S, true),
             frame(4 * S, true),
         ];
-        let marks = incidents(&frames, &Rules::default());
-        assert_eq!(marks.len(), 1, "{marks:?}");
-        assert_eq!((marks[0].at, marks[0].kind), (3.0, "stop"));
+        let sender = transhumus_proto::audit::Sender {
+            peer: Some("127.0.0.1".into()),
+            client: None,
+        };
+        let refused = Frame {
+            log_time: 2 * S + S / 2,
+            bytes: AuditRecord::refused(
+                br#"[2,{"stop":false}]"#,
+                2.5,
+                &sender,
+                "unauthorised".into(),
+                "may not".into(),
+            )
+            .encode(),
+        };
+        let marks = incidents(&frames, &[refused], &Rules::default());
+        assert_eq!(marks.len(), 2, "{marks:?}");
+        assert_eq!((marks[0].at, marks[0].kind), (2.5, "refused_operator"));
+        assert_eq!((marks[1].at, marks[1].kind), (3.0, "stop"));
         let timeline = Timeline {
             name: "t".into(),
             frames,
