@@ -1,7 +1,9 @@
 //! The bridge's shared state: the newest published state, the recent history, the held stops, and
 //! what is said to browsers.
 //!
-//! No socket and no async here: the subscriber thread calls [`Bridge::observe`], each websocket session
+//! No socket and no async here (the one file it touches is the alert board, through
+//! [`crate::alertstore`], when the board changes): the subscriber thread (or the replay's player)
+//! calls [`Bridge::observe`], the broadcaster [`Bridge::evaluate_alerts`] every period, each websocket session
 //! calls the `*_message` methods and [`Bridge::handle`], and the pusher thread drains the outbox and asks
 //! [`Bridge::held`] what to push again. Patches leave through a channel so tests can read them.
 
