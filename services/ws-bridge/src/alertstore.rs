@@ -5,7 +5,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use transhumus_alerts::SavedBoard;
+use transhumus_alerts::{AlertBoard, SavedBoard};
 
 /// Why the board file could not be used.
 #[derive(Debug, thiserror::Error)]
@@ -79,6 +79,27 @@ impl AlertStore {
         Ok(Some(board))
     }
 
+    /// The board to start with: the saved one, an empty one when there is no file, or — when the
+    /// file cannot be used — an empty one and a warning saying why (the bad file is renamed
+    /// `<file>.bad` so it is kept, not overwritten).
+    pub fn open(&self) -> (AlertBoard, Option<String>) {
+        match self.load() {
+            Ok(saved) => (saved.map(AlertBoard::restore).unwrap_or_default(), None),
+            Err(e) => {
+                let mut aside = self.path.as_os_str().to_owned();
+                aside.push(".bad");
+                let kept = match std::fs::rename(&self.path, &aside) {
+                    Ok(()) => format!(" (the bad file is kept as {})", aside.to_string_lossy()),
+                    Err(_) => String::new(),
+                };
+                (
+                    AlertBoard::default(),
+                    Some(format!("{e}; starting with an empty alert board{kept}")),
+                )
+            }
+        }
+    }
+
     /// Writes `board` atomically.
     pub fn save(&self, board: &SavedBoard) -> Result<(), StoreError> {
         let failed = |source| StoreError::Write {
@@ -123,6 +144,14 @@ mod tests {
             .expect_err("version")
             .to_string()
             .contains("version 2"));
+        let (board, warning) = store.open();
+        assert!(board.entries().is_empty());
+        assert!(
+            warning.is_some_and(|w| w.contains("empty alert board") && w.contains(".bad")),
+            "a warning naming the kept file"
+        );
+        assert!(dir.join("alerts.json.bad").exists() && !store.path().exists());
+        assert_eq!(store.open().1, None, "no file: no warning");
         let _ = std::fs::remove_dir_all(dir);
     }
 }

@@ -7,7 +7,6 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Parser;
 use tracing::{error, info, warn};
-use transhumus_alerts::AlertBoard;
 use transhumus_bus::{config_error, exit, main_with, ExitError, Shutdown};
 use transhumus_proto::site::Site;
 use transhumus_ws_bridge::alertstore::AlertStore;
@@ -93,23 +92,10 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
         let mut bridge = Bridge::new(config, outbox);
         if let Some(path) = &cli.alerts_state {
             let store = AlertStore::new(path);
-            let board = match store.load() {
-                Ok(saved) => saved.map(AlertBoard::restore).unwrap_or_default(),
-                Err(e) => {
-                    let mut aside = path.as_os_str().to_owned();
-                    aside.push(".bad");
-                    let moved = std::fs::rename(path, &aside).is_ok();
-                    warn!(
-                        "{e}; starting with an empty alert board{}",
-                        if moved {
-                            format!(" (the bad file is kept as {})", aside.to_string_lossy())
-                        } else {
-                            String::new()
-                        }
-                    );
-                    AlertBoard::default()
-                }
-            };
+            let (board, warning) = store.open();
+            if let Some(warning) = warning {
+                warn!("{warning}");
+            }
             info!(file = %path.display(), alerts = board.entries().len(), "shared alert board");
             bridge = bridge.with_alert_store(store, board);
         }
