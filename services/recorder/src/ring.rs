@@ -12,58 +12,151 @@ use transhumus_proto::wire::Snapshot;
 
 use crate::file::Channel;
 
-/// The last `window` of messages, bounded in bytes too.
+/// Messages are gathered this long before they are compressed into one block, ns.
+pub const BLOCK_NS: u64 = 1_000_000_000;
+/// zstd level of the ring's blocks (JSON frames shrink about tenfold).
+const BLOCK_LEVEL: i32 = 3;
+
+type Item = (Channel, u64, Vec<u8>);
+
+/// About a second of messages, zstd-compressed.
+#[derive(Debug)]
+struct Block {
+    /// Receive time of its last message, ns.
+    last: u64,
+    count: usize,
+    data: Vec<u8>,
+}
+
+fn seal(items: &[Item]) -> Option<Block> {
+    let mut raw = Vec::with_capacity(items.iter().map(|i| i.2.len() + 13).sum());
+    for (channel, t, data) in items {
+        raw.push(match channel {
+            Channel::State => 0,
+            Channel::Patches => 1,
+        });
+        raw.extend_from_slice(&t.to_le_bytes());
+        raw.extend_from_slice(&u32::try_from(data.len()).ok()?.to_le_bytes());
+        raw.extend_from_slice(data);
+    }
+    Some(Block {
+        last: items.last()?.1,
+        count: items.len(),
+        data: zstd::bulk::compress(&raw, BLOCK_LEVEL).ok()?,
+    })
+}
+
+fn unseal(block: &Block) -> Vec<Item> {
+    // The block was written by `seal` in this process: a failure is a bug, and yields nothing.
+    let Ok(raw) = zstd::stream::decode_all(block.data.as_slice()) else {
+        return Vec::new();
+    };
+    let mut out = Vec::with_capacity(block.count);
+    let mut rest = raw.as_slice();
+    while rest.len() >= 13 {
+        let channel = if rest[0] == 0 {
+            Channel::State
+        } else {
+            Channel::Patches
+        };
+        let t = u64::from_le_bytes(rest[1..9].try_into().unwrap_or_default());
+        let n = u32::from_le_bytes(rest[9..13].try_into().unwrap_or_default()) as usize;
+        let Some(data) = rest.get(13..13 + n) else {
+            break;
+        };
+        out.push((channel, t, data.to_vec()));
+        rest = &rest[13 + n..];
+    }
+    out
+}
+
+/// The last `window` of messages, bounded in bytes too. Messages are kept as they come for about a
+/// second, then compressed by the second (zstd), so 15 minutes of the Biennale fit in a few MB.
 #[derive(Debug)]
 pub struct Ring {
     window: u64,
     max_bytes: usize,
-    bytes: usize,
-    items: VecDeque<(Channel, u64, Vec<u8>)>,
+    sealed: VecDeque<Block>,
+    sealed_bytes: usize,
+    open: VecDeque<Item>,
+    open_bytes: usize,
+    latest: u64,
 }
 
 impl Ring {
-    /// Keeps `window_ns` of messages, at most `max_bytes` of them (the oldest go first).
+    /// Keeps `window_ns` of messages, at most `max_bytes` of them (compressed; the oldest go first).
     pub fn new(window_ns: u64, max_bytes: usize) -> Ring {
         Ring {
             window: window_ns,
             max_bytes,
-            bytes: 0,
-            items: VecDeque::new(),
+            sealed: VecDeque::new(),
+            sealed_bytes: 0,
+            open: VecDeque::new(),
+            open_bytes: 0,
+            latest: 0,
         }
     }
 
     /// Adds a message received at `now` (ns) and forgets what fell out of the window or the budget.
     pub fn push(&mut self, channel: Channel, now: u64, data: Vec<u8>) {
-        self.bytes += data.len();
-        self.items.push_back((channel, now, data));
-        let oldest = now.saturating_sub(self.window);
-        while let Some((_, t, data)) = self.items.front() {
-            if *t >= oldest && self.bytes <= self.max_bytes {
+        if self
+            .open
+            .front()
+            .is_some_and(|(_, t, _)| now.saturating_sub(*t) >= BLOCK_NS)
+        {
+            let items: Vec<Item> = self.open.drain(..).collect();
+            self.open_bytes = 0;
+            if let Some(block) = seal(&items) {
+                self.sealed_bytes += block.data.len();
+                self.sealed.push_back(block);
+            }
+        }
+        self.latest = self.latest.max(now);
+        self.open_bytes += data.len();
+        self.open.push_back((channel, now, data));
+        let oldest = self.oldest();
+        while let Some(block) = self.sealed.front() {
+            if block.last >= oldest && self.bytes() <= self.max_bytes {
                 break;
             }
-            self.bytes -= data.len();
-            self.items.pop_front();
+            self.sealed_bytes -= block.data.len();
+            self.sealed.pop_front();
+        }
+        while let Some((_, t, data)) = self.open.front() {
+            if *t >= oldest && self.bytes() <= self.max_bytes {
+                break;
+            }
+            self.open_bytes -= data.len();
+            self.open.pop_front();
         }
     }
 
-    /// The kept messages, oldest first.
-    pub fn items(&self) -> impl Iterator<Item = &(Channel, u64, Vec<u8>)> {
-        self.items.iter()
+    fn oldest(&self) -> u64 {
+        self.latest.saturating_sub(self.window)
     }
 
-    /// Bytes of message data held.
+    /// The kept messages within the window, oldest first (the compressed ones decompressed).
+    pub fn items(&self) -> Vec<Item> {
+        let oldest = self.oldest();
+        let mut out: Vec<Item> = self.sealed.iter().flat_map(unseal).collect();
+        out.extend(self.open.iter().cloned());
+        out.retain(|(_, t, _)| *t >= oldest);
+        out
+    }
+
+    /// Bytes held (compressed blocks plus the messages of the current second).
     pub fn bytes(&self) -> usize {
-        self.bytes
+        self.sealed_bytes + self.open_bytes
     }
 
-    /// Messages held.
+    /// Messages held (some may be just out of the window until their block goes).
     pub fn len(&self) -> usize {
-        self.items.len()
+        self.sealed.iter().map(|b| b.count).sum::<usize>() + self.open.len()
     }
 
     /// Whether nothing is held.
     pub fn is_empty(&self) -> bool {
-        self.items.is_empty()
+        self.sealed.is_empty() && self.open.is_empty()
     }
 }
 
@@ -155,7 +248,7 @@ mod tests {
         for t in 0..30 {
             ring.push(Channel::State, t, vec![0; 10]);
         }
-        assert_eq!(ring.items().next().map(|i| i.1), Some(19));
+        assert_eq!(ring.items().first().map(|i| i.1), Some(19));
         assert_eq!(ring.len(), 11);
         let mut small = Ring::new(u64::MAX, 25);
         for t in 0..10 {
@@ -163,6 +256,35 @@ mod tests {
         }
         assert_eq!(small.len(), 2);
         assert!(small.bytes() <= 25);
+    }
+
+    #[test]
+    fn whole_seconds_are_compressed_and_read_back_in_order() {
+        let mut ring = Ring::new(60 * BLOCK_NS, usize::MAX);
+        let mut sent = Vec::new();
+        for i in 0..50u64 {
+            let t = i * BLOCK_NS / 10;
+            let data = format!(r#"{{"2":{{"host":2,"x":{i},"status":"Running (simulated)"}}}}"#)
+                .into_bytes();
+            let channel = if i % 3 == 0 {
+                Channel::Patches
+            } else {
+                Channel::State
+            };
+            sent.push((channel, t, data.clone()));
+            ring.push(channel, t, data);
+        }
+        assert_eq!(ring.items(), sent);
+        let raw: usize = sent.iter().map(|i| i.2.len()).sum();
+        assert!(ring.bytes() * 2 < raw, "{} of {raw} bytes", ring.bytes());
+        // The window drops whole old blocks and trims the rest.
+        let mut short = Ring::new(2 * BLOCK_NS, usize::MAX);
+        for (channel, t, data) in &sent {
+            short.push(*channel, *t, data.clone());
+        }
+        let items = short.items();
+        assert_eq!(items.first().map(|i| i.1), Some(29 * BLOCK_NS / 10));
+        assert_eq!(items.last().map(|i| i.1), Some(49 * BLOCK_NS / 10));
     }
 
     fn frame(stop: bool, is_up: bool, errors: &str, loc_lost: bool) -> Vec<u8> {

@@ -52,7 +52,7 @@ struct Cli {
     /// How long after an alert the incident file is written, so it shows what followed too.
     #[arg(long, default_value = "10s", value_parser = parse_duration)]
     after: Duration,
-    /// Most bytes of messages the ring holds (the oldest go first).
+    /// Most bytes the ring holds, compressed (the oldest go first).
     #[arg(long, default_value = "256M", value_parser = parse_bytes)]
     ring_max_bytes: u64,
 }
@@ -96,7 +96,7 @@ impl BlackBox {
         let path = incident_path(&self.dir, *at, alert);
         let mut file = Recording::create(&path)?;
         for (channel, t, data) in self.ring.items() {
-            file.write(*channel, *t, data)?;
+            file.write(channel, t, &data)?;
         }
         let messages = file.messages();
         file.finish()?;
