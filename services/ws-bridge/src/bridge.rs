@@ -1,7 +1,9 @@
 //! The bridge's shared state: the newest published state, the recent history, the held stops, and
 //! what is said to browsers.
 //!
-//! No socket and no async here: the subscriber thread calls [`Bridge::observe`], each websocket session
+//! No socket and no async here (the one file it touches is the alert board, through
+//! [`crate::alertstore`], when the board changes): the subscriber thread (or the replay's player)
+//! calls [`Bridge::observe`], the broadcaster [`Bridge::evaluate_alerts`] every period, each websocket session
 //! calls the `*_message` methods and [`Bridge::handle`], and the pusher thread drains the outbox and asks
 //! [`Bridge::held`] what to push again. Patches leave through a channel so tests can read them.
 
@@ -20,10 +22,14 @@ use transhumus_proto::site::Site;
 use transhumus_proto::views::ViewCache;
 use transhumus_proto::wire::{HostId, Patch, Snapshot, Timestamp};
 
+use transhumus_alerts::{Acknowledgement, AlertBoard, AlertWatch, Role, Rules};
+
+use crate::alertstore::AlertStore;
 use crate::command::{parse_command, request_id, Command, Refusal, Token};
 use crate::guard::{ThrottleConfig, TokenThrottle};
 use crate::history::{Decimation, History};
 use crate::offroad;
+use crate::replay::{Control, Playhead};
 
 /// Default state rate to browsers, Hz.
 pub const DEFAULT_RATE: f64 = 10.0;
@@ -55,6 +61,9 @@ pub struct BridgeConfig {
     pub stale_after: f64,
     /// Back-off and disconnect after wrong tokens.
     pub throttle: ThrottleConfig,
+    /// Replay mode: the recording's timeline as the page draws it (file, start, end, incidents);
+    /// `None` for a live bridge.
+    pub replay: Option<Value>,
 }
 
 impl BridgeConfig {
@@ -69,7 +78,28 @@ impl BridgeConfig {
             deadlock_wait: DEFAULT_DEADLOCK_WAIT,
             stale_after: DEFAULT_STALE_AFTER,
             throttle: ThrottleConfig::default(),
+            replay: None,
         }
+    }
+
+    /// The alert rules for this site and these thresholds (trees with their zones, pianos with
+    /// their names).
+    pub fn alert_rules(&self) -> Rules {
+        let mut rules = Rules::new(self.stale_after, self.deadlock_wait);
+        for agv in &self.site.agvs {
+            rules.roles.insert(
+                agv.host,
+                Role::Tree {
+                    zone: agv.zone.clone(),
+                },
+            );
+        }
+        for host in self.site.piano_hosts() {
+            let name =
+                offroad::piano_name(&self.site, host).unwrap_or_else(|| format!("piano {host}"));
+            rules.roles.insert(host, Role::Piano { name });
+        }
+        rules
     }
 
     /// Time between two states sent to a page.
@@ -96,6 +126,17 @@ struct Inner {
     /// most frames), and the bridge clock's origin for it.
     views: ViewCache,
     views_epoch: Instant,
+    /// Replay mode: the receive time (ns) of the recorded frame shown.
+    recorded_at: Option<u64>,
+}
+
+/// The alert rules' memory and the shared board.
+#[derive(Debug)]
+struct Alerts {
+    rules: Rules,
+    watch: AlertWatch,
+    board: AlertBoard,
+    store: Option<AlertStore>,
 }
 
 /// Which version of `room.offroad.fields` a page has already received (one per websocket session).
@@ -120,6 +161,9 @@ pub struct Bridge {
     throttle: Mutex<TokenThrottle>,
     refusals: Mutex<RefusalLog>,
     updated: tokio::sync::Notify,
+    alerts: Mutex<Alerts>,
+    /// Replay mode's playhead; `None` for a live bridge.
+    playhead: Option<Mutex<Playhead>>,
 }
 
 /// What became of one browser message.
@@ -165,7 +209,15 @@ impl Bridge {
                 fields: (0, None),
                 views: ViewCache::default(),
                 views_epoch: Instant::now(),
+                recorded_at: None,
             }),
+            alerts: Mutex::new(Alerts {
+                rules: config.alert_rules(),
+                watch: AlertWatch::default(),
+                board: AlertBoard::default(),
+                store: None,
+            }),
+            playhead: None,
             throttle: Mutex::new(TokenThrottle::new(config.throttle)),
             refusals: Mutex::new(RefusalLog::default()),
             updated: tokio::sync::Notify::new(),
@@ -174,6 +226,115 @@ impl Bridge {
             outbox: Mutex::new(outbox),
             bus_connected: AtomicBool::new(false),
         }
+    }
+
+    /// The same bridge keeping its alert board in `store`, starting from `board` (what the store
+    /// held); alerts still active keep their start time, so their acknowledgements still match.
+    pub fn with_alert_store(self, store: AlertStore, board: AlertBoard) -> Bridge {
+        {
+            let mut alerts = self.alerts();
+            alerts.watch = AlertWatch::resume(board.active_since());
+            alerts.board = board;
+            alerts.store = Some(store);
+        }
+        self
+    }
+
+    /// The same bridge in replay mode, its playhead at `playhead`.
+    pub fn with_playhead(mut self, playhead: Playhead) -> Bridge {
+        self.playhead = Some(Mutex::new(playhead));
+        self
+    }
+
+    /// Whether the bridge replays a recording.
+    pub fn replaying(&self) -> bool {
+        self.playhead.is_some()
+    }
+
+    fn alerts(&self) -> MutexGuard<'_, Alerts> {
+        self.alerts
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn head(&self) -> Option<MutexGuard<'_, Playhead>> {
+        self.playhead
+            .as_ref()
+            .map(|m| m.lock().unwrap_or_else(std::sync::PoisonError::into_inner))
+    }
+
+    /// Replay mode: the recorded time (ns) under the playhead at `now`, and the seek counter.
+    pub fn replay_position(&self, now: Instant) -> Option<(u64, u64)> {
+        self.head().map(|h| (h.position(now), h.generation()))
+    }
+
+    /// Replay mode: takes a recorded frame received at `log_time` (ns), fed at `now`.
+    pub fn observe_recorded(&self, snapshot: Snapshot, now: Instant, log_time: u64) {
+        self.observe(snapshot, now, log_time as f64 / 1e9);
+        self.lock().recorded_at = Some(log_time);
+    }
+
+    /// Replay mode, after a seek: forgets the traces, the state and the alerts, as the recording
+    /// starts over from elsewhere.
+    pub fn rewind(&self) {
+        {
+            let mut inner = self.lock();
+            inner.history = History::new(self.config.decimation);
+            inner.latest = None;
+            inner.received = None;
+            inner.recorded_at = None;
+            inner.seen.clear();
+        }
+        let mut alerts = self.alerts();
+        alerts.watch = AlertWatch::default();
+        alerts.board = AlertBoard::default();
+    }
+
+    /// The clock the page and the alerts see at `now`: the wall clock live, the recorded time under
+    /// the playhead in replay; and how old the newest state is on that clock.
+    fn clock(&self, inner: &Inner, now: Instant, wall: f64) -> (f64, Option<f64>) {
+        match self.replay_position(now) {
+            Some((position, _)) => (
+                position as f64 / 1e9,
+                inner
+                    .recorded_at
+                    .map(|t| position.saturating_sub(t) as f64 / 1e9),
+            ),
+            None => (
+                wall,
+                inner.received.map(|t| now.duration_since(t).as_secs_f64()),
+            ),
+        }
+    }
+
+    /// Runs the alert rules over the newest state at `now` (called every period, pages or not);
+    /// saves the board when it changed.
+    pub fn evaluate_alerts(&self, now: Instant, wall: f64) {
+        let (snapshot, clock, age) = {
+            let inner = self.lock();
+            let (clock, age) = self.clock(&inner, now, wall);
+            (inner.latest.clone(), clock, age)
+        };
+        let mut alerts = self.alerts();
+        let Alerts {
+            rules,
+            watch,
+            board,
+            store,
+        } = &mut *alerts;
+        let active = watch.update(rules, snapshot.as_ref(), age, clock);
+        if board.update(&active) {
+            if let Some(store) = store {
+                if let Err(e) = store.save(&board.saved()) {
+                    warn!("{e}");
+                }
+            }
+        }
+    }
+
+    /// The `{"type":"alerts"}` message: the shared board, newest first.
+    pub fn alerts_message(&self) -> Value {
+        json!({"type": "alerts", "alerts": self.alerts().board.entries()})
     }
 
     /// The configuration.
@@ -307,10 +468,11 @@ impl Bridge {
                 agvs.insert(host.to_string(), Value::Object(object));
             }
         }
+        let (time, age) = self.clock(&inner, now, wall);
         let mut message = json!({
             "type": "state",
-            "time": wall,
-            "age": inner.received.map(|t| now.duration_since(t).as_secs_f64()),
+            "time": time,
+            "age": age,
             "bus": self.bus_connected.load(Ordering::Relaxed),
             "trajectory": inner.latest.as_ref().map(|s| s.trajectory.clone()),
             "held": inner.held.iter().collect::<Vec<_>>(),
@@ -333,6 +495,17 @@ impl Bridge {
             }
             message["room"] = Value::Object(room);
         }
+        if let Some(head) = self.head() {
+            message["replay"] = json!({
+                "position": head.position(now) as f64 / 1e9,
+                "playing": head.playing(now),
+                "speed": head.speed(),
+                // Seconds: ns since the epoch do not fit a JavaScript number.
+                "frame_time": inner.recorded_at.map(|t| t as f64 / 1e9),
+            });
+        }
+        drop(inner);
+        message["alerts"] = json!(self.alerts().board.entries());
         message
     }
 
@@ -382,7 +555,23 @@ impl Bridge {
             );
             return refused(message, disconnect);
         }
-        let command = match parse_command(text, &self.config.site, self.config.token.as_ref()) {
+        let parsed = parse_command(text, &self.config.site, self.config.token.as_ref());
+        let parsed = match (parsed, self.replaying()) {
+            (Ok(Command::Replay(control)), true) => {
+                if let Some(mut head) = self.head() {
+                    control.apply(&mut head, now);
+                }
+                return Handled {
+                    reply: json!({"type": "ack", "id": id, "command": "replay", "replay": control_name(control)}),
+                    disconnect: false,
+                };
+            }
+            (Ok(Command::Replay(_)), false) => Err(Refusal::NotReplaying),
+            (Ok(_), true) => Err(Refusal::Replaying),
+            (Err(e), true) if e.is_access() => Err(Refusal::Replaying),
+            (other, _) => other,
+        };
+        let command = match parsed {
             Ok(command) => command,
             Err(Refusal::WrongToken) => {
                 let failure = self.throttle().failed(peer, now);
@@ -411,6 +600,12 @@ impl Bridge {
         };
         if self.config.token.is_some() {
             self.throttle().succeeded(peer);
+        }
+        if let Some(reply) = self.acknowledge(&command, peer, id.clone()) {
+            return Handled {
+                reply,
+                disconnect: false,
+            };
         }
         let peer = peer.to_string();
         let peer = peer.as_str();
@@ -451,11 +646,60 @@ impl Bridge {
             }
             Command::StopAll => ("stop_all", Value::Null, json!({"stop": true})),
             Command::ResumeAll => ("resume_all", Value::Null, json!({"stop": false})),
+            Command::Acknowledge { .. } | Command::AcknowledgeAll { .. } | Command::Replay(_) => {
+                ("none", Value::Null, Value::Null)
+            }
         };
         Handled {
             reply: json!({"type": "ack", "id": id, "command": kind, "host": host, "set": set}),
             disconnect: false,
         }
+    }
+
+    /// Handles an acknowledgement (the reply), or `None` for another command.
+    fn acknowledge(&self, command: &Command, peer: IpAddr, id: Value) -> Option<Value> {
+        let (operator, key, since) = match command {
+            Command::Acknowledge {
+                key,
+                since,
+                operator,
+            } => (operator, Some(key), *since),
+            Command::AcknowledgeAll { operator } => (operator, None, None),
+            _ => return None,
+        };
+        let ack = Acknowledgement {
+            by: operator
+                .clone()
+                .unwrap_or_else(|| format!("page from {peer}")),
+            at: wall_seconds(),
+        };
+        let mut alerts = self.alerts();
+        let result = match key {
+            Some(key) => alerts.board.acknowledge(key, since, &ack),
+            None => Ok(alerts.board.acknowledge_all(&ack)),
+        };
+        let count = match result {
+            Ok(count) => count,
+            Err(miss) => {
+                drop(alerts);
+                self.refuse(&format!("acknowledgement from {peer}"), &miss);
+                return Some(json!({"type": "error", "id": id, "message": miss.to_string()}));
+            }
+        };
+        info!(by = ack.by, key = ?key, count, "alerts acknowledged");
+        if let Some(store) = &alerts.store {
+            if let Err(e) = store.save(&alerts.board.saved()) {
+                warn!("{e}");
+            }
+        }
+        let command = if key.is_some() {
+            "ack_alert"
+        } else {
+            "ack_all"
+        };
+        Some(
+            json!({"type": "ack", "id": id, "command": command, "key": key, "count": count, "by": ack.by}),
+        )
     }
 
     /// A small JSON for `/healthz`.
@@ -469,6 +713,15 @@ impl Bridge {
             "held": inner.held.iter().collect::<Vec<_>>(),
             "view_only": self.config.token.is_none(),
         })
+    }
+}
+
+fn control_name(control: Control) -> Value {
+    match control {
+        Control::Play => json!("play"),
+        Control::Pause => json!("pause"),
+        Control::Seek(at) => json!({"seek": at}),
+        Control::Speed(speed) => json!({"speed": speed}),
     }
 }
 
@@ -521,9 +774,12 @@ fn site_message(config: &BridgeConfig) -> Value {
                 "history_max_interval": config.decimation.max_interval,
                 "deadlock_wait": config.deadlock_wait,
                 "stale_after": config.stale_after,
-                "view_only": config.token.is_none(),
+                "view_only": config.token.is_none() || config.replay.is_some(),
             }),
         );
+        if let Some(replay) = &config.replay {
+            object.insert("replay".into(), replay.clone());
+        }
     }
     message
 }
@@ -832,5 +1088,93 @@ mod tests {
             lean["room"]["offroad"]["fields_version"],
             json!(frame.fields_version.expect("version"))
         );
+    }
+
+    #[test]
+    fn alerts_are_on_the_bridge_and_acknowledgements_are_shared() {
+        let (b, rx) = bridge();
+        let t0 = Instant::now();
+        let mut s = snapshot(&[(3, false)]);
+        if let Some(a) = s.agvs.get_mut(&3) {
+            a.is_up = false;
+        }
+        b.observe(s, t0, 100.0);
+        b.evaluate_alerts(t0, 100.0);
+        let m = b.state_message(t0, 100.5);
+        assert_eq!(m["alerts"][0]["key"], "3:not_up", "{m}");
+        assert_eq!(m["alerts"][0]["since"], 100.0);
+        let reply = handle(
+            &b,
+            r#"{"type":"ack_alert","key":"3:not_up","since":100.0,"operator":"Anna","token":"t"}"#,
+        );
+        assert_eq!(
+            (reply["type"].as_str(), reply["count"].as_u64()),
+            (Some("ack"), Some(1)),
+            "{reply}"
+        );
+        // Every page sees who acknowledged it.
+        let board = b.alerts_message();
+        assert_eq!(board["alerts"][0]["acknowledged"]["by"], "Anna");
+        // Without a name, the connection's address; without the token, refused.
+        let reply = handle(&b, r#"{"type":"ack_all","token":"wrong"}"#);
+        assert_eq!(reply["type"], "error");
+        let reply = handle(&b, r#"{"type":"ack_alert","key":"9:stop","token":"t"}"#);
+        assert!(
+            reply["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("9:stop")),
+            "{reply}"
+        );
+        assert!(rx.try_recv().is_err(), "an acknowledgement pushes nothing");
+        // A replay control to a live bridge is refused.
+        let reply = handle(&b, r#"{"type":"replay","action":"pause"}"#);
+        assert!(
+            reply["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("live")),
+            "{reply}"
+        );
+    }
+
+    #[test]
+    fn a_replaying_bridge_refuses_every_command_and_moves_its_playhead() {
+        let (tx, rx) = mpsc::channel();
+        let site = Site::load("venice-2015").expect("site");
+        let t0 = Instant::now();
+        let s = 1_000_000_000;
+        let config = BridgeConfig {
+            replay: Some(json!({"file": "x.mcap"})),
+            ..BridgeConfig::new(site, Token::new("t"))
+        };
+        let b = Bridge::new(config, tx).with_playhead(Playhead::new(100 * s, 200 * s, 10.0, t0));
+        for text in [
+            r#"{"type":"stop_all","token":"t"}"#,
+            r#"{"type":"stop_all"}"#,
+            r#"{"type":"command","host":3,"token":"t","set":{"stop":true}}"#,
+            r#"{"type":"ack_all","token":"t"}"#,
+        ] {
+            let reply = handle(&b, text);
+            assert!(
+                reply["message"]
+                    .as_str()
+                    .is_some_and(|m| m.contains("replays a recording")),
+                "{text}: {reply}"
+            );
+        }
+        assert!(rx.try_recv().is_err());
+        let reply = b
+            .handle(r#"{"type":"replay","action":"seek","at":150}"#, PEER, t0)
+            .reply;
+        assert_eq!(reply["type"], "ack", "{reply}");
+        assert_eq!(b.replay_position(t0), Some((150 * s, 1)));
+        let reply = handle(&b, r#"{"type":"replay","action":"speed","speed":7}"#);
+        assert_eq!(reply["type"], "error");
+        b.observe_recorded(snapshot(&[(3, false)]), t0, 149 * s);
+        let m = b.state_message(t0, 0.0);
+        assert_eq!(m["time"], 150.0, "the recorded clock");
+        assert_eq!(m["age"], 1.0);
+        assert_eq!(m["replay"]["frame_time"], 149.0);
+        assert_eq!(b.site_message()["dashboard"]["view_only"], true);
+        assert_eq!(b.site_message()["replay"]["file"], "x.mcap");
     }
 }
