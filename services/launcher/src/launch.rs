@@ -94,7 +94,15 @@ pub fn launch(args: Args) -> anyhow::Result<u8> {
         audit_port: args.audit_port,
         recordings: (!args.no_record && dir.join("record").exists())
             .then(|| args.run_dir.join("recordings")),
+        alerts_state: Some(args.run_dir.join("alerts.json")),
     };
+    if let Some(dir) = &config.recordings {
+        // The bridge lists the incident folder from the start, before the first incident.
+        let incidents = dir.join("incidents");
+        std::fs::create_dir_all(&incidents)
+            .with_context(|| format!("create {}", incidents.display()))
+            .map_err(|e| exit_error(exit::UNAVAILABLE, format!("{e:#}")))?;
+    }
     let mut children = plan(&config, &site);
     if let Some(dir) = &keys {
         let specs = key_specs(&children);

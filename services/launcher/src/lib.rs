@@ -95,6 +95,8 @@ pub struct MeshConfig {
     /// Folder of the black box's recordings (`record`: hourly MCAP files, `incidents/`); `None`
     /// records nothing.
     pub recordings: Option<PathBuf>,
+    /// The dashboard's shared alert board (`ws-bridge --alerts-state`), kept across restarts.
+    pub alerts_state: Option<PathBuf>,
 }
 
 /// Name of the operator key the launcher makes for `send` (and any staff tool).
@@ -281,6 +283,16 @@ pub fn plan(config: &MeshConfig, site: &Site) -> Vec<ChildSpec> {
                 config.operator_token.clone(),
             ]),
         });
+        let bridge = children.last_mut().expect("just pushed");
+        if let Some(file) = &config.alerts_state {
+            bridge
+                .args
+                .extend(["--alerts-state".into(), file.display().to_string()]);
+        }
+        if let Some(dir) = &config.recordings {
+            let incidents = dir.join("incidents").display().to_string();
+            bridge.args.extend(["--incidents".into(), incidents]);
+        }
     }
     if let Some(dir) = &config.recordings {
         let site_name = Path::new(&config.site)
@@ -518,7 +530,55 @@ mod tests {
             operator_token: "secret".into(),
             audit_port: 1339,
             recordings: None,
+            alerts_state: None,
         }
+    }
+
+    #[test]
+    fn the_dashboard_keeps_its_alert_board_and_lists_the_recorder_s_incidents() {
+        let site = Site::load("venice-2015").expect("site");
+        let mesh = MeshConfig {
+            dashboard: Some("127.0.0.1:8080".into()),
+            recordings: Some("run/recordings".into()),
+            alerts_state: Some("run/alerts.json".into()),
+            ..config()
+        };
+        let children = super::plan(&mesh, &site);
+        let bridge = children
+            .iter()
+            .find(|c| c.name == "ws-bridge")
+            .expect("a bridge child");
+        for pair in [
+            ["--alerts-state", "run/alerts.json"],
+            ["--incidents", "run/recordings/incidents"],
+        ] {
+            assert!(
+                bridge.args.windows(2).any(|w| w == pair),
+                "{pair:?} in {:?}",
+                bridge.args
+            );
+        }
+        let recorder = children
+            .iter()
+            .find(|c| c.name == "recorder")
+            .expect("recorder");
+        assert!(recorder
+            .args
+            .windows(2)
+            .any(|w| w == ["--dump-on-alert", "run/recordings/incidents"]));
+        // Without recordings the bridge lists no folder.
+        let bare = super::plan(
+            &MeshConfig {
+                dashboard: Some("127.0.0.1:8080".into()),
+                ..config()
+            },
+            &site,
+        );
+        let bridge = bare.iter().find(|c| c.name == "ws-bridge").expect("bridge");
+        assert!(!bridge
+            .args
+            .iter()
+            .any(|a| a == "--incidents" || a == "--alerts-state"));
     }
 
     #[test]
