@@ -79,30 +79,13 @@ pub fn start_trajectory(args: &[String]) -> (Proc, BoundPorts) {
             _ => args.extend([flag.to_owned(), "0".to_owned()]),
         }
     }
-    let mut proc = Proc::start("trajectory", &args);
-    let stdout = proc
-        .child
-        .stdout
-        .take()
-        .expect("trajectory stdout is piped");
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        use std::io::BufRead;
-        // Keeps reading to the end so the trajectory never blocks on a full pipe.
-        for line in std::io::BufReader::new(stdout)
-            .lines()
-            .map_while(Result::ok)
-        {
-            if let Some(ports) = parse_listening(&line) {
-                let _ = tx.send(ports);
-            }
-        }
+    let (proc, lines) = start_printing("trajectory", &args, &["LISTENING"]);
+    let ports = parse_listening(&format!("LISTENING {}", lines[0])).unwrap_or_else(|| {
+        panic!(
+            "trajectory printed an unreadable LISTENING line: {}",
+            lines[0]
+        )
     });
-    let ports = rx
-        .recv_timeout(Duration::from_secs(30))
-        .unwrap_or_else(|_| {
-            panic!("trajectory printed no LISTENING line within 30 s (did it start?)")
-        });
     (proc, ports)
 }
 
