@@ -1,7 +1,7 @@
 // transhumus dashboard: one websocket to ws-bridge, a map, a panel per tree, controls and alerts.
 // Plain ES modules, no build step. window.dashboard exposes the live model for the browser tests.
 
-import { SiteMap, insidePolygon, colourOf } from "./map.js";
+import { SiteMap, colourOf } from "./map.js";
 import { drawSapflow } from "./chart.js";
 import { OffroadView, pianoState } from "./offroad.js";
 
@@ -81,6 +81,7 @@ function handle(m) {
     case "state": setState(m); break;
     case "alerts": renderAlerts(m.alerts); break;
     case "ack": onAck(m); break;
+    case "pick": onPick(m); break;
     case "error": onError(m); break;
   }
 }
@@ -369,16 +370,19 @@ function onMapTap(point) {
     toast("Pianos take no destination: they follow the potential field (use Stop on a panel)", true);
     return;
   }
-  const zone = model.site.zones.find((z) => insidePolygon(point, z.polygon));
-  if (!zone) { toast("That point is outside every zone", true); return; }
-  const inZone = model.site.agvs.filter((a) => a.zone === zone.name);
-  let agv = inZone.find((a) => a.host === model.selected);
-  if (!agv && inZone.length === 1) agv = inZone[0];
-  if (!agv) { toast(`Select the tree of zone ${zone.name} to move first`, true); return; }
+  // Which tree the tap is for is the bridge's answer (the site's one rule), not a copy of it here.
+  const at = point.map((v) => Math.round(v * 100) / 100);
+  send({ type: "pick", at, selected: model.selected ?? null }, "pick", true);
+}
+
+function onPick(m) {
+  model.pending.delete(m.id);
+  const agv = model.site?.agvs.find((a) => a.host === m.host);
+  if (!agv) return;
   if (!canCommand()) { toast(model.token ? "Not connected" : "Enter the operator token to set destinations", true); return; }
   select(agv.host);
-  map.showPick(point);
-  const [x, y] = point.map((v) => Math.round(v * 100) / 100);
+  const [x, y] = m.at;
+  map.showPick([x, y]);
   $("#confirm-text").textContent = `Send AGV ${agv.host}${agv.name ? " (" + agv.name + ")" : ""} to x ${x} m, y ${y} m?`;
   const dialog = $("#confirm");
   dialog.onclose = () => {

@@ -17,16 +17,6 @@ export function colourOf(index) {
   return TRACE_COLOURS[index % TRACE_COLOURS.length];
 }
 
-export function insidePolygon([x, y], polygon) {
-  let inside = false;
-  for (let i = 0, j = polygon.length - 1; i < polygon.length; j = i++) {
-    const [xi, yi] = polygon[i];
-    const [xj, yj] = polygon[j];
-    if ((yi > y) !== (yj > y) && x < ((xj - xi) * (y - yi)) / (yj - yi) + xi) inside = !inside;
-  }
-  return inside;
-}
-
 // Site-frame position of turret `i` for a pose.
 export function turretAt(agv, pose, i) {
   const [tx, ty] = agv.turret_positions[i];

@@ -10,6 +10,53 @@ pub fn pt(x: f64, y: f64) -> Point {
     Point::new(x, y)
 }
 
+/// Where a platform is and which way it faces, site frame: the one pose of every robot of the
+/// mesh (a tree's AGV, a piano).
+///
+/// `x`, `y` locate the platform's reference point (a tree's trunk, the middle of a piano's
+/// keyboard), `heading` is the direction of the platform's own x axis, radians counter-clockwise
+/// from the site's +x.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Pose {
+    /// Reference point abscissa, metres.
+    pub x: f64,
+    /// Reference point ordinate, metres.
+    pub y: f64,
+    /// Direction of the platform's x axis, radians.
+    pub heading: f64,
+}
+
+impl Pose {
+    /// Builds a pose; the heading is wrapped into [−π, π).
+    pub fn new(x: f64, y: f64, heading: f64) -> Pose {
+        Pose {
+            x,
+            y,
+            heading: wrap_pi(heading),
+        }
+    }
+
+    /// The reference point.
+    pub fn origin(&self) -> Point {
+        pt(self.x, self.y)
+    }
+
+    /// The platform's own x axis (unit vector, site frame).
+    pub fn x_axis(&self) -> Point {
+        pt(self.heading.cos(), self.heading.sin())
+    }
+
+    /// The platform's own y axis (unit vector, site frame, to the left of x).
+    pub fn y_axis(&self) -> Point {
+        pt(-self.heading.sin(), self.heading.cos())
+    }
+
+    /// A point given in the platform frame, expressed in the site frame.
+    pub fn to_site(&self, local: Point) -> Point {
+        self.origin() + self.x_axis() * local.x + self.y_axis() * local.y
+    }
+}
+
 /// A simple polygon given by its vertices in order (either orientation), implicitly closed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "Vec<[f64; 2]>", into = "Vec<[f64; 2]>")]
@@ -216,7 +263,15 @@ pub fn wrap_pi(angle: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::PI;
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    #[test]
+    fn platform_frame_to_site_frame() {
+        let pose = Pose::new(1.0, 1.0, FRAC_PI_2);
+        let p = pose.to_site(pt(2.0, 0.5));
+        assert!((p.x - 0.5).abs() < 1e-12 && (p.y - 3.0).abs() < 1e-12);
+        assert!((Pose::new(0.0, 0.0, 3.0 * PI).heading + PI).abs() < 1e-12);
+    }
 
     fn square() -> Polygon {
         Polygon::new(vec![

@@ -8,7 +8,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::wrap_2pi;
+use crate::geometry::{wrap_2pi, Pose};
 
 /// Polar position (R_i, α_i) of each turret in the platform frame (figure D-8).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -176,33 +176,23 @@ pub fn body_twist(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout)
     }
 }
 
-/// A platform pose in the site frame.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-pub struct Pose {
-    /// Centre abscissa, metres.
-    pub x: f64,
-    /// Centre ordinate, metres.
-    pub y: f64,
-    /// Heading, radians.
-    pub a: f64,
-}
-
+/// Omnidirectional motion (eq. D-1's platforms): a tree's AGV moves by a twist and carries its turrets.
 impl Pose {
     /// Moves the pose by a platform-frame twist held for `dt` seconds (midpoint heading).
     pub fn advance(&self, twist: &Twist, dt: f64) -> Pose {
-        let mid = self.a + twist.w * dt / 2.0;
+        let mid = self.heading + twist.w * dt / 2.0;
         let (s, c) = mid.sin_cos();
         Pose {
             x: self.x + (c * twist.vx - s * twist.vy) * dt,
             y: self.y + (s * twist.vx + c * twist.vy) * dt,
-            a: self.a + twist.w * dt,
+            heading: self.heading + twist.w * dt,
         }
     }
 
     /// Position of turret `i` in the site frame, metres.
     pub fn turret_position(&self, layout: &TurretLayout, i: usize) -> (f64, f64) {
         let (tx, ty) = layout.position(i);
-        let (s, c) = self.a.sin_cos();
+        let (s, c) = self.heading.sin_cos();
         (self.x + c * tx - s * ty, self.y + s * tx + c * ty)
     }
 }
@@ -327,7 +317,7 @@ mod tests {
         let p = Pose {
             x: 0.0,
             y: 0.0,
-            a: FRAC_PI_2,
+            heading: FRAC_PI_2,
         };
         let q = p.advance(
             &Twist {
@@ -346,6 +336,6 @@ mod tests {
             },
             2.0,
         );
-        assert!(close(r.a, FRAC_PI_2 + 1.0) && close(r.x, 0.0));
+        assert!(close(r.heading, FRAC_PI_2 + 1.0) && close(r.x, 0.0));
     }
 }

@@ -11,11 +11,16 @@
 //! - [`limits`] (part of [`wire`], re-exported): caps on unknown fields (per host, the room, strings) that keep the published frame
 //!   well under every subscriber's maximum message size.
 //! - [`refusals`]: counting refused input so a flood costs one log line per reason per interval.
-//! - [`site`]: the typed site file (zones, AGVs, obstacles, translation-only regions) and the shipped sites.
+//! - [`site`]: the typed site file (zones, AGVs, obstacles, translation-only regions, and in
+//!   [`site::offroad`] the *offroad* room, pianos, outline and tuning) and the shipped sites.
 //! - [`audit`]: the trajectory's audit of inputs (each pushed frame merged or refused, with its sender).
 //! - [`auth`]: roles of the bus's clients (operator, module, viewer), the operator fields, the client
 //!   allowlist and the field-level authorisation the trajectory applies.
-//! - [`geometry`]: polygons (winding-number inside test), segment distances.
+//! - [`geometry`]: the one [`geometry::Pose`] of every platform, polygons (winding-number inside
+//!   test), segment distances.
+//! - [`footprint`]: a platform's outline placed at a pose, and clearances between outlines, rooms
+//!   and areas (the grand piano's outline is the default).
+//! - [`diff_drive`]: eq. B-1 of the differential-drive pianos and exact arc integration.
 //! - [`kinematics`]: eq. D-1 (turret targets from (v, θ, ω)), speed scaling, the rigid-body twist that the
 //!   three turrets actually produce.
 //! - [`views`]: planner views and plan answers, published when they change and every 5 s rather than
@@ -24,6 +29,8 @@
 
 pub mod audit;
 pub mod auth;
+pub mod diff_drive;
+pub mod footprint;
 pub mod geometry;
 pub mod kinematics;
 pub use wire::limits;

@@ -9,10 +9,14 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use crate::geometry::{pt, Point, Polygon};
-use crate::kinematics::{Pose, SpeedLimits, TurretLayout};
+use crate::geometry::{pt, Point, Polygon, Pose};
+use crate::kinematics::{SpeedLimits, TurretLayout};
+
+pub mod offroad;
+
 use crate::turret::SlewLimits;
 use crate::wire::HostId;
+pub use offroad::OffroadSite;
 
 /// The sites compiled into every binary, by name.
 pub const BUILTIN_SITES: &[(&str, &str)] = &[
@@ -55,11 +59,11 @@ pub struct Site {
     /// Regions where the platform may translate but not rotate (the MONA tennis court).
     #[serde(default)]
     pub translation_only: Vec<Region>,
-    /// The *offroad* room (thesis chapter B): walls, forbidden areas, pianos and the planner's
-    /// constants, typed and checked by the `transhumus-offroad` crate. This crate only reads the
-    /// pianos' host ids: the trajectory routes their state without driving them.
+    /// The *offroad* room (thesis chapter B): walls, forbidden areas, pianos, their outline and the
+    /// planner's constants. The trajectory only routes the pianos' state; `offroad-service` drives
+    /// them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub offroad: Option<toml::Table>,
+    pub offroad: Option<OffroadSite>,
 }
 
 fn default_grid() -> f64 {
@@ -170,7 +174,7 @@ impl AgvConfig {
         Pose {
             x: self.start[0],
             y: self.start[1],
-            a: self.start[2],
+            heading: self.start[2],
         }
     }
 
@@ -178,7 +182,7 @@ impl AgvConfig {
     pub fn outline(&self, pose: &Pose) -> Vec<Point> {
         (0..8)
             .map(|k| {
-                let angle = pose.a + std::f64::consts::PI / 8.0 * (2 * k + 1) as f64;
+                let angle = pose.heading + std::f64::consts::PI / 8.0 * (2 * k + 1) as f64;
                 pt(
                     pose.x + self.outline_radius * angle.cos(),
                     pose.y + self.outline_radius * angle.sin(),
@@ -186,6 +190,44 @@ impl AgvConfig {
             })
             .collect()
     }
+}
+
+/// Why an operator destination is refused. The one rule for destinations: the dashboard's bridge
+/// applies it to pick the tree a tap is for and before it pushes, the trajectory again when it
+/// merges (so a peer that bypasses the bridge is held to it too).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DestinationRefusal {
+    /// The host is not a tree of the site (unknown, or a piano, which takes no destination).
+    #[error("host {0} is not a tree of this site: only trees take a destination")]
+    NotATree(HostId),
+    /// The point is in no zone.
+    #[error("({x}, {y}) is outside every zone")]
+    OutsideEveryZone {
+        /// Metres, site frame.
+        x: f64,
+        /// Metres, site frame.
+        y: f64,
+    },
+    /// The point is outside the tree's own zone.
+    #[error("destination [{x}, {y}] is outside zone `{zone}` of AGV {host}")]
+    OutsideZone {
+        /// The tree.
+        host: HostId,
+        /// Its zone.
+        zone: String,
+        /// Metres, site frame.
+        x: f64,
+        /// Metres, site frame.
+        y: f64,
+    },
+    /// The zone has several trees and none of them was selected.
+    #[error("zone `{zone}` has {count} trees: select the tree to move first")]
+    WhichTree {
+        /// The zone the point is in.
+        zone: String,
+        /// How many trees live there.
+        count: usize,
+    },
 }
 
 /// Why a site cannot be used.
@@ -215,6 +257,9 @@ pub enum SiteError {
         /// What is wrong.
         reason: String,
     },
+    /// The site has no `[offroad]` table where one is needed.
+    #[error("site {0} has no [offroad] table: it is not an offroad site")]
+    NotOffroad(String),
     /// Neither a built-in name nor an existing file.
     #[error(
         "unknown site `{0}`: not a built-in site (venice-2015, mona-2017, lemon-demo, abattoirs-2014) nor a readable file"
@@ -225,10 +270,13 @@ pub enum SiteError {
 impl Site {
     /// Parses and checks a site from TOML text; `origin` names it in error messages.
     pub fn from_toml(text: &str, origin: &str) -> Result<Site, SiteError> {
-        let site: Site = toml::from_str(text).map_err(|source| SiteError::Parse {
+        let mut site: Site = toml::from_str(text).map_err(|source| SiteError::Parse {
             name: origin.to_owned(),
             source: Box::new(source),
         })?;
+        if let Some(offroad) = &mut site.offroad {
+            offroad.name = site.name.clone();
+        }
         site.check()?;
         Ok(site)
     }
@@ -354,6 +402,58 @@ impl Site {
         }
     }
 
+    /// The tree `host` if `point` is a destination it may take: finite and inside its zone.
+    pub fn check_destination(
+        &self,
+        host: HostId,
+        point: Point,
+    ) -> Result<&AgvConfig, DestinationRefusal> {
+        let agv = self.agv(host).ok_or(DestinationRefusal::NotATree(host))?;
+        let zone = self.zone_of(agv);
+        if point.x.is_finite() && point.y.is_finite() && zone.polygon.contains(point) {
+            Ok(agv)
+        } else {
+            Err(DestinationRefusal::OutsideZone {
+                host,
+                zone: zone.name.clone(),
+                x: point.x,
+                y: point.y,
+            })
+        }
+    }
+
+    /// The tree a tap at `point` sends there: the `selected` tree if it lives in the zone the
+    /// point is in, else the zone's only tree.
+    pub fn tree_for_destination(
+        &self,
+        point: Point,
+        selected: Option<HostId>,
+    ) -> Result<&AgvConfig, DestinationRefusal> {
+        let outside = DestinationRefusal::OutsideEveryZone {
+            x: point.x,
+            y: point.y,
+        };
+        if !(point.x.is_finite() && point.y.is_finite()) {
+            return Err(outside);
+        }
+        let zone = self
+            .zones
+            .iter()
+            .find(|z| z.polygon.contains(point))
+            .ok_or(outside)?;
+        let trees: Vec<&AgvConfig> = self.agvs.iter().filter(|a| a.zone == zone.name).collect();
+        match (
+            trees.iter().find(|a| Some(a.host) == selected),
+            trees.as_slice(),
+        ) {
+            (Some(agv), _) | (None, [agv]) => Ok(agv),
+            (None, _) => Err(DestinationRefusal::WhichTree {
+                zone: zone.name.clone(),
+                count: trees.len(),
+            }),
+        }
+    }
+
     /// Every AGV the trajectory drives (the trees), in file order.
     pub fn hosts(&self) -> Vec<HostId> {
         self.agvs.iter().map(|a| a.host).collect()
@@ -361,7 +461,10 @@ impl Site {
 
     /// The *offroad* pianos' host ids, in file order (checked when the site was loaded).
     pub fn piano_hosts(&self) -> Vec<HostId> {
-        self.read_piano_hosts().unwrap_or_default()
+        self.offroad
+            .as_ref()
+            .map(OffroadSite::hosts)
+            .unwrap_or_default()
     }
 
     /// Every host on the bus: the trees, then the pianos.
@@ -376,20 +479,11 @@ impl Site {
         let Some(offroad) = &self.offroad else {
             return Ok(Vec::new());
         };
-        let Some(toml::Value::Array(pianos)) = offroad.get("pianos") else {
-            return Err(self.invalid("offroad.pianos must list at least one piano".into()));
-        };
-        let mut hosts = Vec::with_capacity(pianos.len());
-        for (index, piano) in pianos.iter().enumerate() {
-            let host = piano
-                .get("host")
-                .and_then(toml::Value::as_integer)
-                .and_then(|h| HostId::try_from(h).ok())
-                .ok_or_else(|| {
-                    self.invalid(format!(
-                        "offroad.pianos[{index}].host must be a non-negative integer host id"
-                    ))
-                })?;
+        if let Some(reason) = offroad.problem() {
+            return Err(self.invalid(format!("offroad.{reason}")));
+        }
+        let mut hosts = Vec::with_capacity(offroad.pianos.len());
+        for host in offroad.hosts() {
             if hosts.contains(&host) {
                 return Err(self.invalid(format!("host {host} is defined twice")));
             }
@@ -402,6 +496,75 @@ impl Site {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn destinations_go_to_the_tree_of_the_zone_and_stay_inside_it() {
+        let venice = Site::load("venice-2015").expect("venice");
+        let pavilion = venice
+            .zone("pavilion")
+            .expect("pavilion")
+            .polygon
+            .centroid();
+        let esplanade = venice
+            .zone("esplanade")
+            .expect("esplanade")
+            .polygon
+            .centroid();
+        let pavilion_tree = venice
+            .agvs
+            .iter()
+            .find(|a| a.zone == "pavilion")
+            .expect("a pavilion tree")
+            .host;
+        let in_esplanade: Vec<HostId> = venice
+            .agvs
+            .iter()
+            .filter(|a| a.zone == "esplanade")
+            .map(|a| a.host)
+            .collect();
+        assert!(in_esplanade.len() >= 2, "two esplanade trees");
+        // The zone's only tree, whoever is selected.
+        let picked = venice.tree_for_destination(pavilion, Some(in_esplanade[0]));
+        assert_eq!(picked.map(|a| a.host), Ok(pavilion_tree));
+        // Several trees: the selected one, or a question.
+        let picked = venice.tree_for_destination(esplanade, Some(in_esplanade[1]));
+        assert_eq!(picked.map(|a| a.host), Ok(in_esplanade[1]));
+        let which = venice
+            .tree_for_destination(esplanade, None)
+            .expect_err("which");
+        assert!(
+            matches!(which, DestinationRefusal::WhichTree { count, .. } if count == in_esplanade.len())
+        );
+        let far = venice
+            .tree_for_destination(pt(-1e4, 0.0), None)
+            .expect_err("far");
+        assert_eq!(far.to_string(), "(-10000, 0) is outside every zone");
+        let nan = venice.tree_for_destination(pt(f64::NAN, 0.0), None);
+        assert!(matches!(
+            nan,
+            Err(DestinationRefusal::OutsideEveryZone { .. })
+        ));
+        // The tree's own zone only.
+        assert!(venice.check_destination(pavilion_tree, pavilion).is_ok());
+        let across = venice
+            .check_destination(pavilion_tree, esplanade)
+            .expect_err("other zone");
+        assert!(
+            across.to_string().contains("outside zone `pavilion`"),
+            "{across}"
+        );
+        assert_eq!(
+            venice.check_destination(99, pavilion).expect_err("unknown"),
+            DestinationRefusal::NotATree(99)
+        );
+        let abattoirs = Site::load("abattoirs-2014").expect("abattoirs");
+        assert_eq!(
+            abattoirs
+                .check_destination(21, pt(5.0, 5.0))
+                .expect_err("piano"),
+            DestinationRefusal::NotATree(21)
+        );
+    }
 
     #[test]
     fn builtin_sites_load_and_match_the_thesis() {

@@ -4,7 +4,6 @@ use std::time::Duration;
 
 use clap::Parser;
 use transhumus_bus::{parse_positive, CommonArgs};
-use transhumus_offroad::site::{Site as OffroadSite, SiteError as OffroadSiteError};
 use transhumus_proto::site::{Site, SiteError};
 use transhumus_proto::HostId;
 
@@ -66,9 +65,6 @@ pub enum SetupError {
     /// The hosts or the noise are not usable with this site.
     #[error(transparent)]
     Sim(#[from] SimError),
-    /// The site's `[offroad]` table is not usable.
-    #[error(transparent)]
-    Offroad(#[from] OffroadSiteError),
     /// The pianos cannot be simulated as asked.
     #[error(transparent)]
     Piano(#[from] PianoError),
@@ -90,10 +86,7 @@ impl Args {
     /// and every piano.
     pub fn setup(&self, seed: u64) -> Result<Sims, SetupError> {
         let site = Site::load(&self.site)?;
-        let offroad = match site.offroad {
-            Some(_) => Some(OffroadSite::from_site(&site)?),
-            None => None,
-        };
+        let offroad = site.offroad.clone();
         let pianos = site.piano_hosts();
         if let Some(&host) = self
             .hosts

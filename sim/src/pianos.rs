@@ -31,12 +31,19 @@
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use transhumus_offroad::drive::{DriveGeometry, Pose, WheelSpeeds};
-use transhumus_offroad::footprint::{
-    inside_clearance_near, outline_clearance_near, polygon_clearance_near, Footprint, Outline, Ring,
-};
+use transhumus_proto::diff_drive::DriveGeometry;
+
+use transhumus_proto::geometry::Pose;
+
 pub use transhumus_offroad::sim::CONTACT_GAP_M;
-use transhumus_offroad::site::Site as OffroadSite;
+use transhumus_proto::diff_drive::WheelSpeeds;
+use transhumus_proto::footprint::inside_clearance_near;
+use transhumus_proto::footprint::outline_clearance_near;
+use transhumus_proto::footprint::polygon_clearance_near;
+use transhumus_proto::footprint::Footprint;
+use transhumus_proto::footprint::Outline;
+use transhumus_proto::footprint::Ring;
+use transhumus_proto::site::OffroadSite;
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
 
 /// A piano whose `orders_at` has not changed for this long (wall clock) stops its wheels.
@@ -283,7 +290,7 @@ impl PianoWorld {
         let n = pianos.len();
         Ok(PianoWorld {
             drive: site.drive,
-            footprint: Footprint::grand_piano(),
+            footprint: site.footprint(),
             room: Ring::from(&site.room),
             forbidden: site
                 .forbidden

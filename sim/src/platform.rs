@@ -4,8 +4,9 @@
 
 use std::fmt;
 
+use transhumus_proto::geometry::Pose;
 use transhumus_proto::geometry::{wrap_2pi, wrap_pi};
-use transhumus_proto::kinematics::{body_twist, Pose, SpeedLimits, TurretLayout, Twist};
+use transhumus_proto::kinematics::{body_twist, SpeedLimits, TurretLayout, Twist};
 use transhumus_proto::site::{AgvConfig, Motion};
 use transhumus_proto::turret::{orders, split_turns, OrderFlags, TurretOrders};
 use transhumus_proto::{AgvState, HostId};
@@ -276,7 +277,7 @@ mod tests {
         // Heading 0, θ = π/2 in the platform frame: due north in the site frame.
         assert!(dx.abs() < 1e-6, "drifted sideways by {dx}");
         assert!((dy - 1.65).abs() < 1e-6, "moved {dy} m in 100 s");
-        assert!((p.pose.a - start.a).abs() < 1e-9);
+        assert!((p.pose.heading - start.heading).abs() < 1e-9);
         assert!(p.speed.iter().all(|s| (s - 16.5).abs() < 1e-9));
         assert_eq!(p.status, AgvStatus::Running);
     }
@@ -290,7 +291,7 @@ mod tests {
         let start = p.pose;
         run(&mut p, &c, &site.motion, 100.0);
         // ω = 0.5: a point 1 m away moves at half the trunk limit, so 0.5 · 16.5 mm/s per metre.
-        assert!((p.pose.a - start.a - 0.5 * 0.0165 * 100.0).abs() < 1e-6);
+        assert!((p.pose.heading - start.heading - 0.5 * 0.0165 * 100.0).abs() < 1e-6);
         assert!((p.pose.x - start.x).hypot(p.pose.y - start.y) < 1e-6);
         let from_site_start = (p.pose.x - 5.0).hypot(p.pose.y - 5.0);
         assert!(
@@ -311,7 +312,7 @@ mod tests {
         }
         assert!((once.pose.x - often.pose.x).abs() < 1e-9);
         assert!((once.pose.y - often.pose.y).abs() < 1e-9);
-        assert!((once.pose.a - often.pose.a).abs() < 1e-9);
+        assert!((once.pose.heading - often.pose.heading).abs() < 1e-9);
         assert_eq!(once.reversed, often.reversed);
         // A step that is not a multiple of the sub-step stays close to the fine integration.
         let mut odd = platform(&site);
@@ -520,7 +521,7 @@ mod tests {
                         proptest::prop_assert_eq!(p.ordered.speed[i], 0.0);
                     }
                 }
-                proptest::prop_assert!(p.pose.x.is_finite() && p.pose.y.is_finite() && p.pose.a.is_finite());
+                proptest::prop_assert!(p.pose.x.is_finite() && p.pose.y.is_finite() && p.pose.heading.is_finite());
             }
         }
 
@@ -535,7 +536,7 @@ mod tests {
             }
             proptest::prop_assert!((once.pose.x - often.pose.x).abs() < 1e-9);
             proptest::prop_assert!((once.pose.y - often.pose.y).abs() < 1e-9);
-            proptest::prop_assert!((once.pose.a - often.pose.a).abs() < 1e-9);
+            proptest::prop_assert!((once.pose.heading - often.pose.heading).abs() < 1e-9);
         }
     }
 }

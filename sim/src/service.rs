@@ -139,7 +139,7 @@ pub fn serve(args: &crate::cli::Args, shutdown: &Shutdown) -> anyhow::Result<u8>
         .setup(seed)
         .map_err(|e| config_error(format!("cannot start the simulation: {e}")))?;
     for (host, p) in sims.trees.iter().flat_map(|sim| sim.platforms()) {
-        let (x, y, a) = (p.pose.x, p.pose.y, p.pose.a);
+        let (x, y, a) = (p.pose.x, p.pose.y, p.pose.heading);
         tracing::info!(host, x, y, a, "simulating AGV from its start pose");
     }
     for reading in sims.pianos.iter().flat_map(|world| world.readings()) {

@@ -10,7 +10,7 @@ use std::str::FromStr;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use transhumus_proto::geometry::wrap_pi;
-use transhumus_proto::kinematics::Pose;
+use transhumus_proto::geometry::Pose;
 use transhumus_proto::site::{Motion, Site};
 use transhumus_proto::{HostId, Patch, Timestamp};
 
@@ -125,7 +125,7 @@ impl PoseNoise {
         Pose {
             x: pose.x + dx,
             y: pose.y + dy,
-            a: pose.a,
+            heading: pose.heading,
         }
     }
 }
@@ -160,7 +160,7 @@ impl Reading {
         Patch::new()
             .x(self.pose.x)
             .y(self.pose.y)
-            .a(self.pose.a)
+            .a(self.pose.heading)
             .vm(self.vm)
             .tm(self.tm)
             .nt(self.nt)
@@ -243,7 +243,7 @@ impl Simulator {
         let mut out = Vec::with_capacity(self.platforms.len());
         for platform in self.platforms.values() {
             let true_pose = Pose {
-                a: wrap_pi(platform.pose.a),
+                heading: wrap_pi(platform.pose.heading),
                 ..platform.pose
             };
             out.push(Reading {

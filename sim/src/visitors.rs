@@ -4,11 +4,11 @@
 //! ([`transhumus_offroad::sim::visitor_at`], the loops the offline simulator uses), so a run is
 //! reproducible and the planner sees the same people in `offroad` and in the live mesh.
 
-use transhumus_offroad::footprint::Ring;
 use transhumus_offroad::sim::visitor_at;
-use transhumus_offroad::site::Site as OffroadSite;
+use transhumus_proto::footprint::Ring;
 use transhumus_proto::geometry::Point;
 use transhumus_proto::room::{VisitorPoint, Visitors};
+use transhumus_proto::site::OffroadSite;
 use transhumus_proto::{Patch, Timestamp};
 
 /// Visitors simulated on an offroad site when `--visitors` is not given.

@@ -257,6 +257,29 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
         moved.is_some(),
         "the destination tapped never reached the bus"
     );
+    // A tap outside every zone: the bridge's verdict (the site's rule), no confirmation.
+    let far = session
+        .execute(
+            "return window.dashboard.toScreen(arguments[0], arguments[1]);",
+            vec![json!(-5.0), json!(5.0)],
+        )
+        .expect("to screen");
+    assert!(!site.zones.iter().any(|z| z
+        .polygon
+        .contains(transhumus_proto::geometry::pt(-5.0, 5.0))));
+    session
+        .tap_at(
+            far[0].as_f64().expect("sx"),
+            far[1].as_f64().expect("sy"),
+            "mouse",
+        )
+        .expect("tap outside");
+    wait_js(
+        session,
+        "const t = document.querySelector('#toast'); return !t.hidden && t.textContent.includes('outside every zone') && !document.querySelector('#confirm').open;",
+        Duration::from_secs(3),
+        "the bridge's refusal is shown for a tap outside every zone",
+    );
 
     // Let traces and the sap-flow charts fill a little, then keep a picture of the page.
     std::thread::sleep(Duration::from_secs(4));
@@ -453,8 +476,8 @@ fn a_coverage_plan_from_lemon_service_is_drawn_on_the_map() {
 
 /// The grand-piano outline of `transhumus-offroad` (piano frame), as `offroad` publishes it.
 fn piano_outline() -> Vec<[f64; 2]> {
-    let origin = transhumus_offroad::drive::Pose::new(0.0, 0.0, 0.0);
-    transhumus_offroad::footprint::Footprint::grand_piano()
+    let origin = transhumus_proto::geometry::Pose::new(0.0, 0.0, 0.0);
+    transhumus_proto::footprint::Footprint::grand_piano()
         .placed(&origin)
         .iter()
         .map(|p| [p.x, p.y])

@@ -8,15 +8,15 @@ use std::collections::BTreeMap;
 use std::process::Command;
 use std::time::Duration;
 
-use transhumus_offroad::footprint::Footprint;
-use transhumus_offroad::site::Site;
+use transhumus_proto::footprint::Footprint;
+use transhumus_proto::site::OffroadSite;
 use transhumus_tests::{
     bin, free_ports, launched_bus, launched_key_args, launcher_args, wait_state, Proc,
 };
 
 #[test]
 fn the_launched_offroad_room_moves_its_pianos_and_obeys_a_stop() {
-    let site = Site::abattoirs_2014();
+    let site = OffroadSite::abattoirs_2014();
     let hosts: Vec<u32> = site.pianos.iter().map(|p| p.host).collect();
     let dir = tempfile::tempdir().expect("tempdir");
     let (pull, publish) = free_ports();

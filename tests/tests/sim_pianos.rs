@@ -10,10 +10,12 @@ use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
 use transhumus_bus::{Pusher, Subscriber};
-use transhumus_offroad::drive::Pose;
-use transhumus_offroad::footprint::{inside_clearance, Footprint, Ring};
-use transhumus_offroad::site::Site;
+use transhumus_proto::footprint::inside_clearance;
+use transhumus_proto::footprint::Footprint;
+use transhumus_proto::footprint::Ring;
 use transhumus_proto::geometry::pt;
+use transhumus_proto::geometry::Pose;
+use transhumus_proto::site::OffroadSite;
 use transhumus_proto::{AgvState, HostId, Patch, Snapshot, Timestamp};
 use transhumus_tests::{bus_args, start_trajectory, test_bus, trajectory_args, Proc};
 
@@ -109,7 +111,7 @@ fn status(state: &AgvState) -> &str {
 
 #[test]
 fn simulated_pianos_obey_eq_b1_walls_watchdog_and_stop() {
-    let site = Site::abattoirs_2014();
+    let site = OffroadSite::abattoirs_2014();
     let footprint = Footprint::grand_piano();
     let room = Ring::from(&site.room);
     let stairs: Vec<Ring> = site.forbidden_rings();

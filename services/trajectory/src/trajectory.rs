@@ -184,7 +184,7 @@ impl Trajectory {
                 );
                 let mut state = AgvState::new(config.host);
                 let start = config.start_pose();
-                (state.x, state.y, state.a) = (start.x, start.y, start.a);
+                (state.x, state.y, state.a) = (start.x, start.y, start.heading);
                 state.destination = [start.x, start.y];
                 Agv {
                     memory: Memory::new(&grid),
@@ -366,7 +366,8 @@ impl Trajectory {
                 d.get(1).and_then(Value::as_f64),
                 d.len(),
             ) {
-                if !agv.zone.contains(pt(x, y)) {
+                // The same rule the dashboard's bridge applies before it pushes.
+                if self.site.check_destination(host, pt(x, y)).is_err() {
                     return Err(Rejection::DestinationOutside {
                         host,
                         x,
@@ -813,7 +814,8 @@ mod request_tests {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use transhumus_proto::kinematics::{body_twist, Pose};
+    use transhumus_proto::geometry::Pose;
+    use transhumus_proto::kinematics::body_twist;
 
     fn venice() -> Trajectory {
         Trajectory::new(
@@ -830,10 +832,10 @@ mod tests {
             let pose = Pose {
                 x: agv.state.x,
                 y: agv.state.y,
-                a: agv.state.a,
+                heading: agv.state.a,
             }
             .advance(&twist, dt);
-            (agv.state.x, agv.state.y, agv.state.a) = (pose.x, pose.y, pose.a);
+            (agv.state.x, agv.state.y, agv.state.a) = (pose.x, pose.y, pose.heading);
         }
     }
 

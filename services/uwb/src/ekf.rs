@@ -6,7 +6,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 use transhumus_proto::geometry::wrap_pi;
-use transhumus_proto::kinematics::{Pose, Twist};
+use transhumus_proto::geometry::Pose;
+use transhumus_proto::kinematics::Twist;
 
 pub use transhumus_ubisense_protocol::config::GATE_999;
 
@@ -41,14 +42,14 @@ impl Ekf {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
-        let mid = self.pose.a + twist.w * dt / 2.0;
+        let mid = self.pose.heading + twist.w * dt / 2.0;
         let (s, c) = mid.sin_cos();
         let mut f = Matrix3::identity();
         f[(0, 2)] = -(s * twist.vx + c * twist.vy) * dt;
         f[(1, 2)] = (c * twist.vx - s * twist.vy) * dt;
         let next = self.pose.advance(twist, dt);
         self.pose = Pose {
-            a: wrap_pi(next.a),
+            heading: wrap_pi(next.heading),
             ..next
         };
         let q = Matrix3::from_diagonal(&Vector3::new(
@@ -89,7 +90,7 @@ impl Ekf {
         self.pose = Pose {
             x: self.pose.x + dx[0],
             y: self.pose.y + dx[1],
-            a: wrap_pi(self.pose.a + dx[2]),
+            heading: wrap_pi(self.pose.heading + dx[2]),
         };
         // Joseph form: stays symmetric and positive.
         let i_k = Matrix3::identity() - k;
@@ -109,7 +110,7 @@ impl Ekf {
         Vector3::new(
             z.x - self.pose.x,
             z.y - self.pose.y,
-            wrap_pi(z.a - self.pose.a),
+            wrap_pi(z.heading - self.pose.heading),
         )
     }
 }
@@ -145,21 +146,21 @@ mod tests {
             Pose {
                 x: 0.3,
                 y: -0.3,
-                a: 0.2,
+                heading: 0.2,
             },
             diag(1.0, 1.0),
         );
         let z = Pose {
             x: 0.0,
             y: 0.0,
-            a: 0.0,
+            heading: 0.0,
         };
         let r = diag(0.01, 0.01);
         for _ in 0..20 {
             ekf.predict(&Twist::default(), 0.1, (0.01, 0.001));
             ekf.update(&z, &r, GATE_999).expect("consistent fix");
         }
-        assert!(ekf.pose.x.abs() < 0.01 && ekf.pose.a.abs() < 0.01);
+        assert!(ekf.pose.x.abs() < 0.01 && ekf.pose.heading.abs() < 0.01);
         assert!(ekf.position_sigma() < 0.05);
         let jump = Pose { x: 5.0, ..z };
         let before = ekf.clone();
@@ -174,18 +175,18 @@ mod tests {
             Pose {
                 x: 0.0,
                 y: 0.0,
-                a: 3.1,
+                heading: 3.1,
             },
             diag(0.1, 0.1),
         );
         let z = Pose {
             x: 0.0,
             y: 0.0,
-            a: -3.1,
+            heading: -3.1,
         };
         ekf.update(&z, &diag(0.1, 0.1), GATE_999)
             .expect("close across π");
-        assert!(ekf.pose.a.abs() > 3.1, "{}", ekf.pose.a);
+        assert!(ekf.pose.heading.abs() > 3.1, "{}", ekf.pose.heading);
     }
 
     #[test]

@@ -8,7 +8,7 @@
 //! reported.
 
 use transhumus_proto::geometry::wrap_pi;
-use transhumus_proto::kinematics::Pose;
+use transhumus_proto::geometry::Pose;
 
 /// One tag seen: where it sits on the platform and where the localisation system saw it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -101,7 +101,7 @@ fn procrustes(tags: &[TagObservation]) -> Option<Fit> {
             pose: Pose {
                 x: t.site.0 - (c * px - s * py),
                 y: t.site.1 - (s * px + c * py),
-                a: wrap_pi(a),
+                heading: wrap_pi(a),
             },
             rms: 0.0,
             used: 1,
@@ -144,7 +144,7 @@ fn procrustes(tags: &[TagObservation]) -> Option<Fit> {
         pose: Pose {
             x,
             y,
-            a: wrap_pi(a),
+            heading: wrap_pi(a),
         },
         rms: (sum / nf).sqrt(),
         used: n,
@@ -162,11 +162,11 @@ mod tests {
         layout
             .iter()
             .map(|&(px, py)| {
-                let (s, c) = pose.a.sin_cos();
+                let (s, c) = pose.heading.sin_cos();
                 TagObservation {
                     platform: (px, py),
                     site: (pose.x + c * px - s * py, pose.y + s * px + c * py),
-                    heading: pose.a,
+                    heading: pose.heading,
                 }
             })
             .collect()
@@ -178,11 +178,11 @@ mod tests {
             let pose = Pose {
                 x: 12.0,
                 y: -4.0,
-                a,
+                heading: a,
             };
             let fit = fit_pose(&seen(pose, &LAYOUT), 0.1).expect("fit");
             assert!((fit.pose.x - 12.0).abs() < 1e-9 && (fit.pose.y + 4.0).abs() < 1e-9);
-            assert!(wrap_pi(fit.pose.a - a).abs() < 1e-9);
+            assert!(wrap_pi(fit.pose.heading - a).abs() < 1e-9);
             assert!(fit.rms < 1e-9 && fit.used == 3);
         }
     }
@@ -192,7 +192,7 @@ mod tests {
         let pose = Pose {
             x: 1.0,
             y: 2.0,
-            a: 0.5,
+            heading: 0.5,
         };
         let fit = fit_pose(&seen(pose, &LAYOUT[..1]), 0.1).expect("fit");
         assert!((fit.pose.x - 1.0).abs() < 1e-9 && (fit.pose.y - 2.0).abs() < 1e-9);
@@ -205,14 +205,14 @@ mod tests {
         let pose = Pose {
             x: 5.0,
             y: 5.0,
-            a: 1.0,
+            heading: 1.0,
         };
         let layout = [(1.0, 0.0), (-0.5, 0.8), (-0.5, -0.8), (0.0, 0.0)];
         let mut tags = seen(pose, &layout);
         tags[1].site.0 += 3.0;
         let fit = fit_pose(&tags, 0.1).expect("fit without the outlier");
         assert_eq!(fit.used, 3);
-        assert!((fit.pose.x - 5.0).abs() < 1e-9 && wrap_pi(fit.pose.a - 1.0).abs() < 1e-9);
+        assert!((fit.pose.x - 5.0).abs() < 1e-9 && wrap_pi(fit.pose.heading - 1.0).abs() < 1e-9);
         // With three tags a pair is all that would be left: the set is refused instead.
         let mut tags = seen(pose, &LAYOUT);
         tags[1].site.1 += 2.0;
@@ -227,7 +227,7 @@ mod tests {
         #[test]
         fn noisy_tags_stay_close(x in -50.0f64..50.0, y in -50.0f64..50.0, a in -3.1f64..3.1,
                                  noise in proptest::collection::vec(-0.02f64..0.02, 6)) {
-            let pose = Pose { x, y, a };
+            let pose = Pose { x, y, heading: a };
             let mut tags = seen(pose, &LAYOUT);
             for (i, t) in tags.iter_mut().enumerate() {
                 t.site.0 += noise[2 * i];
@@ -235,7 +235,7 @@ mod tests {
             }
             let fit = fit_pose(&tags, 0.1).expect("fit");
             proptest::prop_assert!((fit.pose.x - x).abs() < 0.05 && (fit.pose.y - y).abs() < 0.05);
-            proptest::prop_assert!(wrap_pi(fit.pose.a - a).abs() < 0.05);
+            proptest::prop_assert!(wrap_pi(fit.pose.heading - a).abs() < 0.05);
         }
     }
 }

@@ -307,7 +307,7 @@ pub fn patch(
         };
         patch.set_field(names[0], pose.x);
         patch.set_field(names[1], pose.y);
-        patch.set_field(names[2], pose.a);
+        patch.set_field(names[2], pose.heading);
     }
     if let (Output::Pose, Some(lost)) = (output, lost_changed) {
         patch = patch.anomaly(lost);

@@ -319,12 +319,14 @@ fn read_feed(
 
 fn log_outcome(host: u32, outcome: &FixOutcome, refusals: &mut RefusalLog) {
     match outcome {
-        FixOutcome::Initialised(p) => tracing::info!(host, x = p.x, y = p.y, a = p.a, "localised"),
+        FixOutcome::Initialised(p) => {
+            tracing::info!(host, x = p.x, y = p.y, a = p.heading, "localised")
+        }
         FixOutcome::Reinitialised(p) => tracing::warn!(
             host,
             x = p.x,
             y = p.y,
-            a = p.a,
+            a = p.heading,
             "refused fixes agreed for too long: filter restarted on them"
         ),
         FixOutcome::Gated(d2) => tracing::debug!(host, d2, "fix refused: impossible motion"),

@@ -9,7 +9,8 @@
 use std::collections::BTreeMap;
 
 use nalgebra::{Matrix3, Vector3};
-use transhumus_proto::kinematics::{Pose, Twist};
+use transhumus_proto::geometry::Pose;
+use transhumus_proto::kinematics::Twist;
 
 use crate::ekf::Ekf;
 use crate::fit::{fit_pose, FitError, TagObservation};
@@ -211,7 +212,7 @@ impl Tracker {
                 return FixOutcome::Inconsistent(e);
             }
         };
-        if !self.inside(fit.pose.x, fit.pose.y) || !fit.pose.a.is_finite() {
+        if !self.inside(fit.pose.x, fit.pose.y) || !fit.pose.heading.is_finite() {
             self.stats.out_of_bounds += 1;
             return FixOutcome::OutOfBounds(fit.pose);
         }
@@ -320,14 +321,14 @@ mod tests {
             .tags
             .iter()
             .map(|t| {
-                let (s, c) = pose.a.sin_cos();
+                let (s, c) = pose.heading.sin_cos();
                 let [px, py] = t.position;
                 Record {
                     tag: t.name.clone(),
                     host: 2,
                     x: pose.x + c * px - s * py + offset.0,
                     y: pose.y + s * px + c * py + offset.1,
-                    a: pose.a,
+                    a: pose.heading,
                     day: "d".into(),
                     hour: "h".into(),
                 }
@@ -346,7 +347,7 @@ mod tests {
             let truth = Pose {
                 x: 10.0 + v * t,
                 y: 5.0,
-                a: 0.3,
+                heading: 0.3,
             };
             tr.odometry(
                 Twist {
@@ -380,7 +381,7 @@ mod tests {
         let pose = Pose {
             x: 3.0,
             y: 4.0,
-            a: 1.0,
+            heading: 1.0,
         };
         for r in records(&tr, pose, (0.0, 0.0)) {
             tr.observe(&r, 0.0);
@@ -389,7 +390,7 @@ mod tests {
         assert!(matches!(outcome, Some(FixOutcome::Initialised(_))));
         assert!(!est.lost && est.quality > 0.8, "{est:?}");
         let p = est.pose.expect("pose");
-        assert!((p.x - 3.0).abs() < 1e-9 && (p.a - 1.0).abs() < 1e-9);
+        assert!((p.x - 3.0).abs() < 1e-9 && (p.heading - 1.0).abs() < 1e-9);
     }
 
     #[test]
@@ -441,7 +442,7 @@ mod tests {
         let edge = Pose {
             x: 26.3,
             y: 5.0,
-            a: 0.0,
+            heading: 0.0,
         };
         let inside: Vec<Record> = records(&tr, edge, (0.0, 0.0))
             .into_iter()
@@ -464,7 +465,7 @@ mod tests {
             Pose {
                 x: 5.0,
                 y: 5.0,
-                a: 0.0,
+                heading: 0.0,
             },
             (0.0, 0.0),
         ) {
@@ -480,14 +481,14 @@ mod tests {
         let pose = Pose {
             x: 4.0,
             y: -3.0,
-            a: 0.7,
+            heading: 0.7,
         };
         let lone = Record {
             tag: "tag1".into(),
             host: 2,
             x: pose.x,
             y: pose.y,
-            a: pose.a,
+            a: pose.heading,
             day: "d".into(),
             hour: "h".into(),
         };
@@ -500,7 +501,10 @@ mod tests {
         );
         let fused = estimate.pose.expect("localised");
         assert!((fused.x - pose.x).abs() < 1e-6 && (fused.y - pose.y).abs() < 1e-6);
-        assert!((fused.a - pose.a).abs() < 1e-6, "heading from the record");
+        assert!(
+            (fused.heading - pose.heading).abs() < 1e-6,
+            "heading from the record"
+        );
         // A layout from a file takes only its own tags unless it says otherwise.
         let mut strict = UwbConfig::default_for(&[2]).expect("valid").agv[0].clone();
         strict.lone_tags = false;

@@ -17,7 +17,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use serde_json::{json, Value};
 use tracing::{info, warn};
 use transhumus_bus::RefusalLog;
-use transhumus_proto::kinematics::Pose;
+use transhumus_proto::geometry::{pt, Pose};
 use transhumus_proto::site::Site;
 use transhumus_proto::views::ViewCache;
 use transhumus_proto::wire::{HostId, Patch, Snapshot, Timestamp};
@@ -598,6 +598,13 @@ impl Bridge {
                 return refused(refusal.to_string(), false);
             }
         };
+        if let Command::Pick { at, selected } = command {
+            // Before the token bookkeeping: a pick needs no token, so it must not clear a back-off.
+            return Handled {
+                reply: pick_reply(&self.config.site, id, at, selected),
+                disconnect: false,
+            };
+        }
         if self.config.token.is_some() {
             self.throttle().succeeded(peer);
         }
@@ -646,9 +653,10 @@ impl Bridge {
             }
             Command::StopAll => ("stop_all", Value::Null, json!({"stop": true})),
             Command::ResumeAll => ("resume_all", Value::Null, json!({"stop": false})),
-            Command::Acknowledge { .. } | Command::AcknowledgeAll { .. } | Command::Replay(_) => {
-                ("none", Value::Null, Value::Null)
-            }
+            Command::Acknowledge { .. }
+            | Command::AcknowledgeAll { .. }
+            | Command::Replay(_)
+            | Command::Pick { .. } => ("none", Value::Null, Value::Null),
         };
         Handled {
             reply: json!({"type": "ack", "id": id, "command": kind, "host": host, "set": set}),
@@ -755,15 +763,9 @@ fn site_message(config: &BridgeConfig) -> Value {
             })
             .collect();
         object.insert("agvs".into(), Value::Array(agvs));
-        // The raw [offroad] table becomes what the page draws (room, forbidden areas, pianos).
-        if let Some(table) = offroad::table_of(site) {
-            let view = offroad::site_view(&table).unwrap_or_else(|e| {
-                warn!("the site's [offroad] table cannot be drawn: {e}");
-                json!({"error": e.to_string(), "room": [], "forbidden": [], "pianos": [],
-                       "outline": offroad::FALLBACK_OUTLINE, "north_deg": offroad::DEFAULT_NORTH_DEG,
-                       "table": table})
-            });
-            object.insert("offroad".into(), view);
+        // The [offroad] table becomes what the page draws (room, forbidden areas, pianos, outline).
+        if let Some(table) = &site.offroad {
+            object.insert("offroad".into(), offroad::site_view(table));
         }
         object.insert(
             "dashboard".into(),
@@ -782,6 +784,16 @@ fn site_message(config: &BridgeConfig) -> Value {
         }
     }
     message
+}
+
+/// The answer to a `pick`: the tree a tap at `at` would send there (by the site's one rule for
+/// destinations), or an error the page shows as is.
+fn pick_reply(site: &Site, id: Value, at: [f64; 2], selected: Option<HostId>) -> Value {
+    match site.tree_for_destination(pt(at[0], at[1]), selected) {
+        Ok(agv) => json!({"type": "pick", "id": id, "at": at, "host": agv.host,
+                          "name": agv.name, "zone": agv.zone}),
+        Err(refusal) => json!({"type": "error", "id": id, "message": refusal.to_string()}),
+    }
 }
 
 #[cfg(test)]
@@ -1000,6 +1012,56 @@ mod tests {
             "{reply}"
         );
         assert!(rx.try_recv().is_err());
+    }
+
+    #[test]
+    fn a_pick_names_the_tree_by_the_sites_rule_and_never_clears_a_back_off() {
+        let (tx, rx) = mpsc::channel();
+        let site = Site::load("venice-2015").expect("site");
+        let b = Bridge::new(BridgeConfig::new(site, Token::new("t")), tx);
+        let t0 = Instant::now();
+        // The pavilion has one tree: a tap there is for it, whoever is selected.
+        let h = b.handle(
+            r#"{"type":"pick","id":4,"at":[-16,5],"selected":2}"#,
+            PEER,
+            t0,
+        );
+        assert_eq!(
+            (
+                &h.reply["type"],
+                &h.reply["id"],
+                &h.reply["host"],
+                &h.reply["zone"]
+            ),
+            (&json!("pick"), &json!(4), &json!(4), &json!("pavilion")),
+            "{}",
+            h.reply
+        );
+        // The esplanade has two: the selected one, else a question.
+        let h = b.handle(r#"{"type":"pick","at":[10,5],"selected":3}"#, PEER, t0);
+        assert_eq!(h.reply["host"], 3, "{}", h.reply);
+        let h = b.handle(r#"{"type":"pick","at":[10,5],"selected":null}"#, PEER, t0);
+        assert_eq!(h.reply["type"], "error");
+        assert!(h.reply["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("select the tree")));
+        let h = b.handle(r#"{"type":"pick","at":[500,500]}"#, PEER, t0);
+        assert_eq!(h.reply["message"], "(500, 500) is outside every zone");
+        // Three wrong tokens, then picks (no token): the next wrong token still backs off.
+        let wrong = r#"{"type":"stop_all","token":"guess"}"#;
+        for _ in 0..3 {
+            b.handle(wrong, PEER, t0);
+        }
+        b.handle(r#"{"type":"pick","at":[-16,5]}"#, PEER, t0);
+        let h = b.handle(wrong, PEER, t0);
+        assert!(
+            h.reply["message"]
+                .as_str()
+                .is_some_and(|m| m.contains("refused for")),
+            "{}",
+            h.reply
+        );
+        assert!(rx.try_recv().is_err(), "a pick pushes nothing");
     }
 
     #[test]

@@ -6,7 +6,7 @@
 
 use serde_json::{Map, Value};
 use transhumus_proto::geometry::pt;
-use transhumus_proto::site::Site;
+use transhumus_proto::site::{DestinationRefusal, Site};
 use transhumus_proto::wire::{preview, HostId, Patch};
 
 use crate::offroad::{is_piano, piano_name};
@@ -94,6 +94,14 @@ pub enum Command {
     },
     /// Move the replay's playhead (replay mode only; needs no token, it moves nothing real).
     Replay(Control),
+    /// Which tree a tap on the map would send to `at`, by the site's destination rule (needs no
+    /// token: it moves nothing, the page asks before it shows the confirmation).
+    Pick {
+        /// The tapped point, metres, site frame.
+        at: [f64; 2],
+        /// The tree selected on the page, if any.
+        selected: Option<HostId>,
+    },
 }
 
 impl Command {
@@ -111,9 +119,10 @@ impl Command {
                 .into_iter()
                 .map(|h| (h, Patch::new().stop(false)))
                 .collect(),
-            Command::Acknowledge { .. } | Command::AcknowledgeAll { .. } | Command::Replay(_) => {
-                Vec::new()
-            }
+            Command::Acknowledge { .. }
+            | Command::AcknowledgeAll { .. }
+            | Command::Replay(_)
+            | Command::Pick { .. } => Vec::new(),
         }
     }
 }
@@ -207,18 +216,13 @@ pub enum Refusal {
     /// A replay control to a live bridge.
     #[error("this dashboard is live: there is no replay to control")]
     NotReplaying,
-    /// A destination outside the AGV's zone.
-    #[error("destination [{x}, {y}] is outside zone `{zone}` of AGV {host}")]
-    OutsideZone {
-        /// The AGV.
-        host: HostId,
-        /// Its zone.
-        zone: String,
-        /// Abscissa asked for, metres.
-        x: f64,
-        /// Ordinate asked for, metres.
-        y: f64,
-    },
+    /// A destination the site's rule refuses (outside the tree's zone, in no zone, or for a tap
+    /// in a zone of several trees none of which is selected).
+    #[error(transparent)]
+    Destination(#[from] DestinationRefusal),
+    /// A `pick` whose `at` is not [x, y] or whose `selected` is not a host id or null.
+    #[error("a pick needs `at`: [x, y] (metres) and `selected`: a host id or null, got {0}")]
+    BadPick(String),
 }
 
 impl Refusal {
@@ -260,6 +264,7 @@ pub fn parse_command(text: &str, site: &Site, token: Option<&Token>) -> Result<C
         "ack_alert" => &["type", "id", "token", "key", "since", "operator"],
         "ack_all" => &["type", "id", "token", "operator"],
         "replay" => &["type", "id", "token", "action", "at", "speed"],
+        "pick" => &["type", "id", "token", "at", "selected"],
         other => return Err(Refusal::UnknownType(format!("\"{other}\""))),
     };
     if let Some(key) = object.keys().find(|k| !allowed.contains(&k.as_str())) {
@@ -267,6 +272,7 @@ pub fn parse_command(text: &str, site: &Site, token: Option<&Token>) -> Result<C
     }
     match kind {
         "replay" => return check_control(&object).map(Command::Replay),
+        "pick" => return check_pick(&object),
         // A view-only bridge lets anybody acknowledge (by address); otherwise the token is needed.
         "ack_alert" | "ack_all" if token.is_none() => {}
         _ => check_token(&object, token)?,
@@ -301,6 +307,30 @@ pub fn parse_command(text: &str, site: &Site, token: Option<&Token>) -> Result<C
             Ok(Command::Set { host, patch })
         }
     }
+}
+
+fn check_pick(object: &Map<String, Value>) -> Result<Command, Refusal> {
+    let bad = || Refusal::BadPick(preview(&Value::Object(object.clone())));
+    let at = match object
+        .get("at")
+        .and_then(Value::as_array)
+        .map(Vec::as_slice)
+    {
+        Some([x, y]) => match (x.as_f64(), y.as_f64()) {
+            (Some(x), Some(y)) if x.is_finite() && y.is_finite() => [x, y],
+            _ => return Err(bad()),
+        },
+        _ => return Err(bad()),
+    };
+    let selected = match object.get("selected") {
+        None | Some(Value::Null) => None,
+        Some(v) => Some(
+            v.as_u64()
+                .and_then(|h| HostId::try_from(h).ok())
+                .ok_or_else(bad)?,
+        ),
+    };
+    Ok(Command::Pick { at, selected })
 }
 
 /// Longest operator name, characters.
@@ -426,21 +456,7 @@ fn check_destination(value: &Value, site: &Site, host: HostId) -> Result<[f64; 2
         .filter(|y| y.is_finite())
         .ok_or_else(wrong)?;
     // The host was checked against the site just before.
-    let Some(agv) = site.agv(host) else {
-        return Err(Refusal::UnknownHost {
-            host: u64::from(host),
-            known: site.all_hosts(),
-        });
-    };
-    let zone = site.zone_of(agv);
-    if !zone.polygon.contains(pt(x, y)) {
-        return Err(Refusal::OutsideZone {
-            host,
-            zone: zone.name.clone(),
-            x,
-            y,
-        });
-    }
+    site.check_destination(host, pt(x, y))?;
     Ok([x, y])
 }
 
@@ -483,6 +499,43 @@ mod tests {
     }
 
     #[test]
+    fn a_pick_needs_a_point_and_no_token() {
+        let site = venice();
+        let pick = parse_command(
+            &json!({"type": "pick", "at": [5.0, 5.0], "selected": 3}).to_string(),
+            &site,
+            Some(&token()),
+        );
+        assert_eq!(
+            pick.expect("pick"),
+            Command::Pick {
+                at: [5.0, 5.0],
+                selected: Some(3)
+            }
+        );
+        let none = parse(json!({"type": "pick", "at": [1, 2], "selected": null}));
+        assert!(matches!(none, Ok(Command::Pick { selected: None, .. })));
+        for bad in [
+            json!({"type": "pick"}),
+            json!({"type": "pick", "at": [1.0]}),
+            json!({"type": "pick", "at": [1.0, "y"]}),
+            json!({"type": "pick", "at": [1.0, 2.0], "selected": -2}),
+            json!({"type": "pick", "at": [1.0, 2.0], "selected": "3"}),
+        ] {
+            let err = parse(bad.clone()).expect_err(&bad.to_string());
+            assert!(matches!(err, Refusal::BadPick(_)), "{bad}: {err}");
+        }
+        let extra = parse(json!({"type": "pick", "at": [1, 2], "set": {}}));
+        assert!(matches!(extra, Err(Refusal::UnexpectedKey(k)) if k == "set"));
+        assert!(Command::Pick {
+            at: [5.0, 5.0],
+            selected: None
+        }
+        .patches(&site)
+        .is_empty());
+    }
+
+    #[test]
     fn destination_must_be_inside_that_agvs_zone() {
         let site = venice();
         let [x, y] = inside_point(&site, 2);
@@ -505,7 +558,13 @@ mod tests {
         let err = parse(json!({"type": "command", "host": 2, "token": "s3cret",
             "set": {"destination": [other.start[0], other.start[1]]}}))
         .expect_err("outside");
-        assert!(matches!(err, Refusal::OutsideZone { host: 2, .. }), "{err}");
+        assert!(
+            matches!(
+                err,
+                Refusal::Destination(DestinationRefusal::OutsideZone { host: 2, .. })
+            ),
+            "{err}"
+        );
         for bad in [
             json!([1.0]),
             json!("1,2"),

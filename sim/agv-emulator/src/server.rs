@@ -149,7 +149,7 @@ fn push_pose(host: HostId, prefix: &str, bus: &Bus, handle: &Handle, shutdown: &
         let patch = Patch::new()
             .with_field(&format!("{prefix}x"), pose.x)
             .with_field(&format!("{prefix}y"), pose.y)
-            .with_field(&format!("{prefix}a"), pose.a);
+            .with_field(&format!("{prefix}a"), pose.heading);
         if let Err(e) = pusher.send(host, &patch) {
             tracing::debug!("pose not pushed: {e}");
         }
@@ -310,7 +310,7 @@ pub fn state_json(shared: &Shared, now: Instant) -> serde_json::Value {
     let p = e.platform();
     let c = e.counters();
     serde_json::json!({
-        "pose": [p.pose.x, p.pose.y, p.pose.a],
+        "pose": [p.pose.x, p.pose.y, p.pose.heading],
         "speed": p.speed,
         "orientation": p.orientation,
         "ordered_speed": e.orders().speed,

@@ -395,7 +395,7 @@ impl Exhibition {
             });
             let sample = TreeSample {
                 centre: pt(pose.x, pose.y),
-                heading: pose.a,
+                heading: pose.heading,
                 wheels,
                 orientation: platform.orientation,
                 reversed: platform.reversed,

@@ -9,7 +9,7 @@ use std::collections::BTreeMap;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use transhumus_proto::kinematics::Pose;
+use transhumus_proto::geometry::Pose;
 use transhumus_proto::HostId;
 use transhumus_ubisense_protocol::record::{encode_record, encode_utf16le};
 use transhumus_ubisense_protocol::UwbConfig;
@@ -124,7 +124,7 @@ impl Scene {
             let Some(agv) = self.config.agv(*host) else {
                 continue;
             };
-            let (s, c) = pose.a.sin_cos();
+            let (s, c) = pose.heading.sin_cos();
             for tag in &agv.tags {
                 if self.rng.gen_bool(self.faults.dropout_rate.clamp(0.0, 1.0)) {
                     self.stats.dropped += 1;
@@ -144,7 +144,7 @@ impl Scene {
                     y += self.faults.outlier_size * angle.sin();
                     self.stats.outliers += 1;
                 }
-                let a = pose.a + agv.angle_correction;
+                let a = pose.heading + agv.angle_correction;
                 out.extend(encode_record(&tag.name, x, y, a, day, hour));
                 self.stats.records += 1;
             }
@@ -188,7 +188,7 @@ pub fn scripted_pose(start: Pose, radius: f64, speed: f64, t: f64) -> Pose {
     Pose {
         x: start.x + radius * phi.sin(),
         y: start.y + radius * (1.0 - phi.cos()),
-        a: transhumus_proto::geometry::wrap_pi(start.a + phi),
+        heading: transhumus_proto::geometry::wrap_pi(start.heading + phi),
     }
 }
 
@@ -208,7 +208,7 @@ mod tests {
                 Pose {
                     x: 1.0,
                     y: 2.0,
-                    a: 0.5,
+                    heading: 0.5,
                 },
             ),
             (
@@ -216,7 +216,7 @@ mod tests {
                 Pose {
                     x: -4.0,
                     y: 0.0,
-                    a: 0.0,
+                    heading: 0.0,
                 },
             ),
         ])
@@ -263,7 +263,7 @@ mod tests {
         let start = Pose {
             x: 0.0,
             y: 0.0,
-            a: 0.0,
+            heading: 0.0,
         };
         let half = scripted_pose(start, 2.0, 0.1, std::f64::consts::PI * 2.0 / 0.1);
         assert!(half.x.abs() < 1e-9 && (half.y - 4.0).abs() < 1e-9);

@@ -7,7 +7,7 @@ use std::net::{SocketAddr, TcpStream};
 use std::time::{Duration, Instant};
 
 use transhumus_bus::{Shutdown, Subscriber};
-use transhumus_proto::kinematics::Pose;
+use transhumus_proto::geometry::Pose;
 use transhumus_proto::{HostId, Timestamp};
 
 use crate::scene::{scripted_pose, Scene};
@@ -31,7 +31,7 @@ pub fn true_pose(state: &transhumus_proto::AgvState, prefix: &str) -> Option<Pos
         return Some(Pose {
             x: state.x,
             y: state.y,
-            a: state.a,
+            heading: state.a,
         });
     }
     let field = |name: &str| {
@@ -43,7 +43,7 @@ pub fn true_pose(state: &transhumus_proto::AgvState, prefix: &str) -> Option<Pos
     Some(Pose {
         x: field("x")?,
         y: field("y")?,
-        a: field("a")?,
+        heading: field("a")?,
     })
 }
 

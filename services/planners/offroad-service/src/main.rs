@@ -7,12 +7,12 @@ use anyhow::Context;
 use clap::Parser;
 use tracing::{info, warn};
 use transhumus_bus::{config_error, exit, main_with, Shutdown};
-use transhumus_offroad::site::Site;
 use transhumus_offroad_service::cli::Cli;
 use transhumus_offroad_service::decode::decode_state;
 use transhumus_offroad_service::service::{Config, Service};
 use transhumus_offroad_service::tracker::Freshness;
 use transhumus_offroad_service::RateLimit;
+use transhumus_proto::site::OffroadSite;
 use transhumus_proto::Timestamp;
 
 /// Longest wait for a state before the schedule is looked at again.
@@ -27,7 +27,7 @@ fn main() -> ExitCode {
 
 fn run(cli: &Cli) -> anyhow::Result<u8> {
     let shutdown = Shutdown::install().context("install signal handlers")?;
-    let site = Site::load(&cli.site).map_err(config_error)?;
+    let site = OffroadSite::load(&cli.site).map_err(config_error)?;
     let config = Config {
         period_s: cli.period.as_secs_f64(),
         view_period_s: cli.view_period.as_secs_f64(),

@@ -1,7 +1,9 @@
 //! The planner's orders as bus patches: `wheels`, `drive`, `orders_at`, `restraint`, `status`.
 
-use transhumus_offroad::drive::{BodyVelocity, WheelSpeeds};
+use transhumus_proto::diff_drive::BodyVelocity;
+
 use transhumus_offroad::planner::{PianoOrder, Restraint};
+use transhumus_proto::diff_drive::WheelSpeeds;
 use transhumus_proto::{Patch, Timestamp};
 
 /// Replaces the order of every piano whose operator `stop` is set by a zero order with restraint
@@ -53,11 +55,11 @@ pub fn order_patch(order: &PianoOrder, at: Timestamp, status: bool) -> Patch {
 mod tests {
     use super::*;
     use serde_json::json;
-    use transhumus_offroad::site::Site;
+    use transhumus_proto::site::OffroadSite;
 
     #[test]
     fn stops_zero_only_the_stopped_pianos() {
-        let drive = Site::abattoirs_2014().drive;
+        let drive = OffroadSite::abattoirs_2014().drive;
         let moving = |v: f64| {
             let body = BodyVelocity::new(v, 0.05);
             PianoOrder {
@@ -77,7 +79,7 @@ mod tests {
 
     #[test]
     fn the_patch_carries_the_wire_fields() {
-        let drive = Site::abattoirs_2014().drive;
+        let drive = OffroadSite::abattoirs_2014().drive;
         let body = BodyVelocity::new(0.2, 0.1);
         let order = PianoOrder {
             body,

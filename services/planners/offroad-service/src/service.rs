@@ -4,9 +4,9 @@
 
 use std::fmt;
 
-use transhumus_offroad::footprint::Ring;
 use transhumus_offroad::planner::{Planner, PlannerInput, Restraint};
-use transhumus_offroad::site::Site;
+use transhumus_proto::footprint::Ring;
+use transhumus_proto::site::OffroadSite;
 use transhumus_proto::{HostId, Patch, Snapshot, Timestamp};
 
 use crate::orders::{apply_stops, order_patch};
@@ -170,7 +170,7 @@ pub struct Service {
 
 impl Service {
     /// A service for `site`; `Err` when the heat-map grid would be too large.
-    pub fn new(site: Site, config: Config) -> Result<Service, String> {
+    pub fn new(site: OffroadSite, config: Config) -> Result<Service, String> {
         if !(config.period_s > 0.0 && config.period_s < ORDERS_TIMEOUT_S) {
             return Err(format!(
                 "a planner period of {} s is too long: a piano stops when orders_at has not changed for {ORDERS_TIMEOUT_S} s (use --period below 1 s)",
@@ -301,7 +301,8 @@ impl Service {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use transhumus_offroad::drive::{BodyVelocity, Pose};
+    use transhumus_proto::diff_drive::BodyVelocity;
+    use transhumus_proto::geometry::Pose;
     use transhumus_proto::room::Wind;
     use transhumus_proto::AgvState;
 
@@ -317,7 +318,13 @@ mod tests {
     }
 
     /// The cameras and the wind at `t`: every piano at its pose, seen at `seen[i]`.
-    fn state(site: &Site, poses: &[Pose], seen: &[f64], stops: &[bool], wind_at: f64) -> Snapshot {
+    fn state(
+        site: &OffroadSite,
+        poses: &[Pose],
+        seen: &[f64],
+        stops: &[bool],
+        wind_at: f64,
+    ) -> Snapshot {
         let mut s = Snapshot::default();
         for (i, piano) in site.pianos.iter().enumerate() {
             let mut st = AgvState::new(piano.host);
@@ -386,7 +393,7 @@ mod tests {
 
     #[test]
     fn live_cameras_give_bounded_orders_and_views() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let mut service = Service::new(site.clone(), Config::default()).expect("service");
         let mut poses: Vec<Pose> = site.pianos.iter().map(|p| p.start_pose()).collect();
         let ticks = drive(&mut service, &mut poses, 0.0, 20, &[1e9; 3], &[false; 3]);
@@ -421,7 +428,7 @@ mod tests {
 
     #[test]
     fn a_frozen_camera_stops_its_piano_and_a_stop_only_the_stopped_one() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let mut service = Service::new(site.clone(), Config::default()).expect("service");
         let mut poses: Vec<Pose> = site.pianos.iter().map(|p| p.start_pose()).collect();
         // Piano 23's camera freezes at 2 s; pose_max_age_s = 1 s.
@@ -482,7 +489,7 @@ mod tests {
 
     #[test]
     fn the_finest_view_fits_in_a_bus_message() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         for (step, most) in [(1.0, 16_000), (0.25, MAX_VIEW_BYTES)] {
             let config = Config {
                 field_step_m: step,
@@ -499,7 +506,7 @@ mod tests {
 
     #[test]
     fn a_silent_bus_pushes_nothing() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let mut service = Service::new(site.clone(), Config::default()).expect("service");
         let tick = service.tick(0.0, at());
         assert!(tick.pianos.is_empty() && tick.view.is_none());
@@ -523,13 +530,13 @@ mod tests {
             field_step_m: 0.001,
             ..Config::default()
         };
-        let error = Service::new(Site::abattoirs_2014(), config).expect_err("too fine");
+        let error = Service::new(OffroadSite::abattoirs_2014(), config).expect_err("too fine");
         assert!(error.contains("--field-step"), "{error}");
         let slow = Config {
             period_s: 1.0,
             ..Config::default()
         };
-        let error = Service::new(Site::abattoirs_2014(), slow).expect_err("too slow");
+        let error = Service::new(OffroadSite::abattoirs_2014(), slow).expect_err("too slow");
         assert!(error.contains("--period"), "{error}");
     }
 }

@@ -5,12 +5,13 @@
 //! with this machine's wall clock. The first value read proves nothing (it may have been left in
 //! the trajectory's state by a tracker that died long ago), nor does a change back to the epoch.
 
-use transhumus_offroad::drive::Pose;
-use transhumus_offroad::footprint::{polygon_clearance, Footprint};
 use transhumus_offroad::planner::{PianoObservation, Visitor};
-use transhumus_offroad::site::Site;
+use transhumus_proto::footprint::polygon_clearance;
+use transhumus_proto::footprint::Footprint;
 use transhumus_proto::geometry::pt;
+use transhumus_proto::geometry::Pose;
 use transhumus_proto::room::Wind;
+use transhumus_proto::site::OffroadSite;
 use transhumus_proto::{HostId, Snapshot, Timestamp};
 use transhumus_weather_protocol::WindSample;
 
@@ -119,7 +120,7 @@ pub struct Tracker {
 
 impl Tracker {
     /// Tracks the pianos of `site` (poses start at the site's start poses until read).
-    pub fn new(site: &Site, freshness: Freshness) -> Tracker {
+    pub fn new(site: &OffroadSite, freshness: Freshness) -> Tracker {
         Tracker {
             freshness,
             pianos: site
@@ -280,7 +281,7 @@ mod tests {
 
     /// A state where every piano of abattoirs-2014 is at its start pose, seen at `seen`.
     fn snapshot(seen: [f64; 3], shocks: [i64; 3], stops: [bool; 3]) -> Snapshot {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let mut s = Snapshot::default();
         for (i, piano) in site.pianos.iter().enumerate() {
             let mut state = AgvState::new(piano.host);
@@ -305,7 +306,7 @@ mod tests {
 
     #[test]
     fn pose_time_is_when_last_seen_changed_on_our_clock() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let footprint = Footprint::grand_piano();
         let mut tracker = Tracker::new(&site, Freshness::default());
         assert!(tracker.bus_silent(0.0));
@@ -329,7 +330,7 @@ mod tests {
 
     #[test]
     fn a_change_back_to_the_epoch_is_no_sign_of_life() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let mut tracker = Tracker::new(&site, Freshness::default());
         tracker.observe(&snapshot([0.0; 3], [0; 3], [false; 3]), 1.0);
         let mut reset = snapshot([0.0; 3], [0; 3], [false; 3]);
@@ -346,7 +347,7 @@ mod tests {
 
     #[test]
     fn stale_wind_is_calm_and_stale_visitors_are_gone() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let footprint = Footprint::grand_piano();
         let mut tracker = Tracker::new(&site, Freshness::default());
         let mut s = snapshot([0.0; 3], [0; 3], [false; 3]);
@@ -393,7 +394,7 @@ mod tests {
 
     #[test]
     fn shocks_are_counted_from_increases_and_paired_with_a_close_piano() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let footprint = Footprint::grand_piano();
         let mut tracker = Tracker::new(&site, Freshness::default());
         let mut s = snapshot([0.0; 3], [5, 0, 2], [false, true, false]);
@@ -432,7 +433,7 @@ mod tests {
 
     #[test]
     fn a_missing_host_is_not_present() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let mut tracker = Tracker::new(&site, Freshness::default());
         let mut s = snapshot([0.0; 3], [0; 3], [false; 3]);
         let full = s.clone();

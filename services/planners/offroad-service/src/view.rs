@@ -3,11 +3,12 @@
 //! field units) to keep the frame small.
 
 use serde_json::{json, Map, Value};
-use transhumus_offroad::drive::Pose;
 use transhumus_offroad::field::{field_value, Potential, SourceShape};
-use transhumus_offroad::footprint::{Footprint, Ring};
 use transhumus_offroad::planner::{LabelledPotential, Planner, PlannerInput};
+use transhumus_proto::footprint::Footprint;
+use transhumus_proto::footprint::Ring;
 use transhumus_proto::geometry::pt;
+use transhumus_proto::geometry::Pose;
 use transhumus_proto::{Patch, Timestamp};
 
 /// Most cells a heat map may have (per piano): a finer `--field-step` is a configuration error.
@@ -188,7 +189,7 @@ mod tests {
     use super::*;
     use transhumus_offroad::field::Polarity;
     use transhumus_offroad::planner::{PianoObservation, PotentialKind};
-    use transhumus_offroad::site::Site;
+    use transhumus_proto::site::OffroadSite;
     use transhumus_weather_protocol::WindSample;
 
     #[test]
@@ -201,7 +202,7 @@ mod tests {
 
     #[test]
     fn the_grid_covers_the_room_with_nulls_outside() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let room = Ring::from(&site.room);
         let grid = Grid::over(&room, 1.0).expect("grid");
         assert_eq!((grid.x0, grid.y0, grid.nx, grid.ny), (0.0, 0.0, 30, 16));
@@ -229,7 +230,7 @@ mod tests {
 
     #[test]
     fn the_view_has_every_piano_with_labelled_potentials() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let room = Ring::from(&site.room);
         let grid = Grid::over(&room, 2.0).expect("grid");
         let mut planner = Planner::new(site.clone());

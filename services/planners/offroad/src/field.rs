@@ -1,9 +1,12 @@
 //! The potential field: eq. B-2 (the field) and eq. B-3 (the piano's command from its slopes).
 
-use crate::drive::{BodyVelocity, Pose};
-use crate::footprint::Ring;
+use transhumus_proto::diff_drive::BodyVelocity;
+
 use serde::{Deserialize, Serialize};
+use transhumus_proto::footprint::Ring;
 use transhumus_proto::geometry::Point;
+use transhumus_proto::geometry::Pose;
+use transhumus_proto::site::offroad::SlopeGains;
 
 /// Whether a potential attracts (s_i = +1) or repels (s_i = −1) the pianos.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -82,18 +85,6 @@ pub fn field_value(potentials: &[Potential], p: Point) -> f64 {
         .iter()
         .map(|potential| potential.value_at(p))
         .sum()
-}
-
-/// The gains and step of eq. B-3.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SlopeGains {
-    /// K_v, (m/s) per field unit per metre.
-    pub k_v: f64,
-    /// K_ω, (rad/s) per field unit per metre.
-    pub k_omega: f64,
-    /// ε, metres: half the finite-difference step.
-    pub epsilon_m: f64,
 }
 
 /// Eq. B-3: v = K_v·(C(O + εx) − C(O − εx))/2ε, ω = K_ω·(C(O + εy) − C(O − εy))/2ε, with x and y

@@ -8,15 +8,12 @@
 //!
 //! # Layout
 //! - [`field`]: potentials and eq. B-2, the slope command eq. B-3;
-//! - [`drive`]: poses, eq. B-1 (wheels ↔ body velocity), the speed of any point, arc integration;
-//! - [`footprint`]: the grand piano's outline and polygon clearances;
-//! - [`site`]: the `[offroad]` table of a site file (`abattoirs-2014` is built into transhumus-proto);
+//! - the site's `[offroad]` table, the pose, eq. B-1 and the piano's outline are shared with the
+//!   simulator and the dashboard: `transhumus_proto::site::offroad`, `::geometry::Pose`,
+//!   `::diff_drive`, `::footprint`;
 //! - [`planner`]: the behaviour rules and the safety layer, one order per piano per step;
 //! - [`sim`]: virtual-time simulation (kinematics, contacts, shocks), summary and SVG.
 
-pub mod drive;
 pub mod field;
-pub mod footprint;
 pub mod planner;
 pub mod sim;
-pub mod site;

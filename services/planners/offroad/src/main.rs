@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use transhumus_bus::{config_error, exit, exit_error, main_with, LogFormat};
 use transhumus_offroad::sim::{simulate, trajectories_svg, SimOptions};
-use transhumus_offroad::site::Site;
+use transhumus_proto::site::OffroadSite;
 use transhumus_weather_protocol::{parse_replay, GustyWind, WindReplay, WindSource};
 
 /// Simulates the three grand pianos of "offroad" driven by the wind for a number of virtual hours.
@@ -70,7 +70,7 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
             "--hours and --step must be positive",
         ));
     }
-    let site = Site::load(&cli.site).map_err(config_error)?;
+    let site = OffroadSite::load(&cli.site).map_err(config_error)?;
     let mut wind: Box<dyn WindSource> = match cli.wind {
         WindKind::Gusty => Box::new(GustyWind::new(cli.seed, cli.mean_wind)),
         WindKind::Replay => Box::new(

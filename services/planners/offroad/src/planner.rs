@@ -1,14 +1,22 @@
 //! The planner's pure core: from the wind, the poses, the visitors and the shocks to one safe
 //! command per piano. No clock (time is passed in), no socket, no random number generator.
 
-use crate::drive::{BodyVelocity, Pose, WheelSpeeds};
+use transhumus_proto::diff_drive::BodyVelocity;
+
+use transhumus_proto::geometry::Pose;
+
 use crate::field::{slope_command, Polarity, Potential, SourceShape};
-use crate::footprint::{
-    inside_clearance_near, outline_clearance_near, point_clearance_near, polygon_clearance_near,
-    Footprint, Outline, Ring,
-};
-use crate::site::{SafetyLimits, Site};
+use transhumus_proto::diff_drive::WheelSpeeds;
+use transhumus_proto::footprint::inside_clearance_near;
+use transhumus_proto::footprint::outline_clearance_near;
+use transhumus_proto::footprint::point_clearance_near;
+use transhumus_proto::footprint::polygon_clearance_near;
+use transhumus_proto::footprint::Footprint;
+use transhumus_proto::footprint::Outline;
+use transhumus_proto::footprint::Ring;
 use transhumus_proto::geometry::{pt, Point};
+use transhumus_proto::site::offroad::SafetyLimits;
+use transhumus_proto::site::OffroadSite;
 use transhumus_weather_protocol::WindSample;
 
 /// What the planner knows of one piano.
@@ -122,7 +130,7 @@ struct Designation {
 /// The planner's state: the wind run, the shock memories and the designated visitor.
 #[derive(Debug, Clone)]
 pub struct Planner {
-    site: Site,
+    site: OffroadSite,
     room: Ring,
     forbidden: Vec<Ring>,
     footprint: Footprint,
@@ -155,14 +163,14 @@ pub struct PlannerInput<'a> {
 }
 
 impl Planner {
-    /// A planner for `site` with grand-piano outlines.
-    pub fn new(site: Site) -> Planner {
+    /// A planner for `site`, with the outline the site gives its pianos.
+    pub fn new(site: OffroadSite) -> Planner {
         let n = site.pianos.len();
         Planner {
             room: Ring::from(&site.room),
             forbidden: site.forbidden_rings(),
+            footprint: site.footprint(),
             site,
-            footprint: Footprint::grand_piano(),
             wind_run_m: 0.0,
             last_now_s: None,
             shock_until_s: vec![vec![f64::NEG_INFINITY; n]; n],
@@ -172,7 +180,7 @@ impl Planner {
     }
 
     /// The site.
-    pub fn site(&self) -> &Site {
+    pub fn site(&self) -> &OffroadSite {
         &self.site
     }
 
@@ -463,7 +471,7 @@ pub fn bounded(
     command: BodyVelocity,
     tail_tip_distance: f64,
     point_bound: f64,
-    site: &Site,
+    site: &OffroadSite,
 ) -> BodyVelocity {
     let mut factor = 1.0f64;
     let tip = command.point_speed_bound(tail_tip_distance);
@@ -494,7 +502,7 @@ pub fn safe_command(
     input: &PlannerInput<'_>,
     footprint: &Footprint,
     surroundings: &Surroundings<'_>,
-    site: &Site,
+    site: &OffroadSite,
 ) -> (BodyVelocity, Restraint) {
     let limits = &site.limits;
     if input.operator_stop {
@@ -560,7 +568,7 @@ mod tests {
         }
     }
 
-    fn start(site: &Site) -> Vec<PianoObservation> {
+    fn start(site: &OffroadSite) -> Vec<PianoObservation> {
         site.pianos
             .iter()
             .map(|p| PianoObservation {
@@ -572,7 +580,7 @@ mod tests {
 
     #[test]
     fn the_tail_tip_bound_holds_and_wheels_match_eq_b1() {
-        let mut planner = Planner::new(Site::abattoirs_2014());
+        let mut planner = Planner::new(OffroadSite::abattoirs_2014());
         let pianos = start(planner.site());
         let orders = planner.step(&input(&pianos, 0.0, false));
         let tip = planner.footprint().tail_tip_distance();
@@ -590,7 +598,7 @@ mod tests {
 
     #[test]
     fn operator_stop_and_stale_poses_stop_the_pianos() {
-        let mut planner = Planner::new(Site::abattoirs_2014());
+        let mut planner = Planner::new(OffroadSite::abattoirs_2014());
         let pianos = start(planner.site());
         for order in planner.step(&input(&pianos, 0.0, true)) {
             assert_eq!(order.body, BodyVelocity::ZERO);
@@ -604,7 +612,7 @@ mod tests {
 
     #[test]
     fn the_speed_bound_shrinks_near_a_visitor() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let footprint = Footprint::grand_piano();
         let observation = PianoObservation {
             pose: Pose::new(10.0, 6.0, 0.0),
@@ -634,7 +642,7 @@ mod tests {
 
     #[test]
     fn a_command_into_the_staircase_is_refused() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let footprint = Footprint::grand_piano();
         // Tail (x = 2.08 in the piano frame) 0.305 m from the staircase (x = 23), heading east.
         let observation = PianoObservation {
@@ -665,7 +673,7 @@ mod tests {
 
     #[test]
     fn a_shock_makes_two_pianos_strong_repulsors_for_a_while() {
-        let mut planner = Planner::new(Site::abattoirs_2014());
+        let mut planner = Planner::new(OffroadSite::abattoirs_2014());
         let pianos = start(planner.site());
         let mut shocked = input(&pianos, 0.0, false);
         shocked.shocks = &[(0, 1)];
@@ -680,7 +688,7 @@ mod tests {
 
     #[test]
     fn a_gust_designates_the_visitor_downwind() {
-        let mut planner = Planner::new(Site::abattoirs_2014());
+        let mut planner = Planner::new(OffroadSite::abattoirs_2014());
         let pianos = start(planner.site());
         let centre = planner.site().room.centroid();
         // Wind from the north (0°) blows south (−y with north = +y).

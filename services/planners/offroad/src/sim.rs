@@ -3,14 +3,16 @@
 //! the outlines and fed back as shocks. Walls are *not* made solid here: leaving the room is
 //! counted, so a test can check that the safety layer alone keeps the pianos in.
 
-use crate::drive::Pose;
-use crate::footprint::{
-    inside_clearance_near, outline_clearance_near, polygon_clearance_near, Outline, Ring,
-};
 use crate::planner::{PianoObservation, Planner, PlannerInput, Restraint, Visitor};
-use crate::site::Site;
 use std::fmt;
+use transhumus_proto::footprint::inside_clearance_near;
+use transhumus_proto::footprint::outline_clearance_near;
+use transhumus_proto::footprint::polygon_clearance_near;
+use transhumus_proto::footprint::Outline;
+use transhumus_proto::footprint::Ring;
+use transhumus_proto::geometry::Pose;
 use transhumus_proto::geometry::{pt, Point};
+use transhumus_proto::site::OffroadSite;
 use transhumus_weather_protocol::WindSource;
 
 /// Two outlines closer than this are in contact (a shock), metres.
@@ -83,7 +85,7 @@ pub fn visitor_at(index: usize, at_s: f64) -> Visitor {
 }
 
 /// Runs the planner on `site` with `wind` for `options.duration_s` virtual seconds.
-pub fn simulate(site: &Site, wind: &mut dyn WindSource, options: &SimOptions) -> SimSummary {
+pub fn simulate(site: &OffroadSite, wind: &mut dyn WindSource, options: &SimOptions) -> SimSummary {
     let mut planner = Planner::new(site.clone());
     let footprint = planner.footprint().clone();
     let tip_local = footprint.tail_tip();
@@ -242,7 +244,7 @@ impl fmt::Display for SimSummary {
 
 /// A plain SVG picture of the room, the forbidden areas, the trajectories and the final outlines
 /// (1 m = 20 px, y up).
-pub fn trajectories_svg(site: &Site, summary: &SimSummary) -> String {
+pub fn trajectories_svg(site: &OffroadSite, summary: &SimSummary) -> String {
     const SCALE: f64 = 20.0;
     const COLOURS: [&str; 6] = [
         "#c0392b", "#2471a3", "#229954", "#b7950b", "#7d3c98", "#555",
@@ -281,7 +283,7 @@ pub fn trajectories_svg(site: &Site, summary: &SimSummary) -> String {
             area.name
         ));
     }
-    let footprint = crate::footprint::Footprint::grand_piano();
+    let footprint = site.footprint();
     for (index, piano) in site.pianos.iter().enumerate() {
         let colour = COLOURS[index % COLOURS.len()];
         let path: Vec<Point> = summary
@@ -314,7 +316,7 @@ mod tests {
 
     #[test]
     fn a_short_run_moves_the_pianos_and_draws_them() {
-        let site = Site::abattoirs_2014();
+        let site = OffroadSite::abattoirs_2014();
         let options = SimOptions {
             duration_s: 600.0,
             step_s: 0.5,

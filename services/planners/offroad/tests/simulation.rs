@@ -2,7 +2,7 @@
 //! the artist's rule that the same wind record gives the same motion.
 
 use transhumus_offroad::sim::{simulate, SimOptions};
-use transhumus_offroad::site::Site;
+use transhumus_proto::site::OffroadSite;
 use transhumus_weather_protocol::{format_replay, parse_replay, GustyWind, WindReplay};
 
 /// Two pianos may touch, but never stay locked together longer than this, seconds.
@@ -10,7 +10,7 @@ const LONGEST_CONTACT_ALLOWED_S: f64 = 120.0;
 
 #[test]
 fn ten_gusty_hours_keep_the_pianos_safe() {
-    let site = Site::abattoirs_2014();
+    let site = OffroadSite::abattoirs_2014();
     let options = SimOptions {
         duration_s: 10.0 * 3600.0,
         step_s: 0.5,
@@ -36,7 +36,7 @@ fn ten_gusty_hours_keep_the_pianos_safe() {
 
 #[test]
 fn the_same_wind_replay_gives_the_same_trajectories() {
-    let site = Site::abattoirs_2014();
+    let site = OffroadSite::abattoirs_2014();
     let record = format_replay(&GustyWind::new(11, 5.0).record(3600.0));
     let options = SimOptions {
         duration_s: 3600.0,

@@ -1,50 +1,13 @@
-//! Differential drive of class (2, 0): eq. B-1, the speed of any point of the piano, and pose
-//! integration for the simulation.
+//! Differential drive of class (2, 0), the *offroad* pianos (thesis chapter B): eq. B-1 between
+//! the two wheels and the body's (v, ω), the speed bound of any point, and exact arc integration
+//! of a [`Pose`], shared by the planner, its bus service and the simulator.
 
 use serde::{Deserialize, Serialize};
-use transhumus_proto::geometry::{pt, wrap_pi, Point};
 
-/// A piano's pose in the site frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Pose {
-    /// Metres, site frame: the reference point O (middle of the keyboard, on the wheel axle).
-    pub x: f64,
-    /// Metres, site frame.
-    pub y: f64,
-    /// Radians, direction of the piano's own x axis (from the keyboard towards the tail).
-    pub heading: f64,
-}
+use crate::geometry::Pose;
 
+/// Differential-drive motion (the pianos of chapter B).
 impl Pose {
-    /// Builds a pose; the heading is wrapped into (−π, π].
-    pub fn new(x: f64, y: f64, heading: f64) -> Pose {
-        Pose {
-            x,
-            y,
-            heading: wrap_pi(heading),
-        }
-    }
-
-    /// The reference point O.
-    pub fn origin(&self) -> Point {
-        pt(self.x, self.y)
-    }
-
-    /// The piano's own x axis (unit vector, site frame).
-    pub fn x_axis(&self) -> Point {
-        pt(self.heading.cos(), self.heading.sin())
-    }
-
-    /// The piano's own y axis (unit vector, site frame, to the left of x).
-    pub fn y_axis(&self) -> Point {
-        pt(-self.heading.sin(), self.heading.cos())
-    }
-
-    /// A point given in the piano frame, expressed in the site frame.
-    pub fn to_site(&self, local: Point) -> Point {
-        self.origin() + self.x_axis() * local.x + self.y_axis() * local.y
-    }
-
     /// The pose reached after `dt` seconds at constant `command` (exact arc integration).
     pub fn advanced(&self, command: BodyVelocity, dt: f64) -> Pose {
         let dtheta = command.angular * dt;
@@ -175,12 +138,5 @@ mod tests {
         assert!((end.heading - FRAC_PI_2).abs() < 1e-9);
         let straight = Pose::new(1.0, 2.0, FRAC_PI_2).advanced(BodyVelocity::new(0.5, 0.0), 2.0);
         assert!((straight.x - 1.0).abs() < 1e-9 && (straight.y - 3.0).abs() < 1e-9);
-    }
-
-    #[test]
-    fn piano_frame_to_site_frame() {
-        let pose = Pose::new(1.0, 1.0, FRAC_PI_2);
-        let p = pose.to_site(pt(2.0, 0.5));
-        assert!((p.x - 0.5).abs() < 1e-12 && (p.y - 3.0).abs() < 1e-12);
     }
 }

@@ -1,50 +1,20 @@
-//! The `[offroad]` table of a site file: the room, its forbidden areas, the pianos and every
-//! tuning constant. The file itself is a transhumus site (`transhumus_proto::site`), so the
-//! trajectory, the simulator and the dashboard read the same one; `abattoirs-2014` is built in.
+//! The `[offroad]` table of a site (thesis chapter B): the room, its forbidden areas, the pianos,
+//! their outline and every tuning constant of the planner, typed and checked once when the site is
+//! read. The planner, its bus service, the simulator and the dashboard all read this one model.
 
-use crate::drive::{DriveGeometry, Pose};
-use crate::field::SlopeGains;
-use crate::footprint::Ring;
-use serde::Deserialize;
-use transhumus_proto::geometry::Polygon;
-use transhumus_proto::site::Site as ProtoSite;
-use transhumus_proto::HostId;
+use serde::{Deserialize, Serialize};
+
+use super::{Site, SiteError};
+use crate::diff_drive::DriveGeometry;
+use crate::footprint::{Footprint, Ring, GRAND_PIANO_OUTLINE};
+use crate::geometry::{pt, Polygon, Pose};
+use crate::wire::HostId;
 
 /// The name of the built-in site of the 2014 exhibition (plausible geometry, not a survey).
 pub const ABATTOIRS_2014: &str = "abattoirs-2014";
 
-/// Why a site file cannot be used.
-#[derive(Debug, thiserror::Error)]
-pub enum SiteError {
-    /// The file could not be read.
-    #[error("site file {path}: {source}")]
-    Read {
-        /// The file.
-        path: String,
-        /// Why.
-        source: std::io::Error,
-    },
-    /// Not a transhumus site (unknown name, unreadable file, malformed TOML).
-    #[error(transparent)]
-    Site(#[from] transhumus_proto::site::SiteError),
-    /// The site has no `[offroad]` table.
-    #[error("site {0} has no [offroad] table: it is not an offroad site")]
-    NotOffroad(String),
-    /// Not valid TOML for the `[offroad]` table, or an unknown field.
-    #[error("site {site}, [offroad] table: {source}")]
-    Syntax {
-        /// The site's name.
-        site: String,
-        /// What the TOML reader said.
-        source: toml::de::Error,
-    },
-    /// A value that makes no sense.
-    #[error("site file: {0}")]
-    Invalid(String),
-}
-
 /// A forbidden area (the staircase): a constant repulsive potential the pianos must never enter.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ForbiddenArea {
     /// Name in logs and the summary.
@@ -54,7 +24,7 @@ pub struct ForbiddenArea {
 }
 
 /// A piano and where it starts.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PianoSite {
     /// Its id on the bus.
@@ -79,8 +49,20 @@ impl PianoSite {
     }
 }
 
+/// The gains and step of eq. B-3.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SlopeGains {
+    /// K_v, (m/s) per field unit per metre.
+    pub k_v: f64,
+    /// K_ω, (rad/s) per field unit per metre.
+    pub k_omega: f64,
+    /// ε, metres: half the finite-difference step.
+    pub epsilon_m: f64,
+}
+
 /// The norms ‖P_i‖ and the rules that make potentials out of the wind, the pianos and visitors.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BehaviourTuning {
     /// ‖P‖ of the walls (repulsive, constant): lower means more (gentle) wall contacts.
@@ -112,7 +94,7 @@ pub struct BehaviourTuning {
 }
 
 /// Safety limits applied after eq. B-3, beyond the original installation.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SafetyLimits {
     /// Bound on |v| + |ω|·‖O tail tip‖, m/s: no point of the piano goes faster.
@@ -134,11 +116,21 @@ pub struct SafetyLimits {
     pub pose_max_age_s: f64,
 }
 
-/// A whole site file.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
+fn grand_piano_outline() -> Polygon {
+    Polygon::new(
+        GRAND_PIANO_OUTLINE
+            .iter()
+            .map(|[x, y]| pt(*x, *y))
+            .collect(),
+    )
+    .expect("the grand piano outline is a valid polygon")
+}
+
+/// The `[offroad]` table: the room and everything the pianos need.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-pub struct Site {
-    /// Site name (the enclosing site file's).
+pub struct OffroadSite {
+    /// Site name (the enclosing site file's, filled in when the site is read).
     #[serde(skip)]
     pub name: String,
     /// The room's walls, metres, site frame.
@@ -146,6 +138,11 @@ pub struct Site {
     /// Areas the pianos must never enter.
     #[serde(default)]
     pub forbidden: Vec<ForbiddenArea>,
+    /// Every piano's outline in its own frame, metres: O = (0, 0) at the middle of the keyboard on
+    /// the wheel axle, +x towards the tail (default: the grand piano of
+    /// [`GRAND_PIANO_OUTLINE`]).
+    #[serde(default = "grand_piano_outline")]
+    pub outline: Polygon,
     /// r and l of eq. B-1 (the same for every piano).
     pub drive: DriveGeometry,
     /// K_v, K_ω, ε of eq. B-3.
@@ -158,39 +155,32 @@ pub struct Site {
     pub pianos: Vec<PianoSite>,
 }
 
-impl Site {
-    /// The `[offroad]` table of a transhumus site, parsed and checked.
-    pub fn from_site(site: &ProtoSite) -> Result<Site, SiteError> {
-        let table = site
-            .offroad
+impl OffroadSite {
+    /// The `[offroad]` table of a site (checked when the site was read).
+    pub fn from_site(site: &Site) -> Result<OffroadSite, SiteError> {
+        site.offroad
             .clone()
-            .ok_or_else(|| SiteError::NotOffroad(site.name.clone()))?;
-        let mut offroad: Site =
-            toml::Value::Table(table)
-                .try_into()
-                .map_err(|source| SiteError::Syntax {
-                    site: site.name.clone(),
-                    source,
-                })?;
-        offroad.name = site.name.clone();
-        offroad.check()?;
-        Ok(offroad)
+            .ok_or_else(|| SiteError::NotOffroad(site.name.clone()))
     }
 
     /// A built-in site by name or a site file by path, which must have an `[offroad]` table.
-    pub fn load(name_or_path: &str) -> Result<Site, SiteError> {
-        Site::from_site(&ProtoSite::load(name_or_path)?)
+    pub fn load(name_or_path: &str) -> Result<OffroadSite, SiteError> {
+        OffroadSite::from_site(&Site::load(name_or_path)?)
     }
 
     /// Parses a whole site file's text (`origin` names it in errors).
-    pub fn from_toml(text: &str, origin: &str) -> Result<Site, SiteError> {
-        Site::from_site(&ProtoSite::from_toml(text, origin)?)
+    pub fn from_toml(text: &str, origin: &str) -> Result<OffroadSite, SiteError> {
+        OffroadSite::from_site(&Site::from_toml(text, origin)?)
     }
 
     /// The built-in `abattoirs-2014` site.
-    pub fn abattoirs_2014() -> Site {
-        // The file is compiled into transhumus-proto and tested below.
-        Site::load(ABATTOIRS_2014).expect("the built-in site is valid")
+    pub fn abattoirs_2014() -> OffroadSite {
+        OffroadSite::load(ABATTOIRS_2014).expect("the built-in site is valid (tested)")
+    }
+
+    /// The pianos' footprint (every piano has the same outline).
+    pub fn footprint(&self) -> Footprint {
+        Footprint::new(self.outline.vertices().to_vec())
     }
 
     /// The forbidden areas' outlines, in the site's order.
@@ -206,8 +196,21 @@ impl Site {
         self.pianos.iter().position(|p| p.host == host)
     }
 
-    fn check(&self) -> Result<(), SiteError> {
-        let invalid = |what: &str| Err(SiteError::Invalid(what.to_string()));
+    /// The name of the piano with this host id.
+    pub fn piano_name(&self, host: HostId) -> Option<&str> {
+        self.pianos
+            .iter()
+            .find(|p| p.host == host)
+            .map(|p| p.name.as_str())
+    }
+
+    /// The pianos' host ids, in file order.
+    pub fn hosts(&self) -> Vec<HostId> {
+        self.pianos.iter().map(|p| p.host).collect()
+    }
+
+    /// What is wrong with the table, if anything (a reason naming the key, `offroad.` omitted).
+    pub(super) fn problem(&self) -> Option<String> {
         let positive = [
             ("drive.wheel_radius_m", self.drive.wheel_radius_m),
             ("drive.axle_length_m", self.drive.axle_length_m),
@@ -227,54 +230,87 @@ impl Site {
         ];
         for (name, value) in positive {
             if !(value.is_finite() && value > 0.0) {
-                return Err(SiteError::Invalid(format!(
-                    "{name} must be > 0, got {value}"
-                )));
+                return Some(format!("{name} must be > 0, got {value}"));
             }
         }
         if !(0.0..=1.0).contains(&self.limits.min_speed_fraction) {
-            return invalid("limits.min_speed_fraction must be in [0, 1]");
+            return Some("limits.min_speed_fraction must be in [0, 1]".into());
         }
         if self.pianos.is_empty() {
-            return invalid("a site needs at least one piano");
+            return Some("pianos must list at least one piano".into());
         }
-        Ok(())
+        for (index, piano) in self.pianos.iter().enumerate() {
+            let start = [
+                piano.x_m,
+                piano.y_m,
+                piano.heading_deg,
+                piano.wind_offset_deg,
+            ];
+            if start.iter().any(|v| !v.is_finite()) {
+                return Some(format!(
+                    "pianos[{index}] (host {}) needs finite x_m, y_m, heading_deg and wind_offset_deg",
+                    piano.host
+                ));
+            }
+        }
+        if !self.outline.contains(pt(0.0, 0.0)) {
+            return Some(
+                "outline must hold the piano's reference point O = (0, 0) (its own frame)".into(),
+            );
+        }
+        None
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::site::BUILTIN_SITES;
 
-    #[test]
-    fn the_abattoirs_site_parses() {
-        let site = Site::abattoirs_2014();
-        assert_eq!(site.name, "abattoirs-2014");
-        assert_eq!(site.pianos.len(), 3);
-        assert_eq!(site.forbidden.len(), 1);
-    }
-
-    #[test]
-    fn unknown_fields_and_bad_values_are_refused() {
-        let text = transhumus_proto::site::BUILTIN_SITES
+    fn abattoirs_text() -> &'static str {
+        BUILTIN_SITES
             .iter()
             .find(|(name, _)| *name == ABATTOIRS_2014)
             .map(|(_, text)| *text)
-            .expect("built in");
+            .expect("built in")
+    }
+
+    #[test]
+    fn the_abattoirs_site_parses_with_the_grand_piano() {
+        let site = OffroadSite::abattoirs_2014();
+        assert_eq!(site.name, "abattoirs-2014");
+        assert_eq!(site.hosts(), vec![21, 22, 23]);
+        assert_eq!(site.forbidden.len(), 1);
+        assert_eq!(site.piano_index(22), Some(1));
+        assert_eq!(site.piano_name(22), Some("erard"));
+        assert_eq!(site.footprint(), Footprint::grand_piano());
+    }
+
+    #[test]
+    fn unknown_fields_and_bad_values_are_refused_naming_the_key() {
+        let text = abattoirs_text();
         let extra = text.replace("[offroad.gains]", "[offroad.gains]\nsurprise = 1");
-        let error = Site::from_toml(&extra, "extra").expect_err("unknown field");
-        assert!(matches!(error, SiteError::Syntax { .. }), "{error}");
+        let error = OffroadSite::from_toml(&extra, "extra").expect_err("unknown field");
+        assert!(matches!(error, SiteError::Parse { .. }), "{error}");
         assert!(error.to_string().contains("surprise"), "{error}");
         let bad = text.replace("wheel_radius_m = 0.1", "wheel_radius_m = 0.0");
-        let error = Site::from_toml(&bad, "bad").expect_err("zero radius");
-        assert!(error.to_string().contains("wheel_radius_m"), "{error}");
+        let error = OffroadSite::from_toml(&bad, "bad").expect_err("zero radius");
+        assert!(
+            error.to_string().contains("offroad.drive.wheel_radius_m"),
+            "{error}"
+        );
         let twice = text.replace("host = 22", "host = 21");
-        let error = Site::from_toml(&twice, "twice").expect_err("same host");
+        let error = OffroadSite::from_toml(&twice, "twice").expect_err("same host");
         assert!(error.to_string().contains("host 21"), "{error}");
+        let far = text.replace(
+            "[[offroad.forbidden]]",
+            "outline = [[1.0, 1.0], [2.0, 1.0], [2.0, 2.0]]\n\n[[offroad.forbidden]]",
+        );
+        let error = OffroadSite::from_toml(&far, "far").expect_err("O outside the outline");
+        assert!(error.to_string().contains("outline"), "{error}");
         assert!(matches!(
-            Site::load("venice-2015"),
+            OffroadSite::load("venice-2015"),
             Err(SiteError::NotOffroad(_))
         ));
-        assert_eq!(Site::abattoirs_2014().piano_index(22), Some(1));
     }
 }

@@ -1,7 +1,8 @@
-//! The piano's outline (a grand piano approximated by a polygon) and polygon clearances.
+//! A platform's outline in its own frame (the grand piano approximated by a polygon), placed at a
+//! pose, and the clearances between outlines, rooms and areas that the planner, its service and
+//! the simulator all measure the same way.
 
-use crate::drive::Pose;
-use transhumus_proto::geometry::{pt, Point, Polygon};
+use crate::geometry::{pt, Point, Polygon, Pose};
 
 /// A grand piano's outline in its own frame, metres: O = (0, 0) at the middle of the keyboard on
 /// the wheel axle, +x from the keyboard towards the tail, +y towards the bass side. The keyboard
