@@ -5,69 +5,28 @@
 //! Pure: the wheel orders, the simulated time step and the wall-clock instant go in; poses, statuses
 //! and shock counters come out. The service (`crate::service`) reads the bus and the clock.
 //!
-//! # One step of one piano
-//! 1. **Orders.** The piano executes its last `wheels` [left, right] (rad/s) unless it fell, the
-//!    operator's `stop` is set, `wheels` is absent, or `orders_at` has not *changed* for
-//!    [`ORDERS_TIMEOUT`] of wall-clock time (the planner is gone; one clock, the receiver's). The very
-//!    first `orders_at` a piano sees is not trusted until it changes: a value already on the bus when
-//!    the simulator starts may be a dead planner's last word.
-//! 2. **Wheels.** With a [`PianoWorld::with_wheel_accel`] limit each wheel's speed moves towards its
-//!    order at that many rad/s² (sub-steps of [`ACCEL_SUBSTEP_S`], mean wheel speeds per sub-step);
-//!    without one (the default) the wheels follow their orders at once.
-//! 3. **Motion.** Eq. B-1 ([`DriveGeometry::body_velocity`]) gives v and ω; the pose follows the
-//!    exact arc ([`Pose::advanced`]). The motion is cut into equal sub-steps in which no point of the
-//!    piano moves more than [`MAX_TRAVEL_M`], so a fast `--speed` cannot tunnel through a wall or a
-//!    piano.
-//! 4. **Solids.** A sub-step that would bring the outline closer than [`SOLID_GAP_M`] to the room's
-//!    walls or to another piano is cut to the largest fraction that keeps that gap (bisection): the
-//!    piano stops at the wall. Pianos move one after the other, each against the others' newest
-//!    poses, so two outlines never overlap.
-//! 5. **The staircase** (every `[[offroad.forbidden]]` area) is *not* solid: an outline that overlaps
-//!    it has fallen. The piano stops for good, with `anomaly` and the status `fell into <area>`.
-//! 6. **Shocks.** A contact starts when the outline comes within [`CONTACT_GAP_M`] of a wall or of
-//!    another piano (both pianos count it), and ends when it is [`CONTACT_RELEASE_M`] away again; each
-//!    start adds one to `shocks`, as the accelerometer would.
+//! # One step
+//! The piano executes its last `wheels` [left, right] (rad/s) unless it fell, the operator's `stop`
+//! is set, `wheels` is absent, or `orders_at` has not *changed* for [`ORDERS_TIMEOUT`] of
+//! wall-clock time (the planner is gone; one clock, the receiver's). The very first `orders_at` a
+//! piano sees is not trusted until it changes: a value already on the bus when the simulator starts
+//! may be a dead planner's last word. The wheels, the motion, the solid walls and neighbours, the
+//! staircase and the shocks are the one piano model of `transhumus-piano-model`
+//! ([`PianoBodies`]), the one the planner's offline simulation uses too.
 
 use std::collections::BTreeMap;
 use std::time::{Duration, Instant};
 
-use transhumus_proto::diff_drive::DriveGeometry;
-
-use transhumus_proto::geometry::Pose;
-
-pub use transhumus_offroad::sim::CONTACT_GAP_M;
+use transhumus_piano_model::{PianoBodies, PianoBody};
+pub use transhumus_piano_model::{PianoError, PianoEvent, CONTACT_GAP_M, CONTACT_RELEASE_M};
 use transhumus_proto::diff_drive::WheelSpeeds;
-use transhumus_proto::footprint::inside_clearance_near;
-use transhumus_proto::footprint::outline_clearance_near;
-use transhumus_proto::footprint::polygon_clearance_near;
-use transhumus_proto::footprint::Footprint;
 use transhumus_proto::footprint::Outline;
-use transhumus_proto::footprint::Ring;
+use transhumus_proto::geometry::Pose;
 use transhumus_proto::site::OffroadSite;
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
 
 /// A piano whose `orders_at` has not changed for this long (wall clock) stops its wheels.
 pub const ORDERS_TIMEOUT: Duration = Duration::from_secs(1);
-
-/// The outline never comes closer than this to a wall or another piano, metres (the solids).
-pub const SOLID_GAP_M: f64 = 0.005;
-
-/// A contact ends when the outline is this far again, metres (hysteresis: a piano hovering at
-/// [`CONTACT_GAP_M`] does not count a shock per period).
-pub const CONTACT_RELEASE_M: f64 = CONTACT_GAP_M + 0.025;
-
-/// No point of a piano moves more than this in one motion sub-step, metres.
-pub const MAX_TRAVEL_M: f64 = 0.1;
-
-/// Sub-step while a wheel accelerates, simulated seconds.
-pub const ACCEL_SUBSTEP_S: f64 = 0.02;
-
-/// Bisection rounds when a sub-step is cut at a wall (2⁻¹⁶ of the sub-step).
-const BISECTION_ROUNDS: u32 = 16;
-
-/// A cut sub-step moving no point more than this is not applied, metres: a piano pressed against a
-/// wall stays exactly where it is instead of creeping by micrometres.
-const MIN_CUT_MOVE_M: f64 = 1e-4;
 
 /// What the bus says a piano should do: read from its published state.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -121,30 +80,6 @@ impl PianoStatus {
             PianoStatus::Fell(area) => format!("fell into {area}"),
         }
     }
-}
-
-/// Something that happened during a step, for the log.
-#[derive(Debug, Clone, PartialEq)]
-pub enum PianoEvent {
-    /// A piano's outline came within [`CONTACT_GAP_M`] of a wall.
-    WallShock {
-        /// The piano.
-        host: HostId,
-    },
-    /// Two pianos came within [`CONTACT_GAP_M`] of each other.
-    PianoShock {
-        /// One piano.
-        a: HostId,
-        /// The other.
-        b: HostId,
-    },
-    /// A piano's outline entered a forbidden area (must never happen).
-    Fell {
-        /// The piano.
-        host: HostId,
-        /// The area's name.
-        area: String,
-    },
 }
 
 /// What one piano reports after a step.
@@ -210,106 +145,39 @@ impl OrdersWatch {
     }
 }
 
-#[derive(Debug, Clone)]
-struct SimPiano {
-    host: HostId,
-    name: String,
-    pose: Pose,
-    wheels: WheelSpeeds,
-    shocks: u32,
-    wall_contact: bool,
-    status: PianoStatus,
-    watch: OrdersWatch,
-}
-
-/// Every simulated piano of an offroad site.
+/// Every simulated piano of an offroad site, driven by the bus's orders.
 #[derive(Debug, Clone)]
 pub struct PianoWorld {
-    drive: DriveGeometry,
-    footprint: Footprint,
-    room: Ring,
-    forbidden: Vec<(String, Ring)>,
-    pianos: Vec<SimPiano>,
-    /// `pair_contact[a][b]` for a < b: the two are in contact.
-    pair_contact: Vec<Vec<bool>>,
+    bodies: PianoBodies,
+    /// Per piano, site order.
+    status: Vec<PianoStatus>,
+    /// Per piano, site order.
+    watch: Vec<OrdersWatch>,
     timeout: Duration,
-    wheel_accel: Option<f64>,
-}
-
-/// Why a piano world cannot be built as asked.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum PianoError {
-    /// A requested host is not a piano of the site.
-    #[error("host {host} is not a piano of site {site} (its pianos are {known:?})")]
-    UnknownPiano {
-        /// The host asked for.
-        host: HostId,
-        /// The site.
-        site: String,
-        /// Its pianos.
-        known: Vec<HostId>,
-    },
-    /// The acceleration limit is not a finite number > 0.
-    #[error("wheel acceleration must be a finite number of rad/s² > 0, got {0}")]
-    BadAccel(f64),
-}
-
-fn approach(from: f64, to: f64, max_change: f64) -> f64 {
-    from + (to - from).clamp(-max_change, max_change)
 }
 
 impl PianoWorld {
     /// The pianos `hosts` of `site` (all of them when empty) at their start poses, wheels still.
     pub fn new(site: &OffroadSite, hosts: &[HostId]) -> Result<PianoWorld, PianoError> {
-        let known: Vec<HostId> = site.pianos.iter().map(|p| p.host).collect();
-        if let Some(&host) = hosts.iter().find(|h| !known.contains(h)) {
-            return Err(PianoError::UnknownPiano {
-                host,
-                site: site.name.clone(),
-                known,
-            });
-        }
-        let pianos: Vec<SimPiano> = site
-            .pianos
-            .iter()
-            .filter(|p| hosts.is_empty() || hosts.contains(&p.host))
-            .map(|p| SimPiano {
-                host: p.host,
-                name: p.name.clone(),
-                pose: p.start_pose(),
-                wheels: WheelSpeeds::default(),
-                shocks: 0,
-                wall_contact: false,
-                status: PianoStatus::NoOrders,
-                watch: OrdersWatch {
+        let bodies = PianoBodies::new(site, hosts)?;
+        let n = bodies.pianos().len();
+        Ok(PianoWorld {
+            bodies,
+            status: vec![PianoStatus::NoOrders; n],
+            watch: vec![
+                OrdersWatch {
                     last: None,
                     changed_at: None,
-                },
-            })
-            .collect();
-        let n = pianos.len();
-        Ok(PianoWorld {
-            drive: site.drive,
-            footprint: site.footprint(),
-            room: Ring::from(&site.room),
-            forbidden: site
-                .forbidden
-                .iter()
-                .map(|a| (a.name.clone(), Ring::from(&a.outline)))
-                .collect(),
-            pianos,
-            pair_contact: vec![vec![false; n]; n],
+                };
+                n
+            ],
             timeout: ORDERS_TIMEOUT,
-            wheel_accel: None,
         })
     }
 
     /// The same world with each wheel's speed changing by at most `rad_s2` rad/s per second.
     pub fn with_wheel_accel(mut self, rad_s2: f64) -> Result<PianoWorld, PianoError> {
-        if !(rad_s2.is_finite() && rad_s2 > 0.0) {
-            return Err(PianoError::BadAccel(rad_s2));
-        }
-        self.wheel_accel = Some(rad_s2);
+        self.bodies = self.bodies.with_wheel_accel(rad_s2)?;
         Ok(self)
     }
 
@@ -321,41 +189,44 @@ impl PianoWorld {
 
     /// The simulated pianos' hosts, in site order.
     pub fn hosts(&self) -> impl Iterator<Item = HostId> + '_ {
-        self.pianos.iter().map(|p| p.host)
+        self.bodies.pianos().iter().map(|p| p.host)
     }
 
     /// The pianos' true poses, in site order.
     pub fn poses(&self) -> Vec<(HostId, Pose)> {
-        self.pianos.iter().map(|p| (p.host, p.pose)).collect()
+        self.bodies
+            .pianos()
+            .iter()
+            .map(|p| (p.host, p.pose))
+            .collect()
     }
 
     /// Puts a piano somewhere else (tests, and a batch run's own start); wheels still.
     pub fn place(&mut self, host: HostId, pose: Pose) {
-        if let Some(piano) = self.pianos.iter_mut().find(|p| p.host == host) {
-            piano.pose = pose;
-            piano.wheels = WheelSpeeds::default();
-        }
+        self.bodies.place(host, pose);
     }
 
     /// The outline of a piano at `pose`, site frame.
     pub fn outline(&self, pose: &Pose) -> Outline {
-        self.footprint.outline(pose)
+        self.bodies.outline(pose)
     }
 
     /// How far the outline at `pose` stays inside the room, metres (0 when it is not inside).
     pub fn wall_clearance(&self, pose: &Pose) -> f64 {
-        inside_clearance_near(&self.room, &self.outline(pose), f64::INFINITY)
+        self.bodies.wall_clearance(pose)
     }
 
     /// What every piano reports now, in site order.
     pub fn readings(&self) -> Vec<PianoReading> {
-        self.pianos
+        self.bodies
+            .pianos()
             .iter()
-            .map(|p| PianoReading {
+            .zip(&self.status)
+            .map(|(p, status): (&PianoBody, &PianoStatus)| PianoReading {
                 host: p.host,
                 name: p.name.clone(),
                 pose: p.pose,
-                status: p.status.clone(),
+                status: status.clone(),
                 shocks: p.shocks,
                 wheels: p.wheels,
             })
@@ -370,19 +241,15 @@ impl PianoWorld {
         orders: &BTreeMap<HostId, PianoOrders>,
         now: Instant,
     ) -> Vec<PianoEvent> {
-        let mut events = Vec::new();
-        let dt = if dt.is_finite() { dt.max(0.0) } else { 0.0 };
-        for index in 0..self.pianos.len() {
-            let piano = &mut self.pianos[index];
+        let mut targets = Vec::with_capacity(self.status.len());
+        for (index, piano) in self.bodies.pianos().iter().enumerate() {
             let order = orders.get(&piano.host).copied().unwrap_or_default();
-            piano.watch.observe(order.orders_at, now);
-            if matches!(piano.status, PianoStatus::Fell(_)) {
-                piano.wheels = WheelSpeeds::default();
-                continue;
-            }
-            let (status, target) = if order.stop {
+            self.watch[index].observe(order.orders_at, now);
+            let (status, target) = if let Some(area) = &piano.fell_into {
+                (PianoStatus::Fell(area.clone()), None)
+            } else if order.stop {
                 (PianoStatus::Stopped, None)
-            } else if !piano.watch.fresh(now, self.timeout) {
+            } else if !self.watch[index].fresh(now, self.timeout) {
                 (PianoStatus::NoOrders, None)
             } else {
                 match order.wheels {
@@ -392,162 +259,19 @@ impl PianoWorld {
                     _ => (PianoStatus::NoOrders, None),
                 }
             };
-            piano.status = status;
-            let target = target.unwrap_or_default();
-            if let Some(area) = self.drive_piano(index, target, dt) {
-                let piano = &mut self.pianos[index];
-                piano.status = PianoStatus::Fell(area.clone());
-                piano.wheels = WheelSpeeds::default();
-                events.push(PianoEvent::Fell {
-                    host: piano.host,
-                    area,
-                });
+            self.status[index] = status;
+            targets.push(target.unwrap_or_default());
+        }
+        let events = self.bodies.step(&targets, dt);
+        for event in &events {
+            if let PianoEvent::Fell { host, area } = event {
+                let index = self.bodies.pianos().iter().position(|p| p.host == *host);
+                if let Some(index) = index {
+                    self.status[index] = PianoStatus::Fell(area.clone());
+                }
             }
         }
-        self.count_contacts(&mut events);
         events
-    }
-
-    /// Moves piano `index` towards `target` wheels for `dt`; the forbidden area it fell into, if any.
-    fn drive_piano(&mut self, index: usize, target: WheelSpeeds, dt: f64) -> Option<String> {
-        let tip = self.footprint.tail_tip_distance();
-        let mut remaining = dt;
-        while remaining > 1e-12 {
-            let wheels = self.pianos[index].wheels;
-            let ramping = self.wheel_accel.is_some() && wheels != target;
-            let fastest = self
-                .drive
-                .body_velocity(wheels)
-                .point_speed_bound(tip)
-                .max(self.drive.body_velocity(target).point_speed_bound(tip));
-            let mut longest = if ramping {
-                ACCEL_SUBSTEP_S
-            } else {
-                f64::INFINITY
-            };
-            if fastest > 0.0 {
-                longest = longest.min(MAX_TRAVEL_M / fastest);
-            }
-            // Equal sub-steps: no sliver of a sub-step left at the end to creep into a wall's slack.
-            let h = remaining / (remaining / longest).ceil().max(1.0);
-            let (next, mean) = match self.wheel_accel {
-                Some(accel) if ramping => {
-                    let next = WheelSpeeds {
-                        left: approach(wheels.left, target.left, accel * h),
-                        right: approach(wheels.right, target.right, accel * h),
-                    };
-                    let mean = WheelSpeeds {
-                        left: (wheels.left + next.left) / 2.0,
-                        right: (wheels.right + next.right) / 2.0,
-                    };
-                    (next, mean)
-                }
-                _ => (target, target),
-            };
-            self.pianos[index].wheels = next;
-            remaining -= h;
-            let body = self.drive.body_velocity(mean);
-            if body.linear == 0.0 && body.angular == 0.0 {
-                continue;
-            }
-            let from = self.pianos[index].pose;
-            let travel = body.point_speed_bound(tip) * h;
-            let to = self.solid_move(index, &from, travel, |f| from.advanced(body, f * h));
-            self.pianos[index].pose = to;
-            let outline = self.footprint.outline(&to);
-            if let Some((name, _)) = self
-                .forbidden
-                .iter()
-                .find(|(_, area)| polygon_clearance_near(&outline, area, SOLID_GAP_M) <= 0.0)
-            {
-                return Some(name.clone());
-            }
-        }
-        None
-    }
-
-    /// The smallest clearance of the outline at `pose` to the walls and the other pianos, where
-    /// values at or above `exact_below` may be replaced by a lower bound still ≥ `exact_below`.
-    fn margin(&self, index: usize, pose: &Pose, exact_below: f64) -> f64 {
-        let outline = self.footprint.outline(pose);
-        let mut margin = inside_clearance_near(&self.room, &outline, exact_below);
-        for (other, piano) in self.pianos.iter().enumerate() {
-            if other != index && margin > 0.0 {
-                let theirs = self.footprint.outline(&piano.pose);
-                margin = margin.min(outline_clearance_near(&outline, &theirs, exact_below));
-            }
-        }
-        margin
-    }
-
-    /// The pose `at(f)` for the largest fraction f ∈ [0, 1] that keeps [`SOLID_GAP_M`] (all of the
-    /// motion when it is clear; none when the cut motion would move no point more than
-    /// [`MIN_CUT_MOVE_M`], `travel` being the most any point moves in all of it). A piano already
-    /// closer than that (placed there) may move as long as it does not get closer still.
-    fn solid_move(&self, index: usize, from: &Pose, travel: f64, at: impl Fn(f64) -> Pose) -> Pose {
-        let full = at(1.0);
-        let start = self.margin(index, from, SOLID_GAP_M);
-        if start < SOLID_GAP_M {
-            let exact = self.margin(index, from, f64::INFINITY);
-            return if self.margin(index, &full, f64::INFINITY) >= exact {
-                full
-            } else {
-                *from
-            };
-        }
-        if self.margin(index, &full, SOLID_GAP_M) >= SOLID_GAP_M {
-            return full;
-        }
-        let (mut clear, mut blocked) = (0.0, 1.0);
-        for _ in 0..BISECTION_ROUNDS {
-            let middle = (clear + blocked) / 2.0;
-            if self.margin(index, &at(middle), SOLID_GAP_M) >= SOLID_GAP_M {
-                clear = middle;
-            } else {
-                blocked = middle;
-            }
-        }
-        if clear * travel < MIN_CUT_MOVE_M {
-            *from
-        } else {
-            at(clear)
-        }
-    }
-
-    /// Starts and ends of contacts after a step: each start is one shock.
-    fn count_contacts(&mut self, events: &mut Vec<PianoEvent>) {
-        let outlines: Vec<Outline> = self
-            .pianos
-            .iter()
-            .map(|p| self.footprint.outline(&p.pose))
-            .collect();
-        for (piano, outline) in self.pianos.iter_mut().zip(&outlines) {
-            let walls = inside_clearance_near(&self.room, outline, CONTACT_RELEASE_M);
-            if !piano.wall_contact && walls < CONTACT_GAP_M {
-                piano.wall_contact = true;
-                piano.shocks += 1;
-                events.push(PianoEvent::WallShock { host: piano.host });
-            } else if piano.wall_contact && walls >= CONTACT_RELEASE_M {
-                piano.wall_contact = false;
-            }
-        }
-        for a in 0..outlines.len() {
-            for b in (a + 1)..outlines.len() {
-                let gap = outline_clearance_near(&outlines[a], &outlines[b], CONTACT_RELEASE_M);
-                let touching = self.pair_contact[a][b];
-                if !touching && gap < CONTACT_GAP_M {
-                    self.pair_contact[a][b] = true;
-                    self.pianos[a].shocks += 1;
-                    self.pianos[b].shocks += 1;
-                    events.push(PianoEvent::PianoShock {
-                        a: self.pianos[a].host,
-                        b: self.pianos[b].host,
-                    });
-                } else if touching && gap >= CONTACT_RELEASE_M {
-                    self.pair_contact[a][b] = false;
-                }
-            }
-        }
     }
 }
 
@@ -555,6 +279,8 @@ impl PianoWorld {
 mod tests {
     use super::*;
     use std::f64::consts::{FRAC_PI_2, PI};
+    use transhumus_piano_model::{MAX_TRAVEL_M, SOLID_GAP_M};
+    use transhumus_proto::footprint::outline_clearance_near;
     use transhumus_proto::site::Site as ProtoSite;
 
     fn site() -> OffroadSite {

@@ -1,10 +1,10 @@
 //! Simulated visitors: what the ceiling cameras of an *offroad* room would track.
 //!
 //! Pure: each visitor is a deterministic walker, a function of simulated time
-//! ([`transhumus_offroad::sim::visitor_at`], the loops the offline simulator uses), so a run is
+//! ([`transhumus_piano_model::visitor_position`], the loops the offline simulator uses), so a run is
 //! reproducible and the planner sees the same people in `offroad` and in the live mesh.
 
-use transhumus_offroad::sim::visitor_at;
+use transhumus_piano_model::visitor_position;
 use transhumus_proto::footprint::Ring;
 use transhumus_proto::geometry::Point;
 use transhumus_proto::room::{VisitorPoint, Visitors};
@@ -47,12 +47,12 @@ impl VisitorWalk {
     /// as a camera would lose it.
     pub fn points(&self, at_s: f64) -> Vec<VisitorPoint> {
         (0..self.count)
-            .map(|i| visitor_at(i, at_s))
-            .filter(|v| self.allowed(v.position))
-            .map(|v| VisitorPoint {
-                id: v.id,
-                x: v.position.x,
-                y: v.position.y,
+            .map(|i| visitor_position(i, at_s))
+            .filter(|(_, position)| self.allowed(*position))
+            .map(|(id, position)| VisitorPoint {
+                id,
+                x: position.x,
+                y: position.y,
             })
             .collect()
     }

@@ -1,22 +1,17 @@
-//! Virtual-time simulation: the planner drives simulated pianos (exact differential-drive
-//! integration of the wheel orders), visitors walk deterministic loops, contacts are detected on
-//! the outlines and fed back as shocks. Walls are *not* made solid here: leaving the room is
-//! counted, so a test can check that the safety layer alone keeps the pianos in.
+//! Virtual-time simulation: the planner drives simulated pianos, visitors walk deterministic
+//! loops, contacts are fed back as shocks. The pianos are the one piano model of
+//! `transhumus-piano-model` (eq. B-1 wheels, solid walls and neighbours, the staircase a hole,
+//! shocks with hysteresis), the very model the live simulator runs on the bus. Walls and pianos are
+//! solid there, so the safety properties are counted as what the solids had to do: a *solid stop*
+//! (a wall or a piano had to stop a piano) means the safety layer let it get too close.
 
 use crate::planner::{PianoObservation, Planner, PlannerInput, Restraint, Visitor};
 use std::fmt;
-use transhumus_proto::footprint::inside_clearance_near;
-use transhumus_proto::footprint::outline_clearance_near;
-use transhumus_proto::footprint::polygon_clearance_near;
-use transhumus_proto::footprint::Outline;
-use transhumus_proto::footprint::Ring;
-use transhumus_proto::geometry::Pose;
-use transhumus_proto::geometry::{pt, Point};
+pub use transhumus_piano_model::CONTACT_GAP_M;
+use transhumus_piano_model::{visitor_position, PianoBodies, PianoEvent};
+use transhumus_proto::geometry::{Point, Pose};
 use transhumus_proto::site::OffroadSite;
 use transhumus_weather_protocol::WindSource;
-
-/// Two outlines closer than this are in contact (a shock), metres.
-pub const CONTACT_GAP_M: f64 = 0.05;
 
 /// How a simulation runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -38,12 +33,14 @@ pub struct PianoSummary {
     pub name: String,
     /// Metres travelled by O.
     pub distance_m: f64,
-    /// Number of times the outline came within [`CONTACT_GAP_M`] of a wall.
+    /// Number of times the outline came within [`CONTACT_GAP_M`] of a wall (with the model's
+    /// release hysteresis: pressing on is not a new contact).
     pub wall_contacts: u32,
-    /// Steps at the end of which the outline overlapped a forbidden area (must be 0).
-    pub forbidden_entries: u32,
-    /// Steps at the end of which the outline was not inside the room (must be 0).
-    pub room_exits: u32,
+    /// The forbidden area the piano fell into, if it did (must never happen).
+    pub fell_into: Option<String>,
+    /// Steps in which a wall or another piano had to stop it (must be 0: the safety layer keeps
+    /// its clearance before the solids have to).
+    pub solid_stops: u32,
     /// Fastest tail-tip speed measured from its displacement, m/s.
     pub max_tail_tip_speed_m_s: f64,
     /// Steps in which the safety layer stopped the piano (blocked).
@@ -61,8 +58,6 @@ pub struct SimSummary {
     pub pianos: Vec<PianoSummary>,
     /// Number of piano–piano shocks (contacts starting).
     pub shocks: u32,
-    /// Steps at the end of which two outlines overlapped.
-    pub piano_overlaps: u32,
     /// Longest time two pianos stayed in contact, seconds.
     pub longest_contact_s: f64,
     /// Poses every `trace_every_s`, one row per trace time, one pose per piano.
@@ -72,27 +67,19 @@ pub struct SimSummary {
 /// A visitor walking a Lissajous loop, a pure function of time (never enters the staircase of
 /// `abattoirs-2014`: the loops stay in the room's southern part).
 pub fn visitor_at(index: usize, at_s: f64) -> Visitor {
-    let k = index as f64;
-    let (cx, cy) = (6.0 + 5.5 * k % 18.0, 5.0 + (k * 1.3) % 3.0);
-    let phase = k * 1.7;
-    Visitor {
-        id: index as u32 + 1,
-        position: pt(
-            cx + 4.0 * (at_s / (90.0 + 13.0 * k) + phase).sin(),
-            cy + 3.0 * (at_s / (70.0 + 7.0 * k) + 2.0 * phase).cos(),
-        ),
-    }
+    let (id, position) = visitor_position(index, at_s);
+    Visitor { id, position }
 }
 
 /// Runs the planner on `site` with `wind` for `options.duration_s` virtual seconds.
 pub fn simulate(site: &OffroadSite, wind: &mut dyn WindSource, options: &SimOptions) -> SimSummary {
     let mut planner = Planner::new(site.clone());
-    let footprint = planner.footprint().clone();
-    let tip_local = footprint.tail_tip();
-    let n = site.pianos.len();
-    let room = Ring::from(&site.room);
-    let forbidden: Vec<Ring> = site.forbidden_rings();
-    let mut poses: Vec<Pose> = site.pianos.iter().map(|p| p.start_pose()).collect();
+    let tip_local = planner.footprint().tail_tip();
+    let mut bodies = PianoBodies::new(site, &[]).expect("every piano of the site is known");
+    let hosts: Vec<_> = site.pianos.iter().map(|p| p.host).collect();
+    let index_of = |host| hosts.iter().position(|h| *h == host).unwrap_or(0);
+    let poses =
+        |bodies: &PianoBodies| -> Vec<Pose> { bodies.pianos().iter().map(|p| p.pose).collect() };
     let mut pianos: Vec<PianoSummary> = site
         .pianos
         .iter()
@@ -100,17 +87,16 @@ pub fn simulate(site: &OffroadSite, wind: &mut dyn WindSource, options: &SimOpti
             name: p.name.clone(),
             distance_m: 0.0,
             wall_contacts: 0,
-            forbidden_entries: 0,
-            room_exits: 0,
+            fell_into: None,
+            solid_stops: 0,
             max_tail_tip_speed_m_s: 0.0,
             blocked_steps: 0,
         })
         .collect();
-    let mut wall_contact = vec![false; n];
-    let mut contact_since: Vec<Vec<Option<f64>>> = vec![vec![None; n]; n];
+    let mut contact_since: Vec<Vec<Option<f64>>> = vec![vec![None; hosts.len()]; hosts.len()];
     let mut shocks_now: Vec<(usize, usize)> = Vec::new();
-    let (mut shocks, mut overlaps, mut longest) = (0u32, 0u32, 0.0f64);
-    let mut trace = vec![poses.clone()];
+    let (mut shocks, mut longest) = (0u32, 0.0f64);
+    let mut trace = vec![poses(&bodies)];
     let mut next_trace_s = options.trace_every_s;
     let steps = (options.duration_s / options.step_s).round() as u64;
     for step in 0..steps {
@@ -119,7 +105,8 @@ pub fn simulate(site: &OffroadSite, wind: &mut dyn WindSource, options: &SimOpti
         let visitors: Vec<Visitor> = (0..options.visitors)
             .map(|i| visitor_at(i, now_s))
             .collect();
-        let observations: Vec<PianoObservation> = poses
+        let before = poses(&bodies);
+        let observations: Vec<PianoObservation> = before
             .iter()
             .map(|pose| PianoObservation {
                 pose: *pose,
@@ -136,60 +123,42 @@ pub fn simulate(site: &OffroadSite, wind: &mut dyn WindSource, options: &SimOpti
             period_s: options.step_s,
         });
         shocks_now.clear();
-        for (index, order) in orders.iter().enumerate() {
-            // The piano executes its wheel speeds (eq. B-1 back to the body).
-            let body = site.drive.body_velocity(order.wheels);
-            let next = poses[index].advanced(body, options.step_s);
-            let summary = &mut pianos[index];
-            summary.distance_m += (next.origin() - poses[index].origin()).norm();
-            let tip_speed =
-                (next.to_site(tip_local) - poses[index].to_site(tip_local)).norm() / options.step_s;
-            summary.max_tail_tip_speed_m_s = summary.max_tail_tip_speed_m_s.max(tip_speed);
+        let targets: Vec<_> = orders.iter().map(|order| order.wheels).collect();
+        for (summary, order) in pianos.iter_mut().zip(&orders) {
             if order.restraint == Restraint::Blocked {
                 summary.blocked_steps += 1;
             }
-            poses[index] = next;
+        }
+        for event in bodies.step(&targets, options.step_s) {
+            match event {
+                PianoEvent::WallShock { host } => pianos[index_of(host)].wall_contacts += 1,
+                PianoEvent::PianoShock { a, b } => {
+                    shocks += 1;
+                    shocks_now.push((index_of(a), index_of(b)));
+                }
+                PianoEvent::Fell { host, area } => pianos[index_of(host)].fell_into = Some(area),
+            }
+        }
+        for (index, (summary, body)) in pianos.iter_mut().zip(bodies.pianos()).enumerate() {
+            let from = before[index];
+            summary.distance_m += (body.pose.origin() - from.origin()).norm();
+            let tip_speed =
+                (body.pose.to_site(tip_local) - from.to_site(tip_local)).norm() / options.step_s;
+            summary.max_tail_tip_speed_m_s = summary.max_tail_tip_speed_m_s.max(tip_speed);
+            summary.solid_stops = body.solid_stops;
         }
         let end_s = now_s + options.step_s;
-        let outlines: Vec<Outline> = poses.iter().map(|p| footprint.outline(p)).collect();
-        for (index, outline) in outlines.iter().enumerate() {
-            let summary = &mut pianos[index];
-            let walls = inside_clearance_near(&room, outline, CONTACT_GAP_M);
-            if walls <= 0.0 {
-                summary.room_exits += 1;
-            }
-            let touching = walls < CONTACT_GAP_M;
-            if touching && !wall_contact[index] {
-                summary.wall_contacts += 1;
-            }
-            wall_contact[index] = touching;
-            if forbidden
-                .iter()
-                .any(|area| polygon_clearance_near(outline, area, CONTACT_GAP_M) <= 0.0)
-            {
-                summary.forbidden_entries += 1;
-            }
-        }
-        for a in 0..n {
-            for b in (a + 1)..n {
-                let gap = outline_clearance_near(&outlines[a], &outlines[b], CONTACT_GAP_M);
-                if gap <= 0.0 {
-                    overlaps += 1;
-                }
-                if gap < CONTACT_GAP_M {
-                    let since = *contact_since[a][b].get_or_insert_with(|| {
-                        shocks += 1;
-                        shocks_now.push((a, b));
-                        now_s
-                    });
-                    longest = longest.max(end_s - since);
+        for (a, row) in contact_since.iter_mut().enumerate() {
+            for (b, since) in row.iter_mut().enumerate().skip(a + 1) {
+                if bodies.in_contact(a, b) {
+                    longest = longest.max(end_s - *since.get_or_insert(now_s));
                 } else {
-                    contact_since[a][b] = None;
+                    *since = None;
                 }
             }
         }
         if end_s + 1e-9 >= next_trace_s {
-            trace.push(poses.clone());
+            trace.push(poses(&bodies));
             next_trace_s += options.trace_every_s;
         }
     }
@@ -198,7 +167,6 @@ pub fn simulate(site: &OffroadSite, wind: &mut dyn WindSource, options: &SimOpti
         tail_tip_bound_m_s: site.limits.tail_tip_speed_m_s,
         pianos,
         shocks,
-        piano_overlaps: overlaps,
         longest_contact_s: longest,
         trace,
     }
@@ -209,31 +177,30 @@ impl fmt::Display for SimSummary {
         writeln!(f, "simulated {:.2} h", self.duration_s / 3600.0)?;
         writeln!(
             f,
-            "{:<10} {:>12} {:>13} {:>17} {:>10} {:>22} {:>8}",
+            "{:<10} {:>12} {:>13} {:>12} {:>11} {:>22} {:>8}",
             "piano",
             "distance_m",
             "wall_contacts",
-            "forbidden_entries",
-            "room_exits",
+            "fell_into",
+            "solid_stops",
             "max_tail_tip_m_s",
             "blocked"
         )?;
         for piano in &self.pianos {
             writeln!(
                 f,
-                "{:<10} {:>12.1} {:>13} {:>17} {:>10} {:>10.3} (≤ {:.3}) {:>8}",
+                "{:<10} {:>12.1} {:>13} {:>12} {:>11} {:>10.3} (≤ {:.3}) {:>8}",
                 piano.name,
                 piano.distance_m,
                 piano.wall_contacts,
-                piano.forbidden_entries,
-                piano.room_exits,
+                piano.fell_into.as_deref().unwrap_or("-"),
+                piano.solid_stops,
                 piano.max_tail_tip_speed_m_s,
                 self.tail_tip_bound_m_s,
                 piano.blocked_steps
             )?;
         }
         writeln!(f, "shocks between pianos: {}", self.shocks)?;
-        writeln!(f, "steps with overlapping pianos: {}", self.piano_overlaps)?;
         writeln!(
             f,
             "longest contact between two pianos: {:.1} s",

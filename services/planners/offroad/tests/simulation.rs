@@ -19,15 +19,17 @@ fn ten_gusty_hours_keep_the_pianos_safe() {
     };
     let summary = simulate(&site, &mut GustyWind::new(3, 6.0), &options);
     for piano in &summary.pianos {
-        assert_eq!(piano.forbidden_entries, 0, "{summary}");
-        assert_eq!(piano.room_exits, 0, "{summary}");
+        assert_eq!(piano.fell_into, None, "{summary}");
+        assert_eq!(
+            piano.solid_stops, 0,
+            "no wall or piano had to stop it: {summary}"
+        );
         assert!(
             piano.max_tail_tip_speed_m_s <= summary.tail_tip_bound_m_s + 1e-9,
             "{summary}"
         );
         assert!(piano.distance_m > 500.0, "the pianos wander: {summary}");
     }
-    assert_eq!(summary.piano_overlaps, 0, "{summary}");
     assert!(
         summary.longest_contact_s <= LONGEST_CONTACT_ALLOWED_S,
         "{summary}"
