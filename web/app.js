@@ -7,15 +7,10 @@ import { OffroadView, pianoState } from "./offroad.js";
 
 const TOKEN_KEY = "transhumus.operatorToken";
 const OPERATOR_KEY = "transhumus.operatorName";
-const GOAL_STATES = { "-1": "no goal yet", 0: "seeking unexplored", 1: "seeking sun", 2: "seeking shade", 3: "operator destination", 4: "random" };
-const TOGGLES = [
-  ["stop", "Stopped", "Stop", "stop"],
-  ["boost", "Boost on", "Boost", ""],
-  ["smoothe", "Turret smoothing", "Turret smoothing", ""],
-  ["smoothe_speed", "Speed smoothing", "Speed smoothing", ""],
-  ["reverse", "Reversal allowed", "Reversal", ""],
-  ["back", "Backing out", "Back out", ""],
-];
+// The goal-state labels and the operator's toggles come with the site message (site.dashboard),
+// from the definitions the bridge and the trajectory use.
+const goalLabel = (state) => model.site?.dashboard?.goal_states?.[state] ?? `state ${state}`;
+const toggles = () => model.site?.dashboard?.toggles ?? [];
 
 const $ = (sel) => document.querySelector(sel);
 const model = {
@@ -190,11 +185,11 @@ function buildPanels(site) {
       <canvas class="sapflow" aria-label="sap flow of AGV ${agv.host}"></canvas>`;
     p.querySelector(".select").addEventListener("click", () => select(agv.host));
     const controls = p.querySelector(".controls");
-    for (const [field, , label, cls] of TOGGLES) {
+    for (const { field, off } of toggles()) {
       const b = document.createElement("button");
       b.dataset.field = field;
-      b.className = cls;
-      b.textContent = label;
+      b.className = field === "stop" ? "stop" : "";
+      b.textContent = off;
       b.disabled = true;
       b.addEventListener("click", () => toggle(agv.host, field));
       controls.appendChild(b);
@@ -287,7 +282,7 @@ function updatePanel(agv, s, stale) {
   const p = panels.get(agv.host);
   if (!p) return;
   p.classList.toggle("stale", stale || !s.is_up);
-  const goal = GOAL_STATES[s.state] ?? `state ${s.state}`;
+  const goal = goalLabel(s.state);
   const waiting = s.waiting > 0 ? ` — waiting ${fmt(s.waiting, 0)} s` : "";
   const seen = s.seen_age === null || s.seen_age === undefined ? "never" : `${fmt(s.seen_age, 1)} s ago`;
   const rows = [
@@ -310,11 +305,12 @@ function updatePanel(agv, s, stale) {
     if (bad) dd.className = "flag-bad";
     return [dt, dd];
   }));
-  for (const [field, on, off] of TOGGLES) {
+  for (const { field, on, off } of toggles()) {
     const b = p.querySelector(`button[data-field="${field}"]`);
+    if (!b) continue;
     const value = !!s[field];
     b.setAttribute("aria-pressed", String(value));
-    b.textContent = field === "stop" ? (value ? "Stopped — Resume" : "Stop") : value ? `${on} ✓` : off;
+    b.textContent = value ? on : off;
   }
   const now = model.time || Date.now() / 1000;
   if (!p.chartAt || performance.now() - p.chartAt > 2000) {

@@ -217,6 +217,16 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
         Duration::from_secs(5),
         "the stop button shows the stop",
     );
+    // Labels from the site message: the goal state's words and the stop button's "on" text.
+    wait_js(
+        session,
+        "const dd = document.querySelector(\"#agv-3 dd[data-field='goal']\"); \
+         const b = document.querySelector(\"#agv-3 button[data-field='stop']\"); \
+         return !!dd && /^(no goal yet|seeking |operator destination|random)/.test(dd.textContent) \
+           && b.textContent === 'Stopped — Resume';",
+        Duration::from_secs(5),
+        "the panel shows the goal-state label and the stop button's text sent by the bridge",
+    );
 
     // 4. A tap on the map (with a confirmation) sets the selected AGV's destination.
     session

@@ -20,7 +20,7 @@ use transhumus_bus::RefusalLog;
 use transhumus_proto::geometry::{pt, Pose};
 use transhumus_proto::site::Site;
 use transhumus_proto::views::ViewCache;
-use transhumus_proto::wire::{HostId, Patch, Snapshot, Timestamp};
+use transhumus_proto::wire::{GoalState, HostId, Patch, Snapshot, Timestamp};
 
 use transhumus_alerts::{Acknowledgement, AlertBoard, AlertWatch, Role, Rules};
 
@@ -777,6 +777,12 @@ fn site_message(config: &BridgeConfig) -> Value {
                 "deadlock_wait": config.deadlock_wait,
                 "stale_after": config.stale_after,
                 "view_only": config.token.is_none() || config.replay.is_some(),
+                // What the page shows, from the definitions the bridge and the trajectory use.
+                "toggles": crate::command::OPERATOR_TOGGLES,
+                "goal_states": GoalState::ALL
+                    .iter()
+                    .map(|s| (s.code().to_string(), Value::from(s.label())))
+                    .collect::<serde_json::Map<String, Value>>(),
             }),
         );
         if let Some(replay) = &config.replay {
@@ -853,6 +859,31 @@ mod tests {
         assert!(m["agvs"][0]["limits"]["trunk"].is_number());
         assert_eq!(m["dashboard"]["rate"], 10.0);
         assert_eq!(m["dashboard"]["view_only"], false);
+        // The page's labels and buttons come from the bridge's and the trajectory's definitions.
+        assert_eq!(m["dashboard"]["goal_states"]["-1"], "no goal yet");
+        assert_eq!(m["dashboard"]["goal_states"]["3"], "operator destination");
+        assert_eq!(
+            m["dashboard"]["goal_states"].as_object().map(|o| o.len()),
+            Some(GoalState::ALL.len())
+        );
+        let toggles: Vec<&str> = m["dashboard"]["toggles"]
+            .as_array()
+            .expect("toggles")
+            .iter()
+            .filter_map(|t| t["field"].as_str())
+            .collect();
+        assert_eq!(
+            toggles,
+            [
+                "stop",
+                "boost",
+                "smoothe",
+                "smoothe_speed",
+                "reverse",
+                "back"
+            ]
+        );
+        assert_eq!(m["dashboard"]["toggles"][0]["on"], "Stopped — Resume");
     }
 
     #[test]

@@ -12,15 +12,58 @@ use transhumus_proto::wire::{preview, HostId, Patch};
 use crate::offroad::{is_piano, piano_name};
 use crate::replay::{Control, SPEEDS};
 
-/// The boolean fields an operator may set (the trajectory's operator fields, thesis D.5.1).
-pub const OPERATOR_BOOLS: &[&str] = &[
-    "stop",
-    "boost",
-    "smoothe",
-    "smoothe_speed",
-    "reverse",
-    "back",
+/// A boolean operator field as the dashboard shows it: its button's text when the field is off and
+/// when it is on. The page draws its buttons from this list (sent in the site message), so the
+/// fields a page offers are the fields the bridge accepts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct OperatorToggle {
+    /// The state field.
+    pub field: &'static str,
+    /// The button's text while the field is false.
+    pub off: &'static str,
+    /// The button's text while the field is true.
+    pub on: &'static str,
+}
+
+/// The boolean fields an operator may set (the trajectory's operator fields, thesis D.5.1), in the
+/// order of the panel's buttons.
+pub const OPERATOR_TOGGLES: &[OperatorToggle] = &[
+    OperatorToggle {
+        field: "stop",
+        off: "Stop",
+        on: "Stopped — Resume",
+    },
+    OperatorToggle {
+        field: "boost",
+        off: "Boost",
+        on: "Boost on ✓",
+    },
+    OperatorToggle {
+        field: "smoothe",
+        off: "Turret smoothing",
+        on: "Turret smoothing ✓",
+    },
+    OperatorToggle {
+        field: "smoothe_speed",
+        off: "Speed smoothing",
+        on: "Speed smoothing ✓",
+    },
+    OperatorToggle {
+        field: "reverse",
+        off: "Reversal",
+        on: "Reversal allowed ✓",
+    },
+    OperatorToggle {
+        field: "back",
+        off: "Back out",
+        on: "Backing out ✓",
+    },
 ];
+
+/// Whether `field` is one of the boolean operator fields.
+pub fn is_operator_bool(field: &str) -> bool {
+    OPERATOR_TOGGLES.iter().any(|t| t.field == field)
+}
 
 /// The one non-boolean operator field: a new goal `[x, y]`, metres, site frame, inside the AGV's zone.
 pub const DESTINATION: &str = "destination";
@@ -415,13 +458,10 @@ fn check_set(object: &Map<String, Value>, site: &Site, host: HostId) -> Result<P
     };
     let mut patch = Patch::new();
     for (field, value) in set {
-        if piano
-            && field != "stop"
-            && (field == DESTINATION || OPERATOR_BOOLS.contains(&field.as_str()))
-        {
+        if piano && field != "stop" && (field == DESTINATION || is_operator_bool(field)) {
             return Err(piano_refusal(field));
         }
-        if OPERATOR_BOOLS.contains(&field.as_str()) {
+        if is_operator_bool(field) {
             let flag = value.as_bool().ok_or_else(|| Refusal::WrongType {
                 field: field.clone(),
                 expected: "a boolean",
@@ -496,6 +536,17 @@ mod tests {
         assert_eq!(host, 3);
         assert_eq!(patch.0.len(), 6);
         assert_eq!(patch.0["stop"], json!(true));
+    }
+
+    #[test]
+    fn the_toggles_and_the_destination_are_exactly_the_operator_fields() {
+        let mut offered: Vec<&str> = OPERATOR_TOGGLES.iter().map(|t| t.field).collect();
+        offered.push(DESTINATION);
+        offered.sort_unstable();
+        let mut operator = transhumus_proto::auth::OPERATOR_FIELDS.to_vec();
+        operator.sort_unstable();
+        assert_eq!(offered, operator);
+        assert!(OPERATOR_TOGGLES.iter().all(|t| t.on != t.off));
     }
 
     #[test]
