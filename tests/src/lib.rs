@@ -102,31 +102,8 @@ pub fn start_listening(name: &str, args: &[String]) -> (Proc, String) {
 /// order of `keys`. The rest of stdout is drained so the child never blocks on the pipe.
 pub fn start_printing(name: &str, args: &[String], keys: &[&str]) -> (Proc, Vec<String>) {
     let mut proc = Proc::start(name, args);
-    let stdout = proc.child.stdout.take().expect("stdout is piped");
-    let (tx, rx) = std::sync::mpsc::channel::<(String, String)>();
-    std::thread::spawn(move || {
-        use std::io::BufRead;
-        for line in std::io::BufReader::new(stdout)
-            .lines()
-            .map_while(Result::ok)
-        {
-            if let Some((key, value)) = line.split_once(' ') {
-                let _ = tx.send((key.to_owned(), value.trim().to_owned()));
-            }
-        }
-    });
-    let mut values: Vec<Option<String>> = vec![None; keys.len()];
-    let end = Instant::now() + Duration::from_secs(30);
-    while values.iter().any(Option::is_none) {
-        let left = end.saturating_duration_since(Instant::now());
-        let Ok((key, value)) = rx.recv_timeout(left) else {
-            panic!("{name} did not print {keys:?} on stdout within 30 s (did it start?)");
-        };
-        if let Some(i) = keys.iter().position(|k| *k == key) {
-            values[i] = Some(value);
-        }
-    }
-    (proc, values.into_iter().flatten().collect())
+    let values = proc.printed(keys);
+    (proc, values)
 }
 
 /// Reads `LISTENING pull=P pub=Q audit=R`.
@@ -305,6 +282,50 @@ impl Proc {
             child,
             name: name.to_owned(),
         }
+    }
+
+    /// Waits (30 s at most) for one stdout line starting with each of `keys` (`LISTENING
+    /// 127.0.0.1:4100`, `CONTROL ...`) and returns each line's value, in the order of `keys`. The
+    /// rest of stdout is drained so the child never blocks on the pipe; call it once.
+    pub fn printed(&mut self, keys: &[&str]) -> Vec<String> {
+        let name = self.name.clone();
+        let stdout = self
+            .child
+            .stdout
+            .take()
+            .unwrap_or_else(|| panic!("{name}: stdout is not piped or was read already"));
+        let (tx, rx) = std::sync::mpsc::channel::<(String, String)>();
+        std::thread::spawn(move || {
+            use std::io::BufRead;
+            for line in std::io::BufReader::new(stdout)
+                .lines()
+                .map_while(Result::ok)
+            {
+                if let Some((key, value)) = line.split_once(' ') {
+                    let _ = tx.send((key.to_owned(), value.trim().to_owned()));
+                }
+            }
+        });
+        let mut values: Vec<Option<String>> = vec![None; keys.len()];
+        let end = Instant::now() + Duration::from_secs(30);
+        while values.iter().any(Option::is_none) {
+            let left = end.saturating_duration_since(Instant::now());
+            let Ok((key, value)) = rx.recv_timeout(left) else {
+                panic!("{name} did not print {keys:?} on stdout within 30 s (did it start?)");
+            };
+            if let Some(i) = keys.iter().position(|k| *k == key) {
+                values[i] = Some(value);
+            }
+        }
+        values.into_iter().flatten().collect()
+    }
+
+    /// The port of the `LISTENING <addr>` line a server prints once it is bound.
+    pub fn listening_port(&mut self) -> u16 {
+        let addr = self.printed(&["LISTENING"]).remove(0);
+        addr.parse::<std::net::SocketAddr>()
+            .unwrap_or_else(|e| panic!("{}: LISTENING {addr}: {e}", self.name))
+            .port()
     }
 
     /// Process id.

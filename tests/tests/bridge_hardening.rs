@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use transhumus_tests::web::{connect_from, http_get, ws_connect};
-use transhumus_tests::{bus_args, eventually, free_port, free_ports, test_bus, wait_state, Proc};
+use transhumus_tests::{bus_args, eventually, free_ports, test_bus, wait_state, Proc};
 use tungstenite::protocol::frame::coding::CloseCode;
 use tungstenite::{Message, WebSocket};
 
@@ -31,14 +31,13 @@ impl Bridge {
     }
 
     fn start_with_bus((pull, publish): (u16, u16), extra: &[&str], log: Option<&Path>) -> Bridge {
-        let port = free_port();
         let mut args = bus_args(pull, publish);
         args.extend(
             [
                 "--site",
                 "venice-2015",
                 "--listen",
-                &format!("127.0.0.1:{port}"),
+                "127.0.0.1:0",
                 "--token",
                 TOKEN,
             ]
@@ -46,10 +45,11 @@ impl Bridge {
             .chain(extra)
             .map(|s| s.to_string()),
         );
-        let proc = match log {
+        let mut proc = match log {
             Some(log) => Proc::start_logged("ws-bridge", &args, log),
             None => Proc::start("ws-bridge", &args),
         };
+        let port = proc.listening_port();
         let bridge = Bridge { proc, port };
         eventually(Duration::from_secs(20), || bridge.health())
             .expect("the bridge answers /healthz");
@@ -539,7 +539,6 @@ fn under_a_tight_open_files_limit_the_cap_is_lowered_and_descriptors_never_run_o
     // would not fit) and 400 silent connections.
     let log = tempfile::NamedTempFile::new().expect("log");
     let (pull, publish) = free_ports();
-    let port = free_port();
     let mut args: Vec<String> = [
         "--nofile=128:128".to_owned(),
         transhumus_tests::bin("ws-bridge").display().to_string(),
@@ -550,7 +549,7 @@ fn under_a_tight_open_files_limit_the_cap_is_lowered_and_descriptors_never_run_o
     args.extend(
         [
             "--listen",
-            &format!("127.0.0.1:{port}"),
+            "127.0.0.1:0",
             "--header-timeout",
             "3",
             "--token",
@@ -562,16 +561,16 @@ fn under_a_tight_open_files_limit_the_cap_is_lowered_and_descriptors_never_run_o
         .args(&args)
         .env("RUST_LOG", "info")
         .stdin(std::process::Stdio::null())
+        .stdout(std::process::Stdio::piped())
         .stderr(log.reopen().expect("log file"))
         .spawn()
         .expect("run prlimit (util-linux)");
-    let bridge = Bridge {
-        proc: Proc {
-            child,
-            name: "ws-bridge".into(),
-        },
-        port,
+    let mut proc = Proc {
+        child,
+        name: "ws-bridge".into(),
     };
+    let port = proc.listening_port();
+    let bridge = Bridge { proc, port };
     eventually(Duration::from_secs(20), || bridge.health()).expect("the bridge answers");
     let lowered = log_lines(
         log.path(),

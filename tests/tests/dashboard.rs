@@ -11,9 +11,7 @@ use std::time::{Duration, Instant};
 use serde_json::{json, Value};
 use transhumus_proto::site::Site;
 use transhumus_tests::browser::{open_browser, raw_command, save_screenshot, tool, wait_js};
-use transhumus_tests::{
-    bus_args, free_port, free_ports, test_bus, trajectory_args, wait_state, Proc,
-};
+use transhumus_tests::{bus_args, free_ports, test_bus, trajectory_args, wait_state, Proc};
 
 const SPEED: &str = "20";
 const TOKEN: &str = "test-operator-token";
@@ -23,11 +21,20 @@ fn with(mut args: Vec<String>, extra: &[&str]) -> Vec<String> {
     args
 }
 
-fn bridge(pull: u16, publish: u16, port: u16) -> Proc {
-    bridge_on("venice-2015", pull, publish, port)
+/// A bridge for venice-2015 on a port the system picks; the process and its port.
+fn bridge(pull: u16, publish: u16) -> (Proc, u16) {
+    bridge_on("venice-2015", pull, publish)
 }
 
-fn bridge_on(site: &str, pull: u16, publish: u16, port: u16) -> Proc {
+/// A bridge for `site` on a port the system picks; the process and its port.
+fn bridge_on(site: &str, pull: u16, publish: u16) -> (Proc, u16) {
+    let mut proc = bridge_at(site, pull, publish, 0);
+    let port = proc.listening_port();
+    (proc, port)
+}
+
+/// A bridge for `site` on `port` (0: the system picks).
+fn bridge_at(site: &str, pull: u16, publish: u16, port: u16) -> Proc {
     Proc::start(
         "ws-bridge",
         &with(
@@ -90,8 +97,7 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
         .collect();
     let _normaliser = Proc::start("normaliser", &with(bus.clone(), &["--period", "0.2"]));
     let _is_up = Proc::start("is-up", &bus);
-    let web_port = free_port();
-    let mut ws_bridge = bridge(pull, publish, web_port);
+    let (mut ws_bridge, web_port) = bridge(pull, publish);
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
 
     let browser = open_browser(&chromium, &chromedriver);
@@ -354,7 +360,8 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
             == json!(true),
         "controls stay enabled while disconnected"
     );
-    ws_bridge = bridge(pull, publish, web_port);
+    // The same address again, so the open page reconnects by itself.
+    ws_bridge = bridge_at("venice-2015", pull, publish, web_port);
     wait_js(
         session,
         "return window.dashboard.model.connection === 'connected';",
@@ -426,8 +433,7 @@ fn a_coverage_plan_from_lemon_service_is_drawn_on_the_map() {
             ],
         ),
     );
-    let web_port = free_port();
-    let _ws_bridge = bridge(pull, publish, web_port);
+    let (_ws_bridge, web_port) = bridge(pull, publish);
     let bus_client = test_bus(pull, publish);
     let pusher = bus_client.pusher().expect("pusher");
     let sub = bus_client.subscriber().expect("subscriber");
@@ -598,8 +604,7 @@ fn an_offroad_site_shows_pianos_visitors_field_and_wind_in_chromium() {
         "trajectory",
         &trajectory_args(pull, publish, None, &["--site", "abattoirs-2014"]),
     );
-    let web_port = free_port();
-    let _ws_bridge = bridge_on("abattoirs-2014", pull, publish, web_port);
+    let (_ws_bridge, web_port) = bridge_on("abattoirs-2014", pull, publish);
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
     let (stop, wind) = (
         Arc::new(AtomicBool::new(false)),

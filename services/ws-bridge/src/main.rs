@@ -46,6 +46,12 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
             return Ok(exit::UNAVAILABLE);
         }
     };
+    // The bound address on stdout (with `--listen HOST:0` the system picks the port), like the
+    // trajectory's and the other servers' LISTENING lines.
+    match listener.local_addr() {
+        Ok(addr) => println!("LISTENING {addr}"),
+        Err(e) => warn!("cannot read the bound address: {e}"),
+    }
     let (outbox, queued) = mpsc::channel();
     let mut config = cli.config(site);
     let mut threads = Vec::new();
