@@ -385,8 +385,7 @@ fn subscribers_hear_again_after_an_oversized_frame() {
         args.extend(bus.iter().cloned());
         args
     };
-    let uwb_port = free_port().to_string();
-    let bridge_port = free_port().to_string();
+    // The servers bind ports the system picks; the AGV driver dials a port nothing listens on.
     let agv_port = free_port().to_string();
     let plans = dir.path().join("plans").display().to_string();
     let services: Vec<(&str, Vec<String>)> = vec![
@@ -399,7 +398,7 @@ fn subscribers_hear_again_after_an_oversized_frame() {
                 "--site",
                 "venice-2015",
                 "--listen",
-                &format!("127.0.0.1:{bridge_port}"),
+                "127.0.0.1:0",
             ]),
         ),
         (
@@ -419,7 +418,7 @@ fn subscribers_hear_again_after_an_oversized_frame() {
                 "--site",
                 "venice-2015",
                 "--listen",
-                &format!("127.0.0.1:{uwb_port}"),
+                "127.0.0.1:0",
             ]),
         ),
         ("offroad-service", with_bus(&["--site", "abattoirs-2014"])),
