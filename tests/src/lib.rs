@@ -475,9 +475,10 @@ pub fn eventually<T>(timeout: Duration, mut check: impl FnMut() -> Option<T>) ->
     }
 }
 
-/// Path of the shared reference data folder (`../shared/data` beside the repository).
-pub fn shared_data() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data")
+/// Path of the repository's reference data folder (`data/`, copies of the shared reference data
+/// with their attributions in `data/README.md`), so a fresh clone has every test input.
+pub fn repo_data() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../data")
 }
 
 /// Checks a binary's command line: `--help` succeeds and mentions each of `words`, `--version` works,

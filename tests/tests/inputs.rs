@@ -9,7 +9,7 @@ use serde_json::{json, Map, Value};
 use transhumus_bus::Hub;
 use transhumus_proto::wire::decode_push;
 use transhumus_proto::{AgvState, HostId, Snapshot, Timestamp};
-use transhumus_tests::{bus_args, shared_data, test_bus, Proc};
+use transhumus_tests::{bus_args, repo_data, test_bus, Proc};
 
 /// Every push received within `timeout`, stopping early once `enough` have arrived.
 fn pushes(hub: &Hub, timeout: Duration, enough: usize) -> Vec<(HostId, Map<String, Value>)> {
@@ -63,9 +63,13 @@ fn granier_of(patch: &Map<String, Value>) -> [f64; 3] {
 
 #[test]
 fn granier_replay_pushes_the_first_rows_in_order() {
-    let log = shared_data().join("sapflow/hyytiala-2016-07-25_31.log");
-    let text =
-        std::fs::read_to_string(&log).expect("shared sap-flow log (SMEAR II, Hyytiälä, CC BY 4.0)");
+    let log = repo_data().join("sapflow/hyytiala-2016-07-25_31.log");
+    let text = std::fs::read_to_string(&log).unwrap_or_else(|e| {
+        panic!(
+            "{}: {e} (the sap-flow sample of data/, SMEAR II, Hyytiälä, CC BY 4.0)",
+            log.display()
+        )
+    });
     let expected: Vec<[f64; 3]> = text
         .lines()
         .take(5)

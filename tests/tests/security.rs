@@ -394,12 +394,7 @@ fn subscribers_hear_again_after_an_oversized_frame() {
         ("is-up", with_bus(&["--site", "venice-2015"])),
         (
             "ws-bridge",
-            with_bus(&[
-                "--site",
-                "venice-2015",
-                "--listen",
-                "127.0.0.1:0",
-            ]),
+            with_bus(&["--site", "venice-2015", "--listen", "127.0.0.1:0"]),
         ),
         (
             "agv-driver",
@@ -414,12 +409,7 @@ fn subscribers_hear_again_after_an_oversized_frame() {
         ),
         (
             "uwb",
-            with_bus(&[
-                "--site",
-                "venice-2015",
-                "--listen",
-                "127.0.0.1:0",
-            ]),
+            with_bus(&["--site", "venice-2015", "--listen", "127.0.0.1:0"]),
         ),
         ("offroad-service", with_bus(&["--site", "abattoirs-2014"])),
         ("lemon-service", with_bus(&["--out-dir", &plans])),
