@@ -283,7 +283,8 @@ function updatePanel(agv, s, stale) {
   if (!p) return;
   p.classList.toggle("stale", stale || !s.is_up);
   const goal = goalLabel(s.state);
-  const waiting = s.waiting > 0 ? ` — waiting ${fmt(s.waiting, 0)} s` : "";
+  const waiting = (s.waiting > 0 ? ` — waiting ${fmt(s.waiting, 0)} s` : "")
+    + (s.waits > 0 ? ` · ${s.waits} wait${s.waits === 1 ? "" : "s"} so far` : "");
   const seen = s.seen_age === null || s.seen_age === undefined ? "never" : `${fmt(s.seen_age, 1)} s ago`;
   const rows = [
     ["pose", `x ${fmt(s.x)} m, y ${fmt(s.y)} m, ${deg(s.a)}`],

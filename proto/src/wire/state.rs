@@ -255,6 +255,9 @@ agv_state! {
     goal: [f64; 2] = [0.0, 0.0];
     /// Seconds the AGV has been waiting because no goal was reachable (0 when moving).
     waiting: f64 = 0.0;
+    /// D-3 waits since the trajectory started driving this tree: how many times no goal was
+    /// reachable and the tree began to wait in place (written by `trajectory`).
+    waits: i64 = 0;
     /// Fraction of its zone's goal cells the tree has visited, [0, 1] (written by `trajectory`).
     explored: f64 = 0.0, range 0.0..=1.0;
     /// Differential-drive hosts (offroad pianos) only: wheel speeds ordered, rad/s, [left, right]

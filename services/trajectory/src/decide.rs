@@ -163,6 +163,9 @@ pub struct Drive {
     pub stop_rotation: bool,
     /// Seconds the tree has been without a reachable goal (published as `waiting`; 0 when moving).
     pub waiting: f64,
+    /// This tick began a D-3 wait (no goal was reachable and the tree was not already waiting):
+    /// counted in the published `waits`.
+    pub wait_started: bool,
 }
 
 /// One tick of algorithm D-3 and its safety rules for one tree at mission time `now`.
@@ -193,6 +196,7 @@ pub fn decide(
         Goal::Driving { goal, .. } => (goal - position).norm() < motion.goal_reached,
         Goal::Waiting { until } => now >= until,
     };
+    let mut wait_started = false;
     if look_again {
         pursuit.goal = match choose(world, position, &mut pursuit.machine_state, rng) {
             Some((goal, kind)) => {
@@ -200,6 +204,7 @@ pub fn decide(
                 Goal::Driving { goal, kind }
             }
             None => {
+                wait_started = pursuit.waiting_since.is_none();
                 pursuit.waiting_since.get_or_insert(now);
                 Goal::Waiting {
                     until: now + motion.wait,
@@ -251,6 +256,7 @@ pub fn decide(
         pursuit,
         stop_rotation: on_court,
         waiting: pursuit.waiting_since.map_or(0.0, |since| now - since),
+        wait_started,
     })
 }
 
@@ -534,10 +540,12 @@ polygon = [[14.0, 14.0], [20.0, 14.0], [20.0, 20.0], [14.0, 20.0]]
         assert!((d.speeds.w - 0.8).abs() < 1e-12, "still turning with s2");
         assert_eq!(d.speeds.t, here.tg, "direction kept");
         assert_eq!(d.waiting, 0.0);
+        assert!(d.wait_started, "one wait begins (counted in `waits`)");
         // Still waiting 5 s later: the wait counts on.
         let later = drive(run(&fx, Strategy::Destination, &[], &here, d.pursuit, 7.0));
         assert_eq!(later.pursuit.goal, Goal::Waiting { until: 12.0 });
         assert_eq!(later.waiting, 5.0);
+        assert!(!later.wait_started);
         // Past the wait it looks again; a second failed look keeps counting from the first.
         let again = drive(run(
             &fx,
@@ -549,11 +557,13 @@ polygon = [[14.0, 14.0], [20.0, 14.0], [20.0, 20.0], [14.0, 20.0]]
         ));
         assert_eq!(again.pursuit.goal, Goal::Waiting { until: 22.5 });
         assert_eq!(again.waiting, 10.5);
+        assert!(!again.wait_started, "the same wait, not a new one");
         // With goals reachable again (the sap-flow strategy) it drives and the wait ends.
         let moving = drive(run(&fx, Strategy::Sapflow, &[], &here, again.pursuit, 23.0));
         assert!(moving.pursuit.goal.target().is_some());
         assert_eq!(moving.waiting, 0.0);
         assert_eq!(moving.pursuit.waiting_since, None);
+        assert!(!moving.wait_started);
     }
 
     #[test]

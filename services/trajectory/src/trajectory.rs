@@ -726,6 +726,9 @@ fn process_speed(
         agv.state.state = kind;
     }
     agv.state.waiting = drive.waiting;
+    if drive.wait_started {
+        agv.state.waits = agv.state.waits.saturating_add(1);
+    }
     agv.state.explored = agv.memory.explored(&agv.grid);
 }
 
@@ -1087,6 +1090,33 @@ mod tests {
             err.to_string().contains("outside its zone `pavilion`"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn every_d3_wait_is_counted_once_in_waits() {
+        // The destination strategy chooses nothing by itself: every tree waits (D-3, lines 19–22).
+        let mut t = Trajectory::new(
+            Site::load("venice-2015").expect("site"),
+            Strategy::Destination,
+            1,
+        );
+        for _ in 0..25 {
+            t.tick(1.0);
+        }
+        let s = t.state(4).expect("host 4");
+        assert_eq!(s.waits, 1, "one wait, looked at again every 10 s");
+        assert!(s.waiting >= 24.0, "{}", s.waiting);
+        // An operator's destination ends it; once reached, the next wait is a second one.
+        let (x, y) = (s.x + 1.5, s.y);
+        t.handle_frame(format!("[4, {{\"destination\": [{x}, {y}]}}]").as_bytes())
+            .expect("destination");
+        for _ in 0..600 {
+            t.tick(1.0);
+            ideal_move(&mut t, 1.0);
+        }
+        let s = t.state(4).expect("host 4");
+        assert_eq!(s.waits, 2, "state {:?} at ({}, {})", s.state, s.x, s.y);
+        assert_eq!(t.state(2).expect("host 2").waits, 1);
     }
 
     #[test]
