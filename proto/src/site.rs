@@ -80,8 +80,13 @@ fn default_probe_range() -> [f64; 2] {
 pub struct Motion {
     /// A goal closer than this is reached, metres.
     pub goal_reached: f64,
-    /// Goals and straight paths keep at least this from the zone border and obstacles, metres.
+    /// Goals and straight paths keep at least this from the zone border and obstacles, metres:
+    /// measured from the platform's footprint for obstacles (and for the border when
+    /// `zone_border` is `footprint`), from the trunk otherwise.
     pub border_margin: f64,
+    /// What must stay inside the zone: `trunk` (the thesis's figure D-12: "the wheels may
+    /// sometimes leave the borders, but not the trunk") or `footprint` (the whole platform).
+    pub zone_border: ZoneBorder,
     /// Two trees of one zone never come closer than this (centre to centre), metres.
     pub separation: f64,
     /// How many goals algorithm D-3 tries before waiting.
@@ -107,6 +112,7 @@ impl Default for Motion {
         Motion {
             goal_reached: 1.0,
             border_margin: 1.0,
+            zone_border: ZoneBorder::Trunk,
             separation: 5.0,
             goal_tries: 10,
             wait: 10.0,
@@ -116,6 +122,41 @@ impl Default for Motion {
             translation_margin: 1.0,
             slew: SlewLimits::default(),
             traction_accel: 5.0,
+        }
+    }
+}
+
+/// Which part of the platform the zone border is kept from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ZoneBorder {
+    /// The trunk point keeps `border_margin` inside the zone; wheels may cross the border (figure
+    /// D-12 of the thesis shows wheel traces outside the zones, never the trunk's).
+    #[default]
+    Trunk,
+    /// The whole footprint keeps `border_margin` inside the zone.
+    Footprint,
+}
+
+/// The clearances a tree's goals and straight paths keep, metres, measured from its trunk point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Margins {
+    /// From the zone's border.
+    pub zone: f64,
+    /// From every permanent obstacle (the footprint's radius plus `border_margin`).
+    pub obstacle: f64,
+    /// From a translation-only region before rotation stops (the footprint's radius plus
+    /// `translation_margin`), so no wheel is on the court while the platform turns.
+    pub translation: f64,
+}
+
+impl Margins {
+    /// The same clearance from everything (tests, and a point-sized platform).
+    pub fn uniform(margin: f64) -> Margins {
+        Margins {
+            zone: margin,
+            obstacle: margin,
+            translation: margin,
         }
     }
 }
@@ -159,7 +200,9 @@ pub struct AgvConfig {
     /// Speed limits.
     #[serde(default)]
     pub limits: SpeedLimits,
-    /// Circumradius of the octagonal tub, metres (dashboard outline, wheel-trace checks).
+    /// Circumradius of the octagonal tub, metres: the platform's footprint, a disc that holds the
+    /// tub and the turrets (checked at load: not smaller than the turrets' radius). Goals, paths,
+    /// obstacles and the translation-only regions are kept from this disc, not from the trunk.
     #[serde(default = "default_outline_radius")]
     pub outline_radius: f64,
 }
@@ -169,6 +212,25 @@ fn default_outline_radius() -> f64 {
 }
 
 impl AgvConfig {
+    /// Radius of the disc that holds the whole platform (tub and turrets), metres.
+    pub fn footprint_radius(&self) -> f64 {
+        self.outline_radius
+    }
+
+    /// The clearances this platform's goals and paths keep on a site with these constants.
+    pub fn margins(&self, motion: &Motion) -> Margins {
+        let footprint = self.footprint_radius();
+        Margins {
+            zone: motion.border_margin
+                + match motion.zone_border {
+                    ZoneBorder::Trunk => 0.0,
+                    ZoneBorder::Footprint => footprint,
+                },
+            obstacle: motion.border_margin + footprint,
+            translation: motion.translation_margin + footprint,
+        }
+    }
+
     /// The start pose.
     pub fn start_pose(&self) -> Pose {
         Pose {
@@ -346,6 +408,13 @@ impl Site {
                 return Err(self.invalid(format!(
                     "AGV {} starts at ({}, {}), outside its zone `{}`",
                     agv.host, start.x, start.y, agv.zone
+                )));
+            }
+            let turrets = agv.turrets.radius.iter().copied().fold(0.0, f64::max);
+            if !(agv.outline_radius.is_finite() && agv.outline_radius >= turrets) {
+                return Err(self.invalid(format!(
+                    "AGV {}: outline_radius {} m must hold the turrets ({} m from the centre): it is the platform's footprint",
+                    agv.host, agv.outline_radius, turrets
                 )));
             }
             if !(agv.limits.trunk > 0.0 && agv.limits.wheel >= agv.limits.trunk) {

@@ -245,7 +245,7 @@ pub fn decide(
     let regions = &world.site.translation_only;
     let near_court = regions.iter().any(|r| {
         r.polygon.contains(position)
-            || r.polygon.boundary_distance(position) < motion.translation_margin + braking
+            || r.polygon.boundary_distance(position) < world.around.margins.translation + braking
     });
     let on_court = regions.iter().any(|r| r.polygon.contains(position));
     if near_court {
@@ -361,7 +361,7 @@ polygon = [[14.0, 14.0], [20.0, 14.0], [20.0, 20.0], [14.0, 20.0]]
     fn fixture() -> Fixture {
         let site = Site::from_toml(SQUARE, "square.toml").expect("site");
         let zone = site.zones[0].polygon.clone();
-        let grid = ZoneGrid::new(&zone, &[], site.grid, site.motion.border_margin);
+        let grid = ZoneGrid::new(&zone, &[], site.grid, site.agvs[0].margins(&site.motion));
         let memory = Memory::new(&grid);
         Fixture { site, grid, memory }
     }
@@ -398,7 +398,7 @@ polygon = [[14.0, 14.0], [20.0, 14.0], [20.0, 20.0], [14.0, 20.0]]
                 zone,
                 obstacles: &[],
                 others,
-                margin: fx.site.motion.border_margin,
+                margins: fx.site.agvs[0].margins(&fx.site.motion),
                 separation: fx.site.motion.separation,
             },
             trunk: 0.99 / 60.0,
@@ -636,6 +636,17 @@ polygon = [[14.0, 14.0], [20.0, 14.0], [20.0, 20.0], [14.0, 20.0]]
         ));
         assert_eq!(near.speeds.w, 0.0, "within the translation margin");
         assert!(!near.stop_rotation);
+        // The trunk 2.3 m from the court: past the 1 m margin, but a wheel (1.18 m out, in a tub
+        // of 1.5 m) would reach within 1 m of it while turning — the footprint's margin applies.
+        let wheels_near = drive(run(
+            &fx,
+            Strategy::Sapflow,
+            &[],
+            &view(11.7, 16.0),
+            driving(goal),
+            1.0,
+        ));
+        assert_eq!(wheels_near.speeds.w, 0.0, "the footprint keeps its margin");
         let far = drive(run(
             &fx,
             Strategy::Sapflow,

@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 use transhumus_proto::geometry::{pt, segment_segment_distance, Point, Polygon};
+use transhumus_proto::site::Margins;
 use transhumus_proto::GoalState;
 
 /// The kind the state machine of algorithm D-3 uses for its machine state (1 → argmin, 2 → argmax,
@@ -31,8 +32,9 @@ pub struct ZoneGrid {
 }
 
 impl ZoneGrid {
-    /// Lays a grid of `cell` metres over `zone`; candidates keep `margin` from its border and obstacles.
-    pub fn new(zone: &Polygon, obstacles: &[&Polygon], cell: f64, margin: f64) -> ZoneGrid {
+    /// Lays a grid of `cell` metres over `zone`; candidates keep `margins.zone` from its border and
+    /// `margins.obstacle` from every obstacle (trunk point to outline).
+    pub fn new(zone: &Polygon, obstacles: &[&Polygon], cell: f64, margins: Margins) -> ZoneGrid {
         let (lo, hi) = zone.bounds();
         let cols = ((hi.x - lo.x) / cell).ceil().max(1.0) as usize;
         let rows = ((hi.y - lo.y) / cell).ceil().max(1.0) as usize;
@@ -45,10 +47,10 @@ impl ZoneGrid {
         };
         for index in 0..cols * rows {
             let c = grid.centre(index);
-            grid.candidate[index] = zone.contains_with_margin(c, margin)
+            grid.candidate[index] = zone.contains_with_margin(c, margins.zone)
                 && obstacles
                     .iter()
-                    .all(|o| !o.contains(c) && o.boundary_distance(c) >= margin);
+                    .all(|o| !o.contains(c) && o.boundary_distance(c) >= margins.obstacle);
         }
         grid
     }
@@ -176,8 +178,8 @@ pub struct Surroundings<'a> {
     pub obstacles: &'a [&'a Polygon],
     /// Paths (position → goal) of the other trees of the same zone.
     pub others: &'a [(Point, Point)],
-    /// Clearance to keep from the border and obstacles, metres.
-    pub margin: f64,
+    /// Clearances to keep from the border and obstacles (the footprint's, for obstacles), metres.
+    pub margins: Margins,
     /// Distance to keep between trees, metres.
     pub separation: f64,
 }
@@ -188,14 +190,20 @@ impl Surroundings<'_> {
     /// A tree that already stands closer than the margin (or the separation) may still leave: the
     /// clearance required is never more than the one it has now.
     pub fn path_clear(&self, from: Point, to: Point) -> bool {
-        let border = self.margin.min(0.9 * self.zone.boundary_distance(from));
+        let border = self
+            .margins
+            .zone
+            .min(0.9 * self.zone.boundary_distance(from));
         if !self.zone.contains(to)
             || (self.zone.contains(from) && !self.zone.contains_segment(from, to, border))
         {
             return false;
         }
         for obstacle in self.obstacles {
-            let clearance = self.margin.min(0.9 * obstacle.boundary_distance(from));
+            let clearance = self
+                .margins
+                .obstacle
+                .min(0.9 * obstacle.boundary_distance(from));
             if obstacle.segment_near(from, to, clearance) {
                 return false;
             }
@@ -287,7 +295,7 @@ mod tests {
         let zone = square(10.0);
         let obstacle =
             Polygon::new(vec![pt(4.0, 4.0), pt(6.0, 4.0), pt(6.0, 6.0), pt(4.0, 6.0)]).expect("o");
-        let grid = ZoneGrid::new(&zone, &[&obstacle], 1.0, 1.0);
+        let grid = ZoneGrid::new(&zone, &[&obstacle], 1.0, Margins::uniform(1.0));
         assert_eq!((grid.cols, grid.rows), (10, 10));
         // Border row is too close; the cell at (2.5, 2.5) is fine; (4.5, 4.5) is in the obstacle.
         assert!(!grid.candidate[grid.cell_of(pt(0.5, 5.5)).expect("cell")]);
@@ -301,7 +309,7 @@ mod tests {
     #[test]
     fn state_machine_cycles_sun_shade_unexplored() {
         let zone = square(10.0);
-        let grid = ZoneGrid::new(&zone, &[], 1.0, 1.0);
+        let grid = ZoneGrid::new(&zone, &[], 1.0, Margins::uniform(1.0));
         let mut memory = Memory::new(&grid);
         memory.record(&grid, pt(2.5, 2.5), 0.1, 1.0);
         memory.record(&grid, pt(7.5, 7.5), 0.9, 2.0);
@@ -310,7 +318,7 @@ mod tests {
             zone: &zone,
             obstacles: &[],
             others: &[],
-            margin: 1.0,
+            margins: Margins::uniform(1.0),
             separation: 5.0,
         };
         let from = pt(5.5, 5.5);
@@ -341,13 +349,13 @@ mod tests {
             pt(0.0, 20.0),
         ])
         .expect("L");
-        let grid = ZoneGrid::new(&zone, &[], 1.0, 1.0);
+        let grid = ZoneGrid::new(&zone, &[], 1.0, Margins::uniform(1.0));
         let mut memory = Memory::new(&grid);
         let around = Surroundings {
             zone: &zone,
             obstacles: &[],
             others: &[],
-            margin: 1.0,
+            margins: Margins::uniform(1.0),
             separation: 5.0,
         };
         let mut from = pt(3.0, 3.0);
@@ -370,7 +378,7 @@ mod tests {
     #[test]
     fn blocked_paths_are_refused_and_other_trees_avoided() {
         let zone = square(20.0);
-        let grid = ZoneGrid::new(&zone, &[], 1.0, 1.0);
+        let grid = ZoneGrid::new(&zone, &[], 1.0, Margins::uniform(1.0));
         let memory = Memory::new(&grid);
         // Another tree sits still in the middle: no goal whose path comes within 5 m of it.
         let other = [(pt(10.0, 10.0), pt(10.0, 10.0))];
@@ -378,7 +386,7 @@ mod tests {
             zone: &zone,
             obstacles: &[],
             others: &other,
-            margin: 1.0,
+            margins: Margins::uniform(1.0),
             separation: 5.0,
         };
         let from = pt(2.5, 2.5);
@@ -404,14 +412,14 @@ mod tests {
             pt(0.0, 3.0),
         ])
         .expect("corridor");
-        let grid = ZoneGrid::new(&zone, &[], 1.0, 1.0);
+        let grid = ZoneGrid::new(&zone, &[], 1.0, Margins::uniform(1.0));
         let memory = Memory::new(&grid);
         let other = [(pt(6.0, 1.5), pt(6.0, 1.5))];
         let around = Surroundings {
             zone: &zone,
             obstacles: &[],
             others: &other,
-            margin: 1.0,
+            margins: Margins::uniform(1.0),
             separation: 5.0,
         };
         let (chosen, state) = choose_goal(&memory, &grid, &around, pt(1.5, 1.5), 0, 10, 1.0);
@@ -434,7 +442,7 @@ mod tests {
             zone: &zone,
             obstacles: &obstacles,
             others: &[],
-            margin: 1.0,
+            margins: Margins::uniform(1.0),
             separation: 5.0,
         };
         assert!(!around.path_clear(pt(3.0, 5.0), pt(17.0, 5.0)));

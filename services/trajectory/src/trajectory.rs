@@ -180,7 +180,7 @@ impl Trajectory {
                     &zone.polygon,
                     &obstacles,
                     site.grid,
-                    site.motion.border_margin,
+                    config.margins(&site.motion),
                 );
                 let mut state = AgvState::new(config.host);
                 let start = config.start_pose();
@@ -702,7 +702,7 @@ fn process_speed(
             zone: &agv.zone,
             obstacles: &obstacles,
             others,
-            margin: site.motion.border_margin,
+            margins: agv.config.margins(&site.motion),
             separation: site.motion.separation,
         },
         trunk: agv.config.limits.trunk / 1000.0,
@@ -1117,6 +1117,59 @@ mod tests {
         let s = t.state(4).expect("host 4");
         assert_eq!(s.waits, 2, "state {:?} at ({}, {})", s.state, s.x, s.y);
         assert_eq!(t.state(2).expect("host 2").waits, 1);
+    }
+
+    #[test]
+    fn at_mona_the_whole_platform_keeps_clear_of_obstacles_and_turns_only_off_the_court() {
+        let mut t = Trajectory::new(Site::load("mona-2017").expect("site"), Strategy::Sapflow, 3);
+        let site = t.site.clone();
+        let agv = &site.agvs[0];
+        let footprint = agv.footprint_radius();
+        let court = &site.translation_only[0].polygon;
+        let dt = 1.0;
+        let (mut closest, mut goals, mut last_goal) = (f64::INFINITY, 0, [0.0; 2]);
+        for step in 0..(3 * 3600) {
+            let phase = step as f64 / 500.0;
+            let gm = [
+                0.5 + 0.5 * phase.sin(),
+                0.5 + 0.4 * (phase * 0.7).cos(),
+                0.5 + 0.5 * (phase * 0.3).sin(),
+            ];
+            t.apply_patch(3, &transhumus_proto::Patch::new().gm(gm).0)
+                .expect("probes");
+            t.tick(dt);
+            ideal_move(&mut t, dt);
+            let s = t.state(3).expect("tree");
+            let here = pt(s.x, s.y);
+            for obstacle in &site.obstacles {
+                let gap = obstacle.polygon.boundary_distance(here) - footprint;
+                assert!(
+                    !obstacle.polygon.contains(here) && gap > 0.0,
+                    "the footprint overlaps {} at ({}, {})",
+                    obstacle.name,
+                    s.x,
+                    s.y
+                );
+                closest = closest.min(gap);
+            }
+            // A wheel over the court (the footprint reaching it): translation only.
+            if court.contains(here) || court.boundary_distance(here) < footprint {
+                assert_eq!(
+                    s.w, 0.0,
+                    "turning with a wheel on the court at ({}, {})",
+                    s.x, s.y
+                );
+            }
+            if s.goal != last_goal {
+                goals += 1;
+                last_goal = s.goal;
+            }
+        }
+        assert!(goals > 10, "the tree kept choosing goals ({goals})");
+        assert!(
+            closest >= site.motion.border_margin * 0.5,
+            "closest footprint-to-obstacle gap {closest:.2} m"
+        );
     }
 
     #[test]
