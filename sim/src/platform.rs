@@ -160,29 +160,76 @@ impl Platform {
         // The tolerance keeps 0.3 / 0.1 = 2.9999999999999996 from becoming 4 sub-steps.
         let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
         let h = dt / n;
+        let solver = TwistSolver::new(&self.layout);
+        let mut now = self.wheel_state(&solver);
+        let mut last = None;
         for _ in 0..n as u64 {
-            self.substep(command, motion, h);
+            now = self.substep(command, motion, h, &solver, now, &mut last);
+        }
+    }
+
+    /// The measured orientations and the twist they make with the current speeds.
+    fn wheel_state(&self, solver: &TwistSolver) -> WheelState {
+        let measured = self.measured_orientation();
+        WheelState {
+            measured,
+            twist: solver.twist(self.speed, measured),
         }
     }
 
     /// One integration step: form the orders as the AGV software does, move the turrets and the wheels
     /// toward them within their mechanical limits, then move the tub by the mean twist over the step.
-    fn substep(&mut self, command: &AgvCommand, motion: &Motion, dt: f64) {
-        let measured = self.measured_orientation();
-        let mut flags = command.flags;
-        flags.stop |= command.stale;
-        let targets = command.vt.map(|v| v.clamp(0.0, self.limits.wheel));
-        let ordered = orders(
-            targets,
-            command.tt,
-            measured,
-            self.reversed,
-            flags,
-            &motion.slew,
-            dt,
-        );
-        self.actuate(&ordered, motion, dt);
+    /// `now` is [`Platform::wheel_state`] at the start of the step; returns it at the end.
+    fn substep(
+        &mut self,
+        command: &AgvCommand,
+        motion: &Motion,
+        dt: f64,
+        solver: &TwistSolver,
+        now: WheelState,
+        last: &mut Option<LastOrders>,
+    ) -> WheelState {
+        // `orders` is a pure function of the command, the step, the measured orientations and the
+        // reversals: under the same command, the same inputs give the previous sub-step's orders.
+        let ordered = match last {
+            Some(l) if same_bits(&l.measured, &now.measured) && l.reversed == self.reversed => {
+                if l.settled {
+                    // The same orders left the turrets and the wheels where they were: they stay
+                    // there again, only the tub moves, by the same twist.
+                    self.pose = self.pose.advance(&mean(&now.twist, &now.twist), dt);
+                    self.status = AgvStatus::of(command);
+                    return now;
+                }
+                l.ordered
+            }
+            _ => {
+                let mut flags = command.flags;
+                flags.stop |= command.stale;
+                let targets = command.vt.map(|v| v.clamp(0.0, self.limits.wheel));
+                let ordered = orders(
+                    targets,
+                    command.tt,
+                    now.measured,
+                    self.reversed,
+                    flags,
+                    &motion.slew,
+                    dt,
+                );
+                *last = Some(LastOrders {
+                    measured: now.measured,
+                    reversed: self.reversed,
+                    ordered,
+                    settled: false,
+                });
+                ordered
+            }
+        };
+        let (after, settled) = self.actuate(&ordered, motion, dt, solver, now);
+        if let Some(l) = last {
+            l.settled = settled;
+        }
         self.status = AgvStatus::of(command);
+        after
     }
 
     /// Runs the platform for `dt` simulated seconds under raw turret orders, as an AGV controller receiving
@@ -195,38 +242,126 @@ impl Platform {
         }
         let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
         let h = dt / n;
+        let solver = TwistSolver::new(&self.layout);
+        let mut now = self.wheel_state(&solver);
         for _ in 0..n as u64 {
-            self.actuate(ordered, motion, h);
+            now = self.actuate(ordered, motion, h, &solver, now).0;
         }
     }
 
     /// Moves the turrets and the wheels toward `ordered` within their mechanical limits, then moves the
-    /// tub by the mean twist over the step.
-    fn actuate(&mut self, ordered: &TurretOrders, motion: &Motion, dt: f64) {
-        let measured = self.measured_orientation();
-        let before = self.twist();
+    /// tub by the mean twist over the step. `before` is [`Platform::wheel_state`] at the start of the
+    /// step (the previous step's end: nothing moves the wheels in between); returns it at the end, and
+    /// whether the turrets and the wheels stayed exactly where they were.
+    fn actuate(
+        &mut self,
+        ordered: &TurretOrders,
+        motion: &Motion,
+        dt: f64,
+        solver: &TwistSolver,
+        before: WheelState,
+    ) -> (WheelState, bool) {
         let max_turn = motion.slew.max * dt;
         let max_change = motion.traction_accel * dt;
-        for (i, current) in measured.iter().enumerate() {
+        let (orientation, speed) = (self.orientation, self.speed);
+        for (i, current) in before.measured.iter().enumerate() {
             let turn = wrap_pi(ordered.orientation[i] - current);
             self.orientation[i] += turn.clamp(-max_turn, max_turn);
             let wanted = ordered.speed[i].clamp(-self.limits.wheel, self.limits.wheel);
             self.speed[i] += (wanted - self.speed[i]).clamp(-max_change, max_change);
         }
-        let after = self.twist();
-        // body_twist is linear in the wheel velocity vectors, so the mean of the two twists is the twist
-        // of the mean wheel velocities over the step (trapezoidal rule).
-        let mean = Twist {
-            vx: (before.vx + after.vx) / 2.0,
-            vy: (before.vy + after.vy) / 2.0,
-            w: (before.w + after.w) / 2.0,
+        // Turrets and wheels where they were (cruising): the same measured orientations and twist.
+        let settled = same_bits(&self.orientation, &orientation) && same_bits(&self.speed, &speed);
+        let after = if settled {
+            before
+        } else {
+            self.wheel_state(solver)
         };
-        self.pose = self.pose.advance(&mean, dt);
+        self.pose = self.pose.advance(&mean(&before.twist, &after.twist), dt);
         self.reversed = ordered.reversed;
         self.ordered = TurretOrders {
             orientation: ordered.orientation.map(wrap_2pi),
             ..*ordered
         };
+        (after, settled)
+    }
+}
+
+/// The mean of the twists at the start and the end of a step: body_twist is linear in the wheel
+/// velocity vectors, so it is the twist of the mean wheel velocities over the step (trapezoidal rule).
+fn mean(b: &Twist, a: &Twist) -> Twist {
+    Twist {
+        vx: (b.vx + a.vx) / 2.0,
+        vy: (b.vy + a.vy) / 2.0,
+        w: (b.w + a.w) / 2.0,
+    }
+}
+
+/// Whether two triples are the same numbers bit for bit (so any function of them gives the same).
+fn same_bits(a: &[f64; 3], b: &[f64; 3]) -> bool {
+    a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+}
+
+/// The orders of the previous sub-step and what they were formed from.
+#[derive(Debug, Clone, Copy)]
+struct LastOrders {
+    measured: [f64; 3],
+    reversed: [bool; 3],
+    ordered: TurretOrders,
+    /// Whether executing them left the turrets and the wheels exactly where they were.
+    settled: bool,
+}
+
+/// The wheels' measured orientations and the twist they make, carried from one sub-step to the next.
+#[derive(Debug, Clone, Copy)]
+struct WheelState {
+    measured: [f64; 3],
+    twist: Twist,
+}
+
+/// [`body_twist`] with the layout's part done once: the same least squares, the same operations in
+/// the same order (so bit for bit the same twist), without recomputing the turret positions and the
+/// Cholesky factor of the normal matrix at every call (they depend on the layout only).
+struct TwistSolver {
+    /// The least-squares matrix, transposed (3 × 6).
+    transposed: nalgebra::Matrix3x6<f64>,
+    /// Cholesky factor of AᵀA; `None` when every turret sits on the centre (as `body_twist`).
+    cholesky: Option<nalgebra::Cholesky<f64, nalgebra::U3>>,
+}
+
+impl TwistSolver {
+    fn new(layout: &TurretLayout) -> TwistSolver {
+        let mut a = nalgebra::Matrix6x3::<f64>::zeros();
+        for i in 0..3 {
+            let (x, y) = layout.position(i);
+            a[(2 * i, 0)] = 1.0;
+            a[(2 * i, 2)] = -y;
+            a[(2 * i + 1, 1)] = 1.0;
+            a[(2 * i + 1, 2)] = x;
+        }
+        TwistSolver {
+            transposed: a.transpose(),
+            cholesky: (a.transpose() * a).cholesky(),
+        }
+    }
+
+    /// The twist of wheels at `speed` (mm/s) along `orientation` (radians, platform frame).
+    fn twist(&self, speed: [f64; 3], orientation: [f64; 3]) -> Twist {
+        let Some(cholesky) = &self.cholesky else {
+            return Twist::default();
+        };
+        let mut b = nalgebra::Vector6::<f64>::zeros();
+        for i in 0..3 {
+            let s = speed[i] / 1000.0;
+            b[2 * i] = s * orientation[i].cos();
+            b[2 * i + 1] = s * orientation[i].sin();
+        }
+        let x = cholesky.solve(&(self.transposed * b));
+        Twist {
+            vx: x[0],
+            vy: x[1],
+            w: x[2],
+        }
     }
 }
 
@@ -477,6 +612,53 @@ mod tests {
         assert!(p.pose.x.is_finite());
     }
 
+    /// The platform model as it was before [`TwistSolver`] and the carried [`WheelState`]: every
+    /// sub-step recomputes both twists with [`body_twist`]. The model must stay bit for bit the same.
+    fn advance_reference(p: &mut Platform, command: &AgvCommand, motion: &Motion, dt: f64) {
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
+        let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
+        let h = dt / n;
+        for _ in 0..n as u64 {
+            let measured = p.measured_orientation();
+            let mut flags = command.flags;
+            flags.stop |= command.stale;
+            let targets = command.vt.map(|v| v.clamp(0.0, p.limits.wheel));
+            let ordered = orders(
+                targets,
+                command.tt,
+                measured,
+                p.reversed,
+                flags,
+                &motion.slew,
+                h,
+            );
+            let before = p.twist();
+            let max_turn = motion.slew.max * h;
+            let max_change = motion.traction_accel * h;
+            for (i, current) in measured.iter().enumerate() {
+                let turn = wrap_pi(ordered.orientation[i] - current);
+                p.orientation[i] += turn.clamp(-max_turn, max_turn);
+                let wanted = ordered.speed[i].clamp(-p.limits.wheel, p.limits.wheel);
+                p.speed[i] += (wanted - p.speed[i]).clamp(-max_change, max_change);
+            }
+            let after = p.twist();
+            let mean = Twist {
+                vx: (before.vx + after.vx) / 2.0,
+                vy: (before.vy + after.vy) / 2.0,
+                w: (before.w + after.w) / 2.0,
+            };
+            p.pose = p.pose.advance(&mean, h);
+            p.reversed = ordered.reversed;
+            p.ordered = TurretOrders {
+                orientation: ordered.orientation.map(wrap_2pi),
+                ..ordered
+            };
+            p.status = AgvStatus::of(command);
+        }
+    }
+
     fn any_command() -> impl proptest::strategy::Strategy<Value = AgvCommand> {
         use proptest::prelude::*;
         (
@@ -521,6 +703,21 @@ mod tests {
                     }
                 }
                 proptest::prop_assert!(p.pose.x.is_finite() && p.pose.y.is_finite() && p.pose.a.is_finite());
+            }
+        }
+
+        #[test]
+        fn the_model_is_bit_for_bit_the_reference_one(
+            commands in proptest::collection::vec(any_command(), 1..30),
+            dt in 0.01f64..3.0,
+        ) {
+            let site = venice();
+            let mut fast = platform(&site);
+            let mut reference = fast.clone();
+            for c in &commands {
+                fast.advance(c, &site.motion, dt);
+                advance_reference(&mut reference, c, &site.motion, dt);
+                proptest::prop_assert_eq!(&fast, &reference);
             }
         }
 

@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use transhumus_proto::geometry::wrap_pi;
 use transhumus_proto::kinematics::Pose;
 use transhumus_proto::site::{Motion, Site};
+use transhumus_proto::wire::WireValue;
 use transhumus_proto::{HostId, Patch, Timestamp};
 
 use crate::platform::{AgvCommand, AgvStatus, Platform};
@@ -157,6 +158,12 @@ pub struct Reading {
 impl Reading {
     /// The patch pushed for this reading, stamped `now` (`last_seen_agv`, the reporter's clock).
     pub fn to_patch(&self, now: Timestamp) -> Patch {
+        self.to_patch_stamped(&now.to_wire())
+    }
+
+    /// [`Reading::to_patch`] with the stamp already in its wire form (`Timestamp::to_wire`): a
+    /// caller reporting several platforms at one instant formats the time once.
+    pub fn to_patch_stamped(&self, last_seen_agv: &serde_json::Value) -> Patch {
         Patch::new()
             .x(self.pose.x)
             .y(self.pose.y)
@@ -167,7 +174,7 @@ impl Reading {
             .reversed(self.reversed)
             .vc(self.vc)
             .tc(self.tc)
-            .last_seen_agv(now)
+            .with_json("last_seen_agv", last_seen_agv.clone())
             .status(self.status.as_str().to_owned())
             .errors("-".to_owned())
     }
@@ -353,6 +360,8 @@ mod tests {
         let mut sim = Simulator::new(&site, &[4], PoseNoise::none()).expect("sim");
         let reading = sim.readings().remove(0);
         let patch = reading.to_patch(Timestamp::EPOCH);
+        let typed = Patch::new().last_seen_agv(Timestamp::EPOCH);
+        assert_eq!(patch.0["last_seen_agv"], typed.0["last_seen_agv"]);
         let mut state = AgvState::new(4);
         state.apply(&patch.0).expect("the sim's own patch is valid");
         assert_eq!((state.x, state.y), (-16.0, 5.0));
