@@ -22,8 +22,9 @@ use serde_json::{Map, Value};
 use transhumus_normaliser::{Tracker, DEFAULT_MIN_RANGE, DEFAULT_PERIOD};
 use transhumus_proto::geometry::{pt, Point, Polygon};
 use transhumus_proto::site::Site;
-use transhumus_proto::{HostId, Patch, Timestamp};
-use transhumus_sim::{AgvCommand, PoseNoise, SimError, Simulator};
+use transhumus_proto::wire::WireValue;
+use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
+use transhumus_sim::{AgvCommand, Platform, PoseNoise, SimError, Simulator};
 use transhumus_trajectory::{Strategy, Trajectory};
 
 use crate::calendar::OpeningDay;
@@ -85,6 +86,8 @@ pub struct Tree {
     pub host: HostId,
     /// Its name in the site file.
     pub name: String,
+    /// Its place in the site file's list of AGVs (0-based): its colour in the figures, its sap-flow day.
+    pub index: usize,
     /// Its zone's name.
     pub zone: String,
     /// Index of its zone in `site.zones`.
@@ -96,6 +99,8 @@ pub struct Tree {
     /// Each wheel's path.
     pub wheels: [Trace; 3],
     last_granier: Option<[f64; 3]>,
+    /// Its turrets' positions in the platform frame, metres (`TurretLayout::position`).
+    turrets: [(f64, f64); 3],
 }
 
 /// What a run publishes, for a recorder (`sim-batch run --record`).
@@ -114,7 +119,7 @@ pub type PublishSink = Box<dyn FnMut(Published, chrono::NaiveDateTime, Vec<u8>)>
 /// Merges `patch` into `host` as `source` would push it, counting a refusal, and tells `sink`.
 fn merge(
     trajectory: &mut Trajectory,
-    sink: &mut Option<PublishSink>,
+    sink: &mut Option<&mut PublishSink>,
     rejected: &mut u64,
     at: chrono::NaiveDateTime,
     source: &'static str,
@@ -153,59 +158,77 @@ fn merge(
     sink(Published::Patch, at, record);
 }
 
-/// A whole run: the cores, the clock, and what was measured.
-pub struct Exhibition {
-    config: RunConfig,
-    source: SapflowSource,
+/// Where a run is in its calendar: the same for every shard.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Clock {
+    /// Index in `RunConfig::days` of the day being simulated.
+    day: usize,
+    /// Steps done today.
+    tick_of_day: u64,
+    /// Steps done since the start of the run.
+    ticks: u64,
+    /// Simulated opening seconds since the start of the run.
+    elapsed: f64,
+}
+
+/// What every shard reads and never changes: the run's configuration and the site's regions.
+struct Frame<'a> {
+    config: &'a RunConfig,
+    zones: &'a [Polygon],
+    translation_only: &'a [Polygon],
+    ticks_per_day: u64,
+}
+
+/// The trees of one or more zones with their own cores: trees of different zones never meet (the
+/// other-tree check, the daily coverage and the closest pairs are per zone), the normaliser and the
+/// sap-flow sources are per tree, so a shard steps on its own and gives the numbers it would have
+/// given stepped with the rest of the site. Only the random strategy couples zones (one generator
+/// for every tree), so it always runs as one shard.
+struct Shard {
     trajectory: Trajectory,
     simulator: Simulator,
     normaliser: Tracker,
+    source: SapflowSource,
+    /// The shard's trees, in site order.
     trees: Vec<Tree>,
-    zones: Vec<Polygon>,
-    translation_only: Vec<Polygon>,
+    /// Their site indices (the sap-flow source's tree numbers).
+    indices: Vec<usize>,
     coverage: BTreeMap<usize, DailyCoverage>,
     closest: Vec<Closest>,
-    day: usize,
-    tick_of_day: u64,
-    ticks_per_day: u64,
-    ticks: u64,
-    elapsed: f64,
     rejected: u64,
-    sink: Option<PublishSink>,
 }
 
-impl Exhibition {
-    /// Hands every published state and every merged or refused patch to `sink` from now on.
-    pub fn publish_to(&mut self, sink: PublishSink) {
-        self.sink = Some(sink);
-    }
-
-    /// Every tree of the site at its start pose, nothing driven yet.
-    pub fn new(config: RunConfig, source: SapflowSource) -> Result<Exhibition, BatchError> {
-        if config.days.is_empty() {
-            return Err(BatchError::NoDays);
-        }
-        if !(config.dt.is_finite() && config.dt > 0.0) {
-            return Err(BatchError::Step(config.dt));
-        }
-        let site = &config.site;
-        let simulator = Simulator::new(site, &[], PoseNoise::none())?;
-        let trajectory = Trajectory::new(site.clone(), config.strategy, config.seed);
+impl Shard {
+    /// The trees of `site` whose index is in `indices` (site order), at their start poses.
+    fn new(
+        config: &RunConfig,
+        indices: Vec<usize>,
+        source: SapflowSource,
+    ) -> Result<Shard, BatchError> {
+        let full = &config.site;
+        let mut site = full.clone();
+        site.agvs = indices.iter().map(|&i| full.agvs[i].clone()).collect();
+        let simulator = Simulator::new(&site, &[], PoseNoise::none())?;
         let hosts = site.hosts();
+        let trajectory = Trajectory::new(site, config.strategy, config.seed);
         let normaliser = Tracker::new(&hosts, DEFAULT_MIN_RANGE, DEFAULT_PERIOD);
-        let zone_index = |name: &str| site.zones.iter().position(|z| z.name == name).unwrap_or(0);
-        let trees: Vec<Tree> = site
-            .agvs
+        let zone_index = |name: &str| full.zones.iter().position(|z| z.name == name).unwrap_or(0);
+        let trees: Vec<Tree> = indices
             .iter()
-            .map(|a| Tree {
-                host: a.host,
-                name: a.name.clone(),
-                zone: a.zone.clone(),
-                zone_index: zone_index(&a.zone),
-                metrics: TreeMetrics::new(),
-                centre: Trace::new(config.trace_step),
-                wheels: std::array::from_fn(|_| Trace::new(config.trace_step)),
-                last_granier: None,
+            .map(|&index| {
+                let a = &full.agvs[index];
+                Tree {
+                    host: a.host,
+                    name: a.name.clone(),
+                    index,
+                    zone: a.zone.clone(),
+                    zone_index: zone_index(&a.zone),
+                    metrics: TreeMetrics::new(),
+                    centre: Trace::new(config.trace_step),
+                    wheels: std::array::from_fn(|_| Trace::new(config.trace_step)),
+                    last_granier: None,
+                    turrets: std::array::from_fn(|i| a.turrets.position(i)),
+                }
             })
             .collect();
         let mut coverage = BTreeMap::new();
@@ -224,78 +247,39 @@ impl Exhibition {
                 }
             }
         }
-        let ticks_per_day = ((config.seconds_open as f64 / config.dt) - 1e-9)
-            .ceil()
-            .max(1.0) as u64;
-        Ok(Exhibition {
-            zones: site.zones.iter().map(|z| z.polygon.clone()).collect(),
-            translation_only: site
-                .translation_only
-                .iter()
-                .map(|r| r.polygon.clone())
-                .collect(),
-            config,
-            source,
+        Ok(Shard {
             trajectory,
             simulator,
             normaliser,
+            source,
             trees,
+            indices,
             coverage,
             closest,
-            day: 0,
-            tick_of_day: 0,
-            ticks_per_day,
-            ticks: 0,
-            elapsed: 0.0,
             rejected: 0,
-            sink: None,
         })
     }
 
-    /// Steps of the whole run.
-    pub fn total_ticks(&self) -> u64 {
-        self.ticks_per_day * self.config.days.len() as u64
-    }
-
-    /// Steps done so far.
-    pub fn ticks(&self) -> u64 {
-        self.ticks
-    }
-
-    /// Whether every day has been simulated.
-    pub fn finished(&self) -> bool {
-        self.day >= self.config.days.len()
-    }
-
-    /// Runs at most `ticks` steps (fewer at the end of the run); returns how many were run.
-    pub fn advance(&mut self, ticks: u64) -> u64 {
-        let mut done = 0;
-        while done < ticks && !self.finished() {
-            self.step();
-            done += 1;
-        }
-        done
-    }
-
-    /// Runs to the end.
-    pub fn run(&mut self) {
-        while !self.finished() {
-            self.step();
+    /// Runs `steps` steps from `clock` (the caller keeps them within the run).
+    fn run(&mut self, frame: &Frame<'_>, mut clock: Clock, steps: u64) {
+        for _ in 0..steps {
+            self.step(frame, &mut clock, &mut None);
         }
     }
 
-    /// One lockstep step of `dt` simulated seconds.
-    fn step(&mut self) {
-        let dt = self.config.dt;
-        let day = self.config.days[self.day];
-        let second = self.tick_of_day as f64 * dt;
+    /// One lockstep step of `dt` simulated seconds; moves `clock` on.
+    fn step(&mut self, frame: &Frame<'_>, clock: &mut Clock, sink: &mut Option<&mut PublishSink>) {
+        let config = frame.config;
+        let dt = config.dt;
+        let day = config.days[clock.day];
+        let second = clock.tick_of_day as f64 * dt;
         let now = Timestamp(day.at(second));
         let second_of_day = day.opens.time().num_seconds_from_midnight() + second as u32;
 
         // 1. Probes, as `granier` pushes them, and `normaliser` on the published state.
         let values = self
             .source
-            .values(self.trees.len(), day.index, second_of_day, self.elapsed);
+            .values_of(&self.indices, day.index, second_of_day, clock.elapsed);
         let mut fresh = false;
         for (tree, value) in self.trees.iter_mut().zip(values) {
             if tree.last_granier != Some(value) {
@@ -303,7 +287,7 @@ impl Exhibition {
                 let patch = Patch::new().granier(value);
                 merge(
                     &mut self.trajectory,
-                    &mut self.sink,
+                    sink,
                     &mut self.rejected,
                     now.0,
                     "granier",
@@ -317,7 +301,7 @@ impl Exhibition {
             for (host, normalised) in self.normaliser.observe(&self.trajectory.snapshot()) {
                 merge(
                     &mut self.trajectory,
-                    &mut self.sink,
+                    sink,
                     &mut self.rejected,
                     now.0,
                     "normaliser",
@@ -327,11 +311,12 @@ impl Exhibition {
             }
         }
         // 2. What the platforms and the localisation report.
+        let stamp = now.to_wire();
         for reading in self.simulator.readings() {
-            let patch: Map<String, Value> = reading.to_patch(now).0;
+            let patch: Map<String, Value> = reading.to_patch_stamped(&stamp).0;
             merge(
                 &mut self.trajectory,
-                &mut self.sink,
+                sink,
                 &mut self.rejected,
                 now.0,
                 "sim",
@@ -341,7 +326,7 @@ impl Exhibition {
         }
         // 3. The central loop.
         self.trajectory.tick(dt);
-        if let Some(sink) = self.sink.as_mut() {
+        if let Some(sink) = sink.as_mut() {
             sink(
                 Published::State,
                 day.at(second + dt),
@@ -360,26 +345,26 @@ impl Exhibition {
             .collect();
         self.simulator.step(&commands, dt);
 
-        self.measure(dt);
-        self.ticks += 1;
-        self.elapsed += dt;
-        self.tick_of_day += 1;
-        if self.tick_of_day >= self.ticks_per_day {
-            self.tick_of_day = 0;
-            self.day += 1;
+        self.measure(frame, dt);
+        clock.ticks += 1;
+        clock.elapsed += dt;
+        clock.tick_of_day += 1;
+        if clock.tick_of_day >= frame.ticks_per_day {
+            clock.tick_of_day = 0;
+            clock.day += 1;
             for coverage in self.coverage.values_mut() {
                 coverage.end_day();
             }
-            if self.finished() {
+            if clock.day >= config.days.len() {
                 for tree in &mut self.trees {
-                    tree.metrics.deadlocks.close(&self.config.alert);
+                    tree.metrics.deadlocks.close(&config.alert);
                 }
             }
         }
     }
 
-    fn measure(&mut self, dt: f64) {
-        let courts: Vec<&Polygon> = self.translation_only.iter().collect();
+    fn measure(&mut self, frame: &Frame<'_>, dt: f64) {
+        let courts: Vec<&Polygon> = frame.translation_only.iter().collect();
         let mut centres: BTreeMap<HostId, Point> = BTreeMap::new();
         for tree in &mut self.trees {
             let (Some(platform), Some(state)) = (
@@ -389,9 +374,11 @@ impl Exhibition {
                 continue;
             };
             let pose = platform.pose;
+            // `Pose::turret_position` for the three turrets, with one sin_cos (the same numbers).
+            let (s, c) = pose.a.sin_cos();
             let wheels: [Point; 3] = std::array::from_fn(|i| {
-                let (x, y) = pose.turret_position(&platform.layout, i);
-                pt(x, y)
+                let (tx, ty) = tree.turrets[i];
+                pt(pose.x + c * tx - s * ty, pose.y + s * tx + c * ty)
             });
             let sample = TreeSample {
                 centre: pt(pose.x, pose.y),
@@ -406,9 +393,9 @@ impl Exhibition {
             tree.metrics.observe(
                 &sample,
                 dt,
-                &self.zones[tree.zone_index],
+                &frame.zones[tree.zone_index],
                 &courts,
-                &self.config.alert,
+                &frame.config.alert,
             );
             tree.centre.push(sample.centre);
             for (trace, wheel) in tree.wheels.iter_mut().zip(wheels) {
@@ -430,55 +417,289 @@ impl Exhibition {
             }
         }
     }
+}
+
+/// The site's trees grouped into independent shards (site indices, site order within each): one
+/// shard per zone, or a single one for the random strategy and for `threads <= 1`.
+fn shard_plan(config: &RunConfig, threads: usize) -> Vec<Vec<usize>> {
+    let all: Vec<usize> = (0..config.site.agvs.len()).collect();
+    if threads <= 1 || config.strategy == Strategy::Random {
+        return vec![all];
+    }
+    let mut by_zone: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
+    for (i, agv) in config.site.agvs.iter().enumerate() {
+        by_zone.entry(agv.zone.as_str()).or_default().push(i);
+    }
+    let mut shards: Vec<Vec<usize>> = by_zone.into_values().collect();
+    shards.sort_by_key(|s| s[0]);
+    shards
+}
+
+/// Spreads shards (by their tree counts) over at most `threads` groups, heaviest first, each to the
+/// lightest group so far; returns the shard indices of each non-empty group.
+fn thread_plan(trees: &[usize], threads: usize) -> Vec<Vec<usize>> {
+    let mut order: Vec<usize> = (0..trees.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(trees[i]));
+    let mut groups: Vec<(usize, Vec<usize>)> = vec![(0, Vec::new()); threads.max(1)];
+    for i in order {
+        if let Some(lightest) = groups.iter_mut().min_by_key(|g| g.0) {
+            lightest.0 += trees[i];
+            lightest.1.push(i);
+        }
+    }
+    groups
+        .into_iter()
+        .map(|g| g.1)
+        .filter(|g| !g.is_empty())
+        .collect()
+}
+
+/// A whole run: the cores, the clock, and what was measured.
+pub struct Exhibition {
+    config: RunConfig,
+    /// The source as given, to rebuild the run as one shard (see [`Exhibition::publish_to`]).
+    source: SapflowSource,
+    shards: Vec<Shard>,
+    /// Threads the shards are spread over.
+    threads: usize,
+    zones: Vec<Polygon>,
+    translation_only: Vec<Polygon>,
+    clock: Clock,
+    ticks_per_day: u64,
+    sink: Option<PublishSink>,
+}
+
+impl Exhibition {
+    /// Every tree of the site at its start pose, nothing driven yet; zones run in parallel over the
+    /// machine's cores (see [`Exhibition::with_threads`]).
+    pub fn new(config: RunConfig, source: SapflowSource) -> Result<Exhibition, BatchError> {
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+        Exhibition::with_threads(config, source, threads)
+    }
+
+    /// As [`Exhibition::new`], with the zones spread over at most `threads` threads (1: everything on
+    /// the calling thread, in the order the live mesh runs it). Zones are independent (see the
+    /// crate's README), so the numbers do not depend on `threads`.
+    pub fn with_threads(
+        config: RunConfig,
+        source: SapflowSource,
+        threads: usize,
+    ) -> Result<Exhibition, BatchError> {
+        if config.days.is_empty() {
+            return Err(BatchError::NoDays);
+        }
+        if !(config.dt.is_finite() && config.dt > 0.0) {
+            return Err(BatchError::Step(config.dt));
+        }
+        let shards = shard_plan(&config, threads)
+            .into_iter()
+            .map(|indices| Shard::new(&config, indices, source.clone()))
+            .collect::<Result<Vec<_>, _>>()?;
+        let ticks_per_day = ((config.seconds_open as f64 / config.dt) - 1e-9)
+            .ceil()
+            .max(1.0) as u64;
+        Ok(Exhibition {
+            zones: config
+                .site
+                .zones
+                .iter()
+                .map(|z| z.polygon.clone())
+                .collect(),
+            translation_only: config
+                .site
+                .translation_only
+                .iter()
+                .map(|r| r.polygon.clone())
+                .collect(),
+            threads: threads.max(1),
+            config,
+            source,
+            shards,
+            clock: Clock {
+                day: 0,
+                tick_of_day: 0,
+                ticks: 0,
+                elapsed: 0.0,
+            },
+            ticks_per_day,
+            sink: None,
+        })
+    }
+
+    /// Hands every published state and every merged or refused patch to `sink` from now on.
+    ///
+    /// A sink sees the whole site's state after every step, so a run with a sink is stepped as one
+    /// shard on the calling thread; a run not started yet is rebuilt so (the same numbers).
+    pub fn publish_to(&mut self, sink: PublishSink) {
+        if self.shards.len() > 1 && self.clock.ticks == 0 {
+            let all = (0..self.config.site.agvs.len()).collect();
+            // The same inputs as when `self` was built, so the same shard builds again.
+            if let Ok(shard) = Shard::new(&self.config, all, self.source.clone()) {
+                self.shards = vec![shard];
+            }
+        }
+        self.sink = Some(sink);
+    }
+
+    /// How many shards (groups of zones stepped independently) the run has.
+    pub fn shards(&self) -> usize {
+        self.shards.len()
+    }
+
+    /// Steps of the whole run.
+    pub fn total_ticks(&self) -> u64 {
+        self.ticks_per_day * self.config.days.len() as u64
+    }
+
+    /// Steps done so far.
+    pub fn ticks(&self) -> u64 {
+        self.clock.ticks
+    }
+
+    /// Whether every day has been simulated.
+    pub fn finished(&self) -> bool {
+        self.clock.day >= self.config.days.len()
+    }
+
+    /// Runs at most `ticks` steps (fewer at the end of the run); returns how many were run.
+    pub fn advance(&mut self, ticks: u64) -> u64 {
+        let steps = ticks.min(self.total_ticks() - self.clock.ticks);
+        if steps == 0 {
+            return 0;
+        }
+        let frame = Frame {
+            config: &self.config,
+            zones: &self.zones,
+            translation_only: &self.translation_only,
+            ticks_per_day: self.ticks_per_day,
+        };
+        let start = self.clock;
+        if self.shards.len() == 1 || self.sink.is_some() {
+            let mut sink = self.sink.as_mut();
+            for _ in 0..steps {
+                let mut clock = self.clock;
+                for shard in &mut self.shards {
+                    clock = self.clock;
+                    shard.step(&frame, &mut clock, &mut sink);
+                }
+                self.clock = clock;
+            }
+            return steps;
+        }
+        let sizes: Vec<usize> = self.shards.iter().map(|s| s.trees.len()).collect();
+        let groups = thread_plan(&sizes, self.threads);
+        let mut slots: Vec<Option<&mut Shard>> = self.shards.iter_mut().map(Some).collect();
+        let mut work: Vec<Vec<&mut Shard>> = groups
+            .iter()
+            .map(|g| g.iter().filter_map(|&i| slots[i].take()).collect())
+            .collect();
+        let rest = work.split_off(1);
+        std::thread::scope(|scope| {
+            let frame = &frame;
+            for group in rest {
+                scope.spawn(move || {
+                    for shard in group {
+                        shard.run(frame, start, steps);
+                    }
+                });
+            }
+            for shard in work.iter_mut().flatten() {
+                shard.run(frame, start, steps);
+            }
+        });
+        for _ in 0..steps {
+            self.clock.ticks += 1;
+            self.clock.elapsed += self.config.dt;
+            self.clock.tick_of_day += 1;
+            if self.clock.tick_of_day >= self.ticks_per_day {
+                self.clock.tick_of_day = 0;
+                self.clock.day += 1;
+            }
+        }
+        steps
+    }
+
+    /// Runs to the end.
+    pub fn run(&mut self) {
+        while self.advance(u64::MAX) > 0 {}
+    }
 
     /// The configuration of the run.
     pub fn config(&self) -> &RunConfig {
         &self.config
     }
 
-    /// The sap-flow source.
+    /// The sap-flow source, as given (a shard's own copy is the one that advances).
     pub fn source(&self) -> &SapflowSource {
         &self.source
     }
 
-    /// The trajectory core (its maps and states, for plots).
-    pub fn trajectory(&self) -> &Trajectory {
-        &self.trajectory
+    /// The goal strategy.
+    pub fn strategy(&self) -> Strategy {
+        self.config.strategy
     }
 
-    /// The simulator core (true platform states).
-    pub fn simulator(&self) -> &Simulator {
-        &self.simulator
+    /// Simulated mission time of the trajectory cores, seconds (the same in every shard).
+    pub fn mission_time(&self) -> f64 {
+        self.shards
+            .first()
+            .map_or(0.0, |s| s.trajectory.mission_time())
+    }
+
+    /// The trajectory core driving `host` (its maps and state, for plots).
+    pub fn trajectory_of(&self, host: HostId) -> Option<&Trajectory> {
+        self.shard_of(host).map(|s| &s.trajectory)
+    }
+
+    /// The published state of `host`.
+    pub fn state(&self, host: HostId) -> Option<&AgvState> {
+        self.trajectory_of(host).and_then(|t| t.state(host))
+    }
+
+    /// The true simulated platform of `host`.
+    pub fn platform(&self, host: HostId) -> Option<&Platform> {
+        self.shard_of(host).and_then(|s| s.simulator.platform(host))
+    }
+
+    fn shard_of(&self, host: HostId) -> Option<&Shard> {
+        self.shards
+            .iter()
+            .find(|s| s.trees.iter().any(|t| t.host == host))
     }
 
     /// The trees, in site order.
-    pub fn trees(&self) -> &[Tree] {
-        &self.trees
+    pub fn trees(&self) -> Vec<&Tree> {
+        let mut trees: Vec<&Tree> = self.shards.iter().flat_map(|s| &s.trees).collect();
+        trees.sort_by_key(|t| t.index);
+        trees
     }
 
     /// Each zone's daily coverage, by zone index.
-    pub fn coverage(&self) -> &BTreeMap<usize, DailyCoverage> {
-        &self.coverage
+    pub fn coverage(&self) -> BTreeMap<usize, &DailyCoverage> {
+        self.shards
+            .iter()
+            .flat_map(|s| s.coverage.iter().map(|(&k, v)| (k, v)))
+            .collect()
     }
 
     /// The closest approach of each pair of trees sharing a zone.
-    pub fn closest(&self) -> &[Closest] {
-        &self.closest
+    pub fn closest(&self) -> Vec<&Closest> {
+        self.shards.iter().flat_map(|s| &s.closest).collect()
     }
 
     /// Simulated opening seconds so far.
     pub fn elapsed(&self) -> f64 {
-        self.elapsed
+        self.clock.elapsed
     }
 
     /// Opening days completed.
     pub fn days_done(&self) -> usize {
-        self.day
+        self.clock.day
     }
 
     /// Patches the trajectory refused (0 unless a core changed its contract).
     pub fn rejected(&self) -> u64 {
-        self.rejected
+        self.shards.iter().map(|s| s.rejected).sum()
     }
 }
 
@@ -490,8 +711,65 @@ mod tests {
     use super::*;
     use crate::calendar::Calendar;
     use crate::sapflow::RandomProbes;
+    use crate::summary::Summary;
     use transhumus_granier_protocol::ProbeRange;
     use transhumus_proto::audit::{AuditRecord, Verdict};
+
+    fn short_config(strategy: Strategy, hours: f64, days: usize) -> RunConfig {
+        let site = Site::load("venice-2015").expect("site");
+        let calendar = Calendar::venice_2015().with_hours(hours).expect("hours");
+        RunConfig {
+            days: calendar.days(Some(days)),
+            seconds_open: calendar.seconds_open,
+            site,
+            overrides: Overrides::default(),
+            dt: 1.0,
+            seed: 5,
+            strategy,
+            alert: OperatorAlert { after: 600.0 },
+            trace_step: 0.05,
+        }
+    }
+
+    fn random_source() -> SapflowSource {
+        let range = ProbeRange::new(0.0, 5.0).expect("range");
+        SapflowSource::Random(RandomProbes::new(3, range, 5))
+    }
+
+    #[test]
+    fn zones_in_parallel_give_the_numbers_of_one_thread() {
+        for strategy in [Strategy::Sapflow, Strategy::Random] {
+            let config = short_config(strategy, 0.5, 2);
+            let mut one =
+                Exhibition::with_threads(config.clone(), random_source(), 1).expect("one");
+            let mut two = Exhibition::with_threads(config, random_source(), 2).expect("two");
+            assert_eq!(one.shards(), 1);
+            // Venice has two zones; the random strategy's one generator keeps them together.
+            let expected = if strategy == Strategy::Random { 1 } else { 2 };
+            assert_eq!(two.shards(), expected, "{strategy:?}");
+            one.run();
+            // In uneven chunks, across a day's end.
+            while two.advance(1_234) > 0 {}
+            assert_eq!(one.ticks(), two.ticks());
+            assert_eq!(one.days_done(), 2);
+            let (a, b) = (Summary::of(&one), Summary::of(&two));
+            assert!(a.trees.iter().any(|t| t.distance_m > 1.0), "{a:?}");
+            assert_eq!(a.to_json(), b.to_json());
+            for (ta, tb) in one.trees().iter().zip(two.trees()) {
+                assert_eq!(ta.centre.points().count(), tb.centre.points().count());
+                assert!(ta.centre.points().eq(tb.centre.points()));
+            }
+        }
+    }
+
+    #[test]
+    fn a_sink_puts_a_sharded_run_back_on_one_thread() {
+        let config = short_config(Strategy::Sapflow, 0.05, 1);
+        let mut run = Exhibition::with_threads(config, random_source(), 2).expect("run");
+        assert_eq!(run.shards(), 2);
+        run.publish_to(Box::new(|_, _, _| {}));
+        assert_eq!(run.shards(), 1);
+    }
 
     #[test]
     fn a_sink_gets_one_state_per_step_and_every_patch_in_simulated_time() {

@@ -142,7 +142,6 @@ pub fn wheels(run: &Exhibition) -> Figure {
 fn cell_map(run: &Exhibition, title: &str, colour: impl Fn(f64, f64) -> Colour) -> Figure {
     let site = &run.config().site;
     let mut f = base(site, title, false);
-    let traj = run.trajectory();
     for zone_index in 0..site.zones.len() {
         let hosts: Vec<u32> = run
             .trees()
@@ -150,7 +149,10 @@ fn cell_map(run: &Exhibition, title: &str, colour: impl Fn(f64, f64) -> Colour) 
             .filter(|t| t.zone_index == zone_index)
             .map(|t| t.host)
             .collect();
-        let Some(grid) = hosts.first().and_then(|h| traj.grid(*h)) else {
+        let Some(grid) = hosts
+            .first()
+            .and_then(|h| run.trajectory_of(*h).and_then(|t| t.grid(*h)))
+        else {
             continue;
         };
         for cell in 0..grid.len() {
@@ -160,7 +162,7 @@ fn cell_map(run: &Exhibition, title: &str, colour: impl Fn(f64, f64) -> Colour) 
             // The most recent visit among the zone's trees, with the s3 seen then.
             let latest = hosts
                 .iter()
-                .filter_map(|h| traj.memory(*h))
+                .filter_map(|h| run.trajectory_of(*h).and_then(|t| t.memory(*h)))
                 .filter_map(|m| {
                     Some((
                         m.visited.get(cell).copied()??,
@@ -184,7 +186,7 @@ fn cell_map(run: &Exhibition, title: &str, colour: impl Fn(f64, f64) -> Colour) 
 
 /// The coverage map: dark where a tree passed recently, pale where long ago, blank where never.
 pub fn coverage(run: &Exhibition) -> Figure {
-    let now = run.trajectory().mission_time();
+    let now = run.mission_time();
     let horizon = run.config().seconds_open as f64 * 3.0;
     let site = &run.config().site;
     cell_map(

@@ -171,6 +171,26 @@ impl SapflowSource {
         }
     }
 
+    /// As [`SapflowSource::values`], for the trees numbered `trees` (site indices) only.
+    pub fn values_of(
+        &mut self,
+        trees: &[usize],
+        day: usize,
+        second: u32,
+        elapsed: f64,
+    ) -> Vec<[f64; N_PROBES]> {
+        match self {
+            SapflowSource::Replay(days) => trees
+                .iter()
+                .map(|&k| days.day_for(day, k).at(second))
+                .collect(),
+            SapflowSource::Random(walks) => {
+                walks.advance_to(elapsed);
+                trees.iter().map(|&k| walks.values(k)).collect()
+            }
+        }
+    }
+
     /// A short description for the summary (`replay of 7 logged days`, `random walk`).
     pub fn describe(&self) -> String {
         match self {

@@ -230,10 +230,7 @@ impl Summary {
                     translation_only_s: m.translation_only_s,
                     rotation_translation_only_rad: round(m.rotation_translation_only, 9),
                     max_w_translation_only: m.max_w_translation_only,
-                    explored: round(
-                        run.trajectory().state(t.host).map_or(0.0, |s| s.explored),
-                        4,
-                    ),
+                    explored: round(run.state(t.host).map_or(0.0, |s| s.explored), 4),
                 }
             })
             .collect();
@@ -294,7 +291,7 @@ impl Summary {
         Summary {
             site: site.name.clone(),
             overrides: config.overrides.clone(),
-            strategy: run.trajectory().strategy().name().to_owned(),
+            strategy: run.strategy().name().to_owned(),
             sapflow: run.source().describe(),
             seed: config.seed,
             dt_s: config.dt,
