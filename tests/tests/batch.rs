@@ -23,6 +23,7 @@ const FILES: &[&str] = &[
     "coverage.png",
     "sapflow.svg",
     "sapflow.png",
+    "report.html",
 ];
 
 /// The shipped sap-flow week.
@@ -67,6 +68,11 @@ fn check_invariants(s: &Value) {
     for t in trees {
         let host = &t["host"];
         assert_eq!(t["trunk_exits"], 0, "tree {host}: trunk left its zone");
+        // Waits are counted: every D-3 wait is at least one goal search that found nothing.
+        assert!(
+            f(t, "no_goal_searches") >= f(t, "deadlock_waits"),
+            "tree {host}: {t}"
+        );
         assert!(
             f(t, "max_trunk_speed_m_per_min") <= 1.0,
             "tree {host}: trunk faster than 1 m/min: {t}"
@@ -156,6 +162,32 @@ fn a_short_venice_exhibition_holds_the_invariants_and_reruns_identically() {
     assert_eq!(&png[1..4], b"PNG");
     let svg = std::fs::read_to_string(a.join("paths.svg")).expect("svg");
     assert!(svg.starts_with("<svg") && svg.contains("<polyline"));
+    // Axes in metres, a scale bar, a legend, a title with the site and the dates.
+    for text in [
+        "venice-2015, 2015-05-05 to 2015-05-07 (3 opening days): paths",
+        ">x (m)<",
+        ">y (m)<",
+        ">5 m<",
+        "tree 2 ",
+        "disc: start of the run; square: where the tree stood at the end",
+    ] {
+        assert!(svg.contains(text), "paths.svg has no {text:?}");
+    }
+    // The report gathers the summary and every figure, and the files it points at exist.
+    let report = std::fs::read_to_string(a.join("report.html")).expect("report.html");
+    assert!(report.starts_with("<!DOCTYPE html>"));
+    assert!(report.contains("Every invariant of the specification held."));
+    assert!(
+        report.contains("D-3 waits"),
+        "the summary table is in the report"
+    );
+    for name in ["paths", "wheels", "coverage", "sapflow"] {
+        assert!(
+            report.contains(&format!("<img src=\"{name}.svg\"")),
+            "{name}"
+        );
+        assert!(report.contains(&format!("href=\"{name}.png\"")), "{name}");
+    }
 
     // Same inputs, same seed: byte-identical outputs.
     run(&b);
@@ -361,5 +393,129 @@ fn the_state_trace_has_a_state_per_simulated_second_that_the_schema_accepts() {
         again.status.code(),
         Some(1),
         "an existing trace is not overwritten"
+    );
+}
+
+/// The cells of one line of the sweep table (columns are separated by two spaces or more).
+fn cells(line: &str) -> Vec<String> {
+    line.split("  ")
+        .map(str::trim)
+        .filter(|c| !c.is_empty())
+        .map(str::to_owned)
+        .collect()
+}
+
+#[test]
+fn sweep_runs_every_set_and_prints_one_table_with_a_chart() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let sets = tmp.path().join("sets.txt");
+    std::fs::write(
+        &sets,
+        "# the artist's file: one set per line\nspeed-limit=8\n\nseparation=7,wait=20 # wider\n",
+    )
+    .expect("sets file");
+    let out = tmp.path().join("sweep");
+    let (sets_text, out_text) = (sets.display().to_string(), out.display().to_string());
+    let table = sim_batch(&[
+        "sweep",
+        "--days",
+        "2",
+        "--hours",
+        "0.5",
+        "--threads",
+        "2",
+        "--set",
+        "site",
+        "--sets",
+        &sets_text,
+        "--out",
+        &out_text,
+    ]);
+    let lines: Vec<&str> = table.lines().collect();
+    assert_eq!(lines.len(), 4, "a header and one line per set:\n{table}");
+    let header = cells(lines[0]);
+    for column in [
+        "set",
+        "parameters",
+        "distance m",
+        "coverage/day mean",
+        "cusps",
+        "waits",
+        "no goal",
+        "speed margin",
+        "separation margin",
+        "invariants",
+    ] {
+        assert!(header.iter().any(|h| h == column), "{column} in {header:?}");
+    }
+    let col = |name: &str| header.iter().position(|h| h == name).expect("column");
+    let rows: Vec<Vec<String>> = lines[1..].iter().map(|l| cells(l)).collect();
+    let parameters: Vec<&str> = rows.iter().map(|r| r[col("parameters")].as_str()).collect();
+    assert_eq!(
+        parameters,
+        ["site", "speed-limit=8", "separation=7,wait=20"]
+    );
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(row.len(), header.len(), "{row:?}");
+        assert_eq!(row[col("set")], (k + 1).to_string());
+        let distance: f64 = row[col("distance m")].parse().expect("distance");
+        assert!(distance > 1.0, "set {} drove {distance} m", k + 1);
+        let coverage = &row[col("coverage/day mean")];
+        let pct: f64 = coverage.trim_end_matches(" %").parse().expect("coverage");
+        assert!((0.0..=100.0).contains(&pct) && pct > 0.0, "{coverage}");
+        assert_eq!(row[col("invariants")], "ok", "{row:?}");
+        // Against the site's 16.5 mm/s (0.990 m/min): `+x %` under it, `over by x %` over it (the
+        // known overshoot, issue 15), never past the specification's 1 m/min (1.01 × the site's).
+        let speed = &row[col("speed margin")];
+        let signed: f64 = match speed.strip_prefix("over by ") {
+            Some(over) => -over.trim_end_matches(" %").parse::<f64>().expect("margin"),
+            None => speed.trim_end_matches(" %").parse().expect("margin"),
+        };
+        assert!(signed > -1.0 && signed < 100.0, "{row:?}");
+    }
+    // The slower set drives less than the site's 16.5 mm/s over the same two half-hours.
+    let distance = |k: usize| -> f64 { rows[k][col("distance m")].parse().expect("distance") };
+    assert!(distance(1) < distance(0) * 0.8, "{table}");
+    // The same table is written, with the summaries and the chart.
+    let written = std::fs::read_to_string(out.join("sweep.txt")).expect("sweep.txt");
+    assert_eq!(written, table);
+    let json: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sweep.json")).expect("json"))
+            .expect("sweep.json is JSON");
+    assert_eq!(json["summaries"].as_array().map(Vec::len), Some(3));
+    assert_eq!(json["rows"][1]["parameters"], "speed-limit=8");
+    let svg = std::fs::read_to_string(out.join("coverage.svg")).expect("svg");
+    assert!(svg.contains("speed-limit=8") && svg.matches("<polyline").count() >= 3);
+    let png = std::fs::read(out.join("coverage.png")).expect("png");
+    assert_eq!(&png[1..4], b"PNG");
+    // A set run alone gives the numbers of its sweep line.
+    let alone = tmp.path().join("alone");
+    let alone_text = alone.display().to_string();
+    sim_batch(&[
+        "run",
+        "--days",
+        "2",
+        "--hours",
+        "0.5",
+        "--speed-limit",
+        "8",
+        "--out",
+        &alone_text,
+    ]);
+    assert_eq!(json["summaries"][1], summary(&alone));
+
+    // A bad line is named.
+    std::fs::write(&sets, "site\nspeed=3\n").expect("sets file");
+    let output = Command::new(bin("sim-batch"))
+        .args([
+            "sweep", "--days", "1", "--hours", "0.1", "--sets", &sets_text,
+        ])
+        .output()
+        .expect("start sim-batch");
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("line 2") && stderr.contains("speed"),
+        "{stderr}"
     );
 }

@@ -71,6 +71,27 @@ pub enum Command {
         #[arg(long, short)]
         out: Option<PathBuf>,
     },
+    /// Simulate N parameter sets on the same inputs, spread over the cores, and print one table
+    /// (distance, coverage per day, cusps, waits, invariant margins); write it with a chart.
+    Sweep {
+        /// The run (shared by every set).
+        #[command(flatten)]
+        run: RunArgs,
+        /// A parameter set: `key=value,...` as `compare -a`, or `site` for the site's own
+        /// parameters. Repeat for more sets; they come before those of --sets.
+        #[arg(long = "set", value_parser = parse_set_arg)]
+        sets: Vec<Overrides>,
+        /// A file of parameter sets: one per line as --set, `#` starts a comment, blank lines skipped.
+        #[arg(long = "sets")]
+        sets_file: Option<PathBuf>,
+        /// Output folder (created if needed): sweep.txt, sweep.json, coverage.svg, coverage.png.
+        #[arg(long, short, default_value = "sweep-out")]
+        out: PathBuf,
+    },
+}
+
+fn parse_set_arg(text: &str) -> Result<Overrides, String> {
+    crate::sweep::parse_set(text).map_err(|e| e.to_string())
 }
 
 /// What both subcommands share: the site, the days, the sap flow, the step.
@@ -110,6 +131,10 @@ pub struct RunArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Threads to use (default: the machine's cores): zones of a run, or the sets of a sweep, in
+    /// parallel. The numbers do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 /// A parsed `--strategy`.
@@ -156,6 +181,13 @@ pub enum CliError {
 }
 
 impl RunArgs {
+    /// `--threads`, or the machine's cores.
+    pub fn threads(&self) -> usize {
+        self.threads
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+            .max(1)
+    }
+
     /// The run these flags describe, with `overrides` applied to the site.
     pub fn config(&self, overrides: &Overrides) -> Result<RunConfig, CliError> {
         let mut site = Site::load(&self.site)?;

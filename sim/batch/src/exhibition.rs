@@ -223,7 +223,7 @@ impl Shard {
                     index,
                     zone: a.zone.clone(),
                     zone_index: zone_index(&a.zone),
-                    metrics: TreeMetrics::new(),
+                    metrics: TreeMetrics::with_wait(full.motion.wait),
                     centre: Trace::new(config.trace_step),
                     wheels: std::array::from_fn(|_| Trace::new(config.trace_step)),
                     last_granier: None,

@@ -19,6 +19,7 @@
 //! - [`trace`]: bounded polylines of trunks and wheels.
 //! - [`state_trace`]: `run --trace`, one published state per simulated second as JSON lines.
 //! - [`summary`]: the [`Summary`] (JSON and table), the invariants, `compare`'s side-by-side table.
+//! - [`sweep`]: `sweep`'s parameter sets, run over the cores, as a table and a chart.
 //! - [`plot`]: shapes drawn to SVG (our own writer) and PNG (`image`).
 //! - [`figures`]: the paths (D-10), wheel marks (D-12), coverage and sap-flow maps.
 //! - [`output`]: writes the output folder (the only file-system code).
@@ -35,6 +36,7 @@ pub mod plot;
 pub mod sapflow;
 pub mod state_trace;
 pub mod summary;
+pub mod sweep;
 pub mod trace;
 
 pub use calendar::Calendar;

@@ -17,7 +17,7 @@ use transhumus_sim_batch::cli::{Cli, Command, RunArgs};
 use transhumus_sim_batch::exhibition::Published;
 use transhumus_sim_batch::state_trace::StateTrace;
 use transhumus_sim_batch::summary::side_by_side;
-use transhumus_sim_batch::{output, Exhibition, Overrides, Summary};
+use transhumus_sim_batch::{output, sweep, Exhibition, Overrides, Summary};
 
 /// Steps between two progress-bar updates (one simulated hour at dt = 1 s).
 const PROGRESS_CHUNK: u64 = 3_600;
@@ -130,7 +130,7 @@ fn simulate(
         .source(&config.site)
         .context("invalid sap-flow source")
         .map_err(|e| exit_error(exit::DATA, format!("{e:#}")))?;
-    let mut run = Exhibition::new(config, source)
+    let mut run = Exhibition::with_threads(config, source, args.threads())
         .context("cannot start the run")
         .map_err(|e| exit_error(exit::CONFIG, format!("{e:#}")))?;
     let outputs = attach_outputs(&mut run, record, trace)?;
@@ -165,6 +165,73 @@ fn simulate(
         "simulated"
     );
     Ok(run)
+}
+
+/// `sweep`: every set on its own thread (up to `--threads`), then the table, the JSON and the chart.
+fn sweep(
+    args: &RunArgs,
+    mut sets: Vec<Overrides>,
+    file: Option<&Path>,
+    out: &Path,
+) -> anyhow::Result<()> {
+    if let Some(path) = file {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read the parameter sets {}", path.display()))
+            .map_err(|e| exit_error(exit::DATA, format!("{e:#}")))?;
+        let more = sweep::parse_sets(&text)
+            .with_context(|| format!("invalid parameter sets in {}", path.display()))
+            .map_err(|e| exit_error(exit::CONFIG, format!("{e:#}")))?;
+        sets.extend(more);
+    }
+    if sets.is_empty() {
+        return Err(exit_error(
+            exit::CONFIG,
+            sweep::SweepError::Empty.to_string(),
+        ));
+    }
+    let mut runs = Vec::new();
+    for (k, set) in sets.iter().enumerate() {
+        let config = args
+            .config(set)
+            .with_context(|| format!("invalid run for set {}", k + 1))
+            .map_err(|e| exit_error(exit::CONFIG, format!("{e:#}")))?;
+        let source = args
+            .source(&config.site)
+            .context("invalid sap-flow source")
+            .map_err(|e| exit_error(exit::DATA, format!("{e:#}")))?;
+        runs.push((config, source));
+    }
+    let started = std::time::Instant::now();
+    let threads = args.threads();
+    let summaries = sweep::run_all(runs, threads)
+        .context("cannot start a run")
+        .map_err(|e| exit_error(exit::CONFIG, format!("{e:#}")))?;
+    tracing::info!(
+        sets = summaries.len(),
+        threads,
+        wall_s = started.elapsed().as_secs_f64(),
+        "swept"
+    );
+    let table = sweep::table(&summaries);
+    let rows: Vec<sweep::SweepRow> = summaries
+        .iter()
+        .enumerate()
+        .map(|(k, s)| sweep::SweepRow::of(k + 1, s))
+        .collect();
+    let json = serde_json::json!({ "rows": rows, "summaries": summaries });
+    let chart = sweep::chart(&summaries);
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    for (name, bytes) in [
+        ("sweep.txt", table.clone().into_bytes()),
+        ("sweep.json", format!("{json:#}\n").into_bytes()),
+        ("coverage.svg", chart.svg().into_bytes()),
+        ("coverage.png", chart.png()),
+    ] {
+        let path = out.join(name);
+        std::fs::write(&path, bytes).with_context(|| format!("cannot write {}", path.display()))?;
+    }
+    print!("{table}");
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -202,6 +269,12 @@ fn run(cli: Cli) -> anyhow::Result<u8> {
             }
             print!("{}", side_by_side(&summaries[0], &summaries[1]));
         }
+        Command::Sweep {
+            run,
+            sets,
+            sets_file,
+            out,
+        } => sweep(&run, sets, sets_file.as_deref(), &out)?,
     }
     Ok(exit::OK)
 }

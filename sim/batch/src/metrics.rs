@@ -46,7 +46,7 @@ impl OperatorAlert {
 }
 
 /// Deadlock waits of one tree: episodes of `waiting > 0`.
-#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Deadlocks {
     /// Number of waits.
     pub count: u64,
@@ -58,6 +58,12 @@ pub struct Deadlocks {
     pub alerts: u64,
     /// Waits longer than the alert threshold during which no alert fired (must stay 0).
     pub unalerted: u64,
+    /// Goal searches that found no reachable goal ("no reachable goal" states): the one that starts
+    /// a wait and one more each time the wait's timer (the site's `wait`) ran out without a goal.
+    pub no_goal: u64,
+    /// The site's `wait`: seconds between two goal searches of a waiting tree.
+    #[serde(skip)]
+    look_every: f64,
     #[serde(skip)]
     current: Option<Episode>,
 }
@@ -68,7 +74,27 @@ struct Episode {
     alerted: bool,
 }
 
+impl Default for Deadlocks {
+    fn default() -> Self {
+        Deadlocks::new(f64::INFINITY)
+    }
+}
+
 impl Deadlocks {
+    /// No wait yet; a waiting tree searches again every `look_every` seconds (the site's `wait`).
+    pub fn new(look_every: f64) -> Deadlocks {
+        Deadlocks {
+            count: 0,
+            longest_s: 0.0,
+            total_s: 0.0,
+            alerts: 0,
+            unalerted: 0,
+            no_goal: 0,
+            look_every,
+            current: None,
+        }
+    }
+
     /// Takes one step of `dt` seconds ending with this `waiting` value.
     pub fn observe(&mut self, waiting: f64, dt: f64, alert: &OperatorAlert) {
         if waiting > 0.0 {
@@ -94,6 +120,14 @@ impl Deadlocks {
             if episode.length > alert.after && !episode.alerted {
                 self.unalerted += 1;
             }
+            // `waiting` is published from the first failed search on; the tree searched again at each
+            // multiple of `look_every` (the last one, ending the wait, found a goal).
+            let again = if self.look_every > 0.0 && self.look_every.is_finite() {
+                ((episode.length + 1e-9) / self.look_every).floor() as u64
+            } else {
+                0
+            };
+            self.no_goal += 1 + again;
         }
     }
 }
@@ -133,8 +167,13 @@ pub struct TreeMetrics {
 }
 
 impl TreeMetrics {
-    /// Nothing measured yet.
+    /// Nothing measured yet; waits counted as single searches (see [`TreeMetrics::with_wait`]).
     pub fn new() -> TreeMetrics {
+        TreeMetrics::with_wait(f64::INFINITY)
+    }
+
+    /// Nothing measured yet, for a site whose waiting trees search again every `wait` seconds.
+    pub fn with_wait(wait: f64) -> TreeMetrics {
         TreeMetrics {
             distance: 0.0,
             wheel_distance: [0.0; 3],
@@ -145,7 +184,7 @@ impl TreeMetrics {
             wheel_exits: [0; 3],
             cusps: 0,
             wheel_reversals: 0,
-            deadlocks: Deadlocks::default(),
+            deadlocks: Deadlocks::new(wait),
             rotation_translation_only: 0.0,
             max_w_translation_only: 0.0,
             translation_only_s: 0.0,
@@ -365,6 +404,14 @@ mod tests {
             (d.count, d.longest_s, d.alerts, d.unalerted),
             (2, 150.0, 1, 0)
         );
+        // Without a search period, a wait is one failed search.
+        assert_eq!(d.no_goal, 2);
+        // Every 10 s: a wait of 35 s is the first failed search and three more (at 10, 20, 30 s).
+        let mut every = Deadlocks::new(10.0);
+        for waiting in [1.0, 2.0, 35.0, 0.0, 9.0, 0.0] {
+            every.observe(waiting, 1.0, &ALERT);
+        }
+        assert_eq!((every.count, every.no_goal), (2, 4 + 1));
         // An alert that never fires leaves the long wait unalerted.
         let never = OperatorAlert {
             after: f64::INFINITY,

@@ -128,6 +128,8 @@ pub struct TreeSummary {
     pub alerts: u64,
     /// Waits longer than the alert threshold without an alert (must be 0).
     pub unalerted_waits: u64,
+    /// Goal searches that found no reachable goal (the first of each wait, then one per `wait` s).
+    pub no_goal_searches: u64,
     /// Seconds spent in translation-only regions.
     pub translation_only_s: f64,
     /// Rotation while in a translation-only region, radians.
@@ -227,6 +229,7 @@ impl Summary {
                     deadlock_total_s: round(m.deadlocks.total_s, 3),
                     alerts: m.deadlocks.alerts,
                     unalerted_waits: m.deadlocks.unalerted,
+                    no_goal_searches: m.deadlocks.no_goal,
                     translation_only_s: m.translation_only_s,
                     rotation_translation_only_rad: round(m.rotation_translation_only, 9),
                     max_w_translation_only: m.max_w_translation_only,
@@ -365,11 +368,15 @@ impl Summary {
                 format!("{} ({} wheel reversals)", t.cusps, t.wheel_reversals),
             ));
             rows.push((
-                format!("{p} deadlock waits"),
+                format!("{p} D-3 waits"),
                 format!(
-                    "{} (longest {:.0} s, {} alerts)",
-                    t.deadlock_waits, t.deadlock_longest_s, t.alerts
+                    "{} (no reachable goal; {:.0} s in all, longest {:.0} s, {} alerts)",
+                    t.deadlock_waits, t.deadlock_total_s, t.deadlock_longest_s, t.alerts
                 ),
+            ));
+            rows.push((
+                format!("{p} no reachable goal"),
+                format!("{} goal searches found none", t.no_goal_searches),
             ));
             rows.push((
                 format!("{p} explored"),

@@ -1,6 +1,6 @@
 //! `sim-batch-bench`: wall time of the lockstep loop (no outputs written), for BENCHMARKS.md.
 //!
-//! `sim-batch-bench [--days N] [--log FILE] [--figures]`: one Venice day for three trees by default,
+//! `sim-batch-bench [--days N] [--log FILE] [--threads N] [--figures]`: one Venice day for three trees by default,
 //! `--days 174` for the season. Prints the wall time per day and the speed-up over real time. Build with
 //! `--release`.
 
@@ -33,13 +33,15 @@ fn main() -> anyhow::Result<()> {
     let source = bench.run.source(&config.site).context("invalid source")?;
     let trees = config.site.agvs.len();
     let started = Instant::now();
-    let mut run = Exhibition::new(config, source).context("cannot start")?;
+    let threads = bench.run.threads();
+    let mut run = Exhibition::with_threads(config, source, threads).context("cannot start")?;
     run.run();
     let wall = started.elapsed().as_secs_f64();
     let days = run.days_done();
     println!(
-        "{days} day(s), {trees} trees, {} steps: {wall:.3} s wall, {:.3} s per day, {:.0}x real time",
+        "{days} day(s), {trees} trees, {} steps, {} shard(s) on up to {threads} thread(s): {wall:.3} s wall, {:.3} s per day, {:.0}x real time",
         run.ticks(),
+        run.shards(),
         wall / days as f64,
         run.elapsed() / wall
     );
