@@ -180,6 +180,66 @@ impl Reading {
     }
 }
 
+/// Whether two numbers are the same bit for bit.
+fn same(a: f64, b: f64) -> bool {
+    a.to_bits() == b.to_bits()
+}
+
+/// Whether two triples are the same bit for bit.
+fn same3(a: &[f64; 3], b: &[f64; 3]) -> bool {
+    a.iter().zip(b).all(|(x, y)| same(*x, *y))
+}
+
+impl Reading {
+    /// The fields of [`Reading::to_patch_stamped`] that differ (bit for bit) from `previous`, the
+    /// reading of the same platform last merged, plus `last_seen_agv`; every field when there is none.
+    ///
+    /// Merged into a state that holds `previous`'s fields (nothing but these patches writes them),
+    /// it leaves the state exactly as the full patch would: a caller that needs no record of the
+    /// patches (the batch without `--record`) merges less JSON.
+    pub fn to_patch_since(
+        &self,
+        previous: Option<&Reading>,
+        last_seen_agv: &serde_json::Value,
+    ) -> Patch {
+        let Some(p) = previous else {
+            return self.to_patch_stamped(last_seen_agv);
+        };
+        let mut patch = Patch::new();
+        if !same(self.pose.x, p.pose.x) {
+            patch = patch.x(self.pose.x);
+        }
+        if !same(self.pose.y, p.pose.y) {
+            patch = patch.y(self.pose.y);
+        }
+        if !same(self.pose.a, p.pose.a) {
+            patch = patch.a(self.pose.a);
+        }
+        if !same3(&self.vm, &p.vm) {
+            patch = patch.vm(self.vm);
+        }
+        if !same3(&self.tm, &p.tm) {
+            patch = patch.tm(self.tm);
+        }
+        if self.nt != p.nt {
+            patch = patch.nt(self.nt);
+        }
+        if self.reversed != p.reversed {
+            patch = patch.reversed(self.reversed);
+        }
+        if !same3(&self.vc, &p.vc) {
+            patch = patch.vc(self.vc);
+        }
+        if !same3(&self.tc, &p.tc) {
+            patch = patch.tc(self.tc);
+        }
+        if self.status != p.status {
+            patch = patch.status(self.status.as_str().to_owned());
+        }
+        patch.with_json("last_seen_agv", last_seen_agv.clone())
+    }
+}
+
 /// All simulated platforms of one site, keyed by host.
 #[derive(Debug, Clone)]
 pub struct Simulator {
@@ -380,6 +440,41 @@ mod tests {
             "last_seen_agv",
         ] {
             assert!(patch.0.contains_key(field), "{field}");
+        }
+    }
+
+    #[test]
+    fn a_patch_since_the_previous_reading_leaves_the_state_of_the_full_patch() {
+        let site = venice();
+        let mut sim = Simulator::new(&site, &[2], PoseNoise::none()).expect("sim");
+        let commands = BTreeMap::from([(2, translation(&sim, 2))]);
+        let (mut full, mut since) = (AgvState::new(2), AgvState::new(2));
+        let mut previous: Option<Reading> = None;
+        for k in 0..120 {
+            if k != 60 {
+                sim.step(&commands, 1.0);
+            }
+            let reading = sim.readings().remove(0);
+            let stamp = Timestamp::EPOCH.to_wire();
+            full.apply(&reading.to_patch_stamped(&stamp).0)
+                .expect("full patch");
+            let patch = reading.to_patch_since(previous.as_ref(), &stamp);
+            if previous.is_none() {
+                assert_eq!(patch, reading.to_patch_stamped(&stamp));
+            }
+            since.apply(&patch.0).expect("patch since");
+            assert_eq!(full, since, "step {k}");
+            if k == 61 {
+                // A step after a pause: the pose moved again, but `errors` did not change.
+                let all = reading.to_patch_stamped(&stamp).0.len();
+                assert!(patch.0.len() < all, "{:?}", patch.0.keys());
+                assert!(patch.0.contains_key("x") && patch.0.contains_key("last_seen_agv"));
+            }
+            if k == 60 {
+                // Nothing moved: only the stamp.
+                assert_eq!(patch.0.keys().collect::<Vec<_>>(), ["last_seen_agv"]);
+            }
+            previous = Some(reading);
         }
     }
 

@@ -24,7 +24,7 @@ use transhumus_proto::geometry::{pt, Point, Polygon};
 use transhumus_proto::site::Site;
 use transhumus_proto::wire::WireValue;
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
-use transhumus_sim::{AgvCommand, Platform, PoseNoise, SimError, Simulator};
+use transhumus_sim::{AgvCommand, Platform, PoseNoise, Reading, SimError, Simulator};
 use transhumus_trajectory::{Strategy, Trajectory};
 
 use crate::calendar::OpeningDay;
@@ -196,6 +196,8 @@ struct Shard {
     coverage: BTreeMap<usize, DailyCoverage>,
     closest: Vec<Closest>,
     rejected: u64,
+    /// The platforms' readings merged at the last step (see `Reading::to_patch_since`).
+    last_readings: Vec<Reading>,
 }
 
 impl Shard {
@@ -257,6 +259,7 @@ impl Shard {
             coverage,
             closest,
             rejected: 0,
+            last_readings: Vec::new(),
         })
     }
 
@@ -312,8 +315,17 @@ impl Shard {
         }
         // 2. What the platforms and the localisation report.
         let stamp = now.to_wire();
-        for reading in self.simulator.readings() {
-            let patch: Map<String, Value> = reading.to_patch_stamped(&stamp).0;
+        let readings = self.simulator.readings();
+        for reading in &readings {
+            // Without a sink, only what changed since the last reading (the same state after
+            // merging, less JSON: `Reading::to_patch_since`); with one, the patch `sim` pushes.
+            let patch: Map<String, Value> = match sink {
+                Some(_) => reading.to_patch_stamped(&stamp).0,
+                None => {
+                    let previous = self.last_readings.iter().find(|r| r.host == reading.host);
+                    reading.to_patch_since(previous, &stamp).0
+                }
+            };
             merge(
                 &mut self.trajectory,
                 sink,
@@ -324,6 +336,7 @@ impl Shard {
                 &patch,
             );
         }
+        self.last_readings = readings;
         // 3. The central loop.
         self.trajectory.tick(dt);
         if let Some(sink) = sink.as_mut() {
@@ -759,6 +772,22 @@ mod tests {
                 assert_eq!(ta.centre.points().count(), tb.centre.points().count());
                 assert!(ta.centre.points().eq(tb.centre.points()));
             }
+        }
+    }
+
+    #[test]
+    fn a_run_with_a_sink_gives_the_numbers_of_one_without() {
+        // With a sink the platforms push their full patches; without, only what changed.
+        let config = short_config(Strategy::Sapflow, 0.3, 2);
+        let mut quiet = Exhibition::with_threads(config.clone(), random_source(), 1).expect("run");
+        let mut heard = Exhibition::with_threads(config, random_source(), 1).expect("run");
+        heard.publish_to(Box::new(|_, _, _| {}));
+        quiet.run();
+        heard.run();
+        assert_eq!(Summary::of(&quiet).to_json(), Summary::of(&heard).to_json());
+        for (a, b) in quiet.trees().iter().zip(heard.trees()) {
+            assert!(a.centre.points().eq(b.centre.points()));
+            assert_eq!(quiet.state(a.host), heard.state(b.host));
         }
     }
 
