@@ -542,7 +542,9 @@ impl Exhibition {
     /// Hands every published state and every merged or refused patch to `sink` from now on.
     ///
     /// A sink sees the whole site's state after every step, so a run with a sink is stepped as one
-    /// shard on the calling thread; a run not started yet is rebuilt so (the same numbers).
+    /// shard on the calling thread; a run not started yet is rebuilt so (the same numbers). Call it
+    /// before the first step: a sharded run already started keeps its shards, and each state it
+    /// publishes then covers one shard's trees only.
     pub fn publish_to(&mut self, sink: PublishSink) {
         if self.shards.len() > 1 && self.clock.ticks == 0 {
             let all = (0..self.config.site.agvs.len()).collect();
