@@ -28,7 +28,7 @@ use transhumus_sim::{AgvCommand, Platform, PoseNoise, Reading, SimError, Simulat
 use transhumus_trajectory::{Strategy, Trajectory};
 
 use crate::calendar::OpeningDay;
-use crate::metrics::{Closest, DailyCoverage, OperatorAlert, TreeMetrics, TreeSample};
+use crate::metrics::{Closest, DailyCoverage, Keepouts, OperatorAlert, TreeMetrics, TreeSample};
 use crate::overrides::Overrides;
 use crate::sapflow::SapflowSource;
 use crate::trace::Trace;
@@ -101,6 +101,8 @@ pub struct Tree {
     last_granier: Option<[f64; 3]>,
     /// Its turrets' positions in the platform frame, metres (`TurretLayout::position`).
     turrets: [(f64, f64); 3],
+    /// Radius of its footprint, metres (`AgvConfig::footprint_radius`).
+    pub footprint_radius: f64,
 }
 
 /// What a run publishes, for a recorder (`sim-batch run --record`).
@@ -176,6 +178,7 @@ struct Frame<'a> {
     config: &'a RunConfig,
     zones: &'a [Polygon],
     translation_only: &'a [Polygon],
+    obstacles: &'a [Polygon],
     ticks_per_day: u64,
 }
 
@@ -230,6 +233,7 @@ impl Shard {
                     wheels: std::array::from_fn(|_| Trace::new(config.trace_step)),
                     last_granier: None,
                     turrets: std::array::from_fn(|i| a.turrets.position(i)),
+                    footprint_radius: a.footprint_radius(),
                 }
             })
             .collect();
@@ -378,6 +382,7 @@ impl Shard {
 
     fn measure(&mut self, frame: &Frame<'_>, dt: f64) {
         let courts: Vec<&Polygon> = frame.translation_only.iter().collect();
+        let obstacles: Vec<&Polygon> = frame.obstacles.iter().collect();
         let mut centres: BTreeMap<HostId, Point> = BTreeMap::new();
         for tree in &mut self.trees {
             let (Some(platform), Some(state)) = (
@@ -402,12 +407,16 @@ impl Shard {
                 direction: state.t,
                 commanded_w: state.w,
                 waiting: state.waiting,
+                footprint_radius: tree.footprint_radius,
             };
             tree.metrics.observe(
                 &sample,
                 dt,
                 &frame.zones[tree.zone_index],
-                &courts,
+                &Keepouts {
+                    obstacles: &obstacles,
+                    translation_only: &courts,
+                },
                 &frame.config.alert,
             );
             tree.centre.push(sample.centre);
@@ -477,6 +486,7 @@ pub struct Exhibition {
     threads: usize,
     zones: Vec<Polygon>,
     translation_only: Vec<Polygon>,
+    obstacles: Vec<Polygon>,
     clock: Clock,
     ticks_per_day: u64,
     sink: Option<PublishSink>,
@@ -523,6 +533,12 @@ impl Exhibition {
                 .translation_only
                 .iter()
                 .map(|r| r.polygon.clone())
+                .collect(),
+            obstacles: config
+                .site
+                .obstacles
+                .iter()
+                .map(|o| o.polygon.clone())
                 .collect(),
             threads: threads.max(1),
             config,
@@ -586,6 +602,7 @@ impl Exhibition {
             config: &self.config,
             zones: &self.zones,
             translation_only: &self.translation_only,
+            obstacles: &self.obstacles,
             ticks_per_day: self.ticks_per_day,
         };
         let start = self.clock;

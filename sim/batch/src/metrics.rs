@@ -28,6 +28,35 @@ pub struct TreeSample {
     pub commanded_w: f64,
     /// `waiting` published by the trajectory: seconds without a reachable goal (0 when moving).
     pub waiting: f64,
+    /// Radius of the platform's footprint (the disc of `outline_radius` holding tub and turrets).
+    pub footprint_radius: f64,
+}
+
+/// What the platform's footprint must keep clear of, or only translate over.
+#[derive(Debug, Clone, Copy)]
+pub struct Keepouts<'a> {
+    /// Permanent obstacles: the footprint never reaches one.
+    pub obstacles: &'a [&'a Polygon],
+    /// Translation-only regions: while the footprint reaches one, no rotation.
+    pub translation_only: &'a [&'a Polygon],
+}
+
+impl Keepouts<'_> {
+    /// No obstacle and no translation-only region.
+    pub const NONE: Keepouts<'static> = Keepouts {
+        obstacles: &[],
+        translation_only: &[],
+    };
+}
+
+/// Distance from a footprint of `radius` centred at `centre` to `area` (negative when they overlap).
+pub fn footprint_gap(area: &Polygon, centre: Point, radius: f64) -> f64 {
+    let edge = area.boundary_distance(centre);
+    if area.contains(centre) {
+        -edge - radius
+    } else {
+        edge - radius
+    }
 }
 
 /// The operator alert a dashboard raises on a tree stuck waiting: fires once per wait that reaches
@@ -155,12 +184,16 @@ pub struct TreeMetrics {
     pub wheel_reversals: u64,
     /// Deadlock waits.
     pub deadlocks: Deadlocks,
-    /// Rotation of the tub while its centre was in a translation-only region, radians.
+    /// Rotation of the tub while its footprint reached a translation-only region (a wheel could be
+    /// on the court), radians.
     pub rotation_translation_only: f64,
-    /// Largest |w| published while the centre was in a translation-only region.
+    /// Largest |w| published while the footprint reached a translation-only region.
     pub max_w_translation_only: f64,
-    /// Seconds spent in translation-only regions.
+    /// Seconds the footprint spent reaching translation-only regions.
     pub translation_only_s: f64,
+    /// Smallest gap between the footprint and any obstacle, metres (negative: they overlapped;
+    /// infinite on a site without obstacles).
+    pub min_obstacle_gap: f64,
     last: Option<TreeSample>,
     outside: bool,
     wheel_outside: [bool; 3],
@@ -188,6 +221,7 @@ impl TreeMetrics {
             rotation_translation_only: 0.0,
             max_w_translation_only: 0.0,
             translation_only_s: 0.0,
+            min_obstacle_gap: f64::INFINITY,
             last: None,
             outside: false,
             wheel_outside: [false; 3],
@@ -200,9 +234,19 @@ impl TreeMetrics {
         sample: &TreeSample,
         dt: f64,
         zone: &Polygon,
-        translation_only: &[&Polygon],
+        keepouts: &Keepouts<'_>,
         alert: &OperatorAlert,
     ) {
+        let radius = sample.footprint_radius;
+        let on_court = keepouts
+            .translation_only
+            .iter()
+            .any(|r| footprint_gap(r, sample.centre, radius) < 0.0);
+        for obstacle in keepouts.obstacles {
+            self.min_obstacle_gap =
+                self.min_obstacle_gap
+                    .min(footprint_gap(obstacle, sample.centre, radius));
+        }
         if let Some(last) = self.last {
             let moved = (sample.centre - last.centre).norm();
             self.distance += moved;
@@ -222,12 +266,12 @@ impl TreeMetrics {
             if wrap_pi(sample.direction - last.direction).abs() > CUSP_ANGLE.min(PI) {
                 self.cusps += 1;
             }
-            if translation_only.iter().any(|r| r.contains(sample.centre)) {
+            if on_court {
                 self.rotation_translation_only += (sample.heading - last.heading).abs();
                 self.translation_only_s += dt;
             }
         }
-        if translation_only.iter().any(|r| r.contains(sample.centre)) {
+        if on_court {
             self.max_w_translation_only = self.max_w_translation_only.max(sample.commanded_w.abs());
         }
         let outside = !zone.contains(sample.centre);
@@ -353,6 +397,7 @@ mod tests {
             direction: 0.0,
             commanded_w: 0.0,
             waiting: 0.0,
+            footprint_radius: 1.5,
         }
     }
 
@@ -362,13 +407,13 @@ mod tests {
     fn distance_speed_exits_and_cusps() {
         let zone = square();
         let mut m = TreeMetrics::new();
-        m.observe(&at(8.0, 5.0), 1.0, &zone, &[], &ALERT);
-        m.observe(&at(8.5, 5.0), 1.0, &zone, &[], &ALERT);
+        m.observe(&at(8.0, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
+        m.observe(&at(8.5, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
         let mut s = at(9.5, 5.0);
         s.direction = PI;
         s.orientation = [0.1, 0.0, -0.2];
         s.reversed = [true, false, false];
-        m.observe(&s, 2.0, &zone, &[], &ALERT);
+        m.observe(&s, 2.0, &zone, &Keepouts::NONE, &ALERT);
         assert!((m.distance - 1.5).abs() < 1e-12);
         assert!((m.max_speed - 0.5).abs() < 1e-12);
         assert!((m.max_slew - 0.1).abs() < 1e-12);
@@ -377,10 +422,10 @@ mod tests {
         // Wheel 0 (x + 1) left at x = 9.5; the trunk did not.
         assert_eq!(m.wheel_exits, [1, 0, 0]);
         assert_eq!(m.trunk_exits, 0);
-        m.observe(&at(10.5, 5.0), 1.0, &zone, &[], &ALERT);
-        m.observe(&at(10.6, 5.0), 1.0, &zone, &[], &ALERT);
-        m.observe(&at(9.0, 5.0), 1.0, &zone, &[], &ALERT);
-        m.observe(&at(10.5, 5.0), 1.0, &zone, &[], &ALERT);
+        m.observe(&at(10.5, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
+        m.observe(&at(10.6, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
+        m.observe(&at(9.0, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
+        m.observe(&at(10.5, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
         assert_eq!(m.trunk_exits, 2, "each crossing counted once");
         assert_eq!(m.trunk_outside_s, 3.0);
         assert_eq!(m.wheel_exits[0], 1, "wheel 0 never came back in");
@@ -423,21 +468,54 @@ mod tests {
     }
 
     #[test]
+    fn the_footprint_gap_to_obstacles() {
+        let zone = square();
+        let plinth = Polygon::new(vec![pt(4.0, 4.0), pt(6.0, 4.0), pt(6.0, 6.0), pt(4.0, 6.0)])
+            .expect("plinth");
+        let obstacles = [&plinth];
+        let keepouts = Keepouts {
+            obstacles: &obstacles,
+            translation_only: &[],
+        };
+        let mut m = TreeMetrics::new();
+        assert_eq!(m.min_obstacle_gap, f64::INFINITY);
+        m.observe(&at(9.0, 5.0), 1.0, &zone, &keepouts, &ALERT);
+        assert!(
+            (m.min_obstacle_gap - 1.5).abs() < 1e-12,
+            "3 m from the plinth, 1.5 m disc"
+        );
+        // The trunk 1 m from the plinth: the disc overlaps it by 0.5 m.
+        m.observe(&at(7.0, 5.0), 1.0, &zone, &keepouts, &ALERT);
+        assert!((m.min_obstacle_gap + 0.5).abs() < 1e-12);
+        assert!(footprint_gap(&plinth, pt(5.0, 5.0), 1.5) < -1.5, "inside");
+    }
+
+    #[test]
     fn rotation_in_translation_only_regions() {
         let zone = square();
         let court = Polygon::new(vec![pt(0.0, 0.0), pt(5.0, 0.0), pt(5.0, 5.0), pt(0.0, 5.0)])
             .expect("court");
+        let courts = [&court];
+        let keepouts = Keepouts {
+            obstacles: &[],
+            translation_only: &courts,
+        };
         let mut m = TreeMetrics::new();
         let mut s = at(2.0, 2.0);
-        m.observe(&s, 1.0, &zone, &[&court], &ALERT);
+        m.observe(&s, 1.0, &zone, &keepouts, &ALERT);
         s.heading = 0.01;
         s.commanded_w = -0.2;
-        m.observe(&s, 1.0, &zone, &[&court], &ALERT);
+        m.observe(&s, 1.0, &zone, &keepouts, &ALERT);
+        // The trunk off the court but a wheel still over it (footprint 1.5 m): it counts.
+        s.centre = pt(6.0, 2.0);
+        s.heading = 0.03;
+        m.observe(&s, 1.0, &zone, &keepouts, &ALERT);
         s.centre = pt(7.0, 7.0);
         s.heading = 1.0;
-        m.observe(&s, 1.0, &zone, &[&court], &ALERT);
-        assert!((m.rotation_translation_only - 0.01).abs() < 1e-12);
+        m.observe(&s, 1.0, &zone, &keepouts, &ALERT);
+        assert!((m.rotation_translation_only - 0.03).abs() < 1e-12);
         assert_eq!(m.max_w_translation_only, 0.2);
+        assert_eq!(m.translation_only_s, 2.0);
     }
 
     #[test]

@@ -48,6 +48,16 @@ pub fn against_min(value: f64, least: f64, unit: &str) -> String {
     text
 }
 
+/// A gap between footprints, or between a footprint and an obstacle: `1.23 m`, or `-0.40 m —
+/// OVERLAP` when they met.
+pub fn gap_text(gap: f64) -> String {
+    if gap > 0.0 {
+        format!("{gap:.2} m")
+    } else {
+        format!("{gap:.2} m — OVERLAP")
+    }
+}
+
 /// The summary of one run.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Summary {
@@ -130,12 +140,17 @@ pub struct TreeSummary {
     pub unalerted_waits: u64,
     /// Goal searches that found no reachable goal (the first of each wait, then one per `wait` s).
     pub no_goal_searches: u64,
-    /// Seconds spent in translation-only regions.
+    /// Seconds the footprint spent reaching translation-only regions.
     pub translation_only_s: f64,
-    /// Rotation while in a translation-only region, radians.
+    /// Rotation while the footprint reached a translation-only region, radians.
     pub rotation_translation_only_rad: f64,
     /// Largest |w| published while in a translation-only region.
     pub max_w_translation_only: f64,
+    /// Radius of the platform's footprint, metres.
+    pub footprint_radius_m: f64,
+    /// Smallest gap between the footprint and any obstacle, metres (`None`: no obstacle on the
+    /// site; negative: they overlapped).
+    pub min_obstacle_gap_m: Option<f64>,
     /// Fraction of its zone's goal cells the tree remembers having visited.
     pub explored: f64,
 }
@@ -162,6 +177,8 @@ pub struct PairSummary {
     pub min_distance_m: f64,
     /// The separation they must keep, metres.
     pub separation_m: f64,
+    /// Smallest gap between their footprints, metres (negative: they overlapped).
+    pub footprint_gap_m: f64,
 }
 
 /// The specification's invariants: `true` when they held throughout.
@@ -175,8 +192,13 @@ pub struct Invariants {
     pub trunk_speed: bool,
     /// No turret slewed faster than the smoothing limit.
     pub slew: bool,
-    /// No rotation in a translation-only region.
+    /// No rotation while the footprint reached a translation-only region (no wheel on the court
+    /// while turning).
     pub no_rotation_translation_only: bool,
+    /// No footprint ever reached a permanent obstacle.
+    pub footprint_clear_of_obstacles: bool,
+    /// No two footprints ever overlapped.
+    pub footprints_apart: bool,
     /// Every wait longer than the alert threshold raised the operator alert.
     pub deadlock_alerted: bool,
 }
@@ -189,6 +211,8 @@ impl Invariants {
             && self.trunk_speed
             && self.slew
             && self.no_rotation_translation_only
+            && self.footprint_clear_of_obstacles
+            && self.footprints_apart
             && self.deadlock_alerted
     }
 }
@@ -233,6 +257,11 @@ impl Summary {
                     translation_only_s: m.translation_only_s,
                     rotation_translation_only_rad: round(m.rotation_translation_only, 9),
                     max_w_translation_only: m.max_w_translation_only,
+                    footprint_radius_m: t.footprint_radius,
+                    min_obstacle_gap_m: m
+                        .min_obstacle_gap
+                        .is_finite()
+                        .then(|| round(m.min_obstacle_gap, 4)),
                     explored: round(run.state(t.host).map_or(0.0, |s| s.explored), 4),
                 }
             })
@@ -267,6 +296,15 @@ impl Summary {
                 hosts: [c.pair.0, c.pair.1],
                 min_distance_m: round(c.distance, 4),
                 separation_m: site.motion.separation,
+                footprint_gap_m: round(
+                    c.distance
+                        - [c.pair.0, c.pair.1]
+                            .iter()
+                            .filter_map(|h| site.agv(*h))
+                            .map(|a| a.footprint_radius())
+                            .sum::<f64>(),
+                    4,
+                ),
             })
             .collect();
         let invariants = Invariants {
@@ -289,6 +327,10 @@ impl Summary {
                         <= STILL_ROTATION * t.metrics.translation_only_s.max(1.0)
             }),
             deadlock_alerted: trees.iter().all(|t| t.unalerted_waits == 0),
+            footprint_clear_of_obstacles: trees
+                .iter()
+                .all(|t| t.min_obstacle_gap_m.is_none_or(|gap| gap > 0.0)),
+            footprints_apart: pairs.iter().all(|p| p.footprint_gap_m > 0.0),
         };
         let days = &config.days[..run.days_done().max(1).min(config.days.len())];
         Summary {
@@ -378,6 +420,12 @@ impl Summary {
                 format!("{p} no reachable goal"),
                 format!("{} goal searches found none", t.no_goal_searches),
             ));
+            if let Some(gap) = t.min_obstacle_gap_m {
+                rows.push((
+                    format!("{p} footprint to obstacles"),
+                    format!("{} (disc of {} m)", gap_text(gap), t.footprint_radius_m),
+                ));
+            }
             rows.push((
                 format!("{p} explored"),
                 format!("{:.1} %", t.explored * 100.0),
@@ -403,6 +451,10 @@ impl Summary {
                 format!("min distance {}–{}", p.hosts[0], p.hosts[1]),
                 against_min(p.min_distance_m, p.separation_m, "m"),
             ));
+            rows.push((
+                format!("min footprint gap {}–{}", p.hosts[0], p.hosts[1]),
+                gap_text(p.footprint_gap_m),
+            ));
         }
         let i = &self.invariants;
         let ok = |b: bool| if b { "ok" } else { "VIOLATED" }.to_owned();
@@ -414,6 +466,11 @@ impl Summary {
             "invariant: no rotation (translation only)".into(),
             ok(i.no_rotation_translation_only),
         ));
+        rows.push((
+            "invariant: footprint clear of obstacles".into(),
+            ok(i.footprint_clear_of_obstacles),
+        ));
+        rows.push(("invariant: footprints apart".into(), ok(i.footprints_apart)));
         rows.push((
             "invariant: long waits alerted".into(),
             ok(i.deadlock_alerted),

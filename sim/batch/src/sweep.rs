@@ -162,6 +162,11 @@ impl SweepRow {
                 "no rotation (translation only)",
                 i.no_rotation_translation_only,
             ),
+            (
+                "footprint clear of obstacles",
+                i.footprint_clear_of_obstacles,
+            ),
+            ("footprints apart", i.footprints_apart),
             ("long waits alerted", i.deadlock_alerted),
         ]
         .iter()
