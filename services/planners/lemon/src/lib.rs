@@ -40,6 +40,9 @@ use robot::RobotConfig;
 /// 60 000 every time, and a failed link took about 4 s).
 const FIRST_EXPANSIONS: usize = 20_000;
 
+/// Share of the time left that one back-out out of a place where links keep failing may use.
+const ESCAPE_SHARE: f64 = 0.1;
+
 /// Where the map comes from.
 #[derive(Debug, Clone)]
 pub enum MapSource {
@@ -740,16 +743,22 @@ pub fn plan(
         // Stuck: the second link in a row that cannot leave this place (a lane can end in a slot
         // too tight to turn in or to search out of). Back out the way the robot came in (its last
         // lanes and the links before them, driven backwards: free) and search from there.
-        if found.is_none() && stuck_at == Some(cur) && !closed && !slice.exhausted() {
+        //
+        // The back-out has a slice of its own (a tenth of the time left), not what is left of the
+        // lane's: the search that just failed from this place has usually used the lane's slice
+        // up (a pocket takes a long search to leave), and a robot that stays stuck loses every
+        // later lane (floor 25 with the scrubber: 315 lanes dropped from one pose, no back-out
+        // tried, because each failure had exhausted its slice).
+        let stuck = stuck_at == Some(cur);
+        let escape = Share {
+            inner: budget,
+            until: budget.used() + (1.0 - budget.used()) * ESCAPE_SHARE,
+        };
+        if found.is_none() && stuck && !closed && !escape.exhausted() {
             // Further back at each failure from here: 1, 2, 4, ... lanes, up to 32.
             back_depth = (back_depth * 2).max(1);
         }
-        if found.is_none()
-            && stuck_at == Some(cur)
-            && !closed
-            && !slice.exhausted()
-            && back_depth <= 32
-        {
+        if found.is_none() && stuck && !closed && !escape.exhausted() && back_depth <= 32 {
             found = back_out_link(&pieces, &history, back_depth)
                 .filter(|back| !back.is_empty())
                 .and_then(|back| {
@@ -767,7 +776,7 @@ pub fn plan(
                         (&from, from_room),
                         (&lane, to_room),
                         &[],
-                        &slice,
+                        &escape,
                         60_000,
                     )?;
                     let mut segs = back;
@@ -781,6 +790,23 @@ pub fn plan(
                         method: link.method,
                     })
                 });
+        }
+        tracing::trace!(
+            k,
+            from_room,
+            to_room,
+            closed,
+            retry_round,
+            stuck,
+            back_depth,
+            found = found.is_some(),
+            used = budget.used(),
+            "link"
+        );
+        if stuck && found.is_some() {
+            // Out of a place where links kept failing: the rooms that could not be entered from
+            // there may well be entered from here.
+            closed_rooms.clear();
         }
         stuck_at = found.is_none().then_some(cur);
         if stuck_at.is_none() {
