@@ -294,9 +294,12 @@ impl Bitmap {
     #[inline]
     pub fn world_to_pixel(&self, p: &Point) -> Option<(usize, usize)> {
         let (u, v) = self.to_local(p);
-        let fi = (u / self.res).floor();
-        let fj = (v / self.res).floor();
-        if fi < 0.0 || fj < 0.0 || !fi.is_finite() || !fj.is_finite() {
+        if !(u.is_finite() && v.is_finite()) {
+            return None;
+        }
+        let fi = floor_fast(u / self.res);
+        let fj = floor_fast(v / self.res);
+        if fi < 0.0 || fj < 0.0 {
             return None;
         }
         let (i, j) = (fi as usize, fj as usize);
@@ -399,7 +402,7 @@ impl Bitmap {
         let slack = self.res * std::f64::consts::FRAC_1_SQRT_2;
         let half_w = robot.width / 2.0 + margin;
         let half_l = robot.length / 2.0 + margin;
-        let circum = half_w.hypot(half_l);
+        let circum = (half_w * half_w + half_l * half_l).sqrt();
         if c - slack > circum {
             return true;
         }
@@ -416,28 +419,33 @@ impl Bitmap {
         let (s, co) = (q.theta - self.angle).sin_cos();
         let ext_u = half_l * co.abs() + half_w * s.abs();
         let ext_v = half_l * s.abs() + half_w * co.abs();
-        let i0 = ((cu - ext_u) / self.res - 0.5).floor();
-        let i1 = ((cu + ext_u) / self.res - 0.5).ceil();
-        let j0 = ((cv - ext_v) / self.res - 0.5).floor();
-        let j1 = ((cv + ext_v) / self.res - 0.5).ceil();
+        let i0 = floor_fast((cu - ext_u) / self.res - 0.5);
+        let i1 = ceil_fast((cu + ext_u) / self.res - 0.5);
+        let j0 = floor_fast((cv - ext_v) / self.res - 0.5);
+        let j1 = ceil_fast((cv + ext_v) / self.res - 0.5);
         if i0 < 0.0 || j0 < 0.0 || i1 >= self.width as f64 || j1 >= self.height as f64 {
             return false;
         }
         let row_len = self.width + 1;
+        // Products by inverses instead of divisions in the row loop (the footprint test is a
+        // third of the planning time).
+        let inv_res = 1.0 / self.res;
+        let inv = |k: f64| if k.abs() < 1e-12 { 0.0 } else { 1.0 / k };
+        let (inv_co, inv_s) = (inv(co), inv(s));
         for j in j0 as usize..=j1 as usize {
             let dv = (j as f64 + 0.5) * self.res - cv;
             // du * co in [-half_l - dv s, half_l - dv s]; du * s in [dv co - half_w, dv co + half_w].
             let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-            for (k, a, b) in [
-                (co, -half_l - dv * s, half_l - dv * s),
-                (s, dv * co - half_w, dv * co + half_w),
+            for (k, ik, a, b) in [
+                (co, inv_co, -half_l - dv * s, half_l - dv * s),
+                (s, inv_s, dv * co - half_w, dv * co + half_w),
             ] {
                 if k.abs() < 1e-12 {
                     if a > 0.0 || b < 0.0 {
                         lo = f64::INFINITY;
                     }
                 } else {
-                    let (x, y) = (a / k, b / k);
+                    let (x, y) = (a * ik, b * ik);
                     lo = lo.max(x.min(y));
                     hi = hi.min(x.max(y));
                 }
@@ -445,8 +453,8 @@ impl Bitmap {
             if lo > hi {
                 continue;
             }
-            let ia = ((cu + lo) / self.res - 0.5).ceil().max(i0) as usize;
-            let ib = ((cu + hi) / self.res - 0.5).floor().min(i1);
+            let ia = ceil_fast((cu + lo) * inv_res - 0.5).max(i0) as usize;
+            let ib = floor_fast((cu + hi) * inv_res - 0.5).min(i1);
             if ib < ia as f64 {
                 continue;
             }
@@ -758,6 +766,30 @@ pub(crate) mod tests_support {
     }
 }
 
+/// `x.floor()` without the libm call (the default x86-64 target has no rounding instruction, and
+/// `floor`/`ceil` were 9 % of the planning time, most of it in the footprint test); exact for
+/// |x| < 2^53.
+#[inline]
+pub(crate) fn floor_fast(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
+    }
+}
+
+/// `x.ceil()` without the libm call; exact for |x| < 2^53.
+#[inline]
+fn ceil_fast(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t < x {
+        t + 1.0
+    } else {
+        t
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::tests_support::box_points;
@@ -903,6 +935,19 @@ mod tests {
         // Turned across the wall, the 0.5 m half length collides at 0.45 m.
         assert!(!bm.footprint_free(&Pose::new(5.0, 0.45, std::f64::consts::FRAC_PI_2), &robot));
         assert!(!bm.footprint_free(&Pose::new(-3.0, 3.0, 0.0), &robot));
+    }
+
+    #[test]
+    fn fast_floor_and_ceil_agree_with_libm() {
+        let mut x = 0.123f64;
+        for k in 0..10_000 {
+            x = (x * 7.77 + 0.3141).fract();
+            let v = (x - 0.5) * 2.0f64.powi(k % 40) + [0.0, 1.0, -1.0][k as usize % 3];
+            for v in [v, v.round(), -v.round(), v + 0.5] {
+                assert_eq!(floor_fast(v), v.floor(), "{v}");
+                assert_eq!(ceil_fast(v), v.ceil(), "{v}");
+            }
+        }
     }
 
     #[test]

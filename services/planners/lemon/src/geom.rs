@@ -19,7 +19,9 @@ impl Point {
     }
     /// Euclidean distance to another point.
     pub fn dist(&self, o: &Point) -> f64 {
-        (self.x - o.x).hypot(self.y - o.y)
+        // Not `hypot`: its overflow guard costs a libm call, and it was 10 % of the planning time.
+        let (dx, dy) = (self.x - o.x, self.y - o.y);
+        (dx * dx + dy * dy).sqrt()
     }
 }
 

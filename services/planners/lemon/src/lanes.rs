@@ -371,10 +371,8 @@ fn brush_hits(rem: &Remaining, height: usize, tip: (f64, f64), tol_px: f64) -> b
             if i < 0 || j < 0 || i as usize >= rem.width || j as usize >= height {
                 continue;
             }
-            let (x, y) = (i as f64 + 0.5, j as f64 + 0.5);
-            if (x - tip.0).hypot(y - tip.1) <= tol_px
-                && rem.mask[j as usize * rem.width + i as usize]
-            {
+            let (x, y) = (i as f64 - tip.0 + 0.5, j as f64 - tip.1 + 0.5);
+            if rem.mask[j as usize * rem.width + i as usize] && x * x + y * y <= tol_px * tol_px {
                 return true;
             }
         }
@@ -397,9 +395,9 @@ fn take_hits(
             if i < 0 || j < 0 || i as usize >= rem.width || j as usize >= height {
                 continue;
             }
-            let (x, y) = (i as f64 + 0.5, j as f64 + 0.5);
+            let (x, y) = (i as f64 - tip.0 + 0.5, j as f64 - tip.1 + 0.5);
             let k = j as usize * rem.width + i as usize;
-            if (x - tip.0).hypot(y - tip.1) <= tol_px && rem.mask[k] {
+            if rem.mask[k] && x * x + y * y <= tol_px * tol_px {
                 rem.mask[k] = false;
                 removed.push((i as usize, j as usize));
             }

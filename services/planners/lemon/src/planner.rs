@@ -902,9 +902,11 @@ pub fn hybrid_a_star(
     let n_head = 72;
     let key = |q: &Pose| -> (i64, i64, i64) {
         (
-            (q.x / cell).floor() as i64,
-            (q.y / cell).floor() as i64,
-            ((wrap_angle(q.theta) + PI) / (2.0 * PI / n_head as f64)).floor() as i64 % n_head,
+            crate::bitmap::floor_fast(q.x / cell) as i64,
+            crate::bitmap::floor_fast(q.y / cell) as i64,
+            crate::bitmap::floor_fast((wrap_angle(q.theta) + PI) / (2.0 * PI / n_head as f64))
+                as i64
+                % n_head,
         )
     };
     let cusp_m = robot.effective_cusp_time() * robot.speed;
