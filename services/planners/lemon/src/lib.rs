@@ -758,7 +758,9 @@ pub fn plan(
             // Further back at each failure from here: 1, 2, 4, ... lanes, up to 32.
             back_depth = (back_depth * 2).max(1);
         }
+        let mut backed_out = false;
         if found.is_none() && stuck && !closed && !escape.exhausted() && back_depth <= 32 {
+            backed_out = true;
             found = back_out_link(&pieces, &history, back_depth)
                 .filter(|back| !back.is_empty())
                 .and_then(|back| {
@@ -803,9 +805,11 @@ pub fn plan(
             used = budget.used(),
             "link"
         );
-        if stuck && found.is_some() {
-            // Out of a place where links kept failing: the rooms that could not be entered from
-            // there may well be entered from here.
+        if backed_out && found.is_some() {
+            // Backed out of a place where links kept failing: the rooms that could not be entered
+            // from there may well be entered from here. (Not after any link found following a
+            // failed one: that is common, and reopening the closed rooms then costs their failed
+            // searches again.)
             closed_rooms.clear();
         }
         stuck_at = found.is_none().then_some(cur);
