@@ -172,13 +172,14 @@ fn the_home_robot_covers_the_generated_floors() {
 /// the wall above, 0.8 m from the wall ahead) that a link search leaves only after a long search
 /// or by backing out. Each failed search used up its lane's slice of the time, so the back-out was
 /// never tried and every later lane was dropped from that one pose (checker coverage 0.066, 315
-/// lanes dropped). With the back-out on its own slice the robot backs out and goes on (0.63 when
-/// this test was written). Release build only, like the corpus' other coverage tests.
+/// lanes dropped, in every run of that code). With the back-out on its own slice the robot backs out
+/// and goes on: 0.46–0.62 in the runs measured (the plans the time limit cuts move with the load
+/// of the machine, hence the margin). Release build only, like the corpus' other coverage tests.
 #[test]
 #[cfg_attr(debug_assertions, ignore = "release build only (cargo test --release)")]
 fn the_scrubber_backs_out_of_the_pocket_of_floor_25() {
     let lines = bench(Some("floor-25 "), 25);
     assert_eq!(lines.len(), 1, "{lines:?}");
     let l = &lines[0];
-    assert!(l.checker >= 0.5 && l.collisions == 0, "{l:?}");
+    assert!(l.checker >= 0.3 && l.collisions == 0, "{l:?}");
 }
