@@ -95,6 +95,10 @@ impl Recording {
             .profile(PROFILE)
             .library(concat!("transhumus-recorder ", env!("CARGO_PKG_VERSION")))
             .compression(Some(Compression::Zstd))
+            // One thread: the mcap crate's default (zstd workers, one per core) makes a new
+            // multi-threaded encoder, with its worker threads and their buffers, for every chunk,
+            // that is every second here; a second of the bus is a few tens of kB.
+            .compression_threads(0)
             .chunk_size(Some(CHUNK_SIZE))
             // Each chunk is built in memory and written whole when closed: the file on disk always ends
             // with complete chunks (plus at most one partly written record), never a chunk whose

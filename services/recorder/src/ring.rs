@@ -19,53 +19,108 @@ const BLOCK_LEVEL: i32 = 3;
 
 type Item = (Channel, u64, Vec<u8>);
 
-/// About a second of messages, zstd-compressed.
+/// Bytes of a message's header in a block: channel (1), receive time (8), length (4).
+const HEADER: usize = 13;
+
+/// About a second of messages, zstd-compressed. `data` holds exactly its compressed bytes (its
+/// capacity is its length), so what the ring counts is what it holds.
 #[derive(Debug)]
 struct Block {
     /// Receive time of its last message, ns.
     last: u64,
     count: usize,
-    data: Vec<u8>,
+    data: Box<[u8]>,
 }
 
-fn seal(items: &[Item]) -> Option<Block> {
-    let mut raw = Vec::with_capacity(items.iter().map(|i| i.2.len() + 13).sum());
-    for (channel, t, data) in items {
-        raw.push(match channel {
-            Channel::State => 0,
-            Channel::Patches => 1,
-        });
-        raw.extend_from_slice(&t.to_le_bytes());
-        raw.extend_from_slice(&u32::try_from(data.len()).ok()?.to_le_bytes());
-        raw.extend_from_slice(data);
+/// Compresses blocks with one zstd context and two buffers kept from one second to the next.
+///
+/// Before, each second built a new context (a few hundred kB of workspace, allocated and freed) and
+/// kept zstd's output vector, whose capacity is the *bound* of the compressed size (larger than the
+/// raw input): the ring then held more than the raw messages, and the churn of large blocks beside
+/// long-lived ones fragmented the heap (47 MB peak RSS for `--ring 15m`, BENCHMARKS.md).
+struct Sealer {
+    /// Made at the first block (creating one can fail only when memory is short: that second is
+    /// then lost, as a failed compression is).
+    compressor: Option<zstd::bulk::Compressor<'static>>,
+    raw: Vec<u8>,
+    out: Vec<u8>,
+}
+
+impl std::fmt::Debug for Sealer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Sealer")
+            .field("raw", &self.raw.capacity())
+            .field("out", &self.out.capacity())
+            .finish_non_exhaustive()
     }
-    Some(Block {
-        last: items.last()?.1,
-        count: items.len(),
-        data: zstd::bulk::compress(&raw, BLOCK_LEVEL).ok()?,
-    })
 }
 
+impl Sealer {
+    fn new() -> Sealer {
+        Sealer {
+            compressor: None,
+            raw: Vec::new(),
+            out: Vec::new(),
+        }
+    }
+
+    fn seal<'a>(&mut self, items: impl Iterator<Item = &'a Item>) -> Option<Block> {
+        self.raw.clear();
+        let mut count = 0;
+        let mut last = None;
+        for (channel, t, data) in items {
+            self.raw.push(match channel {
+                Channel::State => 0,
+                Channel::Patches => 1,
+            });
+            self.raw.extend_from_slice(&t.to_le_bytes());
+            self.raw
+                .extend_from_slice(&u32::try_from(data.len()).ok()?.to_le_bytes());
+            self.raw.extend_from_slice(data);
+            count += 1;
+            last = Some(*t);
+        }
+        let bound = zstd::zstd_safe::compress_bound(self.raw.len());
+        self.out.clear();
+        self.out.reserve(bound);
+        if self.compressor.is_none() {
+            self.compressor = zstd::bulk::Compressor::new(BLOCK_LEVEL).ok();
+        }
+        self.compressor
+            .as_mut()?
+            .compress_to_buffer(self.raw.as_slice(), &mut self.out)
+            .ok()?;
+        Some(Block {
+            last: last?,
+            count,
+            // An exact copy: the scratch buffers stay for the next second.
+            data: self.out.as_slice().into(),
+        })
+    }
+}
+
+/// The messages of a block, decompressed (one block at a time, so an incident file is written
+/// without holding the whole ring decompressed).
 fn unseal(block: &Block) -> Vec<Item> {
-    // The block was written by `seal` in this process: a failure is a bug, and yields nothing.
-    let Ok(raw) = zstd::stream::decode_all(block.data.as_slice()) else {
+    // The block was written by `Sealer::seal` in this process: a failure is a bug, and yields nothing.
+    let Ok(raw) = zstd::stream::decode_all(&*block.data) else {
         return Vec::new();
     };
     let mut out = Vec::with_capacity(block.count);
     let mut rest = raw.as_slice();
-    while rest.len() >= 13 {
+    while rest.len() >= HEADER {
         let channel = if rest[0] == 0 {
             Channel::State
         } else {
             Channel::Patches
         };
         let t = u64::from_le_bytes(rest[1..9].try_into().unwrap_or_default());
-        let n = u32::from_le_bytes(rest[9..13].try_into().unwrap_or_default()) as usize;
-        let Some(data) = rest.get(13..13 + n) else {
+        let n = u32::from_le_bytes(rest[9..HEADER].try_into().unwrap_or_default()) as usize;
+        let Some(data) = rest.get(HEADER..HEADER + n) else {
             break;
         };
         out.push((channel, t, data.to_vec()));
-        rest = &rest[13 + n..];
+        rest = &rest[HEADER + n..];
     }
     out
 }
@@ -81,6 +136,7 @@ pub struct Ring {
     open: VecDeque<Item>,
     open_bytes: usize,
     latest: u64,
+    sealer: Sealer,
 }
 
 impl Ring {
@@ -94,6 +150,7 @@ impl Ring {
             open: VecDeque::new(),
             open_bytes: 0,
             latest: 0,
+            sealer: Sealer::new(),
         }
     }
 
@@ -104,12 +161,12 @@ impl Ring {
             .front()
             .is_some_and(|(_, t, _)| now.saturating_sub(*t) >= BLOCK_NS)
         {
-            let items: Vec<Item> = self.open.drain(..).collect();
-            self.open_bytes = 0;
-            if let Some(block) = seal(&items) {
+            if let Some(block) = self.sealer.seal(self.open.iter()) {
                 self.sealed_bytes += block.data.len();
                 self.sealed.push_back(block);
             }
+            self.open.clear();
+            self.open_bytes = 0;
         }
         self.latest = self.latest.max(now);
         self.open_bytes += data.len();
@@ -135,13 +192,15 @@ impl Ring {
         self.latest.saturating_sub(self.window)
     }
 
-    /// The kept messages within the window, oldest first (the compressed ones decompressed).
-    pub fn items(&self) -> Vec<Item> {
+    /// The kept messages within the window, oldest first, decompressed one block at a time as the
+    /// iterator goes.
+    pub fn items(&self) -> impl Iterator<Item = Item> + '_ {
         let oldest = self.oldest();
-        let mut out: Vec<Item> = self.sealed.iter().flat_map(unseal).collect();
-        out.extend(self.open.iter().cloned());
-        out.retain(|(_, t, _)| *t >= oldest);
-        out
+        self.sealed
+            .iter()
+            .flat_map(unseal)
+            .chain(self.open.iter().cloned())
+            .filter(move |(_, t, _)| *t >= oldest)
     }
 
     /// Bytes held (compressed blocks plus the messages of the current second).
@@ -248,7 +307,7 @@ mod tests {
         for t in 0..30 {
             ring.push(Channel::State, t, vec![0; 10]);
         }
-        assert_eq!(ring.items().first().map(|i| i.1), Some(19));
+        assert_eq!(ring.items().next().map(|i| i.1), Some(19));
         assert_eq!(ring.len(), 11);
         let mut small = Ring::new(u64::MAX, 25);
         for t in 0..10 {
@@ -274,7 +333,7 @@ mod tests {
             sent.push((channel, t, data.clone()));
             ring.push(channel, t, data);
         }
-        assert_eq!(ring.items(), sent);
+        assert_eq!(ring.items().collect::<Vec<_>>(), sent);
         let raw: usize = sent.iter().map(|i| i.2.len()).sum();
         assert!(ring.bytes() * 2 < raw, "{} of {raw} bytes", ring.bytes());
         // The window drops whole old blocks and trims the rest.
@@ -282,7 +341,7 @@ mod tests {
         for (channel, t, data) in &sent {
             short.push(*channel, *t, data.clone());
         }
-        let items = short.items();
+        let items: Vec<Item> = short.items().collect();
         assert_eq!(items.first().map(|i| i.1), Some(29 * BLOCK_NS / 10));
         assert_eq!(items.last().map(|i| i.1), Some(49 * BLOCK_NS / 10));
     }
