@@ -1,15 +1,25 @@
 //! `record-bench`: what the black box costs. Runs the simulated Biennale (the launcher: trajectory,
-//! sim, three Granier replays, normaliser, is-up; at the real pace, `--speed 1`), records it with
-//! `record` for a while, and reports the recorder's CPU (% of one core), its peak resident memory and
-//! the bytes on disk per hour, as a Markdown row for BENCHMARKS.md.
+//! sim, three Granier replays, normaliser, is-up; at the real pace, `--speed 1`), records it with one
+//! or more `record` processes at once for a while, and reports each recorder's CPU (% of one core),
+//! its peak resident memory and the bytes on disk per hour, as a Markdown table for BENCHMARKS.md.
 //!
-//! With `--ring`, `record` runs in black-box mode only (`--ring 15m --dump-on-alert DIR`, no --out):
-//! the row is its CPU and peak RSS while the ring fills (the ring holds the last 15 min, so run it
-//! 900 s or more to see the plateau).
+//! The recorders (each one process on the same mesh, so one run compares them):
+//! - `out`: `record --out FILE` (a file, no rotation);
+//! - `ring`: `record --ring W --dump-on-alert DIR` (black-box mode only, no file);
+//! - `both`: `record --out FILE --split-every 1h --ring W --dump-on-alert DIR`, as compose and
+//!   systemd run it.
 //!
-//! Run: `cargo build --release --workspace --bins && target/release/record-bench [SECONDS] [--ring]`
-//! (default 120 s).
+//! Each may name another `record` binary after `@` (`out@/tmp/record-old`), to compare two builds in
+//! one run. The ring holds the last W (`--window W`, default 15m): run 900 s or more to see its
+//! plateau, or `--window 3m` to see one in 3 minutes while trying a change. Each recorder's RSS is
+//! printed to stderr every `--every S` seconds (default 60), so a growth shows as a curve, not only
+//! as the peak.
+//!
+//! Run: `cargo build --release --workspace --bins && target/release/record-bench [SECONDS]
+//! [out|ring|both[@BIN]]... [--window W] [--every S]` (default: 120 s, `out`). `--ring` alone is
+//! `ring`, as before.
 
+use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -17,19 +27,62 @@ use transhumus_tests::{
     bin, bus_args, cpu_ticks, free_port, free_ports, launched_key_args, launcher_args, Proc,
 };
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    Out,
+    Ring,
+    Both,
+}
+
+struct Recorder {
+    label: String,
+    mode: Mode,
+    proc: Proc,
+    out: Option<PathBuf>,
+    ticks0: u64,
+    size0: u64,
+    peak_rss: u64,
+}
+
 fn main() {
-    let ring = std::env::args().any(|a| a == "--ring");
-    let seconds: u64 = std::env::args()
-        .skip(1)
-        .find(|a| a != "--ring")
-        .map(|s| s.parse().expect("SECONDS must be a whole number"))
-        .unwrap_or(120);
+    let mut window = "15m".to_owned();
+    let mut every = 60u64;
+    let mut seconds = 120u64;
+    let mut specs: Vec<(Mode, Option<PathBuf>)> = Vec::new();
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--window" => window = args.next().expect("--window W (15m, 3m, 90s)"),
+            "--every" => {
+                every = args
+                    .next()
+                    .and_then(|s| s.parse().ok())
+                    .expect("--every S (whole seconds)");
+            }
+            "--ring" => specs.push((Mode::Ring, None)),
+            s if s.chars().all(|c| c.is_ascii_digit()) => {
+                seconds = s.parse().expect("SECONDS must be a whole number");
+            }
+            s => {
+                let (mode, binary) = s.split_once('@').map_or((s, None), |(m, b)| (m, Some(b)));
+                let mode = match mode {
+                    "out" => Mode::Out,
+                    "ring" => Mode::Ring,
+                    "both" => Mode::Both,
+                    other => panic!("unknown recorder `{other}`: out, ring or both (with @BIN)"),
+                };
+                specs.push((mode, binary.map(PathBuf::from)));
+            }
+        }
+    }
+    if specs.is_empty() {
+        specs.push((Mode::Out, None));
+    }
     let run = tempfile::tempdir().expect("tempdir");
     let (pull, publish) = free_ports();
     let audit = free_port();
-    // The launcher's trajectory takes its audit port from the environment.
     // The launcher's trajectory publishes its audit on `audit` (launcher_args picks a free port of
-    // its own: replace it), and the launcher's own recorder stays off so only ours is measured.
+    // its own: replace it), and the launcher's own recorder stays off so only ours are measured.
     let mut launch = launcher_args(run.path(), pull, publish, &["--speed", "1", "--no-record"]);
     if let Some(i) = launch.iter().position(|a| a == "--audit-port") {
         launch[i + 1] = audit.to_string();
@@ -45,52 +98,136 @@ fn main() {
         child: launcher,
         name: "transhumus".into(),
     };
-    let out = run.path().join("bench.mcap");
-    let mut args = bus_args(pull, publish);
-    args.extend(["--audit-port".into(), audit.to_string()]);
-    let incidents = run.path().join("incidents");
-    if ring {
-        args.extend(["--ring", "15m", "--dump-on-alert"].map(String::from));
-        args.push(incidents.display().to_string());
-    } else {
-        args.extend(["--out".into(), out.display().to_string()]);
-    }
-    args.extend(launched_key_args(run.path(), "viewer"));
-    let mut recorder = Proc::start("record", &args);
+    let mut recorders: Vec<Recorder> = specs
+        .iter()
+        .enumerate()
+        .map(|(i, (mode, binary))| {
+            let dir = run.path().join(format!("recorder-{i}"));
+            std::fs::create_dir_all(&dir).expect("recorder folder");
+            let mut args = bus_args(pull, publish);
+            args.extend(["--audit-port".into(), audit.to_string()]);
+            let out = dir.join("bench.mcap");
+            let ring_args = [
+                "--ring".into(),
+                window.clone(),
+                "--dump-on-alert".into(),
+                dir.join("incidents").display().to_string(),
+            ];
+            let (label, out) = match mode {
+                Mode::Out => {
+                    args.extend(["--out".into(), out.display().to_string()]);
+                    ("`record --out`".to_owned(), Some(out))
+                }
+                Mode::Ring => {
+                    args.extend(ring_args);
+                    (format!("`record --ring {window}` (no --out)"), None)
+                }
+                Mode::Both => {
+                    // Rotation on, so the file is found by its numbered name below.
+                    args.extend(["--out".into(), out.display().to_string()]);
+                    args.extend(["--split-every".into(), "1h".into()]);
+                    args.extend(ring_args);
+                    (
+                        format!("`record --out --split-every 1h --ring {window}`"),
+                        Some(dir.clone()),
+                    )
+                }
+            };
+            args.extend(launched_key_args(run.path(), "viewer"));
+            let label = match binary {
+                Some(b) => format!("{label} ({})", b.display()),
+                None => label,
+            };
+            let proc = match binary {
+                Some(b) => Proc {
+                    child: Command::new(b)
+                        .args(&args)
+                        .env("RUST_LOG", "info")
+                        .stdin(Stdio::null())
+                        .stdout(Stdio::null())
+                        .spawn()
+                        .unwrap_or_else(|e| panic!("start {}: {e}", b.display())),
+                    name: "record".into(),
+                },
+                None => Proc::start("record", &args),
+            };
+            Recorder {
+                label,
+                mode: *mode,
+                proc,
+                out,
+                ticks0: 0,
+                size0: 0,
+                peak_rss: 0,
+            }
+        })
+        .collect();
     // Let the mesh settle (every module connected) before measuring.
     std::thread::sleep(Duration::from_secs(5));
-    let ticks0 = cpu_ticks(recorder.pid());
-    let size0 = std::fs::metadata(&out).map_or(0, |m| m.len());
+    for r in &mut recorders {
+        r.ticks0 = cpu_ticks(r.proc.pid());
+        r.size0 = r.out.as_deref().map_or(0, bytes_written);
+    }
     let start = Instant::now();
-    let mut peak_rss = 0;
+    let mut next_print = every;
     while start.elapsed() < Duration::from_secs(seconds) {
         std::thread::sleep(Duration::from_millis(500));
-        peak_rss = peak_rss.max(recorder.rss_kb());
+        for r in &mut recorders {
+            r.peak_rss = r.peak_rss.max(r.proc.rss_kb());
+        }
+        if start.elapsed().as_secs() >= next_print {
+            let line: Vec<String> = recorders
+                .iter()
+                .enumerate()
+                .map(|(i, r)| format!("#{i} {:.1} MB", r.proc.rss_kb() as f64 / 1024.0))
+                .collect();
+            eprintln!("record-bench: {next_print:>5} s  RSS {}", line.join("  "));
+            next_print += every;
+        }
     }
     let elapsed = start.elapsed().as_secs_f64();
-    let ticks = cpu_ticks(recorder.pid()) - ticks0;
-    recorder.signal("TERM");
-    assert_eq!(recorder.wait_exit(Duration::from_secs(10)), Some(0));
-    if ring {
-        let cpu = ticks as f64 / 100.0 / elapsed * 100.0;
-        println!("| recorder | trees | seconds | CPU (% of a core) | peak RSS |");
-        println!("|---|---|---|---|---|");
-        println!(
-            "| `record --ring 15m --dump-on-alert` (no --out), simulated Biennale at --speed 1 | 3 | {elapsed:.0} | {cpu:.2} % | {:.1} MB |",
-            peak_rss as f64 / 1024.0
-        );
-        return;
-    }
-    let size = std::fs::metadata(&out).expect("recording").len();
-    // Clock ticks are 1/100 s on Linux (`getconf CLK_TCK`).
-    let cpu = ticks as f64 / 100.0 / elapsed * 100.0;
-    let per_hour = (size - size0.min(size)) as f64 / elapsed * 3600.0;
-    println!("| recorder | trees | seconds | CPU (% of a core) | peak RSS | on disk per hour | per day |");
-    println!("|---|---|---|---|---|---|---|");
     println!(
-        "| `record` (zstd chunks closed every 1 s), simulated Biennale at --speed 1 | 3 | {elapsed:.0} | {cpu:.2} % | {:.1} MB | {:.1} MB | {:.2} GB |",
-        peak_rss as f64 / 1024.0,
-        per_hour / 1e6,
-        per_hour * 24.0 / 1e9
+        "| recorder (simulated Biennale at --speed 1, 3 trees) | seconds | CPU (% of a core) | peak RSS | on disk per hour | per day |"
     );
+    println!("|---|---|---|---|---|---|");
+    for r in &mut recorders {
+        let ticks = cpu_ticks(r.proc.pid()) - r.ticks0;
+        let size = r.out.as_deref().map_or(0, bytes_written);
+        r.proc.signal("TERM");
+        assert_eq!(r.proc.wait_exit(Duration::from_secs(20)), Some(0));
+        // Clock ticks are 1/100 s on Linux (`getconf CLK_TCK`).
+        let cpu = ticks as f64 / 100.0 / elapsed * 100.0;
+        let disk = if r.mode == Mode::Ring {
+            ("—".to_owned(), "—".to_owned())
+        } else {
+            let per_hour = (size - r.size0.min(size)) as f64 / elapsed * 3600.0;
+            (
+                format!("{:.1} MB", per_hour / 1e6),
+                format!("{:.2} GB", per_hour * 24.0 / 1e9),
+            )
+        };
+        println!(
+            "| {} | {elapsed:.0} | {cpu:.2} % | {:.1} MB | {} | {} |",
+            r.label,
+            r.peak_rss as f64 / 1024.0,
+            disk.0,
+            disk.1
+        );
+    }
+}
+
+/// Bytes of the recording at `path`: the file, or every `.mcap` file of a rotation's folder.
+fn bytes_written(path: &std::path::Path) -> u64 {
+    if path.is_dir() {
+        std::fs::read_dir(path).map_or(0, |entries| {
+            entries
+                .filter_map(Result::ok)
+                .filter(|e| e.path().extension().is_some_and(|x| x == "mcap"))
+                .filter_map(|e| e.metadata().ok())
+                .map(|m| m.len())
+                .sum()
+        })
+    } else {
+        std::fs::metadata(path).map_or(0, |m| m.len())
+    }
 }
