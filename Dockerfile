@@ -19,16 +19,18 @@ ARG RUNTIME_IMAGE=debian:bookworm-slim
 
 # ---- common runtime layer -------------------------------------------------------------------------
 FROM ${RUNTIME_IMAGE} AS runtime-base
-# Non-root user; dialout for granier-serial's /dev/ttyUSB*. The state, plan, recording, probe-log and key
-# directories are created here so that named volumes mounted on them start owned by the user.
+# Non-root user; dialout for granier-serial's /dev/ttyUSB*. The state, plan, recording, dashboard
+# (alert board), probe-log and key directories are created here so that named volumes mounted on them
+# start owned by the user.
 RUN set -eu; \
     (getent group dialout >/dev/null || groupadd --system dialout); \
     useradd --system --uid 10001 --user-group --groups dialout \
         --home-dir /var/lib/transhumus --shell /usr/sbin/nologin transhumus; \
-    mkdir -p /var/lib/transhumus/plans /var/lib/transhumus/recordings /var/log/transhumus \
-        /etc/transhumus /usr/share/transhumus /etc/transhumus-keys; \
+    mkdir -p /var/lib/transhumus/plans /var/lib/transhumus/recordings /var/lib/transhumus/dashboard \
+        /var/log/transhumus /etc/transhumus /usr/share/transhumus /etc/transhumus-keys; \
     chown transhumus:transhumus /var/lib/transhumus /var/lib/transhumus/plans \
-        /var/lib/transhumus/recordings /var/log/transhumus /etc/transhumus-keys; \
+        /var/lib/transhumus/recordings /var/lib/transhumus/dashboard /var/log/transhumus \
+        /etc/transhumus-keys; \
     chmod 0700 /etc/transhumus-keys
 COPY web/ /usr/share/transhumus/web/
 COPY data/ /usr/share/transhumus/data/

@@ -14,8 +14,9 @@
 # site.yml: the real drivers instead of the simulator; offroad.yml (+ offroad-site.yml): the pianos
 # of abattoirs-2014; lemon.yml: the LEMON cleaning robot and planner) - see deploy/OPERATIONS.md.
 # Watch the bus:   docker compose run --rm tap      (the `tools` profile)
-# State file, probe logs and the black box's recordings are in the named volumes `state`, `probe-logs`
-# and `recordings`: `down` then `up` keeps them; `down -v` forgets them.
+# State file, probe logs, the black box's recordings and the dashboard's alert board are in the named
+# volumes `state`, `probe-logs`, `recordings` and `dashboard`: `down` then `up` keeps them; `down -v`
+# forgets them.
 # The bus is authenticated (CURVE): the one-shot `keys` service makes every key the stack needs into
 # the volume `keys` on the first `up` (kept afterwards; `down -v` forgets them) and each service runs
 # with its own key (TRANSHUMUS_KEY) - see deploy/OPERATIONS.md, Security. A container without a key
@@ -123,6 +124,9 @@ services:
     environment: { <<: *module-env, TRANSHUMUS_KEY: /etc/transhumus-keys/is-up.key }
     command: is-up
 
+  # The shared alert board (who acknowledged which alert) is kept in the volume `dashboard` across
+  # restarts; the recorder's incident files are listed on the page (the volume `recordings`, read-only
+  # here), as the launcher and the systemd units do.
   ws-bridge:
     <<: *module
     command: ws-bridge --listen 0.0.0.0:8080
@@ -130,6 +134,12 @@ services:
       <<: *module-env
       TRANSHUMUS_KEY: /etc/transhumus-keys/ws-bridge.key
       TRANSHUMUS_OPERATOR_TOKEN: ${TRANSHUMUS_OPERATOR_TOKEN:-}
+      TRANSHUMUS_DASHBOARD_ALERTS_STATE: /var/lib/transhumus/dashboard/alerts.json
+      TRANSHUMUS_DASHBOARD_INCIDENTS: /var/lib/transhumus/recordings/incidents
+    volumes:
+      - keys:/etc/transhumus-keys:ro
+      - dashboard:/var/lib/transhumus/dashboard
+      - recordings:/var/lib/transhumus/recordings:ro
     ports:
       - "${TRANSHUMUS_DASHBOARD_PORT:-8080}:8080"
     # Descriptors for the dashboard's connections (it caps them at --max-connections, 512, below this).
@@ -179,3 +189,4 @@ volumes:
   probe-logs: {}
   keys: {}
   recordings: {}
+  dashboard: {}

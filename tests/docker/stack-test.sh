@@ -249,6 +249,26 @@ for _ in $(seq 40); do rec 'ls /var/lib/transhumus/recordings/incidents/incident
 incident="$(rec 'ls /var/lib/transhumus/recordings/incidents/ | head -1')" || true
 case "$incident" in incident-*.mcap) ;; *) fail "no incident file after the trees went down (got '$incident')" ;; esac
 log "black box: recording in the volume, incident file $incident"
+# The dashboard lists the recorder's incident files (the `recordings` volume, read-only in ws-bridge)
+# and keeps its alert board in the `dashboard` volume (the trees that went down are on it).
+listed=""
+for _ in $(seq 20); do
+    listed="$(python3 - "$TRANSHUMUS_DASHBOARD_PORT" "$incident" <<'PY' 2>/dev/null || true
+import json, sys, urllib.request
+r = json.load(urllib.request.urlopen(f"http://127.0.0.1:{sys.argv[1]}/api/incidents", timeout=5))
+print("yes" if any(f["name"] == sys.argv[2] for f in r.get("files", [])) else r)
+PY
+)"
+    [ "$listed" = yes ] && break
+    sleep 1
+done
+[ "$listed" = yes ] || fail "the dashboard's /api/incidents does not list $incident (got: $listed)"
+docker exec "$(cid ws-bridge)" sh -c 'grep -q "\"key\"" /var/lib/transhumus/dashboard/alerts.json' \
+    || fail "the dashboard kept no alert board in its volume (/var/lib/transhumus/dashboard/alerts.json)"
+if docker exec "$(cid ws-bridge)" sh -c 'touch /var/lib/transhumus/recordings/incidents/x' 2>/dev/null; then
+    fail "the recordings volume is writable from ws-bridge (it must be read-only there)"
+fi
+log "dashboard: /api/incidents lists $incident, alert board in the dashboard volume, recordings read-only"
 
 others_never_restarted
 
