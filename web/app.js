@@ -505,6 +505,36 @@ function setReplay(replay) {
     return mark;
   }));
   $("#map-hint").textContent = "Replay of a recording: commands are disabled.";
+  $("#audit-wrap").hidden = false;
+  $("#audit-note").textContent = replay.audit_kept < replay.audit_total
+    ? `(the first ${replay.audit_kept} of ${replay.audit_total})` : `(${replay.audit_total} in the file)`;
+}
+
+// The audit channel of the recording: who commanded what, newest first, up to the frame shown.
+function renderAudit(audit, position) {
+  const items = (audit || []).map((e) => {
+    const li = document.createElement("li");
+    li.className = e.accepted ? "accepted" : "refused";
+    li.dataset.host = e.host;
+    li.dataset.sender = e.sender;
+    li.dataset.at = e.at;
+    li.dataset.fields = e.fields.join(",");
+    li.dataset.verdict = e.accepted ? "accepted" : "refused";
+    const when = new Date(e.at * 1000).toISOString().slice(11, 19);
+    const ago = Math.max(0, position - e.at);
+    const target = /^[0-9]+$/.test(e.host) ? `AGV ${e.host}` : e.host;
+    li.innerHTML = `<span class="muted">${when} (${ago < 60 ? ago.toFixed(0) + " s" : Math.round(ago / 60) + " min"} before)</span> `
+      + `<strong>${escapeHtml(e.sender)}</strong> → ${escapeHtml(target)}: <code>${escapeHtml(e.patch)}</code>`
+      + (e.accepted ? "" : ` <span class="verdict">refused: ${escapeHtml(e.reason || "?")}</span>`);
+    return li;
+  });
+  if (!items.length) {
+    const li = document.createElement("li");
+    li.className = "empty muted";
+    li.textContent = "No command up to here.";
+    items.push(li);
+  }
+  $("#audit").replaceChildren(...items);
 }
 
 function control(c) {
@@ -520,6 +550,7 @@ function updateTimeline(m) {
   $("#replay-play").textContent = r.playing ? "Pause" : "Play";
   $("#replay-play").dataset.playing = r.playing;
   $("#replay-speed").value = r.speed;
+  renderAudit(r.audit, r.frame_time ?? r.position);
   const left = model.replay.end - r.position;
   $("#replay-clock").textContent = `${Math.floor(left / 60)} min ${Math.round(left % 60)} s left`;
 }

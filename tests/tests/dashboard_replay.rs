@@ -1,7 +1,8 @@
 //! The dashboard's replay mode and its shared alerts, on real processes: a simulated Biennale
 //! (trajectory + sim) recorded by `record`, with an operator stop in it, then `ws-bridge --replay` at
 //! ×10 in a headless Chromium (banner, commands greyed and refused, the timeline moving, an incident
-//! mark, seek, and the trees drawn where the recorded frame says); and a live bridge whose
+//! mark, seek, the trees drawn where the recorded frame says, and the recorded commands — who
+//! stopped a tree, a refused command and why — listed up to the frame shown); and a live bridge whose
 //! acknowledgements, shared by every page, survive its restart.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` for the first test.
@@ -66,6 +67,11 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
         s.agvs.get(&3).is_some_and(|a| a.stop)
     })
     .expect("the stop was not published");
+    // And a malformed command (stop must be a boolean): refused, recorded in the audit with why.
+    std::thread::sleep(Duration::from_millis(300));
+    pusher
+        .send_raw(br#"[2,{"stop":"now"}]"#)
+        .expect("push the malformed stop");
     std::thread::sleep(Duration::from_secs(7));
     recorder.signal("TERM");
     assert_eq!(recorder.wait_exit(Duration::from_secs(10)), Some(0));
@@ -243,7 +249,85 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
     // Before the stop, tree 3 is not stopped in the frame shown; the recording's end has it stopped.
     assert!(!recorded.agvs[&3].stop || at >= stopped_at);
 
-    // 7. The incident files of --incidents are listed (the recording itself is an .mcap there).
+    // 7. The recorded commands (the audit channel) up to the frame shown: none of the stop yet, as
+    // the playhead is before it; after a seek past it, who stopped tree 3, and the refused command
+    // with its reason.
+    let listed = |s: &transhumus_tests::webdriver::Session| {
+        s.execute(
+            "return [...document.querySelectorAll('#audit li:not(.empty)')].map(li => \
+               ({host: li.dataset.host, sender: li.dataset.sender, verdict: li.dataset.verdict, \
+                 fields: li.dataset.fields, at: +li.dataset.at, text: li.textContent}));",
+            vec![],
+        )
+        .expect("read the recorded commands")
+    };
+    assert_eq!(
+        session
+            .execute(
+                "return !document.querySelector('#audit-wrap').hidden;",
+                vec![]
+            )
+            .expect("audit section"),
+        json!(true),
+        "the recorded commands are shown in replay"
+    );
+    let before = listed(session);
+    assert!(
+        before
+            .as_array()
+            .is_some_and(|l| l.iter().all(|e| e["at"].as_f64() < Some(at + 1e-3))),
+        "commands after the frame shown are listed: {before}"
+    );
+    assert!(
+        !before
+            .as_array()
+            .is_some_and(|l| l.iter().any(|e| e["host"] == "3" && e["fields"] == "stop")),
+        "the stop is listed before it happened: {before}"
+    );
+    let reply = raw_command(
+        session,
+        json!({"type": "replay", "action": "seek", "at": mark + 2.0}),
+    );
+    assert_eq!(reply["type"], "ack", "{reply}");
+    let after = wait_js(
+        session,
+        &format!(
+            "const r = window.dashboard.model.playhead; \
+             const l = [...document.querySelectorAll('#audit li:not(.empty)')]; \
+             return r && r.frame_time > {mark} + 1 && l.some(li => li.dataset.verdict === 'refused') && l.length;"
+        ),
+        Duration::from_secs(10),
+        "the recorded commands after seeking past the stop",
+    );
+    assert!(after.as_u64().is_some_and(|n| n >= 2), "{after}");
+    let commands = listed(session);
+    let commands = commands.as_array().expect("list");
+    let stop = commands
+        .iter()
+        .find(|e| e["host"] == "3" && e["fields"] == "stop" && e["verdict"] == "accepted")
+        .unwrap_or_else(|| panic!("the operator stop of tree 3 is not listed: {commands:?}"));
+    assert_eq!(stop["sender"], "127.0.0.1", "{stop}");
+    assert!(
+        (stop["at"].as_f64().expect("at") - stopped_at).abs() < 1.0,
+        "{stop}, stop published at {stopped_at}"
+    );
+    let refused = commands
+        .iter()
+        .find(|e| e["verdict"] == "refused")
+        .expect("the refused command");
+    assert_eq!(refused["host"], "2", "{refused}");
+    assert!(
+        refused["text"]
+            .as_str()
+            .is_some_and(|t| t.contains("refused:") && t.contains("stop")),
+        "{refused}"
+    );
+    // Newest first.
+    let times: Vec<f64> = commands.iter().filter_map(|e| e["at"].as_f64()).collect();
+    assert!(times.windows(2).all(|w| w[0] >= w[1]), "{times:?}");
+    save_screenshot(session, "dashboard-replay-audit.png");
+
+    // 8. The incident files of --incidents are listed (the recording itself is an .mcap there).
     let listing = api(web_port, "/api/incidents").expect("incidents");
     assert!(
         listing["files"]

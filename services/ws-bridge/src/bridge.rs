@@ -128,6 +128,9 @@ struct Inner {
     views_epoch: Instant,
     /// Replay mode: the receive time (ns) of the recorded frame shown.
     recorded_at: Option<u64>,
+    /// Replay mode: the recorded commands up to the frame shown, newest first
+    /// ([`crate::replay::Timeline::audit_before`]).
+    recorded_audit: Value,
 }
 
 /// The alert rules' memory and the shared board.
@@ -210,6 +213,7 @@ impl Bridge {
                 views: ViewCache::default(),
                 views_epoch: Instant::now(),
                 recorded_at: None,
+                recorded_audit: Value::Array(Vec::new()),
             }),
             alerts: Mutex::new(Alerts {
                 rules: config.alert_rules(),
@@ -274,6 +278,11 @@ impl Bridge {
         self.lock().recorded_at = Some(log_time);
     }
 
+    /// Replay mode: the recorded commands shown beside the frame (a JSON array, newest first).
+    pub fn observe_recorded_audit(&self, audit: Value) {
+        self.lock().recorded_audit = audit;
+    }
+
     /// Replay mode, after a seek: forgets the traces, the state and the alerts, as the recording
     /// starts over from elsewhere.
     pub fn rewind(&self) {
@@ -283,6 +292,7 @@ impl Bridge {
             inner.latest = None;
             inner.received = None;
             inner.recorded_at = None;
+            inner.recorded_audit = Value::Array(Vec::new());
             inner.seen.clear();
         }
         let mut alerts = self.alerts();
@@ -502,6 +512,8 @@ impl Bridge {
                 "speed": head.speed(),
                 // Seconds: ns since the epoch do not fit a JavaScript number.
                 "frame_time": inner.recorded_at.map(|t| t as f64 / 1e9),
+                // Who commanded what, up to the frame shown (the audit channel `patches`).
+                "audit": inner.recorded_audit,
             });
         }
         drop(inner);

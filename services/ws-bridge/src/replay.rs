@@ -2,7 +2,8 @@
 //!
 //! [`Timeline`] holds the recorded state frames and the incident marks (where an alert of the shared
 //! rules appears in the recording); [`Playhead`] is where the replay is, at which speed, playing or
-//! paused, on a clock passed in. [`run_player`] is the thread that feeds the frame under the playhead
+//! paused, on a clock passed in. [`AuditEntry`] is a recorded command of the audit channel (who
+//! commanded what), listed beside the frame shown. [`run_player`] is the thread that feeds the frame under the playhead
 //! into the [`Bridge`] as if it had come from the bus. Nothing here opens a socket: a replaying bridge
 //! never connects to a trajectory, and it refuses every command.
 
@@ -16,7 +17,8 @@ use serde_json::{json, Value};
 use tracing::warn;
 use transhumus_alerts::{refused_operator, AlertWatch, Rules};
 use transhumus_bus::Shutdown;
-use transhumus_proto::audit::AuditRecord;
+use transhumus_proto::audit::{AuditRecord, Verdict};
+use transhumus_proto::auth::OPERATOR_FIELDS;
 use transhumus_proto::wire::Snapshot;
 use transhumus_recorder::file::FileError;
 use transhumus_recorder::replay::{read_recording, Frame};
@@ -27,6 +29,96 @@ use crate::bridge::Bridge;
 pub const SPEEDS: &[f64] = &[1.0, 10.0, 60.0, 600.0];
 /// Most incident marks kept (the first ones).
 pub const MAX_INCIDENTS: usize = 1000;
+/// Most recorded commands kept (the first ones; the page says when some were left out).
+pub const MAX_AUDIT: usize = 100_000;
+/// Recorded commands sent with each state: the newest up to the frame shown.
+pub const AUDIT_SHOWN: usize = 12;
+/// Longest patch text of a listed command, characters (a plan request carries a map).
+const PATCH_TEXT_MAX: usize = 160;
+
+/// One recorded command of the audit channel (`patches`): a patch that named an operator field
+/// (`stop`, `destination`, `boost`, …), merged or refused, or any refused patch. The modules'
+/// routine merged patches (poses, sap flow) are left out: they would drown the commands.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AuditEntry {
+    /// Receive time, ns since the Unix epoch (to find the entries up to a frame).
+    #[serde(skip)]
+    pub log_time: u64,
+    /// Receive time, seconds since the Unix epoch.
+    pub at: f64,
+    /// What the frame addressed: a host id, `room`, or `?`.
+    pub host: String,
+    /// Who sent it: the key's name, else the peer address, else `unknown`.
+    pub sender: String,
+    /// Merged (`true`) or refused.
+    pub accepted: bool,
+    /// The fields the patch named.
+    pub fields: Vec<String>,
+    /// The patch as compact JSON, cut at 160 characters.
+    pub patch: String,
+    /// Refused only: why.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+}
+
+impl AuditEntry {
+    /// The entry of an audited frame received at `log_time` (ns), or `None` for a routine merged
+    /// module patch.
+    pub fn of(record: &AuditRecord, log_time: u64) -> Option<AuditEntry> {
+        let accepted = record.verdict == Verdict::Accepted;
+        let fields: Vec<String> = record.fields().into_iter().map(str::to_owned).collect();
+        let operator = fields.iter().any(|f| OPERATOR_FIELDS.contains(&f.as_str()));
+        if accepted && !operator {
+            return None;
+        }
+        let patch = match (&record.frame, &record.raw) {
+            (Some(frame), _) => frame
+                .as_array()
+                .and_then(|a| a.get(1))
+                .unwrap_or(frame)
+                .to_string(),
+            (None, Some(raw)) => raw.clone(),
+            (None, None) => String::new(),
+        };
+        let patch = if patch.chars().count() > PATCH_TEXT_MAX {
+            let cut: String = patch.chars().take(PATCH_TEXT_MAX).collect();
+            format!("{cut}…")
+        } else {
+            patch
+        };
+        Some(AuditEntry {
+            log_time,
+            at: log_time as f64 / 1e9,
+            host: record.target().unwrap_or_else(|| "?".into()),
+            sender: record.sender().to_owned(),
+            accepted,
+            fields,
+            patch,
+            reason: record.reason.clone(),
+        })
+    }
+}
+
+/// The recorded commands of `patches` (in receive order), at most [`MAX_AUDIT`], and how many there
+/// were in all.
+pub fn audit_entries(patches: &[Frame]) -> (Vec<AuditEntry>, usize) {
+    let mut out = Vec::new();
+    let mut total = 0;
+    for patch in patches {
+        let Some(entry) = AuditRecord::decode(&patch.bytes)
+            .ok()
+            .and_then(|r| AuditEntry::of(&r, patch.log_time))
+        else {
+            continue;
+        };
+        total += 1;
+        if out.len() < MAX_AUDIT {
+            out.push(entry);
+        }
+    }
+    out.sort_by_key(|e| e.log_time);
+    (out, total)
+}
 
 /// Where an alert appears in the recording.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -52,6 +144,10 @@ pub struct Timeline {
     pub cut_short: bool,
     /// The incident marks.
     pub incidents: Vec<Incident>,
+    /// The recorded commands, in receive order ([`audit_entries`]).
+    pub audit: Vec<AuditEntry>,
+    /// How many recorded commands there were (more than `audit` holds past [`MAX_AUDIT`]).
+    pub audit_total: usize,
 }
 
 /// Why a recording cannot be replayed.
@@ -78,11 +174,14 @@ impl Timeline {
             return Err(TimelineError::Empty(path.display().to_string()));
         }
         let incidents = incidents(&frames, &recorded.patches, rules);
+        let (audit, audit_total) = audit_entries(&recorded.patches);
         Ok(Timeline {
             name,
             frames,
             cut_short,
             incidents,
+            audit,
+            audit_total,
         })
     }
 
@@ -103,6 +202,15 @@ impl Timeline {
             .saturating_sub(1)
     }
 
+    /// The newest `n` recorded commands received at or before `position` (ns), newest first.
+    pub fn audit_before(&self, position: u64, n: usize) -> Vec<&AuditEntry> {
+        let end = self.audit.partition_point(|e| e.log_time <= position);
+        self.audit[end.saturating_sub(n)..end]
+            .iter()
+            .rev()
+            .collect()
+    }
+
     /// What the page needs to draw the timeline (sent once, in the site message).
     pub fn info(&self) -> Value {
         json!({
@@ -113,6 +221,8 @@ impl Timeline {
             "cut_short": self.cut_short,
             "speeds": SPEEDS,
             "incidents": self.incidents,
+            "audit_total": self.audit_total,
+            "audit_kept": self.audit.len(),
         })
     }
 }
@@ -318,6 +428,8 @@ pub fn run_player(timeline: Arc<Timeline>, bridge: Arc<Bridge>, shutdown: Shutdo
         }
         if from <= target {
             shown = Some(target);
+            let audit = timeline.audit_before(timeline.frames[target].log_time, AUDIT_SHOWN);
+            bridge.observe_recorded_audit(json!(audit));
         }
         std::thread::sleep(TICK);
     }
@@ -404,11 +516,102 @@ mod tests {
             frames,
             cut_short: false,
             incidents: marks,
+            audit: Vec::new(),
+            audit_total: 0,
         };
         assert_eq!(timeline.index_at(0), 0);
         assert_eq!(timeline.index_at(2 * S), 1);
         assert_eq!(timeline.index_at(3 * S - 1), 1);
         assert_eq!(timeline.index_at(9 * S), 3);
         assert_eq!(timeline.info()["start"], 1.0);
+    }
+
+    fn audited(t: u64, record: &AuditRecord) -> Frame {
+        Frame {
+            log_time: t,
+            bytes: record.encode(),
+        }
+    }
+
+    #[test]
+    fn the_recorded_commands_are_listed_up_to_the_frame_shown_newest_first() {
+        let operator = transhumus_proto::audit::Sender {
+            peer: Some("127.0.0.7".into()),
+            client: Some("operator".into()),
+        };
+        let module = transhumus_proto::audit::Sender {
+            peer: Some("127.0.0.1".into()),
+            client: Some("sim".into()),
+        };
+        let long = format!(
+            r#"[10,{{"destination":[1,2],"note":"{}"}}]"#,
+            "x".repeat(400)
+        );
+        let patches = vec![
+            // A module's routine pose: left out.
+            audited(
+                S,
+                &AuditRecord::accepted(br#"[2,{"x":1.5}]"#, 1.0, &module, false),
+            ),
+            audited(
+                2 * S,
+                &AuditRecord::accepted(br#"[3,{"stop":true}]"#, 2.0, &operator, true),
+            ),
+            audited(
+                3 * S,
+                &AuditRecord::refused(
+                    br#"[2,{"boost":true}]"#,
+                    3.0,
+                    &module,
+                    "unauthorised:sim".into(),
+                    "client `sim` may not set operator field `boost`".into(),
+                ),
+            ),
+            audited(
+                4 * S,
+                &AuditRecord::accepted(long.as_bytes(), 4.0, &operator, false),
+            ),
+            // Not an audit record at all: skipped.
+            Frame {
+                log_time: 5 * S,
+                bytes: b"not json".to_vec(),
+            },
+        ];
+        let (audit, total) = audit_entries(&patches);
+        assert_eq!(total, 3);
+        let stop = &audit[0];
+        assert_eq!(
+            (stop.host.as_str(), stop.sender.as_str(), stop.accepted),
+            ("3", "operator", true)
+        );
+        assert_eq!(stop.fields, ["stop"]);
+        assert_eq!(stop.patch, r#"{"stop":true}"#);
+        let refused = &audit[1];
+        assert!(!refused.accepted);
+        assert_eq!(refused.sender, "sim");
+        assert!(refused
+            .reason
+            .as_deref()
+            .is_some_and(|r| r.contains("may not")));
+        assert_eq!(audit[2].patch.chars().count(), PATCH_TEXT_MAX + 1);
+        assert!(audit[2].patch.ends_with('…'));
+        let timeline = Timeline {
+            name: "t".into(),
+            frames: vec![frame(S, false)],
+            cut_short: false,
+            incidents: Vec::new(),
+            audit,
+            audit_total: total,
+        };
+        assert!(timeline.audit_before(2 * S - 1, 5).is_empty());
+        let at = |v: Vec<&AuditEntry>| v.iter().map(|e| e.log_time / S).collect::<Vec<_>>();
+        assert_eq!(at(timeline.audit_before(2 * S, 5)), [2]);
+        assert_eq!(at(timeline.audit_before(9 * S, 5)), [4, 3, 2]);
+        assert_eq!(at(timeline.audit_before(9 * S, 2)), [4, 3]);
+        let shown = json!(timeline.audit_before(3 * S, 5));
+        assert_eq!(shown[0]["at"], 3.0);
+        assert!(shown[0].get("log_time").is_none());
+        assert_eq!(shown[1]["reason"], Value::Null);
+        assert_eq!(timeline.info()["audit_total"], 3);
     }
 }
