@@ -13,18 +13,22 @@
 //! one run. The ring holds the last W (`--window W`, default 15m): run 900 s or more to see its
 //! plateau, or `--window 3m` to see one in 3 minutes while trying a change. Each recorder's RSS is
 //! printed to stderr every `--every S` seconds (default 60), so a growth shows as a curve, not only
-//! as the peak.
+//! as the peak. `--stop-at S` stops tree 2 from the operator's key S seconds into the run (and lifts
+//! the stop 30 s later), so the black-box recorders write an incident file (10 s after the alert)
+//! while they are measured.
 //!
 //! Run: `cargo build --release --workspace --bins && target/release/record-bench [SECONDS]
-//! [out|ring|both[@BIN]]... [--window W] [--every S]` (default: 120 s, `out`). `--ring` alone is
+//! [out|ring|both[@BIN]]... [--window W] [--every S] [--stop-at S]` (default: 120 s, `out`). `--ring` alone is
 //! `ring`, as before.
 
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use transhumus_proto::Patch;
 use transhumus_tests::{
-    bin, bus_args, cpu_ticks, free_port, free_ports, launched_key_args, launcher_args, Proc,
+    bin, bus_args, cpu_ticks, free_port, free_ports, keyed_bus, launched_key, launched_key_args,
+    launcher_args, Proc,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -39,6 +43,7 @@ struct Recorder {
     mode: Mode,
     proc: Proc,
     out: Option<PathBuf>,
+    incidents: PathBuf,
     ticks0: u64,
     size0: u64,
     peak_rss: u64,
@@ -47,6 +52,7 @@ struct Recorder {
 fn main() {
     let mut window = "15m".to_owned();
     let mut every = 60u64;
+    let mut stop_at: Option<u64> = None;
     let mut seconds = 120u64;
     let mut specs: Vec<(Mode, Option<PathBuf>)> = Vec::new();
     let mut args = std::env::args().skip(1);
@@ -60,6 +66,13 @@ fn main() {
                     .expect("--every S (whole seconds)");
             }
             "--ring" => specs.push((Mode::Ring, None)),
+            "--stop-at" => {
+                stop_at = Some(
+                    args.next()
+                        .and_then(|s| s.parse().ok())
+                        .expect("--stop-at S (whole seconds)"),
+                );
+            }
             s if s.chars().all(|c| c.is_ascii_digit()) => {
                 seconds = s.parse().expect("SECONDS must be a whole number");
             }
@@ -156,6 +169,7 @@ fn main() {
                 mode: *mode,
                 proc,
                 out,
+                incidents: dir.join("incidents"),
                 ticks0: 0,
                 size0: 0,
                 peak_rss: 0,
@@ -170,8 +184,24 @@ fn main() {
     }
     let start = Instant::now();
     let mut next_print = every;
+    let operator = stop_at.map(|_| {
+        let (key, server) = launched_key(run.path(), "operator");
+        keyed_bus(pull, publish, &key, &server)
+            .pusher()
+            .expect("the operator's pusher")
+    });
+    let mut stops = stop_at.map_or(Vec::new(), |s| vec![(s, true), (s + 30, false)]);
     while start.elapsed() < Duration::from_secs(seconds) {
         std::thread::sleep(Duration::from_millis(500));
+        if let (Some(pusher), Some(&(at, stop))) = (&operator, stops.first()) {
+            if start.elapsed().as_secs() >= at {
+                pusher
+                    .send(2, &Patch::new().stop(stop))
+                    .expect("push the stop");
+                eprintln!("record-bench: {at:>5} s  tree 2 stop = {stop}");
+                stops.remove(0);
+            }
+        }
         for r in &mut recorders {
             r.peak_rss = r.peak_rss.max(r.proc.rss_kb());
         }
@@ -206,6 +236,10 @@ fn main() {
                 format!("{:.2} GB", per_hour * 24.0 / 1e9),
             )
         };
+        if r.mode != Mode::Out {
+            let files = std::fs::read_dir(&r.incidents).map_or(0, Iterator::count);
+            eprintln!("record-bench: {}: {files} incident file(s)", r.label);
+        }
         println!(
             "| {} | {elapsed:.0} | {cpu:.2} % | {:.1} MB | {} | {} |",
             r.label,
