@@ -12,7 +12,8 @@
 
 use serde::Deserialize;
 use serde_json::Value;
-use transhumus_lemon::geom::{Point, Pose};
+use transhumus_lemon::geom::pose;
+use transhumus_lemon::geom::Point;
 use transhumus_lemon::robot::RobotConfig;
 use transhumus_lemon::rosmap::{MapMode, Thresholds};
 use transhumus_lemon::{input, rosmap, LemonError, MapSource, PlanRequest};
@@ -285,7 +286,7 @@ pub fn parse(value: &Value, limits: &Limits) -> Result<Request, RequestError> {
         time_limit_s: raw.time_limit_s,
         plan: PlanRequest {
             robot,
-            start: raw.start.map(|[x, y, t]| Pose::new(x, y, t)),
+            start: raw.start.map(|[x, y, t]| pose(x, y, t)),
             forbidden: Vec::new(),
             pillar_radii: raw.pillar_radii,
             single_direction: raw.single_direction,

@@ -1,6 +1,7 @@
 //! The `Bitmap`: a labelled occupancy grid over an oriented rectangle (thesis section C.2).
 
 use crate::error::{LemonError, Result};
+use crate::geom::PoseExt;
 use crate::geom::{min_area_rect, point_in_polygon, Point, Pose};
 use crate::robot::RobotConfig;
 use serde::{Deserialize, Serialize};
@@ -416,7 +417,7 @@ impl Bitmap {
         // interval of columns, found from the two slabs |f| <= half_l and |l| <= half_w, and its
         // obstacle count is a difference of the row's prefix sums.
         let (cu, cv) = self.to_local(&q.point());
-        let (s, co) = (q.theta - self.angle).sin_cos();
+        let (s, co) = (q.heading - self.angle).sin_cos();
         let ext_u = half_l * co.abs() + half_w * s.abs();
         let ext_v = half_l * s.abs() + half_w * co.abs();
         let i0 = floor_fast((cu - ext_u) / self.res - 0.5);
@@ -469,7 +470,7 @@ impl Bitmap {
 
     /// The exact footprint test pixel by pixel (before the distance fields exist).
     fn footprint_scan(&self, q: &Pose, half_l: f64, half_w: f64) -> bool {
-        let (s, co) = q.theta.sin_cos();
+        let (s, co) = q.heading.sin_cos();
         let ext_x = half_l * co.abs() + half_w * s.abs();
         let ext_y = half_l * s.abs() + half_w * co.abs();
         let corners = [
@@ -520,7 +521,7 @@ impl Bitmap {
             return Err(LemonError::StartInCollision {
                 x: start.x,
                 y: start.y,
-                theta: start.theta,
+                theta: start.heading,
             });
         }
         self.clear_flag_everywhere(CENTER_OK | REACHABLE);
@@ -530,7 +531,7 @@ impl Bitmap {
             return Err(LemonError::StartInCollision {
                 x: start.x,
                 y: start.y,
-                theta: start.theta,
+                theta: start.heading,
             });
         };
         let ok = |bm: &Bitmap, k: usize| bm.clearance[k] as f64 >= half_w;
@@ -612,7 +613,7 @@ impl Bitmap {
         let step = self.res * 0.5;
         let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
         for q in poses {
-            let (sin_q, cos_q) = q.theta.sin_cos();
+            let (sin_q, cos_q) = q.heading.sin_cos();
             for t in 0..=n {
                 let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
                 let p = q.local_to_world(0.0, lat);
@@ -736,6 +737,7 @@ fn edt_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 #[cfg(test)]
 pub(crate) mod tests_support {
     use super::*;
+    use crate::geom::pose;
 
     /// Outline of a `w` x `h` box room sampled every 2 cm.
     pub(crate) fn box_points(w: f64, h: f64) -> Vec<Point> {
@@ -760,7 +762,7 @@ pub(crate) mod tests_support {
         let mut bm = Bitmap::from_points(&box_points(w, h), 0.05).unwrap();
         bm.compute_fields();
         let robot = RobotConfig::default();
-        bm.compute_reachable(&Pose::new(w / 2.0, h / 2.0, 0.0), &robot)
+        bm.compute_reachable(&pose(w / 2.0, h / 2.0, 0.0), &robot)
             .unwrap();
         (bm, robot)
     }
@@ -794,6 +796,7 @@ fn ceil_fast(x: f64) -> f64 {
 mod tests {
     use super::tests_support::box_points;
     use super::*;
+    use crate::geom::pose;
 
     #[test]
     fn labels_of_box_room() {
@@ -809,8 +812,7 @@ mod tests {
         let near_wall = bm.world_to_pixel(&Point::new(5.0, 0.06)).unwrap();
         assert_ne!(bm.label(near_wall.0, near_wall.1) & BOUNDARY, 0);
         let robot = RobotConfig::default();
-        bm.compute_reachable(&Pose::new(5.0, 3.0, 0.0), &robot)
-            .unwrap();
+        bm.compute_reachable(&pose(5.0, 3.0, 0.0), &robot).unwrap();
         let reach = bm.count(REACHABLE) as f64 * 0.05 * 0.05;
         // Nearly the whole interior is cleanable (corners lose a little).
         assert!(reach > 57.0 && reach < 60.5, "reachable area {reach}");
@@ -846,7 +848,7 @@ mod tests {
     fn sweeping_a_band_counts_new_pixels_once() {
         let (mut bm, _) = super::tests_support::box_room(10.0, 6.0);
         let poses: Vec<Pose> = (0..=40)
-            .map(|k| Pose::new(3.0 + k as f64 * 0.025, 3.0, 0.0))
+            .map(|k| pose(3.0 + k as f64 * 0.025, 3.0, 0.0))
             .collect();
         let n = bm.sweep_band(&poses, -0.3, 0.3, CLEANED, REACHABLE);
         // About 1.0 m x 0.6 m of 5 cm pixels.
@@ -860,7 +862,7 @@ mod tests {
         let mut bm = Bitmap::from_points(&box_points(10.0, 6.0), 0.05).unwrap();
         bm.compute_fields();
         let err = bm
-            .compute_reachable(&Pose::new(0.1, 3.0, 0.0), &RobotConfig::default())
+            .compute_reachable(&pose(0.1, 3.0, 0.0), &RobotConfig::default())
             .unwrap_err();
         assert!(matches!(err, LemonError::StartInCollision { .. }));
     }
@@ -930,11 +932,11 @@ mod tests {
         bm.compute_fields();
         let robot = RobotConfig::default();
         // Body 0.35 m half width: at 0.45 m from the wall it fits, at 0.30 m it does not.
-        assert!(bm.footprint_free(&Pose::new(5.0, 0.45, 0.0), &robot));
-        assert!(!bm.footprint_free(&Pose::new(5.0, 0.30, 0.0), &robot));
+        assert!(bm.footprint_free(&pose(5.0, 0.45, 0.0), &robot));
+        assert!(!bm.footprint_free(&pose(5.0, 0.30, 0.0), &robot));
         // Turned across the wall, the 0.5 m half length collides at 0.45 m.
-        assert!(!bm.footprint_free(&Pose::new(5.0, 0.45, std::f64::consts::FRAC_PI_2), &robot));
-        assert!(!bm.footprint_free(&Pose::new(-3.0, 3.0, 0.0), &robot));
+        assert!(!bm.footprint_free(&pose(5.0, 0.45, std::f64::consts::FRAC_PI_2), &robot));
+        assert!(!bm.footprint_free(&pose(-3.0, 3.0, 0.0), &robot));
     }
 
     #[test]
@@ -973,7 +975,7 @@ mod tests {
                 r = (r * 9.31 + 0.377).fract();
                 r
             };
-            let q = Pose::new(-0.5 + 9.0 * next(), -0.5 + 6.0 * next(), 7.0 * next() - 3.5);
+            let q = pose(-0.5 + 9.0 * next(), -0.5 + 6.0 * next(), 7.0 * next() - 3.5);
             for margin in [0.0, 0.002, 0.1] {
                 let fast = bm.footprint_free_with_margin(&q, &robot, margin);
                 let slow =

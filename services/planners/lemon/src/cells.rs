@@ -7,6 +7,7 @@
 use crate::bitmap::{Bitmap, CLEANED, REACHABLE};
 use crate::curves::{dubins, reeds_shepp};
 use crate::geom::Pose;
+use crate::geom::{pose, PoseExt};
 use crate::lanes::{surface_lanes, Lane};
 use crate::robot::RobotConfig;
 use std::f64::consts::PI;
@@ -95,8 +96,8 @@ pub fn group_cells(lanes: &[Lane], dir: f64, spacing: f64) -> Vec<usize> {
 }
 
 fn turn_time(robot: &RobotConfig, spacing: f64) -> f64 {
-    let a = Pose::new(0.0, 0.0, 0.0);
-    let b = Pose::new(0.0, spacing, PI);
+    let a = pose(0.0, 0.0, 0.0);
+    let b = pose(0.0, spacing, PI);
     let du = dubins(&a, &b, robot.turning_radius).length() / robot.speed;
     let rs = reeds_shepp(&a, &b, robot.turning_radius);
     let rt = rs.length() / robot.speed + rs.cusps() as f64 * robot.effective_cusp_time();
@@ -277,7 +278,7 @@ mod tests {
         Lane {
             kind: LaneKind::Surface,
             shape: LaneShape::Line,
-            poses: vec![Pose::new(x0, y, 0.0), Pose::new(x1, y, 0.0)],
+            poses: vec![pose(x0, y, 0.0), pose(x1, y, 0.0)],
             reversible: true,
             cell: None,
         }

@@ -4,6 +4,7 @@
 //! reflection symmetries) follow Reeds and Shepp (1990) as restated by Kavraki's group in
 //! OMPL; the Dubins words are the six classical ones.
 
+use crate::geom::pose;
 use crate::geom::{wrap_angle, Pose};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
@@ -104,20 +105,20 @@ impl Curve {
             let rev = seg.length < 0.0;
             // `advance` from `q` at each sample, with the start's sine and cosine computed once
             // (the same numbers: the trigonometry was a tenth of the planning time).
-            let (s0, c0) = q.theta.sin_cos();
+            let (s0, c0) = q.heading.sin_cos();
             for k in 1..=n {
                 let d = seg.length * k as f64 / n as f64;
                 let p = match seg.kind {
-                    SegKind::Straight => Pose::new(q.x + d * c0, q.y + d * s0, q.theta),
+                    SegKind::Straight => pose(q.x + d * c0, q.y + d * s0, q.heading),
                     SegKind::Left | SegKind::Right => {
                         let kk = if seg.kind == SegKind::Left {
                             1.0 / self.radius
                         } else {
                             -1.0 / self.radius
                         };
-                        let th = q.theta + kk * d;
+                        let th = q.heading + kk * d;
                         let (s1, c1) = th.sin_cos();
-                        Pose::new(q.x + (s1 - s0) / kk, q.y - (c1 - c0) / kk, wrap_angle(th))
+                        pose(q.x + (s1 - s0) / kk, q.y - (c1 - c0) / kk, wrap_angle(th))
                     }
                 };
                 out.push((p, rev));
@@ -131,17 +132,21 @@ impl Curve {
 /// Drives `s` signed metres of one elementary motion from `q`.
 pub fn advance(q: &Pose, kind: SegKind, s: f64, r: f64) -> Pose {
     match kind {
-        SegKind::Straight => Pose::new(q.x + s * q.theta.cos(), q.y + s * q.theta.sin(), q.theta),
+        SegKind::Straight => pose(
+            q.x + s * q.heading.cos(),
+            q.y + s * q.heading.sin(),
+            q.heading,
+        ),
         SegKind::Left | SegKind::Right => {
             let k = if kind == SegKind::Left {
                 1.0 / r
             } else {
                 -1.0 / r
             };
-            let th = q.theta + k * s;
-            Pose::new(
-                q.x + (th.sin() - q.theta.sin()) / k,
-                q.y - (th.cos() - q.theta.cos()) / k,
+            let th = q.heading + k * s;
+            pose(
+                q.x + (th.sin() - q.heading.sin()) / k,
+                q.y - (th.cos() - q.heading.cos()) / k,
                 wrap_angle(th),
             )
         }
@@ -395,11 +400,11 @@ fn transform(x: f64, y: f64, phi: f64, timeflip: bool, reflect: bool) -> (f64, f
 fn normalise(a: &Pose, b: &Pose, r: f64) -> (f64, f64, f64) {
     let dx = b.x - a.x;
     let dy = b.y - a.y;
-    let (s, c) = a.theta.sin_cos();
+    let (s, c) = a.heading.sin_cos();
     (
         (c * dx + s * dy) / r,
         (-s * dx + c * dy) / r,
-        b.theta - a.theta,
+        b.heading - a.heading,
     )
 }
 
@@ -451,8 +456,8 @@ pub fn dubins_all(a: &Pose, b: &Pose, r: f64) -> Vec<Curve> {
     let dy = b.y - a.y;
     let d = (dx * dx + dy * dy).sqrt() / r;
     let th = if d > 0.0 { dy.atan2(dx) } else { 0.0 };
-    let al = mod2pi_pos(a.theta - th);
-    let be = mod2pi_pos(b.theta - th);
+    let al = mod2pi_pos(a.heading - th);
+    let be = mod2pi_pos(b.heading - th);
     let (sa, ca) = al.sin_cos();
     let (sb, cb) = be.sin_cos();
     let c_ab = (al - be).cos();
@@ -531,21 +536,22 @@ pub fn dubins(a: &Pose, b: &Pose, r: f64) -> Curve {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geom::PoseExt;
     use proptest::prelude::*;
 
     fn close(a: &Pose, b: &Pose) -> bool {
         (a.x - b.x).abs() < 1e-7
             && (a.y - b.y).abs() < 1e-7
-            && wrap_angle(a.theta - b.theta).abs() < 1e-7
+            && wrap_angle(a.heading - b.heading).abs() < 1e-7
     }
 
     #[test]
     fn straight_ahead_and_behind() {
-        let a = Pose::new(0.0, 0.0, 0.0);
-        let b = Pose::new(3.0, 0.0, 0.0);
+        let a = pose(0.0, 0.0, 0.0);
+        let b = pose(3.0, 0.0, 0.0);
         assert!((reeds_shepp(&a, &b, 0.5).length() - 3.0).abs() < 1e-9);
         assert!((dubins(&a, &b, 0.5).length() - 3.0).abs() < 1e-9);
-        let c = Pose::new(-3.0, 0.0, 0.0);
+        let c = pose(-3.0, 0.0, 0.0);
         let rs = reeds_shepp(&a, &c, 0.5);
         assert!((rs.length() - 3.0).abs() < 1e-9);
         assert_eq!(rs.cusps(), 0);
@@ -554,8 +560,8 @@ mod tests {
 
     #[test]
     fn u_turn_half_circle() {
-        let a = Pose::new(0.0, 0.0, 0.0);
-        let b = Pose::new(0.0, 1.0, PI);
+        let a = pose(0.0, 0.0, 0.0);
+        let b = pose(0.0, 1.0, PI);
         assert!((dubins(&a, &b, 0.5).length() - PI * 0.5).abs() < 1e-9);
         assert!((reeds_shepp(&a, &b, 0.5).length() - PI * 0.5).abs() < 1e-9);
     }
@@ -563,8 +569,8 @@ mod tests {
     proptest! {
         #[test]
         fn curves_reach_their_goal(x in -8.0f64..8.0, y in -8.0f64..8.0, t0 in -3.1f64..3.1, t1 in -3.1f64..3.1) {
-            let a = Pose::new(0.3, -0.2, t0);
-            let b = Pose::new(x, y, t1);
+            let a = pose(0.3, -0.2, t0);
+            let b = pose(x, y, t1);
             let rs = reeds_shepp(&a, &b, 0.7);
             prop_assert!(close(&rs.end(&a), &b), "rs end {:?} goal {:?} {:?}", rs.end(&a), b, rs);
             let du = dubins(&a, &b, 0.7);

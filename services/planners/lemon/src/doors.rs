@@ -12,6 +12,7 @@
 //! another room was one hybrid A* across the floor, which took 0.4 s when it succeeded and about
 //! 4 s when it failed (floor 7).
 
+use crate::geom::{pose, PoseExt};
 use std::collections::{BTreeMap, BinaryHeap, HashMap, HashSet};
 
 use crate::bitmap::{Bitmap, CENTER_OK};
@@ -420,7 +421,7 @@ fn crossing_at(
         let mut d = 0.0;
         while d + step <= reach {
             let e = sign * (d + step);
-            if !bm.footprint_free(&Pose::new(p.x + e * c, p.y + e * s, theta), robot) {
+            if !bm.footprint_free(&pose(p.x + e * c, p.y + e * s, theta), robot) {
                 break;
             }
             d += step;
@@ -431,7 +432,7 @@ fn crossing_at(
     // Nearest the normal first, so that ties keep the direction nearest it.
     for k in (0..=40i32).map(|k| if k % 2 == 0 { k / 2 } else { -(k + 1) / 2 }) {
         let theta = normal + (k as f64).to_radians();
-        if !bm.footprint_free(&Pose::new(p.x, p.y, theta), robot) {
+        if !bm.footprint_free(&pose(p.x, p.y, theta), robot) {
             continue;
         }
         let score = run(theta, 1.0).min(run(theta, -1.0));
@@ -444,7 +445,7 @@ fn crossing_at(
         return None;
     }
     let (s, c) = theta.sin_cos();
-    let entry = Pose::new(p.x - d * c, p.y - d * s, wrap_angle(theta));
+    let entry = pose(p.x - d * c, p.y - d * s, wrap_angle(theta));
     let curve = Curve {
         segs: vec![CurveSeg {
             kind: SegKind::Straight,
@@ -498,7 +499,7 @@ mod tests {
         let mut bm = Bitmap::from_points(&pts, 0.05).expect("bitmap");
         bm.compute_fields();
         let robot = RobotConfig::default();
-        bm.compute_reachable(&Pose::new(3.0, 3.0, 0.0), &robot)
+        bm.compute_reachable(&pose(3.0, 3.0, 0.0), &robot)
             .expect("reachable");
         (bm, robot)
     }
@@ -513,7 +514,7 @@ mod tests {
         assert_eq!(dg.crossings.len(), 4);
         for c in &dg.crossings {
             // Through the door: horizontal, near the door's middle height, collision-free.
-            assert!(c.entry.theta.cos().abs() > 0.99, "{c:?}");
+            assert!(c.entry.heading.cos().abs() > 0.99, "{c:?}");
             let door_y = if (c.entry.x - 8.0).abs() < 2.0 {
                 1.5
             } else {
@@ -533,8 +534,8 @@ mod tests {
         let (labels, _) = segment_rooms(&bm);
         let mut dg = DoorGraph::new(&bm, &robot, &labels);
         let mut graph = CoarseGraph::new(&bm, &robot);
-        let a = Pose::new(3.0, 3.0, 0.0);
-        let b = Pose::new(21.0, 2.0, std::f64::consts::PI);
+        let a = pose(3.0, 3.0, 0.0);
+        let b = pose(21.0, 2.0, std::f64::consts::PI);
         let (ra, rb) = (
             room_at(&bm, &labels, &a.point()),
             room_at(&bm, &labels, &b.point()),
@@ -557,14 +558,14 @@ mod tests {
         assert!(planner::curve_free(&bm, &robot, &a, &link.curve));
         let end = link.curve.end(&a);
         assert!(end.point().dist(&b.point()) < 1e-6, "{end:?}");
-        assert!(wrap_angle(end.theta - b.theta).abs() < 1e-6);
+        assert!(wrap_angle(end.heading - b.heading).abs() < 1e-6);
         // Through both doors: at least the way from door to door (8 m apart, 3 m up).
         assert!(link.curve.length() > 18.0, "{}", link.curve.length());
         // The leg between the doors is cached: one leg, found.
         assert_eq!(dg.legs.len(), 1);
         assert!(dg.legs.values().all(Option::is_some));
         // The same room pair again reuses it.
-        let c = Pose::new(4.0, 4.0, 0.0);
+        let c = pose(4.0, 4.0, 0.0);
         dg.link(
             &bm,
             &robot,

@@ -25,33 +25,35 @@ impl Point {
     }
 }
 
-/// A robot configuration: position (m) and heading (rad).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
-pub struct Pose {
-    /// x coordinate (m).
-    pub x: f64,
-    /// y coordinate (m).
-    pub y: f64,
-    /// Heading (rad), counter-clockwise from +x.
-    pub theta: f64,
+/// A robot configuration: position (m) and heading (rad), the one pose of every platform of the
+/// mesh (`transhumus_proto::geometry::Pose`; `heading` is the thesis's θ).
+pub use transhumus_proto::geometry::Pose;
+
+/// A pose from its coordinates, the heading kept as given (not wrapped: the planner's searches
+/// compare headings themselves).
+pub fn pose(x: f64, y: f64, heading: f64) -> Pose {
+    Pose { x, y, heading }
 }
 
-impl Pose {
-    /// Creates a pose.
-    pub fn new(x: f64, y: f64, theta: f64) -> Self {
-        Self { x, y, theta }
-    }
+/// What the planner asks of a pose beyond the shared type, in its own [`Point`].
+pub trait PoseExt {
     /// The same place with the heading turned by half a turn.
-    pub fn flipped(&self) -> Self {
-        Self::new(self.x, self.y, wrap_angle(self.theta + PI))
-    }
+    fn flipped(&self) -> Pose;
     /// Position of the pose.
-    pub fn point(&self) -> Point {
+    fn point(&self) -> Point;
+    /// Point at `forward` metres ahead and `left` metres to the left, in the world frame.
+    fn local_to_world(&self, forward: f64, left: f64) -> Point;
+}
+
+impl PoseExt for Pose {
+    fn flipped(&self) -> Pose {
+        pose(self.x, self.y, wrap_angle(self.heading + PI))
+    }
+    fn point(&self) -> Point {
         Point::new(self.x, self.y)
     }
-    /// Point at `forward` metres ahead and `left` metres to the left, in the world frame.
-    pub fn local_to_world(&self, forward: f64, left: f64) -> Point {
-        let (s, c) = self.theta.sin_cos();
+    fn local_to_world(&self, forward: f64, left: f64) -> Point {
+        let (s, c) = self.heading.sin_cos();
         Point::new(
             self.x + forward * c - left * s,
             self.y + forward * s + left * c,

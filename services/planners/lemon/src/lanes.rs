@@ -1,6 +1,7 @@
 //! Wall lanes (thesis algorithm C-2 and annex 1) and surface lanes (section C.4).
 
 use crate::bitmap::{Bitmap, BOUNDARY, CENTER_OK, CLEANED, REACHABLE};
+use crate::geom::{pose, PoseExt};
 use crate::geom::{wrap_angle, Point, Pose};
 use crate::hough::{find_circles, refine_line, HoughLine, LineAccumulator};
 use crate::robot::RobotConfig;
@@ -338,7 +339,7 @@ fn duplicates(old: &Lane, new: &Lane, lateral: f64) -> bool {
         return false;
     }
     let (a, b) = (old.start(), old.end());
-    if wrap_angle(a.theta - new.start().theta).abs() > 3f64.to_radians() {
+    if wrap_angle(a.heading - new.start().heading).abs() > 3f64.to_radians() {
         return false;
     }
     let len = a.point().dist(&b.point());
@@ -443,7 +444,7 @@ fn runs_to_lanes(
         // edge, is cleaned: those pixels must not seed a parallel duplicate lane.
         let inward = (robot.side_brush_offset() + robot.main_brush_width / 2.0) / bm.res;
         for st in &stations[a..=b] {
-            let (s, c) = st.pose.theta.sin_cos();
+            let (s, c) = st.pose.heading.sin_cos();
             // Unit vector from the tip towards the body, in grid pixels.
             let (dx, dy) = (
                 -(s * bm.cos_angle() - c * bm.sin_angle()),
@@ -528,7 +529,7 @@ fn follow_line(
             let cv = v + off * hd.cos();
             let c = bm.to_world(cu, cv);
             Station {
-                pose: Pose::new(c.x, c.y, wrap_angle(hd + bm.angle)),
+                pose: pose(c.x, c.y, wrap_angle(hd + bm.angle)),
                 tip: (u / res, v / res),
             }
         })
@@ -567,7 +568,7 @@ fn follow_arc(
         let tip = Point::new(center.x + ring * a.cos(), center.y + ring * a.sin());
         let (tu, tv) = bm.to_local(&tip);
         Station {
-            pose: Pose::new(c.x, c.y, wrap_angle(a - PI / 2.0)),
+            pose: pose(c.x, c.y, wrap_angle(a - PI / 2.0)),
             tip: (tu / res, tv / res),
         }
     };
@@ -646,7 +647,7 @@ pub fn surface_lanes(
             .iter()
             .map(|&(u, v, hd)| {
                 let c = bm.to_world(u, v);
-                Pose::new(c.x, c.y, wrap_angle(hd + bm.angle))
+                pose(c.x, c.y, wrap_angle(hd + bm.angle))
             })
             .collect();
         let valid: Vec<bool> = poses

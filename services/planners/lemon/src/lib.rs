@@ -24,6 +24,7 @@ pub mod robot;
 pub mod rooms;
 pub mod rosmap;
 
+use crate::geom::{pose, PoseExt};
 use bitmap::{Bitmap, ForbiddenZone, CENTER_OK, CLEANED, REACHABLE};
 use budget::{Budget, Share};
 use cells::CellInfo;
@@ -205,7 +206,7 @@ pub fn is_wall_corner(prev: &Lane, next: &Lane, robot: &RobotConfig) -> bool {
     }
     let (a, b) = (prev.end(), next.start());
     a.point().dist(&b.point()) <= 2.0 * (robot.length + robot.turning_radius)
-        && geom::wrap_angle(b.theta - a.theta).abs() >= 20f64.to_radians()
+        && geom::wrap_angle(b.heading - a.heading).abs() >= 20f64.to_radians()
 }
 
 /// The C.6 corner shortcut between wall lanes `prev` and `next`: the least total truncation (end
@@ -252,7 +253,7 @@ pub fn corner_shortcut(
         };
         let (a, b) = (prev.poses[k1], next.poses[k2]);
         let c = curves::dubins(&a, &b, r);
-        let turn = geom::wrap_angle(b.theta - a.theta).abs();
+        let turn = geom::wrap_angle(b.heading - a.heading).abs();
         if c.segs.is_empty()
             || c.length() > d1 + d2 + a.point().dist(&b.point()) + turn * r + 0.5
             || !planner::curve_free(bm, robot, &a, &c)
@@ -418,7 +419,7 @@ pub fn default_start(bm: &Bitmap) -> Pose {
         _ => best(false).map(|b| b.0).unwrap_or(0),
     };
     let c = bm.pixel_center(k % w, k / w);
-    Pose::new(c.x, c.y, 0.0)
+    pose(c.x, c.y, 0.0)
 }
 
 /// Runs the whole planner on a labelled bitmap. When `budget` is exhausted each stage stops its
@@ -442,7 +443,7 @@ pub fn plan(
         }
     }
     let start = req.start.unwrap_or_else(|| default_start(&bm));
-    if !(start.x.is_finite() && start.y.is_finite() && start.theta.is_finite()) {
+    if !(start.x.is_finite() && start.y.is_finite() && start.heading.is_finite()) {
         return Err(LemonError::InvalidParameter {
             name: "start".into(),
             reason: "must be three finite numbers".into(),

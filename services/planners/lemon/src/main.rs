@@ -10,6 +10,7 @@ use std::time::Instant;
 use transhumus_lemon::bitmap::{self, ForbiddenZone};
 use transhumus_lemon::budget::Fraction;
 use transhumus_lemon::check::{check_plan_pixels, CheckGrid, PixelVerdict};
+use transhumus_lemon::geom::pose;
 use transhumus_lemon::geom::{Point, Pose};
 use transhumus_lemon::output::{plan_image, plan_svg, png_bytes, PlanDocument};
 use transhumus_lemon::robot::PRESETS;
@@ -172,7 +173,7 @@ fn parse_pose(s: &str) -> Result<Pose, String> {
     if v.len() != 3 {
         return Err(format!("expected x,y,theta, got {} numbers", v.len()));
     }
-    Ok(Pose::new(v[0], v[1], v[2]))
+    Ok(pose(v[0], v[1], v[2]))
 }
 
 fn parse_zone(s: &str) -> Result<ForbiddenZone, String> {

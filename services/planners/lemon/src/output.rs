@@ -3,6 +3,7 @@
 use crate::bitmap::{Bitmap, BOUNDARY, CLEANED, OBSTACLE, REACHABLE};
 use crate::cells::CellInfo;
 use crate::curves::CurveSeg;
+use crate::geom::{pose, PoseExt};
 use crate::geom::{Point, Pose};
 use crate::lanes::{brush_band, LaneKind, LaneShape};
 use crate::planner::LinkMethod;
@@ -185,7 +186,7 @@ fn r4(v: f64) -> f64 {
 }
 
 fn round_pose(p: &Pose) -> Pose {
-    Pose::new(r4(p.x), r4(p.y), r4(p.theta))
+    pose(r4(p.x), r4(p.y), r4(p.heading))
 }
 
 /// Samples of a piece at most `step` apart, with reverse flags.
@@ -202,14 +203,14 @@ pub fn piece_samples(piece: &Piece, step: f64) -> Vec<(Pose, bool)> {
                         out.push((w[0], false));
                     }
                     let n = (d / step).ceil() as usize;
-                    let dth = crate::geom::wrap_angle(w[1].theta - w[0].theta);
+                    let dth = crate::geom::wrap_angle(w[1].heading - w[0].heading);
                     for k in 1..n {
                         let t = k as f64 / n as f64;
                         out.push((
-                            Pose::new(
+                            pose(
                                 w[0].x + t * (w[1].x - w[0].x),
                                 w[0].y + t * (w[1].y - w[0].y),
-                                crate::geom::wrap_angle(w[0].theta + t * dth),
+                                crate::geom::wrap_angle(w[0].heading + t * dth),
                             ),
                             false,
                         ));
@@ -255,9 +256,9 @@ impl PlanDocument {
                 if k == 0 && !path.is_empty() {
                     // Shared joint with the previous piece: keep one sample.
                     let last = path.len() - 1;
-                    path[last] = (r4(q.x), r4(q.y), r4(q.theta), brush);
+                    path[last] = (r4(q.x), r4(q.y), r4(q.heading), brush);
                 } else {
-                    path.push((r4(q.x), r4(q.y), r4(q.theta), brush));
+                    path.push((r4(q.x), r4(q.y), r4(q.heading), brush));
                 }
                 if k > 0 {
                     dirs.push(*rev);

@@ -11,6 +11,7 @@ use crate::budget::Budget;
 use crate::curves::{
     advance, dubins, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind,
 };
+use crate::geom::PoseExt;
 use crate::geom::{wrap_angle, Pose};
 use crate::robot::RobotConfig;
 use serde::Serialize;
@@ -311,7 +312,7 @@ impl<'a> CostModel<'a> {
     }
     /// Estimated link cost from `a` to `b` (m).
     pub fn cost(&mut self, a: &Pose, b: &Pose) -> f64 {
-        let key = [a.x, a.y, a.theta, b.x, b.y, b.theta].map(f64::to_bits);
+        let key = [a.x, a.y, a.heading, b.x, b.y, b.heading].map(f64::to_bits);
         let c = match self.memo.get(&key) {
             Some(&c) => c,
             None => {
@@ -836,7 +837,7 @@ fn plan_link_direct(
     budget: &dyn Budget,
 ) -> Option<Link> {
     let r = robot.turning_radius;
-    if a.point().dist(&b.point()) < 1e-9 && wrap_angle(a.theta - b.theta).abs() < 1e-9 {
+    if a.point().dist(&b.point()) < 1e-9 && wrap_angle(a.heading - b.heading).abs() < 1e-9 {
         return Some(Link {
             curve: Curve {
                 segs: Vec::new(),
@@ -904,7 +905,7 @@ pub fn hybrid_a_star(
         (
             crate::bitmap::floor_fast(q.x / cell) as i64,
             crate::bitmap::floor_fast(q.y / cell) as i64,
-            crate::bitmap::floor_fast((wrap_angle(q.theta) + PI) / (2.0 * PI / n_head as f64))
+            crate::bitmap::floor_fast((wrap_angle(q.heading) + PI) / (2.0 * PI / n_head as f64))
                 as i64
                 % n_head,
         )
@@ -1046,6 +1047,7 @@ mod tests {
     use super::*;
     use crate::bitmap::tests_support::box_points;
     use crate::budget::Unlimited;
+    use crate::geom::pose;
     use crate::geom::Point;
 
     fn split_room() -> (Bitmap, RobotConfig) {
@@ -1057,8 +1059,7 @@ mod tests {
         let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
         bm.compute_fields();
         let robot = RobotConfig::default();
-        bm.compute_reachable(&Pose::new(3.0, 3.0, 0.0), &robot)
-            .unwrap();
+        bm.compute_reachable(&pose(3.0, 3.0, 0.0), &robot).unwrap();
         (bm, robot)
     }
 
@@ -1066,14 +1067,14 @@ mod tests {
     fn geodesic_goes_around_the_wall() {
         let (bm, robot) = split_room();
         let mut g = CoarseGraph::new(&bm, &robot);
-        let a = Pose::new(8.5, 2.0, 0.0);
-        let b = Pose::new(11.5, 2.0, 0.0);
+        let a = pose(8.5, 2.0, 0.0);
+        let b = pose(11.5, 2.0, 0.0);
         let d = g.distance(&bm, &a, &b);
         // Up to the gap (about 7 m), across, and down: well above the 3 m straight line.
         assert!(d > 10.0 && d < 20.0, "geodesic {d}");
         // In open space the estimate is the straight distance (line of sight).
-        let c = Pose::new(2.0, 1.5, 0.0);
-        let e = Pose::new(8.0, 6.5, 0.0);
+        let c = pose(2.0, 1.5, 0.0);
+        let e = pose(8.0, 6.5, 0.0);
         assert!((g.distance(&bm, &c, &e) - c.point().dist(&e.point())).abs() < 1e-9);
     }
 
@@ -1081,8 +1082,8 @@ mod tests {
     fn link_behind_a_wall_is_found_and_collision_free() {
         let (bm, robot) = split_room();
         let mut g = CoarseGraph::new(&bm, &robot);
-        let a = Pose::new(8.5, 2.0, PI / 2.0);
-        let b = Pose::new(11.5, 2.0, -PI / 2.0);
+        let a = pose(8.5, 2.0, PI / 2.0);
+        let b = pose(11.5, 2.0, -PI / 2.0);
         let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None, &Unlimited)
             .expect("a link exists through the gap");
         assert_eq!(link.method, LinkMethod::HybridAStar);
@@ -1096,8 +1097,8 @@ mod tests {
     fn direct_link_in_open_space_prefers_no_cusp() {
         let (bm, robot) = split_room();
         let mut g = CoarseGraph::new(&bm, &robot);
-        let a = Pose::new(3.0, 3.0, 0.0);
-        let b = Pose::new(3.0, 4.2, PI);
+        let a = pose(3.0, 3.0, 0.0);
+        let b = pose(3.0, 4.2, PI);
         let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None, &Unlimited).unwrap();
         assert_ne!(link.method, LinkMethod::HybridAStar);
         assert_eq!(link.curve.cusps(), 0);
@@ -1113,14 +1114,14 @@ mod tests {
         let tasks: Vec<Task> = ys
             .iter()
             .map(|&y| Task {
-                start: Pose::new(1.0, y, 0.0),
-                end: Pose::new(8.0, y, 0.0),
+                start: pose(1.0, y, 0.0),
+                end: pose(8.0, y, 0.0),
                 reversible: true,
                 room: 0,
                 rank: 0,
             })
             .collect();
-        let from = Pose::new(1.0, 0.8, 0.0);
+        let from = pose(1.0, 0.8, 0.0);
         let naive: Vec<(usize, bool)> = (0..tasks.len()).map(|k| (k, false)).collect();
         let c0 = tour_cost(&mut model, &from, &tasks, &naive);
         let (tour, cut) = order_tasks(&mut model, &from, &tasks, &mut |_| {}, &Unlimited);

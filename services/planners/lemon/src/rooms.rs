@@ -104,7 +104,8 @@ pub fn room_at(bm: &Bitmap, labels: &[u32], p: &crate::geom::Point) -> u32 {
 mod tests {
     use super::*;
     use crate::bitmap::tests_support::box_points;
-    use crate::geom::{Point, Pose};
+    use crate::geom::pose;
+    use crate::geom::Point;
     use crate::robot::RobotConfig;
 
     #[test]
@@ -120,7 +121,7 @@ mod tests {
         let mut bm = Bitmap::from_points(&pts, 0.05).expect("bitmap");
         bm.compute_fields();
         bm.compute_reachable(
-            &Pose::new(2.0, 2.0, 0.0),
+            &pose(2.0, 2.0, 0.0),
             &RobotConfig::preset("home").expect("home"),
         )
         .expect("reachable");

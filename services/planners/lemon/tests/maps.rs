@@ -3,7 +3,8 @@
 
 use std::path::PathBuf;
 use transhumus_lemon::bitmap::{Bitmap, REACHABLE};
-use transhumus_lemon::geom::{Point, Pose};
+use transhumus_lemon::geom::pose;
+use transhumus_lemon::geom::Point;
 use transhumus_lemon::output::PlanDocument;
 use transhumus_lemon::robot::RobotConfig;
 use transhumus_lemon::{build_bitmap, input, plan, MapSource, Plan, PlanRequest};
@@ -28,7 +29,7 @@ fn check_path(plan: &Plan) -> PlanDocument {
         assert!(d <= 0.05 + 2e-4, "samples {d} m apart");
     }
     for (k, s) in doc.path.iter().enumerate().step_by(3) {
-        let q = Pose::new(s.0, s.1, s.2);
+        let q = pose(s.0, s.1, s.2);
         assert!(
             plan.bitmap.footprint_free_with_margin(&q, &plan.robot, 0.0),
             "sample {k} {q:?} collides"
@@ -53,7 +54,7 @@ fn room_pillars_is_covered() {
     .unwrap();
     let req = PlanRequest {
         pillar_radii: vec![0.3],
-        start: Some(Pose::new(3.0, 3.0, 0.0)),
+        start: Some(pose(3.0, 3.0, 0.0)),
         ..Default::default()
     };
     let plan = plan(
@@ -112,7 +113,7 @@ fn big_nonconvex_reaches_the_other_half() {
     )
     .unwrap();
     let req = PlanRequest {
-        start: Some(Pose::new(20.0, 20.0, 0.0)),
+        start: Some(pose(20.0, 20.0, 0.0)),
         ..Default::default()
     };
     let plan = plan(
@@ -177,7 +178,7 @@ fn fields2cover_rectangle_comparison() {
     .unwrap();
     let req = PlanRequest {
         robot,
-        start: Some(Pose::new(25.0, 15.0, 0.0)),
+        start: Some(pose(25.0, 15.0, 0.0)),
         ..Default::default()
     };
     let plan = plan(
@@ -249,7 +250,7 @@ fn random_rooms_plan_safely() {
             std::slice::from_ref(&zone),
         )
         .unwrap();
-        let start = Pose::new(1.2, 1.2, rnd() * 6.0 - 3.0);
+        let start = pose(1.2, 1.2, rnd() * 6.0 - 3.0);
         let req = PlanRequest {
             start: Some(start),
             forbidden: vec![zone],
@@ -308,7 +309,7 @@ fn corner_shortcut_removes_the_cusps_at_wall_corners() {
     let grid = CheckGrid::from_source(&source).unwrap();
     let run = |off: bool| {
         let req = PlanRequest {
-            start: Some(Pose::new(4.0, 3.0, 0.0)),
+            start: Some(pose(4.0, 3.0, 0.0)),
             no_corner_shortcut: off,
             ..Default::default()
         };

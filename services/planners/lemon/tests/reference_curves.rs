@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 use transhumus_lemon::curves::{dubins, reeds_shepp};
-use transhumus_lemon::geom::Pose;
+use transhumus_lemon::geom::pose;
 
 #[test]
 fn lengths_match_reference_csv() {
@@ -17,8 +17,8 @@ fn lengths_match_reference_csv() {
             .map(|s| s.trim().parse().expect("number"))
             .collect();
         assert_eq!(v.len(), 9, "line {}", i + 1);
-        let a = Pose::new(v[0], v[1], v[2]);
-        let b = Pose::new(v[3], v[4], v[5]);
+        let a = pose(v[0], v[1], v[2]);
+        let b = pose(v[3], v[4], v[5]);
         let rs = reeds_shepp(&a, &b, v[6]).length();
         let du = dubins(&a, &b, v[6]).length();
         worst_rs = worst_rs.max((rs - v[7]).abs());
