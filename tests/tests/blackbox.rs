@@ -12,7 +12,8 @@ use serde_json::Value;
 use transhumus_bus::Bus;
 use transhumus_proto::{Patch, Snapshot};
 use transhumus_tests::{
-    bus_args, eventually, free_port, free_ports, key_args, keyed_bus, keygen, trajectory_args, Proc,
+    bus_args, eventually, free_port, key_args, keyed_bus, keygen, start_trajectory,
+    trajectory_args, Proc,
 };
 
 /// Reads an MCAP file with the Python `mcap` package and prints one JSON object: its channels with
@@ -107,16 +108,17 @@ fn is_subsequence(needle: &[&[u8]], haystack: &[&[u8]]) -> bool {
 fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_replays() {
     let dir = tempfile::tempdir().expect("tempdir");
     let keys = keygen(dir.path(), "ws-bridge", "mod-any", "recorder,screen");
-    let (pull, publish) = free_ports();
+    // The audit port is chosen here (its port 0 means no audit); the state ports by the system.
     let audit = free_port();
-    let mut args = trajectory_args(pull, publish, None, &["--audit-port", &audit.to_string()]);
+    let mut args = trajectory_args(0, 0, None, &["--audit-port", &audit.to_string()]);
     args.extend([
         "--key".into(),
         keys.join("trajectory.key").display().to_string(),
         "--clients".into(),
         keys.join("clients.toml").display().to_string(),
     ]);
-    let _trajectory = Proc::start("trajectory", &args);
+    let (_trajectory, ports) = start_trajectory(&args);
+    let (pull, publish) = (ports.pull, ports.publish);
     let mut sim_args = bus_args(pull, publish);
     sim_args.extend(["--hosts", "2,3", "--speed", "10", "--seed", "5"].map(String::from));
     sim_args.extend(key_args(&keys, "mod-any"));
@@ -365,12 +367,14 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
 #[test]
 fn tap_stats_counts_frames_patches_senders_refusals_and_probe_latency() {
     use std::io::Read;
-    let (pull, publish) = free_ports();
     let audit = free_port();
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--audit-port", &audit.to_string()]),
-    );
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(
+        0,
+        0,
+        None,
+        &["--audit-port", &audit.to_string()],
+    ));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = transhumus_tests::test_bus(pull, publish);
     let pusher = bus.pusher().expect("pusher");
     let mut args = bus_args(pull, publish);
@@ -433,12 +437,14 @@ fn tap_stats_counts_frames_patches_senders_refusals_and_probe_latency() {
 fn the_ring_writes_an_incident_file_when_a_tree_is_stopped() {
     let dir = tempfile::tempdir().expect("tempdir");
     let incidents = dir.path().join("incidents");
-    let (pull, publish) = free_ports();
     let audit = free_port();
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--audit-port", &audit.to_string()]),
-    );
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(
+        0,
+        0,
+        None,
+        &["--audit-port", &audit.to_string()],
+    ));
+    let (pull, publish) = (ports.pull, ports.publish);
     let mut args = bus_args(pull, publish);
     args.extend(["--audit-port".into(), audit.to_string()]);
     args.extend(["--ring", "1m", "--after", "1s", "--dump-on-alert"].map(String::from));
@@ -605,12 +611,14 @@ fn a_real_prometheus_scrapes_metrics_and_loads_the_alert_rules() {
     );
 
     let dir = tempfile::tempdir().expect("tempdir");
-    let (pull, publish) = free_ports();
     let audit = free_port();
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--audit-port", &audit.to_string()]),
-    );
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(
+        0,
+        0,
+        None,
+        &["--audit-port", &audit.to_string()],
+    ));
+    let (pull, publish) = (ports.pull, ports.publish);
     let metrics_port = free_port();
     let mut args = bus_args(pull, publish);
     args.extend([

@@ -16,7 +16,7 @@ use transhumus_recorder::replay::read_states;
 use transhumus_tests::browser::{open_browser, raw_command, save_screenshot, tool, wait_js};
 use transhumus_tests::web::{http_get, ws_connect};
 use transhumus_tests::{
-    bus_args, eventually, free_port, free_ports, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, eventually, free_port, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
 };
 
 fn api(port: u16, path: &str) -> Option<Value> {
@@ -30,18 +30,16 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
     let chromium = tool("CHROMIUM", "/usr/bin/chromium");
     let chromedriver = tool("CHROMEDRIVER", "/usr/bin/chromedriver");
     let dir = tempfile::tempdir().expect("tempdir");
-    let (pull, publish) = free_ports();
+    // The trajectory binds ports the system picks and says which.
     let audit = free_port();
+    let (trajectory, ports) = start_trajectory(&trajectory_args(
+        0,
+        0,
+        None,
+        &["--speed", "10", "--audit-port", &audit.to_string()],
+    ));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = bus_args(pull, publish);
-    let trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(
-            pull,
-            publish,
-            None,
-            &["--speed", "10", "--audit-port", &audit.to_string()],
-        ),
-    );
     let mut sim_args = bus.clone();
     sim_args.extend(["--speed", "10", "--seed", "3"].map(String::from));
     let sim = Proc::start("sim", &sim_args);
@@ -85,14 +83,13 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
         .expect("a recorded frame with tree 3 stopped");
 
     // The replay: no bus flags at all, ×10.
-    let web_port = free_port();
-    let _bridge = Proc::start(
+    let mut bridge = Proc::start(
         "ws-bridge",
         &[
             "--site",
             "venice-2015",
             "--listen",
-            &format!("127.0.0.1:{web_port}"),
+            "127.0.0.1:0",
             "--token",
             "a-token-that-cannot-help-in-replay",
             "--replay",
@@ -104,6 +101,7 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
         ]
         .map(String::from),
     );
+    let web_port = bridge.listening_port();
     let browser = open_browser(&chromium, &chromedriver);
     let session = &browser.session;
     eventually(Duration::from_secs(10), || api(web_port, "/healthz")).expect("bridge up");
@@ -377,11 +375,12 @@ fn acknowledged_by(port: u16) -> Option<String> {
 fn acknowledgements_are_shared_by_every_page_and_survive_a_bridge_restart() {
     let dir = tempfile::tempdir().expect("tempdir");
     let state = dir.path().join("alerts.json");
-    let (pull, publish) = free_ports();
     // A trajectory without the simulator: every tree is not up, an alert on the bridge.
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
-    let port = free_port();
-    let mut bridge = live_bridge(pull, publish, port, &state);
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
+    // The first bridge on a port the system picks; its restarts on the same one.
+    let mut bridge = live_bridge(pull, publish, 0, &state);
+    let port = bridge.listening_port();
     let addr: SocketAddr = ([127, 0, 0, 1], port).into();
     let since = eventually(Duration::from_secs(20), || {
         let board = api(port, "/api/alerts")?;
