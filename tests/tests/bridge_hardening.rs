@@ -338,11 +338,9 @@ fn only_the_dashboard_origin_and_allowed_ones_open_the_websocket() {
 #[test]
 fn token_guessing_backs_off_and_is_disconnected_while_the_right_token_works() {
     let log = tempfile::NamedTempFile::new().expect("log");
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start(
-        "trajectory",
-        &transhumus_tests::trajectory_args(pull, publish, None, &[]),
-    );
+    let (_trajectory, ports) =
+        transhumus_tests::start_trajectory(&transhumus_tests::trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bridge = Bridge::start_with_bus(
         (pull, publish),
         &["--token-backoff", "0.5", "--token-disconnect-after", "6"],

@@ -11,7 +11,9 @@ use std::time::{Duration, Instant};
 use serde_json::{json, Value};
 use transhumus_proto::site::Site;
 use transhumus_tests::browser::{open_browser, raw_command, save_screenshot, tool, wait_js};
-use transhumus_tests::{bus_args, free_ports, test_bus, trajectory_args, wait_state, Proc};
+use transhumus_tests::{
+    bus_args, free_ports, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
+};
 
 const SPEED: &str = "20";
 const TOKEN: &str = "test-operator-token";
@@ -599,11 +601,9 @@ fn an_offroad_site_shows_pianos_visitors_field_and_wind_in_chromium() {
     use std::sync::Arc;
     let chromium = tool("CHROMIUM", "/usr/bin/chromium");
     let chromedriver = tool("CHROMEDRIVER", "/usr/bin/chromedriver");
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--site", "abattoirs-2014"]),
-    );
+    let (_trajectory, ports) =
+        start_trajectory(&trajectory_args(0, 0, None, &["--site", "abattoirs-2014"]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let (_ws_bridge, web_port) = bridge_on("abattoirs-2014", pull, publish);
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
     let (stop, wind) = (

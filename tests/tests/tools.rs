@@ -7,7 +7,7 @@ use serde_json::{json, Value};
 use transhumus_bus::Hub;
 use transhumus_proto::wire::decode_push;
 use transhumus_proto::{AgvState, Snapshot};
-use transhumus_tests::{bus_args, free_ports, test_bus, Proc};
+use transhumus_tests::{bus_args, test_bus, Proc};
 
 fn args(bin_args: &[&str], pull: u16, publish: u16) -> Vec<String> {
     let mut all: Vec<String> = bin_args.iter().map(|s| (*s).to_owned()).collect();
@@ -159,11 +159,10 @@ fn tap_json_prints_the_selected_hosts_and_fields() {
 
 #[test]
 fn send_room_pushes_a_checked_room_patch_to_a_real_trajectory() {
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start(
-        "trajectory",
-        &transhumus_tests::trajectory_args(pull, publish, None, &["--site", "abattoirs-2014"]),
+    let (_trajectory, ports) = transhumus_tests::start_trajectory(
+        &transhumus_tests::trajectory_args(0, 0, None, &["--site", "abattoirs-2014"]),
     );
+    let (pull, publish) = (ports.pull, ports.publish);
     let wind = r#"{"wind": {"speed_m_s": 4.5, "direction_deg": 270, "acceleration_m_s2": 0, "at": "2014-06-01 10:00:00"}}"#;
     let mut send = Proc::start(
         "send",
