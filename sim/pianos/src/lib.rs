@@ -21,7 +21,7 @@
 //!    others' newest poses, so two outlines never overlap.
 //! 4. **The staircase** (every `[[offroad.forbidden]]` area) is *not* solid: an outline that
 //!    overlaps it has fallen; the piano stays there for good.
-//! 5. **Shocks** ([`PianoBodies::count_contacts`]). A contact starts when the outline comes within
+//! 5. **Shocks** (counted at the end of [`PianoBodies::step`]). A contact starts when the outline comes within
 //!    [`CONTACT_GAP_M`] of a wall or of another piano (both pianos count it), and ends when it is
 //!    [`CONTACT_RELEASE_M`] away again; each start adds one to the piano's shocks.
 
