@@ -176,6 +176,29 @@ pub fn body_twist(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout)
     }
 }
 
+/// How far three wheel velocities are from one rigid twist (one instantaneous centre of rotation).
+///
+/// The norm of the least-squares residual of [`body_twist`] over the norm of the six wheel velocity
+/// components: 0 when the wheels realise one twist exactly (one ICR), up to 1 when they fight each other
+/// entirely. 0 when every wheel is still.
+pub fn twist_residual(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout) -> f64 {
+    let twist = body_twist(speed, orientation, layout);
+    let (mut error, mut norm) = (0.0, 0.0);
+    for i in 0..3 {
+        let (x, y) = layout.position(i);
+        let s = speed[i] / 1000.0;
+        let (ux, uy) = (s * orientation[i].cos(), s * orientation[i].sin());
+        let (rx, ry) = (twist.vx - twist.w * y, twist.vy + twist.w * x);
+        error += (ux - rx).powi(2) + (uy - ry).powi(2);
+        norm += ux * ux + uy * uy;
+    }
+    if norm > 0.0 {
+        (error / norm).sqrt()
+    } else {
+        0.0
+    }
+}
+
 /// Omnidirectional motion (eq. D-1's platforms): a tree's AGV moves by a twist and carries its turrets.
 impl Pose {
     /// Moves the pose by a platform-frame twist held for `dt` seconds (midpoint heading).
@@ -310,6 +333,24 @@ mod tests {
             assert!(close(tw.vy, v * th.sin() * 0.01));
             assert!(close(tw.w, w * 0.01));
         }
+    }
+
+    #[test]
+    fn one_twist_has_no_residual_and_fighting_wheels_do() {
+        let layout = TurretLayout::default();
+        let limits = SpeedLimits::default();
+        for &(v, th, w) in &[(0.7, 0.4, -0.3), (0.0, 0.0, 1.0), (1.0, -2.0, 0.0)] {
+            let t = turret_targets(v, th, w, &layout, &limits, [0.0; 3]);
+            assert!(twist_residual(t.speed, t.orientation, &layout) < 1e-12);
+        }
+        assert_eq!(twist_residual([0.0; 3], [1.0, 2.0, 3.0], &layout), 0.0);
+        // Same speed, all wheels along x except turret 2 along y: no rigid twist does that.
+        let r = twist_residual([10.0; 3], [0.0, 0.0, FRAC_PI_2], &layout);
+        assert!(r > 0.1 && r < 1.0, "{r}");
+        // Wheels 0 and 1 push +x, wheel 2 pushes −x: a rotation would move wheels 0 and 1 apart along x
+        // (they sit at y = ∓0.83 m), a translation would move all three alike, so no twist fits.
+        let r = twist_residual([10.0; 3], [0.0, 0.0, PI], &layout);
+        assert!(r > 0.01 && r < 1.0, "{r}");
     }
 
     #[test]

@@ -9,7 +9,7 @@ use std::f64::consts::{PI, TAU};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{wrap_2pi, wrap_pi};
-use crate::kinematics::STILL_SPEED;
+use crate::kinematics::{body_twist, TurretLayout, Twist, STILL_SPEED};
 
 /// A wheel reverses when reaching its target would take a turn larger than this (2π/3, D.4.3).
 pub const REVERSAL_THRESHOLD: f64 = 2.0 * PI / 3.0;
@@ -159,6 +159,135 @@ pub fn orders(
     out
 }
 
+/// Velocity of turret `i` under a platform twist, mm/s, platform frame (eq. D-1 at the turret).
+fn wheel_velocity(twist: &Twist, layout: &TurretLayout, i: usize) -> (f64, f64) {
+    let (x, y) = layout.position(i);
+    (
+        (twist.vx - twist.w * y) * 1000.0,
+        (twist.vy + twist.w * x) * 1000.0,
+    )
+}
+
+/// The twist a fraction `s` of the way from `from` to `to`.
+fn lerp(from: &Twist, to: &Twist, s: f64) -> Twist {
+    Twist {
+        vx: from.vx + s * (to.vx - from.vx),
+        vy: from.vy + s * (to.vy - from.vy),
+        w: from.w + s * (to.w - from.w),
+    }
+}
+
+/// Coordinated reorientation (D.4.3, "the three turrets move together"): orders that keep the three
+/// wheel vectors one rigid twist, so the platform has one instantaneous centre of rotation at every tick.
+///
+/// `current_speed` is each wheel's measured traction speed (mm/s, signed along `measured`). The twist the
+/// wheels realise now (least squares, [`body_twist`]) is moved towards the target twist by the largest
+/// fraction that keeps every moving turret's change within `slew·dt`, and each turret's order is derived
+/// from that one twist by eq. D-1. Reversal is decided per wheel at the request, as in [`orders`]; a wheel
+/// whose sense must flip makes the platform go through rest (all wheels slowed together, orientations
+/// held), then the turrets turn in place to the new targets, and traction resumes once all are aligned.
+/// The centre speed of the ordered twist never exceeds the larger of the current and the target ones.
+///
+/// Without smoothing, with `stop` or `boost` (calibration), the orders are those of [`orders`].
+#[allow(clippy::too_many_arguments)]
+pub fn coordinated_orders(
+    target_speed: [f64; 3],
+    target_orientation: [f64; 3],
+    measured: [f64; 3],
+    current_speed: [f64; 3],
+    reversed: [bool; 3],
+    flags: OrderFlags,
+    limits: &SlewLimits,
+    layout: &TurretLayout,
+    dt: f64,
+) -> TurretOrders {
+    let single = orders(
+        target_speed,
+        target_orientation,
+        measured,
+        reversed,
+        flags,
+        limits,
+        dt,
+    );
+    if flags.stop || !flags.smoothe || flags.boost {
+        return single;
+    }
+    let step = limits.smooth * dt;
+    let sense = single.reversed;
+    let target = body_twist(target_speed, target_orientation, layout);
+    // Backing out negates the traction: the twist to move on from is the one before the negation.
+    let unbacked = current_speed.map(|s| if flags.back { -s } else { s });
+    let current = body_twist(unbacked, measured, layout);
+    let moving = current_speed.iter().any(|s| s.abs() > STILL_SPEED);
+    let flipping = (0..3).any(|i| sense[i] != reversed[i]);
+    // The orders for the twist `s` of the way to the target, and whether every moving turret stays
+    // within one step of its measured orientation.
+    let at = |s: f64| -> (TurretOrders, bool) {
+        let twist = lerp(&current, &target, s);
+        let mut out = TurretOrders {
+            reversed: sense,
+            ..TurretOrders::default()
+        };
+        let mut within = true;
+        for i in 0..3 {
+            let (ux, uy) = wheel_velocity(&twist, layout, i);
+            let speed = ux.hypot(uy);
+            if speed <= STILL_SPEED {
+                out.orientation[i] = wrap_2pi(measured[i]);
+                continue;
+            }
+            let heading = uy.atan2(ux) + if sense[i] { PI } else { 0.0 };
+            let error = wrap_pi(heading - measured[i]);
+            within &= error.abs() <= step;
+            out.orientation[i] = wrap_2pi(measured[i] + error.clamp(-step, step));
+            out.speed[i] = if sense[i] { -speed } else { speed };
+        }
+        (out, within)
+    };
+    let mut out = if moving && flipping {
+        // Through rest: slow all wheels together, orientations held.
+        TurretOrders {
+            speed: [0.0; 3],
+            orientation: measured.map(wrap_2pi),
+            reversed,
+        }
+    } else if !moving {
+        // At rest: turn in place towards the targets; drive once every turret is aligned.
+        let (full, aligned) = at(1.0);
+        if aligned {
+            full
+        } else {
+            TurretOrders {
+                speed: [0.0; 3],
+                ..single
+            }
+        }
+    } else {
+        let (full, ok) = at(1.0);
+        if ok {
+            full
+        } else {
+            let (mut lo, mut hi) = (0.0, 1.0);
+            for _ in 0..30 {
+                let mid = (lo + hi) / 2.0;
+                if at(mid).1 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            at(lo).0
+        }
+    };
+    if flags.back {
+        for speed in &mut out.speed {
+            *speed = -*speed;
+        }
+    }
+    out
+}
+
 /// Whole turns and wrapped angle of a cumulative turret orientation (the AGV reports it unwrapped).
 pub fn split_turns(cumulative: f64) -> (i64, f64) {
     let turns = (cumulative / TAU).floor();
@@ -280,6 +409,168 @@ mod tests {
         );
         assert_eq!(o.orientation, [3.0; 3]);
         assert_eq!(o.speed, [10.0; 3]);
+    }
+
+    /// Wheels realising (v, θ, ω) exactly: speeds and orientations of eq. D-1.
+    fn wheels(v: f64, theta: f64, w: f64) -> crate::kinematics::TurretTargets {
+        crate::kinematics::turret_targets(
+            v,
+            theta,
+            w,
+            &TurretLayout::default(),
+            &crate::kinematics::SpeedLimits::default(),
+            [0.0; 3],
+        )
+    }
+
+    #[test]
+    fn coordinated_orders_are_one_twist_within_the_slew() {
+        use crate::kinematics::twist_residual;
+        let layout = TurretLayout::default();
+        let limits = SlewLimits::default();
+        let now = wheels(1.0, 0.0, 0.3);
+        let target = wheels(1.0, 1.0, -0.2);
+        let o = coordinated_orders(
+            target.speed,
+            target.orientation,
+            now.orientation,
+            now.speed,
+            [false; 3],
+            ON,
+            &limits,
+            &layout,
+            0.1,
+        );
+        assert!(twist_residual(o.speed, o.orientation, &layout) < 1e-9);
+        let mut widest: f64 = 0.0;
+        for i in 0..3 {
+            let turn = wrap_pi(o.orientation[i] - now.orientation[i]).abs();
+            assert!(turn <= 0.05 * 0.1 + 1e-12, "turret {i} turned {turn}");
+            widest = widest.max(turn);
+        }
+        // The fraction is the largest allowed: the most constrained turret uses its whole step.
+        assert!((widest - 0.005).abs() < 1e-6, "{widest}");
+        let ordered = body_twist(o.speed, o.orientation, &layout);
+        assert!(ordered.centre_speed() <= 0.0165 + 1e-12);
+        // Already there: the target itself.
+        let o = coordinated_orders(
+            now.speed,
+            now.orientation,
+            now.orientation,
+            now.speed,
+            [false; 3],
+            ON,
+            &limits,
+            &layout,
+            0.1,
+        );
+        for i in 0..3 {
+            assert!((o.speed[i] - now.speed[i]).abs() < 1e-9);
+            assert!(wrap_pi(o.orientation[i] - now.orientation[i]).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn coordinated_orders_at_rest_turn_in_place_before_driving() {
+        let layout = TurretLayout::default();
+        let limits = SlewLimits::default();
+        let target = wheels(1.0, 1.0, 0.0);
+        let o = coordinated_orders(
+            target.speed,
+            target.orientation,
+            [0.0; 3],
+            [0.0; 3],
+            [false; 3],
+            ON,
+            &limits,
+            &layout,
+            1.0,
+        );
+        assert_eq!(o.speed, [0.0; 3]);
+        assert!(o.orientation.iter().all(|a| (a - 0.05).abs() < 1e-12));
+        // Aligned to within one step: traction at the target speed.
+        let o = coordinated_orders(
+            target.speed,
+            target.orientation,
+            [0.98; 3],
+            [0.0; 3],
+            [false; 3],
+            ON,
+            &limits,
+            &layout,
+            1.0,
+        );
+        assert!(o.speed.iter().all(|s| (s - 16.5).abs() < 1e-9), "{o:?}");
+        assert!(o.orientation.iter().all(|a| (a - 1.0).abs() < 1e-9));
+    }
+
+    #[test]
+    fn coordinated_reversal_goes_through_rest() {
+        // Under way along 0, asked for π: every wheel reverses (D.4.3), so the platform first stops
+        // with its wheels held, instead of turning them under load.
+        let layout = TurretLayout::default();
+        let now = wheels(1.0, 0.0, 0.0);
+        let target = wheels(1.0, PI, 0.0);
+        let o = coordinated_orders(
+            target.speed,
+            target.orientation,
+            now.orientation,
+            now.speed,
+            [false; 3],
+            ON,
+            &SlewLimits::default(),
+            &layout,
+            0.1,
+        );
+        assert_eq!(o.speed, [0.0; 3]);
+        assert_eq!(o.orientation, now.orientation);
+        // At rest, reversed wheels already point the right way: drive backwards at once.
+        let o = coordinated_orders(
+            target.speed,
+            target.orientation,
+            now.orientation,
+            [0.0; 3],
+            [false; 3],
+            ON,
+            &SlewLimits::default(),
+            &layout,
+            0.1,
+        );
+        assert_eq!(o.reversed, [true; 3]);
+        assert!(o.speed.iter().all(|s| (s + 16.5).abs() < 1e-9), "{o:?}");
+    }
+
+    #[test]
+    fn coordinated_orders_defer_to_orders_without_smoothing_or_in_calibration() {
+        let layout = TurretLayout::default();
+        let limits = SlewLimits::default();
+        for flags in [
+            OrderFlags::default(),
+            OrderFlags { boost: true, ..ON },
+            OrderFlags { stop: true, ..ON },
+        ] {
+            let a = coordinated_orders(
+                [10.0; 3],
+                [1.0, 2.0, 3.0],
+                [0.0; 3],
+                [5.0; 3],
+                [false; 3],
+                flags,
+                &limits,
+                &layout,
+                0.1,
+            );
+            let b = orders(
+                [10.0; 3],
+                [1.0, 2.0, 3.0],
+                [0.0; 3],
+                [false; 3],
+                flags,
+                &limits,
+                0.1,
+            );
+            assert_eq!(a, b);
+        }
     }
 
     #[test]

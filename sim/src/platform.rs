@@ -8,7 +8,7 @@ use transhumus_proto::geometry::Pose;
 use transhumus_proto::geometry::{wrap_2pi, wrap_pi};
 use transhumus_proto::kinematics::{body_twist, SpeedLimits, TurretLayout, Twist};
 use transhumus_proto::site::{AgvConfig, Motion};
-use transhumus_proto::turret::{orders, split_turns, OrderFlags, TurretOrders};
+use transhumus_proto::turret::{coordinated_orders, split_turns, OrderFlags, TurretOrders};
 use transhumus_proto::{AgvState, HostId};
 
 /// Longest simulated time integrated in one go, seconds; longer steps are cut into equal sub-steps.
@@ -193,7 +193,11 @@ impl Platform {
         // `orders` is a pure function of the command, the step, the measured orientations and the
         // reversals: under the same command, the same inputs give the previous sub-step's orders.
         let ordered = match last {
-            Some(l) if same_bits(&l.measured, &now.measured) && l.reversed == self.reversed => {
+            Some(l)
+                if same_bits(&l.measured, &now.measured)
+                    && same_bits(&l.speed, &self.speed)
+                    && l.reversed == self.reversed =>
+            {
                 if l.settled {
                     // The same orders left the turrets and the wheels where they were: they stay
                     // there again, only the tub moves, by the same twist.
@@ -207,17 +211,20 @@ impl Platform {
                 let mut flags = command.flags;
                 flags.stop |= command.stale;
                 let targets = command.vt.map(|v| v.clamp(0.0, self.limits.wheel));
-                let ordered = orders(
+                let ordered = coordinated_orders(
                     targets,
                     command.tt,
                     now.measured,
+                    self.speed,
                     self.reversed,
                     flags,
                     &motion.slew,
+                    &self.layout,
                     dt,
                 );
                 *last = Some(LastOrders {
                     measured: now.measured,
+                    speed: self.speed,
                     reversed: self.reversed,
                     ordered,
                     settled: false,
@@ -307,6 +314,7 @@ fn same_bits(a: &[f64; 3], b: &[f64; 3]) -> bool {
 #[derive(Debug, Clone, Copy)]
 struct LastOrders {
     measured: [f64; 3],
+    speed: [f64; 3],
     reversed: [bool; 3],
     ordered: TurretOrders,
     /// Whether executing them left the turrets and the wheels exactly where they were.
@@ -370,8 +378,9 @@ impl TwistSolver {
 mod tests {
     use super::*;
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
-    use transhumus_proto::kinematics::turret_targets;
+    use transhumus_proto::kinematics::{turret_targets, twist_residual};
     use transhumus_proto::site::Site;
+    use transhumus_proto::turret::orders;
 
     fn venice() -> Site {
         Site::load("venice-2015").expect("built-in site")
@@ -493,6 +502,77 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A trajectory command (v, θ, ω).
+    type Vtw = (f64, f64, f64);
+
+    /// Changes of course under way: from (v, θ, ω) to another, each at full trunk speed.
+    const COURSE_CHANGES: [(Vtw, Vtw); 5] = [
+        ((1.0, 0.0, 0.3), (1.0, 1.0, 0.3)),
+        ((1.0, 0.0, 0.0), (1.0, 1.2, 0.4)),
+        ((0.9, 2.0, -0.4), (1.0, 0.5, 0.2)),
+        ((1.0, 0.0, 0.5), (1.0, -1.0, -0.5)),
+        ((1.0, 0.3, 0.0), (0.6, 0.3, 0.8)),
+    ];
+
+    /// Largest trunk speed (mm/s) and twist residual while the platform changes course, with the
+    /// orders formed by `form` from the command and the platform.
+    fn change_course(form: impl Fn(&AgvCommand, &Platform, &Motion) -> TurretOrders) -> (f64, f64) {
+        let site = venice();
+        let (mut fastest, mut residual): (f64, f64) = (0.0, 0.0);
+        for (from, to) in COURSE_CHANGES {
+            let mut p = platform(&site);
+            let c = command(&p, from.0, from.1, from.2);
+            run(&mut p, &c, &site.motion, 120.0);
+            let c = command(&p, to.0, to.1, to.2);
+            for _ in 0..1200 {
+                let o = form(&c, &p, &site.motion);
+                p.advance_orders(&o, &site.motion, 0.1);
+                fastest = fastest.max(p.twist().centre_speed() * 1000.0);
+                residual =
+                    residual.max(twist_residual(p.speed, p.measured_orientation(), &p.layout));
+            }
+        }
+        (fastest, residual)
+    }
+
+    #[test]
+    fn turrets_slewed_one_by_one_overshoot_the_trunk_limit() {
+        // The orders of the turrets taken one by one (`orders`): the wheels are not one twist while
+        // they turn, and the least-squares twist they push the tub with goes faster than any of them.
+        let (fastest, residual) = change_course(|c, p, m| {
+            orders(
+                c.vt,
+                c.tt,
+                p.measured_orientation(),
+                p.reversed,
+                c.flags,
+                &m.slew,
+                0.1,
+            )
+        });
+        assert!(fastest > 16.5 * 1.001, "{fastest} {residual}");
+        assert!(residual > 0.01, "{residual}");
+    }
+
+    #[test]
+    fn coordinated_turrets_keep_one_icr_and_the_trunk_limit() {
+        let (fastest, residual) = change_course(|c, p, m| {
+            coordinated_orders(
+                c.vt,
+                c.tt,
+                p.measured_orientation(),
+                p.speed,
+                p.reversed,
+                c.flags,
+                &m.slew,
+                &p.layout,
+                0.1,
+            )
+        });
+        assert!(fastest <= 16.5 + 1e-9, "{fastest}");
+        assert!(residual < 0.01, "{fastest} {residual}");
     }
 
     #[test]
@@ -626,13 +706,15 @@ mod tests {
             let mut flags = command.flags;
             flags.stop |= command.stale;
             let targets = command.vt.map(|v| v.clamp(0.0, p.limits.wheel));
-            let ordered = orders(
+            let ordered = coordinated_orders(
                 targets,
                 command.tt,
                 measured,
+                p.speed,
                 p.reversed,
                 flags,
                 &motion.slew,
+                &p.layout,
                 h,
             );
             let before = p.twist();
