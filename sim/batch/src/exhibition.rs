@@ -21,6 +21,7 @@ use chrono::Timelike;
 use serde_json::{Map, Value};
 use transhumus_normaliser::{Tracker, DEFAULT_MIN_RANGE, DEFAULT_PERIOD};
 use transhumus_proto::geometry::{pt, Point, Polygon};
+use transhumus_proto::kinematics::twist_residual;
 use transhumus_proto::site::Site;
 use transhumus_proto::wire::WireValue;
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
@@ -408,6 +409,11 @@ impl Shard {
                 commanded_w: state.w,
                 waiting: state.waiting,
                 footprint_radius: tree.footprint_radius,
+                twist_residual: twist_residual(
+                    platform.speed,
+                    platform.measured_orientation(),
+                    &platform.layout,
+                ),
             };
             tree.metrics.observe(
                 &sample,

@@ -30,6 +30,9 @@ pub struct TreeSample {
     pub waiting: f64,
     /// Radius of the platform's footprint (the disc of `outline_radius` holding tub and turrets).
     pub footprint_radius: f64,
+    /// How far the three wheel vectors are from one rigid twist (`kinematics::twist_residual`):
+    /// 0 with one instantaneous centre of rotation.
+    pub twist_residual: f64,
 }
 
 /// What the platform's footprint must keep clear of, or only translate over.
@@ -172,6 +175,8 @@ pub struct TreeMetrics {
     pub max_speed: f64,
     /// Highest turret slew over one step, rad/s.
     pub max_slew: f64,
+    /// Largest residual of the wheels' least-squares twist seen at a step's end (0: one ICR).
+    pub max_twist_residual: f64,
     /// Times the trunk left its zone.
     pub trunk_exits: u64,
     /// Seconds the trunk spent outside its zone.
@@ -212,6 +217,7 @@ impl TreeMetrics {
             wheel_distance: [0.0; 3],
             max_speed: 0.0,
             max_slew: 0.0,
+            max_twist_residual: 0.0,
             trunk_exits: 0,
             trunk_outside_s: 0.0,
             wheel_exits: [0; 3],
@@ -238,6 +244,7 @@ impl TreeMetrics {
         alert: &OperatorAlert,
     ) {
         let radius = sample.footprint_radius;
+        self.max_twist_residual = self.max_twist_residual.max(sample.twist_residual);
         let on_court = keepouts
             .translation_only
             .iter()
@@ -398,6 +405,7 @@ mod tests {
             commanded_w: 0.0,
             waiting: 0.0,
             footprint_radius: 1.5,
+            twist_residual: 0.0,
         }
     }
 
@@ -413,12 +421,14 @@ mod tests {
         s.direction = PI;
         s.orientation = [0.1, 0.0, -0.2];
         s.reversed = [true, false, false];
+        s.twist_residual = 0.02;
         m.observe(&s, 2.0, &zone, &Keepouts::NONE, &ALERT);
         assert!((m.distance - 1.5).abs() < 1e-12);
         assert!((m.max_speed - 0.5).abs() < 1e-12);
         assert!((m.max_slew - 0.1).abs() < 1e-12);
         assert_eq!(m.cusps, 1);
         assert_eq!(m.wheel_reversals, 1);
+        assert_eq!(m.max_twist_residual, 0.02);
         // Wheel 0 (x + 1) left at x = 9.5; the trunk did not.
         assert_eq!(m.wheel_exits, [1, 0, 0]);
         assert_eq!(m.trunk_exits, 0);

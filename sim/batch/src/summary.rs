@@ -18,6 +18,10 @@ pub const LIMIT_TOLERANCE: f64 = 1e-6;
 /// the specification's (or the configured limit, when an override raises it above).
 pub const SPEC_TRUNK_LIMIT: f64 = 1.0 / 60.0;
 
+/// Largest residual of the wheels' least-squares twist (a fraction of their velocities) that still
+/// counts as one instantaneous centre of rotation (issue 15: coordinated turrets, D.4.3).
+pub const ONE_ICR_RESIDUAL: f64 = 0.01;
+
 /// Separation tolerance, metres: two trees must stay at least `separation` apart.
 pub const SEPARATION_TOLERANCE: f64 = 0.0;
 
@@ -118,6 +122,9 @@ pub struct TreeSummary {
     pub max_slew_rad_s: f64,
     /// The smoothing slew limit, rad/s.
     pub slew_limit_rad_s: f64,
+    /// Largest residual of the wheels' least-squares twist, percent (one ICR: below
+    /// [`ONE_ICR_RESIDUAL`]).
+    pub max_twist_residual_pct: f64,
     /// Times the trunk left its zone.
     pub trunk_exits: u64,
     /// Seconds the trunk spent outside its zone.
@@ -192,6 +199,8 @@ pub struct Invariants {
     pub trunk_speed: bool,
     /// No turret slewed faster than the smoothing limit.
     pub slew: bool,
+    /// The three wheel vectors stayed one rigid twist (residual below [`ONE_ICR_RESIDUAL`]).
+    pub one_icr: bool,
     /// No rotation while the footprint reached a translation-only region (no wheel on the court
     /// while turning).
     pub no_rotation_translation_only: bool,
@@ -210,6 +219,7 @@ impl Invariants {
             && self.separation
             && self.trunk_speed
             && self.slew
+            && self.one_icr
             && self.no_rotation_translation_only
             && self.footprint_clear_of_obstacles
             && self.footprints_apart
@@ -243,6 +253,7 @@ impl Summary {
                     trunk_limit_m_per_min: limits.trunk * 60.0 / 1000.0,
                     max_slew_rad_s: round(m.max_slew, 6),
                     slew_limit_rad_s: site.motion.slew.smooth,
+                    max_twist_residual_pct: round(m.max_twist_residual * 100.0, 6),
                     trunk_exits: m.trunk_exits,
                     trunk_outside_s: m.trunk_outside_s,
                     wheel_exits: m.wheel_exits,
@@ -321,6 +332,10 @@ impl Summary {
                 .trees()
                 .iter()
                 .all(|t| t.metrics.max_slew <= site.motion.slew.smooth + LIMIT_TOLERANCE),
+            one_icr: run
+                .trees()
+                .iter()
+                .all(|t| t.metrics.max_twist_residual < ONE_ICR_RESIDUAL),
             no_rotation_translation_only: run.trees().iter().all(|t| {
                 t.metrics.max_w_translation_only == 0.0
                     && t.metrics.rotation_translation_only
@@ -395,6 +410,10 @@ impl Summary {
                 ),
             ));
             rows.push((
+                format!("{p} max one-ICR residual"),
+                against_max(t.max_twist_residual_pct, ONE_ICR_RESIDUAL * 100.0, "%", 4),
+            ));
+            rows.push((
                 format!("{p} max turret slew"),
                 against_max(t.max_slew_rad_s, t.slew_limit_rad_s, "rad/s", 4),
             ));
@@ -462,6 +481,7 @@ impl Summary {
         rows.push(("invariant: separation".into(), ok(i.separation)));
         rows.push(("invariant: trunk speed".into(), ok(i.trunk_speed)));
         rows.push(("invariant: turret slew".into(), ok(i.slew)));
+        rows.push(("invariant: one ICR".into(), ok(i.one_icr)));
         rows.push((
             "invariant: no rotation (translation only)".into(),
             ok(i.no_rotation_translation_only),

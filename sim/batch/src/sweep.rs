@@ -158,6 +158,7 @@ impl SweepRow {
             ("separation", i.separation),
             ("trunk speed", i.trunk_speed),
             ("slew", i.slew),
+            ("one ICR", i.one_icr),
             (
                 "no rotation (translation only)",
                 i.no_rotation_translation_only,
