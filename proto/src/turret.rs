@@ -182,7 +182,9 @@ fn lerp(from: &Twist, to: &Twist, s: f64) -> Twist {
 ///
 /// `current_speed` is each wheel's measured traction speed (mm/s, signed along `measured`). The twist the
 /// wheels realise now (least squares, [`body_twist`]) is moved towards the target twist by the largest
-/// fraction that keeps every moving turret's change within `slew·dt`, and each turret's order is derived
+/// fraction that keeps every moving turret's change within `slew·dt` and every wheel's speed change
+/// within `max_accel·dt` (mm/s², the wheels' traction acceleration: orders the wheels can follow in one
+/// step keep them one twist), and each turret's order is derived
 /// from that one twist by eq. D-1. Reversal is decided per wheel at the request, as in [`orders`]; a wheel
 /// whose sense must flip makes the platform go through rest (all wheels slowed together, orientations
 /// held), then the turrets turn in place to the new targets, and traction resumes once all are aligned.
@@ -199,6 +201,7 @@ pub fn coordinated_orders(
     flags: OrderFlags,
     limits: &SlewLimits,
     layout: &TurretLayout,
+    max_accel: f64,
     dt: f64,
 ) -> TurretOrders {
     let single = orders(
@@ -214,6 +217,7 @@ pub fn coordinated_orders(
         return single;
     }
     let step = limits.smooth * dt;
+    let change = max_accel * dt;
     let sense = single.reversed;
     let target = body_twist(target_speed, target_orientation, layout);
     // Backing out negates the traction: the twist to move on from is the one before the negation.
@@ -233,6 +237,8 @@ pub fn coordinated_orders(
         for i in 0..3 {
             let (ux, uy) = wheel_velocity(&twist, layout, i);
             let speed = ux.hypot(uy);
+            let signed = if sense[i] { -speed } else { speed };
+            within &= (signed - unbacked[i]).abs() <= change;
             if speed <= STILL_SPEED {
                 out.orientation[i] = wrap_2pi(measured[i]);
                 continue;
@@ -241,7 +247,7 @@ pub fn coordinated_orders(
             let error = wrap_pi(heading - measured[i]);
             within &= error.abs() <= step;
             out.orientation[i] = wrap_2pi(measured[i] + error.clamp(-step, step));
-            out.speed[i] = if sense[i] { -speed } else { speed };
+            out.speed[i] = signed;
         }
         (out, within)
     };
@@ -254,9 +260,12 @@ pub fn coordinated_orders(
         }
     } else if !moving {
         // At rest: turn in place towards the targets; drive once every turret is aligned.
-        let (full, aligned) = at(1.0);
+        let aligned = (0..3).all(|i| {
+            let wanted = target_orientation[i] + if sense[i] { PI } else { 0.0 };
+            target_speed[i] <= STILL_SPEED || wrap_pi(wanted - measured[i]).abs() <= step
+        });
         if aligned {
-            full
+            largest_within(&at)
         } else {
             TurretOrders {
                 speed: [0.0; 3],
@@ -264,21 +273,7 @@ pub fn coordinated_orders(
             }
         }
     } else {
-        let (full, ok) = at(1.0);
-        if ok {
-            full
-        } else {
-            let (mut lo, mut hi) = (0.0, 1.0);
-            for _ in 0..30 {
-                let mid = (lo + hi) / 2.0;
-                if at(mid).1 {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
-            at(lo).0
-        }
+        largest_within(&at)
     };
     if flags.back {
         for speed in &mut out.speed {
@@ -286,6 +281,25 @@ pub fn coordinated_orders(
         }
     }
     out
+}
+
+/// The orders of the largest fraction `s` in [0, 1] for which `at(s)` keeps within the limits (found by
+/// bisection; `at(0)` when none does).
+fn largest_within(at: &impl Fn(f64) -> (TurretOrders, bool)) -> TurretOrders {
+    let (full, ok) = at(1.0);
+    if ok {
+        return full;
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..40 {
+        let mid = (lo + hi) / 2.0;
+        if at(mid).1 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    at(lo).0
 }
 
 /// Whole turns and wrapped angle of a cumulative turret orientation (the AGV reports it unwrapped).
@@ -439,6 +453,7 @@ mod tests {
             ON,
             &limits,
             &layout,
+            f64::INFINITY,
             0.1,
         );
         assert!(twist_residual(o.speed, o.orientation, &layout) < 1e-9);
@@ -462,11 +477,36 @@ mod tests {
             ON,
             &limits,
             &layout,
+            f64::INFINITY,
             0.1,
         );
         for i in 0..3 {
             assert!((o.speed[i] - now.speed[i]).abs() < 1e-9);
             assert!(wrap_pi(o.orientation[i] - now.orientation[i]).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn coordinated_orders_stay_within_the_traction_acceleration() {
+        // Under way at half speed, asked for full speed: the wheels are ordered what they can reach in
+        // one step (2 mm/s² for 0.5 s: 1 mm/s more), all by the same fraction of the way.
+        let layout = TurretLayout::default();
+        let now = wheels(0.5, 0.0, 0.0);
+        let target = wheels(1.0, 0.0, 0.0);
+        let o = coordinated_orders(
+            target.speed,
+            target.orientation,
+            now.orientation,
+            now.speed,
+            [false; 3],
+            ON,
+            &SlewLimits::default(),
+            &layout,
+            2.0,
+            0.5,
+        );
+        for i in 0..3 {
+            assert!((o.speed[i] - now.speed[i] - 1.0).abs() < 1e-6, "{o:?}");
         }
     }
 
@@ -484,6 +524,7 @@ mod tests {
             ON,
             &limits,
             &layout,
+            f64::INFINITY,
             1.0,
         );
         assert_eq!(o.speed, [0.0; 3]);
@@ -498,6 +539,7 @@ mod tests {
             ON,
             &limits,
             &layout,
+            f64::INFINITY,
             1.0,
         );
         assert!(o.speed.iter().all(|s| (s - 16.5).abs() < 1e-9), "{o:?}");
@@ -520,6 +562,7 @@ mod tests {
             ON,
             &SlewLimits::default(),
             &layout,
+            f64::INFINITY,
             0.1,
         );
         assert_eq!(o.speed, [0.0; 3]);
@@ -534,6 +577,7 @@ mod tests {
             ON,
             &SlewLimits::default(),
             &layout,
+            f64::INFINITY,
             0.1,
         );
         assert_eq!(o.reversed, [true; 3]);
@@ -558,6 +602,7 @@ mod tests {
                 flags,
                 &limits,
                 &layout,
+                f64::INFINITY,
                 0.1,
             );
             let b = orders(

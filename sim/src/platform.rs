@@ -220,6 +220,7 @@ impl Platform {
                     flags,
                     &motion.slew,
                     &self.layout,
+                    motion.traction_accel,
                     dt,
                 );
                 *last = Some(LastOrders {
@@ -272,11 +273,14 @@ impl Platform {
         let max_turn = motion.slew.max * dt;
         let max_change = motion.traction_accel * dt;
         let (orientation, speed) = (self.orientation, self.speed);
+        let wanted = ordered
+            .speed
+            .map(|s| s.clamp(-self.limits.wheel, self.limits.wheel));
+        let share = traction_share(&self.speed, &wanted, max_change);
         for (i, current) in before.measured.iter().enumerate() {
             let turn = wrap_pi(ordered.orientation[i] - current);
             self.orientation[i] += turn.clamp(-max_turn, max_turn);
-            let wanted = ordered.speed[i].clamp(-self.limits.wheel, self.limits.wheel);
-            self.speed[i] += (wanted - self.speed[i]).clamp(-max_change, max_change);
+            self.speed[i] += (wanted[i] - self.speed[i]) * share;
         }
         // Turrets and wheels where they were (cruising): the same measured orientations and twist.
         let settled = same_bits(&self.orientation, &orientation) && same_bits(&self.speed, &speed);
@@ -302,6 +306,18 @@ fn mean(b: &Twist, a: &Twist) -> Twist {
         vx: (b.vx + a.vx) / 2.0,
         vy: (b.vy + a.vy) / 2.0,
         w: (b.w + a.w) / 2.0,
+    }
+}
+
+/// The fraction of their speed changes the three wheels make in one step: the largest one allowed
+/// by `max_change` (mm/s), the same for all three, so wheels that realise one twist before and after
+/// realise one twist in between (one instantaneous centre of rotation while the wheels accelerate).
+fn traction_share(speed: &[f64; 3], wanted: &[f64; 3], max_change: f64) -> f64 {
+    let largest = (0..3).fold(0.0_f64, |m, i| m.max((wanted[i] - speed[i]).abs()));
+    if largest > max_change {
+        max_change / largest
+    } else {
+        1.0
     }
 }
 
@@ -507,8 +523,11 @@ mod tests {
     /// A trajectory command (v, θ, ω).
     type Vtw = (f64, f64, f64);
 
-    /// Changes of course under way: from (v, θ, ω) to another, each at full trunk speed.
-    const COURSE_CHANGES: [(Vtw, Vtw); 5] = [
+    /// Changes of course: from (v, θ, ω) to another, at full trunk speed.
+    const COURSE_CHANGES: [(Vtw, Vtw); 7] = [
+        // From rest, and through a reversal of every wheel.
+        ((0.0, 0.0, 0.0), (1.0, 2.0, 0.4)),
+        ((1.0, 0.0, 0.0), (1.0, 3.0, 0.3)),
         ((1.0, 0.0, 0.3), (1.0, 1.0, 0.3)),
         ((1.0, 0.0, 0.0), (1.0, 1.2, 0.4)),
         ((0.9, 2.0, -0.4), (1.0, 0.5, 0.2)),
@@ -568,6 +587,7 @@ mod tests {
                 c.flags,
                 &m.slew,
                 &p.layout,
+                m.traction_accel,
                 0.1,
             )
         });
@@ -715,16 +735,20 @@ mod tests {
                 flags,
                 &motion.slew,
                 &p.layout,
+                motion.traction_accel,
                 h,
             );
             let before = p.twist();
             let max_turn = motion.slew.max * h;
             let max_change = motion.traction_accel * h;
+            let wanted = ordered
+                .speed
+                .map(|s| s.clamp(-p.limits.wheel, p.limits.wheel));
+            let share = traction_share(&p.speed, &wanted, max_change);
             for (i, current) in measured.iter().enumerate() {
                 let turn = wrap_pi(ordered.orientation[i] - current);
                 p.orientation[i] += turn.clamp(-max_turn, max_turn);
-                let wanted = ordered.speed[i].clamp(-p.limits.wheel, p.limits.wheel);
-                p.speed[i] += (wanted - p.speed[i]).clamp(-max_change, max_change);
+                p.speed[i] += (wanted[i] - p.speed[i]) * share;
             }
             let after = p.twist();
             let mean = Twist {
