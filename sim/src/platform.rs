@@ -8,7 +8,7 @@ use transhumus_proto::geometry::Pose;
 use transhumus_proto::geometry::{wrap_2pi, wrap_pi};
 use transhumus_proto::kinematics::{body_twist, SpeedLimits, TurretLayout, Twist};
 use transhumus_proto::site::{AgvConfig, Motion};
-use transhumus_proto::turret::{orders, split_turns, OrderFlags, TurretOrders};
+use transhumus_proto::turret::{coordinated_orders, split_turns, OrderFlags, TurretOrders};
 use transhumus_proto::{AgvState, HostId};
 
 /// Longest simulated time integrated in one go, seconds; longer steps are cut into equal sub-steps.
@@ -193,7 +193,11 @@ impl Platform {
         // `orders` is a pure function of the command, the step, the measured orientations and the
         // reversals: under the same command, the same inputs give the previous sub-step's orders.
         let ordered = match last {
-            Some(l) if same_bits(&l.measured, &now.measured) && l.reversed == self.reversed => {
+            Some(l)
+                if same_bits(&l.measured, &now.measured)
+                    && same_bits(&l.speed, &self.speed)
+                    && l.reversed == self.reversed =>
+            {
                 if l.settled {
                     // The same orders left the turrets and the wheels where they were: they stay
                     // there again, only the tub moves, by the same twist.
@@ -207,17 +211,21 @@ impl Platform {
                 let mut flags = command.flags;
                 flags.stop |= command.stale;
                 let targets = command.vt.map(|v| v.clamp(0.0, self.limits.wheel));
-                let ordered = orders(
+                let ordered = coordinated_orders(
                     targets,
                     command.tt,
                     now.measured,
+                    self.speed,
                     self.reversed,
                     flags,
                     &motion.slew,
+                    &self.layout,
+                    motion.traction_accel,
                     dt,
                 );
                 *last = Some(LastOrders {
                     measured: now.measured,
+                    speed: self.speed,
                     reversed: self.reversed,
                     ordered,
                     settled: false,
@@ -265,11 +273,14 @@ impl Platform {
         let max_turn = motion.slew.max * dt;
         let max_change = motion.traction_accel * dt;
         let (orientation, speed) = (self.orientation, self.speed);
+        let wanted = ordered
+            .speed
+            .map(|s| s.clamp(-self.limits.wheel, self.limits.wheel));
+        let share = traction_share(&self.speed, &wanted, max_change);
         for (i, current) in before.measured.iter().enumerate() {
             let turn = wrap_pi(ordered.orientation[i] - current);
             self.orientation[i] += turn.clamp(-max_turn, max_turn);
-            let wanted = ordered.speed[i].clamp(-self.limits.wheel, self.limits.wheel);
-            self.speed[i] += (wanted - self.speed[i]).clamp(-max_change, max_change);
+            self.speed[i] += (wanted[i] - self.speed[i]) * share;
         }
         // Turrets and wheels where they were (cruising): the same measured orientations and twist.
         let settled = same_bits(&self.orientation, &orientation) && same_bits(&self.speed, &speed);
@@ -298,6 +309,18 @@ fn mean(b: &Twist, a: &Twist) -> Twist {
     }
 }
 
+/// The fraction of their speed changes the three wheels make in one step: the largest one allowed
+/// by `max_change` (mm/s), the same for all three, so wheels that realise one twist before and after
+/// realise one twist in between (one instantaneous centre of rotation while the wheels accelerate).
+fn traction_share(speed: &[f64; 3], wanted: &[f64; 3], max_change: f64) -> f64 {
+    let largest = (0..3).fold(0.0_f64, |m, i| m.max((wanted[i] - speed[i]).abs()));
+    if largest > max_change {
+        max_change / largest
+    } else {
+        1.0
+    }
+}
+
 /// Whether two triples are the same numbers bit for bit (so any function of them gives the same).
 fn same_bits(a: &[f64; 3], b: &[f64; 3]) -> bool {
     a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
@@ -307,6 +330,7 @@ fn same_bits(a: &[f64; 3], b: &[f64; 3]) -> bool {
 #[derive(Debug, Clone, Copy)]
 struct LastOrders {
     measured: [f64; 3],
+    speed: [f64; 3],
     reversed: [bool; 3],
     ordered: TurretOrders,
     /// Whether executing them left the turrets and the wheels exactly where they were.
@@ -370,8 +394,9 @@ impl TwistSolver {
 mod tests {
     use super::*;
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
-    use transhumus_proto::kinematics::turret_targets;
+    use transhumus_proto::kinematics::{turret_targets, twist_residual};
     use transhumus_proto::site::Site;
+    use transhumus_proto::turret::orders;
 
     fn venice() -> Site {
         Site::load("venice-2015").expect("built-in site")
@@ -493,6 +518,81 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A trajectory command (v, θ, ω).
+    type Vtw = (f64, f64, f64);
+
+    /// Changes of course: from (v, θ, ω) to another, at full trunk speed.
+    const COURSE_CHANGES: [(Vtw, Vtw); 7] = [
+        // From rest, and through a reversal of every wheel.
+        ((0.0, 0.0, 0.0), (1.0, 2.0, 0.4)),
+        ((1.0, 0.0, 0.0), (1.0, 3.0, 0.3)),
+        ((1.0, 0.0, 0.3), (1.0, 1.0, 0.3)),
+        ((1.0, 0.0, 0.0), (1.0, 1.2, 0.4)),
+        ((0.9, 2.0, -0.4), (1.0, 0.5, 0.2)),
+        ((1.0, 0.0, 0.5), (1.0, -1.0, -0.5)),
+        ((1.0, 0.3, 0.0), (0.6, 0.3, 0.8)),
+    ];
+
+    /// Largest trunk speed (mm/s) and twist residual while the platform changes course, with the
+    /// orders formed by `form` from the command and the platform.
+    fn change_course(form: impl Fn(&AgvCommand, &Platform, &Motion) -> TurretOrders) -> (f64, f64) {
+        let site = venice();
+        let (mut fastest, mut residual): (f64, f64) = (0.0, 0.0);
+        for (from, to) in COURSE_CHANGES {
+            let mut p = platform(&site);
+            let c = command(&p, from.0, from.1, from.2);
+            run(&mut p, &c, &site.motion, 120.0);
+            let c = command(&p, to.0, to.1, to.2);
+            for _ in 0..1200 {
+                let o = form(&c, &p, &site.motion);
+                p.advance_orders(&o, &site.motion, 0.1);
+                fastest = fastest.max(p.twist().centre_speed() * 1000.0);
+                residual =
+                    residual.max(twist_residual(p.speed, p.measured_orientation(), &p.layout));
+            }
+        }
+        (fastest, residual)
+    }
+
+    #[test]
+    fn turrets_slewed_one_by_one_overshoot_the_trunk_limit() {
+        // The orders of the turrets taken one by one (`orders`): the wheels are not one twist while
+        // they turn, and the least-squares twist they push the tub with goes faster than any of them.
+        let (fastest, residual) = change_course(|c, p, m| {
+            orders(
+                c.vt,
+                c.tt,
+                p.measured_orientation(),
+                p.reversed,
+                c.flags,
+                &m.slew,
+                0.1,
+            )
+        });
+        assert!(fastest > 16.5 * 1.001, "{fastest} {residual}");
+        assert!(residual > 0.01, "{residual}");
+    }
+
+    #[test]
+    fn coordinated_turrets_keep_one_icr_and_the_trunk_limit() {
+        let (fastest, residual) = change_course(|c, p, m| {
+            coordinated_orders(
+                c.vt,
+                c.tt,
+                p.measured_orientation(),
+                p.speed,
+                p.reversed,
+                c.flags,
+                &m.slew,
+                &p.layout,
+                m.traction_accel,
+                0.1,
+            )
+        });
+        assert!(fastest <= 16.5 + 1e-9, "{fastest}");
+        assert!(residual < 0.01, "{fastest} {residual}");
     }
 
     #[test]
@@ -626,23 +726,29 @@ mod tests {
             let mut flags = command.flags;
             flags.stop |= command.stale;
             let targets = command.vt.map(|v| v.clamp(0.0, p.limits.wheel));
-            let ordered = orders(
+            let ordered = coordinated_orders(
                 targets,
                 command.tt,
                 measured,
+                p.speed,
                 p.reversed,
                 flags,
                 &motion.slew,
+                &p.layout,
+                motion.traction_accel,
                 h,
             );
             let before = p.twist();
             let max_turn = motion.slew.max * h;
             let max_change = motion.traction_accel * h;
+            let wanted = ordered
+                .speed
+                .map(|s| s.clamp(-p.limits.wheel, p.limits.wheel));
+            let share = traction_share(&p.speed, &wanted, max_change);
             for (i, current) in measured.iter().enumerate() {
                 let turn = wrap_pi(ordered.orientation[i] - current);
                 p.orientation[i] += turn.clamp(-max_turn, max_turn);
-                let wanted = ordered.speed[i].clamp(-p.limits.wheel, p.limits.wheel);
-                p.speed[i] += (wanted - p.speed[i]).clamp(-max_change, max_change);
+                p.speed[i] += (wanted[i] - p.speed[i]) * share;
             }
             let after = p.twist();
             let mean = Twist {
