@@ -11,7 +11,8 @@ use std::time::{Duration, Instant};
 use serde_json::Value;
 use transhumus_proto::{Patch, Snapshot};
 use transhumus_tests::{
-    bus_args, eventually, free_ports, start_printing, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, eventually, start_printing, start_trajectory, test_bus, trajectory_args, wait_state,
+    Proc,
 };
 
 /// The MONA site has a single AGV, so one driver and one emulator make the whole fleet.
@@ -139,18 +140,16 @@ fn sapflow_log() -> String {
 
 #[test]
 fn the_agv_follows_the_trajectory_through_the_driver() {
-    let (pull, publish) = free_ports();
-    let bus = bus_args(pull, publish);
     let site = ["--site", SITE];
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(
-            pull,
-            publish,
-            None,
-            &[&site[..], &["--speed", "20"]].concat(),
-        ),
-    );
+    // The trajectory binds ports the system picks (no race with the other tests' servers).
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(
+        0,
+        0,
+        None,
+        &[&site[..], &["--speed", "20"]].concat(),
+    ));
+    let (pull, publish) = (ports.pull, ports.publish);
+    let bus = bus_args(pull, publish);
     let mut emulator = start_emulator(&bus, &["--pose-to-bus", "--speed", "20"]);
     let _driver = start_driver(&bus, emulator.port, &[]);
     let mut granier = vec!["replay".to_owned()];
@@ -253,17 +252,15 @@ fn wait_status(
 
 #[test]
 fn every_controller_error_reaches_status() {
-    let (pull, publish) = free_ports();
+    // The trajectory binds ports the system picks (no race with the other tests' servers).
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(
+        0,
+        0,
+        None,
+        &["--site", SITE, "--strategy", "random"],
+    ));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = bus_args(pull, publish);
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(
-            pull,
-            publish,
-            None,
-            &["--site", SITE, "--strategy", "random"],
-        ),
-    );
     let mut emulator = start_emulator(&bus, &["--pose-to-bus", "--init-time", "2"]);
     let _driver = start_driver(&bus, emulator.port, &["--reply-timeout", "500ms"]);
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
@@ -368,17 +365,15 @@ fn every_controller_error_reaches_status() {
 
 #[test]
 fn killing_the_bus_makes_the_driver_stop_the_agv() {
-    let (pull, publish) = free_ports();
+    // The trajectory binds ports the system picks (no race with the other tests' servers).
+    let (trajectory, ports) = start_trajectory(&trajectory_args(
+        0,
+        0,
+        None,
+        &["--site", SITE, "--strategy", "random", "--speed", "20"],
+    ));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = bus_args(pull, publish);
-    let trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(
-            pull,
-            publish,
-            None,
-            &["--site", SITE, "--strategy", "random", "--speed", "20"],
-        ),
-    );
     let mut emulator = start_emulator(&bus, &["--pose-to-bus", "--speed", "20"]);
     let _driver = start_driver(
         &bus,
