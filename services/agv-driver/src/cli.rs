@@ -103,6 +103,8 @@ impl Args {
             control: ControlConfig {
                 host: self.host,
                 slew: site.motion.slew,
+                layout: agv.turrets,
+                traction_accel: site.motion.traction_accel,
                 wheel_limit: agv.limits.wheel,
                 period: self.period,
                 silence_warn: self.bus_silence_warn,

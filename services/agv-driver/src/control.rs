@@ -9,8 +9,8 @@ use std::fmt;
 use std::time::{Duration, Instant};
 
 use transhumus_proto::geometry::wrap_pi;
-use transhumus_proto::kinematics::STILL_SPEED;
-use transhumus_proto::turret::{orders, OrderFlags, SlewLimits, TurretOrders};
+use transhumus_proto::kinematics::{TurretLayout, STILL_SPEED};
+use transhumus_proto::turret::{coordinated_orders, OrderFlags, SlewLimits, TurretOrders};
 use transhumus_proto::wire::N_TURRETS;
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
 
@@ -32,6 +32,11 @@ pub struct Config {
     pub host: HostId,
     /// Turret slew limits (site `motion.slew`).
     pub slew: SlewLimits,
+    /// Where the AGV's turrets are (site `agvs.turrets`): the orders are one twist of this layout.
+    pub layout: TurretLayout,
+    /// The wheels' traction acceleration, mm/s² (site `motion.traction_accel`): how fast the ordered
+    /// speeds may change while the turrets turn together.
+    pub traction_accel: f64,
     /// Largest traction speed ordered, mm/s (site `limits.wheel`); larger targets are saturated.
     pub wheel_limit: f64,
     /// Time between two cycles (the `dt` of the slew limit).
@@ -223,6 +228,11 @@ impl Controller {
 
     /// The order command of this cycle, from the latest targets and this cycle's measurement.
     ///
+    /// The orders are D.4.3's coordinated reorientation ([`coordinated_orders`]): from the wheel vectors
+    /// the AGV measured, the three turrets move towards the targets as one twist of the layout, so the
+    /// platform keeps one centre of rotation while they turn (each turret within the slew limit, each
+    /// wheel within the traction acceleration); at rest the turrets align before traction starts.
+    ///
     /// `stop()` when there is no measurement, nothing to execute, the bus is silent for too long, the
     /// operator's `stop` is set, or the orders are negligible (no traction and no turret motion).
     pub fn plan(&mut self, now: Instant) -> Command {
@@ -232,8 +242,8 @@ impl Controller {
     }
 
     fn decide(&mut self, now: Instant) -> Command {
-        let tm = match self.measurement {
-            Some(m) if self.measured_this_cycle => m.tm(),
+        let (tm, vm) = match self.measurement {
+            Some(m) if self.measured_this_cycle => (m.tm(), m.speed),
             _ => {
                 self.ordered.speed = [0.0; N_TURRETS];
                 return Command::Stop;
@@ -250,13 +260,17 @@ impl Controller {
         };
         let limit = self.config.wheel_limit;
         let vt = targets.vt.map(|v| v.clamp(0.0, limit));
-        let o = orders(
+        // D.4.3: the three turrets turn together, as one twist from the measured one.
+        let o = coordinated_orders(
             vt,
             targets.tt,
             tm,
+            vm,
             self.reversed,
             targets.flags,
             &self.config.slew,
+            &self.config.layout,
+            self.config.traction_accel,
             self.config.period.as_secs_f64(),
         );
         self.reversed = o.reversed;
@@ -358,6 +372,8 @@ mod tests {
         Config {
             host: 2,
             slew: SlewLimits::default(),
+            layout: TurretLayout::default(),
+            traction_accel: 5.0,
             wheel_limit: 30.0,
             period: DEFAULT_PERIOD,
             silence_warn: DEFAULT_SILENCE_WARN,
@@ -398,18 +414,23 @@ mod tests {
     }
 
     #[test]
-    fn orders_follow_the_shared_turret_logic() {
+    fn orders_follow_the_shared_coordinated_turret_logic() {
         let t0 = Instant::now();
         let mut c = Controller::new(config(), t0);
         c.link_up();
         c.receive(&moving_state(), t0);
-        let Command::SetSpeedAndPosition(o) = cycle(&mut c, measurement(2.0 * PI + 0.1), t0) else {
+        let m = Measurement {
+            speed: [8.0; 3],
+            ..measurement(2.0 * PI + 0.1)
+        };
+        let Command::SetSpeedAndPosition(o) = cycle(&mut c, m, t0) else {
             panic!("expected orders")
         };
-        let expected = orders(
+        let expected = coordinated_orders(
             [10.0; 3],
             [0.5; 3],
             [0.1; 3],
+            [8.0; 3],
             [false; 3],
             OrderFlags {
                 smoothe: true,
@@ -417,18 +438,121 @@ mod tests {
                 ..OrderFlags::default()
             },
             &SlewLimits::default(),
+            &TurretLayout::default(),
+            5.0,
             0.2,
         );
         for i in 0..3 {
             assert!((o.orientation[i] - expected.orientation[i]).abs() < 1e-9);
             assert!((o.speed[i] - expected.speed[i]).abs() < 1e-9);
         }
+        assert!(
+            o.speed[0] > 0.0,
+            "under way, traction continues while the turrets turn"
+        );
         assert_eq!(c.status(t0).to_string(), "Running");
         let patch = c.report(t0, Timestamp::EPOCH);
         assert_eq!(patch.0["nt"], serde_json::json!([1, 1, 1]));
         assert_eq!(patch.0["status"], "Running");
         assert_eq!(patch.0["errors"], "-");
         assert!(patch.0.contains_key("last_seen_agv"));
+    }
+
+    /// Drives a controller whose wheels follow its orders exactly, from cruising straight ahead to
+    /// the targets `(v, θ, ω)` (eq. D-1), and returns the largest twist residual of the orders (%).
+    fn largest_residual_while_turning(
+        plan: impl Fn(&mut Controller, Measurement, Instant) -> Command,
+    ) -> f64 {
+        use transhumus_proto::kinematics::{turret_targets, twist_residual, SpeedLimits};
+        let layout = TurretLayout::default();
+        let limits = SpeedLimits::default();
+        let t0 = Instant::now();
+        let mut c = Controller::new(config(), t0);
+        c.link_up();
+        let cruise = turret_targets(1.0, 0.0, 0.0, &layout, &limits, [0.0; 3]);
+        let turn = turret_targets(0.6, 1.2, 0.4, &layout, &limits, cruise.orientation);
+        let mut state = AgvState::new(2);
+        state.vt = turn.speed;
+        state.tt = turn.orientation;
+        c.receive(&state, t0);
+        let mut m = Measurement {
+            speed: cruise.speed,
+            cumulative: cruise.orientation,
+            code: None,
+        };
+        let mut worst: f64 = 0.0;
+        for k in 0..600 {
+            let now = t0 + Duration::from_millis(200 * k);
+            c.receive(&state, now);
+            match plan(&mut c, m, now) {
+                Command::SetSpeedAndPosition(o) => {
+                    worst = worst.max(twist_residual(o.speed, o.orientation, &layout));
+                    m.speed = o.speed;
+                    m.cumulative = o.orientation;
+                }
+                other => panic!("cycle {k}: expected orders, got {other:?}"),
+            }
+        }
+        // The wheels reached the targets.
+        for i in 0..3 {
+            assert!(
+                (m.speed[i] - turn.speed[i]).abs() < 0.05,
+                "{m:?} vs {turn:?}"
+            );
+            assert!(wrap_pi(m.cumulative[i] - turn.orientation[i]).abs() < 1e-3);
+        }
+        worst * 100.0
+    }
+
+    #[test]
+    fn turrets_turn_together_as_one_twist() {
+        // D.4.3: one centre of rotation at every cycle (residual below 1 %).
+        let coordinated = largest_residual_while_turning(cycle);
+        assert!(coordinated < 1.0, "residual {coordinated} %");
+        // The per-turret slew the driver used before breaks the rigid twist on the same manoeuvre,
+        // so the check above can fail.
+        let one_by_one = largest_residual_while_turning(|c, m, now| {
+            assert!(!c.must_stop(now));
+            let t = c.targets.expect("targets");
+            let o = transhumus_proto::turret::orders(
+                t.vt,
+                t.tt,
+                m.tm(),
+                c.reversed,
+                t.flags,
+                &c.config.slew,
+                0.2,
+            );
+            Command::SetSpeedAndPosition(Orders::from(&o))
+        });
+        assert!(one_by_one > 1.0, "residual {one_by_one} %");
+    }
+
+    #[test]
+    fn at_rest_the_turrets_align_before_traction() {
+        let t0 = Instant::now();
+        let mut c = Controller::new(config(), t0);
+        c.link_up();
+        c.receive(&moving_state(), t0);
+        let mut m = measurement(0.1);
+        let mut cycles = 0;
+        loop {
+            let Command::SetSpeedAndPosition(o) = cycle(&mut c, m, t0) else {
+                panic!("expected orders")
+            };
+            if o.speed[0] > 0.0 {
+                break;
+            }
+            for i in 0..3 {
+                let turned = wrap_pi(o.orientation[i] - m.tm()[i]).abs();
+                assert!(turned <= 0.05 * 0.2 + 1e-9, "turret {i} turned {turned}");
+            }
+            m.cumulative = o.orientation;
+            cycles += 1;
+            assert!(cycles < 100, "never started");
+        }
+        // 0.4 rad at 0.01 rad per cycle, then traction.
+        assert!((39..=41).contains(&cycles), "{cycles} cycles");
     }
 
     #[test]
