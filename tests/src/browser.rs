@@ -1,14 +1,14 @@
 //! The dashboard's browser tests' harness: a headless Debian Chromium driven through chromedriver
 //! (see [`crate::webdriver`]), polling page expressions, screenshots, raw websocket commands.
 
-use std::net::SocketAddr;
+use std::net::{Ipv4Addr, SocketAddr};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use serde_json::{json, Value};
 
 use crate::webdriver::{self, Session};
-use crate::{bin_dir, eventually, free_port, Proc};
+use crate::{bin_dir, eventually, Proc};
 
 /// The path of a browser tool (`CHROMIUM`, `CHROMEDRIVER` or `default`); fails saying how to
 /// install it when missing.
@@ -85,19 +85,37 @@ pub struct Browser {
     _profile: tempfile::TempDir,
 }
 
-/// Starts chromedriver on a free loopback port and opens a Chromium session on a fresh profile.
-pub fn open_browser(chromium: &str, chromedriver: &str) -> Browser {
-    let driver_port = free_port();
-    let driver_proc = Proc {
-        child: std::process::Command::new(chromedriver)
-            .arg(format!("--port={driver_port}"))
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .unwrap_or_else(|e| panic!("start {chromedriver}: {e}")),
+/// Starts chromedriver on a loopback port the system picks (`--port=0`; it prints `ChromeDriver was
+/// started successfully on port N.` on stdout, which gives the port): the process and its address.
+/// An error says what went wrong (not started, or a chromedriver too old to print its port).
+pub fn spawn_chromedriver(chromedriver: &str) -> Result<(Proc, SocketAddr), String> {
+    let child = std::process::Command::new(chromedriver)
+        .arg("--port=0")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .map_err(|e| format!("start {chromedriver}: {e}"))?;
+    let mut driver = Proc {
+        child,
         name: "chromedriver".into(),
     };
-    let driver: SocketAddr = format!("127.0.0.1:{driver_port}").parse().expect("addr");
+    let started = driver.printed(&["ChromeDriver"]).remove(0);
+    let port: u16 = started
+        .strip_prefix("was started successfully on port ")
+        .and_then(|rest| rest.trim_end_matches('.').parse().ok())
+        .ok_or_else(|| {
+            format!(
+                "{chromedriver} did not say its port (`ChromeDriver {started}`): a chromedriver that \
+                 prints `started successfully on port N` is needed (Debian's chromium-driver does)"
+            )
+        })?;
+    Ok((driver, SocketAddr::from((Ipv4Addr::LOCALHOST, port))))
+}
+
+/// Starts chromedriver on a loopback port the system picks ([`spawn_chromedriver`]) and opens a
+/// Chromium session on a fresh profile.
+pub fn open_browser(chromium: &str, chromedriver: &str) -> Browser {
+    let (driver_proc, driver) = spawn_chromedriver(chromedriver).unwrap_or_else(|e| panic!("{e}"));
     eventually(Duration::from_secs(20), || {
         webdriver::request(driver, "GET", "/status", None)
             .ok()

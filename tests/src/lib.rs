@@ -1,5 +1,12 @@
-//! Harness for the workspace integration tests: find the built binaries, start them on free loopback
-//! ports, and make sure they die with the test.
+//! Harness for the workspace integration tests: find the built binaries, start them on loopback
+//! ports the system picks (each service prints what it bound: `LISTENING ...`), and make sure they
+//! die with the test.
+//!
+//! No port is probed free and bound later (two tests running in parallel could both get it): a
+//! server is given port 0 and its printed port is read back ([`start_trajectory`],
+//! [`start_launcher`], [`Proc::listening_port`], [`Proc::printed`]); a restart reuses the port its
+//! first run got ([`restart_trajectory`]); a port nothing may answer on is held by the test
+//! ([`refused_port`]).
 //!
 //! The binaries are the ones `cargo test --workspace` builds into the target directory next to the test
 //! executable; nothing here mocks a service.
@@ -8,7 +15,6 @@ pub mod browser;
 pub mod web;
 pub mod webdriver;
 
-use std::net::TcpListener;
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -39,22 +45,21 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// A TCP port on 127.0.0.1 that was free a moment ago.
-pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
+/// A loopback TCP port held by the test but not listening: a client dialling it is refused, as by a
+/// port nothing listens on, and no other test can bind the port while the returned socket lives
+/// (unlike a port probed free and bound later, which another test may take in between).
+pub fn refused_port() -> (socket2::Socket, u16) {
+    use socket2::{Domain, Socket, Type};
+    let socket = Socket::new(Domain::IPV4, Type::STREAM, None).expect("a TCP socket");
+    let any: std::net::SocketAddr = "127.0.0.1:0".parse().expect("loopback address");
+    socket.bind(&any.into()).expect("bind an ephemeral loopback port");
+    let port = socket
+        .local_addr()
+        .ok()
+        .and_then(|a| a.as_socket())
         .map(|a| a.port())
-        .expect("bind an ephemeral loopback port")
-}
-
-/// Two free ports for a trajectory (PULL, PUB).
-pub fn free_ports() -> (u16, u16) {
-    loop {
-        let (a, b) = (free_port(), free_port());
-        if a != b {
-            return (a, b);
-        }
-    }
+        .expect("the bound port");
+    (socket, port)
 }
 
 /// The ports a trajectory bound, as it printed them (`LISTENING pull=P pub=Q audit=R`).
@@ -70,23 +75,53 @@ pub struct BoundPorts {
 
 /// Starts a `trajectory` on ephemeral ports (`--pull-port 0 --pub-port 0`, no race with another
 /// test between choosing a port and binding it) and returns it with the ports it bound, read from
-/// its stdout. `args` are the other flags (see [`trajectory_args`], whose ports are overridden).
+/// its stdout. `args` are the other flags (see [`trajectory_args`], whose ports are overridden); an
+/// `--audit-port 0` among them gives an ephemeral audit socket too.
 pub fn start_trajectory(args: &[String]) -> (Proc, BoundPorts) {
+    let mut proc = Proc::start("trajectory", &ephemeral(args));
+    let ports = proc.bound_ports();
+    (proc, ports)
+}
+
+/// [`start_trajectory`] with the trajectory's stderr (its log) written to `log`.
+pub fn start_trajectory_logged(args: &[String], log: &std::path::Path) -> (Proc, BoundPorts) {
+    let mut proc = Proc::start_logged("trajectory", &ephemeral(args), log);
+    let ports = proc.bound_ports();
+    (proc, ports)
+}
+
+/// Starts a `trajectory` again on the ports an earlier run bound (`ports`, from its LISTENING
+/// line), as a restarted service does on site: the clients keep their addresses. Not a probe race:
+/// the test owned these ports until it stopped the first run. Checks that the same ports were
+/// bound, and returns the new process.
+pub fn restart_trajectory(args: &[String], ports: BoundPorts) -> Proc {
+    let mut args = args.to_vec();
+    set_flag(&mut args, "--pull-port", ports.pull.to_string());
+    set_flag(&mut args, "--pub-port", ports.publish.to_string());
+    if ports.audit != 0 {
+        set_flag(&mut args, "--audit-port", ports.audit.to_string());
+    }
+    let mut proc = Proc::start("trajectory", &args);
+    let again = proc.bound_ports();
+    assert_eq!(again, ports, "the restarted trajectory bound other ports");
+    proc
+}
+
+/// `args` with `--pull-port 0 --pub-port 0`.
+fn ephemeral(args: &[String]) -> Vec<String> {
     let mut args = args.to_vec();
     for flag in ["--pull-port", "--pub-port"] {
-        match args.iter().position(|a| a == flag) {
-            Some(i) if i + 1 < args.len() => args[i + 1] = "0".into(),
-            _ => args.extend([flag.to_owned(), "0".to_owned()]),
-        }
+        set_flag(&mut args, flag, "0".into());
     }
-    let (proc, lines) = start_printing("trajectory", &args, &["LISTENING"]);
-    let ports = parse_listening(&format!("LISTENING {}", lines[0])).unwrap_or_else(|| {
-        panic!(
-            "trajectory printed an unreadable LISTENING line: {}",
-            lines[0]
-        )
-    });
-    (proc, ports)
+    args
+}
+
+/// Sets `flag`'s value in `args` (replacing the one given, or appending the flag).
+pub fn set_flag(args: &mut Vec<String>, flag: &str, value: String) {
+    match args.iter().position(|a| a == flag) {
+        Some(i) if i + 1 < args.len() => args[i + 1] = value,
+        _ => args.extend([flag.to_owned(), value]),
+    }
 }
 
 /// Starts `name` and waits for the `LISTENING <address>` line it prints on stdout once its server
@@ -320,6 +355,15 @@ impl Proc {
         values.into_iter().flatten().collect()
     }
 
+    /// The ports of the `LISTENING pull=P pub=Q audit=R` line a trajectory (or the launcher) prints
+    /// once its sockets are bound.
+    pub fn bound_ports(&mut self) -> BoundPorts {
+        let line = self.printed(&["LISTENING"]).remove(0);
+        parse_listening(&format!("LISTENING {line}")).unwrap_or_else(|| {
+            panic!("{} printed an unreadable LISTENING line: {line}", self.name)
+        })
+    }
+
     /// The port of the `LISTENING <addr>` line a server prints once it is bound.
     pub fn listening_port(&mut self) -> u16 {
         let addr = self.printed(&["LISTENING"]).remove(0);
@@ -378,7 +422,8 @@ impl Drop for Proc {
 }
 
 /// Arguments of a `trajectory` on 127.0.0.1 with these ports and state file (`None`: no state file),
-/// without audit socket unless `extra` gives `--audit-port`.
+/// without audit socket unless `extra` gives `--audit-port` (0: an ephemeral one). Give it to
+/// [`start_trajectory`], which binds ports the system picks whatever `pull` and `publish` say.
 pub fn trajectory_args(
     pull: u16,
     publish: u16,
@@ -400,36 +445,40 @@ pub fn trajectory_args(
     // No audit socket unless the test asks for one on its own port: parallel trajectories would all
     // try the default 1339.
     if !extra.contains(&"--audit-port") {
-        args.extend(["--audit-port".to_owned(), "0".to_owned()]);
+        args.extend(["--audit-port".to_owned(), "off".to_owned()]);
     }
     args.extend(extra.iter().map(|s| s.to_string()));
     args
 }
 
-/// Arguments of the `transhumus` launcher on 127.0.0.1 with these ports and run directory, the
-/// dashboard on a free port and no build step (the binaries are this `cargo test`'s).
-pub fn launcher_args(
-    run_dir: &std::path::Path,
-    pull: u16,
-    publish: u16,
-    extra: &[&str],
-) -> Vec<String> {
+/// Arguments of the `transhumus` launcher on 127.0.0.1 with this run directory, every port (PULL,
+/// PUB, audit, dashboard) one the system picks, and no build step (the binaries are this `cargo
+/// test`'s). Give them to [`start_launcher`], which reads the bound ports back.
+pub fn launcher_args(run_dir: &std::path::Path, extra: &[&str]) -> Vec<String> {
     let mut args: Vec<String> = vec![
         "--no-build".into(),
         "--run-dir".into(),
         run_dir.display().to_string(),
         "--pull-port".into(),
-        pull.to_string(),
+        "0".into(),
         "--pub-port".into(),
-        publish.to_string(),
+        "0".into(),
         "--dashboard".into(),
         "127.0.0.1:0".into(),
-        // Parallel launched meshes must not share the default audit port 1339.
         "--audit-port".into(),
-        free_port().to_string(),
+        "0".into(),
     ];
     args.extend(extra.iter().map(|s| s.to_string()));
     args
+}
+
+/// Starts the `transhumus` launcher with [`launcher_args`] and returns it with the ports its
+/// trajectory bound (the launcher prints them as `LISTENING pull=P pub=Q audit=R` before it starts
+/// the other children, which it gives the same ports).
+pub fn start_launcher(run_dir: &std::path::Path, extra: &[&str]) -> (Proc, BoundPorts) {
+    let mut launcher = Proc::start("transhumus", &launcher_args(run_dir, extra));
+    let ports = launcher.bound_ports();
+    (launcher, ports)
 }
 
 /// Reads published states until one satisfies `check` or `timeout` passes.

@@ -12,8 +12,7 @@ use serde_json::Value;
 use transhumus_bus::Bus;
 use transhumus_proto::{Patch, Snapshot};
 use transhumus_tests::{
-    bus_args, eventually, free_port, key_args, keyed_bus, keygen, start_trajectory,
-    trajectory_args, Proc,
+    bus_args, eventually, key_args, keyed_bus, keygen, start_trajectory, trajectory_args, Proc,
 };
 
 /// Reads an MCAP file with the Python `mcap` package and prints one JSON object: its channels with
@@ -98,6 +97,16 @@ fn collect(
     })
 }
 
+/// Starts `replay` with `args` on a PUB port the system picks (held for a subscriber 30 s, so the
+/// test's subscriber, which needs the port first, is there before playback); the process and port.
+fn start_replay(args: &[String]) -> (Proc, u16) {
+    let mut args = args.to_vec();
+    args.extend(["--pub-port", "0", "--hold", "30s"].map(String::from));
+    let mut replay = Proc::start("replay", &args);
+    let port = replay.listening_port();
+    (replay, port)
+}
+
 /// Whether `needle` appears in `haystack` in order (not necessarily contiguous).
 fn is_subsequence(needle: &[&[u8]], haystack: &[&[u8]]) -> bool {
     let mut it = haystack.iter();
@@ -108,9 +117,8 @@ fn is_subsequence(needle: &[&[u8]], haystack: &[&[u8]]) -> bool {
 fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_replays() {
     let dir = tempfile::tempdir().expect("tempdir");
     let keys = keygen(dir.path(), "ws-bridge", "mod-any", "recorder,screen");
-    // The audit port is chosen here (its port 0 means no audit); the state ports by the system.
-    let audit = free_port();
-    let mut args = trajectory_args(0, 0, None, &["--audit-port", &audit.to_string()]);
+    // Every port, the audit's included, is one the system picks.
+    let mut args = trajectory_args(0, 0, None, &["--audit-port", "0"]);
     args.extend([
         "--key".into(),
         keys.join("trajectory.key").display().to_string(),
@@ -118,7 +126,8 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
         keys.join("clients.toml").display().to_string(),
     ]);
     let (_trajectory, ports) = start_trajectory(&args);
-    let (pull, publish) = (ports.pull, ports.publish);
+    let (pull, publish, audit) = (ports.pull, ports.publish, ports.audit);
+    assert_ne!(audit, 0, "the trajectory bound no audit socket");
     let mut sim_args = bus_args(pull, publish);
     sim_args.extend(["--hosts", "2,3", "--speed", "10", "--seed", "5"].map(String::from));
     sim_args.extend(key_args(&keys, "mod-any"));
@@ -312,29 +321,24 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
         "tree 2 not stopped after the stop"
     );
 
-    // Replay at ×10 on its own port: a subscriber hears the recorded frames, in order.
-    let port = free_port();
+    // Replay at ×10 on its own port (one the system picks; the replay holds its frames until a
+    // subscriber comes): a subscriber hears the recorded frames, in order.
     let stop_replay_listener = Arc::new(AtomicBool::new(false));
+    let started = Instant::now();
+    let (mut replay, port) = start_replay(&[
+        recovered.display().to_string(),
+        "--rate".into(),
+        "10".into(),
+    ]);
     let replay_bus = Bus::new(
         transhumus_bus::Endpoints {
             main: "127.0.0.1".into(),
-            pull_port: free_port(),
+            pull_port: 0,
             pub_port: port,
         },
         transhumus_bus::BusOptions::default(),
     );
     let replayed = collect(replay_bus, port, stop_replay_listener.clone());
-    let started = Instant::now();
-    let mut replay = Proc::start(
-        "replay",
-        &[
-            recovered.display().to_string(),
-            "--rate".into(),
-            "10".into(),
-            "--pub-port".into(),
-            port.to_string(),
-        ],
-    );
     assert_eq!(
         replay.wait_exit(Duration::from_secs(30)),
         Some(0),
@@ -367,14 +371,9 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
 #[test]
 fn tap_stats_counts_frames_patches_senders_refusals_and_probe_latency() {
     use std::io::Read;
-    let audit = free_port();
-    let (_trajectory, ports) = start_trajectory(&trajectory_args(
-        0,
-        0,
-        None,
-        &["--audit-port", &audit.to_string()],
-    ));
-    let (pull, publish) = (ports.pull, ports.publish);
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &["--audit-port", "0"]));
+    let (pull, publish, audit) = (ports.pull, ports.publish, ports.audit);
+    assert_ne!(audit, 0, "the trajectory bound no audit socket");
     let bus = transhumus_tests::test_bus(pull, publish);
     let pusher = bus.pusher().expect("pusher");
     let mut args = bus_args(pull, publish);
@@ -437,14 +436,9 @@ fn tap_stats_counts_frames_patches_senders_refusals_and_probe_latency() {
 fn the_ring_writes_an_incident_file_when_a_tree_is_stopped() {
     let dir = tempfile::tempdir().expect("tempdir");
     let incidents = dir.path().join("incidents");
-    let audit = free_port();
-    let (_trajectory, ports) = start_trajectory(&trajectory_args(
-        0,
-        0,
-        None,
-        &["--audit-port", &audit.to_string()],
-    ));
-    let (pull, publish) = (ports.pull, ports.publish);
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &["--audit-port", "0"]));
+    let (pull, publish, audit) = (ports.pull, ports.publish, ports.audit);
+    assert_ne!(audit, 0, "the trajectory bound no audit socket");
     let mut args = bus_args(pull, publish);
     args.extend(["--audit-port".into(), audit.to_string()]);
     args.extend(["--ring", "1m", "--after", "1s", "--dump-on-alert"].map(String::from));
@@ -541,23 +535,10 @@ fn sim_batch_records_the_simulated_days_that_replay_plays() {
             .is_some_and(|d| d.contains(r#""client":"sim""#))));
 
     // Replayed at ×360 (a simulated minute in 1/6 s): heard in order.
-    let port = free_port();
     let stop = Arc::new(AtomicBool::new(false));
-    let heard = collect(
-        transhumus_tests::test_bus(free_port(), port),
-        port,
-        stop.clone(),
-    );
-    let mut replay = Proc::start(
-        "replay",
-        &[
-            file.display().to_string(),
-            "--rate".into(),
-            "360".into(),
-            "--pub-port".into(),
-            port.to_string(),
-        ],
-    );
+    let (mut replay, port) =
+        start_replay(&[file.display().to_string(), "--rate".into(), "360".into()]);
+    let heard = collect(transhumus_tests::test_bus(0, port), port, stop.clone());
     assert_eq!(replay.wait_exit(Duration::from_secs(30)), Some(0));
     stop.store(true, Ordering::Relaxed);
     let heard = heard.join().expect("listener");
@@ -611,23 +592,18 @@ fn a_real_prometheus_scrapes_metrics_and_loads_the_alert_rules() {
     );
 
     let dir = tempfile::tempdir().expect("tempdir");
-    let audit = free_port();
-    let (_trajectory, ports) = start_trajectory(&trajectory_args(
-        0,
-        0,
-        None,
-        &["--audit-port", &audit.to_string()],
-    ));
-    let (pull, publish) = (ports.pull, ports.publish);
-    let metrics_port = free_port();
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &["--audit-port", "0"]));
+    let (pull, publish, audit) = (ports.pull, ports.publish, ports.audit);
+    assert_ne!(audit, 0, "the trajectory bound no audit socket");
     let mut args = bus_args(pull, publish);
     args.extend([
         "--audit-port".into(),
         audit.to_string(),
         "--listen".into(),
-        format!("127.0.0.1:{metrics_port}"),
+        "127.0.0.1:0".into(),
     ]);
-    let _metrics = Proc::start("metrics", &args);
+    let mut metrics = Proc::start("metrics", &args);
+    let metrics_port = metrics.listening_port();
     let bus = transhumus_tests::test_bus(pull, publish);
     let pusher = bus.pusher().expect("pusher");
     // Our own endpoint first: it counts the frames and the refused patch.
@@ -646,7 +622,6 @@ fn a_real_prometheus_scrapes_metrics_and_loads_the_alert_rules() {
     );
     assert!(http_get(metrics_port, "/other").is_some_and(|b| b.contains("only GET /metrics")));
 
-    let prom_port = free_port();
     let config = dir.path().join("prometheus.yml");
     std::fs::write(
         &config,
@@ -664,7 +639,7 @@ fn a_real_prometheus_scrapes_metrics_and_loads_the_alert_rules() {
             "--storage.tsdb.path={}",
             dir.path().join("tsdb").display()
         ))
-        .arg(format!("--web.listen-address=127.0.0.1:{prom_port}"))
+        .arg("--web.listen-address=127.0.0.1:0")
         .stdout(std::process::Stdio::null())
         .stderr(std::fs::File::create(dir.path().join("prometheus.log")).expect("log"))
         .spawn()
@@ -673,6 +648,20 @@ fn a_real_prometheus_scrapes_metrics_and_loads_the_alert_rules() {
         child: server,
         name: "prometheus".into(),
     };
+    // Its port, one the system picked, from its log: `msg="Listening on" address=127.0.0.1:PORT`.
+    let prom_port = eventually(Duration::from_secs(30), || {
+        let log = std::fs::read_to_string(dir.path().join("prometheus.log")).ok()?;
+        log.lines()
+            .filter(|l| l.contains(r#"msg="Listening on""#))
+            .find_map(|l| l.rsplit_once("address=")?.1.split_whitespace().next()?.parse::<std::net::SocketAddr>().ok())
+            .map(|a| a.port())
+    })
+    .unwrap_or_else(|| {
+        panic!(
+            "prometheus logged no `Listening on` address: {}",
+            std::fs::read_to_string(dir.path().join("prometheus.log")).unwrap_or_default()
+        )
+    });
     // Read the series back through Prometheus's HTTP API.
     let stop = eventually(Duration::from_secs(30), || {
         let body = http_get(prom_port, "/api/v1/query?query=transhumus_host_stop")?;

@@ -3,7 +3,8 @@
 //! page path still works.
 //!
 //! The bridge runs without a trajectory (the bus is connected lazily, the pages get states with
-//! `age: null`), except where a command must reach the bus.
+//! `age: null`), except where a command must reach the bus: it dials a silent hub of the test's own,
+//! on ports the system picked, so no other test's trajectory can be on the address it dials.
 
 use std::io::{Read, Write};
 use std::net::{Ipv4Addr, SocketAddr, TcpStream};
@@ -12,7 +13,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 use transhumus_tests::web::{connect_from, http_get, ws_connect};
-use transhumus_tests::{bus_args, eventually, free_ports, test_bus, wait_state, Proc};
+use transhumus_bus::Hub;
+use transhumus_tests::{bus_args, eventually, test_bus, wait_state, Proc};
 use tungstenite::protocol::frame::coding::CloseCode;
 use tungstenite::{Message, WebSocket};
 
@@ -21,13 +23,25 @@ const TOKEN: &str = "a-test-operator-token-long-enough";
 struct Bridge {
     proc: Proc,
     port: u16,
+    /// The silent hub the bridge dials when no trajectory is needed.
+    _hub: Option<Hub>,
+}
+
+/// A hub of the test's own that publishes nothing (no trajectory), bound on ports the system picks.
+fn silent_hub() -> (Hub, (u16, u16)) {
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind the test hub");
+    let ports = hub.ports();
+    (hub, ports)
 }
 
 impl Bridge {
-    /// Starts a bridge on a free port of 127.0.0.1 with `extra` flags (logging to `log` if given) and
+    /// Starts a bridge on a port of 127.0.0.1 the system picks, dialling a silent hub, with `extra` flags (logging to `log` if given) and
     /// waits for `/healthz`.
     fn start(extra: &[&str], log: Option<&Path>) -> Bridge {
-        Bridge::start_with_bus(free_ports(), extra, log)
+        let (hub, ports) = silent_hub();
+        let mut bridge = Bridge::start_with_bus(ports, extra, log);
+        bridge._hub = Some(hub);
+        bridge
     }
 
     fn start_with_bus((pull, publish): (u16, u16), extra: &[&str], log: Option<&Path>) -> Bridge {
@@ -50,7 +64,11 @@ impl Bridge {
             None => Proc::start("ws-bridge", &args),
         };
         let port = proc.listening_port();
-        let bridge = Bridge { proc, port };
+        let bridge = Bridge {
+            proc,
+            port,
+            _hub: None,
+        };
         eventually(Duration::from_secs(20), || bridge.health())
             .expect("the bridge answers /healthz");
         bridge
@@ -536,7 +554,7 @@ fn under_a_tight_open_files_limit_the_cap_is_lowered_and_descriptors_never_run_o
     // The descriptor exhaustion of issue 13 in small: a bridge with 128 descriptors (the cap of 512
     // would not fit) and 400 silent connections.
     let log = tempfile::NamedTempFile::new().expect("log");
-    let (pull, publish) = free_ports();
+    let (hub, (pull, publish)) = silent_hub();
     let mut args: Vec<String> = [
         "--nofile=128:128".to_owned(),
         transhumus_tests::bin("ws-bridge").display().to_string(),
@@ -568,7 +586,11 @@ fn under_a_tight_open_files_limit_the_cap_is_lowered_and_descriptors_never_run_o
         name: "ws-bridge".into(),
     };
     let port = proc.listening_port();
-    let bridge = Bridge { proc, port };
+    let bridge = Bridge {
+        proc,
+        port,
+        _hub: Some(hub),
+    };
     eventually(Duration::from_secs(20), || bridge.health()).expect("the bridge answers");
     let lowered = log_lines(
         log.path(),

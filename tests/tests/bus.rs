@@ -9,8 +9,8 @@ use std::time::{Duration, Instant};
 use serde_json::json;
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    count_states, eventually, free_ports, start_trajectory, test_bus, trajectory_args, wait_state,
-    Proc,
+    count_states, eventually, restart_trajectory, start_trajectory, test_bus, trajectory_args,
+    wait_state,
 };
 
 fn has(
@@ -38,7 +38,13 @@ fn counter(snapshot: &transhumus_proto::Snapshot, host: u32) -> i64 {
 /// Property 1: A module started before the trajectory neither blocks nor fails; it connects when it appears.
 #[test]
 fn module_started_first_connects_when_the_trajectory_appears() {
-    let (pull, publish) = free_ports();
+    // The trajectory's address, from a run stopped before the module starts (the ports the system
+    // gave it, so no other test holds them): the module then starts with no trajectory there.
+    let args = trajectory_args(0, 0, None, &[]);
+    let (mut first, ports) = start_trajectory(&args);
+    first.signal("KILL");
+    first.wait_exit(Duration::from_secs(2)).expect("killed");
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let pusher = bus.pusher().expect("pusher without a trajectory");
     let sub = bus.subscriber().expect("subscriber without a trajectory");
@@ -56,7 +62,7 @@ fn module_started_first_connects_when_the_trajectory_appears() {
         .expect("recv")
         .is_none());
 
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
+    let _trajectory = restart_trajectory(&args, ports);
     let seen = wait_state(&sub, Duration::from_secs(5), |s| {
         has(s, 3, "early_bird", json!(true))
     });
@@ -70,10 +76,9 @@ fn module_started_first_connects_when_the_trajectory_appears() {
 /// Property 2: When the trajectory restarts, pushers and subscribers deliver again within 2 s by themselves.
 #[test]
 fn pushers_and_subscribers_recover_within_two_seconds_of_a_restart() {
-    let (pull, publish) = free_ports();
-    let args = trajectory_args(pull, publish, None, &[]);
-    let mut trajectory = Proc::start("trajectory", &args);
-    let bus = test_bus(pull, publish);
+    let args = trajectory_args(0, 0, None, &[]);
+    let (mut trajectory, ports) = start_trajectory(&args);
+    let bus = test_bus(ports.pull, ports.publish);
     let pusher = bus.pusher().expect("pusher");
     let sub = bus.subscriber().expect("subscriber");
     let mut n = 0i64;
@@ -94,7 +99,7 @@ fn pushers_and_subscribers_recover_within_two_seconds_of_a_restart() {
         .expect("killed");
     std::thread::sleep(Duration::from_millis(300));
     let restarted = Instant::now();
-    let _again = Proc::start("trajectory", &args);
+    let _again = restart_trajectory(&args, ports);
     let mut sent_after = None;
     let seen = wait_state(&sub, Duration::from_secs(5), |s| {
         let k = push_next(&pusher);

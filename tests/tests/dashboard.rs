@@ -12,7 +12,7 @@ use serde_json::{json, Value};
 use transhumus_proto::site::Site;
 use transhumus_tests::browser::{open_browser, raw_command, save_screenshot, tool, wait_js};
 use transhumus_tests::{
-    bus_args, free_ports, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, restart_trajectory, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
 };
 
 const SPEED: &str = "20";
@@ -60,12 +60,10 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     let chromium = tool("CHROMIUM", "/usr/bin/chromium");
     let chromedriver = tool("CHROMEDRIVER", "/usr/bin/chromedriver");
     let site = Site::load("venice-2015").expect("site");
-    let (pull, publish) = free_ports();
+    let trajectory_flags = trajectory_args(0, 0, None, &["--speed", SPEED]);
+    let (mut trajectory, ports) = start_trajectory(&trajectory_flags);
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = bus_args(pull, publish);
-    let mut trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--speed", SPEED]),
-    );
     let sim = Proc::start(
         "sim",
         &with(bus.clone(), &["--speed", SPEED, "--seed", "3"]),
@@ -320,10 +318,7 @@ fn the_dashboard_shows_and_steers_the_simulated_mesh_in_chromium() {
     trajectory.signal("KILL");
     let _ = trajectory.wait_exit(Duration::from_secs(5));
     let restarted = Instant::now();
-    let _trajectory2 = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--speed", SPEED]),
-    );
+    let _trajectory2 = restart_trajectory(&trajectory_flags, ports);
     let fresh = |s: &transhumus_proto::Snapshot| {
         s.agvs
             .get(&2)
@@ -416,12 +411,14 @@ fn room_points(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<[f64; 2]> {
 fn a_coverage_plan_from_lemon_service_is_drawn_on_the_map() {
     let chromium = tool("CHROMIUM", "/usr/bin/chromium");
     let chromedriver = tool("CHROMEDRIVER", "/usr/bin/chromedriver");
-    let (pull, publish) = free_ports();
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(
+        0,
+        0,
+        None,
+        &["--strategy", "destination"],
+    ));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = bus_args(pull, publish);
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--strategy", "destination"]),
-    );
     let plans = tempfile::tempdir().expect("plan dir");
     let _lemon = Proc::start(
         "lemon-service",

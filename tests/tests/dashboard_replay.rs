@@ -16,7 +16,7 @@ use transhumus_recorder::replay::read_states;
 use transhumus_tests::browser::{open_browser, raw_command, save_screenshot, tool, wait_js};
 use transhumus_tests::web::{http_get, ws_connect};
 use transhumus_tests::{
-    bus_args, eventually, free_port, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
+    bus_args, eventually, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
 };
 
 fn api(port: u16, path: &str) -> Option<Value> {
@@ -30,15 +30,15 @@ fn a_recorded_biennale_replays_on_the_dashboard_with_its_timeline_and_incidents(
     let chromium = tool("CHROMIUM", "/usr/bin/chromium");
     let chromedriver = tool("CHROMEDRIVER", "/usr/bin/chromedriver");
     let dir = tempfile::tempdir().expect("tempdir");
-    // The trajectory binds ports the system picks and says which.
-    let audit = free_port();
+    // The trajectory binds ports the system picks (the audit's too) and says which.
     let (trajectory, ports) = start_trajectory(&trajectory_args(
         0,
         0,
         None,
-        &["--speed", "10", "--audit-port", &audit.to_string()],
+        &["--speed", "10", "--audit-port", "0"],
     ));
-    let (pull, publish) = (ports.pull, ports.publish);
+    let (pull, publish, audit) = (ports.pull, ports.publish, ports.audit);
+    assert_ne!(audit, 0, "the trajectory bound no audit socket");
     let bus = bus_args(pull, publish);
     let mut sim_args = bus.clone();
     sim_args.extend(["--speed", "10", "--seed", "3"].map(String::from));

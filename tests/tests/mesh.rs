@@ -10,8 +10,8 @@ use transhumus_proto::geometry::pt;
 use transhumus_proto::kinematics::turret_targets;
 use transhumus_proto::site::Site;
 use transhumus_tests::{
-    bus_args, eventually, free_ports, launched_bus, launcher_args, test_bus, trajectory_args,
-    wait_state, Proc,
+    bus_args, eventually, launched_bus, start_launcher, start_trajectory, test_bus,
+    trajectory_args, wait_state, Proc,
 };
 
 const SPEED: &str = "100";
@@ -31,12 +31,9 @@ fn with(mut args: Vec<String>, extra: &[&str]) -> Vec<String> {
 #[test]
 fn a_simulated_day_runs_end_to_end() {
     let site = Site::load("venice-2015").expect("site");
-    let (pull, publish) = free_ports();
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &["--speed", SPEED]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = bus_args(pull, publish);
-    let _trajectory = Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--speed", SPEED]),
-    );
     let sim = Proc::start(
         "sim",
         &with(bus.clone(), &["--speed", SPEED, "--seed", "1"]),
@@ -145,11 +142,9 @@ fn a_simulated_day_runs_end_to_end() {
 #[test]
 fn the_launcher_starts_restarts_and_stops_the_mesh() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let (pull, publish) = free_ports();
-    let mut launcher = Proc::start(
-        "transhumus",
-        &launcher_args(dir.path(), pull, publish, &["--speed", SPEED]),
-    );
+    let (mut launcher, ports) = start_launcher(dir.path(), &["--speed", SPEED]);
+    let (pull, publish) = (ports.pull, ports.publish);
+    assert_ne!(ports.audit, 0, "the launched trajectory bound no audit socket");
     let sub = launched_bus(dir.path(), pull, publish, "viewer")
         .subscriber()
         .expect("subscriber");

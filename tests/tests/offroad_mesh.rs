@@ -11,7 +11,7 @@ use std::time::Duration;
 use transhumus_proto::footprint::Footprint;
 use transhumus_proto::site::OffroadSite;
 use transhumus_tests::{
-    bin, free_ports, launched_bus, launched_key_args, launcher_args, wait_state, Proc,
+    bin, launched_bus, launched_key_args, start_launcher, wait_state,
 };
 
 #[test]
@@ -19,11 +19,8 @@ fn the_launched_offroad_room_moves_its_pianos_and_obeys_a_stop() {
     let site = OffroadSite::abattoirs_2014();
     let hosts: Vec<u32> = site.pianos.iter().map(|p| p.host).collect();
     let dir = tempfile::tempdir().expect("tempdir");
-    let (pull, publish) = free_ports();
-    let mut launcher = Proc::start(
-        "transhumus",
-        &launcher_args(dir.path(), pull, publish, &["--site", "abattoirs-2014"]),
-    );
+    let (mut launcher, ports) = start_launcher(dir.path(), &["--site", "abattoirs-2014"]);
+    let (pull, publish) = (ports.pull, ports.publish);
     let sub = launched_bus(dir.path(), pull, publish, "viewer")
         .subscriber()
         .expect("subscriber");

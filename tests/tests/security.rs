@@ -9,19 +9,21 @@ use std::time::{Duration, Instant};
 use transhumus_bus::{Bus, BusOptions, Endpoints};
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bus_args, free_port, free_ports, keyed_bus, keygen, start_trajectory, test_bus,
+    bus_args, keyed_bus, keygen, refused_port, start_trajectory, start_trajectory_logged, test_bus,
     trajectory_args, wait_state, Proc,
 };
 
-fn keyed_trajectory(keys: &Path, pull: u16, publish: u16, log: &Path) -> Proc {
-    let mut args = trajectory_args(pull, publish, None, &[]);
+/// A keyed trajectory on ports the system picks, logging to `log`; with its (PULL, PUB) ports.
+fn keyed_trajectory(keys: &Path, log: &Path) -> (Proc, (u16, u16)) {
+    let mut args = trajectory_args(0, 0, None, &[]);
     args.extend([
         "--key".into(),
         keys.join("trajectory.key").display().to_string(),
         "--clients".into(),
         keys.join("clients.toml").display().to_string(),
     ]);
-    Proc::start_logged("trajectory", &args, log)
+    let (proc, ports) = start_trajectory_logged(&args, log);
+    (proc, (ports.pull, ports.publish))
 }
 
 fn as_client(keys: &Path, name: &str, pull: u16, publish: u16) -> Bus {
@@ -58,9 +60,8 @@ print(read)
 fn nobody_but_an_operator_can_lift_a_stop_on_a_keyed_bus() {
     let dir = tempfile::tempdir().expect("tempdir");
     let keys = keygen(dir.path(), "ws-bridge", "sim,mod-any", "screen");
-    let (pull, publish) = free_ports();
     let log = dir.path().join("trajectory.log");
-    let _trajectory = keyed_trajectory(&keys, pull, publish, &log);
+    let (_trajectory, (pull, publish)) = keyed_trajectory(&keys, &log);
     let operator = as_client(&keys, "ws-bridge", pull, publish);
     let screen = as_client(&keys, "screen", pull, publish)
         .subscriber()
@@ -161,8 +162,7 @@ fn nobody_but_an_operator_can_lift_a_stop_on_a_keyed_bus() {
 fn pyzmq_clients_join_a_keyed_bus_with_keys_and_only_with_keys() {
     let dir = tempfile::tempdir().expect("tempdir");
     let keys = keygen(dir.path(), "ws-bridge", "sim,mod-any", "screen");
-    let (pull, publish) = free_ports();
-    let _trajectory = keyed_trajectory(&keys, pull, publish, &dir.path().join("t.log"));
+    let (_trajectory, (pull, publish)) = keyed_trajectory(&keys, &dir.path().join("t.log"));
     let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../proto/examples/client.py");
     let run = |extra: &[String]| {
         Command::new("python3")
@@ -198,16 +198,18 @@ fn pyzmq_clients_join_a_keyed_bus_with_keys_and_only_with_keys() {
 
 #[test]
 fn the_trajectory_refuses_an_exposed_bus_without_keys() {
-    let (pull, publish) = free_ports();
+    // Refused before binding anything; the ports would be ephemeral ones.
     let mut exposed = Proc::start(
         "trajectory",
         &[
             "--bind".into(),
             "0.0.0.0".into(),
             "--pull-port".into(),
-            pull.to_string(),
+            "0".into(),
             "--pub-port".into(),
-            publish.to_string(),
+            "0".into(),
+            "--audit-port".into(),
+            "off".into(),
             "--no-state".into(),
         ],
     );
@@ -219,13 +221,9 @@ fn the_trajectory_refuses_an_exposed_bus_without_keys() {
 #[test]
 fn oversized_state_is_refused_and_null_deletes() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let (pull, publish) = free_ports();
     let log = dir.path().join("trajectory.log");
-    let _trajectory = Proc::start_logged(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &[]),
-        &log,
-    );
+    let (_trajectory, ports) = start_trajectory_logged(&trajectory_args(0, 0, None, &[]), &log);
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("sub");
     let pusher = bus.pusher().expect("pusher");
@@ -364,13 +362,12 @@ fn a_flood_of_large_frames_neither_delays_publication_nor_grows_memory() {
 #[test]
 fn subscribers_hear_again_after_an_oversized_frame() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let (pull, publish) = free_ports();
-    // A stand-in trajectory whose PUB socket will send anything.
+    // A stand-in trajectory whose PUB socket will send anything, on ports the system picks.
     let hub = Bus::new(
         Endpoints {
             main: "127.0.0.1".into(),
-            pull_port: pull,
-            pub_port: publish,
+            pull_port: 0,
+            pub_port: 0,
         },
         BusOptions {
             max_message_size: 8 << 20,
@@ -379,14 +376,16 @@ fn subscribers_hear_again_after_an_oversized_frame() {
     )
     .hub("127.0.0.1")
     .expect("hub");
+    let (pull, publish) = hub.ports();
     let bus = bus_args(pull, publish);
     let with_bus = |extra: &[&str]| -> Vec<String> {
         let mut args: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
         args.extend(bus.iter().cloned());
         args
     };
-    // The servers bind ports the system picks; the AGV driver dials a port nothing listens on.
-    let agv_port = free_port().to_string();
+    // The servers bind ports the system picks; the AGV driver dials a port nothing listens on, held
+    // by the test so that no other test's server can be there.
+    let (_held, agv_port) = refused_port();
     let plans = dir.path().join("plans").display().to_string();
     let services: Vec<(&str, Vec<String>)> = vec![
         ("tap", with_bus(&["--json"])),

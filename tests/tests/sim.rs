@@ -11,7 +11,7 @@ use transhumus_proto::kinematics::turret_targets;
 use transhumus_proto::site::Site;
 use transhumus_proto::wire::decode_push;
 use transhumus_proto::{AgvState, HostId, Snapshot};
-use transhumus_tests::{bus_args, eventually, free_ports, test_bus, Proc};
+use transhumus_tests::{bus_args, eventually, test_bus, Proc};
 
 /// Simulated seconds per wall second.
 const SPEED: f64 = 100.0;
@@ -98,11 +98,12 @@ fn stamped_seconds(from: &AgvState, to: &AgvState) -> f64 {
 #[test]
 fn sim_drives_stops_and_times_out_like_the_agvs() {
     let site = Site::load("venice-2015").expect("built-in site");
-    let (pull, publish) = free_ports();
+    // The test's hub binds ports the system picks; the simulator dials the ones it got.
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("bind the test hub");
+    let (pull, publish) = hub.ports();
+    assert!(pull != 0 && publish != 0, "the hub's bound ports");
     let mut trajectory = Trajectory {
-        hub: test_bus(pull, publish)
-            .hub("127.0.0.1")
-            .expect("bind the test hub"),
+        hub,
         // Host 2 (heading 0) goes north (θ = π/2, its turrets must slew); host 4 (heading 0) goes east.
         published: BTreeMap::from([
             (2, translation(&site, 2, FRAC_PI_2)),

@@ -7,19 +7,16 @@ use std::time::Duration;
 
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bin, count_states, free_ports, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
+    bin, count_states, restart_trajectory, start_trajectory, start_trajectory_logged, test_bus,
+    trajectory_args, wait_state,
 };
 
 #[test]
 fn malformed_frames_are_rejected_logged_and_do_not_disturb_the_loop() {
     let dir = tempfile::tempdir().expect("tempdir");
     let log = dir.path().join("trajectory.log");
-    let (pull, publish) = free_ports();
-    let mut trajectory = Proc::start_logged(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &[]),
-        &log,
-    );
+    let (mut trajectory, ports) = start_trajectory_logged(&trajectory_args(0, 0, None, &[]), &log);
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("subscriber");
     let pusher = bus.pusher().expect("pusher");
@@ -163,9 +160,9 @@ fn published_and_pushed_frames_match_the_json_schema() {
 fn maps_and_state_survive_a_kill_and_a_restart() {
     let dir = tempfile::tempdir().expect("tempdir");
     let state_file = dir.path().join("venice.state.json");
-    let (pull, publish) = free_ports();
-    let args = trajectory_args(pull, publish, Some(&state_file), &["--save-every", "0.2"]);
-    let mut trajectory = Proc::start("trajectory", &args);
+    let args = trajectory_args(0, 0, Some(&state_file), &["--save-every", "0.2"]);
+    let (mut trajectory, ports) = start_trajectory(&args);
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = test_bus(pull, publish);
     let sub = bus.subscriber().expect("subscriber");
     let pusher = bus.pusher().expect("pusher");
@@ -195,7 +192,8 @@ fn maps_and_state_survive_a_kill_and_a_restart() {
     trajectory
         .wait_exit(Duration::from_secs(2))
         .expect("killed");
-    let _again = Proc::start("trajectory", &args);
+    // Restarted on the ports the first run bound: the clients keep their addresses.
+    let _again = restart_trajectory(&args, ports);
     let after = wait_state(&sub, Duration::from_secs(5), |_| true).expect("state after restart");
     let tree = &after.agvs[&2];
     assert!(
@@ -281,14 +279,9 @@ fn help_explains_and_bad_flags_fail_with_usage_code() {
         .output()
         .expect("run");
     assert_eq!(bad.status.code(), Some(2));
-    let (pull, publish) = free_ports();
+    // It stops at the site, before binding anything: ephemeral ports, never bound.
     let unknown_site = Command::new(bin("trajectory"))
-        .args(trajectory_args(
-            pull,
-            publish,
-            None,
-            &["--site", "atlantis"],
-        ))
+        .args(trajectory_args(0, 0, None, &["--site", "atlantis"]))
         .output()
         .expect("run");
     assert_eq!(unknown_site.status.code(), Some(78));

@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use transhumus_proto::{AgvState, Snapshot};
 use transhumus_tests::{
-    bus_args, free_ports, start_listening, start_trajectory, test_bus, trajectory_args, wait_state,
+    bus_args, start_listening, start_trajectory, test_bus, trajectory_args, wait_state,
     Proc,
 };
 
@@ -517,7 +517,9 @@ fn absurd_odometry_is_clamped_and_the_pose_stays_on_the_tags() {
 /// anything is bound; an empty `TRANSHUMUS_UWB_ALLOW_FROM=` line is refused by name.
 #[test]
 fn listening_beyond_loopback_needs_an_allow_list() {
-    let (pull, publish) = free_ports();
+    // A bus of the test's own (ports the system picks), so a uwb that wrongly went on would find it.
+    let hub = test_bus(0, 0).hub("127.0.0.1").expect("test hub");
+    let (pull, publish) = hub.ports();
     let bus = bus_args(pull, publish);
     let mut open = Proc::start("uwb", &with(bus.clone(), &["--listen", "0.0.0.0:0"]));
     assert_eq!(open.wait_exit(Duration::from_secs(10)), Some(78));

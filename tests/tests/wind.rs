@@ -7,13 +7,19 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use transhumus_proto::room::Wind;
-use transhumus_tests::{bus_args, free_ports, test_bus, trajectory_args, wait_state, Proc};
+use transhumus_tests::{
+    bus_args, restart_trajectory, start_trajectory, test_bus, trajectory_args, wait_state,
+    Proc,
+};
 
-fn trajectory(pull: u16, publish: u16) -> Proc {
-    Proc::start(
-        "trajectory",
-        &trajectory_args(pull, publish, None, &["--site", "abattoirs-2014"]),
-    )
+fn trajectory_flags() -> Vec<String> {
+    trajectory_args(0, 0, None, &["--site", "abattoirs-2014"])
+}
+
+/// A trajectory of the abattoirs room on ports the system picks, and its (PULL, PUB) ports.
+fn trajectory() -> (Proc, (u16, u16)) {
+    let (proc, ports) = start_trajectory(&trajectory_flags());
+    (proc, (ports.pull, ports.publish))
 }
 
 fn wind_args(pull: u16, publish: u16, source: &[&str]) -> Vec<String> {
@@ -46,8 +52,7 @@ fn in_range(wind: &Wind) -> bool {
 
 #[test]
 fn gusty_wind_reaches_the_room_and_changes() {
-    let (pull, publish) = free_ports();
-    let _trajectory = trajectory(pull, publish);
+    let (_trajectory, (pull, publish)) = trajectory();
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
     let _wind = Proc::start("wind", &wind_args(pull, publish, &["gusty", "--seed", "3"]));
     let first = wait_state(&sub, Duration::from_secs(15), |s| s.room.wind.is_some())
@@ -103,8 +108,7 @@ fn the_station_through_a_tty_survives_garbage_and_a_restart_of_the_emulator() {
     let dir = tempfile::tempdir().expect("tempdir");
     let link = dir.path().join("ttyWind");
     let log = dir.path().join("wind.log");
-    let (pull, publish) = free_ports();
-    let _trajectory = trajectory(pull, publish);
+    let (_trajectory, (pull, publish)) = trajectory();
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
     // The device does not exist yet when the service starts.
     let device = link.display().to_string();
@@ -200,8 +204,7 @@ fn a_replay_at_high_speed_is_followed_and_a_bad_record_exits_65() {
     let file = dir.path().join("wind.txt");
     std::fs::write(&file, text).expect("write record");
 
-    let (pull, publish) = free_ports();
-    let _trajectory = trajectory(pull, publish);
+    let (_trajectory, (pull, publish)) = trajectory();
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
     // Let the subscription settle so the first readings are seen.
     wait_state(&sub, Duration::from_secs(10), |_| true).expect("trajectory publishes");
@@ -287,13 +290,18 @@ fn a_restarted_trajectory_gets_the_latest_reading_again() {
     let file = dir.path().join("slow.txt");
     // The second reading is due in 10 minutes: only the repetition brings the first one again.
     std::fs::write(&file, "0;3.25;123\n600;4;100\n").expect("write");
-    let (pull, publish) = free_ports();
+    // The wind starts before the trajectory: on the ports of a run stopped before it (the ports the
+    // system gave it), on which the trajectory is then started, and later restarted.
+    let (mut earlier, ports) = start_trajectory(&trajectory_flags());
+    earlier.signal("KILL");
+    earlier.wait_exit(Duration::from_secs(2)).expect("killed");
+    let (pull, publish) = (ports.pull, ports.publish);
     let path = file.display().to_string();
     let _wind = Proc::start(
         "wind",
         &wind_args(pull, publish, &["replay", "--file", &path]),
     );
-    let first = trajectory(pull, publish);
+    let first = restart_trajectory(&trajectory_flags(), ports);
     let sub = test_bus(pull, publish).subscriber().expect("subscriber");
     let wind = wait_state(&sub, Duration::from_secs(15), |s| s.room.wind.is_some())
         .and_then(|s| s.room.wind)
@@ -301,7 +309,7 @@ fn a_restarted_trajectory_gets_the_latest_reading_again() {
     assert_eq!(wind.speed_m_s, 3.25);
     drop(first);
     std::thread::sleep(Duration::from_millis(300));
-    let _second = trajectory(pull, publish);
+    let _second = restart_trajectory(&trajectory_flags(), ports);
     let again = wait_state(&sub, Duration::from_secs(15), |s| s.room.wind.is_some())
         .and_then(|s| s.room.wind)
         .expect("the restarted trajectory never got the wind");

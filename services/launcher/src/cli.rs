@@ -31,10 +31,12 @@ pub struct Args {
     /// Address the trajectory binds (127.0.0.1 keeps the bus on this machine).
     #[arg(long, default_value = "127.0.0.1")]
     pub bind: String,
-    /// PULL port of the trajectory.
+    /// PULL port of the trajectory (0: a port the system picks). The ports the trajectory bound are
+    /// printed on stdout as `LISTENING pull=P pub=Q audit=R` before the other children start, and
+    /// every child (the trajectory's own restarts included) is given those.
     #[arg(long, default_value_t = 1337)]
     pub pull_port: u16,
-    /// PUB port of the trajectory.
+    /// PUB port of the trajectory (0: a port the system picks, see --pull-port).
     #[arg(long, default_value_t = 1338)]
     pub pub_port: u16,
     /// Dashboard address (ws-bridge), used when the ws-bridge binary is present.
@@ -57,7 +59,8 @@ pub struct Args {
     /// stays on loopback unless --bind says otherwise, which the trajectory refuses without keys.
     #[arg(long)]
     pub no_keys: bool,
-    /// The trajectory's audit port (every pulled patch with its verdict and sender, for the recorder).
+    /// The trajectory's audit port (every pulled patch with its verdict and sender, for the recorder;
+    /// 0: a port the system picks, see --pull-port).
     #[arg(long, env = "TRANSHUMUS_AUDIT_PORT", default_value_t = 1339)]
     pub audit_port: u16,
     /// Do not run the black box (by default `record` writes hourly MCAP files and incident files into

@@ -11,7 +11,8 @@ use transhumus_proto::site::Site;
 use crate::cli::Args;
 use crate::keyset::{ensure_keys, KeyFolder, SERVER_KEY_NAME};
 use crate::{
-    bin_dir, key_specs, plan, random_token, supervise, MeshConfig, EMBEDDED_SAPFLOW_LOG,
+    bin_dir, key_specs, plan, random_token, start_trajectory, supervise, MeshConfig,
+    EMBEDDED_SAPFLOW_LOG,
     OPERATOR_KEY_NAME, VIEWER_KEY_NAME,
 };
 
@@ -114,13 +115,27 @@ pub fn launch(args: Args) -> anyhow::Result<u8> {
         children = plan(&config, &site);
     }
     let shutdown = Shutdown::install().context("install signal handlers")?;
+    // The trajectory first: the ports it bound (the system's where a port is 0) go to every other
+    // child, and to the trajectory's own restarts, so the mesh keeps one address.
+    let (trajectory, bound) = start_trajectory(&dir, &children[0], Duration::from_secs(30))
+        .map_err(|e| exit_error(exit::UNAVAILABLE, format!("{e:#}")))?;
+    config.pull_port = bound.pull;
+    config.pub_port = bound.publish;
+    if bound.audit != 0 {
+        config.audit_port = bound.audit;
+    }
+    let children = plan(&config, &site);
+    println!(
+        "LISTENING pull={} pub={} audit={}",
+        bound.pull, bound.publish, bound.audit
+    );
     println!(
         "transhumus: simulated {} ({}) at {}x real time",
         site.name, site.description, args.speed
     );
     println!(
         "  bus: PULL tcp://{}:{}  PUB tcp://{}:{}",
-        config.main, args.pull_port, config.main, args.pub_port
+        config.main, config.pull_port, config.main, config.pub_port
     );
     match &dashboard {
         Some(addr) => println!("  dashboard: http://{addr}/   operator token: {operator_token}"),
@@ -159,9 +174,15 @@ pub fn launch(args: Args) -> anyhow::Result<u8> {
         "  watch: {} --main {} --pub-port {}   stop: Ctrl-C",
         dir.join("tap").display(),
         config.main,
-        args.pub_port
+        config.pub_port
     );
-    let restarts = supervise(&dir, children, &shutdown, Duration::from_secs(5))
+    let restarts = supervise(
+        &dir,
+        children,
+        Some(trajectory),
+        &shutdown,
+        Duration::from_secs(5),
+    )
         .map_err(|e| exit_error(exit::UNAVAILABLE, format!("{e:#}")))?;
     tracing::info!(restarts, "mesh stopped");
     Ok(exit::OK)

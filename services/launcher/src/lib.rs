@@ -9,6 +9,7 @@
 //! # Layout
 //! - [`plan`]: which processes a site needs, with their flags (pure, unit-tested).
 //! - [`Backoff`]: how long to wait before restarting a child that exited (pure).
+//! - [`start_trajectory`]: the trajectory first, and the ports it bound ([`parse_listening`]).
 //! - [`supervise`]: spawning, log prefixing, restarts and shutdown.
 //! - [`keyset`]: the CURVE keys of an authenticated mesh and the trajectory's allowlist.
 //! - [`keygen`]: `transhumus keygen`, the keys of a deployment.
@@ -387,29 +388,133 @@ struct Running {
     restart_at: Option<Instant>,
 }
 
+/// The ports a trajectory bound, from the `LISTENING pull=P pub=Q audit=R` line it prints.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BoundPorts {
+    /// The PULL socket's port.
+    pub pull: u16,
+    /// The PUB socket's port.
+    pub publish: u16,
+    /// The audit socket's port (0: no audit socket).
+    pub audit: u16,
+}
+
+/// Reads a trajectory's `LISTENING pull=P pub=Q audit=R` line; `None` unless both bus ports are there.
+pub fn parse_listening(line: &str) -> Option<BoundPorts> {
+    let rest = line.strip_prefix("LISTENING ")?;
+    let mut ports = BoundPorts {
+        pull: 0,
+        publish: 0,
+        audit: 0,
+    };
+    for field in rest.split_whitespace() {
+        let (key, value) = field.split_once('=')?;
+        let value: u16 = value.parse().ok()?;
+        match key {
+            "pull" => ports.pull = value,
+            "pub" => ports.publish = value,
+            "audit" => ports.audit = value,
+            _ => {}
+        }
+    }
+    (ports.pull != 0 && ports.publish != 0).then_some(ports)
+}
+
+/// Starts the trajectory (`spec`) and waits up to `timeout` for the ports it bound (its LISTENING
+/// line; its output is prefixed like every child's). A trajectory that exits or stays silent is an
+/// error naming it: the rest of the mesh would have nothing to dial.
+pub fn start_trajectory(
+    dir: &Path,
+    spec: &ChildSpec,
+    timeout: Duration,
+) -> std::io::Result<(Child, BoundPorts)> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut child = spawn_reporting(dir, spec, Some(tx)).map_err(|e| {
+        std::io::Error::new(
+            e.kind(),
+            format!(
+                "cannot start {} ({}): {e}",
+                spec.name,
+                dir.join(&spec.program).display()
+            ),
+        )
+    })?;
+    let end = Instant::now() + timeout;
+    loop {
+        match rx.recv_timeout(Duration::from_millis(100)) {
+            Ok(line) => {
+                if let Some(ports) = parse_listening(&line) {
+                    return Ok((child, ports));
+                }
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
+            // Its stdout closed: it is exiting.
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+        if let Ok(Some(status)) = child.try_wait() {
+            return Err(std::io::Error::other(format!(
+                "{} exited ({status}) before binding its sockets (are the ports taken? see its log above)",
+                spec.name
+            )));
+        }
+        if Instant::now() >= end {
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::TimedOut,
+                format!(
+                    "{} printed no LISTENING line within {timeout:?}",
+                    spec.name
+                ),
+            ));
+        }
+    }
+}
+
 fn spawn(dir: &Path, spec: &ChildSpec) -> std::io::Result<Child> {
+    spawn_reporting(dir, spec, None)
+}
+
+/// Spawns a child whose stdout and stderr lines are written, prefixed with its name, to stderr; its
+/// stdout lines starting with `LISTENING ` also go to `listening`.
+fn spawn_reporting(
+    dir: &Path,
+    spec: &ChildSpec,
+    listening: Option<std::sync::mpsc::Sender<String>>,
+) -> std::io::Result<Child> {
     let mut child = Command::new(dir.join(&spec.program))
         .args(&spec.args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()?;
-    for stream in [
-        child
-            .stdout
-            .take()
-            .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
-        child
-            .stderr
-            .take()
-            .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
-    ]
-    .into_iter()
-    .flatten()
-    {
+    for (stream, listening) in [
+        (
+            child
+                .stdout
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+            listening,
+        ),
+        (
+            child
+                .stderr
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+            None,
+        ),
+    ] {
+        let Some(stream) = stream else { continue };
         let name = spec.name.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(stream).lines().map_while(Result::ok) {
+                if line.starts_with("LISTENING ") {
+                    if let Some(tx) = &listening {
+                        let _ = tx.send(line.clone());
+                    }
+                }
                 eprintln!("[{name:>11}] {line}");
             }
         });
@@ -426,15 +531,28 @@ fn terminate(child: &mut Child) {
 }
 
 /// Starts every child, restarts the ones that exit (with [`Backoff`]), and on `shutdown` stops them all
-/// (SIGTERM, then SIGKILL after `grace`). Returns the number of restarts.
+/// (SIGTERM, then SIGKILL after `grace`). Returns the number of restarts. `first`, when given, is
+/// the already running process of the first spec (the trajectory from [`start_trajectory`]).
 pub fn supervise(
     dir: &Path,
     specs: Vec<ChildSpec>,
+    first: Option<Child>,
     shutdown: &Shutdown,
     grace: Duration,
 ) -> std::io::Result<u64> {
     let mut running = Vec::with_capacity(specs.len());
+    let mut first = first;
     for spec in specs {
+        if let Some(child) = first.take() {
+            running.push(Running {
+                spec,
+                child: Some(child),
+                started: Instant::now(),
+                backoff: Backoff::new(),
+                restart_at: None,
+            });
+            continue;
+        }
         let child = spawn(dir, &spec).map_err(|e| {
             std::io::Error::new(
                 e.kind(),
@@ -453,7 +571,7 @@ pub fn supervise(
             backoff: Backoff::new(),
             restart_at: None,
         });
-        // Let the trajectory bind before the others dial (they would reconnect anyway).
+        // Spread the starts a little (the others would reconnect anyway).
         std::thread::sleep(Duration::from_millis(50));
     }
     let mut restarts = 0;
@@ -687,6 +805,25 @@ mod tests {
                 .name,
             "ws-bridge"
         );
+    }
+
+    #[test]
+    fn the_trajectory_s_listening_line_gives_its_bound_ports() {
+        assert_eq!(
+            parse_listening("LISTENING pull=4100 pub=4101 audit=4102"),
+            Some(BoundPorts {
+                pull: 4100,
+                publish: 4101,
+                audit: 4102
+            })
+        );
+        assert_eq!(
+            parse_listening("LISTENING pull=4100 pub=4101 audit=0").map(|p| p.audit),
+            Some(0)
+        );
+        assert_eq!(parse_listening("LISTENING pull=0 pub=4101 audit=0"), None);
+        assert_eq!(parse_listening("LISTENING 127.0.0.1:4100"), None);
+        assert_eq!(parse_listening("trajectory running"), None);
     }
 
     #[test]

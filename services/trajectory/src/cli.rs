@@ -51,10 +51,17 @@ pub struct Cli {
     pub pub_port: u16,
     /// Port of the audit PUB socket: every pushed frame, merged or refused (with the reason), with its
     /// sender's address and key name (see proto/schema/audit.schema.json). Bound like the state
-    /// socket, with the same keys. 0: no audit. A port that cannot be bound is logged as an error and
-    /// the trajectory runs without audit (the audit never keeps the trees from moving).
-    #[arg(long, env = "TRANSHUMUS_AUDIT_PORT", default_value_t = transhumus_bus::socket::DEFAULT_AUDIT_PORT)]
-    pub audit_port: u16,
+    /// socket, with the same keys. `off`: no audit. 0: an ephemeral port, printed as `audit=R` in the
+    /// LISTENING line (like --pull-port; before December 2026, 0 meant no audit: say `off` now). A
+    /// port that cannot be bound is logged as an error and the trajectory runs without audit (the
+    /// audit never keeps the trees from moving; the LISTENING line then says `audit=0`).
+    #[arg(
+        long,
+        env = "TRANSHUMUS_AUDIT_PORT",
+        default_value_t = AuditPort::Port(transhumus_bus::socket::DEFAULT_AUDIT_PORT),
+        value_parser = parse_audit_port
+    )]
+    pub audit_port: AuditPort,
     /// Largest accepted patch in bytes; a peer sending more is disconnected before it is read.
     #[arg(long, env = "TRANSHUMUS_MAX_PATCH_SIZE", default_value_t = transhumus_bus::socket::DEFAULT_MAX_PATCH_SIZE)]
     pub max_patch_size: i64,
@@ -109,5 +116,55 @@ impl StrategyArg {
             StrategyArg::Destination => Strategy::Destination,
             StrategyArg::Random => Strategy::Random,
         }
+    }
+}
+
+/// The `--audit-port` value: a port (0: one the system picks) or `off`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AuditPort {
+    /// No audit socket.
+    Off,
+    /// Bind the audit socket on this port (0: an ephemeral port).
+    Port(u16),
+}
+
+impl std::fmt::Display for AuditPort {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            AuditPort::Off => f.write_str("off"),
+            AuditPort::Port(port) => write!(f, "{port}"),
+        }
+    }
+}
+
+/// Reads `--audit-port`: `off`, or a port number (0: ephemeral).
+pub fn parse_audit_port(value: &str) -> Result<AuditPort, String> {
+    if value.eq_ignore_ascii_case("off") {
+        return Ok(AuditPort::Off);
+    }
+    value.parse().map(AuditPort::Port).map_err(|_| {
+        format!("`{value}` is neither a port (0 to 65535; 0: one the system picks) nor `off`")
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_audit_port_is_a_port_zero_for_ephemeral_or_off() {
+        assert_eq!(parse_audit_port("1339"), Ok(AuditPort::Port(1339)));
+        assert_eq!(parse_audit_port("0"), Ok(AuditPort::Port(0)));
+        assert_eq!(parse_audit_port("off"), Ok(AuditPort::Off));
+        assert_eq!(parse_audit_port("OFF"), Ok(AuditPort::Off));
+        let error = parse_audit_port("none").expect_err("not a port");
+        assert!(error.contains("`none`") && error.contains("off"), "{error}");
+        assert!(parse_audit_port("70000").is_err());
+        assert_eq!(AuditPort::Off.to_string(), "off");
+        assert_eq!(AuditPort::Port(4339).to_string(), "4339");
+        let cli = Cli::try_parse_from(["trajectory"]).expect("defaults");
+        assert_eq!(cli.audit_port, AuditPort::Port(1339));
+        let cli = Cli::try_parse_from(["trajectory", "--audit-port", "off"]).expect("off");
+        assert_eq!(cli.audit_port, AuditPort::Off);
     }
 }

@@ -13,7 +13,7 @@ use transhumus_proto::auth::Allowlist;
 use transhumus_proto::site::Site;
 
 use crate::audit::Audit;
-use crate::cli::Cli;
+use crate::cli::{AuditPort, Cli};
 use crate::service::{run, LoopConfig};
 use crate::{persist, Trajectory};
 
@@ -156,11 +156,11 @@ pub fn serve(args: &Cli, shutdown: &Shutdown) -> anyhow::Result<u8> {
     Ok(exit::OK)
 }
 
-/// The audit socket, or `None` (port 0, or a port that cannot be bound: logged, not fatal).
-fn open_audit(bus: &Bus, bind: &str, port: u16) -> Option<Audit> {
-    if port == 0 {
+/// The audit socket, or `None` (`off`, or a port that cannot be bound: logged, not fatal).
+fn open_audit(bus: &Bus, bind: &str, port: AuditPort) -> Option<Audit> {
+    let AuditPort::Port(port) = port else {
         return None;
-    }
+    };
     match bus.publisher(bind, port, transhumus_bus::socket::RECORDING_QUEUE) {
         Ok(publisher) => Some(Audit::new(publisher)),
         Err(e) => {

@@ -18,21 +18,21 @@ use transhumus_bus::KeyPair;
 use transhumus_bus::Pusher;
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bus_args, cpu_ticks, free_ports, keyed_bus, percentile, test_bus, trajectory_args, wait_state,
-    Proc,
+    bus_args, cpu_ticks, keyed_bus, percentile, start_trajectory, test_bus, trajectory_args,
+    wait_state, Proc,
 };
 
 /// Pushes small patches for `seconds` (at most `rate` per second if given, else as fast as possible),
 /// keeps the pushers open until the trajectory merged everything, and reports the absorbed rate and the
 /// publish period observed meanwhile. `batch` > 1 sends that many patches per message.
 fn throughput(pushers: usize, rate: Option<f64>, seconds: f64, curve: bool, batch: usize) {
-    let (pull, publish) = free_ports();
     let keys = tempfile::tempdir().expect("tempdir");
-    let mut args = trajectory_args(pull, publish, None, &[]);
+    let mut args = trajectory_args(0, 0, None, &[]);
     if curve {
         args.extend(curve_keys(keys.path()));
     }
-    let _trajectory = Proc::start("trajectory", &args);
+    let (_trajectory, ports) = start_trajectory(&args);
+    let (pull, publish) = (ports.pull, ports.publish);
     let client_bus = {
         let dir = keys.path().to_owned();
         move || {
@@ -149,9 +149,8 @@ fn throughput(pushers: usize, rate: Option<f64>, seconds: f64, curve: bool, batc
 }
 
 fn latency(samples: usize) {
-    let (pull, publish) = free_ports();
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
-    let bus = test_bus(pull, publish);
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let bus = test_bus(ports.pull, ports.publish);
     let sub = bus.subscriber().expect("subscriber");
     let pusher = bus.pusher().expect("pusher");
     wait_state(&sub, Duration::from_secs(5), |_| true).expect("trajectory up");
@@ -197,15 +196,15 @@ fn latency(samples: usize) {
 }
 
 fn idle_footprint(seconds: u64) {
-    let (pull, publish) = free_ports();
-    let bus = bus_args(pull, publish);
+    let (trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let bus = bus_args(ports.pull, ports.publish);
     let log = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../data/sapflow/hyytiala-2016-07-25_31.log");
     let mut granier = vec!["replay".to_owned()];
     granier.extend(bus.iter().cloned());
     granier.extend(["--host", "2", "--log", &log.display().to_string()].map(String::from));
     let procs = [
-        Proc::start("trajectory", &trajectory_args(pull, publish, None, &[])),
+        trajectory,
         Proc::start("sim", &bus),
         Proc::start("granier", &granier),
         Proc::start("normaliser", &bus),

@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bin, bus_args, cpu_ticks, free_port, free_ports, keyed_bus, launched_key, launched_key_args,
+    bin, bus_args, cpu_ticks, keyed_bus, launched_key, launched_key_args,
     launcher_args, Proc,
 };
 
@@ -92,25 +92,22 @@ fn main() {
         specs.push((Mode::Out, None));
     }
     let run = tempfile::tempdir().expect("tempdir");
-    let (pull, publish) = free_ports();
-    let audit = free_port();
-    // The launcher's trajectory publishes its audit on `audit` (launcher_args picks a free port of
-    // its own: replace it), and the launcher's own recorder stays off so only ours are measured.
-    let mut launch = launcher_args(run.path(), pull, publish, &["--speed", "1", "--no-record"]);
-    if let Some(i) = launch.iter().position(|a| a == "--audit-port") {
-        launch[i + 1] = audit.to_string();
-    }
+    // The launcher binds every port by the system and prints them; its own recorder stays off so
+    // only ours are measured.
+    let launch = launcher_args(run.path(), &["--speed", "1", "--no-record"]);
     let launcher = Command::new(bin("transhumus"))
         .args(launch)
         .env("RUST_LOG", "warn")
         .stdin(Stdio::null())
-        .stdout(Stdio::null())
+        .stdout(Stdio::piped())
         .spawn()
         .expect("start the launcher");
-    let _launcher = Proc {
+    let mut launcher = Proc {
         child: launcher,
         name: "transhumus".into(),
     };
+    let ports = launcher.bound_ports();
+    let (pull, publish, audit) = (ports.pull, ports.publish, ports.audit);
     let mut recorders: Vec<Recorder> = specs
         .iter()
         .enumerate()

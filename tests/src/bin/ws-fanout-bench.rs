@@ -22,7 +22,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use serde_json::{json, Value};
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bus_args, cpu_ticks, free_port, free_ports, percentile, test_bus, trajectory_args, Proc,
+    bus_args, cpu_ticks, percentile, start_trajectory, test_bus, trajectory_args, Proc,
 };
 use tungstenite::{Message, WebSocket};
 
@@ -51,17 +51,13 @@ fn open_browser(dashboard: SocketAddr) -> Option<Browser> {
         eprintln!("no {chromium} / {chromedriver}: the browser's latency is not measured");
         return None;
     }
-    let port = free_port();
-    let driver = Proc {
-        child: std::process::Command::new(&chromedriver)
-            .arg(format!("--port={port}"))
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .ok()?,
-        name: "chromedriver".into(),
+    let (driver, addr) = match transhumus_tests::browser::spawn_chromedriver(&chromedriver) {
+        Ok(started) => started,
+        Err(e) => {
+            eprintln!("{e}: the browser's latency is not measured");
+            return None;
+        }
     };
-    let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, port));
     let end = Instant::now() + Duration::from_secs(20);
     while webdriver::request(addr, "GET", "/status", None)
         .map_or(true, |v| v["ready"] != json!(true))
@@ -164,14 +160,13 @@ fn healthz_ms(addr: SocketAddr) -> Option<f64> {
 }
 
 fn start_bridge(pull: u16, publish: u16, extra: &[&str]) -> (Proc, SocketAddr) {
-    let port = free_port();
     let mut args = bus_args(pull, publish);
     args.extend(
         [
             "--site",
             "venice-2015",
             "--listen",
-            &format!("127.0.0.1:{port}"),
+            "127.0.0.1:0",
             "--token",
             "bench-operator-token-0123456789",
         ]
@@ -179,8 +174,8 @@ fn start_bridge(pull: u16, publish: u16, extra: &[&str]) -> (Proc, SocketAddr) {
         .chain(extra)
         .map(|s| s.to_string()),
     );
-    let bridge = Proc::start("ws-bridge", &args);
-    let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, port));
+    let mut bridge = Proc::start("ws-bridge", &args);
+    let addr = SocketAddr::from((Ipv4Addr::LOCALHOST, bridge.listening_port()));
     let end = Instant::now() + Duration::from_secs(20);
     while healthz_ms(addr).is_none() {
         assert!(Instant::now() < end, "the bridge does not answer /healthz");
@@ -190,9 +185,9 @@ fn start_bridge(pull: u16, publish: u16, extra: &[&str]) -> (Proc, SocketAddr) {
 }
 
 fn fan_out(viewers: usize, seconds: u64) {
-    let (pull, publish) = free_ports();
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = bus_args(pull, publish);
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
     let _sim = Proc::start("sim", &bus);
     let caps = (viewers + 50).to_string();
     let (bridge, addr) = start_bridge(
@@ -388,9 +383,9 @@ fn fan_out(viewers: usize, seconds: u64) {
 /// `pages` pages that never read, from 127.0.0.1; with `raised` caps every one is let in, else the
 /// defaults apply.
 fn non_reading(pages: usize, raised: bool) {
-    let (pull, publish) = free_ports();
+    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &[]));
+    let (pull, publish) = (ports.pull, ports.publish);
     let bus = bus_args(pull, publish);
-    let _trajectory = Proc::start("trajectory", &trajectory_args(pull, publish, None, &[]));
     let _sim = Proc::start("sim", &bus);
     let caps = (pages + 50).to_string();
     let total = (pages + 200).to_string();

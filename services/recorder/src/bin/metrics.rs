@@ -28,7 +28,8 @@ struct Cli {
     /// Port of the trajectory's audit PUB socket.
     #[arg(long, env = "TRANSHUMUS_AUDIT_PORT", default_value_t = DEFAULT_AUDIT_PORT)]
     audit_port: u16,
-    /// Address of the HTTP endpoint.
+    /// Address of the HTTP endpoint (port 0: one the system picks). The bound address is printed on
+    /// stdout as `LISTENING HOST:PORT` once it is bound.
     #[arg(long, env = "TRANSHUMUS_METRICS_LISTEN", default_value = DEFAULT_LISTEN)]
     listen: SocketAddr,
 }
@@ -80,6 +81,9 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
             code: exit::UNAVAILABLE,
             message: format!("{e:#}"),
         })?;
+    let bound = listener.local_addr().context("read the bound address")?;
+    // The bound address on stdout, so a test (or a script) that asked for port 0 knows it.
+    println!("LISTENING {bound}");
     listener
         .set_nonblocking(true)
         .context("non-blocking listener")?;
@@ -114,7 +118,7 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
             receiver(metrics.clone(), false),
         ),
     ];
-    tracing::info!(listen = %cli.listen, state = cli.bus.pub_port, audit = cli.audit_port, "serving /metrics");
+    tracing::info!(listen = %bound, state = cli.bus.pub_port, audit = cli.audit_port, "serving /metrics");
     while !shutdown.requested() {
         match listener.accept() {
             Ok((stream, _)) => {

@@ -38,7 +38,8 @@ struct Cli {
     /// Address to bind the PUB socket on.
     #[arg(long, env = "TRANSHUMUS_REPLAY_BIND", default_value = "127.0.0.1")]
     bind: String,
-    /// Port of the PUB socket.
+    /// Port of the PUB socket (0: a port the system picks). The bound address is printed on stdout
+    /// as `LISTENING HOST:PORT` once the socket is bound.
     #[arg(long, env = "TRANSHUMUS_REPLAY_PORT", default_value_t = DEFAULT_REPLAY_PORT)]
     pub_port: u16,
     /// Playback starts when a subscriber connects, or after this long without one.
@@ -93,6 +94,13 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
             code: exit::UNAVAILABLE,
             message: format!("{e:#}"),
         })?;
+    let port = publisher.port();
+    // The bound address on stdout, so a test (or a script) that asked for port 0 knows it.
+    if cli.bind.contains(':') {
+        println!("LISTENING [{}]:{port}", cli.bind);
+    } else {
+        println!("LISTENING {}:{port}", cli.bind);
+    }
     let span = plan.last().map_or(Duration::ZERO, |(due, _)| *due);
     tracing::info!(
         file = %cli.file.display(),
@@ -100,7 +108,7 @@ fn run(cli: &Cli) -> anyhow::Result<u8> {
         rate = cli.rate,
         lasts = ?span,
         bind = %cli.bind,
-        port = cli.pub_port,
+        port,
         "replay ready: waiting for a subscriber"
     );
     let held = Instant::now();
