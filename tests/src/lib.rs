@@ -52,7 +52,9 @@ pub fn refused_port() -> (socket2::Socket, u16) {
     use socket2::{Domain, Socket, Type};
     let socket = Socket::new(Domain::IPV4, Type::STREAM, None).expect("a TCP socket");
     let any: std::net::SocketAddr = "127.0.0.1:0".parse().expect("loopback address");
-    socket.bind(&any.into()).expect("bind an ephemeral loopback port");
+    socket
+        .bind(&any.into())
+        .expect("bind an ephemeral loopback port");
     let port = socket
         .local_addr()
         .ok()
@@ -359,9 +361,8 @@ impl Proc {
     /// once its sockets are bound.
     pub fn bound_ports(&mut self) -> BoundPorts {
         let line = self.printed(&["LISTENING"]).remove(0);
-        parse_listening(&format!("LISTENING {line}")).unwrap_or_else(|| {
-            panic!("{} printed an unreadable LISTENING line: {line}", self.name)
-        })
+        parse_listening(&format!("LISTENING {line}"))
+            .unwrap_or_else(|| panic!("{} printed an unreadable LISTENING line: {line}", self.name))
     }
 
     /// The port of the `LISTENING <addr>` line a server prints once it is bound.

@@ -371,7 +371,8 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
 #[test]
 fn tap_stats_counts_frames_patches_senders_refusals_and_probe_latency() {
     use std::io::Read;
-    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &["--audit-port", "0"]));
+    let (_trajectory, ports) =
+        start_trajectory(&trajectory_args(0, 0, None, &["--audit-port", "0"]));
     let (pull, publish, audit) = (ports.pull, ports.publish, ports.audit);
     assert_ne!(audit, 0, "the trajectory bound no audit socket");
     let bus = transhumus_tests::test_bus(pull, publish);
@@ -436,7 +437,8 @@ fn tap_stats_counts_frames_patches_senders_refusals_and_probe_latency() {
 fn the_ring_writes_an_incident_file_when_a_tree_is_stopped() {
     let dir = tempfile::tempdir().expect("tempdir");
     let incidents = dir.path().join("incidents");
-    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &["--audit-port", "0"]));
+    let (_trajectory, ports) =
+        start_trajectory(&trajectory_args(0, 0, None, &["--audit-port", "0"]));
     let (pull, publish, audit) = (ports.pull, ports.publish, ports.audit);
     assert_ne!(audit, 0, "the trajectory bound no audit socket");
     let mut args = bus_args(pull, publish);
@@ -592,7 +594,8 @@ fn a_real_prometheus_scrapes_metrics_and_loads_the_alert_rules() {
     );
 
     let dir = tempfile::tempdir().expect("tempdir");
-    let (_trajectory, ports) = start_trajectory(&trajectory_args(0, 0, None, &["--audit-port", "0"]));
+    let (_trajectory, ports) =
+        start_trajectory(&trajectory_args(0, 0, None, &["--audit-port", "0"]));
     let (pull, publish, audit) = (ports.pull, ports.publish, ports.audit);
     assert_ne!(audit, 0, "the trajectory bound no audit socket");
     let mut args = bus_args(pull, publish);
@@ -653,7 +656,14 @@ fn a_real_prometheus_scrapes_metrics_and_loads_the_alert_rules() {
         let log = std::fs::read_to_string(dir.path().join("prometheus.log")).ok()?;
         log.lines()
             .filter(|l| l.contains(r#"msg="Listening on""#))
-            .find_map(|l| l.rsplit_once("address=")?.1.split_whitespace().next()?.parse::<std::net::SocketAddr>().ok())
+            .find_map(|l| {
+                l.rsplit_once("address=")?
+                    .1
+                    .split_whitespace()
+                    .next()?
+                    .parse::<std::net::SocketAddr>()
+                    .ok()
+            })
             .map(|a| a.port())
     })
     .unwrap_or_else(|| {

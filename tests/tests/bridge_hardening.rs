@@ -12,8 +12,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
-use transhumus_tests::web::{connect_from, http_get, ws_connect};
 use transhumus_bus::Hub;
+use transhumus_tests::web::{connect_from, http_get, ws_connect};
 use transhumus_tests::{bus_args, eventually, test_bus, wait_state, Proc};
 use tungstenite::protocol::frame::coding::CloseCode;
 use tungstenite::{Message, WebSocket};

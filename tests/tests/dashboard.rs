@@ -411,12 +411,8 @@ fn room_points(x0: f64, y0: f64, x1: f64, y1: f64) -> Vec<[f64; 2]> {
 fn a_coverage_plan_from_lemon_service_is_drawn_on_the_map() {
     let chromium = tool("CHROMIUM", "/usr/bin/chromium");
     let chromedriver = tool("CHROMEDRIVER", "/usr/bin/chromedriver");
-    let (_trajectory, ports) = start_trajectory(&trajectory_args(
-        0,
-        0,
-        None,
-        &["--strategy", "destination"],
-    ));
+    let (_trajectory, ports) =
+        start_trajectory(&trajectory_args(0, 0, None, &["--strategy", "destination"]));
     let (pull, publish) = (ports.pull, ports.publish);
     let bus = bus_args(pull, publish);
     let plans = tempfile::tempdir().expect("plan dir");

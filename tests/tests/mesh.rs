@@ -144,7 +144,10 @@ fn the_launcher_starts_restarts_and_stops_the_mesh() {
     let dir = tempfile::tempdir().expect("tempdir");
     let (mut launcher, ports) = start_launcher(dir.path(), &["--speed", SPEED]);
     let (pull, publish) = (ports.pull, ports.publish);
-    assert_ne!(ports.audit, 0, "the launched trajectory bound no audit socket");
+    assert_ne!(
+        ports.audit, 0,
+        "the launched trajectory bound no audit socket"
+    );
     let sub = launched_bus(dir.path(), pull, publish, "viewer")
         .subscriber()
         .expect("subscriber");

@@ -10,9 +10,7 @@ use std::time::Duration;
 
 use transhumus_proto::footprint::Footprint;
 use transhumus_proto::site::OffroadSite;
-use transhumus_tests::{
-    bin, launched_bus, launched_key_args, start_launcher, wait_state,
-};
+use transhumus_tests::{bin, launched_bus, launched_key_args, start_launcher, wait_state};
 
 #[test]
 fn the_launched_offroad_room_moves_its_pianos_and_obeys_a_stop() {

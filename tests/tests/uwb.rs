@@ -9,8 +9,7 @@ use std::time::{Duration, Instant};
 
 use transhumus_proto::{AgvState, Snapshot};
 use transhumus_tests::{
-    bus_args, start_listening, start_trajectory, test_bus, trajectory_args, wait_state,
-    Proc,
+    bus_args, start_listening, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
 };
 
 fn with(mut args: Vec<String>, extra: &[&str]) -> Vec<String> {

@@ -8,8 +8,7 @@ use std::time::{Duration, Instant};
 
 use transhumus_proto::room::Wind;
 use transhumus_tests::{
-    bus_args, restart_trajectory, start_trajectory, test_bus, trajectory_args, wait_state,
-    Proc,
+    bus_args, restart_trajectory, start_trajectory, test_bus, trajectory_args, wait_state, Proc,
 };
 
 fn trajectory_flags() -> Vec<String> {

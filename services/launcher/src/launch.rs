@@ -12,8 +12,7 @@ use crate::cli::Args;
 use crate::keyset::{ensure_keys, KeyFolder, SERVER_KEY_NAME};
 use crate::{
     bin_dir, key_specs, plan, random_token, start_trajectory, supervise, MeshConfig,
-    EMBEDDED_SAPFLOW_LOG,
-    OPERATOR_KEY_NAME, VIEWER_KEY_NAME,
+    EMBEDDED_SAPFLOW_LOG, OPERATOR_KEY_NAME, VIEWER_KEY_NAME,
 };
 
 /// Under `cargo run`, builds the other binaries of the workspace with the same profile first, so the
@@ -183,7 +182,7 @@ pub fn launch(args: Args) -> anyhow::Result<u8> {
         &shutdown,
         Duration::from_secs(5),
     )
-        .map_err(|e| exit_error(exit::UNAVAILABLE, format!("{e:#}")))?;
+    .map_err(|e| exit_error(exit::UNAVAILABLE, format!("{e:#}")))?;
     tracing::info!(restarts, "mesh stopped");
     Ok(exit::OK)
 }

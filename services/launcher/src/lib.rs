@@ -464,10 +464,7 @@ pub fn start_trajectory(
             let _ = child.wait();
             return Err(std::io::Error::new(
                 std::io::ErrorKind::TimedOut,
-                format!(
-                    "{} printed no LISTENING line within {timeout:?}",
-                    spec.name
-                ),
+                format!("{} printed no LISTENING line within {timeout:?}", spec.name),
             ));
         }
     }

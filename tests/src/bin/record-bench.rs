@@ -27,8 +27,7 @@ use std::time::{Duration, Instant};
 
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    bin, bus_args, cpu_ticks, keyed_bus, launched_key, launched_key_args,
-    launcher_args, Proc,
+    bin, bus_args, cpu_ticks, keyed_bus, launched_key, launched_key_args, launcher_args, Proc,
 };
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

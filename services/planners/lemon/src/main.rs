@@ -16,6 +16,7 @@ use transhumus_lemon::output::{plan_image, plan_svg, png_bytes, PlanDocument};
 use transhumus_lemon::robot::PRESETS;
 use transhumus_lemon::robot::{DriveMode, RobotConfig};
 use transhumus_lemon::rosmap::{self, MapMode, Thresholds};
+use transhumus_process::{exit, exit_error, main_with, LogFormat};
 use transhumus_lemon::{build_bitmap, input, plan, LemonError, MapSource, PlanRequest};
 
 /// LEMON coverage path planner for a floor-cleaning robot.
@@ -201,6 +202,20 @@ enum Failure {
     Data(anyhow::Error),
     NoInput(anyhow::Error),
     Other(anyhow::Error),
+}
+
+impl Failure {
+    /// The error [`main_with`] logs (with its context chain) and turns into the class's exit code:
+    /// 2 usage, 65 bad input data, 66 an input that cannot be read, 1 anything else.
+    fn into_exit_error(self) -> anyhow::Error {
+        let (code, what, e) = match self {
+            Failure::Usage(e) => (exit::USAGE, "usage error: ", e),
+            Failure::Data(e) => (exit::DATA, "bad input data: ", e),
+            Failure::NoInput(e) => (exit::NO_INPUT, "", e),
+            Failure::Other(e) => (exit::FAILURE, "", e),
+        };
+        exit_error(code, format!("lemon: {what}{e:#}"))
+    }
 }
 
 fn read_input(path: &Path) -> Result<Vec<u8>, Failure> {
@@ -418,53 +433,24 @@ fn write(path: &Path, bytes: &[u8]) -> Result<(), Failure> {
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
-    let cli = match Cli::try_parse() {
-        Ok(c) => c,
-        Err(e) => {
-            // Help and version go to stdout with success; real usage errors exit 2.
-            let _ = e.print();
-            return if e.use_stderr() {
-                ExitCode::from(2)
-            } else {
-                ExitCode::SUCCESS
-            };
+    // clap prints help and version on stdout (exit 0) and usage errors on stderr (exit 2).
+    let cli = Cli::parse();
+    main_with(LogFormat::Text, || {
+        let outcome = match cli.command {
+            Command::Plan(args) => run(args).map(|()| true),
+            Command::Check(args) => check(args),
+            Command::Bench(args) => bench_cmd::bench(&args)
+                .map(|()| true)
+                .map_err(Failure::Other),
+            Command::Floor(args) => bench_cmd::floor(&args)
+                .map(|()| true)
+                .map_err(Failure::Other),
+        };
+        match outcome {
+            Ok(true) => Ok(exit::OK),
+            // `lemon check` found the plan wanting (the verdict is on stdout).
+            Ok(false) => Ok(exit::FAILURE),
+            Err(failure) => Err(failure.into_exit_error()),
         }
-    };
-    let outcome = match cli.command {
-        Command::Plan(args) => run(args).map(|()| true),
-        Command::Check(args) => check(args),
-        Command::Bench(args) => bench_cmd::bench(&args)
-            .map(|()| true)
-            .map_err(Failure::Other),
-        Command::Floor(args) => bench_cmd::floor(&args)
-            .map(|()| true)
-            .map_err(Failure::Other),
-    };
-    match outcome {
-        Ok(true) => ExitCode::SUCCESS,
-        Ok(false) => ExitCode::from(1),
-        Err(Failure::Usage(e)) => {
-            eprintln!("lemon: usage error: {e:#}");
-            ExitCode::from(2)
-        }
-        Err(Failure::Data(e)) => {
-            eprintln!("lemon: bad input data: {e:#}");
-            ExitCode::from(65)
-        }
-        Err(Failure::NoInput(e)) => {
-            eprintln!("lemon: {e:#}");
-            ExitCode::from(66)
-        }
-        Err(Failure::Other(e)) => {
-            eprintln!("lemon: {e:#}");
-            ExitCode::from(1)
-        }
-    }
+    })
 }
