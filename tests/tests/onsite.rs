@@ -87,6 +87,9 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
                 "127.0.0.1:0",
                 "--output",
                 "pose",
+                // The emulator's wheel odometry is in site seconds, SPEED of them per wall second.
+                "--speed",
+                SPEED,
             ],
         ),
     );
@@ -195,7 +198,9 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
         "the tree moved only {moved:.3} m through the real drivers"
     );
     // The fused pose trails the moving truth by the feed's and the filter's delay (the tree moves
-    // 0.17 m/s at 10x), so the bound is on the typical error, with a looser one on the worst.
+    // 0.17 m/s at 10x), so the bound is on the typical error, with a looser one on the worst. With
+    // uwb told the speed (its odometry prediction in wall time) the error was p90 0.03 m, worst
+    // 0.04 m; without it, 10x too slow a prediction gated the fixes: p90 0.2 m, worst 0.6 m.
     errors.sort_by(f64::total_cmp);
     let p90 = errors[errors.len() * 9 / 10];
     let worst = errors[errors.len() - 1];
@@ -204,11 +209,11 @@ fn the_real_drivers_run_the_tree_against_the_device_emulators() {
         errors.len()
     );
     assert!(
-        p90 < 0.2,
+        p90 < 0.1,
         "the fused pose was {p90:.3} m from the truth (90th percentile)"
     );
     assert!(
-        worst < 0.6,
+        worst < 0.3,
         "the fused pose was {worst:.3} m from the truth at worst"
     );
     let logged = std::fs::read_dir(dir.path())
