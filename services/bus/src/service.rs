@@ -125,4 +125,3 @@ fn warn_every(last: &mut Option<Instant>, host: &str, reason: &str) {
         *last = Some(Instant::now());
     }
 }
-

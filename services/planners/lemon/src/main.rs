@@ -16,8 +16,8 @@ use transhumus_lemon::output::{plan_image, plan_svg, png_bytes, PlanDocument};
 use transhumus_lemon::robot::PRESETS;
 use transhumus_lemon::robot::{DriveMode, RobotConfig};
 use transhumus_lemon::rosmap::{self, MapMode, Thresholds};
-use transhumus_process::{exit, exit_error, main_with, LogFormat};
 use transhumus_lemon::{build_bitmap, input, plan, LemonError, MapSource, PlanRequest};
+use transhumus_process::{exit, exit_error, main_with, LogFormat};
 
 /// LEMON coverage path planner for a floor-cleaning robot.
 ///
