@@ -61,7 +61,7 @@ pub enum Command {
         #[command(flatten)]
         run: RunArgs,
         /// Parameter set A: `key=value,...` (speed-limit, wheel-limit, separation, border-margin,
-        /// goal-reached, wait, slew); empty for the site's.
+        /// goal-reached, wait, slew, ramp-v, ramp-t, ramp-w); empty for the site's.
         #[arg(short = 'a', long = "set-a", default_value = "")]
         a: Overrides,
         /// Parameter set B, as set A.

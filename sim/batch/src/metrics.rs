@@ -175,6 +175,9 @@ pub struct TreeMetrics {
     pub max_speed: f64,
     /// Highest turret slew over one step, rad/s.
     pub max_slew: f64,
+    /// Highest change of the trunk's speed between two steps, m/s² (what the smoothing ramps
+    /// bound: a start, a stop, a turn of the direction of motion).
+    pub max_accel: f64,
     /// Largest residual of the wheels' least-squares twist seen at a step's end (0: one ICR).
     pub max_twist_residual: f64,
     /// Times the trunk left its zone.
@@ -200,6 +203,8 @@ pub struct TreeMetrics {
     /// infinite on a site without obstacles).
     pub min_obstacle_gap: f64,
     last: Option<TreeSample>,
+    /// The speed over the last step and that step's length (for `max_accel`).
+    last_speed: Option<(Point, f64)>,
     outside: bool,
     wheel_outside: [bool; 3],
 }
@@ -217,6 +222,7 @@ impl TreeMetrics {
             wheel_distance: [0.0; 3],
             max_speed: 0.0,
             max_slew: 0.0,
+            max_accel: 0.0,
             max_twist_residual: 0.0,
             trunk_exits: 0,
             trunk_outside_s: 0.0,
@@ -229,6 +235,7 @@ impl TreeMetrics {
             translation_only_s: 0.0,
             min_obstacle_gap: f64::INFINITY,
             last: None,
+            last_speed: None,
             outside: false,
             wheel_outside: [false; 3],
         }
@@ -259,6 +266,14 @@ impl TreeMetrics {
             self.distance += moved;
             if dt > 0.0 {
                 self.max_speed = self.max_speed.max(moved / dt);
+                // The velocity over this step against the one over the last, between the steps'
+                // middles.
+                let velocity = (sample.centre - last.centre) / dt;
+                if let Some((before, last_dt)) = self.last_speed {
+                    let accel = (velocity - before).norm() / (0.5 * (dt + last_dt));
+                    self.max_accel = self.max_accel.max(accel);
+                }
+                self.last_speed = Some((velocity, dt));
             }
             for i in 0..3 {
                 self.wheel_distance[i] += (sample.wheels[i] - last.wheels[i]).norm();
@@ -410,6 +425,22 @@ mod tests {
     }
 
     const ALERT: OperatorAlert = OperatorAlert { after: 100.0 };
+
+    #[test]
+    fn acceleration_is_the_change_of_velocity_between_step_middles() {
+        let zone = square();
+        let mut m = TreeMetrics::new();
+        m.observe(&at(1.0, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
+        // 0.01 m/s for 1 s, then 0.03 m/s for 3 s (0.09 m): 0.02 m/s more over 2 s.
+        m.observe(&at(1.01, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
+        assert_eq!(m.max_accel, 0.0, "one velocity, no change yet");
+        m.observe(&at(1.10, 5.0), 3.0, &zone, &Keepouts::NONE, &ALERT);
+        assert!((m.max_accel - 0.01).abs() < 1e-9, "{}", m.max_accel);
+        // A quarter turn at 0.03 m/s: the change of velocity, not of speed.
+        m.observe(&at(1.10, 5.09), 3.0, &zone, &Keepouts::NONE, &ALERT);
+        let turn = (2.0f64 * 0.03 * 0.03).sqrt() / 3.0;
+        assert!((m.max_accel - turn).abs() < 1e-9, "{}", m.max_accel);
+    }
 
     #[test]
     fn distance_speed_exits_and_cusps() {

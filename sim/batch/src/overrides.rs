@@ -17,7 +17,7 @@ pub enum OverrideError {
     #[error("`{0}` is not key=value")]
     Syntax(String),
     /// The key names no parameter.
-    #[error("unknown parameter `{0}`: use speed-limit, wheel-limit, separation, border-margin, goal-reached, wait or slew")]
+    #[error("unknown parameter `{0}`: use speed-limit, wheel-limit, separation, border-margin, goal-reached, wait, slew, ramp-v, ramp-t or ramp-w")]
     Key(String),
     /// The value is not a positive finite number.
     #[error("{key}: `{value}` is not a positive number")]
@@ -60,6 +60,18 @@ pub struct Overrides {
     #[arg(long, value_parser = parse_positive)]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub slew: Option<f64>,
+    /// Smoothing ramp of the speed v, fraction of full speed per second (site: 0.02).
+    #[arg(long, value_parser = parse_positive)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ramp_v: Option<f64>,
+    /// Smoothing ramp of the direction of motion θ, rad/s (site: 0.02).
+    #[arg(long, value_parser = parse_positive)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ramp_t: Option<f64>,
+    /// Smoothing ramp of the rotation ω, fraction of full rotation per second (site: 0.02).
+    #[arg(long, value_parser = parse_positive)]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ramp_w: Option<f64>,
 }
 
 impl Overrides {
@@ -86,6 +98,9 @@ impl Overrides {
         set(&mut m.goal_reached, self.goal_reached);
         set(&mut m.wait, self.wait);
         set(&mut m.slew.smooth, self.slew);
+        set(&mut m.ramp_v, self.ramp_v);
+        set(&mut m.ramp_t, self.ramp_t);
+        set(&mut m.ramp_w, self.ramp_w);
     }
 
     /// Whether nothing is overridden.
@@ -117,6 +132,9 @@ impl FromStr for Overrides {
                 "goal-reached" => &mut out.goal_reached,
                 "wait" => &mut out.wait,
                 "slew" => &mut out.slew,
+                "ramp-v" => &mut out.ramp_v,
+                "ramp-t" => &mut out.ramp_t,
+                "ramp-w" => &mut out.ramp_w,
                 other => return Err(OverrideError::Key(other.to_owned())),
             };
             *slot = Some(number);
@@ -135,6 +153,9 @@ impl fmt::Display for Overrides {
             ("goal-reached", self.goal_reached),
             ("wait", self.wait),
             ("slew", self.slew),
+            ("ramp-v", self.ramp_v),
+            ("ramp-t", self.ramp_t),
+            ("ramp-w", self.ramp_w),
         ]
         .iter()
         .filter_map(|(k, v)| v.map(|v| format!("{k}={v}")))
@@ -162,6 +183,15 @@ mod tests {
         assert!(site.agvs.iter().all(|a| a.limits.trunk == 10.0));
         assert_eq!(site.motion.separation, 6.0);
         assert_eq!("".parse::<Overrides>(), Ok(Overrides::default()));
+        let ramps: Overrides = "ramp-v=0.05,ramp-t=0.01,ramp-w=0.03"
+            .parse()
+            .expect("ramps");
+        assert_eq!(ramps.to_string(), "ramp-v=0.05,ramp-t=0.01,ramp-w=0.03");
+        ramps.apply(&mut site);
+        assert_eq!(
+            (site.motion.ramp_v, site.motion.ramp_t, site.motion.ramp_w),
+            (0.05, 0.01, 0.03)
+        );
         assert_eq!(Overrides::default().to_string(), "site defaults");
     }
 

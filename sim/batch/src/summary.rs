@@ -122,6 +122,8 @@ pub struct TreeSummary {
     pub max_slew_rad_s: f64,
     /// The smoothing slew limit, rad/s.
     pub slew_limit_rad_s: f64,
+    /// Highest acceleration of the trunk between two steps, mm/s² (bounded by the smoothing ramps).
+    pub max_trunk_accel_mm_s2: f64,
     /// Largest residual of the wheels' least-squares twist, percent (one ICR: below
     /// [`ONE_ICR_RESIDUAL`]).
     pub max_twist_residual_pct: f64,
@@ -253,6 +255,7 @@ impl Summary {
                     trunk_limit_m_per_min: limits.trunk * 60.0 / 1000.0,
                     max_slew_rad_s: round(m.max_slew, 6),
                     slew_limit_rad_s: site.motion.slew.smooth,
+                    max_trunk_accel_mm_s2: round(m.max_accel * 1000.0, 4),
                     max_twist_residual_pct: round(m.max_twist_residual * 100.0, 6),
                     trunk_exits: m.trunk_exits,
                     trunk_outside_s: m.trunk_outside_s,
@@ -416,6 +419,10 @@ impl Summary {
             rows.push((
                 format!("{p} max turret slew"),
                 against_max(t.max_slew_rad_s, t.slew_limit_rad_s, "rad/s", 4),
+            ));
+            rows.push((
+                format!("{p} max trunk acceleration"),
+                format!("{:.3} mm/s²", t.max_trunk_accel_mm_s2),
             ));
             rows.push((
                 format!("{p} zone exits"),

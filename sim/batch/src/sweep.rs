@@ -132,6 +132,8 @@ pub struct SweepRow {
     pub speed_margin_pct: f64,
     /// Smallest margin of a turret's slew under the smoothing limit, percent (negative: over).
     pub slew_margin_pct: f64,
+    /// Highest trunk acceleration of any tree, mm/s² (what the smoothing ramps bound).
+    pub max_accel_mm_s2: f64,
     /// Smallest distance between two trees of a zone minus the separation, metres (`None`: no pair).
     pub separation_margin_m: Option<f64>,
     /// Names of the invariants violated (empty: all held).
@@ -201,6 +203,11 @@ impl SweepRow {
                 .iter()
                 .map(|t| margin(t.max_slew_rad_s, t.slew_limit_rad_s))
                 .fold(f64::INFINITY, f64::min),
+            max_accel_mm_s2: s
+                .trees
+                .iter()
+                .map(|t| t.max_trunk_accel_mm_s2)
+                .fold(0.0, f64::max),
             separation_margin_m: s
                 .pairs
                 .iter()
@@ -235,6 +242,7 @@ pub fn table(summaries: &[Summary]) -> String {
         "no goal",
         "speed margin",
         "slew margin",
+        "max accel mm/s²",
         "separation margin",
         "invariants",
     ];
@@ -254,6 +262,7 @@ pub fn table(summaries: &[Summary]) -> String {
                 r.no_goal.to_string(),
                 margin_text(r.speed_margin_pct),
                 margin_text(r.slew_margin_pct),
+                format!("{:.3}", r.max_accel_mm_s2),
                 r.separation_margin_m
                     .map_or("-".to_owned(), |m| format!("{m:+.2} m")),
                 if r.violated.is_empty() {
@@ -268,7 +277,7 @@ pub fn table(summaries: &[Summary]) -> String {
         .map(|c| {
             rows.iter()
                 .map(|r| r[c].chars().count())
-                .chain([header[c].len()])
+                .chain([header[c].chars().count()])
                 .max()
                 .unwrap_or(0)
         })
