@@ -636,6 +636,32 @@ impl Bitmap {
         }
         newly
     }
+
+    /// The pixels (indices, sorted, each once) that [`Bitmap::sweep_band`] would flag along
+    /// `poses` for the band `[left_min, left_max]` (the same sampling and the same rule for a
+    /// pixel's centre), without changing any label.
+    pub fn band_pixels(&self, poses: &[Pose], left_min: f64, left_max: f64) -> Vec<usize> {
+        let mut out = Vec::new();
+        let step = self.res * 0.5;
+        let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
+        for q in poses {
+            let (sin_q, cos_q) = q.heading.sin_cos();
+            for t in 0..=n {
+                let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
+                let p = q.local_to_world(0.0, lat);
+                if let Some((i, j)) = self.world_to_pixel(&p) {
+                    let c = self.pixel_center(i, j);
+                    let lat_c = -(c.x - q.x) * sin_q + (c.y - q.y) * cos_q;
+                    if lat_c >= left_min - 1e-9 && lat_c <= left_max + 1e-9 {
+                        out.push(self.idx(i, j));
+                    }
+                }
+            }
+        }
+        out.sort_unstable();
+        out.dedup();
+        out
+    }
 }
 
 /// Manhattan (4-neighbour) distance in pixels to the nearest `true` pixel (two passes).
@@ -855,6 +881,26 @@ mod tests {
         assert!((230..=275).contains(&n), "{n} pixels");
         assert_eq!(bm.sweep_band(&poses, -0.3, 0.3, CLEANED, REACHABLE), 0);
         assert_eq!(bm.count(CLEANED), n);
+    }
+
+    #[test]
+    fn band_pixels_are_the_pixels_sweep_band_flags() {
+        let (mut bm, _) = super::tests_support::box_room(10.0, 6.0);
+        // A curved run of poses, turning, so that samples hit some pixels several times.
+        let poses: Vec<Pose> = (0..=80)
+            .map(|k| {
+                let a = k as f64 * 0.02;
+                pose(5.0 + 1.5 * a.sin(), 3.0 - 1.5 * a.cos(), a)
+            })
+            .collect();
+        let listed = bm.band_pixels(&poses, -0.35, 0.2);
+        assert!(listed.windows(2).all(|w| w[0] < w[1]), "sorted, each once");
+        bm.sweep_band(&poses, -0.35, 0.2, CLEANED, 0);
+        let flagged: Vec<usize> = (0..bm.labels().len())
+            .filter(|&k| bm.labels()[k] & CLEANED != 0)
+            .collect();
+        assert!(flagged.len() > 500, "{} pixels", flagged.len());
+        assert_eq!(listed, flagged);
     }
 
     #[test]

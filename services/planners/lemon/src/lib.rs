@@ -209,10 +209,60 @@ pub fn is_wall_corner(prev: &Lane, next: &Lane, robot: &RobotConfig) -> bool {
         && geom::wrap_angle(b.heading - a.heading).abs() >= 20f64.to_radians()
 }
 
+/// Reachable floor (m²) a corner shortcut may leave unswept for a robot whose cusps cost no time
+/// (a differential robot turns on the spot): such a robot gains nothing from the C.6 shortcut and
+/// takes it only where the floor that the cut lane ends swept and the curve does not is at most
+/// this. The shortest Dubins curve between lane ends cut back by a metre runs nearly straight across
+/// the corner: for the home robot it leaves 0.47 m² of the lanes' strips (unit test below), floor
+/// that the surface lanes, planned before the links, left to the wall lanes; before this bound
+/// such wall-side misses were 43 % of what the checker found missed on floor 7. A robot whose
+/// cusps cost time keeps the thesis' shortcut (any collision-free curve, [`corner_shortcut`]).
+pub const CORNER_LOSS_M2: f64 = 0.01;
+
+/// Reachable pixels swept by the wall band along `prev.poses[k1..]` and `next.poses[..=k2]` (the
+/// lane ends a shortcut cuts) that neither the band along `curve` (from `prev.poses[k1]`) nor the
+/// band along the two metres of each lane kept beside the cut sweeps.
+pub fn shortcut_loss_px(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    prev: &Lane,
+    next: &Lane,
+    (k1, curve, k2): (usize, &Curve, usize),
+) -> usize {
+    let Some((a, b)) = brush_band(Some(LaneKind::Wall), robot, bm.res) else {
+        return 0;
+    };
+    let near = (2.0 / (0.5 * bm.res)).ceil() as usize;
+    let cut: Vec<usize> = bm
+        .band_pixels(&prev.poses[k1..], a, b)
+        .into_iter()
+        .chain(bm.band_pixels(&next.poses[..=k2], a, b))
+        .filter(|&k| bm.labels()[k] & REACHABLE != 0)
+        .collect();
+    if cut.is_empty() {
+        return 0;
+    }
+    let along: Vec<Pose> = curve
+        .sample(&prev.poses[k1], bm.res / 2.0)
+        .into_iter()
+        .map(|(q, _)| q)
+        .collect();
+    let mut kept = bm.band_pixels(&along, a, b);
+    kept.extend(bm.band_pixels(&prev.poses[k1.saturating_sub(near)..=k1], a, b));
+    kept.extend(bm.band_pixels(&next.poses[k2..(k2 + near + 1).min(next.poses.len())], a, b));
+    kept.sort_unstable();
+    let mut lost = cut;
+    lost.sort_unstable();
+    lost.dedup();
+    lost.retain(|k| kept.binary_search(k).is_err());
+    lost.len()
+}
+
 /// The C.6 corner shortcut between wall lanes `prev` and `next`: the least total truncation (end
 /// of `prev`, start of `next`, each at most half the lane) whose shortest Dubins curve is
-/// collision-free and makes no detour. Returns the index of the last pose of `prev` kept, the
-/// curve from it, and the index of the pose of `next` where it lands.
+/// collision-free, makes no detour and, for a robot whose cusps cost no time, leaves at most
+/// [`CORNER_LOSS_M2`] of reachable floor unswept ([`shortcut_loss_px`]). Returns the index of the last pose of `prev` kept, the curve
+/// from it, and the index of the pose of `next` where it lands.
 pub fn corner_shortcut(
     bm: &Bitmap,
     robot: &RobotConfig,
@@ -221,6 +271,8 @@ pub fn corner_shortcut(
 ) -> Option<(usize, Curve, usize)> {
     const CUTS: [f64; 9] = [0.0, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3];
     let r = robot.turning_radius;
+    let max_loss = (robot.effective_cusp_time() == 0.0)
+        .then(|| (CORNER_LOSS_M2 / (bm.res * bm.res)).floor() as usize);
     // Pose index `d` metres back from the end of `prev` / into `next` (poses are evenly spaced).
     let back = |l: &Lane, d: f64| -> Option<usize> {
         let len = l.length();
@@ -257,6 +309,8 @@ pub fn corner_shortcut(
         if c.segs.is_empty()
             || c.length() > d1 + d2 + a.point().dist(&b.point()) + turn * r + 0.5
             || !planner::curve_free(bm, robot, &a, &c)
+            || max_loss
+                .is_some_and(|max| shortcut_loss_px(bm, robot, prev, next, (k1, &c, k2)) > max)
         {
             continue;
         }
@@ -944,5 +998,100 @@ impl Plan {
             Piece::Link { from, link } => Some((from, &link.curve)),
             _ => None,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A 6 m × 4 m room of 5 cm pixels (walls two pixels thick, inner faces at x = 0.1, 5.9 and
+    /// y = 0.1, 3.9), labelled for `robot` started at (1, 1); and the wall lanes of its
+    /// bottom-right corner as the wall stage lays them, the side brush's tip on the wall face:
+    /// east along the bottom wall up to where the body meets the right wall, then north along it.
+    fn corner(robot: &RobotConfig) -> (Bitmap, Lane, Lane) {
+        let (w, h) = (120usize, 80usize);
+        let rows: Vec<Vec<bool>> = (0..h)
+            .map(|_| (0..w).map(|_| false).collect())
+            .enumerate()
+            .map(|(r, row): (usize, Vec<bool>)| {
+                let j = h - 1 - r;
+                row.iter()
+                    .enumerate()
+                    .map(|(i, _)| i < 2 || j < 2 || i >= w - 2 || j >= h - 2)
+                    .collect()
+            })
+            .collect();
+        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
+        bm.compute_fields();
+        bm.compute_reachable(&pose(1.0, 1.0, 0.0), robot).unwrap();
+        let off = robot.side_brush_offset();
+        let half = robot.length / 2.0;
+        let lane = |from: Point, to: Point, heading: f64| {
+            let n = (from.dist(&to) / 0.025).ceil() as usize;
+            Lane {
+                kind: LaneKind::Wall,
+                shape: lanes::LaneShape::Line,
+                poses: (0..=n)
+                    .map(|k| {
+                        let t = k as f64 / n as f64;
+                        pose(
+                            from.x + t * (to.x - from.x),
+                            from.y + t * (to.y - from.y),
+                            heading,
+                        )
+                    })
+                    .collect(),
+                reversible: false,
+                cell: None,
+            }
+        };
+        let east = lane(
+            Point::new(1.0, 0.1 + off),
+            Point::new(5.9 - half, 0.1 + off),
+            0.0,
+        );
+        let north = lane(
+            Point::new(5.9 - off, 0.1 + half),
+            Point::new(5.9 - off, 3.0),
+            std::f64::consts::FRAC_PI_2,
+        );
+        (bm, east, north)
+    }
+
+    /// Loss of the shortcut cutting `cut` metres off the end of `prev` and the start of `next`.
+    fn loss(bm: &Bitmap, robot: &RobotConfig, prev: &Lane, next: &Lane, cut: f64) -> usize {
+        let k1 = prev.poses.len() - 1 - (cut / 0.025).round() as usize;
+        let k2 = (cut / 0.025).round() as usize;
+        let c = curves::dubins(&prev.poses[k1], &next.poses[k2], robot.turning_radius);
+        assert!(!c.segs.is_empty());
+        shortcut_loss_px(bm, robot, prev, next, (k1, &c, k2))
+    }
+
+    #[test]
+    fn shortcut_loss_is_the_corner_the_curve_leaves() {
+        let home = RobotConfig::preset("home").unwrap();
+        let (bm, east, north) = corner(&home);
+        // Nothing cut, nothing lost.
+        assert_eq!(loss(&bm, &home, &east, &north, 0.0), 0);
+        // A metre cut off each lane: the shortest Dubins curve of a 0.1 m radius runs nearly
+        // straight across the corner, and its strip's outer edge (0.225 m beyond the diagonal from
+        // (4.725, 0.325) to (5.675, 1.275)) leaves the two lane strips' floor beyond it:
+        // 0.28 m² in the bottom strip and 0.20 m² above it in the right one, 0.47 m² or 190
+        // pixels (less the pixels of the very corner that neither lane reached).
+        let lost = loss(&bm, &home, &east, &north, 1.0);
+        assert!((150..=230).contains(&lost), "{lost} pixels");
+        // Every collision-free curve round this corner leaves more than CORNER_LOSS_M2: the home
+        // robot (which turns on the spot at no cost) takes no shortcut here.
+        assert!(corner_shortcut(&bm, &home, &east, &north).is_none());
+        let max = (CORNER_LOSS_M2 / (bm.res * bm.res)).floor() as usize;
+        assert!(lost > max);
+        // The scrubber, whose cusps cost time, keeps the thesis' shortcut: the shortest cut whose
+        // curve is free (0.6 m off each lane here), though it leaves 38 pixels of the strips.
+        let scrubber = RobotConfig::default();
+        let (bm, east, north) = corner(&scrubber);
+        let (k1, c, k2) = corner_shortcut(&bm, &scrubber, &east, &north).expect("a shortcut");
+        assert_eq!((east.poses.len() - 1 - k1, k2), (24, 24));
+        assert!(shortcut_loss_px(&bm, &scrubber, &east, &north, (k1, &c, k2)) > max);
     }
 }
