@@ -139,6 +139,8 @@ pub struct WallStats {
     pub theta_bins: usize,
     /// Circles accepted by the circular transform.
     pub circles_found: usize,
+    /// Arcs kept round specks (small isolated obstacles).
+    pub specks_swept: usize,
 }
 
 /// Result of the wall stage.
@@ -154,6 +156,86 @@ pub struct WallResult {
     pub stats: WallStats,
     /// The Hough loop was stopped by the time budget before it ran out of peaks.
     pub cut_by_budget: bool,
+}
+
+/// Largest obstacle component (pixels, 8-connected) swept around as a speck.
+pub const SPECK_MAX_PIXELS: usize = 12;
+
+/// Specks of the map: obstacle components of at most `max_pixels` pixels (8-connected) with a
+/// reachable boundary pixel beside them, as (centre in the map frame, radius in m of the disc
+/// round their pixels' centres that holds the pixels). A component touching the grid's border is
+/// not a speck.
+pub fn specks(bm: &Bitmap, max_pixels: usize) -> Vec<(Point, f64)> {
+    use crate::bitmap::OBSTACLE;
+    let (w, h) = (bm.width, bm.height);
+    let labels = bm.labels();
+    let mut seen = vec![false; w * h];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    let mut comp: Vec<usize> = Vec::new();
+    for k0 in 0..w * h {
+        if seen[k0] || labels[k0] & OBSTACLE == 0 {
+            continue;
+        }
+        seen[k0] = true;
+        stack.push(k0);
+        comp.clear();
+        let mut too_big = false;
+        let mut reachable_side = false;
+        while let Some(k) = stack.pop() {
+            let (i, j) = (k % w, k / w);
+            if i == 0 || j == 0 || i + 1 == w || j + 1 == h {
+                too_big = true;
+            }
+            if comp.len() < max_pixels {
+                comp.push(k);
+            } else {
+                too_big = true;
+            }
+            for (di, dj) in [
+                (-1, -1),
+                (0, -1),
+                (1, -1),
+                (-1, 0),
+                (1, 0),
+                (-1, 1),
+                (0, 1),
+                (1, 1),
+            ] {
+                let (ii, jj) = (i as isize + di, j as isize + dj);
+                if ii < 0 || jj < 0 || ii as usize >= w || jj as usize >= h {
+                    continue;
+                }
+                let m = jj as usize * w + ii as usize;
+                if labels[m] & OBSTACLE != 0 {
+                    if !seen[m] {
+                        seen[m] = true;
+                        stack.push(m);
+                    }
+                } else if labels[m] & REACHABLE != 0 && labels[m] & BOUNDARY != 0 {
+                    reachable_side = true;
+                }
+            }
+        }
+        if too_big || !reachable_side {
+            continue;
+        }
+        let n = comp.len() as f64;
+        let (su, sv) = comp.iter().fold((0.0, 0.0), |(a, b), &k| {
+            (a + (k % w) as f64 + 0.5, b + (k / w) as f64 + 0.5)
+        });
+        let (cu, cv) = (su / n, sv / n);
+        let r_px = comp
+            .iter()
+            .map(|&k| {
+                let (du, dv) = ((k % w) as f64 + 0.5 - cu, (k / w) as f64 + 0.5 - cv);
+                (du * du + dv * dv).sqrt()
+            })
+            .fold(0.0, f64::max)
+            + std::f64::consts::FRAC_1_SQRT_2;
+        out.push((bm.to_world(cu * bm.res, cv * bm.res), r_px * bm.res));
+    }
+    out
 }
 
 struct Remaining {
@@ -247,11 +329,46 @@ pub fn wall_lanes(
                 continue;
             }
             let mut removed = Vec::new();
-            for lane in follow_arc(bm, robot, center, ring, rc, &tol, &mut rem, &mut removed) {
-                lanes.push(lane);
-            }
+            let arcs = follow_arc(
+                bm,
+                robot,
+                (center, ring, rc),
+                false,
+                &tol,
+                &mut rem,
+                &mut removed,
+            );
+            lanes.extend(arcs);
             stats.boundary_cleaned += removed.len();
         }
+    }
+    // Specks: small isolated obstacles (a chair leg, laser noise) are swept around with the side
+    // brush on their edge, as pillars of their own size. A straight lane stops half a body
+    // length before a speck and the next lane passes beside it, which leaves a patch unswept
+    // before and after every speck (46 % of what the checker found missed on floor 7, home
+    // robot). Only specks with the whole circle free: a partial arc can end in a slot between
+    // the speck and a wall that no link leaves and that an arc cannot back out of (floor 21:
+    // 350 lanes dropped from the end of one such arc).
+    for (center, ring) in specks(bm, SPECK_MAX_PIXELS) {
+        let rc = ring + robot.side_brush_offset();
+        if rc < robot.turning_radius || budget.exhausted() {
+            continue;
+        }
+        let mut removed = Vec::new();
+        let arcs = follow_arc(
+            bm,
+            robot,
+            (center, ring, rc),
+            true,
+            &tol,
+            &mut rem,
+            &mut removed,
+        );
+        for lane in arcs {
+            lanes.push(lane);
+            stats.specks_swept += 1;
+        }
+        stats.boundary_cleaned += removed.len();
     }
     // Lines.
     let theta_bins = LineAccumulator::theta_bins_for(4.0 * robot.length / res);
@@ -547,14 +664,15 @@ fn follow_line(
 }
 
 /// Drives clockwise around a pillar with the side brush on the ring of radius `ring`
-/// (centre at radius `rc`), keeping the valid arcs.
-#[allow(clippy::too_many_arguments)]
+/// (centre at radius `rc`), keeping the valid arcs; with `whole`, nothing unless the whole circle
+/// is free (its lane then ends where it starts, where a link reached it: a partial arc can end in
+/// a slot between the obstacle and a wall that no link leaves, and an arc, unlike a straight
+/// lane, cannot be retraced to back out).
 fn follow_arc(
     bm: &Bitmap,
     robot: &RobotConfig,
-    center: Point,
-    ring: f64,
-    rc: f64,
+    (center, ring, rc): (Point, f64, f64),
+    whole: bool,
     tol: &Tolerances,
     rem: &mut Remaining,
     removed: &mut Vec<(usize, usize)>,
@@ -577,6 +695,9 @@ fn follow_arc(
     let first_bad = all
         .iter()
         .position(|s| !(center_ok(bm, &s.pose) && bm.footprint_free(&s.pose, robot)));
+    if whole && first_bad.is_some() {
+        return Vec::new();
+    }
     let stations: Vec<Station> = match first_bad {
         None => (0..=n + n / 20).map(|k| make(k % n)).collect(),
         Some(b) => (b..b + n).map(|k| make(k % n)).collect(),
@@ -786,6 +907,77 @@ mod tests {
         // The dominant direction is along a long wall (x axis of the grid).
         let d = res.dominant_local.rem_euclid(PI);
         assert!(d.min(PI - d) < 1f64.to_radians(), "dominant {d}");
+    }
+
+    /// A 6 m × 4 m room of 5 cm pixels (walls two pixels thick) holding a 2 × 2 speck at pixels
+    /// (40..42, 40..42), a 5 × 5 block at (80..85, 20..25), a 3-pixel bump on the bottom wall at
+    /// (100, 2..5), and a closed 10 × 10 box at (20..30, 60..70) with a 1-pixel speck inside it
+    /// that the robot cannot reach; labelled for the home robot started at (1, 1).
+    fn room_with_specks() -> (Bitmap, RobotConfig) {
+        let (w, h) = (120usize, 80usize);
+        let occ = |i: usize, j: usize| {
+            let wall = i < 2 || j < 2 || i >= w - 2 || j >= h - 2;
+            let speck = (40..42).contains(&i) && (40..42).contains(&j);
+            let block = (80..85).contains(&i) && (20..25).contains(&j);
+            let bump = i == 100 && j < 5;
+            let in_box = (20..30).contains(&i) && (60..70).contains(&j);
+            let box_wall = in_box && (i == 20 || i == 29 || j == 60 || j == 69);
+            let hidden = i == 25 && j == 65;
+            wall || speck || block || bump || box_wall || hidden
+        };
+        let rows: Vec<Vec<bool>> = (0..h)
+            .map(|r| (0..w).map(|i| occ(i, h - 1 - r)).collect())
+            .collect();
+        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
+        bm.compute_fields();
+        let robot = RobotConfig::preset("home").unwrap();
+        bm.compute_reachable(&pose(1.0, 1.0, 0.0), &robot).unwrap();
+        (bm, robot)
+    }
+
+    #[test]
+    fn specks_are_the_small_reachable_components() {
+        let (bm, _) = room_with_specks();
+        // Only the 2 × 2 speck: the block is too big, the bump belongs to the wall, the hidden
+        // pixel has no reachable floor beside it and the box round it is too big.
+        let found = specks(&bm, SPECK_MAX_PIXELS);
+        assert_eq!(found.len(), 1, "{found:?}");
+        let (c, r) = found[0];
+        assert!(c.dist(&Point::new(2.05, 2.05)) < 1e-9, "{c:?}");
+        // Pixel centres 0.707 px from the centre, plus half a pixel's diagonal.
+        assert!((r - 2f64.sqrt() * 0.05).abs() < 1e-9, "{r}");
+        // The limit counts pixels: the speck has 4, the block 25.
+        assert!(specks(&bm, 3).is_empty());
+        let mut big = specks(&bm, 25);
+        big.sort_by(|a, b| a.0.x.total_cmp(&b.0.x));
+        assert_eq!(big.len(), 2, "{big:?}");
+        assert!(big[1].0.dist(&Point::new(4.125, 1.125)) < 1e-9, "{big:?}");
+        assert!(specks(&bm, 0).is_empty());
+    }
+
+    #[test]
+    fn wall_lanes_sweep_round_a_speck() {
+        let (bm, robot) = room_with_specks();
+        let res = wall_lanes(&bm, &robot, &[], &mut |_| {}, &crate::budget::Unlimited);
+        assert!(res.stats.specks_swept >= 1, "{:?}", res.stats);
+        let round: Vec<&Lane> = res
+            .lanes
+            .iter()
+            .filter(|l| match l.shape {
+                LaneShape::Arc { center, .. } => center.dist(&Point::new(2.05, 2.05)) < 0.06,
+                LaneShape::Line => false,
+            })
+            .collect();
+        assert!(!round.is_empty());
+        // Side brush on the speck's edge: the robot centre half a width and the brush reach out.
+        for l in round {
+            let LaneShape::Arc { radius, .. } = l.shape else {
+                unreachable!()
+            };
+            let want = 2f64.sqrt() * 0.05 + robot.side_brush_offset();
+            assert!((radius - want).abs() < 0.03, "radius {radius}, want {want}");
+            assert!(l.length() > 0.5, "length {}", l.length());
+        }
     }
 
     #[test]
