@@ -141,6 +141,10 @@ pub enum Piece {
         from: Pose,
         /// The link.
         link: Link,
+        /// Driven with the side brush out: a C.6 corner shortcut, or the turn between two wall
+        /// lanes round a corner (its brush tip sweeps part of the corner square that neither
+        /// lane's strip reaches, the lanes stopping half a body before the next wall).
+        side_brush: bool,
     },
 }
 
@@ -218,6 +222,10 @@ pub fn is_wall_corner(prev: &Lane, next: &Lane, robot: &RobotConfig) -> bool {
 /// such wall-side misses were 43 % of what the checker found missed on floor 7. A robot whose
 /// cusps cost time keeps the thesis' shortcut (any collision-free curve, [`corner_shortcut`]).
 pub const CORNER_LOSS_M2: f64 = 0.01;
+
+/// Longest link (in robot lengths plus turning radii) between two wall lanes round a corner that
+/// is driven with the side brush out ([`Piece::Link::side_brush`]): the turn itself, not a detour.
+pub const CORNER_TURN_LENGTHS: f64 = 3.0;
 
 /// Reachable pixels swept by the wall band along `prev.poses[k1..]` and `next.poses[..=k2]` (the
 /// lane ends a shortcut cuts) that neither the band along `curve` (from `prev.poses[k1]`) nor the
@@ -401,7 +409,9 @@ fn back_out_link(
 /// True when the last piece is a corner shortcut that ends where `lane` starts.
 fn shortcut_taken(pieces: &[Piece], cur: &Pose, lane: &Lane) -> bool {
     match pieces.last() {
-        Some(Piece::Link { from, link }) if link.method == planner::LinkMethod::CornerShortcut => {
+        Some(Piece::Link { from, link, .. })
+            if link.method == planner::LinkMethod::CornerShortcut =>
+        {
             link.curve.end(from).point().dist(&lane.start().point()) < 1e-6
                 && cur.point().dist(&lane.start().point()) < 1e-9
         }
@@ -759,6 +769,7 @@ pub fn plan(
                     curve,
                     method: planner::LinkMethod::CornerShortcut,
                 },
+                side_brush: true,
             });
             lane.poses.drain(..resume);
             cur = lane.start();
@@ -875,7 +886,21 @@ pub fn plan(
             Some(link) => {
                 if !link.curve.segs.is_empty() {
                     history.extend(link.curve.segs.iter().copied());
-                    pieces.push(Piece::Link { from: cur, link });
+                    let side_brush = match pieces.last() {
+                        Some(Piece::Lane(prev)) => {
+                            prev.kind == LaneKind::Wall
+                                && lane.kind == LaneKind::Wall
+                                && is_wall_corner(prev, &lane, &robot)
+                                && link.curve.length()
+                                    <= CORNER_TURN_LENGTHS * (robot.length + robot.turning_radius)
+                        }
+                        _ => false,
+                    };
+                    pieces.push(Piece::Link {
+                        from: cur,
+                        link,
+                        side_brush,
+                    });
                 }
                 cur = lane.end();
                 match straight_len(&lane) {
@@ -926,7 +951,11 @@ pub fn plan(
                     bm.sweep_band(&l.poses, a, b, CLEANED, 0);
                 }
             }
-            Piece::Link { from, link } if link.method == planner::LinkMethod::CornerShortcut => {
+            Piece::Link {
+                from,
+                link,
+                side_brush: true,
+            } => {
                 if let Some((a, b)) = brush_band(Some(LaneKind::Wall), &robot, bm.res) {
                     let poses: Vec<Pose> = link
                         .curve
@@ -975,10 +1004,11 @@ impl Plan {
                 LaneKind::Wall | LaneKind::Pillar => Brush::Side,
                 LaneKind::Surface => Brush::Main,
             },
-            // A corner shortcut is driven along the walls with the side brush out (C.6).
-            Piece::Link { link, .. } if link.method == planner::LinkMethod::CornerShortcut => {
-                Brush::Side
-            }
+            // A corner shortcut is driven along the walls with the side brush out (C.6), and so
+            // is the turn between two wall lanes round a corner.
+            Piece::Link {
+                side_brush: true, ..
+            } => Brush::Side,
             Piece::Link { .. } => Brush::None,
         }
     }
@@ -995,7 +1025,7 @@ impl Plan {
     /// The link curves in order, with their start poses.
     pub fn links(&self) -> impl Iterator<Item = (&Pose, &Curve)> {
         self.pieces.iter().filter_map(|p| match p {
-            Piece::Link { from, link } => Some((from, &link.curve)),
+            Piece::Link { from, link, .. } => Some((from, &link.curve)),
             _ => None,
         })
     }

@@ -233,7 +233,7 @@ pub fn piece_samples(piece: &Piece, step: f64) -> Vec<(Pose, bool)> {
             }
             out
         }
-        Piece::Link { from, link } => link.curve.sample(from, step),
+        Piece::Link { from, link, .. } => link.curve.sample(from, step),
     }
 }
 
@@ -299,7 +299,7 @@ impl PlanDocument {
                         last_sample: last,
                     }
                 }
-                Piece::Link { from, link } => {
+                Piece::Link { from, link, .. } => {
                     let len = link.curve.length();
                     link_len += len;
                     if link.method == LinkMethod::HybridAStar {

@@ -344,3 +344,68 @@ fn corner_shortcut_removes_the_cusps_at_wall_corners() {
     );
     assert!(with.cusps < without.cusps);
 }
+
+/// The home robot (which takes no corner shortcut that loses floor) turns between two wall lanes
+/// round a corner with the side brush out: on the shipped `turtlebot3_world` scan those links are
+/// labelled `side` in the plan document, and the independent checker finds more floor swept with
+/// them than with the same path's turns labelled `none` (0.917 and 0.912).
+#[test]
+fn corner_turns_between_wall_lanes_brush_the_corner() {
+    use transhumus_lemon::check::{check_plan, CheckGrid};
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("corpus/ros");
+    let yaml = std::fs::read_to_string(dir.join("turtlebot3_world.yaml")).unwrap();
+    let source = input::ros_map(
+        &yaml,
+        &mut |name| Ok(std::fs::read(dir.join(name)).unwrap()),
+        usize::MAX,
+    )
+    .unwrap();
+    let grid = CheckGrid::from_source(&source).unwrap();
+    let req = PlanRequest {
+        robot: RobotConfig::preset("home").unwrap(),
+        ..Default::default()
+    };
+    let p = plan(
+        build_bitmap(&source, &[]).unwrap(),
+        &req,
+        &mut |_, _| {},
+        &transhumus_lemon::budget::Unlimited,
+    )
+    .unwrap();
+    let doc = serde_json::to_value(check_path(&p)).unwrap();
+    let turns: Vec<(usize, usize)> = doc["segments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|s| s["kind"] == "link" && s["brush"] == "side" && s["method"] != "corner_shortcut")
+        .map(|s| {
+            (
+                s["first_sample"].as_u64().unwrap() as usize,
+                s["last_sample"].as_u64().unwrap() as usize,
+            )
+        })
+        .collect();
+    assert!(!turns.is_empty());
+    let with = check_plan(&doc, &grid).unwrap();
+    let mut without = doc.clone();
+    for &(a, b) in &turns {
+        // The end samples are shared with the lanes on either side.
+        for k in a + 1..b {
+            without["path"][k][3] = "none".into();
+        }
+    }
+    let without = check_plan(&without, &grid).unwrap();
+    println!(
+        "{} corner turns: {} vs {}",
+        turns.len(),
+        with.coverage,
+        without.coverage
+    );
+    assert_eq!(with.collision_samples, 0);
+    assert!(
+        with.coverage > without.coverage + 0.002,
+        "{} vs {}",
+        with.coverage,
+        without.coverage
+    );
+}
