@@ -175,8 +175,8 @@ pub struct TreeMetrics {
     pub max_speed: f64,
     /// Highest turret slew over one step, rad/s.
     pub max_slew: f64,
-    /// Highest change of the trunk's speed between two steps, m/s² (what the smoothing ramps
-    /// bound: a start, a stop, a turn of the direction of motion).
+    /// Highest change of the trunk's velocity between two steps, m/s² (a start, a stop, a turn of
+    /// the direction of motion; the smoothing ramps and the wheels' traction acceleration limit it).
     pub max_accel: f64,
     /// Largest residual of the wheels' least-squares twist seen at a step's end (0: one ICR).
     pub max_twist_residual: f64,

@@ -122,7 +122,7 @@ pub struct TreeSummary {
     pub max_slew_rad_s: f64,
     /// The smoothing slew limit, rad/s.
     pub slew_limit_rad_s: f64,
-    /// Highest acceleration of the trunk between two steps, mm/s² (bounded by the smoothing ramps).
+    /// Highest acceleration of the trunk between two steps, mm/s² (the smoothing ramps and the wheels' traction acceleration both limit it).
     pub max_trunk_accel_mm_s2: f64,
     /// Largest residual of the wheels' least-squares twist, percent (one ICR: below
     /// [`ONE_ICR_RESIDUAL`]).

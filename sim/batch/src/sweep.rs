@@ -132,7 +132,7 @@ pub struct SweepRow {
     pub speed_margin_pct: f64,
     /// Smallest margin of a turret's slew under the smoothing limit, percent (negative: over).
     pub slew_margin_pct: f64,
-    /// Highest trunk acceleration of any tree, mm/s² (what the smoothing ramps bound).
+    /// Highest trunk acceleration of any tree, mm/s² (the smoothing ramps and the wheels' traction acceleration both limit it).
     pub max_accel_mm_s2: f64,
     /// Smallest distance between two trees of a zone minus the separation, metres (`None`: no pair).
     pub separation_margin_m: Option<f64>,
