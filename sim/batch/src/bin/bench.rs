@@ -4,10 +4,12 @@
 //! `--days 174` for the season. Prints the wall time per day and the speed-up over real time. Build with
 //! `--release`.
 
+use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::Context;
 use clap::Parser;
+use transhumus_bus::{config_error, exit, exit_error, main_with, LogFormat};
 use transhumus_sim_batch::cli::RunArgs;
 use transhumus_sim_batch::{Exhibition, Overrides, Summary};
 
@@ -23,18 +25,29 @@ struct Bench {
     figures: bool,
 }
 
-fn main() -> anyhow::Result<()> {
-    let mut bench = Bench::parse();
+fn main() -> ExitCode {
+    let bench = Bench::parse();
+    main_with(LogFormat::Text, || time(bench))
+}
+
+/// Runs and times the benchmark, with `sim-batch`'s exit codes: `exit::CONFIG` for a run that cannot be
+/// used, `exit::DATA` for a sap-flow source that cannot be read.
+fn time(mut bench: Bench) -> anyhow::Result<u8> {
     bench.run.days.get_or_insert(1);
     let config = bench
         .run
         .config(&Overrides::default())
-        .context("invalid run")?;
-    let source = bench.run.source(&config.site).context("invalid source")?;
+        .map_err(|e| config_error(format!("invalid run: {e:#}")))?;
+    let source = bench
+        .run
+        .source(&config.site)
+        .map_err(|e| exit_error(exit::DATA, format!("invalid sap-flow source: {e:#}")))?;
     let trees = config.site.agvs.len();
     let started = Instant::now();
     let threads = bench.run.threads();
-    let mut run = Exhibition::with_threads(config, source, threads).context("cannot start")?;
+    let mut run = Exhibition::with_threads(config, source, threads)
+        .context("cannot start the run")
+        .map_err(|e| config_error(format!("{e:#}")))?;
     run.run();
     let wall = started.elapsed().as_secs_f64();
     let days = run.days_done();
@@ -62,5 +75,5 @@ fn main() -> anyhow::Result<()> {
             started.elapsed().as_secs_f64()
         );
     }
-    Ok(())
+    Ok(exit::OK)
 }
