@@ -64,16 +64,8 @@ pub fn refused_port() -> (socket2::Socket, u16) {
     (socket, port)
 }
 
-/// The ports a trajectory bound, as it printed them (`LISTENING pull=P pub=Q audit=R`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct BoundPorts {
-    /// The PULL socket's port.
-    pub pull: u16,
-    /// The PUB socket's port.
-    pub publish: u16,
-    /// The audit socket's port (0: no audit).
-    pub audit: u16,
-}
+use transhumus_bus::parse_listening;
+pub use transhumus_bus::BoundPorts;
 
 /// Starts a `trajectory` on ephemeral ports (`--pull-port 0 --pub-port 0`, no race with another
 /// test between choosing a port and binding it) and returns it with the ports it bound, read from
@@ -141,27 +133,6 @@ pub fn start_printing(name: &str, args: &[String], keys: &[&str]) -> (Proc, Vec<
     let mut proc = Proc::start(name, args);
     let values = proc.printed(keys);
     (proc, values)
-}
-
-/// Reads `LISTENING pull=P pub=Q audit=R`.
-fn parse_listening(line: &str) -> Option<BoundPorts> {
-    let rest = line.strip_prefix("LISTENING ")?;
-    let mut ports = BoundPorts {
-        pull: 0,
-        publish: 0,
-        audit: 0,
-    };
-    for field in rest.split_whitespace() {
-        let (key, value) = field.split_once('=')?;
-        let value: u16 = value.parse().ok()?;
-        match key {
-            "pull" => ports.pull = value,
-            "pub" => ports.publish = value,
-            "audit" => ports.audit = value,
-            _ => {}
-        }
-    }
-    (ports.pull != 0 && ports.publish != 0).then_some(ports)
 }
 
 /// The bus flags for a mesh on 127.0.0.1 with these ports.
@@ -588,24 +559,4 @@ pub fn cpu_ticks(pid: u32) -> u64 {
     let utime: u64 = fields.get(11).and_then(|v| v.parse().ok()).unwrap_or(0);
     let stime: u64 = fields.get(12).and_then(|v| v.parse().ok()).unwrap_or(0);
     utime + stime
-}
-
-#[cfg(test)]
-mod listening_tests {
-    use super::*;
-
-    #[test]
-    fn the_listening_line_gives_the_bound_ports() {
-        assert_eq!(
-            parse_listening("LISTENING pull=4100 pub=4101 audit=0"),
-            Some(BoundPorts {
-                pull: 4100,
-                publish: 4101,
-                audit: 0
-            })
-        );
-        assert_eq!(parse_listening("LISTENING pull=0 pub=4101 audit=0"), None);
-        assert_eq!(parse_listening("listening on 4100"), None);
-        assert_eq!(parse_listening("LISTENING pull=x pub=1"), None);
-    }
 }

@@ -31,6 +31,7 @@ pub use service::{
     config_error, exit, exit_error, init_tracing, main_with, parse_positive, parse_seconds,
     CommonArgs, ExitError, LogFormat, Shutdown,
 };
+pub use service::{parse_listening, BoundPorts};
 pub use socket::{
     Bus, BusError, BusOptions, Endpoints, Hub, Inbound, Publisher, Pusher, Security, Subscriber,
 };

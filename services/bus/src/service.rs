@@ -125,3 +125,79 @@ fn warn_every(last: &mut Option<Instant>, host: &str, reason: &str) {
         *last = Some(Instant::now());
     }
 }
+
+/// The ports a trajectory bound, as its `LISTENING pull=P pub=Q audit=R` line on stdout says them
+/// once its sockets are bound (where a port was 0 the system chose it). The launcher and the test
+/// harness read it; the trajectory and the launcher print it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct BoundPorts {
+    /// The PULL socket's port.
+    pub pull: u16,
+    /// The PUB socket's port.
+    pub publish: u16,
+    /// The audit socket's port (0: no audit socket).
+    pub audit: u16,
+}
+
+impl BoundPorts {
+    /// The `LISTENING pull=P pub=Q audit=R` line (without a newline).
+    pub fn listening_line(&self) -> String {
+        format!(
+            "LISTENING pull={} pub={} audit={}",
+            self.pull, self.publish, self.audit
+        )
+    }
+}
+
+/// Reads a `LISTENING pull=P pub=Q audit=R` line; `None` unless both bus ports are there.
+pub fn parse_listening(line: &str) -> Option<BoundPorts> {
+    let rest = line.strip_prefix("LISTENING ")?;
+    let mut ports = BoundPorts {
+        pull: 0,
+        publish: 0,
+        audit: 0,
+    };
+    for field in rest.split_whitespace() {
+        let (key, value) = field.split_once('=')?;
+        let value: u16 = value.parse().ok()?;
+        match key {
+            "pull" => ports.pull = value,
+            "pub" => ports.publish = value,
+            "audit" => ports.audit = value,
+            _ => {}
+        }
+    }
+    (ports.pull != 0 && ports.publish != 0).then_some(ports)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_listening_line_gives_the_bound_ports() {
+        let ports = BoundPorts {
+            pull: 4100,
+            publish: 4101,
+            audit: 4102,
+        };
+        assert_eq!(
+            ports.listening_line(),
+            "LISTENING pull=4100 pub=4101 audit=4102"
+        );
+        assert_eq!(parse_listening(&ports.listening_line()), Some(ports));
+        assert_eq!(
+            parse_listening("LISTENING pull=4100 pub=4101 audit=0"),
+            Some(BoundPorts {
+                pull: 4100,
+                publish: 4101,
+                audit: 0
+            })
+        );
+        assert_eq!(parse_listening("LISTENING pull=0 pub=4101 audit=0"), None);
+        assert_eq!(parse_listening("LISTENING 127.0.0.1:4100"), None);
+        assert_eq!(parse_listening("LISTENING pull=x pub=1"), None);
+        assert_eq!(parse_listening("listening on 4100"), None);
+        assert_eq!(parse_listening("trajectory running"), None);
+    }
+}

@@ -124,10 +124,7 @@ pub fn launch(args: Args) -> anyhow::Result<u8> {
         config.audit_port = bound.audit;
     }
     let children = plan(&config, &site);
-    println!(
-        "LISTENING pull={} pub={} audit={}",
-        bound.pull, bound.publish, bound.audit
-    );
+    println!("{}", bound.listening_line());
     println!(
         "transhumus: simulated {} ({}) at {}x real time",
         site.name, site.description, args.speed

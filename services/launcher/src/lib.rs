@@ -388,37 +388,7 @@ struct Running {
     restart_at: Option<Instant>,
 }
 
-/// The ports a trajectory bound, from the `LISTENING pull=P pub=Q audit=R` line it prints.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct BoundPorts {
-    /// The PULL socket's port.
-    pub pull: u16,
-    /// The PUB socket's port.
-    pub publish: u16,
-    /// The audit socket's port (0: no audit socket).
-    pub audit: u16,
-}
-
-/// Reads a trajectory's `LISTENING pull=P pub=Q audit=R` line; `None` unless both bus ports are there.
-pub fn parse_listening(line: &str) -> Option<BoundPorts> {
-    let rest = line.strip_prefix("LISTENING ")?;
-    let mut ports = BoundPorts {
-        pull: 0,
-        publish: 0,
-        audit: 0,
-    };
-    for field in rest.split_whitespace() {
-        let (key, value) = field.split_once('=')?;
-        let value: u16 = value.parse().ok()?;
-        match key {
-            "pull" => ports.pull = value,
-            "pub" => ports.publish = value,
-            "audit" => ports.audit = value,
-            _ => {}
-        }
-    }
-    (ports.pull != 0 && ports.publish != 0).then_some(ports)
-}
+pub use transhumus_bus::{parse_listening, BoundPorts};
 
 /// Starts the trajectory (`spec`) and waits up to `timeout` for the ports it bound (its LISTENING
 /// line; its output is prefixed like every child's). A trajectory that exits or stays silent is an
@@ -429,16 +399,7 @@ pub fn start_trajectory(
     timeout: Duration,
 ) -> std::io::Result<(Child, BoundPorts)> {
     let (tx, rx) = std::sync::mpsc::channel();
-    let mut child = spawn_reporting(dir, spec, Some(tx)).map_err(|e| {
-        std::io::Error::new(
-            e.kind(),
-            format!(
-                "cannot start {} ({}): {e}",
-                spec.name,
-                dir.join(&spec.program).display()
-            ),
-        )
-    })?;
+    let mut child = spawn_reporting(dir, spec, Some(tx))?;
     let end = Instant::now() + timeout;
     loop {
         match rx.recv_timeout(Duration::from_millis(100)) {
@@ -475,18 +436,26 @@ fn spawn(dir: &Path, spec: &ChildSpec) -> std::io::Result<Child> {
 }
 
 /// Spawns a child whose stdout and stderr lines are written, prefixed with its name, to stderr; its
-/// stdout lines starting with `LISTENING ` also go to `listening`.
+/// stdout lines starting with `LISTENING ` also go to `listening`. An error names the child and the
+/// program's path.
 fn spawn_reporting(
     dir: &Path,
     spec: &ChildSpec,
     listening: Option<std::sync::mpsc::Sender<String>>,
 ) -> std::io::Result<Child> {
-    let mut child = Command::new(dir.join(&spec.program))
+    let program = dir.join(&spec.program);
+    let mut child = Command::new(&program)
         .args(&spec.args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
-        .spawn()?;
+        .spawn()
+        .map_err(|e| {
+            std::io::Error::new(
+                e.kind(),
+                format!("cannot start {} ({}): {e}", spec.name, program.display()),
+            )
+        })?;
     for (stream, listening) in [
         (
             child
@@ -550,16 +519,7 @@ pub fn supervise(
             });
             continue;
         }
-        let child = spawn(dir, &spec).map_err(|e| {
-            std::io::Error::new(
-                e.kind(),
-                format!(
-                    "cannot start {} ({}): {e}",
-                    spec.name,
-                    dir.join(&spec.program).display()
-                ),
-            )
-        })?;
+        let child = spawn(dir, &spec)?;
         tracing::info!(name = %spec.name, pid = child.id(), "started {} {}", spec.program, spec.args.join(" "));
         running.push(Running {
             spec,
@@ -802,25 +762,6 @@ mod tests {
                 .name,
             "ws-bridge"
         );
-    }
-
-    #[test]
-    fn the_trajectory_s_listening_line_gives_its_bound_ports() {
-        assert_eq!(
-            parse_listening("LISTENING pull=4100 pub=4101 audit=4102"),
-            Some(BoundPorts {
-                pull: 4100,
-                publish: 4101,
-                audit: 4102
-            })
-        );
-        assert_eq!(
-            parse_listening("LISTENING pull=4100 pub=4101 audit=0").map(|p| p.audit),
-            Some(0)
-        );
-        assert_eq!(parse_listening("LISTENING pull=0 pub=4101 audit=0"), None);
-        assert_eq!(parse_listening("LISTENING 127.0.0.1:4100"), None);
-        assert_eq!(parse_listening("trajectory running"), None);
     }
 
     #[test]

@@ -119,10 +119,12 @@ pub fn serve(args: &Cli, shutdown: &Shutdown) -> anyhow::Result<u8> {
     let (pull_port, pub_port) = hub.ports();
     let audit_port = audit.as_ref().map(Audit::port);
     // The bound ports on stdout, so a test (or a supervisor) that asked for port 0 knows them.
-    println!(
-        "LISTENING pull={pull_port} pub={pub_port} audit={}",
-        audit_port.unwrap_or(0)
-    );
+    let bound = transhumus_bus::BoundPorts {
+        pull: pull_port,
+        publish: pub_port,
+        audit: audit_port.unwrap_or(0),
+    };
+    println!("{}", bound.listening_line());
     let authenticated = clients.is_some();
     let config = LoopConfig {
         period: Duration::from_secs_f64(args.period),
