@@ -146,33 +146,71 @@ impl Twist {
 /// Wheel `i` at (x_i, y_i) moving at `speed[i]` mm/s along `orientation[i]` gives two equations
 /// `u_x = vx − ω·y_i`, `u_y = vy + ω·x_i`; the six equations are solved for (vx, vy, ω) in the
 /// least-squares sense, so wheels that disagree (slewing, slipping) average out instead of tearing the
-/// platform apart.
+/// platform apart. See [`TurretGeometry::twist`] to solve many times for one layout.
 pub fn body_twist(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout) -> Twist {
-    let mut a = nalgebra::Matrix6x3::<f64>::zeros();
-    let mut b = nalgebra::Vector6::<f64>::zeros();
-    for i in 0..3 {
-        let (x, y) = layout.position(i);
-        let s = speed[i] / 1000.0;
-        a[(2 * i, 0)] = 1.0;
-        a[(2 * i, 2)] = -y;
-        b[2 * i] = s * orientation[i].cos();
-        a[(2 * i + 1, 1)] = 1.0;
-        a[(2 * i + 1, 2)] = x;
-        b[2 * i + 1] = s * orientation[i].sin();
-    }
-    let normal = a.transpose() * a;
-    let rhs = a.transpose() * b;
-    match normal.cholesky() {
-        Some(chol) => {
-            let x = chol.solve(&rhs);
-            Twist {
-                vx: x[0],
-                vy: x[1],
-                w: x[2],
-            }
+    TurretGeometry::new(layout).twist(speed, orientation)
+}
+
+/// A layout's turret positions and the sums its least squares needs, computed once: what
+/// [`body_twist`] and eq. D-1 at the turrets use, without a sine and a cosine per turret per call
+/// (the simulator and the AGV driver solve for every control step).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TurretGeometry {
+    /// Cartesian position of each turret in the platform frame, metres.
+    pub positions: [(f64, f64); 3],
+    /// Σx_i and Σy_i, metres.
+    sum: (f64, f64),
+    /// Σ|p_i − centroid|², m²: 0 when the turrets coincide (no rotation can be told apart).
+    spread: f64,
+}
+
+impl TurretGeometry {
+    /// The positions and sums of `layout`.
+    pub fn new(layout: &TurretLayout) -> TurretGeometry {
+        let positions: [(f64, f64); 3] = std::array::from_fn(|i| layout.position(i));
+        let sum = positions
+            .iter()
+            .fold((0.0, 0.0), |(sx, sy), &(x, y)| (sx + x, sy + y));
+        let squares: f64 = positions.iter().map(|&(x, y)| x * x + y * y).sum();
+        TurretGeometry {
+            positions,
+            sum,
+            spread: squares - (sum.0 * sum.0 + sum.1 * sum.1) / 3.0,
         }
-        // Only possible when every turret sits on the centre, which a site file cannot describe.
-        None => Twist::default(),
+    }
+
+    /// [`body_twist`]: the normal equations of the six wheel equations, solved in closed form (the
+    /// first two give vx and vy from ω, the third then gives ω alone). Zero when the turrets
+    /// coincide, which a site file cannot describe.
+    pub fn twist(&self, speed: [f64; 3], orientation: [f64; 3]) -> Twist {
+        if self.spread.is_nan() || self.spread <= 0.0 {
+            return Twist::default();
+        }
+        let (mut rx, mut ry, mut rw) = (0.0, 0.0, 0.0);
+        for (i, &(x, y)) in self.positions.iter().enumerate() {
+            let s = speed[i] / 1000.0;
+            let (sin, cos) = orientation[i].sin_cos();
+            let (bx, by) = (s * cos, s * sin);
+            rx += bx;
+            ry += by;
+            rw += x * by - y * bx;
+        }
+        let (sx, sy) = self.sum;
+        let w = (rw + (sy * rx - sx * ry) / 3.0) / self.spread;
+        Twist {
+            vx: (rx + sy * w) / 3.0,
+            vy: (ry - sx * w) / 3.0,
+            w,
+        }
+    }
+
+    /// Velocity of turret `i` under `twist` (eq. D-1 at the turret), mm/s, platform frame.
+    pub fn wheel_velocity(&self, twist: &Twist, i: usize) -> (f64, f64) {
+        let (x, y) = self.positions[i];
+        (
+            (twist.vx - twist.w * y) * 1000.0,
+            (twist.vy + twist.w * x) * 1000.0,
+        )
     }
 }
 
@@ -182,10 +220,10 @@ pub fn body_twist(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout)
 /// components: 0 when the wheels realise one twist exactly (one ICR), up to 1 when they fight each other
 /// entirely. 0 when every wheel is still.
 pub fn twist_residual(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout) -> f64 {
-    let twist = body_twist(speed, orientation, layout);
+    let geometry = TurretGeometry::new(layout);
+    let twist = geometry.twist(speed, orientation);
     let (mut error, mut norm) = (0.0, 0.0);
-    for i in 0..3 {
-        let (x, y) = layout.position(i);
+    for (i, &(x, y)) in geometry.positions.iter().enumerate() {
         let s = speed[i] / 1000.0;
         let (ux, uy) = (s * orientation[i].cos(), s * orientation[i].sin());
         let (rx, ry) = (twist.vx - twist.w * y, twist.vy + twist.w * x);
@@ -223,6 +261,57 @@ impl Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_closed_form_twist_is_the_least_squares_one() {
+        // Against the normal equations solved by nalgebra, on layouts off-centre and not.
+        let least_squares = |speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout| {
+            let mut a = nalgebra::Matrix6x3::<f64>::zeros();
+            let mut b = nalgebra::Vector6::<f64>::zeros();
+            for i in 0..3 {
+                let (x, y) = layout.position(i);
+                let s = speed[i] / 1000.0;
+                a[(2 * i, 0)] = 1.0;
+                a[(2 * i, 2)] = -y;
+                b[2 * i] = s * orientation[i].cos();
+                a[(2 * i + 1, 1)] = 1.0;
+                a[(2 * i + 1, 2)] = x;
+                b[2 * i + 1] = s * orientation[i].sin();
+            }
+            let x = (a.transpose() * a)
+                .cholesky()
+                .expect("turrets apart")
+                .solve(&(a.transpose() * b));
+            (x[0], x[1], x[2])
+        };
+        let layouts = [
+            TurretLayout::default(),
+            TurretLayout {
+                radius: [0.9, 1.4, 0.6],
+                angle: [0.3, 2.0, 4.1],
+            },
+        ];
+        for layout in &layouts {
+            for k in 0..50 {
+                let f = k as f64;
+                let speed = [10.0 + f, -3.0 * f, 33.0 - f];
+                let orientation = [0.1 * f, 1.0 + 0.37 * f, 5.0 - 0.21 * f];
+                let t = body_twist(speed, orientation, layout);
+                let (vx, vy, w) = least_squares(speed, orientation, layout);
+                assert!(
+                    (t.vx - vx).abs() < 1e-12
+                        && (t.vy - vy).abs() < 1e-12
+                        && (t.w - w).abs() < 1e-12,
+                    "{t:?} against ({vx}, {vy}, {w})"
+                );
+            }
+        }
+        let together = TurretLayout {
+            radius: [0.0; 3],
+            angle: [0.0; 3],
+        };
+        assert_eq!(body_twist([10.0; 3], [0.0; 3], &together), Twist::default());
+    }
     use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
     fn close(a: f64, b: f64) -> bool {

@@ -4,12 +4,12 @@
 //!
 //! Used by the simulator and by the AGV driver, so both order the wheels the same way.
 
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
 
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{wrap_2pi, wrap_pi};
-use crate::kinematics::{body_twist, TurretLayout, Twist, STILL_SPEED};
+use crate::kinematics::{TurretGeometry, TurretLayout, Twist, STILL_SPEED};
 
 /// A wheel reverses when reaching its target would take a turn larger than this (2π/3, D.4.3).
 pub const REVERSAL_THRESHOLD: f64 = 2.0 * PI / 3.0;
@@ -159,15 +159,6 @@ pub fn orders(
     out
 }
 
-/// Velocity of turret `i` under a platform twist, mm/s, platform frame (eq. D-1 at the turret).
-fn wheel_velocity(twist: &Twist, layout: &TurretLayout, i: usize) -> (f64, f64) {
-    let (x, y) = layout.position(i);
-    (
-        (twist.vx - twist.w * y) * 1000.0,
-        (twist.vy + twist.w * x) * 1000.0,
-    )
-}
-
 /// The twist a fraction `s` of the way from `from` to `to`.
 fn lerp(from: &Twist, to: &Twist, s: f64) -> Twist {
     Twist {
@@ -181,7 +172,7 @@ fn lerp(from: &Twist, to: &Twist, s: f64) -> Twist {
 /// wheel vectors one rigid twist, so the platform has one instantaneous centre of rotation at every tick.
 ///
 /// `current_speed` is each wheel's measured traction speed (mm/s, signed along `measured`). The twist the
-/// wheels realise now (least squares, [`body_twist`]) is moved towards the target twist by the largest
+/// wheels realise now (least squares, [`crate::kinematics::body_twist`]) is moved towards the target twist by the largest
 /// fraction that keeps every moving turret's change within `slew·dt` and every wheel's speed change
 /// within `max_accel·dt` (mm/s², the wheels' traction acceleration: orders the wheels can follow in one
 /// step keep them one twist), and each turret's order is derived
@@ -219,38 +210,38 @@ pub fn coordinated_orders(
     let step = limits.smooth * dt;
     let change = max_accel * dt;
     let sense = single.reversed;
-    let target = body_twist(target_speed, target_orientation, layout);
+    let geometry = TurretGeometry::new(layout);
+    let target = geometry.twist(target_speed, target_orientation);
     // Backing out negates the traction: the twist to move on from is the one before the negation.
     let unbacked = current_speed.map(|s| if flags.back { -s } else { s });
-    let current = body_twist(unbacked, measured, layout);
+    let current = geometry.twist(unbacked, measured);
     let moving = current_speed.iter().any(|s| s.abs() > STILL_SPEED);
     let flipping = (0..3).any(|i| sense[i] != reversed[i]);
-    // The orders for the twist `s` of the way to the target, and whether every moving turret stays
-    // within one step of its measured orientation.
-    let at = |s: f64| -> (TurretOrders, bool) {
+    let path = TwistPath::new(&current, &target, &geometry, sense, measured, unbacked);
+    // The orders for the twist `s` of the way to the target (each turret clamped to one step).
+    let at = |s: f64| -> TurretOrders {
         let twist = lerp(&current, &target, s);
         let mut out = TurretOrders {
             reversed: sense,
             ..TurretOrders::default()
         };
-        let mut within = true;
         for i in 0..3 {
-            let (ux, uy) = wheel_velocity(&twist, layout, i);
+            let (ux, uy) = geometry.wheel_velocity(&twist, i);
             let speed = ux.hypot(uy);
             let signed = if sense[i] { -speed } else { speed };
-            within &= (signed - unbacked[i]).abs() <= change;
             if speed <= STILL_SPEED {
                 out.orientation[i] = wrap_2pi(measured[i]);
                 continue;
             }
             let heading = uy.atan2(ux) + if sense[i] { PI } else { 0.0 };
             let error = wrap_pi(heading - measured[i]);
-            within &= error.abs() <= step;
             out.orientation[i] = wrap_2pi(measured[i] + error.clamp(-step, step));
             out.speed[i] = signed;
         }
-        (out, within)
+        out
     };
+    let bound = AngleBound::new(step);
+    let within = |s: f64| path.within(s, &bound, change);
     let mut out = if moving && flipping {
         // Through rest: slow all wheels together, orientations held.
         TurretOrders {
@@ -265,7 +256,7 @@ pub fn coordinated_orders(
             target_speed[i] <= STILL_SPEED || wrap_pi(wanted - measured[i]).abs() <= step
         });
         if aligned {
-            largest_within(&at)
+            at(largest_within(&within))
         } else {
             TurretOrders {
                 speed: [0.0; 3],
@@ -273,7 +264,7 @@ pub fn coordinated_orders(
             }
         }
     } else {
-        largest_within(&at)
+        at(largest_within(&within))
     };
     if flags.back {
         for speed in &mut out.speed {
@@ -283,23 +274,128 @@ pub fn coordinated_orders(
     out
 }
 
-/// The orders of the largest fraction `s` in [0, 1] for which `at(s)` keeps within the limits (found by
-/// bisection; `at(0)` when none does).
-fn largest_within(at: &impl Fn(f64) -> (TurretOrders, bool)) -> TurretOrders {
-    let (full, ok) = at(1.0);
-    if ok {
-        return full;
+/// The largest fraction `s` in [0, 1] for which `within(s)` holds (found by bisection; 0 when none
+/// does).
+fn largest_within(within: &impl Fn(f64) -> bool) -> f64 {
+    if within(1.0) {
+        return 1.0;
     }
     let (mut lo, mut hi) = (0.0, 1.0);
     for _ in 0..40 {
         let mid = (lo + hi) / 2.0;
-        if at(mid).1 {
+        if within(mid) {
             lo = mid;
         } else {
             hi = mid;
         }
     }
-    at(lo).0
+    lo
+}
+
+/// The three wheel velocities along the way from the current twist to the target one, set up once
+/// per call so that each bisection step is a few multiplications: a wheel's velocity is linear in
+/// the twist (eq. D-1), so at fraction `s` it is `from + s·delta`; its heading is compared with its
+/// measured orientation by the dot and cross products (no `atan2`), its speed by its square (no
+/// square root).
+struct TwistPath {
+    /// Each wheel's velocity under the current twist, mm/s, platform frame.
+    from: [(f64, f64); 3],
+    /// Its change from the current to the target twist, mm/s.
+    delta: [(f64, f64); 3],
+    /// Unit vector of each measured orientation, turned by π for a wheel driving reversed: the
+    /// direction the wheel's velocity must stay within one step of.
+    facing: [(f64, f64); 3],
+    /// Which wheels drive reversed (their traction is the negated speed).
+    sense: [bool; 3],
+    /// Each wheel's traction speed now, mm/s, signed along its orientation.
+    speed_now: [f64; 3],
+}
+
+impl TwistPath {
+    fn new(
+        current: &Twist,
+        target: &Twist,
+        geometry: &TurretGeometry,
+        sense: [bool; 3],
+        measured: [f64; 3],
+        speed_now: [f64; 3],
+    ) -> TwistPath {
+        let from: [(f64, f64); 3] = std::array::from_fn(|i| geometry.wheel_velocity(current, i));
+        let delta = std::array::from_fn(|i| {
+            let (tx, ty) = geometry.wheel_velocity(target, i);
+            (tx - from[i].0, ty - from[i].1)
+        });
+        let facing = std::array::from_fn(|i| {
+            let (sin, cos) = measured[i].sin_cos();
+            if sense[i] {
+                (-cos, -sin)
+            } else {
+                (cos, sin)
+            }
+        });
+        TwistPath {
+            from,
+            delta,
+            facing,
+            sense,
+            speed_now,
+        }
+    }
+
+    /// Whether, at fraction `s`, every wheel's speed is within `change` of its speed now and every
+    /// moving wheel's velocity within `bound` of its measured orientation.
+    fn within(&self, s: f64, bound: &AngleBound, change: f64) -> bool {
+        (0..3).all(|i| {
+            let ux = self.from[i].0 + s * self.delta[i].0;
+            let uy = self.from[i].1 + s * self.delta[i].1;
+            let squared = ux * ux + uy * uy;
+            // |signed − now| ≤ change with signed = ±|u|: |u| between the bounds.
+            let now = if self.sense[i] {
+                -self.speed_now[i]
+            } else {
+                self.speed_now[i]
+            };
+            let (low, high) = (now - change, now + change);
+            if high < 0.0 || (low > 0.0 && squared < low * low) || squared > high * high {
+                return false;
+            }
+            if squared <= STILL_SPEED * STILL_SPEED {
+                return true;
+            }
+            let (fx, fy) = self.facing[i];
+            let along = ux * fx + uy * fy;
+            let across = fx * uy - fy * ux;
+            bound.admits(along, across, squared)
+        })
+    }
+}
+
+/// "At most `step` radians from a direction", tested on a vector's components along and across
+/// it, with the trigonometry done once.
+struct AngleBound {
+    step: f64,
+    tan: f64,
+    cos: f64,
+}
+
+impl AngleBound {
+    fn new(step: f64) -> AngleBound {
+        AngleBound {
+            step,
+            tan: step.tan(),
+            cos: step.cos(),
+        }
+    }
+
+    /// Whether a vector with components `along` and `across` the direction (and squared norm
+    /// `squared`) is within the bound.
+    fn admits(&self, along: f64, across: f64, squared: f64) -> bool {
+        if self.step < FRAC_PI_2 {
+            along > 0.0 && across.abs() <= along * self.tan
+        } else {
+            along >= self.cos * squared.sqrt()
+        }
+    }
 }
 
 /// Whole turns and wrapped angle of a cumulative turret orientation (the AGV reports it unwrapped).
@@ -465,7 +561,7 @@ mod tests {
         }
         // The fraction is the largest allowed: the most constrained turret uses its whole step.
         assert!((widest - 0.005).abs() < 1e-6, "{widest}");
-        let ordered = body_twist(o.speed, o.orientation, &layout);
+        let ordered = crate::kinematics::body_twist(o.speed, o.orientation, &layout);
         assert!(ordered.centre_speed() <= 0.0165 + 1e-12);
         // Already there: the target itself.
         let o = coordinated_orders(

@@ -6,7 +6,7 @@ use std::fmt;
 
 use transhumus_proto::geometry::Pose;
 use transhumus_proto::geometry::{wrap_2pi, wrap_pi};
-use transhumus_proto::kinematics::{body_twist, SpeedLimits, TurretLayout, Twist};
+use transhumus_proto::kinematics::{body_twist, SpeedLimits, TurretGeometry, TurretLayout, Twist};
 use transhumus_proto::site::{AgvConfig, Motion};
 use transhumus_proto::turret::{coordinated_orders, split_turns, OrderFlags, TurretOrders};
 use transhumus_proto::{AgvState, HostId};
@@ -161,20 +161,20 @@ impl Platform {
         // The tolerance keeps 0.3 / 0.1 = 2.9999999999999996 from becoming 4 sub-steps.
         let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
         let h = dt / n;
-        let solver = TwistSolver::new(&self.layout);
-        let mut now = self.wheel_state(&solver);
+        let geometry = TurretGeometry::new(&self.layout);
+        let mut now = self.wheel_state(&geometry);
         let mut last = None;
         for _ in 0..n as u64 {
-            now = self.substep(command, motion, h, &solver, now, &mut last);
+            now = self.substep(command, motion, h, &geometry, now, &mut last);
         }
     }
 
     /// The measured orientations and the twist they make with the current speeds.
-    fn wheel_state(&self, solver: &TwistSolver) -> WheelState {
+    fn wheel_state(&self, geometry: &TurretGeometry) -> WheelState {
         let measured = self.measured_orientation();
         WheelState {
             measured,
-            twist: solver.twist(self.speed, measured),
+            twist: geometry.twist(self.speed, measured),
         }
     }
 
@@ -186,7 +186,7 @@ impl Platform {
         command: &AgvCommand,
         motion: &Motion,
         dt: f64,
-        solver: &TwistSolver,
+        geometry: &TurretGeometry,
         now: WheelState,
         last: &mut Option<LastOrders>,
     ) -> WheelState {
@@ -233,7 +233,7 @@ impl Platform {
                 ordered
             }
         };
-        let (after, settled) = self.actuate(&ordered, motion, dt, solver, now);
+        let (after, settled) = self.actuate(&ordered, motion, dt, geometry, now);
         if let Some(l) = last {
             l.settled = settled;
         }
@@ -251,10 +251,10 @@ impl Platform {
         }
         let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
         let h = dt / n;
-        let solver = TwistSolver::new(&self.layout);
-        let mut now = self.wheel_state(&solver);
+        let geometry = TurretGeometry::new(&self.layout);
+        let mut now = self.wheel_state(&geometry);
         for _ in 0..n as u64 {
-            now = self.actuate(ordered, motion, h, &solver, now).0;
+            now = self.actuate(ordered, motion, h, &geometry, now).0;
         }
     }
 
@@ -267,7 +267,7 @@ impl Platform {
         ordered: &TurretOrders,
         motion: &Motion,
         dt: f64,
-        solver: &TwistSolver,
+        geometry: &TurretGeometry,
         before: WheelState,
     ) -> (WheelState, bool) {
         let max_turn = motion.slew.max * dt;
@@ -287,7 +287,7 @@ impl Platform {
         let after = if settled {
             before
         } else {
-            self.wheel_state(solver)
+            self.wheel_state(geometry)
         };
         self.pose = self.pose.advance(&mean(&before.twist, &after.twist), dt);
         self.reversed = ordered.reversed;
@@ -342,52 +342,6 @@ struct LastOrders {
 struct WheelState {
     measured: [f64; 3],
     twist: Twist,
-}
-
-/// [`body_twist`] with the layout's part done once: the same least squares, the same operations in
-/// the same order (so bit for bit the same twist), without recomputing the turret positions and the
-/// Cholesky factor of the normal matrix at every call (they depend on the layout only).
-struct TwistSolver {
-    /// The least-squares matrix, transposed (3 × 6).
-    transposed: nalgebra::Matrix3x6<f64>,
-    /// Cholesky factor of AᵀA; `None` when every turret sits on the centre (as `body_twist`).
-    cholesky: Option<nalgebra::Cholesky<f64, nalgebra::U3>>,
-}
-
-impl TwistSolver {
-    fn new(layout: &TurretLayout) -> TwistSolver {
-        let mut a = nalgebra::Matrix6x3::<f64>::zeros();
-        for i in 0..3 {
-            let (x, y) = layout.position(i);
-            a[(2 * i, 0)] = 1.0;
-            a[(2 * i, 2)] = -y;
-            a[(2 * i + 1, 1)] = 1.0;
-            a[(2 * i + 1, 2)] = x;
-        }
-        TwistSolver {
-            transposed: a.transpose(),
-            cholesky: (a.transpose() * a).cholesky(),
-        }
-    }
-
-    /// The twist of wheels at `speed` (mm/s) along `orientation` (radians, platform frame).
-    fn twist(&self, speed: [f64; 3], orientation: [f64; 3]) -> Twist {
-        let Some(cholesky) = &self.cholesky else {
-            return Twist::default();
-        };
-        let mut b = nalgebra::Vector6::<f64>::zeros();
-        for i in 0..3 {
-            let s = speed[i] / 1000.0;
-            b[2 * i] = s * orientation[i].cos();
-            b[2 * i + 1] = s * orientation[i].sin();
-        }
-        let x = cholesky.solve(&(self.transposed * b));
-        Twist {
-            vx: x[0],
-            vy: x[1],
-            w: x[2],
-        }
-    }
 }
 
 #[cfg(test)]
@@ -713,7 +667,7 @@ mod tests {
         assert!(p.pose.x.is_finite());
     }
 
-    /// The platform model as it was before [`TwistSolver`] and the carried [`WheelState`]: every
+    /// The platform model as it was before the cached [`TurretGeometry`] and the carried [`WheelState`]: every
     /// sub-step recomputes both twists with [`body_twist`]. The model must stay bit for bit the same.
     fn advance_reference(p: &mut Platform, command: &AgvCommand, motion: &Motion, dt: f64) {
         if !(dt.is_finite() && dt > 0.0) {

@@ -82,6 +82,51 @@ fn timestamps_parse_both_python_forms() {
 }
 
 #[test]
+fn timestamps_read_and_write_as_chrono_does() {
+    use chrono::NaiveDateTime;
+    let chrono_parse = |text: &str| {
+        NaiveDateTime::parse_from_str(text.trim(), "%Y-%m-%d %H:%M:%S%.f")
+            .ok()
+            .map(Timestamp)
+    };
+    let texts = [
+        "2015-05-05 10:30:00.250000",
+        "1970-01-01 00:00:00",
+        "2016-02-29 23:59:59.999999",
+        " 2015-05-05 10:30:00.000001 ",
+        "2015-05-05 10:30:00.25",
+        "2015-05-05 10:30:00.123456789",
+        "2015-02-30 10:30:00.000000",
+        "2015-05-05 24:00:00.000000",
+        "2015-05-05 10:60:00",
+        "2015-05-05T10:30:00.000000",
+        "2015-05-05 10:30:00.00000x",
+        "+2015-05-05 10:30:00",
+        "0000-01-01 00:00:00",
+        "",
+    ];
+    for text in texts {
+        assert_eq!(Timestamp::parse(text), chrono_parse(text), "{text:?}");
+    }
+    for seconds in [
+        0_i64,
+        1_431_000_000,
+        1_431_000_000_123,
+        -62_135_596_800,
+        253_402_300_799,
+    ] {
+        for micros in [0_u32, 1, 250_000, 999_999] {
+            let Some(t) = chrono::DateTime::from_timestamp(seconds, micros * 1000) else {
+                continue;
+            };
+            let t = Timestamp(t.naive_utc());
+            assert_eq!(t.to_string(), t.0.format(TIMESTAMP_FORMAT).to_string());
+            assert_eq!(Timestamp::parse(&t.to_string()), Some(t));
+        }
+    }
+}
+
+#[test]
 fn a_batch_frame_gives_its_patches_in_order_and_a_bad_pair_refuses_it_whole() {
     let a = Patch::new().vm([0.5, 0.4, 0.3]);
     let b = Patch::new().with_field("wind", 3.0);

@@ -31,9 +31,43 @@ impl Timestamp {
 
     /// Parses the bus format; `None` when the text is not a timestamp.
     pub fn parse(text: &str) -> Option<Timestamp> {
-        NaiveDateTime::parse_from_str(text.trim(), "%Y-%m-%d %H:%M:%S%.f")
-            .ok()
-            .map(Timestamp)
+        let text = text.trim();
+        Self::parse_plain(text).or_else(|| {
+            NaiveDateTime::parse_from_str(text, "%Y-%m-%d %H:%M:%S%.f")
+                .ok()
+                .map(Timestamp)
+        })
+    }
+
+    /// The form every module writes (`YYYY-MM-DD HH:MM:SS` and none or six digits of fraction),
+    /// read without going through chrono's format interpreter (the batch simulator reads one per
+    /// tree and step); anything else is left to chrono.
+    fn parse_plain(text: &str) -> Option<Timestamp> {
+        let b = text.as_bytes();
+        if !(b.len() == 19 || (b.len() == 26 && b[19] == b'.')) {
+            return None;
+        }
+        if b[4] != b'-' || b[7] != b'-' || b[10] != b' ' || b[13] != b':' || b[16] != b':' {
+            return None;
+        }
+        let number = |range: std::ops::Range<usize>| -> Option<u32> {
+            b[range].iter().try_fold(0u32, |n, &c| {
+                c.is_ascii_digit().then(|| n * 10 + u32::from(c - b'0'))
+            })
+        };
+        let date = chrono::NaiveDate::from_ymd_opt(
+            i32::try_from(number(0..4)?).ok()?,
+            number(5..7)?,
+            number(8..10)?,
+        )?;
+        let micros = if b.len() == 26 { number(20..26)? } else { 0 };
+        let time = chrono::NaiveTime::from_hms_micro_opt(
+            number(11..13)?,
+            number(14..16)?,
+            number(17..19)?,
+            micros,
+        )?;
+        Some(Timestamp(NaiveDateTime::new(date, time)))
     }
 
     /// The current local wall-clock time, for modules that stamp what they saw.
@@ -44,7 +78,25 @@ impl Timestamp {
 
 impl fmt::Display for Timestamp {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.0.format(TIMESTAMP_FORMAT))
+        use chrono::{Datelike, Timelike};
+        let (date, time) = (self.0.date(), self.0.time());
+        // Four-digit years and no leap second: written directly (as chrono would); the rest by
+        // chrono's formatter.
+        if (0..=9999).contains(&date.year()) && time.nanosecond() < 1_000_000_000 {
+            write!(
+                f,
+                "{:04}-{:02}-{:02} {:02}:{:02}:{:02}.{:06}",
+                date.year(),
+                date.month(),
+                date.day(),
+                time.hour(),
+                time.minute(),
+                time.second(),
+                time.nanosecond() / 1000
+            )
+        } else {
+            write!(f, "{}", self.0.format(TIMESTAMP_FORMAT))
+        }
     }
 }
 
