@@ -278,6 +278,9 @@ function select(host) {
 const fmt = (x, d = 2) => (typeof x === "number" && isFinite(x) ? x.toFixed(d) : "–");
 const deg = (r) => fmt((r * 180) / Math.PI, 0) + "°";
 
+// Why the trajectory's motion guard brakes a tree (its `restraint`).
+const TREE_RESTRAINTS = { border: "near the zone border", obstacle: "near an obstacle", tree: "near another tree" };
+
 function updatePanel(agv, s, stale) {
   const p = panels.get(agv.host);
   if (!p) return;
@@ -286,9 +289,10 @@ function updatePanel(agv, s, stale) {
   const waiting = (s.waiting > 0 ? ` — waiting ${fmt(s.waiting, 0)} s` : "")
     + (s.waits > 0 ? ` · ${s.waits} wait${s.waits === 1 ? "" : "s"} so far` : "");
   const seen = s.seen_age === null || s.seen_age === undefined ? "never" : `${fmt(s.seen_age, 1)} s ago`;
+  const braking = s.restraint ? ` — braking, ${TREE_RESTRAINTS[s.restraint] ?? s.restraint}` : "";
   const rows = [
     ["pose", `x ${fmt(s.x)} m, y ${fmt(s.y)} m, ${deg(s.a)}`],
-    ["v / ω / θ", `${fmt(s.v)} / ${fmt(s.w)} / ${deg(s.t)}`],
+    ["v / ω / θ", `${fmt(s.v)} / ${fmt(s.w)} / ${deg(s.t)}${braking}`],
     ["goal", `${goal}${waiting} → (${fmt(s.goal[0], 1)}, ${fmt(s.goal[1], 1)})`],
     ["explored", `${fmt(100 * s.explored, 0)} %`],
     ["turret turns", `${s.nt.join(" / ")}${s.reversed.some(Boolean) ? " · reversed " + s.reversed.map((r) => (r ? "R" : "·")).join("") : ""}`],

@@ -269,8 +269,11 @@ agv_state! {
     /// Differential-drive hosts only: when `offroad` computed `wheels`, on its clock. A receiver that
     /// sees it unchanged for a second stops the wheels (the planner is gone).
     orders_at: Option<Timestamp> = None;
-    /// Differential-drive hosts only: why the order is smaller than eq. B-3 asked (`none`,
-    /// `speed_bound`, `clearance`, `blocked`, `stale_pose`, `operator_stop`).
+    /// Why the order is smaller than asked. Differential-drive hosts, written by `offroad`: eq. B-3
+    /// (`none`, `speed_bound`, `clearance`, `blocked`, `stale_pose`, `operator_stop`). Trees,
+    /// written by `trajectory` while its motion guard brakes them (`border`, `obstacle`, `tree`:
+    /// the motion as it is would bring the trunk or the footprint that close before it could stop);
+    /// absent otherwise.
     restraint: Option<String> = None;
     /// Differential-drive hosts only: shocks felt since the counter started (accelerometer on the
     /// piano, or a contact in the simulator); the planner reacts to each increase.

@@ -9,10 +9,12 @@
 
 use rand::Rng;
 use transhumus_proto::geometry::{pt, Point, Polygon};
+use transhumus_proto::kinematics::TurretLayout;
 use transhumus_proto::site::Site;
 use transhumus_proto::{AgvState, GoalState};
 
 use crate::goal::{choose_goal, Memory, Surroundings, ZoneGrid};
+use crate::guard::{guard, measured_motion, Brake, Moving};
 use crate::motion::{direction_to_goal, speeds_from_probes, Velocity};
 use crate::trajectory::Strategy;
 
@@ -108,12 +110,15 @@ pub struct TreeView {
     pub inside: bool,
     /// Operator stop.
     pub stop: bool,
+    /// Trunk velocity the wheels measure, site frame, m/s ([`measured_motion`]).
+    pub measured: Point,
 }
 
 impl TreeView {
-    /// The view of a published state.
-    pub fn of(state: &AgvState) -> TreeView {
+    /// The view of a published state, for a platform whose turrets are laid out as `layout`.
+    pub fn of(state: &AgvState, layout: &TurretLayout) -> TreeView {
         TreeView {
+            measured: measured_motion(state, layout).0,
             position: pt(state.x, state.y),
             a: state.a,
             v: state.v,
@@ -141,6 +146,10 @@ pub struct World<'a> {
     pub around: Surroundings<'a>,
     /// The trunk's speed limit, m/s (for the braking distance near a translation-only region).
     pub trunk: f64,
+    /// Radius of the platform's footprint, metres (the guard's limit to obstacles).
+    pub footprint: f64,
+    /// The trajectory's period, seconds.
+    pub period: f64,
 }
 
 /// What one tick decided for one tree.
@@ -166,6 +175,9 @@ pub struct Drive {
     /// This tick began a D-3 wait (no goal was reachable and the tree was not already waiting):
     /// counted in the published `waits`.
     pub wait_started: bool,
+    /// The motion guard's brake, if it brakes this tick ([`crate::guard`]): a soft one is already
+    /// in `speeds` (goal speed 0); a hard one also sets the current speed to 0 at once.
+    pub brake: Option<Brake>,
 }
 
 /// One tick of algorithm D-3 and its safety rules for one tree at mission time `now`.
@@ -230,7 +242,21 @@ pub fn decide(
         to_other.norm() < motion.separation + HOLD_MARGIN
             && to_other.dot(&pt(heading.cos(), heading.sin())) > 0.0
     });
-    if closing && speeds.v > 0.0 {
+    // Nor let the motion as it is (lagging behind the straight path) carry the trunk or the
+    // footprint into a clearance before it could stop: brake, and hold as behind another tree.
+    let brake = guard(
+        &world.around,
+        &Moving {
+            position,
+            measured: view.measured,
+            ordered: pt(heading.cos(), heading.sin()) * (view.v * world.trunk),
+            deceleration: motion.ramp_v * world.trunk,
+            period: world.period,
+            border_margin: motion.border_margin,
+        },
+        world.footprint,
+    );
+    if (closing || brake.is_some()) && speeds.v > 0.0 {
         speeds.v = 0.0;
         let since = *pursuit.hold_since.get_or_insert(now);
         if now - since > motion.wait {
@@ -257,6 +283,7 @@ pub fn decide(
         stop_rotation: on_court,
         waiting: pursuit.waiting_since.map_or(0.0, |since| now - since),
         wait_started,
+        brake,
     })
 }
 
@@ -377,6 +404,7 @@ polygon = [[14.0, 14.0], [20.0, 14.0], [20.0, 20.0], [14.0, 20.0]]
             gm: [0.8, 0.9, 0.5],
             inside: true,
             stop: false,
+            measured: pt(0.0, 0.0),
         }
     }
 
@@ -402,6 +430,8 @@ polygon = [[14.0, 14.0], [20.0, 14.0], [20.0, 20.0], [14.0, 20.0]]
                 separation: fx.site.motion.separation,
             },
             trunk: 0.99 / 60.0,
+            footprint: fx.site.agvs[0].footprint_radius(),
+            period: 1.0,
         };
         decide(
             view,
@@ -607,6 +637,32 @@ polygon = [[14.0, 14.0], [20.0, 14.0], [20.0, 20.0], [14.0, 20.0]]
         ));
         assert_eq!(free.speeds.v, 0.8);
         assert_eq!(free.pursuit.hold_since, None);
+    }
+
+    #[test]
+    fn the_guard_brakes_a_tree_whose_wheels_carry_it_to_the_border() {
+        use crate::guard::Restraint;
+        let fx = fixture();
+        // Driving along the southern border to a goal east of it, 0.8 m in; the wheels still carry
+        // the trunk south-east (the turrets lag behind a turn).
+        let goal = pt(15.0, 0.8);
+        let full = 0.99 / 60.0;
+        let mut here = view(5.0, 0.8);
+        here.v = 1.0;
+        here.measured = pt(full * 0.6, -full * 0.8);
+        let d = drive(run(&fx, Strategy::Sapflow, &[], &here, driving(goal), 1.0));
+        assert_eq!(d.brake, Some(Brake::Soft(Restraint::Border)));
+        assert_eq!(d.speeds.v, 0.0, "goal speed to zero");
+        assert_eq!(d.pursuit.hold_since, Some(1.0), "held as behind a tree");
+        // Closer, it would stop outside the zone: at once.
+        here.position = pt(5.0, 0.3);
+        let d = drive(run(&fx, Strategy::Sapflow, &[], &here, driving(goal), 1.0));
+        assert_eq!(d.brake, Some(Brake::Hard(Restraint::Border)));
+        // Once the wheels follow the order along the border, it drives on.
+        here.measured = pt(full, 0.0);
+        let d = drive(run(&fx, Strategy::Sapflow, &[], &here, driving(goal), 2.0));
+        assert_eq!(d.brake, None);
+        assert_eq!(d.speeds.v, 0.8);
     }
 
     #[test]

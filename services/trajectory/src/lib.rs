@@ -9,6 +9,7 @@
 //! - [`decide`]: one tick's decision for one tree, pure: algorithm D-3's goals and waits and the
 //!   safety rules around them, over the [`decide::Goal`] enum.
 //! - [`goal`]: the zone grid, the sap-flow and visit maps, goal selection of algorithm D-3.
+//! - [`guard`]: the motion guard, braking a tree whose motion would carry it into a clearance.
 //! - [`motion`]: eqs. D-2 and D-3, speed smoothing of D.4.3.
 //! - [`trajectory`]: the pure core [`Trajectory`]: patches in, `tick(dt)`, snapshot out, save/restore.
 //! - [`persist`]: the atomic state file.
@@ -21,6 +22,7 @@ pub mod audit;
 pub mod cli;
 pub mod decide;
 pub mod goal;
+pub mod guard;
 pub mod motion;
 pub mod persist;
 pub mod service;

@@ -38,13 +38,30 @@ pub const CUSP_SPEED: f64 = 0.05;
 
 /// D.4.3 smoothing of one period: `current` moves towards `goal` by at most the ramps × `dt`.
 ///
+/// `rotated` is how far the platform itself turned over the period (radians, measured): θ is in the
+/// platform frame, so a rotating platform turns the direction of motion with it. The ramp bounds the
+/// change of the direction *in the site frame* (the curvature of the trunk's path a visitor sees):
+/// the direction first turns back by `rotated`, then moves towards the goal by at most the ramp.
+/// Without this, a tree rotating at full ω (0.0165 rad/s at Venice) spent most of its 0.02 rad/s
+/// ramp keeping up with its own rotation and drove up to 50° away from its goal for minutes.
+///
 /// While the direction is far from the goal direction the speed goal is reduced by the cosine of the
 /// difference, so the tree slows down before a sharp turn. A requested change of more than 2π/3 is a
 /// cusp, decided when it is requested (D.4.3): the direction is held while the tree slows down (it
 /// does not turn part of the way, which would bring the change under 2π/3 and turn the long way
 /// round), then, once the tree is almost still, it jumps (the AGV side reverses the wheels instead of
 /// turning them by more than π/3).
-pub fn smooth(current: Velocity, goal: Velocity, motion: &Motion, dt: f64) -> Velocity {
+pub fn smooth(
+    current: Velocity,
+    goal: Velocity,
+    motion: &Motion,
+    dt: f64,
+    rotated: f64,
+) -> Velocity {
+    let current = Velocity {
+        t: wrap_pi(current.t - rotated),
+        ..current
+    };
     let mut next = current;
     let turn = wrap_pi(goal.t - current.t);
     if turn.abs() > CUSP_ANGLE {
@@ -101,14 +118,14 @@ mod tests {
             w: -1.0,
             t: 0.3,
         };
-        let next = smooth(Velocity::default(), goal, &motion, 1.0);
+        let next = smooth(Velocity::default(), goal, &motion, 1.0, 0.0);
         assert!((next.v - motion.ramp_v).abs() < 1e-12);
         assert!((next.w + motion.ramp_w).abs() < 1e-12);
         assert!((next.t - motion.ramp_t).abs() < 1e-12);
         // Converges.
         let mut state = Velocity::default();
         for _ in 0..1000 {
-            state = smooth(state, goal, &motion, 1.0);
+            state = smooth(state, goal, &motion, 1.0, 0.0);
         }
         assert!(
             (state.v - 1.0).abs() < 1e-9
@@ -134,7 +151,7 @@ mod tests {
             };
             let mut flipped = false;
             for _ in 0..10_000 {
-                let next = smooth(state, goal, &motion, 0.1);
+                let next = smooth(state, goal, &motion, 0.1, 0.0);
                 let change = wrap_pi(next.t - state.t).abs();
                 if change > 0.0 {
                     assert!(
@@ -164,8 +181,60 @@ mod tests {
             w: 0.0,
             t: 0.0,
         };
-        let next = smooth(moving, goal, &motion, 0.1);
+        let next = smooth(moving, goal, &motion, 0.1, 0.0);
         assert!((next.t - motion.ramp_t * 0.1).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_ramp_bounds_the_direction_in_the_site_frame_while_the_platform_rotates() {
+        // Venice at full ω: the platform turns 0.0165 rad/s anticlockwise. The tree drives north and
+        // its goal is now due east: a quarter turn clockwise in the site frame.
+        let motion = Motion::default();
+        let spin = 0.0165;
+        let (north, east) = (FRAC_PI_2, 0.0);
+        // Periods until the site-frame direction is within 0.01 rad of east (or 2000), and the
+        // largest change of that direction over one period.
+        let drive = |compensated: bool| {
+            let mut heading = 0.0_f64;
+            let mut state = Velocity {
+                v: 1.0,
+                w: 1.0,
+                t: north,
+            };
+            let mut before = heading + state.t;
+            let mut step = 0.0_f64;
+            for period in 1..=2000 {
+                // The platform turned over the last period; the goal is seen from where it is now.
+                heading += spin;
+                let goal = Velocity {
+                    v: 1.0,
+                    w: 1.0,
+                    t: wrap_pi(east - heading),
+                };
+                let rotated = if compensated { spin } else { 0.0 };
+                state = smooth(state, goal, &motion, 1.0, rotated);
+                let direction = heading + state.t;
+                step = step.max(wrap_pi(direction - before).abs());
+                before = direction;
+                if wrap_pi(direction - east).abs() < 0.01 {
+                    return (period, step);
+                }
+            }
+            (2000, step)
+        };
+        // π/2 at 0.02 rad/s: 79 periods, never more than the ramp in one.
+        let (periods, step) = drive(true);
+        assert!(periods <= 80, "compensated: {periods} periods");
+        assert!(
+            step <= motion.ramp_t + 1e-12,
+            "turned {step} rad in one period"
+        );
+        // Without it the rotation eats 0.0165 of the 0.02 rad/s: about 450 periods.
+        let (periods, _) = drive(false);
+        assert!(
+            periods > 400,
+            "uncompensated: {periods} periods (so this test can fail)"
+        );
     }
 
     #[test]
@@ -181,7 +250,7 @@ mod tests {
             w: 0.0,
             t: PI - 0.01,
         };
-        let next = smooth(moving, reversed_goal, &motion, 1.0);
+        let next = smooth(moving, reversed_goal, &motion, 1.0, 0.0);
         assert!(next.v < moving.v, "slows down before the cusp");
         assert_eq!(next.t, moving.t, "holds its direction while it slows down");
         let still = Velocity {
@@ -189,7 +258,7 @@ mod tests {
             w: 0.0,
             t: 0.0,
         };
-        let next = smooth(still, reversed_goal, &motion, 1.0);
+        let next = smooth(still, reversed_goal, &motion, 1.0, 0.0);
         assert_eq!(
             next.t, reversed_goal.t,
             "an almost still tree flips direction at once"

@@ -22,6 +22,7 @@ use transhumus_proto::{AgvState, HostId, Snapshot};
 
 use crate::decide::{decide, obstacle_polygons, Decision, Goal, Pursuit, TreeView, World};
 use crate::goal::{Memory, Surroundings, ZoneGrid};
+use crate::guard::{measured_motion, Brake};
 use crate::motion::{smooth, Velocity};
 use transhumus_proto::GoalState;
 
@@ -414,7 +415,7 @@ impl Trajectory {
             let time = self.mission_time;
             let agv = &mut self.agvs[i];
             agv.state.inside = agv.zone.contains(agv.position());
-            process_speed(agv, &self.site, strategy, &others, time, &mut self.rng);
+            process_speed(agv, &self.site, strategy, &others, time, dt, &mut self.rng);
             smooth_speed(agv, &self.site, dt);
             process_turrets(agv);
         }
@@ -685,6 +686,7 @@ fn process_speed(
     strategy: Strategy,
     others: &[(Point, Point)],
     time: f64,
+    period: f64,
     rng: &mut ChaCha8Rng,
 ) {
     let position = agv.position();
@@ -706,10 +708,14 @@ fn process_speed(
             separation: site.motion.separation,
         },
         trunk: agv.config.limits.trunk / 1000.0,
+        footprint: agv.config.footprint_radius(),
+        period,
     };
-    let drive = match decide(&TreeView::of(&agv.state), &world, agv.pursuit, time, rng) {
+    let view = TreeView::of(&agv.state, &agv.config.turrets);
+    let drive = match decide(&view, &world, agv.pursuit, time, rng) {
         Decision::Halt => {
             halt(&mut agv.state);
+            agv.state.restraint = None;
             return;
         }
         Decision::Drive(drive) => drive,
@@ -718,6 +724,13 @@ fn process_speed(
     if drive.stop_rotation {
         agv.state.w = 0.0;
     }
+    if let Some(Brake::Hard(_)) = drive.brake {
+        // Rotation too: a twist scaled down along the wheels' own directions needs no turret to
+        // turn, so the wheels stop at their traction acceleration instead of the turrets' slew.
+        agv.state.v = 0.0;
+        agv.state.w = 0.0;
+    }
+    agv.state.restraint = drive.brake.map(|b| b.restraint().as_str().to_owned());
     agv.state.vg = drive.speeds.v;
     agv.state.wg = drive.speeds.w;
     agv.state.tg = drive.speeds.t;
@@ -742,6 +755,15 @@ fn smooth_speed(agv: &mut Agv, site: &Site, dt: f64) {
         w: s.wg,
         t: s.tg,
     };
+    // The platform's own rotation over the period, from the wheels, bounded by what they can do.
+    let layout = &agv.config.turrets;
+    let widest = layout.radius.iter().fold(0.0_f64, |m, r| m.max(r.abs()));
+    let fastest = if widest > 0.0 {
+        agv.config.limits.wheel / 1000.0 / widest
+    } else {
+        0.0
+    };
+    let rotated = measured_motion(s, layout).1.clamp(-fastest, fastest) * dt;
     let next = if s.smoothe_speed {
         smooth(
             Velocity {
@@ -752,6 +774,7 @@ fn smooth_speed(agv: &mut Agv, site: &Site, dt: f64) {
             goal,
             &site.motion,
             dt,
+            rotated,
         )
     } else {
         goal

@@ -414,6 +414,7 @@ impl Shard {
                     platform.measured_orientation(),
                     &platform.layout,
                 ),
+                braked: state.restraint.is_some(),
             };
             tree.metrics.observe(
                 &sample,

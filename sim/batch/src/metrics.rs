@@ -33,6 +33,8 @@ pub struct TreeSample {
     /// How far the three wheel vectors are from one rigid twist (`kinematics::twist_residual`):
     /// 0 with one instantaneous centre of rotation.
     pub twist_residual: f64,
+    /// Whether the trajectory's motion guard brakes the tree (a `restraint` is published).
+    pub braked: bool,
 }
 
 /// What the platform's footprint must keep clear of, or only translate over.
@@ -190,6 +192,11 @@ pub struct TreeMetrics {
     pub cusps: u64,
     /// Wheel reversals (a turret switching to or from driving reversed).
     pub wheel_reversals: u64,
+    /// Times the trajectory's motion guard began to brake the tree (its motion would have carried
+    /// it into a clearance before it could stop).
+    pub guard_brakes: u64,
+    /// Seconds the guard braked it.
+    pub braked_s: f64,
     /// Deadlock waits.
     pub deadlocks: Deadlocks,
     /// Rotation of the tub while its footprint reached a translation-only region (a wheel could be
@@ -229,6 +236,8 @@ impl TreeMetrics {
             wheel_exits: [0; 3],
             cusps: 0,
             wheel_reversals: 0,
+            guard_brakes: 0,
+            braked_s: 0.0,
             deadlocks: Deadlocks::new(wait),
             rotation_translation_only: 0.0,
             max_w_translation_only: 0.0,
@@ -304,6 +313,12 @@ impl TreeMetrics {
             }
         }
         self.outside = outside;
+        if sample.braked {
+            self.braked_s += dt;
+            if !self.last.is_some_and(|l| l.braked) {
+                self.guard_brakes += 1;
+            }
+        }
         for i in 0..3 {
             let out = !zone.contains(sample.wheels[i]);
             if out && !self.wheel_outside[i] {
@@ -421,7 +436,24 @@ mod tests {
             waiting: 0.0,
             footprint_radius: 1.5,
             twist_residual: 0.0,
+            braked: false,
         }
+    }
+
+    #[test]
+    fn guard_brakes_are_counted_once_each_with_their_time() {
+        let zone = square();
+        let mut m = TreeMetrics::new();
+        for (k, braked) in [false, true, true, false, true, false]
+            .into_iter()
+            .enumerate()
+        {
+            let mut s = at(1.0 + k as f64 * 0.01, 5.0);
+            s.braked = braked;
+            m.observe(&s, 2.0, &zone, &Keepouts::NONE, &ALERT);
+        }
+        assert_eq!(m.guard_brakes, 2);
+        assert_eq!(m.braked_s, 6.0);
     }
 
     const ALERT: OperatorAlert = OperatorAlert { after: 100.0 };

@@ -137,6 +137,10 @@ pub struct TreeSummary {
     pub cusps: u64,
     /// Wheel reversals.
     pub wheel_reversals: u64,
+    /// Times the trajectory's motion guard began to brake the tree.
+    pub guard_brakes: u64,
+    /// Seconds the guard braked it.
+    pub braked_s: f64,
     /// Deadlock waits: count.
     pub deadlock_waits: u64,
     /// Longest deadlock wait, seconds.
@@ -262,6 +266,8 @@ impl Summary {
                     wheel_exits: m.wheel_exits,
                     cusps: m.cusps,
                     wheel_reversals: m.wheel_reversals,
+                    guard_brakes: m.guard_brakes,
+                    braked_s: round(m.braked_s, 3),
                     deadlock_waits: m.deadlocks.count,
                     deadlock_longest_s: round(m.deadlocks.longest_s, 3),
                     deadlock_total_s: round(m.deadlocks.total_s, 3),
@@ -434,6 +440,10 @@ impl Summary {
             rows.push((
                 format!("{p} cusps"),
                 format!("{} ({} wheel reversals)", t.cusps, t.wheel_reversals),
+            ));
+            rows.push((
+                format!("{p} guard brakes"),
+                format!("{} ({:.1} min braked)", t.guard_brakes, t.braked_s / 60.0),
             ));
             rows.push((
                 format!("{p} D-3 waits"),

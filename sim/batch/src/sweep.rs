@@ -124,6 +124,8 @@ pub struct SweepRow {
     pub coverage_min: f64,
     /// Direction reversals (cusps) of all trees.
     pub cusps: u64,
+    /// Times the motion guard began to brake a tree, all trees.
+    pub guard_brakes: u64,
     /// D-3 waits (no reachable goal; consecutive looks count as one) of all trees.
     pub waits: u64,
     /// Goal searches that found no reachable goal, all trees.
@@ -191,6 +193,7 @@ impl SweepRow {
                 .fold(f64::INFINITY, f64::min)
                 .min(1.0),
             cusps: s.trees.iter().map(|t| t.cusps).sum(),
+            guard_brakes: s.trees.iter().map(|t| t.guard_brakes).sum(),
             waits: s.trees.iter().map(|t| t.deadlock_waits).sum(),
             no_goal: s.trees.iter().map(|t| t.no_goal_searches).sum(),
             speed_margin_pct: s
@@ -238,6 +241,7 @@ pub fn table(summaries: &[Summary]) -> String {
         "coverage/day mean",
         "coverage/day min",
         "cusps",
+        "brakes",
         "waits",
         "no goal",
         "speed margin",
@@ -258,6 +262,7 @@ pub fn table(summaries: &[Summary]) -> String {
                 format!("{:.1} %", r.coverage_mean * 100.0),
                 format!("{:.1} %", r.coverage_min * 100.0),
                 r.cusps.to_string(),
+                r.guard_brakes.to_string(),
                 r.waits.to_string(),
                 r.no_goal.to_string(),
                 margin_text(r.speed_margin_pct),
