@@ -214,11 +214,18 @@ impl TurretGeometry {
     }
 }
 
+/// The smallest wheel speed the one-ICR residual is measured against, mm/s: a disagreement between
+/// wheels creeping at a thousandth of a mm/s as they come to rest (a ratio of two rounding errors)
+/// is not a platform fighting itself; against 1 mm/s (6 % of the trees' trunk limit) it counts as
+/// what it drags, a few thousandths of a percent.
+pub const RESIDUAL_FLOOR: f64 = 1.0;
+
 /// How far three wheel velocities are from one rigid twist (one instantaneous centre of rotation).
 ///
 /// The norm of the least-squares residual of [`body_twist`] over the norm of the six wheel velocity
-/// components: 0 when the wheels realise one twist exactly (one ICR), up to 1 when they fight each other
-/// entirely. 0 when every wheel is still.
+/// components, that norm taken as at least [`RESIDUAL_FLOOR`]: 0 when the wheels realise one twist
+/// exactly (one ICR), up to 1 when moving wheels fight each other entirely. 0 when every wheel is
+/// still.
 pub fn twist_residual(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout) -> f64 {
     let geometry = TurretGeometry::new(layout);
     let twist = geometry.twist(speed, orientation);
@@ -230,11 +237,8 @@ pub fn twist_residual(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLay
         error += (ux - rx).powi(2) + (uy - ry).powi(2);
         norm += ux * ux + uy * uy;
     }
-    if norm > 0.0 {
-        (error / norm).sqrt()
-    } else {
-        0.0
-    }
+    let floor = RESIDUAL_FLOOR / 1000.0;
+    (error / norm.max(floor * floor)).sqrt()
 }
 
 /// Omnidirectional motion (eq. D-1's platforms): a tree's AGV moves by a twist and carries its turrets.
@@ -261,6 +265,16 @@ impl Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wheels_coming_to_rest_do_not_count_as_fighting() {
+        let layout = TurretLayout::default();
+        // Two wheels stopped, one creeping at 0.001 mm/s: once 60 % of its own (tiny) norm.
+        assert!(twist_residual([0.0, 0.0, 0.001], [0.0, 1.0, 2.0], &layout) < 1e-3);
+        // The same disagreement at a walking tree's speeds is a real one.
+        assert!(twist_residual([0.0, 0.0, 10.0], [0.0, 1.0, 2.0], &layout) > 0.5);
+        assert_eq!(twist_residual([0.0; 3], [0.0; 3], &layout), 0.0);
+    }
 
     #[test]
     fn the_closed_form_twist_is_the_least_squares_one() {

@@ -186,6 +186,8 @@ pub struct TreeMetrics {
     pub trunk_exits: u64,
     /// Seconds the trunk spent outside its zone.
     pub trunk_outside_s: f64,
+    /// Smallest distance from the trunk to its zone's border, metres (negative: it was outside).
+    pub min_border_distance: f64,
     /// Times each wheel left the zone.
     pub wheel_exits: [u64; 3],
     /// Direction reversals of the trunk (a jump of `t` larger than 2π/3: D.4.3 cusps).
@@ -233,6 +235,7 @@ impl TreeMetrics {
             max_twist_residual: 0.0,
             trunk_exits: 0,
             trunk_outside_s: 0.0,
+            min_border_distance: f64::INFINITY,
             wheel_exits: [0; 3],
             cusps: 0,
             wheel_reversals: 0,
@@ -306,6 +309,10 @@ impl TreeMetrics {
             self.max_w_translation_only = self.max_w_translation_only.max(sample.commanded_w.abs());
         }
         let outside = !zone.contains(sample.centre);
+        let to_border = zone.boundary_distance(sample.centre);
+        self.min_border_distance =
+            self.min_border_distance
+                .min(if outside { -to_border } else { to_border });
         if outside {
             self.trunk_outside_s += dt;
             if !self.outside {
@@ -495,6 +502,10 @@ mod tests {
         // Wheel 0 (x + 1) left at x = 9.5; the trunk did not.
         assert_eq!(m.wheel_exits, [1, 0, 0]);
         assert_eq!(m.trunk_exits, 0);
+        assert!(
+            (m.min_border_distance - 0.5).abs() < 1e-12,
+            "closest at x = 9.5"
+        );
         m.observe(&at(10.5, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
         m.observe(&at(10.6, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
         m.observe(&at(9.0, 5.0), 1.0, &zone, &Keepouts::NONE, &ALERT);
@@ -502,6 +513,10 @@ mod tests {
         assert_eq!(m.trunk_exits, 2, "each crossing counted once");
         assert_eq!(m.trunk_outside_s, 3.0);
         assert_eq!(m.wheel_exits[0], 1, "wheel 0 never came back in");
+        assert!(
+            (m.min_border_distance + 0.6).abs() < 1e-12,
+            "0.6 m out at worst"
+        );
     }
 
     #[test]

@@ -131,6 +131,9 @@ pub struct TreeSummary {
     pub trunk_exits: u64,
     /// Seconds the trunk spent outside its zone.
     pub trunk_outside_s: f64,
+    /// Smallest distance from the trunk to its zone's border, metres (negative: it was outside;
+    /// `None`: never observed).
+    pub min_border_distance_m: Option<f64>,
     /// Times each wheel left the zone.
     pub wheel_exits: [u64; 3],
     /// Direction reversals (cusps).
@@ -263,6 +266,10 @@ impl Summary {
                     max_twist_residual_pct: round(m.max_twist_residual * 100.0, 6),
                     trunk_exits: m.trunk_exits,
                     trunk_outside_s: m.trunk_outside_s,
+                    min_border_distance_m: m
+                        .min_border_distance
+                        .is_finite()
+                        .then(|| round(m.min_border_distance, 4)),
                     wheel_exits: m.wheel_exits,
                     cusps: m.cusps,
                     wheel_reversals: m.wheel_reversals,
@@ -437,6 +444,16 @@ impl Summary {
                     t.trunk_exits, t.wheel_exits[0], t.wheel_exits[1], t.wheel_exits[2]
                 ),
             ));
+            if let Some(d) = t.min_border_distance_m {
+                rows.push((
+                    format!("{p} trunk to zone border"),
+                    if d >= 0.0 {
+                        format!("closest {d:.2} m")
+                    } else {
+                        format!("{:.2} m outside at worst", -d)
+                    },
+                ));
+            }
             rows.push((
                 format!("{p} cusps"),
                 format!("{} ({} wheel reversals)", t.cusps, t.wheel_reversals),

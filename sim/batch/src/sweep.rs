@@ -138,6 +138,9 @@ pub struct SweepRow {
     pub max_accel_mm_s2: f64,
     /// Smallest distance between two trees of a zone minus the separation, metres (`None`: no pair).
     pub separation_margin_m: Option<f64>,
+    /// Smallest distance from any trunk to its zone's border, metres (negative: one was outside;
+    /// `None`: no tree observed).
+    pub border_margin_m: Option<f64>,
     /// Names of the invariants violated (empty: all held).
     pub violated: Vec<String>,
 }
@@ -216,6 +219,11 @@ impl SweepRow {
                 .iter()
                 .map(|p| p.min_distance_m - p.separation_m)
                 .reduce(f64::min),
+            border_margin_m: s
+                .trees
+                .iter()
+                .filter_map(|t| t.min_border_distance_m)
+                .reduce(f64::min),
             violated,
         }
     }
@@ -248,6 +256,7 @@ pub fn table(summaries: &[Summary]) -> String {
         "slew margin",
         "max accel mm/s²",
         "separation margin",
+        "border margin",
         "invariants",
     ];
     let rows: Vec<Vec<String>> = summaries
@@ -269,6 +278,8 @@ pub fn table(summaries: &[Summary]) -> String {
                 margin_text(r.slew_margin_pct),
                 format!("{:.3}", r.max_accel_mm_s2),
                 r.separation_margin_m
+                    .map_or("-".to_owned(), |m| format!("{m:+.2} m")),
+                r.border_margin_m
                     .map_or("-".to_owned(), |m| format!("{m:+.2} m")),
                 if r.violated.is_empty() {
                     "ok".to_owned()
