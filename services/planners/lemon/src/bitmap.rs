@@ -427,6 +427,9 @@ impl Bitmap {
         if i0 < 0.0 || j0 < 0.0 || i1 >= self.width as f64 || j1 >= self.height as f64 {
             return false;
         }
+        if let Some(free) = self.three_discs(cu, cv, (co, s), half_l, half_w, c, slack) {
+            return free;
+        }
         let row_len = self.width + 1;
         // Products by inverses instead of divisions in the row loop (the footprint test is a
         // third of the planning time).
@@ -466,6 +469,53 @@ impl Bitmap {
             }
         }
         true
+    }
+
+    /// The footprint test by three discs along the body's long axis, centred at its middle and
+    /// two thirds of the way to each end (half sides `half_l` along the heading `(co, s)` and
+    /// `half_w` across, centred at grid-frame `(cu, cv)`; `c` is the clearance at the middle).
+    /// Together they cover the rectangle: when the clearance at each centre's pixel, less `slack`,
+    /// exceeds their radius, no obstacle pixel centre is inside (`Some(true)`). When an end disc's
+    /// clearance plus `slack` is below the distance from its centre to the rectangle's edge, an
+    /// obstacle pixel centre is inside (`Some(false)`). Otherwise `None`: the row scan decides. A
+    /// body near a wall but clear of it, or with one end in it, is decided without the scan (the
+    /// scrubber's 0.7 m × 1 m body has a circumradius of 0.61 m, its discs 0.39 m).
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    fn three_discs(
+        &self,
+        cu: f64,
+        cv: f64,
+        (co, s): (f64, f64),
+        half_l: f64,
+        half_w: f64,
+        c: f64,
+        slack: f64,
+    ) -> Option<bool> {
+        let (long, short, au, av) = if half_l >= half_w {
+            (half_l, half_w, co, s)
+        } else {
+            (half_w, half_l, -s, co)
+        };
+        let radius = (short * short + long * long / 9.0).sqrt();
+        // Distance from an end disc's centre to the nearest edge of the rectangle.
+        let inner = short.min(long / 3.0);
+        let off = 2.0 * long / 3.0;
+        let inv_res = 1.0 / self.res;
+        let mut all_clear = c - slack > radius;
+        for t in [-off, off] {
+            let fi = floor_fast((cu + t * au) * inv_res);
+            let fj = floor_fast((cv + t * av) * inv_res);
+            if fi < 0.0 || fj < 0.0 || fi >= self.width as f64 || fj >= self.height as f64 {
+                return None;
+            }
+            let ct = self.clearance[self.idx(fi as usize, fj as usize)] as f64;
+            if ct + slack < inner {
+                return Some(false);
+            }
+            all_clear &= ct - slack > radius;
+        }
+        all_clear.then_some(true)
     }
 
     /// The exact footprint test pixel by pixel (before the distance fields exist).
@@ -1013,8 +1063,17 @@ mod tests {
         }
         let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
         bm.compute_fields();
-        let robot = RobotConfig::default();
-        let (mut free, mut blocked) = (0, 0);
+        // The scrubber (long body) and the home robot (square one).
+        for robot in [
+            RobotConfig::default(),
+            RobotConfig::preset("home").expect("the home preset exists"),
+        ] {
+            footprint_tests_agree(&bm, &robot);
+        }
+    }
+
+    fn footprint_tests_agree(bm: &Bitmap, robot: &RobotConfig) {
+        let (mut free, mut blocked, mut discs_free, mut discs_blocked) = (0, 0, 0, 0);
         let mut r = 0.71f64;
         for _ in 0..20_000 {
             let mut next = || {
@@ -1023,20 +1082,35 @@ mod tests {
             };
             let q = pose(-0.5 + 9.0 * next(), -0.5 + 6.0 * next(), 7.0 * next() - 3.5);
             for margin in [0.0, 0.002, 0.1] {
-                let fast = bm.footprint_free_with_margin(&q, &robot, margin);
-                let slow =
-                    bm.footprint_scan(&q, robot.length / 2.0 + margin, robot.width / 2.0 + margin);
+                let fast = bm.footprint_free_with_margin(&q, robot, margin);
+                let (half_l, half_w) = (robot.length / 2.0 + margin, robot.width / 2.0 + margin);
+                let slow = bm.footprint_scan(&q, half_l, half_w);
                 assert_eq!(fast, slow, "{q:?} margin {margin}");
                 if fast {
                     free += 1;
                 } else {
                     blocked += 1;
                 }
+                if let Some((i, j)) = bm.world_to_pixel(&q.point()) {
+                    let (cu, cv) = bm.to_local(&q.point());
+                    let c = bm.clearance[bm.idx(i, j)] as f64;
+                    let slack = bm.res * std::f64::consts::FRAC_1_SQRT_2;
+                    let (s, co) = (q.heading - bm.angle).sin_cos();
+                    if let Some(d) = bm.three_discs(cu, cv, (co, s), half_l, half_w, c, slack) {
+                        // Decided by the discs alone: the scan must agree.
+                        assert_eq!(d, slow, "{q:?} margin {margin}: decided by the discs");
+                        if d {
+                            discs_free += 1;
+                        } else {
+                            discs_blocked += 1;
+                        }
+                    }
+                }
             }
         }
         assert!(
-            free > 1000 && blocked > 1000,
-            "{free} free, {blocked} blocked"
+            free > 1000 && blocked > 1000 && discs_free > 100 && discs_blocked > 100,
+            "{free} free, {blocked} blocked; by the discs {discs_free} free, {discs_blocked} blocked"
         );
     }
 }

@@ -88,6 +88,40 @@ impl Curve {
         q
     }
 
+    /// The poses of [`Curve::sample`] one by one, in any order, without computing the others: a
+    /// collision test can stop at the first colliding pose (most curves that collide do so over
+    /// many poses, found by a coarse pass over a few of them).
+    pub fn sampler(&self, start: &Pose, step: f64) -> Sampler {
+        let mut segs = Vec::with_capacity(self.segs.len());
+        let mut q = *start;
+        let mut count = 1;
+        for seg in &self.segs {
+            let l = seg.length.abs();
+            if l < 1e-12 {
+                continue;
+            }
+            let n = (l / step).ceil().max(1.0) as usize;
+            let (s0, c0) = q.heading.sin_cos();
+            segs.push(SampledSeg {
+                first: count,
+                n,
+                start: q,
+                s0,
+                c0,
+                seg: *seg,
+            });
+            count += n;
+            q = advance(&q, seg.kind, seg.length, self.radius);
+        }
+        Sampler {
+            start: *start,
+            first_reverse: self.segs.first().map(|s| s.length < 0.0).unwrap_or(false),
+            radius: self.radius,
+            segs,
+            count,
+        }
+    }
+
     /// Poses at most `step` metres apart along the curve, both ends included, each with its
     /// reverse flag.
     pub fn sample(&self, start: &Pose, step: f64) -> Vec<(Pose, bool)> {
@@ -126,6 +160,88 @@ impl Curve {
             q = advance(&q, seg.kind, seg.length, self.radius);
         }
         out
+    }
+}
+
+/// One motion of a [`Sampler`]: where its poses start in the sequence and from which pose.
+#[derive(Debug, Clone, Copy)]
+struct SampledSeg {
+    /// Index of its first pose (the one after its start).
+    first: usize,
+    /// Number of poses.
+    n: usize,
+    /// Pose where the motion starts.
+    start: Pose,
+    /// Sine of the start heading.
+    s0: f64,
+    /// Cosine of the start heading.
+    c0: f64,
+    /// The motion.
+    seg: CurveSeg,
+}
+
+/// Random access to the poses of [`Curve::sample`]: pose `k` is computed by the same arithmetic,
+/// so it is the same number as the `k`-th element of the vector.
+#[derive(Debug, Clone)]
+pub struct Sampler {
+    /// Pose 0.
+    start: Pose,
+    /// Reverse flag of pose 0.
+    first_reverse: bool,
+    /// Turning radius of the arcs (m).
+    radius: f64,
+    /// The motions that have poses, in order.
+    segs: Vec<SampledSeg>,
+    /// Number of poses.
+    count: usize,
+}
+
+impl Sampler {
+    /// Number of poses (at least one: the start).
+    pub fn len(&self) -> usize {
+        self.count
+    }
+
+    /// Always false: the start is a pose.
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Pose `k` (`k < len()`) and its reverse flag.
+    pub fn pose(&self, k: usize) -> (Pose, bool) {
+        if k == 0 {
+            return (self.start, self.first_reverse);
+        }
+        // The motion holding pose k: the last one whose first pose is at most k.
+        let m = self.segs.partition_point(|s| s.first <= k) - 1;
+        let SampledSeg {
+            first,
+            n,
+            start: q,
+            s0,
+            c0,
+            seg,
+        } = self.segs[m];
+        let kk = k - first + 1;
+        let d = seg.length * kk as f64 / n as f64;
+        let p = match seg.kind {
+            SegKind::Straight => pose(q.x + d * c0, q.y + d * s0, q.heading),
+            SegKind::Left | SegKind::Right => {
+                let curv = if seg.kind == SegKind::Left {
+                    1.0 / self.radius
+                } else {
+                    -1.0 / self.radius
+                };
+                let th = q.heading + curv * d;
+                let (s1, c1) = th.sin_cos();
+                pose(
+                    q.x + (s1 - s0) / curv,
+                    q.y - (c1 - c0) / curv,
+                    wrap_angle(th),
+                )
+            }
+        };
+        (p, seg.length < 0.0)
     }
 }
 
@@ -582,6 +698,23 @@ mod tests {
             let s = rs.sample(&a, 0.05);
             for w in s.windows(2) {
                 prop_assert!(w[0].0.point().dist(&w[1].0.point()) <= 0.05 + 1e-9);
+            }
+        }
+
+        #[test]
+        fn the_sampler_gives_the_poses_of_sample(x in -8.0f64..8.0, y in -8.0f64..8.0, t0 in -3.1f64..3.1, t1 in -3.1f64..3.1, step in 0.01f64..0.3) {
+            let a = pose(0.3, -0.2, t0);
+            let b = pose(x, y, t1);
+            for c in reeds_shepp_all(&a, &b, 0.7).into_iter().chain(dubins_all(&a, &b, 0.7)) {
+                let all = c.sample(&a, step);
+                let sampler = c.sampler(&a, step);
+                prop_assert_eq!(sampler.len(), all.len());
+                // Bit for bit, in an order other than the vector's.
+                for k in (0..all.len()).rev() {
+                    let (p, rev) = sampler.pose(k);
+                    prop_assert_eq!((p.x.to_bits(), p.y.to_bits(), p.heading.to_bits(), rev),
+                        (all[k].0.x.to_bits(), all[k].0.y.to_bits(), all[k].0.heading.to_bits(), all[k].1));
+                }
             }
         }
     }
