@@ -29,7 +29,15 @@ pub struct LineAccumulator {
     sin_t: Vec<f64>,
     acc: Vec<u32>,
     dead: Vec<bool>,
+    /// Most votes of a live cell in each block of `BLOCK` cells (0 when none): [`Self::best`]
+    /// scans the blocks, not every cell (the wall stage asks for a peak a thousand times).
+    block_max: Vec<u32>,
+    /// Blocks whose maximum may have dropped (a vote withdrawn from or a kill of a cell at it).
+    stale: Vec<bool>,
 }
+
+/// Cells per block of [`LineAccumulator::best`]'s index.
+const BLOCK: usize = 512;
 
 impl LineAccumulator {
     /// New empty accumulator for a `width` x `height` grid with `n_theta` angle bins.
@@ -51,6 +59,8 @@ impl LineAccumulator {
             sin_t,
             acc: vec![0; n_theta * n_rho],
             dead: vec![false; n_theta * n_rho],
+            block_max: vec![0; (n_theta * n_rho).div_ceil(BLOCK)],
+            stale: vec![false; (n_theta * n_rho).div_ceil(BLOCK)],
         }
     }
 
@@ -73,16 +83,63 @@ impl LineAccumulator {
         for t in 0..self.n_theta {
             let r = self.rho_index(x, y, t);
             let k = r * self.n_theta + t;
-            if sign > 0 {
-                self.acc[k] += 1;
+            let old = self.acc[k];
+            let new = if sign > 0 {
+                old + 1
             } else {
-                self.acc[k] = self.acc[k].saturating_sub(1);
+                old.saturating_sub(1)
+            };
+            self.acc[k] = new;
+            if self.dead[k] {
+                continue;
+            }
+            let b = k / BLOCK;
+            if new > self.block_max[b] {
+                self.block_max[b] = new;
+            } else if new < old && old == self.block_max[b] {
+                self.stale[b] = true;
             }
         }
     }
 
-    /// The live cell with the most votes.
-    pub fn best(&self) -> Option<HoughLine> {
+    /// The live cell with the most votes (the first such cell in the order of the cells).
+    pub fn best(&mut self) -> Option<HoughLine> {
+        for b in 0..self.block_max.len() {
+            if self.stale[b] {
+                self.stale[b] = false;
+                let cells = b * BLOCK..((b + 1) * BLOCK).min(self.acc.len());
+                self.block_max[b] = self.acc[cells.clone()]
+                    .iter()
+                    .zip(&self.dead[cells])
+                    .filter(|(_, &d)| !d)
+                    .map(|(&v, _)| v)
+                    .max()
+                    .unwrap_or(0);
+            }
+        }
+        // The first block with the most votes holds the first cell with them.
+        let mut top: Option<(u32, usize)> = None;
+        for (b, &m) in self.block_max.iter().enumerate() {
+            if m > 0 && top.map(|t| m > t.0).unwrap_or(true) {
+                top = Some((m, b));
+            }
+        }
+        let (v, b) = top?;
+        let k = (b * BLOCK..((b + 1) * BLOCK).min(self.acc.len()))
+            .find(|&k| !self.dead[k] && self.acc[k] == v)?;
+        let r = k / self.n_theta;
+        let t = k % self.n_theta;
+        Some(HoughLine {
+            rho: r as f64 - self.rho_offset,
+            theta: PI * t as f64 / self.n_theta as f64,
+            votes: v,
+        })
+    }
+
+    /// The live cell with the most votes, by a scan of every cell: [`Self::best`] without its
+    /// index, to test it against.
+    #[cfg(test)]
+    fn best_by_scan(&self) -> Option<HoughLine> {
         let mut best: Option<(u32, usize)> = None;
         for (k, (&v, &d)) in self.acc.iter().zip(&self.dead).enumerate() {
             if !d && v > 0 && best.map(|b| v > b.0).unwrap_or(true) {
@@ -105,7 +162,9 @@ impl LineAccumulator {
         let t = ((line.theta / PI * self.n_theta as f64).round() as usize) % self.n_theta;
         let r = (line.rho + self.rho_offset).round() as usize;
         for rr in r.saturating_sub(1)..=(r + 1).min(self.n_rho - 1) {
-            self.dead[rr * self.n_theta + t] = true;
+            let k = rr * self.n_theta + t;
+            self.dead[k] = true;
+            self.stale[k / BLOCK] = true;
         }
     }
 }
@@ -311,6 +370,39 @@ pub fn find_circles(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_indexed_peak_is_the_scanned_peak() {
+        // Votes added, withdrawn and cells killed in a pseudo-random order: after each step the
+        // block index gives the cell a scan of every cell gives.
+        let mut acc = LineAccumulator::new(90, 60, 40);
+        let mut r = 0.37f64;
+        let mut next = || {
+            r = (r * 7.31 + 0.173).fract();
+            r
+        };
+        let mut voted: Vec<(f64, f64)> = Vec::new();
+        for step in 0..3000 {
+            let roll = next();
+            if roll < 0.6 || voted.is_empty() {
+                // Pixels on a few lines, so that peaks tie and move.
+                let (x, y) = if next() < 0.5 {
+                    ((90.0 * next()).floor() + 0.5, 20.5)
+                } else {
+                    (30.5, (60.0 * next()).floor() + 0.5)
+                };
+                acc.vote(x, y, 1);
+                voted.push((x, y));
+            } else if roll < 0.95 {
+                let k = (next() * voted.len() as f64) as usize % voted.len();
+                let (x, y) = voted.swap_remove(k);
+                acc.vote(x, y, -1);
+            } else if let Some(line) = acc.best_by_scan() {
+                acc.kill(&line);
+            }
+            assert_eq!(acc.best(), acc.best_by_scan(), "step {step}");
+        }
+    }
 
     #[test]
     fn finds_the_walls_of_a_synthetic_room() {
