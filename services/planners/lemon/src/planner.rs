@@ -651,6 +651,13 @@ pub fn retrace(history: &[CurveSeg], d: f64) -> Vec<CurveSeg> {
     out
 }
 
+/// How many escape-and-entry options [`plan_link_bounded`] searches from, cheapest first, after
+/// the direct search and the retrace to open space have failed. On generated floors 5, 13 and 25
+/// with the scrubber (no time limit) the options found 5 links, all among the first six, and
+/// failed 92 times: every failure searched all of them (16 before, each up to 5/12 of the
+/// expansions), which made a lane that cannot be reached the dearest thing in the plan.
+const ESCAPE_OPTIONS: usize = 6;
+
 /// Plans a link: cheapest collision-free direct curve (Dubins or Reeds–Shepp, by time with
 /// cusp stops), else hybrid A*. When that fails, the robot may first retrace part of the
 /// path it has driven (`history`, known to be free) and/or reach the next lane further
@@ -791,7 +798,7 @@ pub fn plan_link_bounded(
         }
     }
     options.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)).then(x.2.cmp(&y.2)));
-    for (_, ei, ni) in options.into_iter().take(16) {
+    for (_, ei, ni) in options.into_iter().take(ESCAPE_OPTIONS) {
         if budget.exhausted() {
             return None;
         }
