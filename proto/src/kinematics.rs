@@ -183,14 +183,21 @@ impl TurretGeometry {
     /// first two give vx and vy from ω, the third then gives ω alone). Zero when the turrets
     /// coincide, which a site file cannot describe.
     pub fn twist(&self, speed: [f64; 3], orientation: [f64; 3]) -> Twist {
+        self.twist_of_velocities(std::array::from_fn(|i| {
+            let (sin, cos) = orientation[i].sin_cos();
+            (speed[i] * cos, speed[i] * sin)
+        }))
+    }
+
+    /// [`TurretGeometry::twist`] from the three wheel velocity vectors (mm/s, platform frame), for
+    /// a caller that has the sines and cosines of the orientations already.
+    pub fn twist_of_velocities(&self, velocities: [(f64, f64); 3]) -> Twist {
         if self.spread.is_nan() || self.spread <= 0.0 {
             return Twist::default();
         }
         let (mut rx, mut ry, mut rw) = (0.0, 0.0, 0.0);
         for (i, &(x, y)) in self.positions.iter().enumerate() {
-            let s = speed[i] / 1000.0;
-            let (sin, cos) = orientation[i].sin_cos();
-            let (bx, by) = (s * cos, s * sin);
+            let (bx, by) = (velocities[i].0 / 1000.0, velocities[i].1 / 1000.0);
             rx += bx;
             ry += by;
             rw += x * by - y * bx;

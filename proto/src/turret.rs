@@ -9,7 +9,7 @@ use std::f64::consts::{FRAC_PI_2, PI, TAU};
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{wrap_2pi, wrap_pi};
-use crate::kinematics::{TurretGeometry, TurretLayout, Twist, STILL_SPEED};
+use crate::kinematics::{TurretGeometry, Twist, STILL_SPEED};
 
 /// A wheel reverses when reaching its target would take a turn larger than this (2π/3, D.4.3).
 pub const REVERSAL_THRESHOLD: f64 = 2.0 * PI / 3.0;
@@ -191,7 +191,7 @@ pub fn coordinated_orders(
     reversed: [bool; 3],
     flags: OrderFlags,
     limits: &SlewLimits,
-    layout: &TurretLayout,
+    geometry: &TurretGeometry,
     max_accel: f64,
     dt: f64,
 ) -> TurretOrders {
@@ -210,17 +210,29 @@ pub fn coordinated_orders(
     let step = limits.smooth * dt;
     let change = max_accel * dt;
     let sense = single.reversed;
-    let geometry = TurretGeometry::new(layout);
     let target = geometry.twist(target_speed, target_orientation);
     // Backing out negates the traction: the twist to move on from is the one before the negation.
     let unbacked = current_speed.map(|s| if flags.back { -s } else { s });
-    let current = geometry.twist(unbacked, measured);
+    // The measured orientations' sines and cosines, once: for the current twist and for the
+    // directions the wheels face.
+    let directions = measured.map(f64::sin_cos);
+    let current = geometry.twist_of_velocities(std::array::from_fn(|i| {
+        let (sin, cos) = directions[i];
+        (unbacked[i] * cos, unbacked[i] * sin)
+    }));
     let moving = current_speed.iter().any(|s| s.abs() > STILL_SPEED);
     let flipping = (0..3).any(|i| sense[i] != reversed[i]);
-    let path = TwistPath::new(&current, &target, &geometry, sense, measured, unbacked);
+    let path = TwistPath::new(&current, &target, geometry, sense, directions, unbacked);
     // The orders for the twist `s` of the way to the target (each turret clamped to one step).
     let at = |s: f64| -> TurretOrders {
-        let twist = lerp(&current, &target, s);
+        // The whole way is the target itself, not `current` plus the difference (which differs by a
+        // rounding): under a constant target the orders then repeat bit for bit once the wheels are
+        // there, and the platform model's settled fast path applies.
+        let twist = if s >= 1.0 {
+            target
+        } else {
+            lerp(&current, &target, s)
+        };
         let mut out = TurretOrders {
             reversed: sense,
             ..TurretOrders::default()
@@ -317,7 +329,7 @@ impl TwistPath {
         target: &Twist,
         geometry: &TurretGeometry,
         sense: [bool; 3],
-        measured: [f64; 3],
+        directions: [(f64, f64); 3],
         speed_now: [f64; 3],
     ) -> TwistPath {
         let from: [(f64, f64); 3] = std::array::from_fn(|i| geometry.wheel_velocity(current, i));
@@ -326,7 +338,7 @@ impl TwistPath {
             (tx - from[i].0, ty - from[i].1)
         });
         let facing = std::array::from_fn(|i| {
-            let (sin, cos) = measured[i].sin_cos();
+            let (sin, cos) = directions[i];
             if sense[i] {
                 (-cos, -sin)
             } else {
@@ -407,6 +419,7 @@ pub fn split_turns(cumulative: f64) -> (i64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::kinematics::TurretLayout;
 
     const ON: OrderFlags = OrderFlags {
         stop: false,
@@ -548,7 +561,7 @@ mod tests {
             [false; 3],
             ON,
             &limits,
-            &layout,
+            &TurretGeometry::new(&layout),
             f64::INFINITY,
             0.1,
         );
@@ -572,7 +585,7 @@ mod tests {
             [false; 3],
             ON,
             &limits,
-            &layout,
+            &TurretGeometry::new(&layout),
             f64::INFINITY,
             0.1,
         );
@@ -597,7 +610,7 @@ mod tests {
             [false; 3],
             ON,
             &SlewLimits::default(),
-            &layout,
+            &TurretGeometry::new(&layout),
             2.0,
             0.5,
         );
@@ -619,7 +632,7 @@ mod tests {
             [false; 3],
             ON,
             &limits,
-            &layout,
+            &TurretGeometry::new(&layout),
             f64::INFINITY,
             1.0,
         );
@@ -634,7 +647,7 @@ mod tests {
             [false; 3],
             ON,
             &limits,
-            &layout,
+            &TurretGeometry::new(&layout),
             f64::INFINITY,
             1.0,
         );
@@ -657,7 +670,7 @@ mod tests {
             [false; 3],
             ON,
             &SlewLimits::default(),
-            &layout,
+            &TurretGeometry::new(&layout),
             f64::INFINITY,
             0.1,
         );
@@ -672,7 +685,7 @@ mod tests {
             [false; 3],
             ON,
             &SlewLimits::default(),
-            &layout,
+            &TurretGeometry::new(&layout),
             f64::INFINITY,
             0.1,
         );
@@ -697,7 +710,7 @@ mod tests {
                 [false; 3],
                 flags,
                 &limits,
-                &layout,
+                &TurretGeometry::new(&layout),
                 f64::INFINITY,
                 0.1,
             );

@@ -219,7 +219,7 @@ impl Platform {
                     self.reversed,
                     flags,
                     &motion.slew,
-                    &self.layout,
+                    geometry,
                     motion.traction_accel,
                     dt,
                 );
@@ -540,7 +540,7 @@ mod tests {
                 p.reversed,
                 c.flags,
                 &m.slew,
-                &p.layout,
+                &TurretGeometry::new(&p.layout),
                 m.traction_accel,
                 0.1,
             )
@@ -688,7 +688,7 @@ mod tests {
                 p.reversed,
                 flags,
                 &motion.slew,
-                &p.layout,
+                &TurretGeometry::new(&p.layout),
                 motion.traction_accel,
                 h,
             );

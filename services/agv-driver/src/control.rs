@@ -9,7 +9,7 @@ use std::fmt;
 use std::time::{Duration, Instant};
 
 use transhumus_proto::geometry::wrap_pi;
-use transhumus_proto::kinematics::{TurretLayout, STILL_SPEED};
+use transhumus_proto::kinematics::{TurretGeometry, TurretLayout, STILL_SPEED};
 use transhumus_proto::turret::{coordinated_orders, OrderFlags, SlewLimits, TurretOrders};
 use transhumus_proto::wire::N_TURRETS;
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
@@ -269,7 +269,7 @@ impl Controller {
             self.reversed,
             targets.flags,
             &self.config.slew,
-            &self.config.layout,
+            &TurretGeometry::new(&self.config.layout),
             self.config.traction_accel,
             self.config.period.as_secs_f64(),
         );
@@ -438,7 +438,7 @@ mod tests {
                 ..OrderFlags::default()
             },
             &SlewLimits::default(),
-            &TurretLayout::default(),
+            &TurretGeometry::new(&TurretLayout::default()),
             5.0,
             0.2,
         );
