@@ -118,12 +118,14 @@ impl Memory {
             && self.visited.len() == grid.len()
     }
 
-    /// Lines 3–4 of algorithm D-3: record s3 and the time at the current position.
-    pub fn record(&mut self, grid: &ZoneGrid, position: Point, s3: f64, time: f64) {
-        if let Some(cell) = grid.cell_of(position) {
-            self.sapflow[cell] = Some(s3);
-            self.visited[cell] = Some(time);
-        }
+    /// Lines 3–4 of algorithm D-3: record s3 and the time at the current position. Returns whether
+    /// the cell was visited for the first time (only then can [`Memory::explored`] change).
+    pub fn record(&mut self, grid: &ZoneGrid, position: Point, s3: f64, time: f64) -> bool {
+        let Some(cell) = grid.cell_of(position) else {
+            return false;
+        };
+        self.sapflow[cell] = Some(s3);
+        self.visited[cell].replace(time).is_none()
     }
 
     /// Fraction of the grid's candidate cells visited at least once.

@@ -128,6 +128,9 @@ struct Agv {
     grid: ZoneGrid,
     state: AgvState,
     memory: Memory,
+    /// Whether `state.explored` must be recomputed from `memory` (a new or restored memory): else
+    /// it changes only when a cell is visited for the first time.
+    explored_stale: bool,
     pursuit: Pursuit,
 }
 
@@ -189,6 +192,7 @@ impl Trajectory {
                 state.destination = [start.x, start.y];
                 Agv {
                     memory: Memory::new(&grid),
+                    explored_stale: true,
                     config: config.clone(),
                     zone: zone.polygon.clone(),
                     zone_name: zone.name.clone(),
@@ -382,6 +386,10 @@ impl Trajectory {
         let applied = apply_answering(&mut agv.state, patch, &self.host_limits)
             .map_err(|error| Rejection::Patch { host, error })?;
         retire_answered_request(&mut agv.state);
+        if applied.contains(&"explored") {
+            // Written by the trajectory from its memory: a peer's value lasts until the next tick.
+            agv.explored_stale = true;
+        }
         if applied.contains(&"destination") {
             let [x, y] = agv.state.destination;
             agv.pursuit = agv.pursuit.operator_destination(pt(x, y));
@@ -510,6 +518,7 @@ impl Trajectory {
                 Ok(state) => agv.state = state,
                 Err(e) => warnings.push(format!("state of host {} not restored: {e}", entry.host)),
             }
+            agv.explored_stale = true;
             if entry.memory.fits(&agv.grid) {
                 agv.memory = entry.memory;
             } else {
@@ -690,9 +699,12 @@ fn process_speed(
     rng: &mut ChaCha8Rng,
 ) {
     let position = agv.position();
-    if agv.state.inside {
-        agv.memory
-            .record(&agv.grid, position, agv.state.gm[2], time);
+    if agv.state.inside
+        && agv
+            .memory
+            .record(&agv.grid, position, agv.state.gm[2], time)
+    {
+        agv.explored_stale = true;
     }
     let obstacles = obstacle_polygons(site);
     let world = World {
@@ -742,7 +754,10 @@ fn process_speed(
     if drive.wait_started {
         agv.state.waits = agv.state.waits.saturating_add(1);
     }
-    agv.state.explored = agv.memory.explored(&agv.grid);
+    if agv.explored_stale {
+        agv.state.explored = agv.memory.explored(&agv.grid);
+        agv.explored_stale = false;
+    }
 }
 
 fn smooth_speed(agv: &mut Agv, site: &Site, dt: f64) {
@@ -1193,6 +1208,29 @@ mod tests {
             closest >= site.motion.border_margin * 0.5,
             "closest footprint-to-obstacle gap {closest:.2} m"
         );
+    }
+
+    #[test]
+    fn explored_follows_the_memory_and_a_peers_value_lasts_one_tick() {
+        let mut t = venice();
+        t.handle_frame(br#"[4, {"gm": [0.8, 0.9, 0.5]}]"#)
+            .expect("probes");
+        let mut last = 0.0;
+        for _ in 0..1800 {
+            t.tick(1.0);
+            ideal_move(&mut t, 1.0);
+            let agv = t.agvs.iter().find(|a| a.config.host == 4).expect("host 4");
+            // Recomputed only on a first visit, and always what a full scan of the memory gives.
+            assert_eq!(agv.state.explored, agv.memory.explored(&agv.grid));
+            assert!(agv.state.explored >= last);
+            last = agv.state.explored;
+        }
+        assert!(last > 0.0, "host 4 explored nothing in 30 minutes");
+        t.handle_frame(br#"[4, {"explored": 0.99}]"#)
+            .expect("a peer's explored");
+        assert_eq!(t.state(4).expect("host 4").explored, 0.99);
+        t.tick(1.0);
+        assert_eq!(t.state(4).expect("host 4").explored, last);
     }
 
     #[test]
