@@ -7,6 +7,7 @@ use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
 use serde_json::json;
+use transhumus_bus::{Bus, BusOptions, Endpoints};
 use transhumus_proto::Patch;
 use transhumus_tests::{
     count_states, eventually, restart_trajectory, start_trajectory, test_bus, trajectory_args,
@@ -300,7 +301,21 @@ fn closing_a_pusher_delivers_what_it_queued() {
     let sub = watcher.subscriber().expect("subscriber");
     assert!(sub.recv(Duration::from_secs(5)).expect("recv").is_some());
     {
-        let bus = test_bus(pull, publish);
+        // The default linger (1 s) bounds how long a closing module waits; 20 000 messages drain in
+        // about 0.5 s on a free machine but not always in 1 s on a loaded one (the trajectory
+        // reads its PULL socket at its own pace), so this test gives the drain 10 s: the property
+        // is that what was accepted goes out on close, within the linger.
+        let bus = Bus::new(
+            Endpoints {
+                main: "127.0.0.1".into(),
+                pull_port: pull,
+                pub_port: publish,
+            },
+            BusOptions {
+                linger: Duration::from_secs(10),
+                ..BusOptions::default()
+            },
+        );
         let pusher = bus.pusher().expect("pusher");
         assert!(eventually(Duration::from_secs(5), || pusher.connected().then_some(())).is_some());
         for n in 1..=20_000i64 {
@@ -310,7 +325,7 @@ fn closing_a_pusher_delivers_what_it_queued() {
         }
         // Dropping the pusher and its bus here waits for the queue to drain (linger).
     }
-    let last = wait_state(&sub, Duration::from_secs(5), |s| counter(s, 3) == 20_000);
+    let last = wait_state(&sub, Duration::from_secs(10), |s| counter(s, 3) == 20_000);
     assert!(last.is_some(), "messages queued before close were lost");
 }
 
