@@ -149,13 +149,18 @@ pub fn bus_args(pull: u16, publish: u16) -> Vec<String> {
 
 /// A client-side bus for the test itself (a real libzmq peer).
 pub fn test_bus(pull: u16, publish: u16) -> Bus {
+    test_bus_with(pull, publish, BusOptions::default())
+}
+
+/// [`test_bus`] with chosen options (queues, linger, message size, security), on 127.0.0.1.
+pub fn test_bus_with(pull: u16, publish: u16, options: BusOptions) -> Bus {
     Bus::new(
         Endpoints {
             main: "127.0.0.1".into(),
             pull_port: pull,
             pub_port: publish,
         },
-        BusOptions::default(),
+        options,
     )
 }
 
@@ -230,12 +235,9 @@ pub fn launched_bus(run_dir: &std::path::Path, pull: u16, publish: u16, name: &s
 
 /// A client-side bus for the test with a CURVE key pair and the trajectory's public key.
 pub fn keyed_bus(pull: u16, publish: u16, key: &std::path::Path, server: &std::path::Path) -> Bus {
-    Bus::new(
-        Endpoints {
-            main: "127.0.0.1".into(),
-            pull_port: pull,
-            pub_port: publish,
-        },
+    test_bus_with(
+        pull,
+        publish,
         BusOptions {
             security: Security::Client {
                 own: KeyPair::load(key).expect("client key"),

@@ -12,7 +12,8 @@ use serde_json::Value;
 use transhumus_bus::Bus;
 use transhumus_proto::{Patch, Snapshot};
 use transhumus_tests::{
-    bus_args, eventually, key_args, keyed_bus, keygen, start_trajectory, trajectory_args, Proc,
+    bus_args, eventually, key_args, keyed_bus, keygen, start_trajectory, test_bus, trajectory_args,
+    Proc,
 };
 
 /// Reads an MCAP file with the Python `mcap` package and prints one JSON object: its channels with
@@ -330,14 +331,7 @@ fn a_killed_recording_reads_back_with_the_bytes_heard_and_the_operator_stop_and_
         "--rate".into(),
         "10".into(),
     ]);
-    let replay_bus = Bus::new(
-        transhumus_bus::Endpoints {
-            main: "127.0.0.1".into(),
-            pull_port: 0,
-            pub_port: port,
-        },
-        transhumus_bus::BusOptions::default(),
-    );
+    let replay_bus = test_bus(0, port);
     let replayed = collect(replay_bus, port, stop_replay_listener.clone());
     assert_eq!(
         replay.wait_exit(Duration::from_secs(30)),

@@ -7,11 +7,11 @@ use std::net::TcpStream;
 use std::time::{Duration, Instant};
 
 use serde_json::json;
-use transhumus_bus::{Bus, BusOptions, Endpoints};
+use transhumus_bus::BusOptions;
 use transhumus_proto::Patch;
 use transhumus_tests::{
-    count_states, eventually, restart_trajectory, start_trajectory, test_bus, trajectory_args,
-    wait_state,
+    count_states, eventually, restart_trajectory, start_trajectory, test_bus, test_bus_with,
+    trajectory_args, wait_state,
 };
 
 fn has(
@@ -305,12 +305,9 @@ fn closing_a_pusher_delivers_what_it_queued() {
         // about 0.5 s on a free machine but not always in 1 s on a loaded one (the trajectory
         // reads its PULL socket at its own pace), so this test gives the drain 10 s: the property
         // is that what was accepted goes out on close, within the linger.
-        let bus = Bus::new(
-            Endpoints {
-                main: "127.0.0.1".into(),
-                pull_port: pull,
-                pub_port: publish,
-            },
+        let bus = test_bus_with(
+            pull,
+            publish,
             BusOptions {
                 linger: Duration::from_secs(10),
                 ..BusOptions::default()

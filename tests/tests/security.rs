@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use transhumus_bus::{Bus, BusOptions, Endpoints};
+use transhumus_bus::{Bus, BusOptions};
 use transhumus_proto::Patch;
 use transhumus_tests::{
     bus_args, keyed_bus, keygen, refused_port, start_trajectory, start_trajectory_logged, test_bus,
-    trajectory_args, wait_state, Proc,
+    test_bus_with, trajectory_args, wait_state, Proc,
 };
 
 /// A keyed trajectory on ports the system picks, logging to `log`; with its (PULL, PUB) ports.
@@ -286,12 +286,9 @@ fn a_flood_of_large_frames_neither_delays_publication_nor_grows_memory() {
     let sub = test_bus(pull, publish).subscriber().expect("sub");
     assert!(wait_state(&sub, Duration::from_secs(5), |_| true).is_some());
     let flood = |size: usize, count: usize| {
-        let bus = Bus::new(
-            Endpoints {
-                main: "127.0.0.1".into(),
-                pull_port: pull,
-                pub_port: publish,
-            },
+        let bus = test_bus_with(
+            pull,
+            publish,
             BusOptions {
                 push_queue: 1_000,
                 ..BusOptions::default()
@@ -363,12 +360,9 @@ fn a_flood_of_large_frames_neither_delays_publication_nor_grows_memory() {
 fn subscribers_hear_again_after_an_oversized_frame() {
     let dir = tempfile::tempdir().expect("tempdir");
     // A stand-in trajectory whose PUB socket will send anything, on ports the system picks.
-    let hub = Bus::new(
-        Endpoints {
-            main: "127.0.0.1".into(),
-            pull_port: 0,
-            pub_port: 0,
-        },
+    let hub = test_bus_with(
+        0,
+        0,
         BusOptions {
             max_message_size: 8 << 20,
             ..BusOptions::default()

@@ -142,20 +142,7 @@ impl Curve {
             let (s0, c0) = q.heading.sin_cos();
             for k in 1..=n {
                 let d = seg.length * k as f64 / n as f64;
-                let p = match seg.kind {
-                    SegKind::Straight => pose(q.x + d * c0, q.y + d * s0, q.heading),
-                    SegKind::Left | SegKind::Right => {
-                        let kk = if seg.kind == SegKind::Left {
-                            1.0 / self.radius
-                        } else {
-                            -1.0 / self.radius
-                        };
-                        let th = q.heading + kk * d;
-                        let (s1, c1) = th.sin_cos();
-                        pose(q.x + (s1 - s0) / kk, q.y - (c1 - c0) / kk, wrap_angle(th))
-                    }
-                };
-                out.push((p, rev));
+                out.push((along(&q, (s0, c0), seg.kind, d, self.radius), rev));
             }
             q = advance(&q, seg.kind, seg.length, self.radius);
         }
@@ -224,24 +211,33 @@ impl Sampler {
         } = self.segs[m];
         let kk = k - first + 1;
         let d = seg.length * kk as f64 / n as f64;
-        let p = match seg.kind {
-            SegKind::Straight => pose(q.x + d * c0, q.y + d * s0, q.heading),
-            SegKind::Left | SegKind::Right => {
-                let curv = if seg.kind == SegKind::Left {
-                    1.0 / self.radius
-                } else {
-                    -1.0 / self.radius
-                };
-                let th = q.heading + curv * d;
-                let (s1, c1) = th.sin_cos();
-                pose(
-                    q.x + (s1 - s0) / curv,
-                    q.y - (c1 - c0) / curv,
-                    wrap_angle(th),
-                )
-            }
-        };
-        (p, seg.length < 0.0)
+        (
+            along(&q, (s0, c0), seg.kind, d, self.radius),
+            seg.length < 0.0,
+        )
+    }
+}
+
+/// The pose `d` signed metres along one elementary motion from `q`, given the sine and cosine of
+/// `q`'s heading (computed once per motion by [`Curve::sample`] and [`Sampler`], which must give
+/// the same numbers).
+fn along(q: &Pose, (s0, c0): (f64, f64), kind: SegKind, d: f64, radius: f64) -> Pose {
+    match kind {
+        SegKind::Straight => pose(q.x + d * c0, q.y + d * s0, q.heading),
+        SegKind::Left | SegKind::Right => {
+            let curvature = if kind == SegKind::Left {
+                1.0 / radius
+            } else {
+                -1.0 / radius
+            };
+            let th = q.heading + curvature * d;
+            let (s1, c1) = th.sin_cos();
+            pose(
+                q.x + (s1 - s0) / curvature,
+                q.y - (c1 - c0) / curvature,
+                wrap_angle(th),
+            )
+        }
     }
 }
 
