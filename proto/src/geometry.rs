@@ -183,6 +183,17 @@ impl Polygon {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// Signed distance from `p` to the boundary: positive inside, negative outside (how far in, or
+    /// how far out, a point is).
+    pub fn signed_distance(&self, p: Point) -> f64 {
+        let d = self.boundary_distance(p);
+        if self.contains(p) {
+            d
+        } else {
+            -d
+        }
+    }
+
     /// Whether `p` is inside and at least `margin` away from the boundary.
     pub fn contains_with_margin(&self, p: Point, margin: f64) -> bool {
         self.contains(p) && self.boundary_distance(p) >= margin
@@ -271,6 +282,14 @@ mod tests {
         let p = pose.to_site(pt(2.0, 0.5));
         assert!((p.x - 0.5).abs() < 1e-12 && (p.y - 3.0).abs() < 1e-12);
         assert!((Pose::new(0.0, 0.0, 3.0 * PI).heading + PI).abs() < 1e-12);
+    }
+
+    #[test]
+    fn signed_distance_is_positive_inside_and_negative_outside() {
+        let sq = square();
+        assert!((sq.signed_distance(pt(2.0, 5.0)) - 2.0).abs() < 1e-12);
+        assert!((sq.signed_distance(pt(-0.5, 5.0)) + 0.5).abs() < 1e-12);
+        assert!((sq.signed_distance(pt(13.0, 14.0)) + 5.0).abs() < 1e-12);
     }
 
     fn square() -> Polygon {

@@ -14,7 +14,7 @@
 //! of its zone, the footprint on an obstacle, two trees closer than the separation) the speed and
 //! the rotation drop to zero at once and the wheels stop at their traction acceleration.
 
-use transhumus_proto::geometry::{pt, Point, Polygon};
+use transhumus_proto::geometry::{pt, Point};
 use transhumus_proto::kinematics::{body_twist, TurretLayout};
 use transhumus_proto::AgvState;
 
@@ -110,21 +110,6 @@ fn stopping_point(m: &Moving, velocity: Point) -> Point {
     m.position + velocity * (distance / speed)
 }
 
-/// Signed distance from `p` to the border of `polygon`: positive inside.
-fn inside_distance(polygon: &Polygon, p: Point) -> f64 {
-    let d = polygon.boundary_distance(p);
-    if polygon.contains(p) {
-        d
-    } else {
-        -d
-    }
-}
-
-/// Signed distance from `p` to `polygon`'s outline: positive outside.
-fn outside_distance(polygon: &Polygon, p: Point) -> f64 {
-    -inside_distance(polygon, p)
-}
-
 /// How closely the stopping point `q` approaches each limit, as (restraint, distance at `q`,
 /// distance now, band, hard limit); a brake is due where `q` is closer than `now` and under a level.
 fn approaches<'a>(
@@ -137,16 +122,16 @@ fn approaches<'a>(
     let p = m.position;
     let border = std::iter::once((
         Restraint::Border,
-        inside_distance(around.zone, q),
-        inside_distance(around.zone, p),
+        around.zone.signed_distance(q),
+        around.zone.signed_distance(p),
         around.margins.zone - half,
         around.margins.zone - m.border_margin,
     ));
     let obstacles = around.obstacles.iter().map(move |o| {
         (
             Restraint::Obstacle,
-            outside_distance(o, q),
-            outside_distance(o, p),
+            -o.signed_distance(q),
+            -o.signed_distance(p),
             around.margins.obstacle - half,
             footprint,
         )
@@ -189,6 +174,7 @@ pub fn guard(around: &Surroundings<'_>, moving: &Moving, footprint: f64) -> Opti
 #[cfg(test)]
 mod tests {
     use super::*;
+    use transhumus_proto::geometry::Polygon;
     use transhumus_proto::site::Margins;
 
     fn square() -> Polygon {

@@ -309,10 +309,9 @@ impl TreeMetrics {
             self.max_w_translation_only = self.max_w_translation_only.max(sample.commanded_w.abs());
         }
         let outside = !zone.contains(sample.centre);
-        let to_border = zone.boundary_distance(sample.centre);
-        self.min_border_distance =
-            self.min_border_distance
-                .min(if outside { -to_border } else { to_border });
+        self.min_border_distance = self
+            .min_border_distance
+            .min(zone.signed_distance(sample.centre));
         if outside {
             self.trunk_outside_s += dt;
             if !self.outside {
