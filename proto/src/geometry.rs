@@ -255,9 +255,24 @@ pub fn segment_segment_distance(p1: Point, q1: Point, p2: Point, q2: Point) -> f
 }
 
 /// Wraps an angle into [0, 2π).
+///
+/// Angles within one turn of the range (nearly every call) are wrapped by one addition or
+/// subtraction instead of a floating-point remainder, with the same result bit for bit: the
+/// remainder of such an angle is the angle itself or its difference with 2π, and that difference is
+/// exact (Sterbenz), as is the remainder.
 pub fn wrap_2pi(angle: f64) -> f64 {
     let tau = std::f64::consts::TAU;
-    let wrapped = angle.rem_euclid(tau);
+    let wrapped = if (0.0..tau).contains(&angle) {
+        angle
+    } else if (tau..2.0 * tau).contains(&angle) {
+        angle - tau
+    } else if angle > -tau && angle < 0.0 {
+        // `rem_euclid` of a negative angle within one turn: the angle itself, plus 2π (−2π itself
+        // is left to `rem_euclid`, whose remainder is −0).
+        angle + tau
+    } else {
+        angle.rem_euclid(tau)
+    };
     if wrapped >= tau {
         0.0
     } else {
@@ -274,7 +289,64 @@ pub fn wrap_pi(angle: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::f64::consts::{FRAC_PI_2, PI};
+    use proptest::prelude::*;
+    use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+    /// The wrapping as it was written first: the remainder alone.
+    fn wrap_2pi_by_remainder(angle: f64) -> f64 {
+        let wrapped = angle.rem_euclid(TAU);
+        if wrapped >= TAU {
+            0.0
+        } else {
+            wrapped
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn wrapping_is_the_remainder_bit_for_bit(angle in -40.0f64..40.0) {
+            prop_assert_eq!(wrap_2pi(angle).to_bits(), wrap_2pi_by_remainder(angle).to_bits());
+            prop_assert_eq!(
+                wrap_pi(angle).to_bits(),
+                (wrap_2pi_by_remainder(angle + PI) - PI).to_bits()
+            );
+        }
+    }
+
+    #[test]
+    fn wrapping_at_the_edges_is_the_remainder_bit_for_bit() {
+        let edges = [
+            0.0,
+            -0.0,
+            TAU,
+            -TAU,
+            2.0 * TAU,
+            -2.0 * TAU,
+            PI,
+            -PI,
+            1e-300,
+            -1e-300,
+            TAU - 1e-15,
+            -TAU + 1e-15,
+            2.0 * TAU - 1e-15,
+            f64::MAX,
+            f64::MIN,
+        ];
+        for angle in edges {
+            for a in [
+                angle,
+                f64::from_bits(angle.to_bits() + 1),
+                f64::from_bits(angle.to_bits().saturating_sub(1)),
+            ] {
+                assert_eq!(
+                    wrap_2pi(a).to_bits(),
+                    wrap_2pi_by_remainder(a).to_bits(),
+                    "{a:e}"
+                );
+            }
+        }
+        assert!(wrap_2pi(f64::NAN).is_nan());
+    }
 
     #[test]
     fn platform_frame_to_site_frame() {

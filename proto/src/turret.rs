@@ -115,17 +115,13 @@ pub fn orders(
     let mut alignment: f64 = 1.0;
     for i in 0..3 {
         let moving = target_speed[i] > STILL_SPEED;
-        let mut rev = reversed[i] && flags.smoothe && flags.reverse;
-        if flags.smoothe && flags.reverse && moving {
-            let wanted = if rev {
-                target_orientation[i] + PI
-            } else {
-                target_orientation[i]
-            };
-            if wrap_pi(wanted - measured[i]).abs() > REVERSAL_THRESHOLD {
-                rev = !rev;
-            }
-        }
+        let rev = drives_reversed(
+            target_speed[i],
+            target_orientation[i],
+            measured[i],
+            reversed[i],
+            flags,
+        );
         let wanted = wrap_2pi(if rev {
             target_orientation[i] + PI
         } else {
@@ -159,6 +155,54 @@ pub fn orders(
     out
 }
 
+/// Whether a wheel drives reversed at this step (D.4.3): with smoothing and reversal on, a moving
+/// wheel flips its sense when facing its target (or its opposite, if it drives reversed) would take
+/// a turn larger than [`REVERSAL_THRESHOLD`]; otherwise it keeps its sense (none without reversal).
+fn drives_reversed(
+    target_speed: f64,
+    target_orientation: f64,
+    measured: f64,
+    reversed: bool,
+    flags: OrderFlags,
+) -> bool {
+    let mut rev = reversed && flags.smoothe && flags.reverse;
+    if flags.smoothe && flags.reverse && target_speed > STILL_SPEED {
+        let wanted = if rev {
+            target_orientation + PI
+        } else {
+            target_orientation
+        };
+        if wrap_pi(wanted - measured).abs() > REVERSAL_THRESHOLD {
+            rev = !rev;
+        }
+    }
+    rev
+}
+
+/// The trajectory's targets for the three turrets and the twist they make: what
+/// [`coordinated_orders`] moves towards. Built once per command (the twist costs three sines and
+/// cosines), then used at every control step while the command holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TwistTarget {
+    /// Target traction speed of each wheel (`vt`), mm/s, ≥ 0.
+    pub speed: [f64; 3],
+    /// Target orientation of each wheel (`tt`), radians, platform frame.
+    pub orientation: [f64; 3],
+    /// The least-squares twist of these wheel vectors ([`TurretGeometry::twist`]).
+    pub twist: Twist,
+}
+
+impl TwistTarget {
+    /// The targets and their twist on `geometry`.
+    pub fn new(speed: [f64; 3], orientation: [f64; 3], geometry: &TurretGeometry) -> TwistTarget {
+        TwistTarget {
+            speed,
+            orientation,
+            twist: geometry.twist(speed, orientation),
+        }
+    }
+}
+
 /// The twist a fraction `s` of the way from `from` to `to`.
 fn lerp(from: &Twist, to: &Twist, s: f64) -> Twist {
     Twist {
@@ -184,8 +228,7 @@ fn lerp(from: &Twist, to: &Twist, s: f64) -> Twist {
 /// Without smoothing, with `stop` or `boost` (calibration), the orders are those of [`orders`].
 #[allow(clippy::too_many_arguments)]
 pub fn coordinated_orders(
-    target_speed: [f64; 3],
-    target_orientation: [f64; 3],
+    request: &TwistTarget,
     measured: [f64; 3],
     current_speed: [f64; 3],
     reversed: [bool; 3],
@@ -195,22 +238,33 @@ pub fn coordinated_orders(
     max_accel: f64,
     dt: f64,
 ) -> TurretOrders {
-    let single = orders(
-        target_speed,
-        target_orientation,
-        measured,
-        reversed,
-        flags,
-        limits,
-        dt,
-    );
+    let (target_speed, target_orientation) = (request.speed, request.orientation);
+    let single = || {
+        orders(
+            target_speed,
+            target_orientation,
+            measured,
+            reversed,
+            flags,
+            limits,
+            dt,
+        )
+    };
     if flags.stop || !flags.smoothe || flags.boost {
-        return single;
+        return single();
     }
     let step = limits.smooth * dt;
     let change = max_accel * dt;
-    let sense = single.reversed;
-    let target = geometry.twist(target_speed, target_orientation);
+    let sense: [bool; 3] = std::array::from_fn(|i| {
+        drives_reversed(
+            target_speed[i],
+            target_orientation[i],
+            measured[i],
+            reversed[i],
+            flags,
+        )
+    });
+    let target = request.twist;
     // Backing out negates the traction: the twist to move on from is the one before the negation.
     let unbacked = current_speed.map(|s| if flags.back { -s } else { s });
     // The measured orientations' sines and cosines, once: for the current twist and for the
@@ -272,7 +326,7 @@ pub fn coordinated_orders(
         } else {
             TurretOrders {
                 speed: [0.0; 3],
-                ..single
+                ..single()
             }
         }
     } else {
@@ -554,8 +608,11 @@ mod tests {
         let now = wheels(1.0, 0.0, 0.3);
         let target = wheels(1.0, 1.0, -0.2);
         let o = coordinated_orders(
-            target.speed,
-            target.orientation,
+            &TwistTarget::new(
+                target.speed,
+                target.orientation,
+                &TurretGeometry::new(&layout),
+            ),
             now.orientation,
             now.speed,
             [false; 3],
@@ -578,8 +635,7 @@ mod tests {
         assert!(ordered.centre_speed() <= 0.0165 + 1e-12);
         // Already there: the target itself.
         let o = coordinated_orders(
-            now.speed,
-            now.orientation,
+            &TwistTarget::new(now.speed, now.orientation, &TurretGeometry::new(&layout)),
             now.orientation,
             now.speed,
             [false; 3],
@@ -603,8 +659,11 @@ mod tests {
         let now = wheels(0.5, 0.0, 0.0);
         let target = wheels(1.0, 0.0, 0.0);
         let o = coordinated_orders(
-            target.speed,
-            target.orientation,
+            &TwistTarget::new(
+                target.speed,
+                target.orientation,
+                &TurretGeometry::new(&layout),
+            ),
             now.orientation,
             now.speed,
             [false; 3],
@@ -625,8 +684,11 @@ mod tests {
         let limits = SlewLimits::default();
         let target = wheels(1.0, 1.0, 0.0);
         let o = coordinated_orders(
-            target.speed,
-            target.orientation,
+            &TwistTarget::new(
+                target.speed,
+                target.orientation,
+                &TurretGeometry::new(&layout),
+            ),
             [0.0; 3],
             [0.0; 3],
             [false; 3],
@@ -640,8 +702,11 @@ mod tests {
         assert!(o.orientation.iter().all(|a| (a - 0.05).abs() < 1e-12));
         // Aligned to within one step: traction at the target speed.
         let o = coordinated_orders(
-            target.speed,
-            target.orientation,
+            &TwistTarget::new(
+                target.speed,
+                target.orientation,
+                &TurretGeometry::new(&layout),
+            ),
             [0.98; 3],
             [0.0; 3],
             [false; 3],
@@ -663,8 +728,11 @@ mod tests {
         let now = wheels(1.0, 0.0, 0.0);
         let target = wheels(1.0, PI, 0.0);
         let o = coordinated_orders(
-            target.speed,
-            target.orientation,
+            &TwistTarget::new(
+                target.speed,
+                target.orientation,
+                &TurretGeometry::new(&layout),
+            ),
             now.orientation,
             now.speed,
             [false; 3],
@@ -678,8 +746,11 @@ mod tests {
         assert_eq!(o.orientation, now.orientation);
         // At rest, reversed wheels already point the right way: drive backwards at once.
         let o = coordinated_orders(
-            target.speed,
-            target.orientation,
+            &TwistTarget::new(
+                target.speed,
+                target.orientation,
+                &TurretGeometry::new(&layout),
+            ),
             now.orientation,
             [0.0; 3],
             [false; 3],
@@ -703,8 +774,7 @@ mod tests {
             OrderFlags { stop: true, ..ON },
         ] {
             let a = coordinated_orders(
-                [10.0; 3],
-                [1.0, 2.0, 3.0],
+                &TwistTarget::new([10.0; 3], [1.0, 2.0, 3.0], &TurretGeometry::new(&layout)),
                 [0.0; 3],
                 [5.0; 3],
                 [false; 3],

@@ -8,7 +8,9 @@ use transhumus_proto::geometry::Pose;
 use transhumus_proto::geometry::{wrap_2pi, wrap_pi};
 use transhumus_proto::kinematics::{body_twist, SpeedLimits, TurretGeometry, TurretLayout, Twist};
 use transhumus_proto::site::{AgvConfig, Motion};
-use transhumus_proto::turret::{coordinated_orders, split_turns, OrderFlags, TurretOrders};
+use transhumus_proto::turret::{
+    coordinated_orders, split_turns, OrderFlags, TurretOrders, TwistTarget,
+};
 use transhumus_proto::{AgvState, HostId};
 
 /// Longest simulated time integrated in one go, seconds; longer steps are cut into equal sub-steps.
@@ -164,8 +166,14 @@ impl Platform {
         let geometry = TurretGeometry::new(&self.layout);
         let mut now = self.wheel_state(&geometry);
         let mut last = None;
+        // The command holds for the whole call: its targets' twist once.
+        let target = TwistTarget::new(
+            command.vt.map(|v| v.clamp(0.0, self.limits.wheel)),
+            command.tt,
+            &geometry,
+        );
         for _ in 0..n as u64 {
-            now = self.substep(command, motion, h, &geometry, now, &mut last);
+            now = self.substep(command, &target, motion, h, &geometry, now, &mut last);
         }
     }
 
@@ -181,9 +189,11 @@ impl Platform {
     /// One integration step: form the orders as the AGV software does, move the turrets and the wheels
     /// toward them within their mechanical limits, then move the tub by the mean twist over the step.
     /// `now` is [`Platform::wheel_state`] at the start of the step; returns it at the end.
+    #[allow(clippy::too_many_arguments)]
     fn substep(
         &mut self,
         command: &AgvCommand,
+        target: &TwistTarget,
         motion: &Motion,
         dt: f64,
         geometry: &TurretGeometry,
@@ -210,10 +220,8 @@ impl Platform {
             _ => {
                 let mut flags = command.flags;
                 flags.stop |= command.stale;
-                let targets = command.vt.map(|v| v.clamp(0.0, self.limits.wheel));
                 let ordered = coordinated_orders(
-                    targets,
-                    command.tt,
+                    target,
                     now.measured,
                     self.speed,
                     self.reversed,
@@ -533,8 +541,7 @@ mod tests {
     fn coordinated_turrets_keep_one_icr_and_the_trunk_limit() {
         let (fastest, residual) = change_course(|c, p, m| {
             coordinated_orders(
-                c.vt,
-                c.tt,
+                &TwistTarget::new(c.vt, c.tt, &TurretGeometry::new(&p.layout)),
                 p.measured_orientation(),
                 p.speed,
                 p.reversed,
@@ -681,8 +688,7 @@ mod tests {
             flags.stop |= command.stale;
             let targets = command.vt.map(|v| v.clamp(0.0, p.limits.wheel));
             let ordered = coordinated_orders(
-                targets,
-                command.tt,
+                &TwistTarget::new(targets, command.tt, &TurretGeometry::new(&p.layout)),
                 measured,
                 p.speed,
                 p.reversed,

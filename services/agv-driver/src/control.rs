@@ -10,7 +10,9 @@ use std::time::{Duration, Instant};
 
 use transhumus_proto::geometry::wrap_pi;
 use transhumus_proto::kinematics::{TurretGeometry, TurretLayout, STILL_SPEED};
-use transhumus_proto::turret::{coordinated_orders, OrderFlags, SlewLimits, TurretOrders};
+use transhumus_proto::turret::{
+    coordinated_orders, OrderFlags, SlewLimits, TurretOrders, TwistTarget,
+};
 use transhumus_proto::wire::N_TURRETS;
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
 
@@ -261,15 +263,15 @@ impl Controller {
         let limit = self.config.wheel_limit;
         let vt = targets.vt.map(|v| v.clamp(0.0, limit));
         // D.4.3: the three turrets turn together, as one twist from the measured one.
+        let geometry = TurretGeometry::new(&self.config.layout);
         let o = coordinated_orders(
-            vt,
-            targets.tt,
+            &TwistTarget::new(vt, targets.tt, &geometry),
             tm,
             vm,
             self.reversed,
             targets.flags,
             &self.config.slew,
-            &TurretGeometry::new(&self.config.layout),
+            &geometry,
             self.config.traction_accel,
             self.config.period.as_secs_f64(),
         );
@@ -427,8 +429,11 @@ mod tests {
             panic!("expected orders")
         };
         let expected = coordinated_orders(
-            [10.0; 3],
-            [0.5; 3],
+            &TwistTarget::new(
+                [10.0; 3],
+                [0.5; 3],
+                &TurretGeometry::new(&TurretLayout::default()),
+            ),
             [0.1; 3],
             [8.0; 3],
             [false; 3],
