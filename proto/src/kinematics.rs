@@ -261,6 +261,27 @@ impl Pose {
         }
     }
 
+    /// Moves the pose along the exact arc of a platform-frame twist held for `dt` seconds: the
+    /// midpoint step of [`Pose::advance`] scaled by sinc(ω·dt/2), the chord of the circle over its
+    /// arc. Used for long stretches of one twist, where many midpoint steps would cost a sine and a
+    /// cosine each; over a 0.1 s step the two differ by sub-micrometre amounts.
+    pub fn advance_arc(&self, twist: &Twist, dt: f64) -> Pose {
+        let half = twist.w * dt / 2.0;
+        // sin(x)/x, by its series where the quotient would lose digits.
+        let chord = if half.abs() < 1e-3 {
+            let x2 = half * half;
+            1.0 - x2 / 6.0 + x2 * x2 / 120.0
+        } else {
+            half.sin() / half
+        };
+        let (s, c) = (self.heading + half).sin_cos();
+        Pose {
+            x: self.x + (c * twist.vx - s * twist.vy) * dt * chord,
+            y: self.y + (s * twist.vx + c * twist.vy) * dt * chord,
+            heading: self.heading + twist.w * dt,
+        }
+    }
+
     /// Position of turret `i` in the site frame, metres.
     pub fn turret_position(&self, layout: &TurretLayout, i: usize) -> (f64, f64) {
         let (tx, ty) = layout.position(i);
@@ -272,6 +293,62 @@ impl Pose {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_arc_is_the_limit_of_many_midpoint_steps() {
+        let start = Pose {
+            x: 1.0,
+            y: -2.0,
+            heading: 0.7,
+        };
+        for twist in [
+            Twist {
+                vx: 0.016,
+                vy: -0.004,
+                w: 0.02,
+            },
+            Twist {
+                vx: 0.01,
+                vy: 0.0,
+                w: -1.5,
+            },
+            Twist {
+                vx: 0.0,
+                vy: 0.01,
+                w: 1e-6,
+            },
+            Twist {
+                vx: 0.01,
+                vy: 0.01,
+                w: 0.0,
+            },
+        ] {
+            let arc = start.advance_arc(&twist, 3.0);
+            let mut steps = start;
+            for _ in 0..30_000 {
+                steps = steps.advance(&twist, 1e-4);
+            }
+            assert!(
+                (arc.x - steps.x).abs() < 1e-10,
+                "{twist:?}: {arc:?} {steps:?}"
+            );
+            assert!(
+                (arc.y - steps.y).abs() < 1e-10,
+                "{twist:?}: {arc:?} {steps:?}"
+            );
+            assert!((arc.heading - steps.heading).abs() < 1e-9);
+            // A circle: turning in place by a full turn comes back.
+            let round = start.advance_arc(
+                &Twist {
+                    vx: 0.1,
+                    vy: 0.0,
+                    w: 1.0,
+                },
+                std::f64::consts::TAU,
+            );
+            assert!((round.x - start.x).abs() < 1e-12 && (round.y - start.y).abs() < 1e-12);
+        }
+    }
 
     #[test]
     fn wheels_coming_to_rest_do_not_count_as_fighting() {

@@ -203,6 +203,18 @@ impl TwistTarget {
     }
 }
 
+/// What [`coordinated_orders`] answers: the orders, and whether they go the whole way to the target.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoordinatedOrders {
+    /// The orders for this control step.
+    pub orders: TurretOrders,
+    /// The orders are the target twist's own (the whole way was within the slew and traction
+    /// limits, no reversal under way, no turn in place): once the wheels are at them, the next step
+    /// under the same target orders the same again, up to rounding. Always false for the one-by-one
+    /// orders of stop, calibration or no smoothing.
+    pub whole_way: bool,
+}
+
 /// The twist a fraction `s` of the way from `from` to `to`.
 fn lerp(from: &Twist, to: &Twist, s: f64) -> Twist {
     Twist {
@@ -237,7 +249,7 @@ pub fn coordinated_orders(
     geometry: &TurretGeometry,
     max_accel: f64,
     dt: f64,
-) -> TurretOrders {
+) -> CoordinatedOrders {
     let (target_speed, target_orientation) = (request.speed, request.orientation);
     let single = || {
         orders(
@@ -251,7 +263,10 @@ pub fn coordinated_orders(
         )
     };
     if flags.stop || !flags.smoothe || flags.boost {
-        return single();
+        return CoordinatedOrders {
+            orders: single(),
+            whole_way: false,
+        };
     }
     let step = limits.smooth * dt;
     let change = max_accel * dt;
@@ -307,14 +322,15 @@ pub fn coordinated_orders(
         out
     };
     let bound = AngleBound::new(step);
-    let within = |s: f64| path.within(s, &bound, change);
-    let mut out = if moving && flipping {
+    let largest = || path.largest_fraction(&bound, change);
+    let (mut out, whole_way) = if moving && flipping {
         // Through rest: slow all wheels together, orientations held.
-        TurretOrders {
+        let held = TurretOrders {
             speed: [0.0; 3],
             orientation: measured.map(wrap_2pi),
             reversed,
-        }
+        };
+        (held, false)
     } else if !moving {
         // At rest: turn in place towards the targets; drive once every turret is aligned.
         let aligned = (0..3).all(|i| {
@@ -322,22 +338,28 @@ pub fn coordinated_orders(
             target_speed[i] <= STILL_SPEED || wrap_pi(wanted - measured[i]).abs() <= step
         });
         if aligned {
-            at(largest_within(&within))
+            let s = largest();
+            (at(s), s >= 1.0)
         } else {
-            TurretOrders {
+            let turning = TurretOrders {
                 speed: [0.0; 3],
                 ..single()
-            }
+            };
+            (turning, false)
         }
     } else {
-        at(largest_within(&within))
+        let s = largest();
+        (at(s), s >= 1.0)
     };
     if flags.back {
         for speed in &mut out.speed {
             *speed = -*speed;
         }
     }
-    out
+    CoordinatedOrders {
+        orders: out,
+        whole_way,
+    }
 }
 
 /// The largest fraction `s` in [0, 1] for which `within(s)` holds (found by bisection; 0 when none
@@ -408,6 +430,85 @@ impl TwistPath {
         }
     }
 
+    /// The largest fraction in [0, 1] within the limits ([`TwistPath::within`]): 1 when the whole
+    /// way is; otherwise where the first limit is met, found in closed form ([`TwistPath::first_exit`])
+    /// and checked, or by bisection ([`largest_within`]) where the closed form does not apply.
+    fn largest_fraction(&self, bound: &AngleBound, change: f64) -> f64 {
+        let within = |s: f64| self.within(s, bound, change);
+        if within(1.0) {
+            return 1.0;
+        }
+        if let Some(exit) = self.first_exit(bound, change) {
+            // The root itself may round to just past the limit: the closest fractions below it.
+            let mut candidate = exit;
+            for _ in 0..4 {
+                if within(candidate) {
+                    return candidate;
+                }
+                candidate -= 1e-12_f64.max(candidate * 1e-12);
+                if candidate < 0.0 {
+                    break;
+                }
+            }
+        }
+        largest_within(&within)
+    }
+
+    /// Where, moving from the current twist (fraction 0, within the limits) towards the target, the
+    /// first limit is met: each wheel's speed bounds are quadratic in the fraction (its velocity is
+    /// linear in it), its heading bound is two linear ones in the components along and across its
+    /// orientation. `None` where this does not settle it and the caller bisects: fraction 0 outside
+    /// the limits, a wheel still at 0 (its heading is not tested until it moves) or at the exit (it
+    /// may stay within beyond), a bound of a quarter turn or more, or no exit before 1.
+    fn first_exit(&self, bound: &AngleBound, change: f64) -> Option<f64> {
+        if bound.step >= FRAC_PI_2 || !self.within(0.0, bound, change) {
+            return None;
+        }
+        let still = STILL_SPEED * STILL_SPEED;
+        let mut exit = f64::INFINITY;
+        for i in 0..3 {
+            let ((fx, fy), (dx, dy)) = (self.from[i], self.delta[i]);
+            // |u(s)|² = a·s² + b·s + c.
+            let (a, b, c) = (
+                dx * dx + dy * dy,
+                2.0 * (fx * dx + fy * dy),
+                fx * fx + fy * fy,
+            );
+            let now = if self.sense[i] {
+                -self.speed_now[i]
+            } else {
+                self.speed_now[i]
+            };
+            let (low, high) = (now - change, now + change);
+            exit = exit.min(first_rise(a, b, c - high * high)?);
+            if low > 0.0 {
+                exit = exit.min(first_rise(-a, -b, low * low - c)?);
+            }
+            if c <= still {
+                return None;
+            }
+            let (ux, uy) = self.facing[i];
+            let (along0, along1) = (fx * ux + fy * uy, dx * ux + dy * uy);
+            let (across0, across1) = (ux * fy - uy * fx, ux * dy - uy * dx);
+            let t = bound.tan;
+            let heading = first_rise(0.0, -along1, -along0)?
+                .min(first_rise(0.0, across1 - t * along1, across0 - t * along0)?)
+                .min(first_rise(
+                    0.0,
+                    -across1 - t * along1,
+                    -across0 - t * along0,
+                )?);
+            if heading < exit {
+                let at = (a * heading + b) * heading + c;
+                if at <= still * (1.0 + 1e-6) {
+                    return None;
+                }
+                exit = heading;
+            }
+        }
+        (exit < 1.0).then_some(exit)
+    }
+
     /// Whether, at fraction `s`, every wheel's speed is within `change` of its speed now and every
     /// moving wheel's velocity within `bound` of its measured orientation.
     fn within(&self, s: f64, bound: &AngleBound, change: f64) -> bool {
@@ -433,6 +534,43 @@ impl TwistPath {
             let across = fx * uy - fy * ux;
             bound.admits(along, across, squared)
         })
+    }
+}
+
+/// The smallest `s > 0` where `g(s) = a·s² + b·s + c`, not positive at 0, becomes positive
+/// (infinity when it never does). `None` when `g(0)` is positive after all (a rounding at a limit).
+fn first_rise(a: f64, b: f64, c: f64) -> Option<f64> {
+    if !(c <= 0.0 && a.is_finite() && b.is_finite()) {
+        return None;
+    }
+    if c == f64::NEG_INFINITY {
+        // An unbounded limit (no traction acceleration given).
+        return Some(f64::INFINITY);
+    }
+    if a.abs() < 1e-300 {
+        return Some(if b > 0.0 { -c / b } else { f64::INFINITY });
+    }
+    let disc = b * b - 4.0 * a * c;
+    if disc < 0.0 {
+        // One sign everywhere: that of g(0), not positive (a < 0); a > 0 would contradict it.
+        return if a < 0.0 { Some(f64::INFINITY) } else { None };
+    }
+    // The two roots without cancellation.
+    let q = -(b + b.signum() * disc.sqrt()) / 2.0;
+    let (r1, r2) = if q == 0.0 {
+        (0.0, 0.0)
+    } else {
+        let (x, y) = (q / a, c / q);
+        (x.min(y), x.max(y))
+    };
+    if a > 0.0 {
+        // Not positive between the roots, 0 among them: out at the larger one.
+        Some(r2.max(0.0))
+    } else if r2 <= 0.0 {
+        // Positive between the roots only, both behind.
+        Some(f64::INFINITY)
+    } else {
+        Some(r1.max(0.0))
     }
 }
 
@@ -621,7 +759,8 @@ mod tests {
             &TurretGeometry::new(&layout),
             f64::INFINITY,
             0.1,
-        );
+        )
+        .orders;
         assert!(twist_residual(o.speed, o.orientation, &layout) < 1e-9);
         let mut widest: f64 = 0.0;
         for i in 0..3 {
@@ -644,7 +783,8 @@ mod tests {
             &TurretGeometry::new(&layout),
             f64::INFINITY,
             0.1,
-        );
+        )
+        .orders;
         for i in 0..3 {
             assert!((o.speed[i] - now.speed[i]).abs() < 1e-9);
             assert!(wrap_pi(o.orientation[i] - now.orientation[i]).abs() < 1e-9);
@@ -672,7 +812,8 @@ mod tests {
             &TurretGeometry::new(&layout),
             2.0,
             0.5,
-        );
+        )
+        .orders;
         for i in 0..3 {
             assert!((o.speed[i] - now.speed[i] - 1.0).abs() < 1e-6, "{o:?}");
         }
@@ -697,7 +838,8 @@ mod tests {
             &TurretGeometry::new(&layout),
             f64::INFINITY,
             1.0,
-        );
+        )
+        .orders;
         assert_eq!(o.speed, [0.0; 3]);
         assert!(o.orientation.iter().all(|a| (a - 0.05).abs() < 1e-12));
         // Aligned to within one step: traction at the target speed.
@@ -715,7 +857,8 @@ mod tests {
             &TurretGeometry::new(&layout),
             f64::INFINITY,
             1.0,
-        );
+        )
+        .orders;
         assert!(o.speed.iter().all(|s| (s - 16.5).abs() < 1e-9), "{o:?}");
         assert!(o.orientation.iter().all(|a| (a - 1.0).abs() < 1e-9));
     }
@@ -741,7 +884,8 @@ mod tests {
             &TurretGeometry::new(&layout),
             f64::INFINITY,
             0.1,
-        );
+        )
+        .orders;
         assert_eq!(o.speed, [0.0; 3]);
         assert_eq!(o.orientation, now.orientation);
         // At rest, reversed wheels already point the right way: drive backwards at once.
@@ -759,7 +903,8 @@ mod tests {
             &TurretGeometry::new(&layout),
             f64::INFINITY,
             0.1,
-        );
+        )
+        .orders;
         assert_eq!(o.reversed, [true; 3]);
         assert!(o.speed.iter().all(|s| (s + 16.5).abs() < 1e-9), "{o:?}");
     }
@@ -783,7 +928,8 @@ mod tests {
                 &TurretGeometry::new(&layout),
                 f64::INFINITY,
                 0.1,
-            );
+            )
+            .orders;
             let b = orders(
                 [10.0; 3],
                 [1.0, 2.0, 3.0],
@@ -794,6 +940,70 @@ mod tests {
                 0.1,
             );
             assert_eq!(a, b);
+        }
+    }
+
+    /// A wheel's velocities now and at the target, its speed now, as proptest draws them.
+    fn any_wheel() -> impl proptest::strategy::Strategy<Value = ((f64, f64), (f64, f64), f64)> {
+        use proptest::prelude::*;
+        (
+            (-20.0f64..20.0, -20.0f64..20.0),
+            (-20.0f64..20.0, -20.0f64..20.0),
+            -2.0f64..2.0,
+        )
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_closed_form_fraction_is_the_first_limit_met(
+            wheels in proptest::array::uniform3(any_wheel()),
+            sense in proptest::array::uniform3(proptest::bool::ANY),
+            step in 0.001f64..0.2,
+            change in 0.01f64..5.0,
+        ) {
+            let geometry = TurretGeometry::new(&TurretLayout::default());
+            // Wheels facing their current velocity (within a small error), as they do under way.
+            let mut from = [(0.0, 0.0); 3];
+            let mut delta = [(0.0, 0.0); 3];
+            let mut directions = [(0.0, 1.0); 3];
+            let mut speed_now = [0.0; 3];
+            for i in 0..3 {
+                let ((fx, fy), (tx, ty), skew) = wheels[i];
+                from[i] = (fx, fy);
+                delta[i] = (tx - fx, ty - fy);
+                let heading = fy.atan2(fx) + skew * step / 4.0 + if sense[i] { PI } else { 0.0 };
+                directions[i] = heading.sin_cos();
+                let speed = fx.hypot(fy) + skew * change / 4.0;
+                speed_now[i] = if sense[i] { -speed } else { speed };
+            }
+            let mut path = TwistPath::new(
+                &Twist::default(),
+                &Twist::default(),
+                &geometry,
+                sense,
+                directions,
+                speed_now,
+            );
+            path.from = from;
+            path.delta = delta;
+            let bound = AngleBound::new(step);
+            let largest = path.largest_fraction(&bound, change);
+            proptest::prop_assert!((0.0..=1.0).contains(&largest));
+            if path.within(0.0, &bound, change) {
+                proptest::prop_assert!(path.within(largest, &bound, change), "{largest}");
+            }
+            if let Some(exit) = path.first_exit(&bound, change) {
+                // The whole way up to it is within the limits, and just past it is not.
+                for k in 0..=50 {
+                    let s = (largest * f64::from(k) / 50.0).min(largest);
+                    proptest::prop_assert!(path.within(s, &bound, change), "{s} of {largest}");
+                }
+                proptest::prop_assert!((largest - exit).abs() < 1e-9);
+                proptest::prop_assert!(!path.within((exit + 1e-7).min(1.0), &bound, change) || exit + 1e-7 >= 1.0);
+                // Bisection from the same start finds the same limit when the way is one stretch.
+                let bisected = largest_within(&|s| path.within(s, &bound, change));
+                proptest::prop_assert!(bisected <= exit + 1e-9 || !path.within(exit + 1e-9, &bound, change));
+            }
         }
     }
 

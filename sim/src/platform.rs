@@ -155,25 +155,36 @@ impl Platform {
     /// Runs the platform for `dt` simulated seconds under a constant command.
     ///
     /// Cut into equal sub-steps of at most [`MAX_SUBSTEP`], so one call of 10 s and a hundred calls of
-    /// 0.1 s give the same result. A `dt` that is not a positive finite number does nothing.
+    /// 0.1 s give the same result (to rounding). A `dt` that is not a positive finite number does
+    /// nothing. Once the wheels have settled under the command (a sub-step that left the turrets
+    /// and the wheels where they were, or that brought them exactly to orders that go the whole way
+    /// to the target), they stay there and the tub moves by that one twist, along its exact arc, for
+    /// the rest of the call: the controller has nothing left to do until the command changes.
     pub fn advance(&mut self, command: &AgvCommand, motion: &Motion, dt: f64) {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
         // The tolerance keeps 0.3 / 0.1 = 2.9999999999999996 from becoming 4 sub-steps.
-        let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
-        let h = dt / n;
+        let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0) as u64;
+        let h = dt / n as f64;
         let geometry = TurretGeometry::new(&self.layout);
         let mut now = self.wheel_state(&geometry);
-        let mut last = None;
         // The command holds for the whole call: its targets' twist once.
         let target = TwistTarget::new(
             command.vt.map(|v| v.clamp(0.0, self.limits.wheel)),
             command.tt,
             &geometry,
         );
-        for _ in 0..n as u64 {
-            now = self.substep(command, &target, motion, h, &geometry, now, &mut last);
+        for k in 0..n {
+            let (after, settled) = self.substep(command, &target, motion, h, &geometry, now);
+            now = after;
+            if settled {
+                let rest = n - k - 1;
+                if rest > 0 {
+                    self.pose = self.pose.advance_arc(&now.twist, h * rest as f64);
+                }
+                return;
+            }
         }
     }
 
@@ -188,8 +199,8 @@ impl Platform {
 
     /// One integration step: form the orders as the AGV software does, move the turrets and the wheels
     /// toward them within their mechanical limits, then move the tub by the mean twist over the step.
-    /// `now` is [`Platform::wheel_state`] at the start of the step; returns it at the end.
-    #[allow(clippy::too_many_arguments)]
+    /// `now` is [`Platform::wheel_state`] at the start of the step; returns it at the end, and
+    /// whether the wheels have settled under this command (see [`Platform::advance`]).
     fn substep(
         &mut self,
         command: &AgvCommand,
@@ -198,55 +209,24 @@ impl Platform {
         dt: f64,
         geometry: &TurretGeometry,
         now: WheelState,
-        last: &mut Option<LastOrders>,
-    ) -> WheelState {
-        // `orders` is a pure function of the command, the step, the measured orientations and the
-        // reversals: under the same command, the same inputs give the previous sub-step's orders.
-        let ordered = match last {
-            Some(l)
-                if same_bits(&l.measured, &now.measured)
-                    && same_bits(&l.speed, &self.speed)
-                    && l.reversed == self.reversed =>
-            {
-                if l.settled {
-                    // The same orders left the turrets and the wheels where they were: they stay
-                    // there again, only the tub moves, by the same twist.
-                    self.pose = self.pose.advance(&mean(&now.twist, &now.twist), dt);
-                    self.status = AgvStatus::of(command);
-                    return now;
-                }
-                l.ordered
-            }
-            _ => {
-                let mut flags = command.flags;
-                flags.stop |= command.stale;
-                let ordered = coordinated_orders(
-                    target,
-                    now.measured,
-                    self.speed,
-                    self.reversed,
-                    flags,
-                    &motion.slew,
-                    geometry,
-                    motion.traction_accel,
-                    dt,
-                );
-                *last = Some(LastOrders {
-                    measured: now.measured,
-                    speed: self.speed,
-                    reversed: self.reversed,
-                    ordered,
-                    settled: false,
-                });
-                ordered
-            }
-        };
-        let (after, settled) = self.actuate(&ordered, motion, dt, geometry, now);
-        if let Some(l) = last {
-            l.settled = settled;
-        }
+    ) -> (WheelState, bool) {
+        let mut flags = command.flags;
+        flags.stop |= command.stale;
+        let coordinated = coordinated_orders(
+            target,
+            now.measured,
+            self.speed,
+            self.reversed,
+            flags,
+            &motion.slew,
+            geometry,
+            motion.traction_accel,
+            dt,
+        );
+        let actuated = self.actuate(&coordinated.orders, motion, dt, geometry, now);
         self.status = AgvStatus::of(command);
-        after
+        let settled = !actuated.moved || (actuated.reached && coordinated.whole_way);
+        (actuated.after, settled)
     }
 
     /// Runs the platform for `dt` simulated seconds under raw turret orders, as an AGV controller receiving
@@ -262,14 +242,13 @@ impl Platform {
         let geometry = TurretGeometry::new(&self.layout);
         let mut now = self.wheel_state(&geometry);
         for _ in 0..n as u64 {
-            now = self.actuate(ordered, motion, h, &geometry, now).0;
+            now = self.actuate(ordered, motion, h, &geometry, now).after;
         }
     }
 
     /// Moves the turrets and the wheels toward `ordered` within their mechanical limits, then moves the
     /// tub by the mean twist over the step. `before` is [`Platform::wheel_state`] at the start of the
-    /// step (the previous step's end: nothing moves the wheels in between); returns it at the end, and
-    /// whether the turrets and the wheels stayed exactly where they were.
+    /// step (the previous step's end: nothing moves the wheels in between).
     fn actuate(
         &mut self,
         ordered: &TurretOrders,
@@ -277,7 +256,7 @@ impl Platform {
         dt: f64,
         geometry: &TurretGeometry,
         before: WheelState,
-    ) -> (WheelState, bool) {
+    ) -> Actuated {
         let max_turn = motion.slew.max * dt;
         let max_change = motion.traction_accel * dt;
         let (orientation, speed) = (self.orientation, self.speed);
@@ -285,17 +264,19 @@ impl Platform {
             .speed
             .map(|s| s.clamp(-self.limits.wheel, self.limits.wheel));
         let share = traction_share(&self.speed, &wanted, max_change);
+        let mut reached = share == 1.0;
         for (i, current) in before.measured.iter().enumerate() {
             let turn = wrap_pi(ordered.orientation[i] - current);
+            reached &= turn.abs() <= max_turn;
             self.orientation[i] += turn.clamp(-max_turn, max_turn);
             self.speed[i] += (wanted[i] - self.speed[i]) * share;
         }
         // Turrets and wheels where they were (cruising): the same measured orientations and twist.
-        let settled = same_bits(&self.orientation, &orientation) && same_bits(&self.speed, &speed);
-        let after = if settled {
-            before
-        } else {
+        let moved = !(same_bits(&self.orientation, &orientation) && same_bits(&self.speed, &speed));
+        let after = if moved {
             self.wheel_state(geometry)
+        } else {
+            before
         };
         self.pose = self.pose.advance(&mean(&before.twist, &after.twist), dt);
         self.reversed = ordered.reversed;
@@ -303,7 +284,11 @@ impl Platform {
             orientation: ordered.orientation.map(wrap_2pi),
             ..*ordered
         };
-        (after, settled)
+        Actuated {
+            after,
+            moved,
+            reached,
+        }
     }
 }
 
@@ -334,15 +319,15 @@ fn same_bits(a: &[f64; 3], b: &[f64; 3]) -> bool {
     a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
-/// The orders of the previous sub-step and what they were formed from.
+/// What one actuation did.
 #[derive(Debug, Clone, Copy)]
-struct LastOrders {
-    measured: [f64; 3],
-    speed: [f64; 3],
-    reversed: [bool; 3],
-    ordered: TurretOrders,
-    /// Whether executing them left the turrets and the wheels exactly where they were.
-    settled: bool,
+struct Actuated {
+    /// [`Platform::wheel_state`] at the end of the step.
+    after: WheelState,
+    /// Whether a turret or a wheel moved at all (bit for bit).
+    moved: bool,
+    /// Whether every turret and wheel reached its order within the step (no limit clamped).
+    reached: bool,
 }
 
 /// The wheels' measured orientations and the twist they make, carried from one sub-step to the next.
@@ -551,6 +536,7 @@ mod tests {
                 m.traction_accel,
                 0.1,
             )
+            .orders
         });
         assert!(fastest <= 16.5 + 1e-9, "{fastest}");
         assert!(residual < 0.01, "{fastest} {residual}");
@@ -674,20 +660,21 @@ mod tests {
         assert!(p.pose.x.is_finite());
     }
 
-    /// The platform model as it was before the cached [`TurretGeometry`] and the carried [`WheelState`]: every
-    /// sub-step recomputes both twists with [`body_twist`]. The model must stay bit for bit the same.
+    /// The platform model written plainly: every sub-step recomputes its target's twist and both
+    /// wheel twists with [`body_twist`], and tests whether the wheels settled by comparing the
+    /// platform before and after. The model must stay bit for bit the same.
     fn advance_reference(p: &mut Platform, command: &AgvCommand, motion: &Motion, dt: f64) {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
         let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
         let h = dt / n;
-        for _ in 0..n as u64 {
+        for k in 0..n as u64 {
             let measured = p.measured_orientation();
             let mut flags = command.flags;
             flags.stop |= command.stale;
             let targets = command.vt.map(|v| v.clamp(0.0, p.limits.wheel));
-            let ordered = coordinated_orders(
+            let coordinated = coordinated_orders(
                 &TwistTarget::new(targets, command.tt, &TurretGeometry::new(&p.layout)),
                 measured,
                 p.speed,
@@ -698,6 +685,8 @@ mod tests {
                 motion.traction_accel,
                 h,
             );
+            let ordered = coordinated.orders;
+            let start = p.clone();
             let before = p.twist();
             let max_turn = motion.slew.max * h;
             let max_change = motion.traction_accel * h;
@@ -705,8 +694,10 @@ mod tests {
                 .speed
                 .map(|s| s.clamp(-p.limits.wheel, p.limits.wheel));
             let share = traction_share(&p.speed, &wanted, max_change);
+            let mut clamped = share != 1.0;
             for (i, current) in measured.iter().enumerate() {
                 let turn = wrap_pi(ordered.orientation[i] - current);
+                clamped |= turn.abs() > max_turn;
                 p.orientation[i] += turn.clamp(-max_turn, max_turn);
                 p.speed[i] += (wanted[i] - p.speed[i]) * share;
             }
@@ -723,6 +714,15 @@ mod tests {
                 ..ordered
             };
             p.status = AgvStatus::of(command);
+            let unmoved =
+                same_bits(&p.orientation, &start.orientation) && same_bits(&p.speed, &start.speed);
+            if unmoved || (!clamped && coordinated.whole_way) {
+                let rest = n as u64 - k - 1;
+                if rest > 0 {
+                    p.pose = p.pose.advance_arc(&p.twist(), h * rest as f64);
+                }
+                return;
+            }
         }
     }
 

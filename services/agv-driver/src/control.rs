@@ -274,7 +274,8 @@ impl Controller {
             &geometry,
             self.config.traction_accel,
             self.config.period.as_secs_f64(),
-        );
+        )
+        .orders;
         self.reversed = o.reversed;
         let negligible = (0..N_TURRETS).all(|i| {
             o.speed[i].abs() < STILL_SPEED
@@ -446,7 +447,8 @@ mod tests {
             &TurretGeometry::new(&TurretLayout::default()),
             5.0,
             0.2,
-        );
+        )
+        .orders;
         for i in 0..3 {
             assert!((o.orientation[i] - expected.orientation[i]).abs() < 1e-9);
             assert!((o.speed[i] - expected.speed[i]).abs() < 1e-9);
