@@ -234,18 +234,24 @@ pub const RESIDUAL_FLOOR: f64 = 1.0;
 /// exactly (one ICR), up to 1 when moving wheels fight each other entirely. 0 when every wheel is
 /// still.
 pub fn twist_residual(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLayout) -> f64 {
-    let geometry = TurretGeometry::new(layout);
-    let twist = geometry.twist(speed, orientation);
-    let (mut error, mut norm) = (0.0, 0.0);
-    for (i, &(x, y)) in geometry.positions.iter().enumerate() {
-        let s = speed[i] / 1000.0;
-        let (ux, uy) = (s * orientation[i].cos(), s * orientation[i].sin());
-        let (rx, ry) = (twist.vx - twist.w * y, twist.vy + twist.w * x);
-        error += (ux - rx).powi(2) + (uy - ry).powi(2);
-        norm += ux * ux + uy * uy;
+    TurretGeometry::new(layout).residual(speed, orientation)
+}
+
+impl TurretGeometry {
+    /// [`twist_residual`] on this geometry (for a caller that measures it at every step).
+    pub fn residual(&self, speed: [f64; 3], orientation: [f64; 3]) -> f64 {
+        let twist = self.twist(speed, orientation);
+        let (mut error, mut norm) = (0.0, 0.0);
+        for (i, &(x, y)) in self.positions.iter().enumerate() {
+            let s = speed[i] / 1000.0;
+            let (ux, uy) = (s * orientation[i].cos(), s * orientation[i].sin());
+            let (rx, ry) = (twist.vx - twist.w * y, twist.vy + twist.w * x);
+            error += (ux - rx).powi(2) + (uy - ry).powi(2);
+            norm += ux * ux + uy * uy;
+        }
+        let floor = RESIDUAL_FLOOR / 1000.0;
+        (error / norm.max(floor * floor)).sqrt()
     }
-    let floor = RESIDUAL_FLOOR / 1000.0;
-    (error / norm.max(floor * floor)).sqrt()
 }
 
 /// Omnidirectional motion (eq. D-1's platforms): a tree's AGV moves by a twist and carries its turrets.

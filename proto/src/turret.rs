@@ -945,7 +945,6 @@ mod tests {
 
     /// A wheel's velocities now and at the target, its speed now, as proptest draws them.
     fn any_wheel() -> impl proptest::strategy::Strategy<Value = ((f64, f64), (f64, f64), f64)> {
-        use proptest::prelude::*;
         (
             (-20.0f64..20.0, -20.0f64..20.0),
             (-20.0f64..20.0, -20.0f64..20.0),

@@ -12,7 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use transhumus_proto::geometry::wrap_pi;
 use transhumus_proto::geometry::Pose;
 use transhumus_proto::site::{Motion, Site};
-use transhumus_proto::wire::WireValue;
+use transhumus_proto::wire::{Field, WireValue};
 use transhumus_proto::{HostId, Patch, Timestamp};
 
 use crate::platform::{AgvCommand, AgvStatus, Platform};
@@ -164,19 +164,78 @@ impl Reading {
     /// [`Reading::to_patch`] with the stamp already in its wire form (`Timestamp::to_wire`): a
     /// caller reporting several platforms at one instant formats the time once.
     pub fn to_patch_stamped(&self, last_seen_agv: &serde_json::Value) -> Patch {
-        Patch::new()
-            .x(self.pose.x)
-            .y(self.pose.y)
-            .a(self.pose.heading)
-            .vm(self.vm)
-            .tm(self.tm)
-            .nt(self.nt)
-            .reversed(self.reversed)
-            .vc(self.vc)
-            .tc(self.tc)
+        Patch::from(self.report().as_slice()).with_json("last_seen_agv", last_seen_agv.clone())
+    }
+
+    /// Every field the platform reports, but the stamp (`last_seen_agv`), as typed fields.
+    pub fn report(&self) -> Vec<Field> {
+        vec![
+            Field::x(self.pose.x),
+            Field::y(self.pose.y),
+            Field::a(self.pose.heading),
+            Field::vm(self.vm),
+            Field::tm(self.tm),
+            Field::nt(self.nt),
+            Field::reversed(self.reversed),
+            Field::vc(self.vc),
+            Field::tc(self.tc),
+            Field::status(self.status.as_str().to_owned()),
+            Field::errors("-".to_owned()),
+        ]
+    }
+
+    /// The fields of [`Reading::report`] that differ (bit for bit) from `previous`, the reading of
+    /// the same platform last merged; every field when there is none.
+    ///
+    /// Merged into a state that holds `previous`'s fields (nothing but these readings writes
+    /// them), they leave the state exactly as the whole report would: a caller that needs no
+    /// record of the patches (the batch without `--record`) merges less.
+    pub fn report_since(&self, previous: Option<&Reading>) -> Vec<Field> {
+        let Some(p) = previous else {
+            return self.report();
+        };
+        let mut fields = Vec::with_capacity(10);
+        if !same(self.pose.x, p.pose.x) {
+            fields.push(Field::x(self.pose.x));
+        }
+        if !same(self.pose.y, p.pose.y) {
+            fields.push(Field::y(self.pose.y));
+        }
+        if !same(self.pose.heading, p.pose.heading) {
+            fields.push(Field::a(self.pose.heading));
+        }
+        if !same3(&self.vm, &p.vm) {
+            fields.push(Field::vm(self.vm));
+        }
+        if !same3(&self.tm, &p.tm) {
+            fields.push(Field::tm(self.tm));
+        }
+        if self.nt != p.nt {
+            fields.push(Field::nt(self.nt));
+        }
+        if self.reversed != p.reversed {
+            fields.push(Field::reversed(self.reversed));
+        }
+        if !same3(&self.vc, &p.vc) {
+            fields.push(Field::vc(self.vc));
+        }
+        if !same3(&self.tc, &p.tc) {
+            fields.push(Field::tc(self.tc));
+        }
+        if self.status != p.status {
+            fields.push(Field::status(self.status.as_str().to_owned()));
+        }
+        fields
+    }
+
+    /// [`Reading::report_since`] as the patch a module would push, stamped `last_seen_agv`.
+    pub fn to_patch_since(
+        &self,
+        previous: Option<&Reading>,
+        last_seen_agv: &serde_json::Value,
+    ) -> Patch {
+        Patch::from(self.report_since(previous).as_slice())
             .with_json("last_seen_agv", last_seen_agv.clone())
-            .status(self.status.as_str().to_owned())
-            .errors("-".to_owned())
     }
 }
 
@@ -188,56 +247,6 @@ fn same(a: f64, b: f64) -> bool {
 /// Whether two triples are the same bit for bit.
 fn same3(a: &[f64; 3], b: &[f64; 3]) -> bool {
     a.iter().zip(b).all(|(x, y)| same(*x, *y))
-}
-
-impl Reading {
-    /// The fields of [`Reading::to_patch_stamped`] that differ (bit for bit) from `previous`, the
-    /// reading of the same platform last merged, plus `last_seen_agv`; every field when there is none.
-    ///
-    /// Merged into a state that holds `previous`'s fields (nothing but these patches writes them),
-    /// it leaves the state exactly as the full patch would: a caller that needs no record of the
-    /// patches (the batch without `--record`) merges less JSON.
-    pub fn to_patch_since(
-        &self,
-        previous: Option<&Reading>,
-        last_seen_agv: &serde_json::Value,
-    ) -> Patch {
-        let Some(p) = previous else {
-            return self.to_patch_stamped(last_seen_agv);
-        };
-        let mut patch = Patch::new();
-        if !same(self.pose.x, p.pose.x) {
-            patch = patch.x(self.pose.x);
-        }
-        if !same(self.pose.y, p.pose.y) {
-            patch = patch.y(self.pose.y);
-        }
-        if !same(self.pose.heading, p.pose.heading) {
-            patch = patch.a(self.pose.heading);
-        }
-        if !same3(&self.vm, &p.vm) {
-            patch = patch.vm(self.vm);
-        }
-        if !same3(&self.tm, &p.tm) {
-            patch = patch.tm(self.tm);
-        }
-        if self.nt != p.nt {
-            patch = patch.nt(self.nt);
-        }
-        if self.reversed != p.reversed {
-            patch = patch.reversed(self.reversed);
-        }
-        if !same3(&self.vc, &p.vc) {
-            patch = patch.vc(self.vc);
-        }
-        if !same3(&self.tc, &p.tc) {
-            patch = patch.tc(self.tc);
-        }
-        if self.status != p.status {
-            patch = patch.status(self.status.as_str().to_owned());
-        }
-        patch.with_json("last_seen_agv", last_seen_agv.clone())
-    }
 }
 
 /// All simulated platforms of one site, keyed by host.

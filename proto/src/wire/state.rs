@@ -59,6 +59,37 @@ macro_rules! agv_state {
             )*
         }
 
+        /// A known field with its typed value: a patch without JSON, for an in-process caller
+        /// that merges many each second (the batch simulator). [`AgvState::apply_fields`] merges it
+        /// with the checks of the JSON path; [`Field::to_wire`] gives the JSON a module would push.
+        #[derive(Debug, Clone, PartialEq)]
+        #[allow(non_camel_case_types)]
+        pub enum Field {
+            $( $(#[doc = $doc])* $name($ty), )*
+        }
+
+        impl Field {
+            /// The field's name on the wire.
+            pub fn name(&self) -> &'static str {
+                match self {
+                    $( Field::$name(_) => stringify!($name), )*
+                }
+            }
+
+            /// The value as JSON.
+            pub fn to_wire(&self) -> Value {
+                match self {
+                    $( Field::$name(value) => value.to_wire(), )*
+                }
+            }
+        }
+
+        impl From<&[Field]> for Patch {
+            fn from(fields: &[Field]) -> Patch {
+                Patch(fields.iter().map(|f| (f.name().to_owned(), f.to_wire())).collect())
+            }
+        }
+
         /// One validated value of a patch, ready to be assigned.
         #[derive(Debug, Clone)]
         #[allow(non_camel_case_types)]
@@ -84,6 +115,50 @@ macro_rules! agv_state {
                     out.insert(stringify!($name).to_owned(), self.$name.to_wire());
                 } )*
                 out
+            }
+
+            /// Merges typed fields (each at most once) as [`AgvState::apply_limited`] merges the
+            /// same fields as JSON (`Patch::from(fields)`): the same checks (a non-finite number, a
+            /// value out of its range, a string past the cap), all or nothing, the same state
+            /// after, and the names of the fields carried. No JSON is built unless a field is
+            /// refused (the first refused in the order given is named).
+            pub fn apply_fields(
+                &mut self,
+                fields: &[Field],
+                limits: &super::limits::ExtraLimits,
+            ) -> Result<Vec<&'static str>, PatchError> {
+                for field in fields {
+                    match field {
+                        $( Field::$name(typed) => {
+                            let key = stringify!($name);
+                            if typed.text_len().is_some_and(|n| n > limits.max_string) {
+                                super::limits::check_string(key, &typed.to_wire(), limits)?;
+                            }
+                            if !typed.is_wire_valid() {
+                                return Err(PatchError::WrongType {
+                                    field: key.to_owned(),
+                                    expected: <$ty as WireValue>::EXPECTED,
+                                    got: preview(&typed.to_wire()),
+                                });
+                            }
+                            $( if !typed.within($lo, $hi) {
+                                return Err(PatchError::OutOfRange {
+                                    field: key.to_owned(), lo: $lo, hi: $hi, got: preview(&typed.to_wire()),
+                                });
+                            } )?
+                        } )*
+                    }
+                }
+                let mut applied = Vec::with_capacity(fields.len());
+                for field in fields {
+                    match field {
+                        $( Field::$name(value) => {
+                            self.$name = value.clone();
+                            applied.push(stringify!($name));
+                        } )*
+                    }
+                }
+                Ok(applied)
             }
 
             /// Merges a patch into the state (shallow update, as Python's `dict.update`).

@@ -337,3 +337,87 @@ fn typed_setters_write_the_field_under_its_wire_name_with_its_wire_form() {
     assert_eq!(state.state, GoalState::Sun);
     assert_eq!(state.shocks, Some(4));
 }
+
+/// A field as a simulator or a hostile in-process caller could type it: in and out of range,
+/// non-finite, a string past the cap.
+fn any_field() -> impl proptest::strategy::Strategy<Value = Field> {
+    use proptest::prelude::*;
+    let number = prop_oneof![
+        -3.0f64..3.0,
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        Just(1.0),
+        Just(-1.0)
+    ];
+    let triple = proptest::array::uniform3(number.clone());
+    prop_oneof![
+        number.clone().prop_map(Field::x),
+        number.clone().prop_map(Field::v),
+        number.clone().prop_map(Field::w),
+        number.prop_map(Field::a),
+        triple.clone().prop_map(Field::vm),
+        triple.clone().prop_map(Field::gm),
+        triple.prop_map(Field::tc),
+        proptest::array::uniform3(-5i64..5).prop_map(Field::nt),
+        proptest::array::uniform3(any::<bool>()).prop_map(Field::reversed),
+        any::<bool>().prop_map(Field::stop),
+        (0usize..2).prop_map(|long| Field::status("é".repeat(if long == 1 {
+            limits::STRING_BYTES
+        } else {
+            3
+        }))),
+        (0i64..2_000_000_000).prop_map(|s| Field::last_seen_agv(Timestamp(
+            chrono::DateTime::from_timestamp(s, 0)
+                .expect("in range")
+                .naive_utc()
+        ))),
+    ]
+}
+
+proptest::proptest! {
+    #[test]
+    fn typed_fields_merge_as_their_json_does(
+        drawn in proptest::collection::vec(any_field(), 0..12),
+    ) {
+        // Each field once (a JSON object has each key once), the last drawn.
+        let mut fields: Vec<Field> = Vec::new();
+        for field in drawn.into_iter().rev() {
+            if !fields.iter().any(|f| f.name() == field.name()) {
+                fields.push(field);
+            }
+        }
+        let start = AgvState::new(2);
+        let mut typed = start.clone();
+        let mut json = start.clone();
+        let by_fields = typed.apply_fields(&fields, &limits::ExtraLimits::HOST);
+        let by_json = json.apply_limited(&Patch::from(fields.as_slice()).0, &limits::ExtraLimits::HOST);
+        proptest::prop_assert_eq!(by_fields.is_ok(), by_json.is_ok(), "{:?} / {:?}", by_fields, by_json);
+        proptest::prop_assert_eq!(&typed, &json);
+        if by_fields.is_err() {
+            proptest::prop_assert_eq!(&typed, &start);
+        }
+        if let (Ok(mut a), Ok(mut b)) = (by_fields, by_json) {
+            a.sort_unstable();
+            a.dedup();
+            b.sort_unstable();
+            proptest::prop_assert_eq!(a, b);
+        }
+    }
+}
+
+#[test]
+fn a_refused_typed_field_is_named() {
+    let mut state = AgvState::new(2);
+    let error = state
+        .apply_fields(&[Field::x(1.0), Field::v(1.5)], &limits::ExtraLimits::HOST)
+        .expect_err("v is out of [0, 1]");
+    assert!(error.to_string().contains('v'), "{error}");
+    assert_eq!(state.x, 0.0, "nothing merged");
+    let error = state
+        .apply_fields(
+            &[Field::vm([1.0, f64::NAN, 0.0])],
+            &limits::ExtraLimits::HOST,
+        )
+        .expect_err("NaN");
+    assert!(error.to_string().contains("vm"), "{error}");
+}

@@ -118,6 +118,15 @@ pub trait WireValue: Sized + Clone + PartialEq {
     fn is_absent(&self) -> bool {
         false
     }
+    /// Whether JSON can carry the value ([`WireValue::from_wire`] of its [`WireValue::to_wire`]
+    /// gives it back): false for a non-finite number. What a typed patch is checked with.
+    fn is_wire_valid(&self) -> bool {
+        true
+    }
+    /// Its length in bytes when it is a string (for the string cap of the merge limits).
+    fn text_len(&self) -> Option<usize> {
+        None
+    }
 }
 
 /// An optional field: absent from the published state until some module sets it, `null` clears it.
@@ -142,6 +151,12 @@ impl<T: WireValue> WireValue for Option<T> {
     }
     fn is_absent(&self) -> bool {
         self.is_none()
+    }
+    fn is_wire_valid(&self) -> bool {
+        self.as_ref().is_none_or(WireValue::is_wire_valid)
+    }
+    fn text_len(&self) -> Option<usize> {
+        self.as_ref().and_then(WireValue::text_len)
     }
 }
 
@@ -174,6 +189,9 @@ impl WireValue for f64 {
     fn schema() -> Value {
         serde_json::json!({"type": "number"})
     }
+    fn is_wire_valid(&self) -> bool {
+        self.is_finite()
+    }
 }
 
 impl WireValue for i64 {
@@ -202,6 +220,9 @@ impl WireValue for String {
     }
     fn schema() -> Value {
         serde_json::json!({"type": "string"})
+    }
+    fn text_len(&self) -> Option<usize> {
+        Some(self.len())
     }
 }
 
@@ -241,6 +262,9 @@ macro_rules! fixed_array {
             }
             fn within(&self, lo: f64, hi: f64) -> bool {
                 self.iter().all(|x| x.within(lo, hi))
+            }
+            fn is_wire_valid(&self) -> bool {
+                self.iter().all(WireValue::is_wire_valid)
             }
             fn schema() -> Value {
                 serde_json::json!({

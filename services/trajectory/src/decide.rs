@@ -9,12 +9,11 @@
 
 use rand::Rng;
 use transhumus_proto::geometry::{pt, Point, Polygon};
-use transhumus_proto::kinematics::TurretLayout;
 use transhumus_proto::site::Site;
 use transhumus_proto::{AgvState, GoalState};
 
 use crate::goal::{choose_goal, Memory, Surroundings, ZoneGrid};
-use crate::guard::{guard, measured_motion, Brake, Moving};
+use crate::guard::{guard, Brake, Moving};
 use crate::motion::{direction_to_goal, speeds_from_probes, Velocity};
 use crate::trajectory::Strategy;
 
@@ -110,15 +109,16 @@ pub struct TreeView {
     pub inside: bool,
     /// Operator stop.
     pub stop: bool,
-    /// Trunk velocity the wheels measure, site frame, m/s ([`measured_motion`]).
+    /// Trunk velocity the wheels measure, site frame, m/s ([`crate::guard::measured_motion`]).
     pub measured: Point,
 }
 
 impl TreeView {
-    /// The view of a published state, for a platform whose turrets are laid out as `layout`.
-    pub fn of(state: &AgvState, layout: &TurretLayout) -> TreeView {
+    /// The view of a published state, with the trunk velocity its wheels measure
+    /// ([`crate::guard::measured_motion`]).
+    pub fn of(state: &AgvState, measured: Point) -> TreeView {
         TreeView {
-            measured: measured_motion(state, layout).0,
+            measured,
             position: pt(state.x, state.y),
             a: state.a,
             v: state.v,

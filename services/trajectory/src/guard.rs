@@ -15,7 +15,7 @@
 //! the rotation drop to zero at once and the wheels stop at their traction acceleration.
 
 use transhumus_proto::geometry::{pt, Point};
-use transhumus_proto::kinematics::{body_twist, TurretLayout};
+use transhumus_proto::kinematics::TurretGeometry;
 use transhumus_proto::AgvState;
 
 use crate::goal::Surroundings;
@@ -72,8 +72,8 @@ impl Brake {
 /// The trunk's velocity the wheels measure, site frame, m/s, and the platform's rotation, rad/s:
 /// the least-squares twist of the measured wheel vectors (`vm`, `tm`) turned by the heading `a`.
 /// Zero for an AGV that reports no wheel speeds.
-pub fn measured_motion(state: &AgvState, layout: &TurretLayout) -> (Point, f64) {
-    let twist = body_twist(state.vm, state.tm, layout);
+pub fn measured_motion(state: &AgvState, geometry: &TurretGeometry) -> (Point, f64) {
+    let twist = geometry.twist(state.vm, state.tm);
     let (s, c) = state.a.sin_cos();
     let velocity = pt(c * twist.vx - s * twist.vy, s * twist.vx + c * twist.vy);
     if velocity.x.is_finite() && velocity.y.is_finite() && twist.w.is_finite() {
@@ -296,16 +296,19 @@ mod tests {
 
     #[test]
     fn measured_motion_turns_the_wheels_twist_into_the_site_frame() {
-        let layout = TurretLayout::default();
+        let layout = transhumus_proto::kinematics::TurretLayout::default();
         let mut state = AgvState::new(2);
         // All wheels along the platform's x at 10 mm/s, platform heading north: north at 0.01 m/s.
         state.vm = [10.0; 3];
         state.tm = [0.0; 3];
         state.a = std::f64::consts::FRAC_PI_2;
-        let (v, w) = measured_motion(&state, &layout);
+        let (v, w) = measured_motion(&state, &TurretGeometry::new(&layout));
         assert!(v.x.abs() < 1e-12 && (v.y - 0.01).abs() < 1e-12, "{v:?}");
         assert!(w.abs() < 1e-12);
         state.vm = [0.0; 3];
-        assert_eq!(measured_motion(&state, &layout), (pt(0.0, 0.0), 0.0));
+        assert_eq!(
+            measured_motion(&state, &TurretGeometry::new(&layout)),
+            (pt(0.0, 0.0), 0.0)
+        );
     }
 }

@@ -11,13 +11,13 @@ use serde::{Deserialize, Serialize};
 use serde_json::{Map, Value};
 use transhumus_proto::auth::{AuthError, ClientPolicy};
 use transhumus_proto::geometry::{pt, Point, Polygon};
-use transhumus_proto::kinematics::turret_targets;
+use transhumus_proto::kinematics::{turret_targets, TurretGeometry};
 use transhumus_proto::limits::ExtraLimits;
 use transhumus_proto::room::RoomState;
 use transhumus_proto::site::{AgvConfig, Site};
 use transhumus_proto::views::ViewThinner;
-use transhumus_proto::wire::KNOWN_FIELDS;
 use transhumus_proto::wire::{decode_frame, decode_frames, FrameError, PatchError, Target};
+use transhumus_proto::wire::{Field, Patch, KNOWN_FIELDS};
 use transhumus_proto::{AgvState, HostId, Snapshot};
 
 use crate::decide::{decide, obstacle_polygons, Decision, Goal, Pursuit, TreeView, World};
@@ -132,6 +132,8 @@ struct Agv {
     /// it changes only when a cell is visited for the first time.
     explored_stale: bool,
     pursuit: Pursuit,
+    /// The turret layout's geometry, computed once (`config.turrets` does not change).
+    geometry: TurretGeometry,
 }
 
 impl Agv {
@@ -193,6 +195,7 @@ impl Trajectory {
                 Agv {
                     memory: Memory::new(&grid),
                     explored_stale: true,
+                    geometry: TurretGeometry::new(&config.turrets),
                     config: config.clone(),
                     zone: zone.polygon.clone(),
                     zone_name: zone.name.clone(),
@@ -385,24 +388,29 @@ impl Trajectory {
         let was_up = agv.state.is_up;
         let applied = apply_answering(&mut agv.state, patch, &self.host_limits)
             .map_err(|error| Rejection::Patch { host, error })?;
-        retire_answered_request(&mut agv.state);
-        if applied.contains(&"explored") {
-            // Written by the trajectory from its memory: a peer's value lasts until the next tick.
-            agv.explored_stale = true;
-        }
-        if applied.contains(&"destination") {
-            let [x, y] = agv.state.destination;
-            agv.pursuit = agv.pursuit.operator_destination(pt(x, y));
-        }
-        // Safety news goes out at once: an operator stop, or an AGV going silent (or coming back).
-        let urgent = applied.contains(&"stop") || agv.state.is_up != was_up;
-        if agv.state.stop {
-            halt(&mut agv.state);
-        }
-        Ok(Accepted {
-            target: Target::Host(host),
-            urgent,
-        })
+        Ok(after_merge(agv, &applied, was_up))
+    }
+
+    /// Merges typed fields into one AGV's state as [`Trajectory::apply_patch`] merges the same
+    /// fields as JSON (`Patch::from(fields)`), with the same checks and effects: how the batch
+    /// simulator merges its readings, many each second, without building JSON. A host the
+    /// trajectory does not drive, or an operator `destination` (checked against the zone first),
+    /// goes through the JSON path.
+    pub fn apply_fields(&mut self, host: HostId, fields: &[Field]) -> Result<Accepted, Rejection> {
+        let destination = fields.iter().any(|f| matches!(f, Field::destination(_)));
+        let Some(agv) = self
+            .agvs
+            .iter_mut()
+            .find(|a| a.config.host == host && !destination)
+        else {
+            return self.apply_patch(host, &Patch::from(fields).0);
+        };
+        let was_up = agv.state.is_up;
+        let applied = agv
+            .state
+            .apply_fields(fields, &self.host_limits)
+            .map_err(|error| Rejection::Patch { host, error })?;
+        Ok(after_merge(agv, &applied, was_up))
     }
 
     /// One period of the central loop for every AGV, `dt` simulated seconds after the previous one.
@@ -423,8 +431,19 @@ impl Trajectory {
             let time = self.mission_time;
             let agv = &mut self.agvs[i];
             agv.state.inside = agv.zone.contains(agv.position());
-            process_speed(agv, &self.site, strategy, &others, time, dt, &mut self.rng);
-            smooth_speed(agv, &self.site, dt);
+            // What the wheels measure, once: neither step below changes vm, tm or a.
+            let measured = measured_motion(&agv.state, &agv.geometry);
+            process_speed(
+                agv,
+                &self.site,
+                strategy,
+                &others,
+                time,
+                dt,
+                measured.0,
+                &mut self.rng,
+            );
+            smooth_speed(agv, &self.site, dt, measured.1);
             process_turrets(agv);
         }
     }
@@ -639,6 +658,31 @@ fn answers(answer: &Value, request: &Value) -> bool {
 /// A request that has its final answer is not state: once a host carries `plan` with status `done`
 /// or `error` for the id of its `plan_request` (LEMON), the request is removed, so it stops being
 /// republished every period (the answer stays until the next request replaces it).
+/// What a merge into a driven AGV's state does after the fields are in ([`Trajectory::apply_patch`],
+/// [`Trajectory::apply_fields`]): retires an answered plan request, takes a peer's `explored` for
+/// one tick and an operator's destination as the goal, halts a stopped tree, and says whether the
+/// news is urgent.
+fn after_merge(agv: &mut Agv, applied: &[&str], was_up: bool) -> Accepted {
+    retire_answered_request(&mut agv.state);
+    if applied.contains(&"explored") {
+        // Written by the trajectory from its memory: a peer's value lasts until the next tick.
+        agv.explored_stale = true;
+    }
+    if applied.contains(&"destination") {
+        let [x, y] = agv.state.destination;
+        agv.pursuit = agv.pursuit.operator_destination(pt(x, y));
+    }
+    // Safety news goes out at once: an operator stop, or an AGV going silent (or coming back).
+    let urgent = applied.contains(&"stop") || agv.state.is_up != was_up;
+    if agv.state.stop {
+        halt(&mut agv.state);
+    }
+    Accepted {
+        target: Target::Host(agv.config.host),
+        urgent,
+    }
+}
+
 fn retire_answered_request(state: &mut AgvState) {
     if let (Some(answer), Some(request)) =
         (state.extra.get("plan"), state.extra.get("plan_request"))
@@ -689,6 +733,7 @@ fn halt(state: &mut AgvState) {
 
 /// Records the probe where the AGV stands, then applies this period's [`decide`] to its state: the
 /// goal, the goal speeds (vg, wg, tg) and what is published about them.
+#[allow(clippy::too_many_arguments)]
 fn process_speed(
     agv: &mut Agv,
     site: &Site,
@@ -696,6 +741,7 @@ fn process_speed(
     others: &[(Point, Point)],
     time: f64,
     period: f64,
+    measured: Point,
     rng: &mut ChaCha8Rng,
 ) {
     let position = agv.position();
@@ -723,7 +769,7 @@ fn process_speed(
         footprint: agv.config.footprint_radius(),
         period,
     };
-    let view = TreeView::of(&agv.state, &agv.config.turrets);
+    let view = TreeView::of(&agv.state, measured);
     let drive = match decide(&view, &world, agv.pursuit, time, rng) {
         Decision::Halt => {
             halt(&mut agv.state);
@@ -760,7 +806,9 @@ fn process_speed(
     }
 }
 
-fn smooth_speed(agv: &mut Agv, site: &Site, dt: f64) {
+/// Moves (v, w, t) towards the goal speeds within the smoothing ramps; `measured_w` is the
+/// platform's rotation rate its wheels measure (rad/s).
+fn smooth_speed(agv: &mut Agv, site: &Site, dt: f64, measured_w: f64) {
     let s = &mut agv.state;
     if s.stop {
         return;
@@ -778,7 +826,7 @@ fn smooth_speed(agv: &mut Agv, site: &Site, dt: f64) {
     } else {
         0.0
     };
-    let rotated = measured_motion(s, layout).1.clamp(-fastest, fastest) * dt;
+    let rotated = measured_w.clamp(-fastest, fastest) * dt;
     let next = if s.smoothe_speed {
         smooth(
             Velocity {

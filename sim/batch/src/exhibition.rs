@@ -21,9 +21,9 @@ use chrono::Timelike;
 use serde_json::{Map, Value};
 use transhumus_normaliser::{Tracker, DEFAULT_MIN_RANGE, DEFAULT_PERIOD};
 use transhumus_proto::geometry::{pt, Point, Polygon};
-use transhumus_proto::kinematics::twist_residual;
+use transhumus_proto::kinematics::TurretGeometry;
 use transhumus_proto::site::Site;
-use transhumus_proto::wire::WireValue;
+use transhumus_proto::wire::{Field, WireValue};
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
 use transhumus_sim::{AgvCommand, Platform, PoseNoise, Reading, SimError, Simulator};
 use transhumus_trajectory::{Strategy, Trajectory};
@@ -102,6 +102,8 @@ pub struct Tree {
     last_granier: Option<[f64; 3]>,
     /// Its turrets' positions in the platform frame, metres (`TurretLayout::position`).
     turrets: [(f64, f64); 3],
+    /// Its turret layout's geometry, for the one-ICR residual at every step.
+    geometry: TurretGeometry,
     /// Radius of its footprint, metres (`AgvConfig::footprint_radius`).
     pub footprint_radius: f64,
 }
@@ -234,6 +236,7 @@ impl Shard {
                     wheels: std::array::from_fn(|_| Trace::new(config.trace_step)),
                     last_granier: None,
                     turrets: std::array::from_fn(|i| a.turrets.position(i)),
+                    geometry: TurretGeometry::new(&a.turrets),
                     footprint_radius: a.footprint_radius(),
                 }
             })
@@ -319,27 +322,33 @@ impl Shard {
             }
         }
         // 2. What the platforms and the localisation report.
-        let stamp = now.to_wire();
         let readings = self.simulator.readings();
-        for reading in &readings {
-            // Without a sink, only what changed since the last reading (the same state after
-            // merging, less JSON: `Reading::to_patch_since`); with one, the patch `sim` pushes.
-            let patch: Map<String, Value> = match sink {
-                Some(_) => reading.to_patch_stamped(&stamp).0,
-                None => {
-                    let previous = self.last_readings.iter().find(|r| r.host == reading.host);
-                    reading.to_patch_since(previous, &stamp).0
+        if sink.is_some() {
+            // The patch `sim` pushes, recorded.
+            let stamp = now.to_wire();
+            for reading in &readings {
+                merge(
+                    &mut self.trajectory,
+                    sink,
+                    &mut self.rejected,
+                    now.0,
+                    "sim",
+                    reading.host,
+                    &reading.to_patch_stamped(&stamp).0,
+                );
+            }
+        } else {
+            // Nothing records the patches: only what changed since the last reading, as typed
+            // fields (`Reading::report_since`, `Trajectory::apply_fields`: the same state after
+            // merging as the JSON patch, without building or reading JSON).
+            for reading in &readings {
+                let previous = self.last_readings.iter().find(|r| r.host == reading.host);
+                let mut fields = reading.report_since(previous);
+                fields.push(Field::last_seen_agv(now));
+                if self.trajectory.apply_fields(reading.host, &fields).is_err() {
+                    self.rejected += 1;
                 }
-            };
-            merge(
-                &mut self.trajectory,
-                sink,
-                &mut self.rejected,
-                now.0,
-                "sim",
-                reading.host,
-                &patch,
-            );
+            }
         }
         self.last_readings = readings;
         // 3. The central loop.
@@ -409,11 +418,9 @@ impl Shard {
                 commanded_w: state.w,
                 waiting: state.waiting,
                 footprint_radius: tree.footprint_radius,
-                twist_residual: twist_residual(
-                    platform.speed,
-                    platform.measured_orientation(),
-                    &platform.layout,
-                ),
+                twist_residual: tree
+                    .geometry
+                    .residual(platform.speed, platform.measured_orientation()),
                 braked: state.restraint.is_some(),
             };
             tree.metrics.observe(
