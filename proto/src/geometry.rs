@@ -178,16 +178,32 @@ impl Polygon {
 
     /// Distance from `p` to the polygon's boundary.
     pub fn boundary_distance(&self, p: Point) -> f64 {
+        // The square root of the least square (the same number: the root is monotonic).
         self.edges()
-            .map(|(a, b)| point_segment_distance(p, a, b))
+            .map(|(a, b)| point_segment_distance_squared(p, a, b))
             .fold(f64::INFINITY, f64::min)
+            .sqrt()
     }
 
     /// Signed distance from `p` to the boundary: positive inside, negative outside (how far in, or
-    /// how far out, a point is).
+    /// how far out, a point is). One pass over the edges for the distance and the winding number
+    /// (the same numbers as [`Polygon::boundary_distance`] and [`Polygon::contains`]).
     pub fn signed_distance(&self, p: Point) -> f64 {
-        let d = self.boundary_distance(p);
-        if self.contains(p) {
+        let mut winding = 0;
+        let mut closest = f64::INFINITY;
+        for (a, b) in self.edges() {
+            closest = closest.min(point_segment_distance_squared(p, a, b));
+            let side = (b - a).perp(&(p - a));
+            if a.y <= p.y {
+                if b.y > p.y && side > 0.0 {
+                    winding += 1;
+                }
+            } else if b.y <= p.y && side < 0.0 {
+                winding -= 1;
+            }
+        }
+        let d = closest.sqrt();
+        if winding != 0 {
             d
         } else {
             -d
@@ -219,13 +235,18 @@ impl Polygon {
 
 /// Distance from `p` to the segment [a, b].
 pub fn point_segment_distance(p: Point, a: Point, b: Point) -> f64 {
+    point_segment_distance_squared(p, a, b).sqrt()
+}
+
+/// The square of [`point_segment_distance`] (for a caller that takes the least of several).
+fn point_segment_distance_squared(p: Point, a: Point, b: Point) -> f64 {
     let ab = b - a;
     let len2 = ab.norm_squared();
     if len2 == 0.0 {
-        return (p - a).norm();
+        return (p - a).norm_squared();
     }
     let t = ((p - a).dot(&ab) / len2).clamp(0.0, 1.0);
-    (p - (a + ab * t)).norm()
+    (p - (a + ab * t)).norm_squared()
 }
 
 /// Whether the segments [p1, q1] and [p2, q2] intersect (touching counts).

@@ -240,11 +240,16 @@ pub fn twist_residual(speed: [f64; 3], orientation: [f64; 3], layout: &TurretLay
 impl TurretGeometry {
     /// [`twist_residual`] on this geometry (for a caller that measures it at every step).
     pub fn residual(&self, speed: [f64; 3], orientation: [f64; 3]) -> f64 {
-        let twist = self.twist(speed, orientation);
+        let directions = orientation.map(f64::sin_cos);
+        let twist = self.twist_of_velocities(std::array::from_fn(|i| {
+            let (sin, cos) = directions[i];
+            (speed[i] * cos, speed[i] * sin)
+        }));
         let (mut error, mut norm) = (0.0, 0.0);
         for (i, &(x, y)) in self.positions.iter().enumerate() {
             let s = speed[i] / 1000.0;
-            let (ux, uy) = (s * orientation[i].cos(), s * orientation[i].sin());
+            let (sin, cos) = directions[i];
+            let (ux, uy) = (s * cos, s * sin);
             let (rx, ry) = (twist.vx - twist.w * y, twist.vy + twist.w * x);
             error += (ux - rx).powi(2) + (uy - ry).powi(2);
             norm += ux * ux + uy * uy;

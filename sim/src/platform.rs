@@ -119,6 +119,9 @@ pub struct Platform {
     pub ordered: TurretOrders,
     /// Status implied by the last command executed.
     pub status: AgvStatus,
+    /// The geometry of `layout`, with the layout it was computed for (`layout` is public: it is
+    /// recomputed when the layout changed).
+    geometry: (TurretLayout, TurretGeometry),
 }
 
 impl Platform {
@@ -134,7 +137,16 @@ impl Platform {
             reversed: [false; 3],
             ordered: TurretOrders::default(),
             status: AgvStatus::WaitingForOrders,
+            geometry: (config.turrets, TurretGeometry::new(&config.turrets)),
         }
+    }
+
+    /// [`TurretGeometry`] of the current layout, computed once per layout.
+    fn geometry(&mut self) -> TurretGeometry {
+        if self.geometry.0 != self.layout {
+            self.geometry = (self.layout, TurretGeometry::new(&self.layout));
+        }
+        self.geometry.1
     }
 
     /// Measured orientation of each turret (`tm`), radians, [0, 2π).
@@ -167,7 +179,7 @@ impl Platform {
         // The tolerance keeps 0.3 / 0.1 = 2.9999999999999996 from becoming 4 sub-steps.
         let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0) as u64;
         let h = dt / n as f64;
-        let geometry = TurretGeometry::new(&self.layout);
+        let geometry = self.geometry();
         let mut now = self.wheel_state(&geometry);
         // The command holds for the whole call: its targets' twist once.
         let target = TwistTarget::new(
@@ -239,7 +251,7 @@ impl Platform {
         }
         let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0);
         let h = dt / n;
-        let geometry = TurretGeometry::new(&self.layout);
+        let geometry = self.geometry();
         let mut now = self.wheel_state(&geometry);
         for _ in 0..n as u64 {
             now = self.actuate(ordered, motion, h, &geometry, now).after;

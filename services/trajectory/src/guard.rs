@@ -110,61 +110,75 @@ fn stopping_point(m: &Moving, velocity: Point) -> Point {
     m.position + velocity * (distance / speed)
 }
 
-/// How closely the stopping point `q` approaches each limit, as (restraint, distance at `q`,
-/// distance now, band, hard limit); a brake is due where `q` is closer than `now` and under a level.
-fn approaches<'a>(
-    around: &'a Surroundings<'_>,
-    m: &'a Moving,
-    q: Point,
+/// One limit a tree approaches: its distance now and at the two stopping points (measured and
+/// ordered velocity), the band where a soft brake starts and the hard limit.
+struct Approach {
+    restraint: Restraint,
+    at_stop: [f64; 2],
+    now: f64,
+    band: f64,
+    limit: f64,
+}
+
+/// How closely the stopping points `stops` approach each limit (the zone's border, each obstacle,
+/// each other tree), each distance from the current position computed once.
+fn approaches(
+    around: &Surroundings<'_>,
+    m: &Moving,
+    stops: [Point; 2],
     footprint: f64,
-) -> impl Iterator<Item = (Restraint, f64, f64, f64, f64)> + 'a {
+) -> Vec<Approach> {
     let half = m.border_margin / 2.0;
     let p = m.position;
-    let border = std::iter::once((
-        Restraint::Border,
-        around.zone.signed_distance(q),
-        around.zone.signed_distance(p),
-        around.margins.zone - half,
-        around.margins.zone - m.border_margin,
-    ));
-    let obstacles = around.obstacles.iter().map(move |o| {
-        (
-            Restraint::Obstacle,
-            -o.signed_distance(q),
-            -o.signed_distance(p),
-            around.margins.obstacle - half,
-            footprint,
-        )
+    let mut out = Vec::with_capacity(1 + around.obstacles.len() + around.others.len());
+    out.push(Approach {
+        restraint: Restraint::Border,
+        at_stop: stops.map(|q| around.zone.signed_distance(q)),
+        now: around.zone.signed_distance(p),
+        band: around.margins.zone - half,
+        limit: around.margins.zone - m.border_margin,
     });
-    let trees = around.others.iter().map(move |&(other, _)| {
-        (
-            Restraint::Tree,
-            (q - other).norm(),
-            (p - other).norm(),
-            around.separation + TREE_SLACK,
-            around.separation,
-        )
-    });
-    border.chain(obstacles).chain(trees)
+    for o in around.obstacles {
+        out.push(Approach {
+            restraint: Restraint::Obstacle,
+            at_stop: stops.map(|q| -o.signed_distance(q)),
+            now: -o.signed_distance(p),
+            band: around.margins.obstacle - half,
+            limit: footprint,
+        });
+    }
+    for &(other, _) in around.others {
+        out.push(Approach {
+            restraint: Restraint::Tree,
+            at_stop: stops.map(|q| (q - other).norm()),
+            now: (p - other).norm(),
+            band: around.separation + TREE_SLACK,
+            limit: around.separation,
+        });
+    }
+    out
 }
 
 /// The brake the guard applies this period, if any (see the module's documentation).
 ///
 /// `footprint` is the radius of the platform's footprint (the hard limit to obstacles); the
-/// clearances and the other trees are those of the path checks ([`Surroundings`]).
+/// clearances and the other trees are those of the path checks ([`Surroundings`]). The measured
+/// velocity's stopping point is judged first, then the ordered one's.
 pub fn guard(around: &Surroundings<'_>, moving: &Moving, footprint: f64) -> Option<Brake> {
+    let stops = [moving.measured, moving.ordered].map(|v| stopping_point(moving, v));
+    let limits = approaches(around, moving, stops, footprint);
     let mut soft = None;
-    for velocity in [moving.measured, moving.ordered] {
-        let q = stopping_point(moving, velocity);
-        for (restraint, at_stop, now, band, limit) in approaches(around, moving, q, footprint) {
-            if at_stop >= now - CLOSING {
+    for k in 0..stops.len() {
+        for a in &limits {
+            let at_stop = a.at_stop[k];
+            if at_stop >= a.now - CLOSING {
                 continue;
             }
-            if at_stop < limit {
-                return Some(Brake::Hard(restraint));
+            if at_stop < a.limit {
+                return Some(Brake::Hard(a.restraint));
             }
-            if at_stop < band && soft.is_none() {
-                soft = Some(Brake::Soft(restraint));
+            if at_stop < a.band && soft.is_none() {
+                soft = Some(Brake::Soft(a.restraint));
             }
         }
     }
