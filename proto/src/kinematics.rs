@@ -99,11 +99,15 @@ pub fn turret_targets(
 ) -> TurretTargets {
     let mut vx = [0.0; 3];
     let mut vy = [0.0; 3];
+    let mut norm = [0.0; 3];
     let mut fastest: f64 = 0.0;
+    let (sin, cos) = theta.sin_cos();
     for i in 0..3 {
-        vx[i] = (v * theta.cos() - w * layout.radius[i] * layout.angle[i].sin()) * limits.trunk;
-        vy[i] = (v * theta.sin() + w * layout.radius[i] * layout.angle[i].cos()) * limits.trunk;
-        fastest = fastest.max(vx[i].hypot(vy[i]));
+        let (sin_a, cos_a) = layout.angle[i].sin_cos();
+        vx[i] = (v * cos - w * layout.radius[i] * sin_a) * limits.trunk;
+        vy[i] = (v * sin + w * layout.radius[i] * cos_a) * limits.trunk;
+        norm[i] = vx[i].hypot(vy[i]);
+        fastest = fastest.max(norm[i]);
     }
     let scale = if fastest > limits.wheel {
         limits.wheel / fastest
@@ -112,7 +116,7 @@ pub fn turret_targets(
     };
     let mut out = TurretTargets::default();
     for i in 0..3 {
-        let speed = vx[i].hypot(vy[i]) * scale;
+        let speed = norm[i] * scale;
         out.speed[i] = speed;
         out.orientation[i] = if speed > STILL_SPEED {
             wrap_2pi(vy[i].atan2(vx[i]))

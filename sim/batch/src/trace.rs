@@ -26,7 +26,10 @@ impl Trace {
 
     /// Adds a position; kept when it is `step` from the last kept one (the first is always kept).
     pub fn push(&mut self, p: Point) {
-        if self.last.is_some_and(|last| (p - last).norm() < self.step) {
+        if self
+            .last
+            .is_some_and(|last| (p - last).norm_squared() < self.step * self.step)
+        {
             return;
         }
         self.last = Some(p);
