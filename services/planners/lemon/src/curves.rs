@@ -221,7 +221,7 @@ impl Sampler {
 /// The pose `d` signed metres along one elementary motion from `q`, given the sine and cosine of
 /// `q`'s heading (computed once per motion by [`Curve::sample`] and [`Sampler`], which must give
 /// the same numbers).
-fn along(q: &Pose, (s0, c0): (f64, f64), kind: SegKind, d: f64, radius: f64) -> Pose {
+pub(crate) fn along(q: &Pose, (s0, c0): (f64, f64), kind: SegKind, d: f64, radius: f64) -> Pose {
     match kind {
         SegKind::Straight => pose(q.x + d * c0, q.y + d * s0, q.heading),
         SegKind::Left | SegKind::Right => {

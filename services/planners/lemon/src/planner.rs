@@ -9,7 +9,7 @@
 use crate::bitmap::{Bitmap, CENTER_OK};
 use crate::budget::Budget;
 use crate::curves::{
-    advance, dubins, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind,
+    advance, along, dubins, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind,
 };
 use crate::geom::PoseExt;
 use crate::geom::{wrap_angle, Pose};
@@ -988,20 +988,12 @@ pub fn hybrid_a_star(
                 }
             }
         }
+        // The sine and cosine of the node's heading, once for its six motions (`along` gives
+        // the same numbers as `advance`).
+        let sc = q.heading.sin_cos();
         for &(kind, dir) in &motions {
             let s = step * dir;
-            let mut ok = true;
-            for t in 1..=substeps {
-                let qq = advance(&q, kind, s * t as f64 / substeps as f64, r);
-                if !bm.footprint_free(&qq, robot) {
-                    ok = false;
-                    break;
-                }
-            }
-            if !ok {
-                continue;
-            }
-            let nq = advance(&q, kind, s, r);
+            let nq = along(&q, sc, kind, s, r);
             let is_rev = dir < 0.0;
             let mut ng = g
                 + step * if is_rev { 1.1 } else { 1.0 }
@@ -1010,7 +1002,18 @@ pub fn hybrid_a_star(
                 ng += cusp_m + 0.2;
             }
             let kk = key(&nq);
+            // A motion into a lattice cell already reached at no greater cost is dropped before
+            // its footprint tests (they would not change that), not after them.
             if best_g.get(&kk).map(|&bg| ng >= bg - 1e-9).unwrap_or(false) {
+                continue;
+            }
+            let free = (1..=substeps).all(|t| {
+                bm.footprint_free(
+                    &along(&q, sc, kind, s * t as f64 / substeps as f64, r),
+                    robot,
+                )
+            });
+            if !free {
                 continue;
             }
             best_g.insert(kk, ng);
