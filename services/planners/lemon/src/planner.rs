@@ -328,6 +328,13 @@ impl<'a> CostModel<'a> {
         let g = self.graph.distance(self.bm, a, b);
         c.max(g)
     }
+
+    /// A lower bound of [`CostModel::cost`] from `a` to `b` that needs no curve: the straight
+    /// distance (no curve and no geodesic is shorter), less a micrometre for rounding. The local
+    /// search skips a move whose bound already shows it cannot win.
+    pub fn lower_bound(a: &Pose, b: &Pose) -> f64 {
+        a.point().dist(&b.point()) * (1.0 - 1e-9) - 1e-6
+    }
 }
 
 /// Orders `tasks` from `from`: greedy nearest neighbour then local search. Returns
@@ -491,6 +498,14 @@ fn improve(
                 let new_s = ej.flipped();
                 let new_e = si.flipped();
                 let old = model.cost(&prev, &si) + next.map(|x| model.cost(&ej, &x)).unwrap_or(0.0);
+                let bound = CostModel::lower_bound(&prev, &new_s)
+                    + next
+                        .map(|x| CostModel::lower_bound(&new_e, &x))
+                        .unwrap_or(0.0);
+                if bound + 1e-6 >= old {
+                    // The reversal cannot win (the test below would fail): no curve needed.
+                    continue;
+                }
                 let new =
                     model.cost(&prev, &new_s) + next.map(|x| model.cost(&new_e, &x)).unwrap_or(0.0);
                 if new + 1e-6 < old {
@@ -543,9 +558,20 @@ fn improve(
                         continue;
                     }
                     let (s2, e2) = tasks[k].ends(rr);
+                    let kept = after.map(|x| model.cost(&before, &x)).unwrap_or(0.0);
+                    let bound = CostModel::lower_bound(&before, &s2)
+                        + after
+                            .map(|x| CostModel::lower_bound(&e2, &x))
+                            .unwrap_or(0.0)
+                        - kept;
+                    // A move that cannot beat the removal gain or the best move so far (the
+                    // test below would fail) needs no curve.
+                    if bound + 1e-6 >= removal_gain || best.map(|b| bound >= b.0).unwrap_or(false) {
+                        continue;
+                    }
                     let add = model.cost(&before, &s2)
                         + after.map(|x| model.cost(&e2, &x)).unwrap_or(0.0)
-                        - after.map(|x| model.cost(&before, &x)).unwrap_or(0.0);
+                        - kept;
                     if add + 1e-6 < removal_gain && best.map(|b| add < b.0).unwrap_or(true) {
                         best = Some((add, pos, rr));
                     }
@@ -1114,6 +1140,35 @@ mod tests {
         let link = plan_link(&bm, &robot, &mut g, &a, &b, &[], None, &Unlimited).unwrap();
         assert_ne!(link.method, LinkMethod::HybridAStar);
         assert_eq!(link.curve.cusps(), 0);
+    }
+
+    #[test]
+    fn cost_lower_bound_never_exceeds_the_cost() {
+        let (bm, robot) = split_room();
+        let mut g = CoarseGraph::new(&bm, &robot);
+        let mut model = CostModel::new(&bm, &mut g, &robot);
+        // Poses on both sides of the wall, some in line (straight links), some turned.
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut poses = vec![pose(2.0, 3.0, 0.0), pose(6.0, 3.0, 0.0), pose(2.0, 3.0, PI)];
+        for _ in 0..60 {
+            poses.push(pose(
+                1.0 + 18.0 * next(),
+                1.0 + 8.0 * next(),
+                (2.0 * next() - 1.0) * PI,
+            ));
+        }
+        for a in &poses {
+            for b in &poses {
+                let (c, lb) = (model.cost(a, b), CostModel::lower_bound(a, b));
+                assert!(lb <= c, "bound {lb} above cost {c} from {a:?} to {b:?}");
+            }
+        }
     }
 
     #[test]
