@@ -742,6 +742,41 @@ pub fn surface_lanes(
     mask: Option<&[bool]>,
     mark: bool,
 ) -> Vec<Lane> {
+    surface_lanes_in(bm, robot, dir_local, mask, mark, true)
+}
+
+/// The grid-frame box (metres: u from, u to, v from, v to) of the pixels `mask` allows, grown by
+/// one pixel on every side; `None` when it allows none. A station outside it is outside the mask
+/// (the round trip through the map frame moves a point by far less than a pixel).
+fn mask_window(mask: &[bool], width: usize, res: f64) -> Option<(f64, f64, f64, f64)> {
+    let (mut i0, mut i1, mut j0, mut j1) = (usize::MAX, 0, usize::MAX, 0);
+    for (j, row) in mask.chunks(width).enumerate() {
+        if let Some(a) = row.iter().position(|&m| m) {
+            let b = row.iter().rposition(|&m| m).unwrap_or(a);
+            (i0, i1) = (i0.min(a), i1.max(b));
+            (j0, j1) = (j0.min(j), j);
+        }
+    }
+    (i0 != usize::MAX).then(|| {
+        (
+            (i0 as f64 - 1.0) * res,
+            (i1 as f64 + 2.0) * res,
+            (j0 as f64 - 1.0) * res,
+            (j1 as f64 + 2.0) * res,
+        )
+    })
+}
+
+/// [`surface_lanes`]; `window`: with a mask, skip the lines and stations outside the box of the
+/// pixels it allows without computing their poses (the same lanes: the test compares both).
+fn surface_lanes_in(
+    bm: &mut Bitmap,
+    robot: &RobotConfig,
+    dir_local: f64,
+    mask: Option<&[bool]>,
+    mark: bool,
+    window: bool,
+) -> Vec<Lane> {
     let res = bm.res;
     let step = res / 2.0;
     let (w, h) = (bm.width as f64 * res, bm.height as f64 * res);
@@ -757,31 +792,57 @@ pub fn surface_lanes(
     let band = (-robot.main_brush_width / 2.0, robot.main_brush_width / 2.0);
     let min_len = (robot.length / 2.0).max(4.0 * res);
     let mut out = Vec::new();
+    let boxed = match mask {
+        Some(m) if window => match mask_window(m, bm.width, res) {
+            Some(b) => Some(b),
+            None => return out,
+        },
+        _ => None,
+    };
+    // The offsets of the lines that cross the box (its corners projected on the normal).
+    let offsets = boxed.map(|(u0, u1, v0, v1)| {
+        let p = [(u0, v0), (u1, v0), (u1, v1), (u0, v1)].map(|(x, y)| x * nc + y * ns);
+        (
+            p.iter().cloned().fold(f64::MAX, f64::min) - res,
+            p.iter().cloned().fold(f64::MIN, f64::max) + res,
+        )
+    });
     let mut o = omin + spacing / 2.0;
     while o < omax {
+        if offsets.is_some_and(|(lo, hi)| o < lo || o > hi) {
+            o += spacing;
+            continue;
+        }
         let pts = line(o, theta_n, 1, step, w, h);
         o += spacing;
         if pts.is_empty() {
             continue;
         }
-        let poses: Vec<Pose> = pts
-            .iter()
-            .map(|&(u, v, hd)| {
-                let c = bm.to_world(u, v);
+        // One heading for the whole line (`line` gives every station the same one).
+        let heading = wrap_angle(pts[0].2 + bm.angle);
+        let mut poses: Vec<Pose> = Vec::with_capacity(pts.len());
+        let mut valid: Vec<bool> = Vec::with_capacity(pts.len());
+        for &(u, v, hd) in &pts {
+            if boxed.is_some_and(|(u0, u1, v0, v1)| u < u0 || u > u1 || v < v0 || v > v1) {
+                // Outside the mask: never part of a run, its pose is not used.
+                poses.push(pose(u, v, heading));
+                valid.push(false);
+                continue;
+            }
+            let c = bm.to_world(u, v);
+            let q = if hd == pts[0].2 {
+                pose(c.x, c.y, heading)
+            } else {
                 pose(c.x, c.y, wrap_angle(hd + bm.angle))
-            })
-            .collect();
-        let valid: Vec<bool> = poses
-            .iter()
-            .map(|q| {
-                let inside = match (mask, bm.world_to_pixel(&q.point())) {
-                    (Some(m), Some((i, j))) => m[bm.idx(i, j)],
-                    (None, Some(_)) => true,
-                    _ => false,
-                };
-                inside && center_ok(bm, q) && bm.footprint_free(q, robot)
-            })
-            .collect();
+            };
+            let inside = match (mask, bm.world_to_pixel(&q.point())) {
+                (Some(m), Some((i, j))) => m[bm.idx(i, j)],
+                (None, Some(_)) => true,
+                _ => false,
+            };
+            poses.push(q);
+            valid.push(inside && center_ok(bm, &q) && bm.footprint_free(&q, robot));
+        }
         let mut k = 0;
         while k < poses.len() {
             if !valid[k] {
@@ -977,6 +1038,28 @@ mod tests {
             let want = 2f64.sqrt() * 0.05 + robot.side_brush_offset();
             assert!((radius - want).abs() < 0.03, "radius {radius}, want {want}");
             assert!(l.length() > 0.5, "length {}", l.length());
+        }
+    }
+
+    #[test]
+    fn masked_surface_lanes_skip_only_what_is_outside_the_mask() {
+        let (mut bm, robot) = box_room(12.0, 8.0);
+        // An L-shaped patch of allowed centres and a lone pixel far from it.
+        let mut mask = vec![false; bm.width * bm.height];
+        for j in 0..bm.height {
+            for i in 0..bm.width {
+                let (x, y) = (i as f64 * bm.res, j as f64 * bm.res);
+                let l = (2.0..7.0).contains(&x) && (1.5..3.5).contains(&y)
+                    || (5.0..7.0).contains(&x) && (1.5..6.5).contains(&y);
+                mask[bm.idx(i, j)] = l || (i, j) == (200, 140);
+            }
+        }
+        assert_eq!(mask_window(&vec![false; 12], 4, 0.05), None);
+        for dir in [0.0, 0.3, PI / 2.0, 2.2] {
+            let fast = surface_lanes_in(&mut bm, &robot, dir, Some(&mask), false, true);
+            let slow = surface_lanes_in(&mut bm, &robot, dir, Some(&mask), false, false);
+            assert!(!fast.is_empty(), "direction {dir}");
+            assert_eq!(format!("{fast:?}"), format!("{slow:?}"), "direction {dir}");
         }
     }
 
