@@ -690,8 +690,11 @@ pub fn plan(
         }
     };
     // Lanes that could not be linked are retried once from where the path ends later.
-    let mut deferred: Vec<Lane> = Vec::new();
-    let mut queue: std::collections::VecDeque<Lane> = sequence.into_iter().collect();
+    // Each with its length, measured once (summing the lengths of the lanes left for every lane
+    // was quadratic in their poses).
+    let mut deferred: Vec<(f64, Lane)> = Vec::new();
+    let mut queue: std::collections::VecDeque<(f64, Lane)> =
+        sequence.into_iter().map(|l| (l.length(), l)).collect();
     let mut retry_round = false;
     // Where the last link search started, when it failed.
     let mut stuck_at: Option<Pose> = None;
@@ -700,33 +703,33 @@ pub fn plan(
     let mut k = 0;
     let mut dropped_by_budget = 0;
     let mut closed_rooms: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
-    while let Some(lane) = queue.pop_front() {
+    while let Some((lane_len, lane)) = queue.pop_front() {
         k += 1;
         // A fair slice of what is left for each lane, so that one hard lane cannot take the
         // time of all the others: three times its share of the lanes left, by count or by
         // length, whichever is larger (a long lane is worth more time than a short one).
         let left = (queue.len() + 1 + if retry_round { 0 } else { deferred.len() }) as f64;
-        let left_len: f64 = lane.length()
-            + queue.iter().map(Lane::length).sum::<f64>()
+        let left_len: f64 = lane_len
+            + queue.iter().map(|l| l.0).sum::<f64>()
             + if retry_round {
                 0.0
             } else {
-                deferred.iter().map(Lane::length).sum::<f64>()
+                deferred.iter().map(|l| l.0).sum::<f64>()
             };
-        let mut share = (1.0 / left).max(lane.length() / left_len.max(1e-9));
+        let mut share = (1.0 / left).max(lane_len / left_len.max(1e-9));
         // A room that could not be entered from another one is not searched again from outside
         // in this round (its lanes follow one another in the order).
         let (from_room, to_room) = (room_of(&bm, &cur), room_of(&bm, &lane.start()));
         if from_room != to_room {
             // Going through a door opens the whole room: the link is worth the lanes of the room
             // that follow in the order, by count or by length.
-            let (mut count, mut len) = (1.0, lane.length());
-            for l in queue
+            let (mut count, mut len) = (1.0, lane_len);
+            for (l, _) in queue
                 .iter()
-                .take_while(|l| room_of(&bm, &l.start()) == to_room)
+                .take_while(|l| room_of(&bm, &l.1.start()) == to_room)
             {
                 count += 1.0;
-                len += l.length();
+                len += l;
             }
             share = share
                 .max(count / left)
@@ -912,7 +915,8 @@ pub fn plan(
                 }
                 pieces.push(Piece::Lane(lane));
             }
-            None if !retry_round => deferred.push(lane),
+            // Measured again: a corner shortcut may have cut its start.
+            None if !retry_round => deferred.push((lane.length(), lane)),
             None => {
                 tracing::debug!(from = ?cur, to = ?lane.start(), kind = ?lane.kind, "no link found, lane dropped");
                 dropped += 1;
