@@ -416,10 +416,28 @@ fn lp_rm_s_lm_rp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
 
 use SegKind::{Left as L, Right as R, Straight as S};
 
+/// A Reeds–Shepp word of at most five motions, held inline (the searches ask for thousands of
+/// curve sets: a vector per word was a good part of their cost).
+#[derive(Clone, Copy)]
+struct Word {
+    n: usize,
+    segs: [(SegKind, f64); 5],
+}
+
+impl Word {
+    fn segs(&self) -> &[(SegKind, f64)] {
+        &self.segs[..self.n]
+    }
+    /// Total unit length.
+    fn len(&self) -> f64 {
+        self.segs().iter().map(|(_, l)| l.abs()).sum::<f64>()
+    }
+}
+
 /// Collects every admissible Reeds–Shepp word between normalised poses (unit radius):
 /// each entry is a list of (kind, signed unit length).
-fn rs_candidates(x: f64, y: f64, phi: f64) -> Vec<Vec<(SegKind, f64)>> {
-    let mut out: Vec<Vec<(SegKind, f64)>> = Vec::with_capacity(48);
+fn rs_candidates(x: f64, y: f64, phi: f64) -> Vec<Word> {
+    let mut out: Vec<Word> = Vec::with_capacity(48);
     let flip = |k: SegKind| match k {
         L => R,
         R => L,
@@ -427,16 +445,17 @@ fn rs_candidates(x: f64, y: f64, phi: f64) -> Vec<Vec<(SegKind, f64)>> {
     };
     // Adds a word found for the transformed problem, undoing time flip and reflection.
     let mut push = |kinds: &[SegKind], lens: &[f64], timeflip: bool, reflect: bool| {
-        let w: Vec<(SegKind, f64)> = kinds
-            .iter()
-            .zip(lens)
-            .map(|(&k, &l)| {
-                (
-                    if reflect { flip(k) } else { k },
-                    if timeflip { -l } else { l },
-                )
-            })
-            .collect();
+        let mut w = Word {
+            n: 0,
+            segs: [(S, 0.0); 5],
+        };
+        for (&k, &l) in kinds.iter().zip(lens) {
+            w.segs[w.n] = (
+                if reflect { flip(k) } else { k },
+                if timeflip { -l } else { l },
+            );
+            w.n += 1;
+        }
         out.push(w);
     };
     let h = 0.5 * PI;
@@ -536,21 +555,33 @@ fn to_curve(word: &[(SegKind, f64)], r: f64) -> Curve {
 
 /// Every admissible Reeds–Shepp curve from `a` to `b`, shortest first.
 pub fn reeds_shepp_all(a: &Pose, b: &Pose, r: f64) -> Vec<Curve> {
+    reeds_shepp_shortest(a, b, r, usize::MAX)
+}
+
+/// The `k` first curves of [`reeds_shepp_all`] (the same curves in the same order), without
+/// building the others.
+pub fn reeds_shepp_shortest(a: &Pose, b: &Pose, r: f64, k: usize) -> Vec<Curve> {
     let (x, y, phi) = normalise(a, b, r);
-    let mut words = rs_candidates(x, y, phi);
-    let len = |w: &Vec<(SegKind, f64)>| w.iter().map(|(_, l)| l.abs()).sum::<f64>();
-    words.sort_by(|p, q| len(p).total_cmp(&len(q)));
-    words.iter().map(|w| to_curve(w, r)).collect()
+    let mut words: Vec<(f64, Word)> = rs_candidates(x, y, phi)
+        .into_iter()
+        .map(|w| (w.len(), w))
+        .collect();
+    // Stable: ties keep the order of the words, as before.
+    words.sort_by(|p, q| p.0.total_cmp(&q.0));
+    words
+        .iter()
+        .take(k)
+        .map(|(_, w)| to_curve(w.segs(), r))
+        .collect()
 }
 
 /// Shortest Reeds–Shepp curve from `a` to `b` with turning radius `r`.
 pub fn reeds_shepp(a: &Pose, b: &Pose, r: f64) -> Curve {
     let (x, y, phi) = normalise(a, b, r);
     let words = rs_candidates(x, y, phi);
-    let len = |w: &Vec<(SegKind, f64)>| w.iter().map(|(_, l)| l.abs()).sum::<f64>();
-    let best = words.iter().min_by(|p, q| len(p).total_cmp(&len(q)));
+    let best = words.iter().min_by(|p, q| p.len().total_cmp(&q.len()));
     match best {
-        Some(w) => to_curve(w, r),
+        Some(w) => to_curve(w.segs(), r),
         None => Curve {
             segs: Vec::new(),
             radius: r,
@@ -564,6 +595,12 @@ fn mod2pi_pos(x: f64) -> f64 {
 
 /// Every admissible Dubins curve (forward only) from `a` to `b`, shortest first.
 pub fn dubins_all(a: &Pose, b: &Pose, r: f64) -> Vec<Curve> {
+    dubins_shortest(a, b, r, usize::MAX)
+}
+
+/// The `k` first curves of [`dubins_all`] (the same curves in the same order), without building
+/// the others.
+pub fn dubins_shortest(a: &Pose, b: &Pose, r: f64, k: usize) -> Vec<Curve> {
     let dx = b.x - a.x;
     let dy = b.y - a.y;
     let d = (dx * dx + dy * dy).sqrt() / r;
@@ -634,7 +671,7 @@ pub fn dubins_all(a: &Pose, b: &Pose, r: f64) -> Vec<Curve> {
     }
     let len = |w: &[(SegKind, f64); 3]| w.iter().map(|(_, l)| l.abs()).sum::<f64>();
     words.sort_by(|p, q| len(p).total_cmp(&len(q)));
-    words.iter().map(|w| to_curve(w, r)).collect()
+    words.iter().take(k).map(|w| to_curve(w, r)).collect()
 }
 
 /// Shortest Dubins curve (forward only) from `a` to `b` with turning radius `r`.

@@ -9,7 +9,8 @@
 use crate::bitmap::{Bitmap, CENTER_OK};
 use crate::budget::Budget;
 use crate::curves::{
-    advance, along, dubins, dubins_all, reeds_shepp, reeds_shepp_all, Curve, CurveSeg, SegKind,
+    advance, along, dubins, dubins_all, dubins_shortest, reeds_shepp, reeds_shepp_all,
+    reeds_shepp_shortest, Curve, CurveSeg, SegKind,
 };
 use crate::geom::PoseExt;
 use crate::geom::{wrap_angle, Pose};
@@ -17,6 +18,52 @@ use crate::robot::RobotConfig;
 use serde::Serialize;
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A multiplicative hasher (as rustc's Fx hash) for the searches' keys: small integers and the
+/// bits of poses, from this program only, so SipHash's resistance to chosen keys buys nothing
+/// (it was a twentieth of the hybrid A* search). The maps are only read by key, never iterated.
+#[derive(Default, Clone, Copy)]
+pub(crate) struct KeyHasher(u64);
+
+impl KeyHasher {
+    #[inline]
+    fn add(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+}
+
+impl Hasher for KeyHasher {
+    #[inline]
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    #[inline]
+    fn write(&mut self, bytes: &[u8]) {
+        let mut chunks = bytes.chunks_exact(8);
+        for c in &mut chunks {
+            self.add(u64::from_le_bytes(c.try_into().expect("eight bytes")));
+        }
+        for &b in chunks.remainder() {
+            self.add(b as u64);
+        }
+    }
+    #[inline]
+    fn write_u64(&mut self, v: u64) {
+        self.add(v);
+    }
+    #[inline]
+    fn write_i64(&mut self, v: i64) {
+        self.add(v as u64);
+    }
+    #[inline]
+    fn write_usize(&mut self, v: usize) {
+        self.add(v as u64);
+    }
+}
+
+/// A map by [`KeyHasher`].
+pub(crate) type KeyMap<K, V> = HashMap<K, V, BuildHasherDefault<KeyHasher>>;
 use std::f64::consts::PI;
 
 /// Coarse grid of the reachable space for geodesic distance estimates.
@@ -296,7 +343,7 @@ pub struct CostModel<'a> {
     cusp_m: f64,
     // Curve part of the cost by the exact bits of both poses: the local search asks for the same
     // pairs pass after pass.
-    memo: HashMap<[u64; 6], f64>,
+    memo: KeyMap<[u64; 6], f64>,
 }
 
 impl<'a> CostModel<'a> {
@@ -307,7 +354,7 @@ impl<'a> CostModel<'a> {
             graph,
             radius: robot.turning_radius,
             cusp_m: robot.effective_cusp_time() * robot.speed,
-            memo: HashMap::new(),
+            memo: KeyMap::default(),
         }
     }
     /// Estimated link cost from `a` to `b` (m).
@@ -960,7 +1007,7 @@ pub fn hybrid_a_star(
         seg: None,
         reverse: false,
     }];
-    let mut best_g: HashMap<(i64, i64, i64), f64> = HashMap::new();
+    let mut best_g: KeyMap<(i64, i64, i64), f64> = KeyMap::default();
     let mut heap = BinaryHeap::new();
     let h0 = h(graph, a);
     if !h0.is_finite() {
@@ -986,8 +1033,8 @@ pub fn hybrid_a_star(
         let d_goal = q.point().dist(&b.point());
         if (d_goal < 8.0 && expansions % 3 == 1) || expansions.is_multiple_of(20) {
             // Analytic expansion.
-            let mut shots: Vec<Curve> = dubins_all(&q, b, r).into_iter().take(2).collect();
-            shots.extend(reeds_shepp_all(&q, b, r).into_iter().take(3));
+            let mut shots: Vec<Curve> = dubins_shortest(&q, b, r, 2);
+            shots.extend(reeds_shepp_shortest(&q, b, r, 3));
             shots.sort_by(|x, y| time_cost(x, robot).total_cmp(&time_cost(y, robot)));
             for shot in shots {
                 if shot.length() < 3.0 * d_goal + 4.0 * r && curve_free(bm, robot, &q, &shot) {
