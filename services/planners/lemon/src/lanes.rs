@@ -587,20 +587,25 @@ fn runs_to_lanes(
             cell: None,
         });
     };
+    // The footprint test (the costly one) only where its answer matters: at a station whose
+    // brush cleans something, or inside a lane within the bridged gap.
     for (k, st) in stations.iter().enumerate() {
-        let valid = center_ok(bm, &st.pose) && bm.footprint_free(&st.pose, robot);
-        let cleans = valid && brush_hits(rem, bm.height, st.tip, tol_px);
+        let centre = center_ok(bm, &st.pose);
+        let hits = centre && brush_hits(rem, bm.height, st.tip, tol_px);
         match start {
             None => {
-                if cleans {
+                if hits && bm.footprint_free(&st.pose, robot) {
                     start = Some(k);
                     last_clean = k;
                 }
             }
             Some(a) => {
-                if cleans {
+                // As `valid && hits` then `!valid || beyond the gap`, with `valid` asked last.
+                let beyond = k - last_clean > gap_steps;
+                let valid = || centre && bm.footprint_free(&st.pose, robot);
+                if hits && valid() {
                     last_clean = k;
-                } else if !valid || k - last_clean > gap_steps {
+                } else if hits || beyond || !valid() {
                     emit(a, last_clean, rem, removed, &mut lanes);
                     start = None;
                 }
