@@ -679,25 +679,24 @@ pub struct Link {
 /// True when the robot can drive the curve from `a` without collision (checked every
 /// pixel of travel).
 pub fn curve_free(bm: &Bitmap, robot: &RobotConfig, a: &Pose, c: &Curve) -> bool {
-    let mut samplers = vec![c.sampler(a, bm.res)];
+    let main = c.sampler(a, bm.res);
     // The plan document samples links from their start every `PATH_STEP`: on a map whose pixels
     // are smaller, those poses fall between the ones above and are checked too (on a 3 cm map the
     // checker found a body corner on an occupied cell between two 3 cm samples).
-    if (bm.res - crate::output::PATH_STEP).abs() > 1e-12 {
-        samplers.push(c.sampler(a, crate::output::PATH_STEP));
-    }
+    let fine = ((bm.res - crate::output::PATH_STEP).abs() > 1e-12)
+        .then(|| c.sampler(a, crate::output::PATH_STEP));
     // Coarse to fine: a curve that collides usually does so over many samples, so one sample in
     // eight finds most collisions at an eighth of the cost; the answer is the same. The poses are
     // computed one by one, so a colliding curve stops at the first collision found.
+    let n0 = main.len();
     let free = |k: usize| {
-        let (mut s, mut k) = (0, k);
-        while k >= samplers[s].len() {
-            k -= samplers[s].len();
-            s += 1;
-        }
-        bm.footprint_free(&samplers[s].pose(k).0, robot)
+        let q = match &fine {
+            Some(f) if k >= n0 => f.pose(k - n0).0,
+            _ => main.pose(k).0,
+        };
+        bm.footprint_free(&q, robot)
     };
-    let n: usize = samplers.iter().map(|s| s.len()).sum();
+    let n = n0 + fine.as_ref().map_or(0, |f| f.len());
     (0..n).step_by(8).all(free) && (0..n).filter(|k| k % 8 != 0).all(free)
 }
 
