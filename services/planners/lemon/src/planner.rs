@@ -1030,7 +1030,17 @@ pub fn hybrid_a_star(
         }
         let (q, g, rev) = (nodes[idx].pose, nodes[idx].g, nodes[idx].reverse);
         let d_goal = q.point().dist(&b.point());
-        if (d_goal < 8.0 && expansions % 3 == 1) || expansions.is_multiple_of(20) {
+        // Analytic shots every 3rd expansion within 2 m of the goal, every 6th within 8 m,
+        // every 20th beyond (every 3rd within 8 m before: the shots, mostly colliding, were
+        // about half of the search's time).
+        let every = if d_goal < 2.0 {
+            3
+        } else if d_goal < 8.0 {
+            6
+        } else {
+            20
+        };
+        if expansions % every == 1 {
             // Analytic expansion.
             let mut shots: Vec<Curve> = dubins_shortest(&q, b, r, 2);
             shots.extend(reeds_shepp_shortest(&q, b, r, 3));
