@@ -241,6 +241,38 @@ pub fn specks(bm: &Bitmap, max_pixels: usize) -> Vec<(Point, f64)> {
 struct Remaining {
     mask: Vec<bool>,
     width: usize,
+    /// `near[k]`: some pixel of the initial mask lies in the square of half side `near_r` round
+    /// pixel `k` (pixels only leave the mask, so none there means none now).
+    near: Vec<bool>,
+    near_r: isize,
+}
+
+/// Pixels of `mask` (`width` wide) with a true pixel in the square of half side `r` round them.
+fn dilate_square(mask: &[bool], width: usize, r: usize) -> Vec<bool> {
+    let height = mask.len() / width.max(1);
+    let window = |line: &mut dyn Iterator<Item = bool>, n: usize| -> Vec<bool> {
+        // Prefix counts, then a window of 2r + 1 round each index.
+        let mut pre = vec![0usize; n + 1];
+        for (k, v) in line.enumerate() {
+            pre[k + 1] = pre[k] + v as usize;
+        }
+        (0..n)
+            .map(|k| pre[(k + r + 1).min(n)] > pre[k.saturating_sub(r)])
+            .collect()
+    };
+    let mut rows = vec![false; mask.len()];
+    for j in 0..height {
+        let line = window(&mut mask[j * width..(j + 1) * width].iter().copied(), width);
+        rows[j * width..(j + 1) * width].copy_from_slice(&line);
+    }
+    let mut out = vec![false; mask.len()];
+    for i in 0..width {
+        let line = window(&mut (0..height).map(|j| rows[j * width + i]), height);
+        for (j, v) in line.into_iter().enumerate() {
+            out[j * width + i] = v;
+        }
+    }
+    out
 }
 
 /// Geometric tolerances derived from the robot and the map.
@@ -286,6 +318,8 @@ pub fn wall_lanes(
     let mut rem = Remaining {
         mask: vec![false; bm.width * bm.height],
         width: bm.width,
+        near: Vec::new(),
+        near_r: 0,
     };
     let mut total = 0;
     for j in 0..bm.height {
@@ -297,6 +331,8 @@ pub fn wall_lanes(
             }
         }
     }
+    rem.near_r = (tol.brush_tol / res).ceil() as isize;
+    rem.near = dilate_square(&rem.mask, rem.width, rem.near_r as usize);
     let mut stats = WallStats {
         boundary_pixels: total,
         ..Default::default()
@@ -483,6 +519,28 @@ fn duplicates(old: &Lane, new: &Lane, lateral: f64) -> bool {
 fn brush_hits(rem: &Remaining, height: usize, tip: (f64, f64), tol_px: f64) -> bool {
     let r = tol_px.ceil() as isize;
     let (ci, cj) = (tip.0.floor() as isize, tip.1.floor() as isize);
+    // Most stations have no boundary pixel anywhere near: one look-up decides.
+    if r == rem.near_r
+        && ci >= 0
+        && cj >= 0
+        && (ci as usize) < rem.width
+        && (cj as usize) < height
+        && !rem.near[cj as usize * rem.width + ci as usize]
+    {
+        return false;
+    }
+    brush_hits_scan(rem, height, (ci, cj), tip, tol_px)
+}
+
+/// [`brush_hits`] by scanning the square round the tip's pixel `(ci, cj)`.
+fn brush_hits_scan(
+    rem: &Remaining,
+    height: usize,
+    (ci, cj): (isize, isize),
+    tip: (f64, f64),
+    tol_px: f64,
+) -> bool {
+    let r = tol_px.ceil() as isize;
     for dj in -r..=r {
         for di in -r..=r {
             let (i, j) = (ci + di, cj + dj);
@@ -1043,6 +1101,44 @@ mod tests {
             let want = 2f64.sqrt() * 0.05 + robot.side_brush_offset();
             assert!((radius - want).abs() < 0.03, "radius {radius}, want {want}");
             assert!(l.length() > 0.5, "length {}", l.length());
+        }
+    }
+
+    #[test]
+    fn brush_hits_by_the_dilated_mask_agree_with_the_scan() {
+        let (w, h) = (40usize, 30usize);
+        let mut seed = 11u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mask: Vec<bool> = (0..w * h).map(|_| next() < 0.02).collect();
+        for tol_px in [1.5, 2.0, 3.2] {
+            let r = (tol_px as f64).ceil() as isize;
+            let mut rem = Remaining {
+                near: dilate_square(&mask, w, r as usize),
+                mask: mask.clone(),
+                width: w,
+                near_r: r,
+            };
+            // Some pixels leave the mask, as wall lanes clean them.
+            for k in (0..w * h).step_by(3) {
+                rem.mask[k] = false;
+            }
+            for _ in 0..3000 {
+                let tip = (
+                    next() * (w as f64 + 4.0) - 2.0,
+                    next() * (h as f64 + 4.0) - 2.0,
+                );
+                let cell = (tip.0.floor() as isize, tip.1.floor() as isize);
+                assert_eq!(
+                    brush_hits(&rem, h, tip, tol_px),
+                    brush_hits_scan(&rem, h, cell, tip, tol_px),
+                    "tip {tip:?}"
+                );
+            }
         }
     }
 
