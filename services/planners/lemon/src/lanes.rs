@@ -647,12 +647,14 @@ fn runs_to_lanes(
     };
     // The footprint test (the costly one) only where its answer matters: at a station whose
     // brush cleans something, or inside a lane within the bridged gap.
+    // The brush test first (mostly one look-up in the dilated mask), the centre and footprint
+    // tests (together `valid`) only where their answer matters.
     for (k, st) in stations.iter().enumerate() {
-        let centre = center_ok(bm, &st.pose);
-        let hits = centre && brush_hits(rem, bm.height, st.tip, tol_px);
+        let hits = brush_hits(rem, bm.height, st.tip, tol_px);
+        let valid = || center_ok(bm, &st.pose) && bm.footprint_free(&st.pose, robot);
         match start {
             None => {
-                if hits && bm.footprint_free(&st.pose, robot) {
+                if hits && valid() {
                     start = Some(k);
                     last_clean = k;
                 }
@@ -660,7 +662,6 @@ fn runs_to_lanes(
             Some(a) => {
                 // As `valid && hits` then `!valid || beyond the gap`, with `valid` asked last.
                 let beyond = k - last_clean > gap_steps;
-                let valid = || centre && bm.footprint_free(&st.pose, robot);
                 if hits && valid() {
                     last_clean = k;
                 } else if hits || beyond || !valid() {
