@@ -34,6 +34,7 @@ use geom::{Point, Pose};
 use lanes::{brush_band, Lane, LaneKind, WallStats};
 use planner::{order_tasks, plan_link_bounded, CoarseGraph, CostModel, Link, Task};
 use robot::RobotConfig;
+use std::collections::HashMap;
 
 /// Expansion bound of a link's hybrid A* in the first round (a lane whose link is not found is
 /// retried at the end with 60 000, and so is the next link from a place where one failed), also
@@ -237,33 +238,76 @@ pub fn shortcut_loss_px(
     next: &Lane,
     (k1, curve, k2): (usize, &Curve, usize),
 ) -> usize {
-    let Some((a, b)) = brush_band(Some(LaneKind::Wall), robot, bm.res) else {
-        return 0;
-    };
-    let near = (2.0 / (0.5 * bm.res)).ceil() as usize;
-    let cut: Vec<usize> = bm
-        .band_pixels(&prev.poses[k1..], a, b)
-        .into_iter()
-        .chain(bm.band_pixels(&next.poses[..=k2], a, b))
-        .filter(|&k| bm.labels()[k] & REACHABLE != 0)
-        .collect();
-    if cut.is_empty() {
-        return 0;
+    LossCache::new(bm, robot, prev, next).loss(k1, curve, k2)
+}
+
+/// [`shortcut_loss_px`] for the candidate truncations of one corner: the bands that depend on one
+/// lane end only (what the cut sweeps of it, what its two metres beside the cut sweep) are listed
+/// once per end, not once per pair of ends.
+struct LossCache<'a> {
+    bm: &'a Bitmap,
+    band: Option<(f64, f64)>,
+    prev: &'a Lane,
+    next: &'a Lane,
+    /// End pose index → (reachable pixels the cut sweeps, pixels the kept stretch sweeps).
+    prev_ends: HashMap<usize, (Vec<usize>, Vec<usize>)>,
+    next_ends: HashMap<usize, (Vec<usize>, Vec<usize>)>,
+}
+
+impl<'a> LossCache<'a> {
+    fn new(bm: &'a Bitmap, robot: &RobotConfig, prev: &'a Lane, next: &'a Lane) -> Self {
+        Self {
+            bm,
+            band: brush_band(Some(LaneKind::Wall), robot, bm.res),
+            prev,
+            next,
+            prev_ends: HashMap::new(),
+            next_ends: HashMap::new(),
+        }
     }
-    let along: Vec<Pose> = curve
-        .sample(&prev.poses[k1], bm.res / 2.0)
-        .into_iter()
-        .map(|(q, _)| q)
-        .collect();
-    let mut kept = bm.band_pixels(&along, a, b);
-    kept.extend(bm.band_pixels(&prev.poses[k1.saturating_sub(near)..=k1], a, b));
-    kept.extend(bm.band_pixels(&next.poses[k2..(k2 + near + 1).min(next.poses.len())], a, b));
-    kept.sort_unstable();
-    let mut lost = cut;
-    lost.sort_unstable();
-    lost.dedup();
-    lost.retain(|k| kept.binary_search(k).is_err());
-    lost.len()
+
+    fn loss(&mut self, k1: usize, curve: &Curve, k2: usize) -> usize {
+        let Some((a, b)) = self.band else {
+            return 0;
+        };
+        let bm = self.bm;
+        let near = (2.0 / (0.5 * bm.res)).ceil() as usize;
+        let reachable = |v: Vec<usize>| -> Vec<usize> {
+            v.into_iter()
+                .filter(|&k| bm.labels()[k] & REACHABLE != 0)
+                .collect()
+        };
+        let (prev, next) = (self.prev, self.next);
+        let (cut_p, kept_p) = self.prev_ends.entry(k1).or_insert_with(|| {
+            (
+                reachable(bm.band_pixels(&prev.poses[k1..], a, b)),
+                bm.band_pixels(&prev.poses[k1.saturating_sub(near)..=k1], a, b),
+            )
+        });
+        let (cut_n, kept_n) = self.next_ends.entry(k2).or_insert_with(|| {
+            (
+                reachable(bm.band_pixels(&next.poses[..=k2], a, b)),
+                bm.band_pixels(&next.poses[k2..(k2 + near + 1).min(next.poses.len())], a, b),
+            )
+        });
+        if cut_p.is_empty() && cut_n.is_empty() {
+            return 0;
+        }
+        let along: Vec<Pose> = curve
+            .sample(&prev.poses[k1], bm.res / 2.0)
+            .into_iter()
+            .map(|(q, _)| q)
+            .collect();
+        let mut kept = bm.band_pixels(&along, a, b);
+        kept.extend_from_slice(kept_p);
+        kept.extend_from_slice(kept_n);
+        kept.sort_unstable();
+        let mut lost: Vec<usize> = cut_p.iter().chain(cut_n.iter()).copied().collect();
+        lost.sort_unstable();
+        lost.dedup();
+        lost.retain(|k| kept.binary_search(k).is_err());
+        lost.len()
+    }
 }
 
 /// The C.6 corner shortcut between wall lanes `prev` and `next`: the least total truncation (end
@@ -307,6 +351,7 @@ pub fn corner_shortcut(
             .then((x.0 - x.1).abs().total_cmp(&(y.0 - y.1).abs()))
             .then(x.0.total_cmp(&y.0))
     });
+    let mut loss = LossCache::new(bm, robot, prev, next);
     for (d1, d2) in pairs {
         let (Some(k1), Some(k2)) = (back(prev, d1), into(next, d2)) else {
             continue;
@@ -317,8 +362,7 @@ pub fn corner_shortcut(
         if c.segs.is_empty()
             || c.length() > d1 + d2 + a.point().dist(&b.point()) + turn * r + 0.5
             || !planner::curve_free(bm, robot, &a, &c)
-            || max_loss
-                .is_some_and(|max| shortcut_loss_px(bm, robot, prev, next, (k1, &c, k2)) > max)
+            || max_loss.is_some_and(|max| loss.loss(k1, &c, k2) > max)
         {
             continue;
         }
@@ -1100,6 +1144,31 @@ mod tests {
         let c = curves::dubins(&prev.poses[k1], &next.poses[k2], robot.turning_radius);
         assert!(!c.segs.is_empty());
         shortcut_loss_px(bm, robot, prev, next, (k1, &c, k2))
+    }
+
+    #[test]
+    fn one_loss_cache_per_corner_gives_the_losses_of_fresh_ones() {
+        let home = RobotConfig::preset("home").unwrap();
+        let (bm, east, north) = corner(&home);
+        let mut cache = LossCache::new(&bm, &home, &east, &north);
+        // Pairs of cuts sharing ends, in an order that revisits them.
+        for (d1, d2) in [
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (1.0, 1.0),
+            (0.3, 1.0),
+            (0.0, 0.3),
+            (1.0, 0.3),
+        ] {
+            let k1 = east.poses.len() - 1 - (d1 / 0.025f64).round() as usize;
+            let k2 = (d2 / 0.025f64).round() as usize;
+            let c = curves::dubins(&east.poses[k1], &north.poses[k2], home.turning_radius);
+            assert_eq!(
+                cache.loss(k1, &c, k2),
+                shortcut_loss_px(&bm, &home, &east, &north, (k1, &c, k2)),
+                "cuts {d1}, {d2}"
+            );
+        }
     }
 
     #[test]
