@@ -821,14 +821,12 @@ fn mask_window(mask: &[bool], width: usize, res: f64) -> Option<(f64, f64, f64, 
             (j0, j1) = (j0.min(j), j);
         }
     }
-    (i0 != usize::MAX).then(|| {
-        (
-            (i0 as f64 - 1.0) * res,
-            (i1 as f64 + 2.0) * res,
-            (j0 as f64 - 1.0) * res,
-            (j1 as f64 + 2.0) * res,
-        )
-    })
+    (i0 != usize::MAX).then_some((
+        (i0 as f64 - 1.0) * res,
+        (i1 as f64 + 2.0) * res,
+        (j0 as f64 - 1.0) * res,
+        (j1 as f64 + 2.0) * res,
+    ))
 }
 
 /// [`surface_lanes`]; `window`: with a mask, skip the lines and stations outside the box of the
@@ -1117,7 +1115,7 @@ mod tests {
         };
         let mask: Vec<bool> = (0..w * h).map(|_| next() < 0.02).collect();
         for tol_px in [1.5, 2.0, 3.2] {
-            let r = (tol_px as f64).ceil() as isize;
+            let r = f64::ceil(tol_px) as isize;
             let mut rem = Remaining {
                 near: dilate_square(&mask, w, r as usize),
                 mask: mask.clone(),
@@ -1156,7 +1154,7 @@ mod tests {
                 mask[bm.idx(i, j)] = l || (i, j) == (200, 140);
             }
         }
-        assert_eq!(mask_window(&vec![false; 12], 4, 0.05), None);
+        assert_eq!(mask_window(&[false; 12], 4, 0.05), None);
         for dir in [0.0, 0.3, PI / 2.0, 2.2] {
             let fast = surface_lanes_in(&mut bm, &robot, dir, Some(&mask), false, true);
             let slow = surface_lanes_in(&mut bm, &robot, dir, Some(&mask), false, false);
