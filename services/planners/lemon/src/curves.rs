@@ -295,8 +295,8 @@ fn tau_omega(u: f64, v: f64, xi: f64, eta: f64, phi: f64) -> (f64, f64) {
     (tau, omega)
 }
 
-fn lp_sp_lp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
-    let (u, t) = polar(x - phi.sin(), y - 1.0 + phi.cos());
+fn lp_sp_lp(x: f64, y: f64, phi: f64, (sphi, cphi): (f64, f64)) -> Option<(f64, f64, f64)> {
+    let (u, t) = polar(x - sphi, y - 1.0 + cphi);
     if t >= -ZERO {
         let v = mod2pi_sym(phi - t);
         if v >= -ZERO {
@@ -306,8 +306,8 @@ fn lp_sp_lp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
     None
 }
 
-fn lp_sp_rp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
-    let (u1, t1) = polar(x + phi.sin(), y - 1.0 - phi.cos());
+fn lp_sp_rp(x: f64, y: f64, phi: f64, (sphi, cphi): (f64, f64)) -> Option<(f64, f64, f64)> {
+    let (u1, t1) = polar(x + sphi, y - 1.0 - cphi);
     let u1 = u1 * u1;
     if u1 >= 4.0 {
         let u = (u1 - 4.0).sqrt();
@@ -321,9 +321,9 @@ fn lp_sp_rp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
     None
 }
 
-fn lp_rm_l(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
-    let xi = x - phi.sin();
-    let eta = y - 1.0 + phi.cos();
+fn lp_rm_l(x: f64, y: f64, phi: f64, (sphi, cphi): (f64, f64)) -> Option<(f64, f64, f64)> {
+    let xi = x - sphi;
+    let eta = y - 1.0 + cphi;
     let (u1, theta) = polar(xi, eta);
     if u1 <= 4.0 {
         let u = -2.0 * (0.25 * u1).asin();
@@ -336,9 +336,9 @@ fn lp_rm_l(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
     None
 }
 
-fn lp_rup_lum_rm(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
-    let xi = x + phi.sin();
-    let eta = y - 1.0 - phi.cos();
+fn lp_rup_lum_rm(x: f64, y: f64, phi: f64, (sphi, cphi): (f64, f64)) -> Option<(f64, f64, f64)> {
+    let xi = x + sphi;
+    let eta = y - 1.0 - cphi;
     let rho = 0.25 * (2.0 + (xi * xi + eta * eta).sqrt());
     if rho <= 1.0 {
         let u = rho.acos();
@@ -350,9 +350,9 @@ fn lp_rup_lum_rm(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
     None
 }
 
-fn lp_rum_lum_rp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
-    let xi = x + phi.sin();
-    let eta = y - 1.0 - phi.cos();
+fn lp_rum_lum_rp(x: f64, y: f64, phi: f64, (sphi, cphi): (f64, f64)) -> Option<(f64, f64, f64)> {
+    let xi = x + sphi;
+    let eta = y - 1.0 - cphi;
     let rho = (20.0 - xi * xi - eta * eta) / 16.0;
     if (0.0..=1.0).contains(&rho) {
         let u = -rho.acos();
@@ -366,9 +366,9 @@ fn lp_rum_lum_rp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
     None
 }
 
-fn lp_rm_sm_lm(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
-    let xi = x - phi.sin();
-    let eta = y - 1.0 + phi.cos();
+fn lp_rm_sm_lm(x: f64, y: f64, phi: f64, (sphi, cphi): (f64, f64)) -> Option<(f64, f64, f64)> {
+    let xi = x - sphi;
+    let eta = y - 1.0 + cphi;
     let (rho, theta) = polar(xi, eta);
     if rho >= 2.0 {
         let r = (rho * rho - 4.0).sqrt();
@@ -382,9 +382,9 @@ fn lp_rm_sm_lm(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
     None
 }
 
-fn lp_rm_sm_rm(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
-    let xi = x + phi.sin();
-    let eta = y - 1.0 - phi.cos();
+fn lp_rm_sm_rm(x: f64, y: f64, phi: f64, (sphi, cphi): (f64, f64)) -> Option<(f64, f64, f64)> {
+    let xi = x + sphi;
+    let eta = y - 1.0 - cphi;
     let (rho, theta) = polar(-eta, xi);
     if rho >= 2.0 {
         let t = theta;
@@ -397,9 +397,9 @@ fn lp_rm_sm_rm(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
     None
 }
 
-fn lp_rm_s_lm_rp(x: f64, y: f64, phi: f64) -> Option<(f64, f64, f64)> {
-    let xi = x + phi.sin();
-    let eta = y - 1.0 - phi.cos();
+fn lp_rm_s_lm_rp(x: f64, y: f64, phi: f64, (sphi, cphi): (f64, f64)) -> Option<(f64, f64, f64)> {
+    let xi = x + sphi;
+    let eta = y - 1.0 - cphi;
     let (rho, _theta) = polar(xi, eta);
     if rho >= 2.0 {
         let u = 4.0 - (rho * rho - 4.0).sqrt();
@@ -459,60 +459,69 @@ fn rs_candidates(x: f64, y: f64, phi: f64) -> Vec<Word> {
         out.push(w);
     };
     let h = 0.5 * PI;
+    // The transformed problems' heading is phi or -phi: their sines and cosines, once (each word
+    // asked for them again).
+    let trig_p = phi.sin_cos();
+    let trig_n = (-phi).sin_cos();
     // CSC
     for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
         let (xx, yy, pp) = transform(x, y, phi, tf, rf);
-        if let Some((t, u, v)) = lp_sp_lp(xx, yy, pp) {
+        let trig = if tf == rf { trig_p } else { trig_n };
+        if let Some((t, u, v)) = lp_sp_lp(xx, yy, pp, trig) {
             push(&[L, S, L], &[t, u, v], tf, rf);
         }
-        if let Some((t, u, v)) = lp_sp_rp(xx, yy, pp) {
+        if let Some((t, u, v)) = lp_sp_rp(xx, yy, pp, trig) {
             push(&[L, S, R], &[t, u, v], tf, rf);
         }
     }
     // CCC
-    let xb = x * phi.cos() + y * phi.sin();
-    let yb = x * phi.sin() - y * phi.cos();
+    let xb = x * trig_p.1 + y * trig_p.0;
+    let yb = x * trig_p.0 - y * trig_p.1;
     for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
         let (xx, yy, pp) = transform(x, y, phi, tf, rf);
-        if let Some((t, u, v)) = lp_rm_l(xx, yy, pp) {
+        let trig = if tf == rf { trig_p } else { trig_n };
+        if let Some((t, u, v)) = lp_rm_l(xx, yy, pp, trig) {
             push(&[L, R, L], &[t, u, v], tf, rf);
         }
         let (xx, yy, pp) = transform(xb, yb, phi, tf, rf);
-        if let Some((t, u, v)) = lp_rm_l(xx, yy, pp) {
+        if let Some((t, u, v)) = lp_rm_l(xx, yy, pp, trig) {
             push(&[L, R, L], &[v, u, t], tf, rf);
         }
     }
     // CCCC
     for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
         let (xx, yy, pp) = transform(x, y, phi, tf, rf);
-        if let Some((t, u, v)) = lp_rup_lum_rm(xx, yy, pp) {
+        let trig = if tf == rf { trig_p } else { trig_n };
+        if let Some((t, u, v)) = lp_rup_lum_rm(xx, yy, pp, trig) {
             push(&[L, R, L, R], &[t, u, -u, v], tf, rf);
         }
-        if let Some((t, u, v)) = lp_rum_lum_rp(xx, yy, pp) {
+        if let Some((t, u, v)) = lp_rum_lum_rp(xx, yy, pp, trig) {
             push(&[L, R, L, R], &[t, u, u, v], tf, rf);
         }
     }
     // CCSC
     for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
         let (xx, yy, pp) = transform(x, y, phi, tf, rf);
-        if let Some((t, u, v)) = lp_rm_sm_lm(xx, yy, pp) {
+        let trig = if tf == rf { trig_p } else { trig_n };
+        if let Some((t, u, v)) = lp_rm_sm_lm(xx, yy, pp, trig) {
             push(&[L, R, S, L], &[t, -h, u, v], tf, rf);
         }
-        if let Some((t, u, v)) = lp_rm_sm_rm(xx, yy, pp) {
+        if let Some((t, u, v)) = lp_rm_sm_rm(xx, yy, pp, trig) {
             push(&[L, R, S, R], &[t, -h, u, v], tf, rf);
         }
         let (xx, yy, pp) = transform(xb, yb, phi, tf, rf);
-        if let Some((t, u, v)) = lp_rm_sm_lm(xx, yy, pp) {
+        if let Some((t, u, v)) = lp_rm_sm_lm(xx, yy, pp, trig) {
             push(&[L, S, R, L], &[v, u, -h, t], tf, rf);
         }
-        if let Some((t, u, v)) = lp_rm_sm_rm(xx, yy, pp) {
+        if let Some((t, u, v)) = lp_rm_sm_rm(xx, yy, pp, trig) {
             push(&[R, S, R, L], &[v, u, -h, t], tf, rf);
         }
     }
     // CCSCC
     for (tf, rf) in [(false, false), (true, false), (false, true), (true, true)] {
         let (xx, yy, pp) = transform(x, y, phi, tf, rf);
-        if let Some((t, u, v)) = lp_rm_s_lm_rp(xx, yy, pp) {
+        let trig = if tf == rf { trig_p } else { trig_n };
+        if let Some((t, u, v)) = lp_rm_s_lm_rp(xx, yy, pp, trig) {
             push(&[L, R, S, L, R], &[t, -h, u, -h, v], tf, rf);
         }
     }
