@@ -18,52 +18,11 @@ use crate::robot::RobotConfig;
 use serde::Serialize;
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
-use std::hash::{BuildHasherDefault, Hasher};
 
-/// A multiplicative hasher (as rustc's Fx hash) for the searches' keys: small integers and the
-/// bits of poses, from this program only, so SipHash's resistance to chosen keys buys nothing
-/// (it was a twentieth of the hybrid A* search). The maps are only read by key, never iterated.
-#[derive(Default, Clone, Copy)]
-pub(crate) struct KeyHasher(u64);
-
-impl KeyHasher {
-    #[inline]
-    fn add(&mut self, v: u64) {
-        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
-    }
-}
-
-impl Hasher for KeyHasher {
-    #[inline]
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    #[inline]
-    fn write(&mut self, bytes: &[u8]) {
-        let mut chunks = bytes.chunks_exact(8);
-        for c in &mut chunks {
-            self.add(u64::from_le_bytes(c.try_into().expect("eight bytes")));
-        }
-        for &b in chunks.remainder() {
-            self.add(b as u64);
-        }
-    }
-    #[inline]
-    fn write_u64(&mut self, v: u64) {
-        self.add(v);
-    }
-    #[inline]
-    fn write_i64(&mut self, v: i64) {
-        self.add(v as u64);
-    }
-    #[inline]
-    fn write_usize(&mut self, v: usize) {
-        self.add(v as u64);
-    }
-}
-
-/// A map by [`KeyHasher`].
-pub(crate) type KeyMap<K, V> = HashMap<K, V, BuildHasherDefault<KeyHasher>>;
+/// A map for the searches' keys (small integers and the bits of poses, from this program only, so
+/// SipHash's resistance to chosen keys buys nothing: it was a twentieth of the hybrid A* search),
+/// hashed by rust-lang's Fx hash. The maps are only read by key, never iterated.
+pub(crate) type KeyMap<K, V> = rustc_hash::FxHashMap<K, V>;
 use std::f64::consts::PI;
 
 /// Coarse grid of the reachable space for geodesic distance estimates.
