@@ -151,7 +151,7 @@ impl Platform {
 
     /// Measured orientation of each turret (`tm`), radians, [0, 2π).
     pub fn measured_orientation(&self) -> [f64; 3] {
-        self.orientation.map(|a| split_turns(a).1)
+        measured_orientation(&self.orientation)
     }
 
     /// Whole turns of each turret since power-on (`nt`), negative when turned clockwise.
@@ -302,6 +302,12 @@ impl Platform {
             reached,
         }
     }
+}
+
+/// What the turrets' encoders report (`tm`) for cumulative orientations: each within [0, 2π)
+/// ([`Platform::measured_orientation`], for copies of a platform's `orientation`).
+pub fn measured_orientation(orientation: &[f64; 3]) -> [f64; 3] {
+    orientation.map(|a| split_turns(a).1)
 }
 
 /// The mean of the twists at the start and the end of a step: body_twist is linear in the wheel

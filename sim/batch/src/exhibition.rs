@@ -20,12 +20,14 @@ use std::collections::BTreeMap;
 use chrono::Timelike;
 use serde_json::{Map, Value};
 use transhumus_normaliser::{Tracker, DEFAULT_MIN_RANGE, DEFAULT_PERIOD};
-use transhumus_proto::geometry::{pt, Point, Polygon};
+use transhumus_proto::geometry::{pt, Point, Polygon, Pose};
 use transhumus_proto::kinematics::TurretGeometry;
 use transhumus_proto::site::Site;
 use transhumus_proto::wire::{Field, WireValue};
 use transhumus_proto::{AgvState, HostId, Patch, Timestamp};
+use transhumus_sim::platform::measured_orientation;
 use transhumus_sim::{AgvCommand, Platform, PoseNoise, Reading, SimError, Simulator};
+use transhumus_trajectory::goal::ZoneGrid;
 use transhumus_trajectory::{Strategy, Trajectory};
 
 use crate::calendar::OpeningDay;
@@ -99,7 +101,6 @@ pub struct Tree {
     pub centre: Trace,
     /// Each wheel's path.
     pub wheels: [Trace; 3],
-    last_granier: Option<[f64; 3]>,
     /// Its turrets' positions in the platform frame, metres (`TurretLayout::position`).
     turrets: [(f64, f64); 3],
     /// Its turret layout's geometry, for the one-ICR residual at every step.
@@ -190,21 +191,77 @@ struct Frame<'a> {
 /// sap-flow sources are per tree, so a shard steps on its own and gives the numbers it would have
 /// given stepped with the rest of the site. Only the random strategy couples zones (one generator
 /// for every tree), so it always runs as one shard.
+///
+/// A shard is its cores ([`Core`]: what the live mesh runs) and what the batch measures of them
+/// ([`Measurer`]): the measurements never feed back into the cores, so on more than one thread the
+/// measurer follows the cores on a thread of its own, a batch of steps behind.
 struct Shard {
+    core: Core,
+    measurer: Measurer,
+}
+
+/// The live mesh's cores for a shard's trees: trajectory, simulator, normaliser, sap-flow source.
+struct Core {
     trajectory: Trajectory,
     simulator: Simulator,
     normaliser: Tracker,
     source: SapflowSource,
-    /// The shard's trees, in site order.
-    trees: Vec<Tree>,
+    /// The shard's hosts, in site order.
+    hosts: Vec<HostId>,
     /// Their site indices (the sap-flow source's tree numbers).
     indices: Vec<usize>,
-    coverage: BTreeMap<usize, DailyCoverage>,
-    closest: Vec<Closest>,
+    /// The probe values pushed last, per tree.
+    last_granier: Vec<Option<[f64; 3]>>,
     rejected: u64,
     /// The platforms' readings merged at the last step (see `Reading::to_patch_since`).
     last_readings: Vec<Reading>,
 }
+
+/// What the batch measures of a shard's trees, step after step.
+struct Measurer {
+    /// The shard's trees, in site order.
+    trees: Vec<Tree>,
+    /// Each tree's zone grid (for the daily coverage), in the order of `trees`.
+    grids: Vec<Option<ZoneGrid>>,
+    coverage: BTreeMap<usize, DailyCoverage>,
+    closest: Vec<Closest>,
+}
+
+/// What the measurer reads of one tree after a step: the platform's true state and what the
+/// trajectory published.
+#[derive(Debug, Clone, Copy)]
+struct Observation {
+    pose: Pose,
+    orientation: [f64; 3],
+    speed: [f64; 3],
+    reversed: [bool; 3],
+    direction: f64,
+    commanded_w: f64,
+    waiting: f64,
+    braked: bool,
+}
+
+/// Where a step left the calendar, for the measurer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum DayMark {
+    /// The step was within an opening day.
+    Open,
+    /// The step closed an opening day.
+    DayEnded,
+    /// The step closed the run's last day.
+    RunEnded,
+}
+
+/// Steps the cores ran and the measurer has not read yet: for each step, one observation per tree
+/// (or none for a tree the cores no longer know) and its day mark.
+#[derive(Debug, Default)]
+struct Observed {
+    observations: Vec<Option<Observation>>,
+    marks: Vec<DayMark>,
+}
+
+/// Steps per batch handed from the cores to the measurer's thread.
+const OBSERVED_BATCH: usize = 2048;
 
 impl Shard {
     /// The trees of `site` whose index is in `indices` (site order), at their start poses.
@@ -234,7 +291,6 @@ impl Shard {
                     metrics: TreeMetrics::with_wait(full.motion.wait),
                     centre: Trace::new(config.trace_step),
                     wheels: std::array::from_fn(|_| Trace::new(config.trace_step)),
-                    last_granier: None,
                     turrets: std::array::from_fn(|i| a.turrets.position(i)),
                     geometry: TurretGeometry::new(&a.turrets),
                     footprint_radius: a.footprint_radius(),
@@ -257,29 +313,71 @@ impl Shard {
                 }
             }
         }
+        let grids = trees
+            .iter()
+            .map(|t| trajectory.grid(t.host).cloned())
+            .collect();
         Ok(Shard {
-            trajectory,
-            simulator,
-            normaliser,
-            source,
-            trees,
-            indices,
-            coverage,
-            closest,
-            rejected: 0,
-            last_readings: Vec::new(),
+            core: Core {
+                trajectory,
+                simulator,
+                normaliser,
+                source,
+                hosts: trees.iter().map(|t| t.host).collect(),
+                last_granier: vec![None; trees.len()],
+                indices,
+                rejected: 0,
+                last_readings: Vec::new(),
+            },
+            measurer: Measurer {
+                trees,
+                grids,
+                coverage,
+                closest,
+            },
         })
     }
 
-    /// Runs `steps` steps from `clock` (the caller keeps them within the run).
-    fn run(&mut self, frame: &Frame<'_>, mut clock: Clock, steps: u64) {
+    /// One lockstep step of `dt` simulated seconds, measured at once; moves `clock` on.
+    fn step(&mut self, frame: &Frame<'_>, clock: &mut Clock, sink: &mut Option<&mut PublishSink>) {
+        let mut observed = Observed::default();
+        self.core.step(frame, clock, sink, &mut observed);
+        self.measurer.read(frame, &observed);
+    }
+}
+
+impl Core {
+    /// Runs `steps` steps from `clock` (the caller keeps them within the run), handing what they
+    /// left to `measurer` in batches.
+    fn run(
+        &mut self,
+        frame: &Frame<'_>,
+        mut clock: Clock,
+        steps: u64,
+        measurer: &std::sync::mpsc::SyncSender<Observed>,
+    ) {
+        let mut observed = Observed::default();
         for _ in 0..steps {
-            self.step(frame, &mut clock, &mut None);
+            self.step(frame, &mut clock, &mut None, &mut observed);
+            if observed.marks.len() >= OBSERVED_BATCH {
+                // The measurer's thread only ends with this one: it cannot have hung up.
+                let _ = measurer.send(std::mem::take(&mut observed));
+            }
+        }
+        if !observed.marks.is_empty() {
+            let _ = measurer.send(observed);
         }
     }
 
-    /// One lockstep step of `dt` simulated seconds; moves `clock` on.
-    fn step(&mut self, frame: &Frame<'_>, clock: &mut Clock, sink: &mut Option<&mut PublishSink>) {
+    /// One lockstep step of `dt` simulated seconds; moves `clock` on and appends what the
+    /// measurer reads of it to `observed`.
+    fn step(
+        &mut self,
+        frame: &Frame<'_>,
+        clock: &mut Clock,
+        sink: &mut Option<&mut PublishSink>,
+        observed: &mut Observed,
+    ) {
         let config = frame.config;
         let dt = config.dt;
         let day = config.days[clock.day];
@@ -292,9 +390,9 @@ impl Shard {
             .source
             .values_of(&self.indices, day.index, second_of_day, clock.elapsed);
         let mut fresh = false;
-        for (tree, value) in self.trees.iter_mut().zip(values) {
-            if tree.last_granier != Some(value) {
-                tree.last_granier = Some(value);
+        for ((host, last), value) in self.hosts.iter().zip(&mut self.last_granier).zip(values) {
+            if *last != Some(value) {
+                *last = Some(value);
                 let patch = Patch::new().granier(value);
                 merge(
                     &mut self.trajectory,
@@ -302,7 +400,7 @@ impl Shard {
                     &mut self.rejected,
                     now.0,
                     "granier",
-                    tree.host,
+                    *host,
                     &patch.0,
                 );
                 fresh = true;
@@ -362,46 +460,87 @@ impl Shard {
         }
         // 4. The platforms execute the published targets.
         let commands: BTreeMap<HostId, AgvCommand> = self
-            .trees
+            .hosts
             .iter()
-            .filter_map(|t| {
+            .filter_map(|&host| {
                 self.trajectory
-                    .state(t.host)
-                    .map(|s| (t.host, AgvCommand::from_state(s, false)))
+                    .state(host)
+                    .map(|s| (host, AgvCommand::from_state(s, false)))
             })
             .collect();
         self.simulator.step(&commands, dt);
 
-        self.measure(frame, dt);
+        for &host in &self.hosts {
+            let observation = match (self.simulator.platform(host), self.trajectory.state(host)) {
+                (Some(platform), Some(state)) => Some(Observation {
+                    pose: platform.pose,
+                    orientation: platform.orientation,
+                    speed: platform.speed,
+                    reversed: platform.reversed,
+                    direction: state.t,
+                    commanded_w: state.w,
+                    waiting: state.waiting,
+                    braked: state.restraint.is_some(),
+                }),
+                _ => None,
+            };
+            observed.observations.push(observation);
+        }
         clock.ticks += 1;
         clock.elapsed += dt;
         clock.tick_of_day += 1;
+        let mut mark = DayMark::Open;
         if clock.tick_of_day >= frame.ticks_per_day {
             clock.tick_of_day = 0;
             clock.day += 1;
-            for coverage in self.coverage.values_mut() {
-                coverage.end_day();
+            mark = if clock.day >= config.days.len() {
+                DayMark::RunEnded
+            } else {
+                DayMark::DayEnded
+            };
+        }
+        observed.marks.push(mark);
+    }
+}
+
+impl Measurer {
+    /// Reads every batch `batches` sends until it hangs up.
+    fn follow(&mut self, frame: &Frame<'_>, batches: &std::sync::mpsc::Receiver<Observed>) {
+        while let Ok(observed) = batches.recv() {
+            self.read(frame, &observed);
+        }
+    }
+
+    /// Measures the steps of `observed`, in order.
+    fn read(&mut self, frame: &Frame<'_>, observed: &Observed) {
+        let n = self.trees.len();
+        for (k, mark) in observed.marks.iter().enumerate() {
+            self.measure(frame, &observed.observations[k * n..(k + 1) * n]);
+            if *mark != DayMark::Open {
+                for coverage in self.coverage.values_mut() {
+                    coverage.end_day();
+                }
             }
-            if clock.day >= config.days.len() {
+            if *mark == DayMark::RunEnded {
                 for tree in &mut self.trees {
-                    tree.metrics.deadlocks.close(&config.alert);
+                    tree.metrics.deadlocks.close(&frame.config.alert);
                 }
             }
         }
     }
 
-    fn measure(&mut self, frame: &Frame<'_>, dt: f64) {
+    /// One step's observations, one per tree in the order of `trees`.
+    fn measure(&mut self, frame: &Frame<'_>, observations: &[Option<Observation>]) {
+        let dt = frame.config.dt;
         let courts: Vec<&Polygon> = frame.translation_only.iter().collect();
         let obstacles: Vec<&Polygon> = frame.obstacles.iter().collect();
         let mut centres: BTreeMap<HostId, Point> = BTreeMap::new();
-        for tree in &mut self.trees {
-            let (Some(platform), Some(state)) = (
-                self.simulator.platform(tree.host),
-                self.trajectory.state(tree.host),
-            ) else {
+        for ((tree, grid), observation) in self.trees.iter_mut().zip(&self.grids).zip(observations)
+        {
+            let Some(o) = observation else {
                 continue;
             };
-            let pose = platform.pose;
+            let pose = o.pose;
             // `Pose::turret_position` for the three turrets, with one sin_cos (the same numbers).
             let (s, c) = pose.heading.sin_cos();
             let wheels: [Point; 3] = std::array::from_fn(|i| {
@@ -412,16 +551,16 @@ impl Shard {
                 centre: pt(pose.x, pose.y),
                 heading: pose.heading,
                 wheels,
-                orientation: platform.orientation,
-                reversed: platform.reversed,
-                direction: state.t,
-                commanded_w: state.w,
-                waiting: state.waiting,
+                orientation: o.orientation,
+                reversed: o.reversed,
+                direction: o.direction,
+                commanded_w: o.commanded_w,
+                waiting: o.waiting,
                 footprint_radius: tree.footprint_radius,
                 twist_residual: tree
                     .geometry
-                    .residual(platform.speed, platform.measured_orientation()),
-                braked: state.restraint.is_some(),
+                    .residual(o.speed, measured_orientation(&o.orientation)),
+                braked: o.braked,
             };
             tree.metrics.observe(
                 &sample,
@@ -437,10 +576,7 @@ impl Shard {
             for (trace, wheel) in tree.wheels.iter_mut().zip(wheels) {
                 trace.push(wheel);
             }
-            if let (Some(coverage), Some(grid)) = (
-                self.coverage.get_mut(&tree.zone_index),
-                self.trajectory.grid(tree.host),
-            ) {
+            if let (Some(coverage), Some(grid)) = (self.coverage.get_mut(&tree.zone_index), grid) {
                 if let Some(cell) = grid.cell_of(sample.centre) {
                     coverage.visit(cell);
                 }
@@ -632,25 +768,37 @@ impl Exhibition {
             }
             return steps;
         }
-        let sizes: Vec<usize> = self.shards.iter().map(|s| s.trees.len()).collect();
+        let sizes: Vec<usize> = self.shards.iter().map(|s| s.measurer.trees.len()).collect();
         let groups = thread_plan(&sizes, self.threads);
-        let mut slots: Vec<Option<&mut Shard>> = self.shards.iter_mut().map(Some).collect();
-        let mut work: Vec<Vec<&mut Shard>> = groups
+        let mut cores = Vec::new();
+        let mut measurers = Vec::new();
+        for shard in &mut self.shards {
+            let (batches, follow) = std::sync::mpsc::sync_channel::<Observed>(4);
+            cores.push(Some((&mut shard.core, batches)));
+            measurers.push((&mut shard.measurer, follow));
+        }
+        let work: Vec<Vec<_>> = groups
             .iter()
-            .map(|g| g.iter().filter_map(|&i| slots[i].take()).collect())
+            .map(|g| g.iter().filter_map(|&i| cores[i].take()).collect())
             .collect();
-        let rest = work.split_off(1);
         std::thread::scope(|scope| {
             let frame = &frame;
-            for group in rest {
+            // Each measurer follows its cores a batch behind, on a thread of its own: the
+            // measurements never feed back, and they are a tenth of a shard's work.
+            for (measurer, follow) in measurers {
+                scope.spawn(move || measurer.follow(frame, &follow));
+            }
+            let mut work = work.into_iter();
+            let mine = work.next();
+            for group in work {
                 scope.spawn(move || {
-                    for shard in group {
-                        shard.run(frame, start, steps);
+                    for (core, batches) in group {
+                        core.run(frame, start, steps, &batches);
                     }
                 });
             }
-            for shard in work.iter_mut().flatten() {
-                shard.run(frame, start, steps);
+            for (core, batches) in mine.into_iter().flatten() {
+                core.run(frame, start, steps, &batches);
             }
         });
         for _ in 0..steps {
@@ -689,12 +837,12 @@ impl Exhibition {
     pub fn mission_time(&self) -> f64 {
         self.shards
             .first()
-            .map_or(0.0, |s| s.trajectory.mission_time())
+            .map_or(0.0, |s| s.core.trajectory.mission_time())
     }
 
     /// The trajectory core driving `host` (its maps and state, for plots).
     pub fn trajectory_of(&self, host: HostId) -> Option<&Trajectory> {
-        self.shard_of(host).map(|s| &s.trajectory)
+        self.shard_of(host).map(|s| &s.core.trajectory)
     }
 
     /// The published state of `host`.
@@ -704,18 +852,17 @@ impl Exhibition {
 
     /// The true simulated platform of `host`.
     pub fn platform(&self, host: HostId) -> Option<&Platform> {
-        self.shard_of(host).and_then(|s| s.simulator.platform(host))
+        self.shard_of(host)
+            .and_then(|s| s.core.simulator.platform(host))
     }
 
     fn shard_of(&self, host: HostId) -> Option<&Shard> {
-        self.shards
-            .iter()
-            .find(|s| s.trees.iter().any(|t| t.host == host))
+        self.shards.iter().find(|s| s.core.hosts.contains(&host))
     }
 
     /// The trees, in site order.
     pub fn trees(&self) -> Vec<&Tree> {
-        let mut trees: Vec<&Tree> = self.shards.iter().flat_map(|s| &s.trees).collect();
+        let mut trees: Vec<&Tree> = self.shards.iter().flat_map(|s| &s.measurer.trees).collect();
         trees.sort_by_key(|t| t.index);
         trees
     }
@@ -724,13 +871,16 @@ impl Exhibition {
     pub fn coverage(&self) -> BTreeMap<usize, &DailyCoverage> {
         self.shards
             .iter()
-            .flat_map(|s| s.coverage.iter().map(|(&k, v)| (k, v)))
+            .flat_map(|s| s.measurer.coverage.iter().map(|(&k, v)| (k, v)))
             .collect()
     }
 
     /// The closest approach of each pair of trees sharing a zone.
     pub fn closest(&self) -> Vec<&Closest> {
-        self.shards.iter().flat_map(|s| &s.closest).collect()
+        self.shards
+            .iter()
+            .flat_map(|s| &s.measurer.closest)
+            .collect()
     }
 
     /// Simulated opening seconds so far.
@@ -745,7 +895,7 @@ impl Exhibition {
 
     /// Patches the trajectory refused (0 unless a core changed its contract).
     pub fn rejected(&self) -> u64 {
-        self.shards.iter().map(|s| s.rejected).sum()
+        self.shards.iter().map(|s| s.core.rejected).sum()
     }
 }
 
