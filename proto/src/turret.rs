@@ -250,6 +250,63 @@ pub fn coordinated_orders(
     max_accel: f64,
     dt: f64,
 ) -> CoordinatedOrders {
+    coordinated_orders_of(
+        request,
+        &MeasuredWheels::new(measured, current_speed),
+        reversed,
+        flags,
+        limits,
+        geometry,
+        max_accel,
+        dt,
+    )
+}
+
+/// The wheels as measured: orientations, the sines and cosines of those, traction speeds. Built
+/// once, it serves the orders ([`coordinated_orders_of`]) and the twist the wheels make
+/// ([`MeasuredWheels::twist`]) without taking the sines again.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MeasuredWheels {
+    /// Measured orientation of each turret (`tm`), radians.
+    pub orientation: [f64; 3],
+    /// `orientation[i].sin_cos()`.
+    pub directions: [(f64, f64); 3],
+    /// Traction speed of each wheel (`vm`), mm/s, signed along its orientation.
+    pub speed: [f64; 3],
+}
+
+impl MeasuredWheels {
+    /// The readout of wheels at `orientation` rolling at `speed`.
+    pub fn new(orientation: [f64; 3], speed: [f64; 3]) -> MeasuredWheels {
+        MeasuredWheels {
+            orientation,
+            directions: orientation.map(f64::sin_cos),
+            speed,
+        }
+    }
+
+    /// The least-squares twist of the wheels ([`TurretGeometry::twist`], the same numbers).
+    pub fn twist(&self, geometry: &TurretGeometry) -> crate::kinematics::Twist {
+        geometry.twist_of_velocities(std::array::from_fn(|i| {
+            let (sin, cos) = self.directions[i];
+            (self.speed[i] * cos, self.speed[i] * sin)
+        }))
+    }
+}
+
+/// [`coordinated_orders`] for wheels whose readout is built already.
+#[allow(clippy::too_many_arguments)]
+pub fn coordinated_orders_of(
+    request: &TwistTarget,
+    wheels: &MeasuredWheels,
+    reversed: [bool; 3],
+    flags: OrderFlags,
+    limits: &SlewLimits,
+    geometry: &TurretGeometry,
+    max_accel: f64,
+    dt: f64,
+) -> CoordinatedOrders {
+    let (measured, current_speed) = (wheels.orientation, wheels.speed);
     let (target_speed, target_orientation) = (request.speed, request.orientation);
     let single = || {
         orders(
@@ -284,7 +341,7 @@ pub fn coordinated_orders(
     let unbacked = current_speed.map(|s| if flags.back { -s } else { s });
     // The measured orientations' sines and cosines, once: for the current twist and for the
     // directions the wheels face.
-    let directions = measured.map(f64::sin_cos);
+    let directions = wheels.directions;
     let current = geometry.twist_of_velocities(std::array::from_fn(|i| {
         let (sin, cos) = directions[i];
         (unbacked[i] * cos, unbacked[i] * sin)

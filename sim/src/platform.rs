@@ -9,7 +9,7 @@ use transhumus_proto::geometry::{wrap_2pi, wrap_pi};
 use transhumus_proto::kinematics::{body_twist, SpeedLimits, TurretGeometry, TurretLayout, Twist};
 use transhumus_proto::site::{AgvConfig, Motion};
 use transhumus_proto::turret::{
-    coordinated_orders, split_turns, OrderFlags, TurretOrders, TwistTarget,
+    coordinated_orders_of, split_turns, MeasuredWheels, OrderFlags, TurretOrders, TwistTarget,
 };
 use transhumus_proto::{AgvState, HostId};
 
@@ -122,6 +122,20 @@ pub struct Platform {
     /// The geometry of `layout`, with the layout it was computed for (`layout` is public: it is
     /// recomputed when the layout changed).
     geometry: (TurretLayout, TurretGeometry),
+    /// The wheels' state at the end of the last call, with the orientations, speeds and layout it
+    /// was computed from: the next call starts from it when nothing changed them in between.
+    wheels: Memo<(TurretLayout, [f64; 3], [f64; 3], WheelState)>,
+}
+
+/// A value kept only to skip recomputing it: never part of a platform's equality (two platforms
+/// in the same state are equal whatever they remember of their last call).
+#[derive(Debug, Clone, Default)]
+struct Memo<T>(Option<T>);
+
+impl<T> PartialEq for Memo<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl Platform {
@@ -138,6 +152,7 @@ impl Platform {
             ordered: TurretOrders::default(),
             status: AgvStatus::WaitingForOrders,
             geometry: (config.turrets, TurretGeometry::new(&config.turrets)),
+            wheels: Memo(None),
         }
     }
 
@@ -180,7 +195,7 @@ impl Platform {
         let n = ((dt / MAX_SUBSTEP) - 1e-9).ceil().max(1.0) as u64;
         let h = dt / n as f64;
         let geometry = self.geometry();
-        let mut now = self.wheel_state(&geometry);
+        let mut now = self.remembered_wheels(&geometry);
         // The command holds for the whole call: its targets' twist once.
         let target = TwistTarget::new(
             command.vt.map(|v| v.clamp(0.0, self.limits.wheel)),
@@ -195,17 +210,33 @@ impl Platform {
                 if rest > 0 {
                     self.pose = self.pose.advance_arc(&now.twist, h * rest as f64);
                 }
-                return;
+                break;
             }
+        }
+        self.wheels = Memo(Some((self.layout, self.orientation, self.speed, now)));
+    }
+
+    /// [`Platform::wheel_state`], taken from the end of the last call when the turrets, the wheels
+    /// and the layout are still bit for bit what it was computed from.
+    fn remembered_wheels(&self, geometry: &TurretGeometry) -> WheelState {
+        match &self.wheels.0 {
+            Some((layout, orientation, speed, state))
+                if *layout == self.layout
+                    && same_bits(orientation, &self.orientation)
+                    && same_bits(speed, &self.speed) =>
+            {
+                *state
+            }
+            _ => self.wheel_state(geometry),
         }
     }
 
     /// The measured orientations and the twist they make with the current speeds.
     fn wheel_state(&self, geometry: &TurretGeometry) -> WheelState {
-        let measured = self.measured_orientation();
+        let wheels = MeasuredWheels::new(self.measured_orientation(), self.speed);
         WheelState {
-            measured,
-            twist: geometry.twist(self.speed, measured),
+            wheels,
+            twist: wheels.twist(geometry),
         }
     }
 
@@ -224,10 +255,9 @@ impl Platform {
     ) -> (WheelState, bool) {
         let mut flags = command.flags;
         flags.stop |= command.stale;
-        let coordinated = coordinated_orders(
+        let coordinated = coordinated_orders_of(
             target,
-            now.measured,
-            self.speed,
+            &now.wheels,
             self.reversed,
             flags,
             &motion.slew,
@@ -277,7 +307,7 @@ impl Platform {
             .map(|s| s.clamp(-self.limits.wheel, self.limits.wheel));
         let share = traction_share(&self.speed, &wanted, max_change);
         let mut reached = share == 1.0;
-        for (i, current) in before.measured.iter().enumerate() {
+        for (i, current) in before.wheels.orientation.iter().enumerate() {
             let turn = wrap_pi(ordered.orientation[i] - current);
             reached &= turn.abs() <= max_turn;
             self.orientation[i] += turn.clamp(-max_turn, max_turn);
@@ -351,7 +381,8 @@ struct Actuated {
 /// The wheels' measured orientations and the twist they make, carried from one sub-step to the next.
 #[derive(Debug, Clone, Copy)]
 struct WheelState {
-    measured: [f64; 3],
+    /// The measured orientations (`tm`), their sines and cosines, the traction speeds.
+    wheels: MeasuredWheels,
     twist: Twist,
 }
 
@@ -361,6 +392,7 @@ mod tests {
     use std::f64::consts::{FRAC_PI_2, PI, TAU};
     use transhumus_proto::kinematics::{turret_targets, twist_residual};
     use transhumus_proto::site::Site;
+    use transhumus_proto::turret::coordinated_orders;
     use transhumus_proto::turret::orders;
 
     fn venice() -> Site {
