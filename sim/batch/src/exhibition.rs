@@ -756,7 +756,7 @@ impl Exhibition {
             ticks_per_day: self.ticks_per_day,
         };
         let start = self.clock;
-        if self.shards.len() == 1 || self.sink.is_some() {
+        if self.threads <= 1 || self.sink.is_some() {
             let mut sink = self.sink.as_mut();
             for _ in 0..steps {
                 let mut clock = self.clock;
