@@ -946,14 +946,26 @@ mod tests {
             one.run();
             // In uneven chunks, across a day's end.
             while two.advance(1_234) > 0 {}
+            // In one go: the measurers get full batches (OBSERVED_BATCH steps) and a last short one.
+            let mut whole =
+                Exhibition::with_threads(short_config(strategy, 0.5, 2), random_source(), 2)
+                    .expect("whole");
+            assert!(whole.total_ticks() > OBSERVED_BATCH as u64);
+            whole.run();
             assert_eq!(one.ticks(), two.ticks());
+            assert_eq!(one.ticks(), whole.ticks());
             assert_eq!(one.days_done(), 2);
             let (a, b) = (Summary::of(&one), Summary::of(&two));
             assert!(a.trees.iter().any(|t| t.distance_m > 1.0), "{a:?}");
             assert_eq!(a.to_json(), b.to_json());
-            for (ta, tb) in one.trees().iter().zip(two.trees()) {
+            assert_eq!(a.to_json(), Summary::of(&whole).to_json());
+            for ((ta, tb), tw) in one.trees().iter().zip(two.trees()).zip(whole.trees()) {
                 assert_eq!(ta.centre.points().count(), tb.centre.points().count());
                 assert!(ta.centre.points().eq(tb.centre.points()));
+                assert!(ta.centre.points().eq(tw.centre.points()));
+                for (wa, ww) in ta.wheels.iter().zip(&tw.wheels) {
+                    assert!(wa.points().eq(ww.points()));
+                }
             }
         }
     }
