@@ -198,6 +198,8 @@ struct Frame<'a> {
 struct Shard {
     core: Core,
     measurer: Measurer,
+    /// The one step [`Shard::step`] measures at once, its buffers kept from step to step.
+    scratch: Observed,
 }
 
 /// The live mesh's cores for a shard's trees: trajectory, simulator, normaliser, sap-flow source.
@@ -335,14 +337,16 @@ impl Shard {
                 coverage,
                 closest,
             },
+            scratch: Observed::default(),
         })
     }
 
     /// One lockstep step of `dt` simulated seconds, measured at once; moves `clock` on.
     fn step(&mut self, frame: &Frame<'_>, clock: &mut Clock, sink: &mut Option<&mut PublishSink>) {
-        let mut observed = Observed::default();
-        self.core.step(frame, clock, sink, &mut observed);
-        self.measurer.read(frame, &observed);
+        self.scratch.observations.clear();
+        self.scratch.marks.clear();
+        self.core.step(frame, clock, sink, &mut self.scratch);
+        self.measurer.read(frame, &self.scratch);
     }
 }
 
