@@ -35,6 +35,9 @@ pub struct BenchArgs {
     /// Without the C.6 corner shortcut, for comparison.
     #[arg(long)]
     no_corner_shortcut: bool,
+    /// Links clean nothing (but the corner turns), for comparison.
+    #[arg(long)]
+    no_link_brush: bool,
     /// Internal: plan only map number K of the corpus, in this process (the parent runs one child
     /// process per map to measure each map's peak memory).
     #[arg(long, hide = true, value_name = "K")]
@@ -283,6 +286,9 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         if args.no_corner_shortcut {
             cmd.arg("--no-corner-shortcut");
         }
+        if args.no_link_brush {
+            cmd.arg("--no-link-brush");
+        }
         let out = cmd.output()?;
         let line = String::from_utf8_lossy(&out.stdout);
         match line.lines().find(|l| l.starts_with("| ")) {
@@ -305,7 +311,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
 
 /// One map of the corpus (index `k`), in a process of its own: its line of the table.
 fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
-    let robot = RobotConfig::preset(&args.preset).unwrap_or_default();
+    let mut robot = RobotConfig::preset(&args.preset).unwrap_or_default();
+    robot.link_brush = !args.no_link_brush;
     let entry = corpus(&args.corpus, args.seeds, Some(k))?
         .into_iter()
         .next()

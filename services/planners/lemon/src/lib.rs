@@ -1014,7 +1014,29 @@ pub fn plan(
                     bm.sweep_band(&poses, a, b, CLEANED, 0);
                 }
             }
-            Piece::Link { .. } => {}
+            Piece::Link { from, link, .. } => {
+                if !robot.link_brush {
+                    continue;
+                }
+                if let Some((a, b)) = brush_band(Some(LaneKind::Surface), &robot, bm.res) {
+                    let samples = link.curve.sample(from, bm.res / 2.0);
+                    let flags = forward_brush(&samples);
+                    let mut run: Vec<Pose> = Vec::new();
+                    for ((q, _), on) in samples.iter().zip(&flags) {
+                        if *on {
+                            run.push(*q);
+                        } else {
+                            if run.len() > 1 {
+                                bm.sweep_band(&run, a, b, CLEANED, 0);
+                            }
+                            run.clear();
+                        }
+                    }
+                    if run.len() > 1 {
+                        bm.sweep_band(&run, a, b, CLEANED, 0);
+                    }
+                }
+            }
         }
     }
     let _ = CENTER_OK;
@@ -1042,6 +1064,20 @@ pub fn plan(
         rooms: n_rooms,
         piece_rooms,
     })
+}
+
+/// Which samples of a link (as [`Curve::sample`] gives them, each with the reverse flag of the
+/// step that ends on it, the first with its first motion's) carry the main brush when it runs on
+/// the forward motions only ([`RobotConfig::link_brush`]): a step between two samples is swept
+/// when both carry it, so a sample carries it when the step ending on it is driven forward, or the
+/// step leaving it is and the one ending on it is not a lone reversing step after a forward one.
+/// No reversing step is swept, and every forward step is but the one right after a lone
+/// reversing step (a reversing motion shorter than the sampling step) that follows a forward one.
+pub fn forward_brush(samples: &[(Pose, bool)]) -> Vec<bool> {
+    let rev: Vec<bool> = samples.iter().map(|s| s.1).collect();
+    (0..rev.len())
+        .map(|k| !rev[k] || (k + 1 < rev.len() && !rev[k + 1] && (k == 0 || rev[k - 1])))
+        .collect()
 }
 
 impl Plan {
@@ -1144,6 +1180,60 @@ mod tests {
         let c = curves::dubins(&prev.poses[k1], &next.poses[k2], robot.turning_radius);
         assert!(!c.segs.is_empty());
         shortcut_loss_px(bm, robot, prev, next, (k1, &c, k2))
+    }
+
+    /// Steps of `curve` from the origin swept under [`forward_brush`]: (swept, reversing) per step.
+    fn swept_steps(segs: &[(curves::SegKind, f64)], step: f64) -> Vec<(bool, bool)> {
+        let curve = Curve {
+            segs: segs
+                .iter()
+                .map(|&(kind, length)| curves::CurveSeg { kind, length })
+                .collect(),
+            radius: 0.5,
+        };
+        let samples = curve.sample(&pose(0.0, 0.0, 0.0), step);
+        let flags = forward_brush(&samples);
+        assert_eq!(flags.len(), samples.len());
+        (1..samples.len())
+            .map(|k| (flags[k - 1] && flags[k], samples[k].1))
+            .collect()
+    }
+
+    #[test]
+    fn links_brush_their_forward_steps_only() {
+        use curves::SegKind::{Left, Right, Straight};
+        // Forward, reverse, forward, reverse, reverse, forward: every forward step swept, no
+        // reversing one, whichever way the link starts.
+        for segs in [
+            vec![
+                (Straight, 0.4),
+                (Left, -0.3),
+                (Right, 0.5),
+                (Straight, -0.2),
+                (Left, -0.3),
+                (Straight, 0.25),
+            ],
+            vec![(Left, -0.3), (Straight, 0.5), (Right, -0.2)],
+            vec![(Straight, 1.0)],
+            vec![(Straight, -1.0)],
+        ] {
+            let steps = swept_steps(&segs, 0.05);
+            assert!(steps.iter().any(|s| !s.1) == segs.iter().any(|s| s.1 > 0.0));
+            for (k, (swept, rev)) in steps.iter().enumerate() {
+                assert_eq!(*swept, !rev, "step {k} of {segs:?}");
+            }
+        }
+        // A reversing motion shorter than the step, between forward ones: not swept, and the
+        // forward step after it is lost with it (the rule keeps no reversing step); the others
+        // are swept.
+        let steps = swept_steps(&[(Straight, 0.2), (Left, -0.03), (Straight, 0.2)], 0.05);
+        let lone = steps.iter().position(|s| s.1).unwrap();
+        assert_eq!(steps.iter().filter(|s| s.1).count(), 1);
+        assert!(!steps[lone].0 && !steps[lone + 1].0);
+        assert!(steps
+            .iter()
+            .enumerate()
+            .all(|(k, s)| k == lone || k == lone + 1 || s.0));
     }
 
     #[test]

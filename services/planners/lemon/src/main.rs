@@ -120,6 +120,10 @@ struct PlanArgs {
     /// cut short and joined by a brushing Dubins curve), for comparison.
     #[arg(long)]
     no_corner_shortcut: bool,
+    /// Links clean nothing (but the corner turns driven with the side brush out), for comparison:
+    /// by default the main brush runs on their forward motions (the robot file's `link_brush`).
+    #[arg(long)]
+    no_link_brush: bool,
     /// Seconds of planning after which every stage stops searching and the best complete plan
     /// found so far is written (its metrics' `cut` says what was cut short).
     #[arg(long, default_value_t = 10.0)]
@@ -349,6 +353,9 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
     };
     if args.differential {
         robot.drive = DriveMode::Differential;
+    }
+    if args.no_link_brush {
+        robot.link_brush = false;
     }
     let source = load_map(&args.map)?;
     let bm = build_bitmap(&source, &args.forbid).map_err(data)?;

@@ -73,7 +73,8 @@ pub enum SegmentKind {
 pub struct SegmentDoc {
     /// Kind.
     pub kind: SegmentKind,
-    /// Brush state.
+    /// Brush state (a link: `main` when its forward motions carry the main brush, the path
+    /// samples telling which; `side` for a corner turn; `none` when it cleans nothing).
     pub brush: Brush,
     /// Start configuration.
     pub start: Pose,
@@ -249,10 +250,24 @@ impl PlanDocument {
         let (mut lane_len, mut link_len) = (0.0, 0.0);
         let (mut n_wall, mut n_pillar, mut n_surf, mut n_astar) = (0, 0, 0, 0);
         for piece in &plan.pieces {
-            let brush = Plan::brush_of(piece);
             let samples = piece_samples(piece, PATH_STEP);
+            // A link's forward motions carry the main brush (`RobotConfig::link_brush`).
+            let flags = match piece {
+                Piece::Link {
+                    side_brush: false, ..
+                } if robot.link_brush => Some(crate::forward_brush(&samples)),
+                _ => None,
+            };
+            let brush = match &flags {
+                Some(f) if f.iter().any(|&b| b) => Brush::Main,
+                _ => Plan::brush_of(piece),
+            };
             let first = if path.is_empty() { 0 } else { path.len() - 1 };
             for (k, (q, rev)) in samples.iter().enumerate() {
+                let brush = match &flags {
+                    Some(f) if !f[k] => Brush::None,
+                    _ => brush,
+                };
                 if k == 0 && !path.is_empty() {
                     // Shared joint with the previous piece: keep one sample.
                     let last = path.len() - 1;

@@ -41,6 +41,11 @@ pub struct RobotConfig {
     pub cusp_time: f64,
     /// Drive mode.
     pub drive: DriveMode,
+    /// The main brush runs on the forward motions of the links between lanes (a scrubber's
+    /// squeegee picks up forward only, so reversing motions clean nothing); `false`: links clean
+    /// nothing but the corner turns driven with the side brush out (the behaviour before the
+    /// ninth session).
+    pub link_brush: bool,
 }
 
 impl Default for RobotConfig {
@@ -56,6 +61,7 @@ impl Default for RobotConfig {
             speed: 0.5,
             cusp_time: 2.0,
             drive: DriveMode::CarLike,
+            link_brush: true,
         }
     }
 }
@@ -79,6 +85,7 @@ impl RobotConfig {
                 speed: 0.3,
                 cusp_time: 0.0,
                 drive: DriveMode::Differential,
+                link_brush: true,
             }),
             _ => None,
         }
@@ -182,5 +189,8 @@ mod tests {
         let cfg = RobotConfig::from_str_any("{\"drive\": \"differential\"}", true).unwrap();
         assert_eq!(cfg.drive, DriveMode::Differential);
         assert_eq!(cfg.effective_cusp_time(), 0.0);
+        assert!(cfg.link_brush);
+        let cfg = RobotConfig::from_str_any("link_brush = false\n", false).unwrap();
+        assert!(!cfg.link_brush);
     }
 }
