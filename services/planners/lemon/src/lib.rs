@@ -42,6 +42,12 @@ use std::collections::HashMap;
 /// 60 000 every time, and a failed link took about 4 s).
 const FIRST_EXPANSIONS: usize = 20_000;
 
+/// How many of a room's lanes a link from another room may try to reach, one after the other in
+/// the order, before the room is closed for the round (its other lanes wait for the retry round,
+/// or are dropped in it). With one try, a room whose first lane starts where no search from the
+/// door arrives lost every lane: scrubber floor 18, 40 lanes dropped, the whole room.
+const ROOM_ENTRY_TRIES: usize = 3;
+
 /// Share of the time left that one back-out out of a place where links keep failing may use.
 const ESCAPE_SHARE: f64 = 0.1;
 
@@ -746,7 +752,10 @@ pub fn plan(
     let mut back_depth = 0usize;
     let mut k = 0;
     let mut dropped_by_budget = 0;
-    let mut closed_rooms: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
+    // Failed entries into each room from another one in this round (the room is closed after
+    // ROOM_ENTRY_TRIES of them).
+    let mut closed_rooms: std::collections::BTreeMap<u32, usize> =
+        std::collections::BTreeMap::new();
     while let Some((lane_len, lane)) = queue.pop_front() {
         k += 1;
         // A fair slice of what is left for each lane, so that one hard lane cannot take the
@@ -785,7 +794,16 @@ pub fn plan(
             inner: budget,
             until: used + (1.0 - used) * (3.0 * share).min(1.0),
         };
-        let closed = from_room != to_room && closed_rooms.contains(&to_room);
+        let entry_fails = if from_room != to_room {
+            closed_rooms.get(&to_room).copied().unwrap_or(0)
+        } else {
+            0
+        };
+        let closed = entry_fails >= ROOM_ENTRY_TRIES;
+        // A further try into a room whose entry failed: another of its lanes, searched as the
+        // first try was (no longer search, no back-out: the place is not a slot, the room may be
+        // closed to this robot).
+        let entry_retry = entry_fails > 0;
         // Thesis C.6: at a corner between two wall lanes, cut the end of the one and the start of
         // the other and join them with a Dubins curve, brushing, so the corner needs no manoeuvre.
         let mut lane = lane;
@@ -843,7 +861,7 @@ pub fn plan(
                 &slice,
                 // The full search in the retry round, or when the last link from here failed too
                 // (the lane may end in a slot that takes a long search to leave).
-                if retry_round || stuck_at == Some(cur) {
+                if !entry_retry && (retry_round || stuck_at == Some(cur)) {
                     60_000
                 } else {
                     FIRST_EXPANSIONS
@@ -851,7 +869,7 @@ pub fn plan(
             )
         };
         if found.is_none() && from_room != to_room && !room_labels.is_empty() {
-            closed_rooms.insert(to_room);
+            *closed_rooms.entry(to_room).or_insert(0) += 1;
         }
         // Stuck: the second link in a row that cannot leave this place (a lane can end in a slot
         // too tight to turn in or to search out of). Back out the way the robot came in (its last
@@ -867,6 +885,7 @@ pub fn plan(
             inner: budget,
             until: budget.used() + (1.0 - budget.used()) * ESCAPE_SHARE,
         };
+        let stuck = stuck && !entry_retry;
         if found.is_none() && stuck && !closed && !escape.exhausted() {
             // Further back at each failure from here: 1, 2, 4, ... lanes, up to 32.
             back_depth = (back_depth * 2).max(1);
