@@ -111,7 +111,9 @@ fn every_map_is_planned_within_its_time_limit_and_checked() {
     }
     if !cfg!(debug_assertions) {
         // Links between rooms door by door (the room/door graph): the generated floors' mean
-        // checker coverage was 0.651 before it, 0.728 with it (BENCHMARKS.md).
+        // checker coverage was 0.651 before it, 0.728 with it, 0.825–0.828 after the eighth
+        // session, 0.876 with the main brush on the links' forward motions and three tries into
+        // a room (ninth session; BENCHMARKS.md).
         let floors: Vec<f64> = lines
             .iter()
             .filter(|l| l.name.starts_with("floor-"))
@@ -119,7 +121,7 @@ fn every_map_is_planned_within_its_time_limit_and_checked() {
             .collect();
         let mean = floors.iter().sum::<f64>() / floors.len() as f64;
         assert!(
-            floors.len() == 30 && mean >= 0.70,
+            floors.len() == 30 && mean >= 0.83,
             "mean {mean}: {lines:#?}"
         );
     }

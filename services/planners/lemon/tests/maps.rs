@@ -80,6 +80,72 @@ fn room_pillars_is_covered() {
     );
 }
 
+/// The main brush runs on the links' forward motions only (`RobotConfig::link_brush`): in the
+/// document, every path step of a link whose two ends carry a brush is driven forward, some are,
+/// and the same plan with links that clean nothing covers less.
+#[test]
+fn links_brush_forward_only() {
+    let text = read_map("room_pillars.points.txt");
+    let pts = input::parse_points(&text).unwrap();
+    let run = |link_brush: bool| {
+        let bm = build_bitmap(
+            &MapSource::Points {
+                points: pts.clone(),
+                resolution: 0.05,
+            },
+            &[],
+        )
+        .unwrap();
+        let req = PlanRequest {
+            robot: RobotConfig {
+                link_brush,
+                ..Default::default()
+            },
+            pillar_radii: vec![0.3],
+            start: Some(pose(3.0, 3.0, 0.0)),
+            ..Default::default()
+        };
+        let p = plan(
+            bm,
+            &req,
+            &mut |_, _| {},
+            &transhumus_lemon::budget::Unlimited,
+        )
+        .unwrap();
+        PlanDocument::new(&p, None)
+    };
+    let (with, without) = (run(true), run(false));
+    let none = transhumus_lemon::Brush::None;
+    let (mut forward, mut reverse) = (0, 0);
+    for seg in with.segments.iter().filter(|s| {
+        matches!(s.kind, transhumus_lemon::output::SegmentKind::Link)
+            && s.brush != transhumus_lemon::Brush::Side
+    }) {
+        for k in seg.first_sample + 1..=seg.last_sample {
+            let (a, b) = (with.path[k - 1], with.path[k]);
+            if a.3 == none || b.3 == none {
+                continue;
+            }
+            let along = (b.0 - a.0) * a.2.cos() + (b.1 - a.1) * a.2.sin();
+            if along > 0.0 {
+                forward += 1;
+            } else {
+                reverse += 1;
+            }
+        }
+    }
+    assert!(forward > 100, "{forward} brushed link steps");
+    assert_eq!(reverse, 0, "brushed reversing steps");
+    // Same lanes and links, more floor swept.
+    assert_eq!(with.path.len(), without.path.len());
+    assert!(
+        with.metrics.coverage > without.metrics.coverage,
+        "{} <= {}",
+        with.metrics.coverage,
+        without.metrics.coverage
+    );
+}
+
 /// Obstacle rows of a floor plan, downsampled by `f` (a block is an obstacle if any of its
 /// pixels is).
 fn downsample(rows: &[Vec<bool>], f: usize) -> Vec<Vec<bool>> {
