@@ -5,7 +5,7 @@ use std::time::Instant;
 use transhumus_lemon::budget::Fraction;
 
 use clap::Args;
-use transhumus_lemon::check::{check_plan, CheckGrid};
+use transhumus_lemon::check::{check_plan_text, CheckGrid};
 use transhumus_lemon::output::PlanDocument;
 use transhumus_lemon::robot::{RobotConfig, PRESETS};
 use transhumus_lemon::{build_bitmap, floors, input, plan, rosmap, MapSource, PlanRequest};
@@ -159,8 +159,8 @@ pub struct Row {
     pub size: (usize, usize),
     /// Seconds from the map to the document.
     pub seconds: f64,
-    /// The plan document.
-    pub document: PlanDocument,
+    /// The plan document's metrics.
+    pub metrics: transhumus_lemon::output::Metrics,
     /// The checker's report.
     pub check: transhumus_lemon::check::CheckReport,
 }
@@ -230,13 +230,19 @@ pub fn run_one(
     };
     let p = plan(bm, &req, &mut |_, _| {}, &budget)?;
     let seconds = elapsed();
+    // The checker reads the document as `lemon check` does, from its JSON text; the plan and the
+    // document are dropped first, so that the peak memory is the planner's or the checker's, not
+    // both at once.
     let document = PlanDocument::new(&p, Some(seconds));
-    let doc_json = serde_json::to_value(&document)?;
-    let check = check_plan(&doc_json, &CheckGrid::from_source(&entry.source)?)?;
+    drop(p);
+    let text = serde_json::to_string(&document)?;
+    let metrics = document.metrics.clone();
+    drop(document);
+    let check = check_plan_text(&text, &CheckGrid::from_source(&entry.source)?)?;
     Ok(Row {
         size,
         seconds,
-        document,
+        metrics,
         check,
     })
 }
@@ -327,7 +333,7 @@ fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
     let peak = peak_rss_kb();
     match result {
         Ok(r) => {
-            let m = &r.document.metrics;
+            let m = &r.metrics;
             println!(
                 "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} |",
                 entry.name,

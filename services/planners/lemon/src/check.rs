@@ -444,13 +444,73 @@ pub fn check_plan_pixels(
         num(&doc["start"]["x"], "start.x")?,
         num(&doc["start"]["y"], "start.y")?,
     );
-    let reach = reachable(grid, &g, start)?;
+    judge(grid, &g, start, &samples)
+}
+
+/// The fields of a plan document that the checker reads, parsed from its text without a JSON
+/// tree of the whole path (a tree node per number of every sample: 175 MB for the home robot's
+/// 58 km path on the 200 m × 80 m map, against 48 bytes a sample here).
+#[derive(serde::Deserialize)]
+struct DocText {
+    robot: Value,
+    start: Value,
+    path: Vec<(f64, f64, f64, BrushText)>,
+}
+
+#[derive(serde::Deserialize, Clone, Copy)]
+#[serde(rename_all = "snake_case")]
+enum BrushText {
+    Side,
+    Main,
+    None,
+}
+
+/// As [`check_plan`], from the document's JSON text: the same verdicts, with less memory for a
+/// long path. A document that does not parse is refused with serde's message (naming the line and
+/// column); a non-finite number cannot be written in JSON.
+pub fn check_plan_text(text: &str, grid: &CheckGrid) -> Result<CheckReport> {
+    let doc: DocText = serde_json::from_str(text).map_err(|e| LemonError::MapFile {
+        field: "plan document".into(),
+        reason: e.to_string(),
+    })?;
+    let g = geometry(&serde_json::json!({ "robot": doc.robot }))?;
+    let samples: Vec<Sample> = doc
+        .path
+        .iter()
+        .map(|&(x, y, t, b)| {
+            let band = match b {
+                BrushText::Side => Some(g.side),
+                BrushText::Main => Some(g.main),
+                BrushText::None => None,
+            };
+            (x, y, t, band)
+        })
+        .collect();
+    drop(doc.path);
+    let start = (
+        num(&doc.start["x"], "start.x")?,
+        num(&doc.start["y"], "start.y")?,
+    );
+    judge(grid, &g, start, &samples).map(|(r, _)| r)
+}
+
+/// One path sample: x, y, heading, and the lateral band its brush sweeps (`None`: no brush).
+type Sample = (f64, f64, f64, Option<(f64, f64)>);
+
+/// The verdicts of a path of `samples` from `start` for a robot of geometry `g`.
+fn judge(
+    grid: &CheckGrid,
+    g: &Geometry,
+    start: (f64, f64),
+    samples: &[Sample],
+) -> Result<(CheckReport, Vec<PixelVerdict>)> {
+    let reach = reachable(grid, g, start)?;
     let mut painted = vec![false; grid.free.len()];
     let mut collisions = 0;
     let mut first_collisions = Vec::new();
     let mut max_gap: f64 = 0.0;
     for (k, &(x, y, t, _)) in samples.iter().enumerate() {
-        if body_hits(grid, &g, x, y, t) {
+        if body_hits(grid, g, x, y, t) {
             collisions += 1;
             if first_collisions.len() < 20 {
                 first_collisions.push(k);
@@ -579,8 +639,19 @@ mod tests {
                 }
             })
             .collect();
-        let r2 = check_plan(&doc(half), &grid).expect("check");
+        let r2 = check_plan(&doc(half.clone()), &grid).expect("check");
         assert!(r2.coverage < 0.6 * r.coverage, "{r2:?}");
+        // From the document's text: the same report, fields it does not read ignored.
+        for p in [&path, &half] {
+            let mut d = doc(p.clone());
+            d["segments"] = json!([{"kind": "link", "brush": "main"}]);
+            let text = serde_json::to_string(&d).unwrap();
+            let (a, b) = (
+                check_plan(&d, &grid).expect("check"),
+                check_plan_text(&text, &grid).expect("check"),
+            );
+            assert_eq!(format!("{a:?}"), format!("{b:?}"));
+        }
         // A sample driven into the wall.
         path.push(json!([4.1, 1.5, 0.0, "none"]));
         let r3 = check_plan(&doc(path), &grid).expect("check");
@@ -610,6 +681,8 @@ mod tests {
         assert_eq!(r.coverage, 0.0);
         let mut bad = doc(vec![json!([1, 1, 0, "mop"])]);
         assert!(check_plan(&bad, &grid).is_err());
+        assert!(check_plan_text(&bad.to_string(), &grid).is_err());
+        assert!(check_plan_text("{\"path\": [", &grid).is_err());
         bad["robot"]["config"]["width"] = json!("wide");
         assert!(check_plan(&bad, &grid)
             .unwrap_err()
