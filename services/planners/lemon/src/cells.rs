@@ -163,14 +163,18 @@ pub fn cellular_surface_lanes(
     }
     let mut out = Vec::new();
     let mut infos = Vec::new();
+    // Each lane of the dominant sweep is moved into its cell, not copied: on the 200 m × 80 m
+    // split map the home robot's lanes hold 2 million poses, and a copy of them all was a sixth of
+    // the peak memory.
+    let mut base: Vec<Option<Lane>> = base.into_iter().map(Some).collect();
     for cell in 0..n_cells {
-        let members: Vec<&Lane> = base
-            .iter()
+        let owned: Vec<Lane> = base
+            .iter_mut()
             .zip(&cell_of)
             .filter(|(_, &c)| c == cell)
-            .map(|(l, _)| l)
+            .filter_map(|(l, _)| l.take())
             .collect();
-        let owned: Vec<Lane> = members.iter().map(|l| (*l).clone()).collect();
+        let members = &owned;
         let base_time = sweep_time(&owned, robot, turn);
         if members.len() < 3 || cut || budget.exhausted() {
             cut |= members.len() >= 3;
@@ -188,7 +192,7 @@ pub fn cellular_surface_lanes(
         // Centre positions allowed in this cell: the strips between its lanes.
         let mut mask = vec![false; bm.width * bm.height];
         let ext = (robot.length / 2.0 / (bm.res / 2.0)).ceil() as i64;
-        for l in &members {
+        for l in members {
             // The lane extended at both ends by half a body length.
             let (a, b) = (l.start(), l.end());
             let step = bm.res / 2.0;

@@ -391,6 +391,7 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
             tracing::debug!(
                 stage,
                 elapsed_s = t0.elapsed().as_secs_f64(),
+                peak_mb = bench_cmd::peak_rss_kb().unwrap_or(0) / 1024,
                 "stage started"
             );
             last_stage = stage.to_string();
