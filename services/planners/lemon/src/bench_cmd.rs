@@ -238,7 +238,7 @@ pub fn run_one(
     let text = serde_json::to_string(&document)?;
     let metrics = document.metrics.clone();
     drop(document);
-    let check = check_plan_text(&text, &CheckGrid::from_source(&entry.source)?)?;
+    let check = check_plan_text(text, &CheckGrid::from_source(&entry.source)?)?;
     Ok(Row {
         size,
         seconds,
@@ -365,7 +365,7 @@ fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
 
 /// The process's peak resident set (kB, `VmHWM` of `/proc/self/status`); `None` where that file is
 /// missing.
-fn peak_rss_kb() -> Option<u64> {
+pub fn peak_rss_kb() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     line.trim_start_matches("VmHWM:")

@@ -423,9 +423,9 @@ pub fn check_plan_pixels(
     for (k, s) in path.iter().enumerate() {
         let what = format!("path[{k}]");
         let brush = match s[3].as_str() {
-            Some("side") => Some(g.side),
-            Some("main") => Some(g.main),
-            Some("none") => None,
+            Some("side") => BrushText::Side,
+            Some("main") => BrushText::Main,
+            Some("none") => BrushText::None,
             _ => {
                 return Err(LemonError::MapFile {
                     field: what,
@@ -465,37 +465,25 @@ enum BrushText {
     None,
 }
 
-/// As [`check_plan`], from the document's JSON text: the same verdicts, with less memory for a
-/// long path. A document that does not parse is refused with serde's message (naming the line and
+/// As [`check_plan`], from the document's JSON text (dropped once parsed): the same verdicts,
+/// with less memory for a long path. A document that does not parse is refused with serde's message (naming the line and
 /// column); a non-finite number cannot be written in JSON.
-pub fn check_plan_text(text: &str, grid: &CheckGrid) -> Result<CheckReport> {
-    let doc: DocText = serde_json::from_str(text).map_err(|e| LemonError::MapFile {
+pub fn check_plan_text(text: String, grid: &CheckGrid) -> Result<CheckReport> {
+    let doc: DocText = serde_json::from_str(&text).map_err(|e| LemonError::MapFile {
         field: "plan document".into(),
         reason: e.to_string(),
     })?;
+    drop(text);
     let g = geometry(&serde_json::json!({ "robot": doc.robot }))?;
-    let samples: Vec<Sample> = doc
-        .path
-        .iter()
-        .map(|&(x, y, t, b)| {
-            let band = match b {
-                BrushText::Side => Some(g.side),
-                BrushText::Main => Some(g.main),
-                BrushText::None => None,
-            };
-            (x, y, t, band)
-        })
-        .collect();
-    drop(doc.path);
     let start = (
         num(&doc.start["x"], "start.x")?,
         num(&doc.start["y"], "start.y")?,
     );
-    judge(grid, &g, start, &samples).map(|(r, _)| r)
+    judge(grid, &g, start, &doc.path).map(|(r, _)| r)
 }
 
-/// One path sample: x, y, heading, and the lateral band its brush sweeps (`None`: no brush).
-type Sample = (f64, f64, f64, Option<(f64, f64)>);
+/// One path sample: x, y, heading, brush.
+type Sample = (f64, f64, f64, BrushText);
 
 /// The verdicts of a path of `samples` from `start` for a robot of geometry `g`.
 fn judge(
@@ -519,8 +507,13 @@ fn judge(
         if k == 0 {
             continue;
         }
+        let band_of = |b: BrushText| match b {
+            BrushText::Side => Some(g.side),
+            BrushText::Main => Some(g.main),
+            BrushText::None => None,
+        };
         let (px, py, pt, pb) = samples[k - 1];
-        let b = samples[k].3;
+        let (pb, b) = (band_of(pb), band_of(samples[k].3));
         max_gap = max_gap.max((x - px).hypot(y - py));
         // A joint sample carries the next piece's brush: a step is painted only when both of its
         // ends brush, with the narrower of the two strips.
@@ -648,7 +641,7 @@ mod tests {
             let text = serde_json::to_string(&d).unwrap();
             let (a, b) = (
                 check_plan(&d, &grid).expect("check"),
-                check_plan_text(&text, &grid).expect("check"),
+                check_plan_text(text, &grid).expect("check"),
             );
             assert_eq!(format!("{a:?}"), format!("{b:?}"));
         }
@@ -681,8 +674,8 @@ mod tests {
         assert_eq!(r.coverage, 0.0);
         let mut bad = doc(vec![json!([1, 1, 0, "mop"])]);
         assert!(check_plan(&bad, &grid).is_err());
-        assert!(check_plan_text(&bad.to_string(), &grid).is_err());
-        assert!(check_plan_text("{\"path\": [", &grid).is_err());
+        assert!(check_plan_text(bad.to_string(), &grid).is_err());
+        assert!(check_plan_text("{\"path\": [".into(), &grid).is_err());
         bad["robot"]["config"]["width"] = json!("wide");
         assert!(check_plan(&bad, &grid)
             .unwrap_err()
