@@ -666,7 +666,9 @@ impl Bitmap {
             let (sin_q, cos_q) = q.heading.sin_cos();
             for t in 0..=n {
                 let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
-                let p = q.local_to_world(0.0, lat);
+                // `q.local_to_world(0.0, lat)` with the pose's sine and cosine taken once (the
+                // same numbers: they were an eighth of the split map's planning time).
+                let p = Point::new(q.x - lat * sin_q, q.y + lat * cos_q);
                 if let Some((i, j)) = self.world_to_pixel(&p) {
                     let k = self.idx(i, j);
                     let l = self.labels[k];
@@ -698,7 +700,7 @@ impl Bitmap {
             let (sin_q, cos_q) = q.heading.sin_cos();
             for t in 0..=n {
                 let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
-                let p = q.local_to_world(0.0, lat);
+                let p = Point::new(q.x - lat * sin_q, q.y + lat * cos_q);
                 if let Some((i, j)) = self.world_to_pixel(&p) {
                     let c = self.pixel_center(i, j);
                     let lat_c = -(c.x - q.x) * sin_q + (c.y - q.y) * cos_q;

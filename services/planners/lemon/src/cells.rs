@@ -6,8 +6,8 @@
 
 use crate::bitmap::{Bitmap, CLEANED, REACHABLE};
 use crate::curves::{dubins, reeds_shepp};
-use crate::geom::Pose;
-use crate::geom::{pose, PoseExt};
+use crate::geom::pose;
+use crate::geom::{Point, Pose};
 use crate::lanes::{surface_lanes, Lane};
 use crate::robot::RobotConfig;
 use std::f64::consts::PI;
@@ -109,21 +109,26 @@ fn sweep_time(lanes: &[Lane], robot: &RobotConfig, turn: f64) -> f64 {
 }
 
 fn gain(bm: &Bitmap, lanes: &[Lane], band: (f64, f64)) -> usize {
-    let mut seen = std::collections::HashSet::new();
+    // The distinct pixels, sorted and deduplicated (a hash set before: the same count).
+    let mut seen = Vec::new();
     for l in lanes {
         for q in l.poses.iter().step_by(2) {
             let n = ((band.1 - band.0) / bm.res).ceil() as usize;
+            let (s, c) = q.heading.sin_cos();
             for t in 0..=n {
                 let lat = band.0 + (band.1 - band.0) * t as f64 / n as f64;
-                if let Some((i, j)) = bm.world_to_pixel(&q.local_to_world(0.0, lat)) {
+                // `q.local_to_world(0.0, lat)`, the sine and cosine taken once.
+                if let Some((i, j)) = bm.world_to_pixel(&Point::new(q.x - lat * s, q.y + lat * c)) {
                     let lab = bm.label(i, j);
                     if lab & REACHABLE != 0 && lab & CLEANED == 0 {
-                        seen.insert(bm.idx(i, j));
+                        seen.push(bm.idx(i, j));
                     }
                 }
             }
         }
     }
+    seen.sort_unstable();
+    seen.dedup();
     seen.len()
 }
 
@@ -216,10 +221,12 @@ pub fn cellular_surface_lanes(
                 .collect();
             for q in l.poses.iter().chain(ahead.iter()) {
                 let n = (spacing / bm.res).ceil() as usize * 2;
+                let (s, c) = q.heading.sin_cos();
                 for t in 0..=n {
                     let lat =
                         -spacing / 2.0 - bm.res + (spacing + 2.0 * bm.res) * t as f64 / n as f64;
-                    if let Some((i, j)) = bm.world_to_pixel(&q.local_to_world(0.0, lat)) {
+                    let p = Point::new(q.x - lat * s, q.y + lat * c);
+                    if let Some((i, j)) = bm.world_to_pixel(&p) {
                         mask[bm.idx(i, j)] = true;
                     }
                 }
