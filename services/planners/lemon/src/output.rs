@@ -190,6 +190,20 @@ fn round_pose(p: &Pose) -> Pose {
     pose(r4(p.x), r4(p.y), r4(p.heading))
 }
 
+/// The wider of two brush states (no brush, the main brush's strip, the side strip that holds it).
+pub fn wider(a: Brush, b: Brush) -> Brush {
+    let rank = |x: Brush| match x {
+        Brush::None => 0,
+        Brush::Main => 1,
+        Brush::Side => 2,
+    };
+    if rank(a) >= rank(b) {
+        a
+    } else {
+        b
+    }
+}
+
 /// Samples of a piece at most `step` apart, with reverse flags.
 pub fn piece_samples(piece: &Piece, step: f64) -> Vec<(Pose, bool)> {
     match piece {
@@ -269,9 +283,15 @@ impl PlanDocument {
                     _ => brush,
                 };
                 if k == 0 && !path.is_empty() {
-                    // Shared joint with the previous piece: keep one sample.
+                    // Shared joint with the previous piece: keep one sample, with the wider of
+                    // the two pieces' brushes there. A step is swept with the narrower brush of
+                    // its two ends (the checker's rule), so each step beside the joint is swept
+                    // with its own piece's brush: before, the joint took the next piece's, and a
+                    // lane followed by a link starting in reverse lost its last step (on home
+                    // floor 19, 0.5 % of the floor the checker found missed and the planner swept).
                     let last = path.len() - 1;
-                    path[last] = (r4(q.x), r4(q.y), r4(q.heading), brush);
+                    let joint = wider(path[last].3, brush);
+                    path[last] = (r4(q.x), r4(q.y), r4(q.heading), joint);
                 } else {
                     path.push((r4(q.x), r4(q.y), r4(q.heading), brush));
                 }

@@ -82,7 +82,8 @@ fn room_pillars_is_covered() {
 
 /// The main brush runs on the links' forward motions only (`RobotConfig::link_brush`): in the
 /// document, every path step of a link whose two ends carry a brush is driven forward, some are,
-/// and the same plan with links that clean nothing covers less.
+/// every step of every lane is brushed, and the same plan with links that clean nothing covers
+/// less.
 #[test]
 fn links_brush_forward_only() {
     let text = read_map("room_pillars.points.txt");
@@ -136,6 +137,20 @@ fn links_brush_forward_only() {
     }
     assert!(forward > 100, "{forward} brushed link steps");
     assert_eq!(reverse, 0, "brushed reversing steps");
+    // Every lane's steps are swept, its first and last ones too (the joint with the next piece
+    // carries the wider of the two brushes).
+    for seg in with
+        .segments
+        .iter()
+        .filter(|s| !matches!(s.kind, transhumus_lemon::output::SegmentKind::Link))
+    {
+        for k in seg.first_sample + 1..=seg.last_sample {
+            assert!(
+                with.path[k - 1].3 != none && with.path[k].3 != none,
+                "lane step {k} not brushed"
+            );
+        }
+    }
     // Same lanes and links, more floor swept.
     assert_eq!(with.path.len(), without.path.len());
     assert!(
