@@ -5,7 +5,7 @@ use std::time::Instant;
 use transhumus_lemon::budget::Fraction;
 
 use clap::Args;
-use transhumus_lemon::check::{check_plan, CheckGrid};
+use transhumus_lemon::check::{check_plan_text, CheckGrid};
 use transhumus_lemon::output::PlanDocument;
 use transhumus_lemon::robot::{RobotConfig, PRESETS};
 use transhumus_lemon::{build_bitmap, floors, input, plan, rosmap, MapSource, PlanRequest};
@@ -35,6 +35,9 @@ pub struct BenchArgs {
     /// Without the C.6 corner shortcut, for comparison.
     #[arg(long)]
     no_corner_shortcut: bool,
+    /// Links clean nothing (but the corner turns), for comparison.
+    #[arg(long)]
+    no_link_brush: bool,
     /// Internal: plan only map number K of the corpus, in this process (the parent runs one child
     /// process per map to measure each map's peak memory).
     #[arg(long, hide = true, value_name = "K")]
@@ -156,8 +159,8 @@ pub struct Row {
     pub size: (usize, usize),
     /// Seconds from the map to the document.
     pub seconds: f64,
-    /// The plan document.
-    pub document: PlanDocument,
+    /// The plan document's metrics.
+    pub metrics: transhumus_lemon::output::Metrics,
     /// The checker's report.
     pub check: transhumus_lemon::check::CheckReport,
 }
@@ -227,13 +230,19 @@ pub fn run_one(
     };
     let p = plan(bm, &req, &mut |_, _| {}, &budget)?;
     let seconds = elapsed();
+    // The checker reads the document as `lemon check` does, from its JSON text; the plan and the
+    // document are dropped first, so that the peak memory is the planner's or the checker's, not
+    // both at once.
     let document = PlanDocument::new(&p, Some(seconds));
-    let doc_json = serde_json::to_value(&document)?;
-    let check = check_plan(&doc_json, &CheckGrid::from_source(&entry.source)?)?;
+    drop(p);
+    let text = serde_json::to_string(&document)?;
+    let metrics = document.metrics.clone();
+    drop(document);
+    let check = check_plan_text(text, &CheckGrid::from_source(&entry.source)?)?;
     Ok(Row {
         size,
         seconds,
-        document,
+        metrics,
         check,
     })
 }
@@ -283,6 +292,9 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         if args.no_corner_shortcut {
             cmd.arg("--no-corner-shortcut");
         }
+        if args.no_link_brush {
+            cmd.arg("--no-link-brush");
+        }
         let out = cmd.output()?;
         let line = String::from_utf8_lossy(&out.stdout);
         match line.lines().find(|l| l.starts_with("| ")) {
@@ -305,7 +317,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
 
 /// One map of the corpus (index `k`), in a process of its own: its line of the table.
 fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
-    let robot = RobotConfig::preset(&args.preset).unwrap_or_default();
+    let mut robot = RobotConfig::preset(&args.preset).unwrap_or_default();
+    robot.link_brush = !args.no_link_brush;
     let entry = corpus(&args.corpus, args.seeds, Some(k))?
         .into_iter()
         .next()
@@ -320,7 +333,7 @@ fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
     let peak = peak_rss_kb();
     match result {
         Ok(r) => {
-            let m = &r.document.metrics;
+            let m = &r.metrics;
             println!(
                 "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} |",
                 entry.name,
@@ -352,7 +365,7 @@ fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
 
 /// The process's peak resident set (kB, `VmHWM` of `/proc/self/status`); `None` where that file is
 /// missing.
-fn peak_rss_kb() -> Option<u64> {
+pub fn peak_rss_kb() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
     let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
     line.trim_start_matches("VmHWM:")

@@ -42,6 +42,12 @@ use std::collections::HashMap;
 /// 60 000 every time, and a failed link took about 4 s).
 const FIRST_EXPANSIONS: usize = 20_000;
 
+/// How many of a room's lanes a link from another room may try to reach, one after the other in
+/// the order, before the room is closed for the round (its other lanes wait for the retry round,
+/// or are dropped in it). With one try, a room whose first lane starts where no search from the
+/// door arrives lost every lane: scrubber floor 18, 40 lanes dropped, the whole room.
+const ROOM_ENTRY_TRIES: usize = 3;
+
 /// Share of the time left that one back-out out of a place where links keep failing may use.
 const ESCAPE_SHARE: f64 = 0.1;
 
@@ -746,7 +752,10 @@ pub fn plan(
     let mut back_depth = 0usize;
     let mut k = 0;
     let mut dropped_by_budget = 0;
-    let mut closed_rooms: std::collections::BTreeSet<u32> = std::collections::BTreeSet::new();
+    // Failed entries into each room from another one in this round (the room is closed after
+    // ROOM_ENTRY_TRIES of them).
+    let mut closed_rooms: std::collections::BTreeMap<u32, usize> =
+        std::collections::BTreeMap::new();
     while let Some((lane_len, lane)) = queue.pop_front() {
         k += 1;
         // A fair slice of what is left for each lane, so that one hard lane cannot take the
@@ -785,7 +794,16 @@ pub fn plan(
             inner: budget,
             until: used + (1.0 - used) * (3.0 * share).min(1.0),
         };
-        let closed = from_room != to_room && closed_rooms.contains(&to_room);
+        let entry_fails = if from_room != to_room {
+            closed_rooms.get(&to_room).copied().unwrap_or(0)
+        } else {
+            0
+        };
+        let closed = entry_fails >= ROOM_ENTRY_TRIES;
+        // A further try into a room whose entry failed: another of its lanes, searched as the
+        // first try was (no longer search, no back-out: the place is not a slot, the room may be
+        // closed to this robot).
+        let entry_retry = entry_fails > 0;
         // Thesis C.6: at a corner between two wall lanes, cut the end of the one and the start of
         // the other and join them with a Dubins curve, brushing, so the corner needs no manoeuvre.
         let mut lane = lane;
@@ -843,7 +861,7 @@ pub fn plan(
                 &slice,
                 // The full search in the retry round, or when the last link from here failed too
                 // (the lane may end in a slot that takes a long search to leave).
-                if retry_round || stuck_at == Some(cur) {
+                if !entry_retry && (retry_round || stuck_at == Some(cur)) {
                     60_000
                 } else {
                     FIRST_EXPANSIONS
@@ -851,7 +869,7 @@ pub fn plan(
             )
         };
         if found.is_none() && from_room != to_room && !room_labels.is_empty() {
-            closed_rooms.insert(to_room);
+            *closed_rooms.entry(to_room).or_insert(0) += 1;
         }
         // Stuck: the second link in a row that cannot leave this place (a lane can end in a slot
         // too tight to turn in or to search out of). Back out the way the robot came in (its last
@@ -867,6 +885,7 @@ pub fn plan(
             inner: budget,
             until: budget.used() + (1.0 - budget.used()) * ESCAPE_SHARE,
         };
+        let stuck = stuck && !entry_retry;
         if found.is_none() && stuck && !closed && !escape.exhausted() {
             // Further back at each failure from here: 1, 2, 4, ... lanes, up to 32.
             back_depth = (back_depth * 2).max(1);
@@ -1014,7 +1033,29 @@ pub fn plan(
                     bm.sweep_band(&poses, a, b, CLEANED, 0);
                 }
             }
-            Piece::Link { .. } => {}
+            Piece::Link { from, link, .. } => {
+                if !robot.link_brush {
+                    continue;
+                }
+                if let Some((a, b)) = brush_band(Some(LaneKind::Surface), &robot, bm.res) {
+                    let samples = link.curve.sample(from, bm.res / 2.0);
+                    let flags = forward_brush(&samples);
+                    let mut run: Vec<Pose> = Vec::new();
+                    for ((q, _), on) in samples.iter().zip(&flags) {
+                        if *on {
+                            run.push(*q);
+                        } else {
+                            if run.len() > 1 {
+                                bm.sweep_band(&run, a, b, CLEANED, 0);
+                            }
+                            run.clear();
+                        }
+                    }
+                    if run.len() > 1 {
+                        bm.sweep_band(&run, a, b, CLEANED, 0);
+                    }
+                }
+            }
         }
     }
     let _ = CENTER_OK;
@@ -1042,6 +1083,20 @@ pub fn plan(
         rooms: n_rooms,
         piece_rooms,
     })
+}
+
+/// Which samples of a link (as [`Curve::sample`] gives them, each with the reverse flag of the
+/// step that ends on it, the first with its first motion's) carry the main brush when it runs on
+/// the forward motions only ([`RobotConfig::link_brush`]): a step between two samples is swept
+/// when both carry it, so a sample carries it when the step ending on it is driven forward, or the
+/// step leaving it is and the one ending on it is not a lone reversing step after a forward one.
+/// No reversing step is swept, and every forward step is but the one right after a lone
+/// reversing step (a reversing motion shorter than the sampling step) that follows a forward one.
+pub fn forward_brush(samples: &[(Pose, bool)]) -> Vec<bool> {
+    let rev: Vec<bool> = samples.iter().map(|s| s.1).collect();
+    (0..rev.len())
+        .map(|k| !rev[k] || (k + 1 < rev.len() && !rev[k + 1] && (k == 0 || rev[k - 1])))
+        .collect()
 }
 
 impl Plan {
@@ -1144,6 +1199,60 @@ mod tests {
         let c = curves::dubins(&prev.poses[k1], &next.poses[k2], robot.turning_radius);
         assert!(!c.segs.is_empty());
         shortcut_loss_px(bm, robot, prev, next, (k1, &c, k2))
+    }
+
+    /// Steps of `curve` from the origin swept under [`forward_brush`]: (swept, reversing) per step.
+    fn swept_steps(segs: &[(curves::SegKind, f64)], step: f64) -> Vec<(bool, bool)> {
+        let curve = Curve {
+            segs: segs
+                .iter()
+                .map(|&(kind, length)| curves::CurveSeg { kind, length })
+                .collect(),
+            radius: 0.5,
+        };
+        let samples = curve.sample(&pose(0.0, 0.0, 0.0), step);
+        let flags = forward_brush(&samples);
+        assert_eq!(flags.len(), samples.len());
+        (1..samples.len())
+            .map(|k| (flags[k - 1] && flags[k], samples[k].1))
+            .collect()
+    }
+
+    #[test]
+    fn links_brush_their_forward_steps_only() {
+        use curves::SegKind::{Left, Right, Straight};
+        // Forward, reverse, forward, reverse, reverse, forward: every forward step swept, no
+        // reversing one, whichever way the link starts.
+        for segs in [
+            vec![
+                (Straight, 0.4),
+                (Left, -0.3),
+                (Right, 0.5),
+                (Straight, -0.2),
+                (Left, -0.3),
+                (Straight, 0.25),
+            ],
+            vec![(Left, -0.3), (Straight, 0.5), (Right, -0.2)],
+            vec![(Straight, 1.0)],
+            vec![(Straight, -1.0)],
+        ] {
+            let steps = swept_steps(&segs, 0.05);
+            assert!(steps.iter().any(|s| !s.1) == segs.iter().any(|s| s.1 > 0.0));
+            for (k, (swept, rev)) in steps.iter().enumerate() {
+                assert_eq!(*swept, !rev, "step {k} of {segs:?}");
+            }
+        }
+        // A reversing motion shorter than the step, between forward ones: not swept, and the
+        // forward step after it is lost with it (the rule keeps no reversing step); the others
+        // are swept.
+        let steps = swept_steps(&[(Straight, 0.2), (Left, -0.03), (Straight, 0.2)], 0.05);
+        let lone = steps.iter().position(|s| s.1).unwrap();
+        assert_eq!(steps.iter().filter(|s| s.1).count(), 1);
+        assert!(!steps[lone].0 && !steps[lone + 1].0);
+        assert!(steps
+            .iter()
+            .enumerate()
+            .all(|(k, s)| k == lone || k == lone + 1 || s.0));
     }
 
     #[test]
