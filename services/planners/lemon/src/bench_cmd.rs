@@ -263,7 +263,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             "CPU time of the planning thread"
         }
     );
-    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes | wall corners | cusps / corner | shortcuts | peak MB |");
+    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes | door crossings (≤ 2 × (rooms − 1)) | wall corners | cusps / corner | shortcuts | peak MB |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let names: Vec<String> = corpus(&args.corpus, args.seeds, None)?
         .into_iter()
@@ -301,7 +301,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             Some(l) if out.status.success() => println!("{l}"),
             _ => {
                 println!(
-                "| {name} | error: the child process failed ({}): {} | | | | | | | | | | | | | | |",
+                "| {name} | error: the child process failed ({}): {} | | | | | | | | | | | | | | | |",
                 out.status,
                 String::from_utf8_lossy(&out.stderr).trim().replace('\n', " ")
             )
@@ -335,7 +335,7 @@ fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
         Ok(r) => {
             let m = &r.metrics;
             println!(
-                "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} |",
+                "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} / {} | {} | {:.2} | {} | {} |",
                 entry.name,
                 r.size.0,
                 r.size.1,
@@ -349,6 +349,8 @@ fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
                 if m.cut.is_empty() { "no" } else { "yes" },
                 m.rooms,
                 m.room_changes,
+                m.door_crossings,
+                m.door_crossing_bound,
                 m.wall_corners,
                 m.cusps_per_wall_corner,
                 m.corner_shortcuts,
@@ -356,7 +358,7 @@ fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
             );
         }
         Err(e) => println!(
-            "| {} | error: {e:#} | | | | | | | | | | | | | | |",
+            "| {} | error: {e:#} | | | | | | | | | | | | | | | |",
             entry.name
         ),
     }

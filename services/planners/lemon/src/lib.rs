@@ -183,6 +183,9 @@ pub struct Plan {
     pub rooms: usize,
     /// Room of each piece's start (empty with `whole_floor`), for counting door crossings.
     pub piece_rooms: Vec<u32>,
+    /// Times the sampled path goes from one room into another ([`rooms::door_crossings`]; 0 with
+    /// `whole_floor`).
+    pub door_crossings: usize,
 }
 
 /// Builds and labels the bitmap (obstacles, forbidden zones, BOUNDARY, distance fields).
@@ -1070,6 +1073,19 @@ pub fn plan(
             })
             .collect()
     };
+    // The path as the document samples it, room by room.
+    let door_crossings = if room_labels.is_empty() {
+        0
+    } else {
+        rooms::door_crossings(
+            pieces.iter().flat_map(|piece| {
+                output::piece_samples(piece, output::PATH_STEP)
+                    .into_iter()
+                    .map(|(p, _)| rooms::room_at(&bm, &room_labels, &p.point()))
+            }),
+            (rooms::DOOR_DWELL / output::PATH_STEP).ceil() as usize,
+        )
+    };
     Ok(Plan {
         dominant_direction: (walls.dominant_local + bm.angle).rem_euclid(std::f64::consts::PI),
         bitmap: bm,
@@ -1082,6 +1098,7 @@ pub fn plan(
         cut,
         rooms: n_rooms,
         piece_rooms,
+        door_crossings,
     })
 }
 

@@ -151,6 +151,10 @@ pub struct Metrics {
     pub rooms: usize,
     /// Times the path goes from a lane in one room to a lane in another.
     pub room_changes: usize,
+    /// Times the sampled path goes from one room into another (through a door).
+    pub door_crossings: usize,
+    /// What a plan visiting the rooms one by one stays within: `2 × (rooms − 1)`.
+    pub door_crossing_bound: usize,
     /// Corners between consecutive wall lanes ([`crate::is_wall_corner`]).
     pub wall_corners: usize,
     /// Cusps of the links at those corners.
@@ -420,6 +424,8 @@ impl PlanDocument {
             cut: plan.cut.clone(),
             rooms: plan.rooms,
             room_changes: plan.piece_rooms.windows(2).filter(|w| w[0] != w[1]).count(),
+            door_crossings: plan.door_crossings,
+            door_crossing_bound: crate::rooms::door_crossing_bound(plan.rooms),
             wall_corners,
             wall_corner_cusps,
             cusps_per_wall_corner: if wall_corners > 0 {

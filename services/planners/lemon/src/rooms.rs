@@ -100,6 +100,49 @@ pub fn room_at(bm: &Bitmap, labels: &[u32], p: &crate::geom::Point) -> u32 {
         .map_or(NO_ROOM, |(i, j)| labels[bm.idx(i, j)])
 }
 
+/// How far (m) a path must go on in another room before [`door_crossings`] counts it there: a
+/// lane that ends in a doorway touches the pixels the next room's watershed took without going
+/// through the door.
+pub const DOOR_DWELL: f64 = 0.5;
+
+/// Door crossings of a path: how many times the room of its successive `rooms` (one per path
+/// sample, [`NO_ROOM`] for a sample over no reachable pixel, which is skipped) changes to another
+/// one that then holds for at least `dwell` labelled samples. A path that finishes each room
+/// before it goes on, over a tree of rooms, crosses each door at most twice: at most
+/// `2 × (rooms − 1)` ([`door_crossing_bound`]).
+pub fn door_crossings(rooms: impl IntoIterator<Item = u32>, dwell: usize) -> usize {
+    let dwell = dwell.max(1);
+    let mut current = NO_ROOM;
+    let (mut candidate, mut run) = (NO_ROOM, 0);
+    let mut crossings = 0;
+    for room in rooms.into_iter().filter(|&r| r != NO_ROOM) {
+        if current == NO_ROOM {
+            current = room;
+            continue;
+        }
+        if room == current {
+            run = 0;
+            continue;
+        }
+        if room == candidate {
+            run += 1;
+        } else {
+            (candidate, run) = (room, 1);
+        }
+        if run >= dwell {
+            crossings += 1;
+            current = room;
+            run = 0;
+        }
+    }
+    crossings
+}
+
+/// The door crossings of a plan that visits `rooms` rooms one by one: `2 × (rooms − 1)` (issue 14).
+pub fn door_crossing_bound(rooms: usize) -> usize {
+    2 * rooms.saturating_sub(1)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -107,6 +150,26 @@ mod tests {
     use crate::geom::pose;
     use crate::geom::Point;
     use crate::robot::RobotConfig;
+
+    #[test]
+    fn door_crossings_count_room_changes_through_unlabelled_samples() {
+        assert_eq!(door_crossings([], 1), 0);
+        assert_eq!(door_crossings([0, 0, 0], 1), 0);
+        // Into room 1 and back, over a sample of no room each time.
+        assert_eq!(door_crossings([0, NO_ROOM, 1, 1, NO_ROOM, 0], 1), 2);
+        // No room first, then a room: no crossing yet.
+        assert_eq!(door_crossings([NO_ROOM, 2, 2, 3], 1), 1);
+        // Through room 1 from 0 to 2 and straight back: four doors.
+        assert_eq!(door_crossings([0, 1, 2, 1, 0], 1), 4);
+        // A dip of two samples into room 1 is not a crossing when three are asked; three are.
+        assert_eq!(door_crossings([0, 0, 1, 1, 0, 0], 3), 0);
+        assert_eq!(door_crossings([0, 0, 1, 1, 1, 0, 0, 0], 3), 2);
+        // Interrupted runs start again.
+        assert_eq!(door_crossings([0, 1, 1, 0, 1, 1, 0], 3), 0);
+        assert_eq!(door_crossing_bound(0), 0);
+        assert_eq!(door_crossing_bound(1), 0);
+        assert_eq!(door_crossing_bound(3), 4);
+    }
 
     #[test]
     fn two_rooms_joined_by_a_door() {

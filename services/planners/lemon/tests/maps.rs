@@ -490,3 +490,56 @@ fn corner_turns_between_wall_lanes_brush_the_corner() {
         without.coverage
     );
 }
+
+/// Three 5 m × 5 m rooms in a row joined by 1 m doors: the plan's door crossings are counted along
+/// its sampled path and reported with the bound of a plan visiting the rooms one by one.
+#[test]
+fn door_crossings_are_counted_on_rooms_in_a_row() {
+    let mut pts = Vec::new();
+    let step = 0.05;
+    let (w, h) = (15.0, 5.0);
+    for k in 0..=(w / step) as usize {
+        let x = k as f64 * step;
+        pts.push(Point::new(x, 0.0));
+        pts.push(Point::new(x, h));
+    }
+    for k in 0..=(h / step) as usize {
+        let y = k as f64 * step;
+        pts.push(Point::new(0.0, y));
+        pts.push(Point::new(w, y));
+        // The inner walls, each with a door from y = 2 to 3.
+        if !(2.0..=3.0).contains(&y) {
+            pts.push(Point::new(5.0, y));
+            pts.push(Point::new(10.0, y));
+        }
+    }
+    let bm = build_bitmap(
+        &MapSource::Points {
+            points: pts,
+            resolution: 0.05,
+        },
+        &[],
+    )
+    .unwrap();
+    let req = PlanRequest {
+        start: Some(pose(2.5, 2.5, 0.0)),
+        robot: RobotConfig::preset("home").unwrap(),
+        ..Default::default()
+    };
+    let plan = plan(
+        bm,
+        &req,
+        &mut |_, _| {},
+        &transhumus_lemon::budget::Unlimited,
+    )
+    .unwrap();
+    let doc = check_path(&plan);
+    let m = &doc.metrics;
+    assert_eq!(m.rooms, 3, "{m:?}");
+    assert_eq!(m.door_crossing_bound, 4);
+    // Every room is cleaned, so the path goes through both doors at least once each. The surface
+    // lanes line up with both doors and run through them (a lane's room is its start's), so the
+    // path goes back and forth: 10 crossings on 24 December 2026, above the bound (BENCHMARKS.md).
+    assert!(m.door_crossings >= 2, "{m:?}");
+    assert!(m.room_changes >= 2, "{m:?}");
+}
