@@ -40,30 +40,35 @@ fn check_path(plan: &Plan) -> PlanDocument {
     doc
 }
 
-#[test]
-fn room_pillars_is_covered() {
-    let text = read_map("room_pillars.points.txt");
-    let pts = input::parse_points(&text).unwrap();
+/// Plans a point map at 5 cm with no time limit.
+fn plan_points(points: Vec<Point>, req: &PlanRequest) -> Plan {
     let bm = build_bitmap(
         &MapSource::Points {
-            points: pts,
+            points,
             resolution: 0.05,
         },
         &[],
     )
     .unwrap();
+    plan(
+        bm,
+        req,
+        &mut |_, _| {},
+        &transhumus_lemon::budget::Unlimited,
+    )
+    .unwrap()
+}
+
+#[test]
+fn room_pillars_is_covered() {
+    let text = read_map("room_pillars.points.txt");
+    let pts = input::parse_points(&text).unwrap();
     let req = PlanRequest {
         pillar_radii: vec![0.3],
         start: Some(pose(3.0, 3.0, 0.0)),
         ..Default::default()
     };
-    let plan = plan(
-        bm,
-        &req,
-        &mut |_, _| {},
-        &transhumus_lemon::budget::Unlimited,
-    )
-    .unwrap();
+    let plan = plan_points(pts, &req);
     let doc = check_path(&plan);
     let m = &doc.metrics;
     println!("room_pillars: {m:?}");
@@ -513,26 +518,12 @@ fn door_crossings_are_counted_on_rooms_in_a_row() {
             pts.push(Point::new(10.0, y));
         }
     }
-    let bm = build_bitmap(
-        &MapSource::Points {
-            points: pts,
-            resolution: 0.05,
-        },
-        &[],
-    )
-    .unwrap();
     let req = PlanRequest {
         start: Some(pose(2.5, 2.5, 0.0)),
         robot: RobotConfig::preset("home").unwrap(),
         ..Default::default()
     };
-    let plan = plan(
-        bm,
-        &req,
-        &mut |_, _| {},
-        &transhumus_lemon::budget::Unlimited,
-    )
-    .unwrap();
+    let plan = plan_points(pts, &req);
     let doc = check_path(&plan);
     let m = &doc.metrics;
     assert_eq!(m.rooms, 3, "{m:?}");
