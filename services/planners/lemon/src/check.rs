@@ -3,8 +3,8 @@
 //! It reads the plan document as JSON (the sampled `path`, the robot's geometry and `start`) and the
 //! map again, and shares none of the planner's coverage code: its own grid (axis-aligned for point
 //! clouds), its own distance transform (a two-pass chamfer, not the planner's exact Euclidean one),
-//! its own reachability (robot centres with room for half the body width, 4-connected to the start,
-//! grown by the brushes' reach through free pixels), its own painting of the brush strips between
+//! its own reachability (the floor under the brushes of the body's collision-free poses — pixel
+//! centres at 32 headings — joined to the start's pose), its own painting of the brush strips between
 //! consecutive samples (pixel centres inside the strip's quadrilateral) and its own collision test
 //! (a pixel that is not floor whose centre lies inside the body rectangle at a sample).
 //!
@@ -161,7 +161,6 @@ pub struct CheckReport {
 struct Geometry {
     half_length: f64,
     half_width: f64,
-    reach: f64,
     main: (f64, f64),
     side: (f64, f64),
 }
@@ -179,17 +178,12 @@ fn geometry(doc: &Value) -> Result<Geometry> {
     let r = &doc["robot"];
     let width = num(&r["config"]["width"], "robot.config.width")?;
     let length = num(&r["config"]["length"], "robot.config.length")?;
-    let reach = num(
-        &r["config"]["side_brush_reach"],
-        "robot.config.side_brush_reach",
-    )?;
     let band = |b: &Value, what: &str| -> Result<(f64, f64)> {
         Ok((num(&b["lateral_min"], what)?, num(&b["lateral_max"], what)?))
     };
     Ok(Geometry {
         half_length: length / 2.0,
         half_width: width / 2.0,
-        reach: width / 2.0 + reach,
         main: band(&r["main_brush"], "robot.main_brush")?,
         side: band(&r["side_brush"], "robot.side_brush")?,
     })
@@ -253,17 +247,124 @@ fn chamfer(grid: &CheckGrid, sources: &[bool], pass: &[bool]) -> Vec<f32> {
     d
 }
 
-/// The reachable floor: pixels within the brushes' reach of a robot centre that has room for half
-/// the body width and is 4-connected to the start's.
-fn reachable(grid: &CheckGrid, g: &Geometry, start: (f64, f64)) -> Result<Vec<bool>> {
-    let n = grid.width * grid.height;
+/// Headings of the body tried in [0, π), every 5.625° (the rectangle is the same after a half turn;
+/// the brushes are not, so they are tried over the full turn).
+const HEADINGS: usize = 32;
+
+/// The body's footprint at each of the [`HEADINGS`], centred on a pixel centre, as rows of pixel
+/// offsets: `(row offset, first column offset, last column offset)` (a convex shape meets a row in
+/// one span). A pixel is in it when its centre lies strictly inside the rectangle grown by half a
+/// pixel on every side, that is (exactly along the grid's axes, nearly at other headings) when the
+/// body overlaps the pixel's square: the body may not overlap a cell that is not floor.
+fn footprints(grid: &CheckGrid, g: &Geometry) -> Vec<Vec<(i64, i64, i64)>> {
+    let (hl, hw) = (
+        g.half_length / grid.res + 0.5,
+        g.half_width / grid.res + 0.5,
+    );
+    let r = hl.hypot(hw).ceil() as i64 + 1;
+    (0..HEADINGS)
+        .map(|k| {
+            let (s, c) = (k as f64 * std::f64::consts::PI / HEADINGS as f64).sin_cos();
+            let mut rows = Vec::new();
+            for dj in -r..=r {
+                let inside: Vec<i64> = (-r..=r)
+                    .filter(|&di| {
+                        let (du, dv) = (di as f64, dj as f64);
+                        let (f, l) = (c * du + s * dv, -s * du + c * dv);
+                        f.abs() < hl && l.abs() < hw
+                    })
+                    .collect();
+                if let (Some(&a), Some(&b)) = (inside.first(), inside.last()) {
+                    rows.push((dj, a, b));
+                }
+            }
+            rows
+        })
+        .collect()
+}
+
+/// For each pixel, the headings (bit `k` = `k · π / HEADINGS` from the grid's x axis) at which the
+/// body centred on the pixel centre overlaps no cell that is not floor ([`footprints`]) and stays
+/// on the grid.
+fn free_headings(grid: &CheckGrid, g: &Geometry) -> Vec<u32> {
+    let (w, h) = (grid.width, grid.height);
+    let n = w * h;
     let blocked: Vec<bool> = grid.free.iter().map(|f| !f).collect();
-    let everywhere = vec![true; n];
-    let clearance = chamfer(grid, &blocked, &everywhere);
-    // Room for the half width from the occupied cells' squares (their centres half a pixel farther).
-    let need = (g.half_width / grid.res + 0.5) as f32;
-    let centre_ok: Vec<bool> = clearance.iter().map(|&c| c >= need).collect();
-    // The start's pixel, or the nearest centre within half a metre.
+    let clearance = chamfer(grid, &blocked, &vec![true; n]);
+    // Blocked pixels before each column of each row, to test a row span at once.
+    let mut before = vec![0u32; (w + 1) * h];
+    for j in 0..h {
+        for i in 0..w {
+            before[j * (w + 1) + i + 1] = before[j * (w + 1) + i] + u32::from(blocked[j * w + i]);
+        }
+    }
+    let shapes = footprints(grid, g);
+    let all = u32::MAX >> (32 - HEADINGS);
+    // A chamfer distance is at least the Euclidean one and at most 1.0824 times it: a blocked
+    // centre nearer than the half width is inside the body at any heading, and none is inside it
+    // at any heading when all are farther than the half diagonal.
+    let inner = (g.half_width / grid.res + 0.5) as f32;
+    let outer = ((g.half_length / grid.res + 0.5).hypot(g.half_width / grid.res + 0.5) * 1.0824
+        + 1e-3) as f32;
+    (0..n)
+        .map(|k| {
+            if blocked[k] || clearance[k] < inner {
+                return 0;
+            }
+            if clearance[k] >= outer {
+                return all;
+            }
+            let (i, j) = ((k % w) as i64, (k / w) as i64);
+            let mut mask = 0;
+            for (bit, rows) in shapes.iter().enumerate() {
+                let clear = rows.iter().all(|&(dj, a, b)| {
+                    let (jj, ia, ib) = (j + dj, i + a, i + b);
+                    if jj < 0 || jj >= h as i64 || ia < 0 || ib >= w as i64 {
+                        return false;
+                    }
+                    let row = jj as usize * (w + 1);
+                    before[row + ib as usize + 1] == before[row + ia as usize]
+                });
+                if clear {
+                    mask |= 1 << bit;
+                }
+            }
+            mask
+        })
+        .collect()
+}
+
+/// The headings of `mask` joined to those of `seed` through neighbouring free headings (the
+/// heading after the last is the first, a half turn later).
+fn heading_closure(seed: u32, mask: u32) -> u32 {
+    let all = u32::MAX >> (32 - HEADINGS);
+    let mut x = seed & mask;
+    loop {
+        let next = ((x << 1) | (x >> (HEADINGS - 1)) | (x >> 1) | (x << (HEADINGS - 1))) & all;
+        let grown = x | (next & mask);
+        if grown == x {
+            return x;
+        }
+        x = grown;
+    }
+}
+
+/// The reachable floor: pixels under a brush of a collision-free pose of the body that is joined
+/// to the start's pose through collision-free poses.
+///
+/// Poses are the pixel centres at [`HEADINGS`] headings; two are joined when they share a heading
+/// and their pixels are 8-neighbours, or share a pixel and their headings are neighbours. Turning
+/// radius and cusps do not enter: a car that can reverse (and a differential robot) can go from
+/// any pose to any other of the same connected region of collision-free poses, so the region is
+/// what the robot can reach. A pixel is reachable floor when its centre is under the brushes'
+/// lateral span (the union of the main and side brush strips, across the body at mid-length) of
+/// a reached pose, the pose's centre rounded to a pixel centre.
+fn reachable(grid: &CheckGrid, g: &Geometry, start: (f64, f64, Option<f64>)) -> Result<Vec<bool>> {
+    let (w, h) = (grid.width, grid.height);
+    let n = w * h;
+    let free = free_headings(grid, g);
+    // The seed: the pixel nearest the start (within half a metre) where the body fits at some
+    // heading, at the fitting heading nearest the start's.
     let (su, sv) = grid.local(start.0, start.1);
     let r = (0.5 / grid.res).ceil() as i64;
     let mut seed = None;
@@ -271,12 +372,12 @@ fn reachable(grid: &CheckGrid, g: &Geometry, start: (f64, f64)) -> Result<Vec<bo
     for dj in -r..=r {
         for di in -r..=r {
             let (i, j) = (su.floor() as i64 + di, sv.floor() as i64 + dj);
-            if i < 0 || j < 0 || i >= grid.width as i64 || j >= grid.height as i64 {
+            if i < 0 || j < 0 || i >= w as i64 || j >= h as i64 {
                 continue;
             }
-            let k = j as usize * grid.width + i as usize;
+            let k = j as usize * w + i as usize;
             let d = (di * di + dj * dj) as f64;
-            if centre_ok[k] && d < best {
+            if free[k] != 0 && d < best {
                 best = d;
                 seed = Some(k);
             }
@@ -284,12 +385,21 @@ fn reachable(grid: &CheckGrid, g: &Geometry, start: (f64, f64)) -> Result<Vec<bo
     }
     let seed = seed
         .ok_or_else(|| LemonError::EmptyMap("no room for the robot at the plan's start".into()))?;
-    let mut centres = vec![false; n];
+    let step = std::f64::consts::PI / HEADINGS as f64;
+    let wanted = start.2.map_or(0, |t| {
+        ((t - grid.yaw).rem_euclid(std::f64::consts::PI) / step).round() as usize % HEADINGS
+    });
+    let bit = (0..HEADINGS)
+        .map(|d| [(wanted + d) % HEADINGS, (wanted + HEADINGS - d) % HEADINGS])
+        .flat_map(|b| b.into_iter())
+        .find(|&b| free[seed] & (1 << b) != 0)
+        .expect("a pixel with a free heading");
+    let mut reached = vec![0u32; n];
+    reached[seed] = heading_closure(1 << bit, free[seed]);
     let mut stack = vec![seed];
-    centres[seed] = true;
-    let w = grid.width as i64;
     while let Some(k) = stack.pop() {
-        let (i, j) = ((k % grid.width) as i64, (k / grid.width) as i64);
+        let (i, j) = ((k % w) as i64, (k / w) as i64);
+        let mask = reached[k];
         for (di, dj) in [
             (1, 0),
             (-1, 0),
@@ -301,20 +411,54 @@ fn reachable(grid: &CheckGrid, g: &Geometry, start: (f64, f64)) -> Result<Vec<bo
             (-1, -1),
         ] {
             let (a, b) = (i + di, j + dj);
-            if a < 0 || b < 0 || a >= w || b >= grid.height as i64 {
+            if a < 0 || b < 0 || a >= w as i64 || b >= h as i64 {
                 continue;
             }
-            let m = (b * w + a) as usize;
-            if centre_ok[m] && !centres[m] {
-                centres[m] = true;
+            let m = b as usize * w + a as usize;
+            let new = mask & free[m] & !reached[m];
+            if new != 0 {
+                reached[m] = heading_closure(reached[m] | new, free[m]);
                 stack.push(m);
             }
         }
     }
-    let from_centres = chamfer(grid, &centres, &grid.free);
-    let reach = (g.reach / grid.res) as f32;
+    drop(free);
+    // Brush span across the body, in pixels (left of the heading positive, as painted).
+    let lo = g.main.0.min(g.side.0) / grid.res;
+    let hi = g.main.1.max(g.side.1) / grid.res;
+    let centres: Vec<bool> = reached.iter().map(|&m| m != 0).collect();
+    let near = chamfer(grid, &centres, &grid.free);
+    let span = lo.abs().max(hi.abs()) as f32 + 1.5;
+    let lateral: Vec<f64> = {
+        let steps = ((hi - lo) / 0.5).ceil().max(1.0) as usize;
+        (0..=steps)
+            .map(|s| lo + (hi - lo) * s as f64 / steps as f64)
+            .collect()
+    };
+    let directions: Vec<(f64, f64)> = (0..2 * HEADINGS)
+        .map(|k| (k as f64 * step).sin_cos())
+        .collect();
     Ok((0..n)
-        .map(|k| grid.free[k] && from_centres[k] <= reach)
+        .map(|k| {
+            if !grid.free[k] || near[k] > span {
+                return false;
+            }
+            if centres[k] && lo <= 0.0 && hi >= 0.0 {
+                return true;
+            }
+            let (x, y) = ((k % w) as f64 + 0.5, (k / w) as f64 + 0.5);
+            directions.iter().enumerate().any(|(d, &(s, c))| {
+                let bit = 1 << (d % HEADINGS);
+                lateral.iter().any(|&l| {
+                    // The pose whose brush at lateral offset `l` is over this pixel's centre.
+                    let (u, v) = (x + s * l, y - c * l);
+                    if u < 0.0 || v < 0.0 || u >= w as f64 || v >= h as f64 {
+                        return false;
+                    }
+                    reached[v as usize * w + u as usize] & bit != 0
+                })
+            })
+        })
         .collect())
 }
 
@@ -440,10 +584,7 @@ pub fn check_plan_pixels(
             brush,
         ));
     }
-    let start = (
-        num(&doc["start"]["x"], "start.x")?,
-        num(&doc["start"]["y"], "start.y")?,
-    );
+    let start = start_of(&doc["start"])?;
     judge(grid, &g, start, &samples)
 }
 
@@ -475,11 +616,21 @@ pub fn check_plan_text(text: String, grid: &CheckGrid) -> Result<CheckReport> {
     })?;
     drop(text);
     let g = geometry(&serde_json::json!({ "robot": doc.robot }))?;
-    let start = (
-        num(&doc.start["x"], "start.x")?,
-        num(&doc.start["y"], "start.y")?,
-    );
+    let start = start_of(&doc.start)?;
     judge(grid, &g, start, &doc.path).map(|(r, _)| r)
+}
+
+/// The plan's start: x, y and, when the document gives it, the heading.
+fn start_of(start: &Value) -> Result<(f64, f64, Option<f64>)> {
+    let heading = match &start["heading"] {
+        Value::Null => None,
+        t => Some(num(t, "start.heading")?),
+    };
+    Ok((
+        num(&start["x"], "start.x")?,
+        num(&start["y"], "start.y")?,
+        heading,
+    ))
 }
 
 /// One path sample: x, y, heading, brush.
@@ -489,7 +640,7 @@ type Sample = (f64, f64, f64, BrushText);
 fn judge(
     grid: &CheckGrid,
     g: &Geometry,
-    start: (f64, f64),
+    start: (f64, f64, Option<f64>),
     samples: &[Sample],
 ) -> Result<(CheckReport, Vec<PixelVerdict>)> {
     let reach = reachable(grid, g, start)?;
@@ -591,7 +742,7 @@ mod tests {
             "robot": {"config": {"width": 0.6, "length": 0.8, "side_brush_reach": 0.0},
                       "main_brush": {"lateral_min": -0.3, "lateral_max": 0.3},
                       "side_brush": {"lateral_min": -0.3, "lateral_max": 0.3}},
-            "start": {"x": 1.0, "y": 1.0, "theta": 0.0},
+            "start": {"x": 1.0, "y": 1.0, "heading": 0.0},
             "path": path,
         })
     }
@@ -681,5 +832,84 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("robot.config.width"));
+    }
+
+    /// A corridor with a dead-end branch at its far end, at 5 cm: `branch` pixels wide.
+    fn corridor_with_branch(branch: usize) -> CheckGrid {
+        let (w, h) = (100, 60);
+        // Row 0 of `rows` is the top of the map.
+        let mut rows = vec![vec![true; w]; h];
+        for j in 1..14 {
+            rows[h - 1 - j][1..90].fill(false);
+        }
+        for j in 14..58 {
+            rows[h - 1 - j][(90 - branch)..90].fill(false);
+        }
+        CheckGrid::from_source(&MapSource::Occupancy {
+            rows,
+            scale: 0.05,
+            origin: Point::new(0.0, 0.0),
+            yaw: 0.0,
+        })
+        .expect("grid")
+    }
+
+    #[test]
+    fn the_body_does_not_turn_where_a_disc_would() {
+        // A 0.6 m x 0.8 m body drives along a corridor 0.65 m wide (13 pixels). A branch as
+        // narrow cannot be entered: a rectangle of width a and length l turns a right-angled
+        // corner between corridors of width c only if l <= 2 (c sqrt 2 - a), here 0.64 m. A disc
+        // of the body width would enter it. A branch 1.2 m wide is entered.
+        let verdict_at = |grid: &CheckGrid, x: f64, y: f64| {
+            let mut d = doc(vec![]);
+            d["start"] = json!({"x": 1.0, "y": 0.375, "heading": 0.0});
+            let (_, v) = check_plan_pixels(&d, grid).expect("check");
+            let (i, j) = ((x / grid.res) as usize, (y / grid.res) as usize);
+            v[j * grid.width + i]
+        };
+        let narrow = corridor_with_branch(13);
+        let wide = corridor_with_branch(24);
+        let end = 4.5 - 0.325;
+        assert_eq!(verdict_at(&narrow, 1.0, 0.35), PixelVerdict::Missed);
+        assert_eq!(verdict_at(&narrow, end, 2.5), PixelVerdict::Unreachable);
+        assert_eq!(verdict_at(&wide, 4.5 - 0.6, 2.5), PixelVerdict::Missed);
+        // The start is found from its heading, or without one.
+        let mut d = doc(vec![]);
+        d["start"] = json!({"x": 1.0, "y": 0.375});
+        let a = check_plan(&d, &wide).expect("check");
+        d["start"]["heading"] = json!(1.0);
+        let b = check_plan(&d, &wide).expect("check");
+        assert_eq!(a, b);
+        assert!(a.reachable_area_m2 > 4.0, "{a:?}");
+        d["start"]["heading"] = json!("north");
+        let err = check_plan(&d, &wide).unwrap_err().to_string();
+        assert!(err.contains("start.heading"), "{err}");
+    }
+
+    #[test]
+    fn footprints_are_the_pixel_centres_inside_the_body() {
+        let grid = room(42, 32);
+        let g = geometry(&doc(vec![])).expect("geometry");
+        let shapes = footprints(&grid, &g);
+        assert_eq!(shapes.len(), HEADINGS);
+        // Heading 0: 0.8 m along x, 0.6 m across: the squares it overlaps, |di| < 4.5, |dj| < 3.5.
+        assert_eq!(
+            shapes[0],
+            (-3..=3).map(|dj| (dj, -4, 4)).collect::<Vec<_>>()
+        );
+        // A quarter turn: the same body across.
+        assert_eq!(
+            shapes[HEADINGS / 2],
+            (-4..=4).map(|dj| (dj, -3, 3)).collect::<Vec<_>>()
+        );
+        // Every heading covers about the body grown by half a pixel (0.9 m x 0.7 m, 63 pixels).
+        for s in &shapes {
+            let px: i64 = s.iter().map(|&(_, a, b)| b - a + 1).sum();
+            assert!((55..=75).contains(&px), "{px}");
+        }
+        assert_eq!(heading_closure(1, 0b1011), 0b11);
+        let top = 1u32 << (HEADINGS - 1);
+        assert_eq!(heading_closure(top, top | 1 | 4), top | 1);
+        assert_eq!(heading_closure(1, 0), 0);
     }
 }
