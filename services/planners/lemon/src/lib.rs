@@ -658,6 +658,12 @@ pub fn plan(
             "room/door graph"
         );
     }
+    let room_graph = door_graph
+        .as_ref()
+        .map_or_else(rooms::RoomGraph::default, |dg| {
+            rooms::RoomGraph::new(n_rooms, dg.crossings.iter().map(|c| (c.from, c.to)))
+                .starting_in(room_of(&bm, &start))
+        });
     let n_wall = walls.lanes.len();
     let tasks: Vec<Task> = walls
         .lanes
@@ -668,7 +674,7 @@ pub fn plan(
             start: l.start(),
             end: l.end(),
             reversible,
-            room: room_of(&bm, &l.start()),
+            room: room_of(&bm, &l.poses[l.poses.len() / 2]),
             rank,
         })
         .collect();
@@ -683,6 +689,7 @@ pub fn plan(
                 &mut model,
                 &start,
                 &tasks[..n_wall],
+                &rooms::RoomGraph::default(),
                 &mut |f| progress("ordering wall lanes", f),
                 &Share {
                     inner: budget,
@@ -694,6 +701,7 @@ pub fn plan(
                 &mut model,
                 &last,
                 &tasks[n_wall..],
+                &rooms::RoomGraph::default(),
                 &mut |f| progress("ordering surface lanes", f),
                 &ordering_budget,
             );
@@ -707,6 +715,7 @@ pub fn plan(
                 &mut model,
                 &start,
                 &tasks,
+                &room_graph,
                 &mut |f| progress("ordering", f),
                 &ordering_budget,
             )
@@ -1086,6 +1095,9 @@ pub fn plan(
             (rooms::DOOR_DWELL / output::PATH_STEP).ceil() as usize,
         )
     };
+    if !room_labels.is_empty() && tracing::enabled!(tracing::Level::DEBUG) {
+        log_door_crossings(&bm, &room_labels, &pieces, door_crossings);
+    }
     Ok(Plan {
         dominant_direction: (walls.dominant_local + bm.angle).rem_euclid(std::f64::consts::PI),
         bitmap: bm,
@@ -1100,6 +1112,44 @@ pub fn plan(
         piece_rooms,
         door_crossings,
     })
+}
+
+/// The debug log of where the door crossings are (inside lanes, inside links; at a piece's
+/// boundary the rest), and at trace level every piece that goes from one room into another, with
+/// the rooms it goes through.
+fn log_door_crossings(bm: &Bitmap, labels: &[u32], pieces: &[Piece], total: usize) {
+    let dwell = (rooms::DOOR_DWELL / output::PATH_STEP).ceil() as usize;
+    let (mut in_lanes, mut in_links) = (0, 0);
+    for piece in pieces {
+        let seq: Vec<u32> = output::piece_samples(piece, output::PATH_STEP)
+            .into_iter()
+            .map(|(p, _)| rooms::room_at(bm, labels, &p.point()))
+            .filter(|&r| r != rooms::NO_ROOM)
+            .collect();
+        let n = rooms::door_crossings(seq.iter().copied(), dwell);
+        let mut through = seq.clone();
+        through.dedup();
+        match piece {
+            Piece::Lane(l) => {
+                in_lanes += n;
+                if through.len() > 1 {
+                    let (a, b) = (l.start(), l.end());
+                    tracing::trace!(
+                        kind = ?l.kind, crossings = n, rooms = ?through,
+                        "lane ({:.2}, {:.2}) -> ({:.2}, {:.2}) in more than one room",
+                        a.x, a.y, b.x, b.y
+                    );
+                }
+            }
+            Piece::Link { link, .. } => {
+                in_links += n;
+                if through.len() > 1 {
+                    tracing::trace!(method = ?link.method, crossings = n, rooms = ?through, "link between rooms");
+                }
+            }
+        }
+    }
+    tracing::debug!(door_crossings = total, in_lanes, in_links, "door crossings");
 }
 
 /// Which samples of a link (as [`Curve::sample`] gives them, each with the reverse flag of the

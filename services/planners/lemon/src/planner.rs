@@ -15,6 +15,7 @@ use crate::curves::{
 use crate::geom::PoseExt;
 use crate::geom::{wrap_angle, Pose};
 use crate::robot::RobotConfig;
+use crate::rooms::RoomGraph;
 use serde::Serialize;
 use std::cmp::Ordering;
 use std::collections::{BinaryHeap, HashMap};
@@ -347,10 +348,16 @@ impl<'a> CostModel<'a> {
 /// (task index, reversed) in driving order, and whether `budget` cut the search short (then the
 /// tasks not placed yet follow in nearest-neighbour order by straight distance, and the local
 /// search stops where it is).
+///
+/// With a room graph, a finished room is followed by a room next to it (through doors, or
+/// through rooms that have no lanes) that has lanes left, else by one next to the room entered
+/// before it, and so on back to the first: a walk over the rooms that crosses each door of a
+/// tree of rooms at most twice. Rooms the graph does not join are taken by cost at the end.
 pub fn order_tasks(
     model: &mut CostModel,
     from: &Pose,
     tasks: &[Task],
+    rooms: &RoomGraph,
     progress: &mut dyn FnMut(f64),
     budget: &dyn Budget,
 ) -> (Vec<(usize, bool)>, bool) {
@@ -358,7 +365,16 @@ pub fn order_tasks(
     let mut used = vec![false; n];
     let mut tour = Vec::with_capacity(n);
     let mut cur = *from;
-    let mut room = tasks.first().map_or(0, |t| t.room);
+    let mut room = rooms
+        .start()
+        .unwrap_or_else(|| tasks.first().map_or(0, |t| t.room));
+    // Lanes not yet placed, per room, and the rooms entered (the walk's way back).
+    let mut left: KeyMap<u32, usize> = KeyMap::default();
+    for t in tasks {
+        *left.entry(t.room).or_default() += 1;
+    }
+    let has_lanes: Vec<u32> = left.keys().copied().collect();
+    let mut walk = vec![room];
     for step in 0..n {
         if budget.exhausted() {
             straight_order(tasks, &mut used, &mut tour, cur);
@@ -372,9 +388,29 @@ pub fn order_tasks(
             .filter(|(k, t)| !used[*k] && t.room == room)
             .map(|(_, t)| t.rank)
             .min();
-        let allowed = |t: &Task| match in_room {
-            Some(rank) => t.room == room && t.rank == rank,
-            None => true,
+        // The current room done: the rooms next to the walk's latest room that has any.
+        let next_rooms: Option<Vec<u32>> = match in_room {
+            Some(_) => None,
+            None if rooms.is_empty() => None,
+            None => {
+                let open = |r: u32| left.get(&r).is_some_and(|&c| c > 0);
+                let pass = |r: u32| !has_lanes.contains(&r);
+                let mut found = None;
+                while let Some(&back) = walk.last() {
+                    let near = rooms.open_neighbours(back, &open, &pass);
+                    if !near.is_empty() {
+                        found = Some(near);
+                        break;
+                    }
+                    walk.pop();
+                }
+                found
+            }
+        };
+        let allowed = |t: &Task| match (in_room, &next_rooms) {
+            (Some(rank), _) => t.room == room && t.rank == rank,
+            (None, Some(near)) => near.contains(&t.room),
+            (None, None) => true,
         };
         // Candidates by straight distance, a lower bound of the cost: stop as soon as it
         // exceeds the best cost found.
@@ -404,8 +440,12 @@ pub fn order_tasks(
         let Some((_, k, rev)) = best else { break };
         used[k] = true;
         tour.push((k, rev));
+        if let Some(c) = left.get_mut(&tasks[k].room) {
+            *c -= 1;
+        }
         if in_room.is_none() {
             room = tasks[k].room;
+            walk.push(room);
         }
         cur = tasks[k].ends(rev).1;
         if step % 16 == 0 {
@@ -491,7 +531,9 @@ fn improve(
             let prev = end_of(tour, i).unwrap_or(*from);
             let (si, _) = tasks[tour[i].0].ends(tour[i].1);
             for j in i..(i + window).min(n) {
-                if !tasks[tour[j].0].reversible {
+                // A block stays in one room: reversing one that spans a room change would leave
+                // the rooms' lanes interleaved.
+                if !tasks[tour[j].0].reversible || tasks[tour[j].0].room != tasks[tour[i].0].room {
                     break;
                 }
                 let (_, ej) = tasks[tour[j].0].ends(tour[j].1);
@@ -547,6 +589,13 @@ fn improve(
             for pos in lo..=hi {
                 // Insert before the element currently at `pos` (in the tour without i).
                 if pos == i || pos == i + 1 {
+                    continue;
+                }
+                // Only beside a lane of its own room, so that each room's lanes stay one block
+                // (`pos - 1` is never `i` here).
+                let room = tasks[k].room;
+                let beside = |q: usize| q < n && tasks[tour[q].0].room == room;
+                if !(pos > 0 && beside(pos - 1) || beside(pos)) {
                     continue;
                 }
                 let before = if pos == 0 {
@@ -1206,7 +1255,14 @@ mod tests {
         let from = pose(1.0, 0.8, 0.0);
         let naive: Vec<(usize, bool)> = (0..tasks.len()).map(|k| (k, false)).collect();
         let c0 = tour_cost(&mut model, &from, &tasks, &naive);
-        let (tour, cut) = order_tasks(&mut model, &from, &tasks, &mut |_| {}, &Unlimited);
+        let (tour, cut) = order_tasks(
+            &mut model,
+            &from,
+            &tasks,
+            &RoomGraph::default(),
+            &mut |_| {},
+            &Unlimited,
+        );
         assert!(!cut);
         let c1 = tour_cost(&mut model, &from, &tasks, &tour);
         assert_eq!(tour.len(), tasks.len());
@@ -1214,5 +1270,48 @@ mod tests {
         seen.sort();
         assert_eq!(seen, (0..tasks.len()).collect::<Vec<_>>());
         assert!(c1 < 0.5 * c0, "ordered {c1} vs naive {c0}");
+    }
+
+    #[test]
+    fn rooms_follow_the_doors_when_a_room_graph_is_given() {
+        let (bm, robot) = split_room();
+        let mut g = CoarseGraph::new(&bm, &robot);
+        let mut model = CostModel::new(&bm, &mut g, &robot);
+        // Room 0's lanes end next to room 2's first lane; room 1 is farther, up the room.
+        let lane = |x: f64, y: f64, room: u32| Task {
+            start: pose(x, y, 0.0),
+            end: pose(x + 2.0, y, 0.0),
+            reversible: false,
+            room,
+            rank: 0,
+        };
+        let tasks = vec![
+            lane(1.0, 1.5, 0),
+            lane(1.0, 2.5, 0),
+            lane(4.5, 2.0, 2),
+            lane(5.5, 6.5, 1),
+            lane(7.0, 3.0, 2),
+        ];
+        let from = pose(0.8, 1.5, 0.0);
+        let rooms_of = |tour: &[(usize, bool)]| -> Vec<u32> {
+            let mut r: Vec<u32> = tour.iter().map(|&(k, _)| tasks[k].room).collect();
+            r.dedup();
+            r
+        };
+        let (free, _) = order_tasks(
+            &mut model,
+            &from,
+            &tasks,
+            &RoomGraph::default(),
+            &mut |_| {},
+            &Unlimited,
+        );
+        assert_eq!(rooms_of(&free)[..2], [0, 2], "{free:?}");
+        // Doors 0-1 and 1-2 only: room 1 before room 2, each room one block.
+        let graph = RoomGraph::new(3, [(0, 1), (1, 2)]);
+        let (walk, cut) = order_tasks(&mut model, &from, &tasks, &graph, &mut |_| {}, &Unlimited);
+        assert!(!cut);
+        assert_eq!(rooms_of(&walk), vec![0, 1, 2], "{walk:?}");
+        assert_eq!(walk.len(), tasks.len());
     }
 }

@@ -8,7 +8,7 @@
 
 use std::collections::VecDeque;
 
-use crate::bitmap::{Bitmap, REACHABLE};
+use crate::bitmap::{euclidean_transform_sq, Bitmap, OBSTACLE, REACHABLE};
 
 /// Clearance (m) above which a pixel is inside a room rather than in a doorway: half of a 1.2 m
 /// door plus a little.
@@ -16,6 +16,11 @@ pub const DOOR_CLEARANCE: f64 = 0.65;
 
 /// Cores smaller than this (m²) are merged into their neighbours.
 pub const MIN_ROOM_AREA: f64 = 1.0;
+
+/// Obstacles smaller than this (m²: specks of noise, a pillar, a chair's leg) do not separate
+/// rooms: the clearance that finds the rooms' cores ignores them, so that speckle does not cut an
+/// open room into pieces joined by "doors" of open floor.
+pub const MAX_SPECK_AREA: f64 = 0.1;
 
 /// No room: unreachable pixels.
 pub const NO_ROOM: u32 = u32::MAX;
@@ -45,7 +50,9 @@ pub fn segment_rooms(bm: &Bitmap) -> (Vec<u32>, usize) {
         }
         out
     };
-    let core = |k: usize| reach(k) && bm.clearance[k] as f64 >= DOOR_CLEARANCE;
+    let clearance = clearance_without_specks(bm);
+    let limit = (DOOR_CLEARANCE / bm.res).powi(2);
+    let core = |k: usize| reach(k) && clearance[k] >= limit;
     let mut queue = VecDeque::new();
     let mut members = Vec::new();
     for seed in 0..n {
@@ -94,6 +101,53 @@ pub fn segment_rooms(bm: &Bitmap) -> (Vec<u32>, usize) {
     (label, rooms as usize)
 }
 
+/// Squared distance (pixels²) from each pixel to the nearest obstacle pixel of a component larger
+/// than [`MAX_SPECK_AREA`] or touching the grid's edge. Obstacle pixels up to two pixels apart are
+/// of one component: a wall drawn from laser points as far apart as the pixels is dotted.
+fn clearance_without_specks(bm: &Bitmap) -> Vec<f64> {
+    let (w, h) = (bm.width, bm.height);
+    let max_px = (MAX_SPECK_AREA / (bm.res * bm.res)).ceil() as usize;
+    let obstacle = |k: usize| bm.labels()[k] & OBSTACLE != 0;
+    let mut walls = vec![false; w * h];
+    let mut seen = vec![false; w * h];
+    let (mut stack, mut comp) = (Vec::new(), Vec::new());
+    for k0 in 0..w * h {
+        if seen[k0] || !obstacle(k0) {
+            continue;
+        }
+        seen[k0] = true;
+        stack.push(k0);
+        comp.clear();
+        while let Some(k) = stack.pop() {
+            comp.push(k);
+            let (i, j) = ((k % w) as i64, (k / w) as i64);
+            for dj in -2..=2 {
+                for di in -2..=2 {
+                    let (a, b) = (i + di, j + dj);
+                    if a < 0 || b < 0 || a >= w as i64 || b >= h as i64 {
+                        continue;
+                    }
+                    let m = b as usize * w + a as usize;
+                    if !seen[m] && obstacle(m) {
+                        seen[m] = true;
+                        stack.push(m);
+                    }
+                }
+            }
+        }
+        let on_edge = comp.iter().any(|&k| {
+            let (i, j) = (k % w, k / w);
+            i == 0 || j == 0 || i + 1 == w || j + 1 == h
+        });
+        if comp.len() > max_px || on_edge {
+            for &k in &comp {
+                walls[k] = true;
+            }
+        }
+    }
+    euclidean_transform_sq(&walls, w, h)
+}
+
 /// The room of the pixel under a map-frame point (`NO_ROOM` outside or unreachable).
 pub fn room_at(bm: &Bitmap, labels: &[u32], p: &crate::geom::Point) -> u32 {
     bm.world_to_pixel(p)
@@ -136,6 +190,88 @@ pub fn door_crossings(rooms: impl IntoIterator<Item = u32>, dwell: usize) -> usi
         }
     }
     crossings
+}
+
+/// Which rooms a door joins, for visiting the rooms as a walk over that graph: finish a room,
+/// then go on to a neighbour that has lanes left, or back towards the start when none has.
+#[derive(Debug, Clone, Default)]
+pub struct RoomGraph {
+    neighbours: Vec<Vec<u32>>,
+    start: Option<u32>,
+}
+
+impl RoomGraph {
+    /// The graph of `rooms` rooms whose doors join the pairs `doors` (either way; pairs naming
+    /// a room out of range are ignored).
+    pub fn new(rooms: usize, doors: impl IntoIterator<Item = (u32, u32)>) -> RoomGraph {
+        let mut neighbours = vec![Vec::new(); rooms];
+        for (a, b) in doors {
+            let (ia, ib) = (a as usize, b as usize);
+            if a == b || ia >= rooms || ib >= rooms {
+                continue;
+            }
+            for (x, y) in [(ia, b), (ib, a)] {
+                if !neighbours[x].contains(&y) {
+                    neighbours[x].push(y);
+                }
+            }
+        }
+        for n in &mut neighbours {
+            n.sort_unstable();
+        }
+        RoomGraph {
+            neighbours,
+            start: None,
+        }
+    }
+
+    /// The same graph, the walk starting in room `start` (the robot's).
+    pub fn starting_in(self, start: u32) -> RoomGraph {
+        RoomGraph {
+            start: Some(start),
+            ..self
+        }
+    }
+
+    /// The room the walk starts in, when given.
+    pub fn start(&self) -> Option<u32> {
+        self.start
+    }
+
+    /// True when the graph constrains nothing (no room has a neighbour).
+    pub fn is_empty(&self) -> bool {
+        self.neighbours.iter().all(Vec::is_empty)
+    }
+
+    /// The rooms where `open` holds that are reached from `room` through doors, passing only
+    /// through rooms where `pass` holds (rooms with no lanes at all: going through them is no
+    /// detour).
+    pub fn open_neighbours(
+        &self,
+        room: u32,
+        open: &dyn Fn(u32) -> bool,
+        pass: &dyn Fn(u32) -> bool,
+    ) -> Vec<u32> {
+        let mut found = Vec::new();
+        let Some(first) = self.neighbours.get(room as usize) else {
+            return found;
+        };
+        let mut seen = vec![false; self.neighbours.len()];
+        seen[room as usize] = true;
+        let mut todo: Vec<u32> = first.clone();
+        while let Some(r) = todo.pop() {
+            if std::mem::replace(&mut seen[r as usize], true) {
+                continue;
+            }
+            if open(r) {
+                found.push(r);
+            } else if pass(r) {
+                todo.extend(self.neighbours[r as usize].iter().copied());
+            }
+        }
+        found.sort_unstable();
+        found
+    }
 }
 
 /// The door crossings of a plan that visits `rooms` rooms one by one: `2 × (rooms − 1)` (issue 14).
@@ -194,5 +330,52 @@ mod tests {
         let right = room_at(&bm, &labels, &Point::new(10.0, 3.0));
         assert!(left != NO_ROOM && right != NO_ROOM && left != right);
         assert_eq!(room_at(&bm, &labels, &Point::new(5.0, 1.0)), left);
+    }
+
+    #[test]
+    fn speckle_does_not_cut_a_room_but_a_wall_does() {
+        // 10 m x 6 m at 5 cm, a line of one-pixel specks across it every 1.2 m: their clearance
+        // discs (0.65 m) would cut the room's core in two; they are ignored. A wall with a 1 m door
+        // in their place still cuts.
+        let (w, h) = (200, 120);
+        let plan = |wall: bool| {
+            let mut rows = vec![vec![false; w]; h];
+            for (r, row) in rows.iter_mut().enumerate() {
+                for (c, cell) in row.iter_mut().enumerate() {
+                    let border = r == 0 || c == 0 || r + 1 == h || c + 1 == w;
+                    let speck = c == 100 && r % 24 == 12;
+                    let door = (50..70).contains(&r);
+                    *cell = border || speck || (wall && (c == 100 || c == 101) && !door);
+                }
+            }
+            let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).expect("bitmap");
+            bm.compute_fields();
+            bm.compute_reachable(
+                &pose(1.0, 1.0, 0.0),
+                &RobotConfig::preset("home").expect("home"),
+            )
+            .expect("reachable");
+            segment_rooms(&bm).1
+        };
+        assert_eq!(plan(false), 1);
+        assert_eq!(plan(true), 2);
+    }
+
+    #[test]
+    fn a_room_graph_gives_the_open_rooms_through_empty_ones() {
+        // 0 - 1 - 2, 1 - 3 (3 has no lanes) - 4; 5 alone; a pair out of range ignored.
+        let g = RoomGraph::new(6, [(0, 1), (1, 2), (2, 1), (1, 3), (3, 4), (4, 9)]);
+        assert!(!g.is_empty());
+        assert!(RoomGraph::new(3, []).is_empty());
+        let lanes = |r: u32| r != 3;
+        let open = |r: u32| lanes(r) && r != 0;
+        let pass = |r: u32| !lanes(r);
+        assert_eq!(g.open_neighbours(1, &open, &pass), vec![2, 4]);
+        assert_eq!(g.open_neighbours(0, &open, &pass), vec![1]);
+        assert_eq!(g.open_neighbours(5, &open, &pass), Vec::<u32>::new());
+        assert_eq!(g.open_neighbours(42, &open, &pass), Vec::<u32>::new());
+        // Room 1 done: from 0 nothing is open next door.
+        let open = |r: u32| lanes(r) && r > 1;
+        assert_eq!(g.open_neighbours(0, &open, &pass), Vec::<u32>::new());
     }
 }

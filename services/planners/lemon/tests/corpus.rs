@@ -97,11 +97,14 @@ fn every_map_is_planned_within_its_time_limit_and_checked() {
             l.name,
             l.seconds
         );
-        // The checker's reachability is its own (a disc of the body width, not the rectangle), so
-        // the two coverages differ, but not by much: both count a pixel swept when its centre is
-        // under a brush strip.
+        // The checker's reachability is the body's (poses of the rectangle joined to the start),
+        // the planner's a disc of the body width, so the checker leaves out floor that the
+        // planner counts (up to 0.11 of a map's coverage with the scrubber, 0.04 the other way
+        // with the home robot on the TurtleBot arenas); a larger gap means one of them paints or
+        // reaches wrong (a checker that let the body through gaps narrower than itself found
+        // 0.47 on floor 1, where the planner found 0.89).
         assert!(
-            (l.planner - l.checker).abs() < 0.08,
+            l.checker > l.planner - 0.07 && l.checker < l.planner + 0.15,
             "{}: planner {} checker {}",
             l.name,
             l.planner,
@@ -113,7 +116,8 @@ fn every_map_is_planned_within_its_time_limit_and_checked() {
         // Links between rooms door by door (the room/door graph): the generated floors' mean
         // checker coverage was 0.651 before it, 0.728 with it, 0.825–0.828 after the eighth
         // session, 0.876 with the main brush on the links' forward motions and three tries into
-        // a room (ninth session; BENCHMARKS.md).
+        // a room (ninth session; BENCHMARKS.md); 0.91 with the checker's reachability from the
+        // body's poses (tenth session).
         let floors: Vec<f64> = lines
             .iter()
             .filter(|l| l.name.starts_with("floor-"))
@@ -121,7 +125,7 @@ fn every_map_is_planned_within_its_time_limit_and_checked() {
             .collect();
         let mean = floors.iter().sum::<f64>() / floors.len() as f64;
         assert!(
-            floors.len() == 30 && mean >= 0.83,
+            floors.len() == 30 && mean >= 0.89,
             "mean {mean}: {lines:#?}"
         );
     }
