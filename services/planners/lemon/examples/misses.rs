@@ -7,9 +7,9 @@
 //! pixels: furniture, racks, wall stubs) or a *wall* (anything larger), and by that distance.
 //! Before that table it counts the missed pixels that no collision-free pose of the body brushes
 //! (pose centres on the reachable floor's pixel centres, headings every 10°, turning radius and
-//! connectivity ignored: floor out of this robot's reach that the checker's reachability, a disc
-//! of the body's width, counts), which are left out of the table, and the missed pixels that the
-//! planner's own bitmap counts swept or not reachable.
+//! connectivity ignored: floor out of this robot's reach; since the checker judges reachability
+//! from the body's poses, these are few), which are left out of the table, and the missed pixels
+//! that the planner's own bitmap counts swept or not reachable.
 //!
 //! ```text
 //! cargo run --release -p transhumus-lemon --example misses -- SEED [PRESET] [TIME_LIMIT_S]
@@ -132,8 +132,8 @@ fn main() -> anyhow::Result<()> {
     // Missed pixels that no collision-free pose of the body brushes (centres on the pixel centres
     // of the floor the checker finds reachable, headings every 10°, the widest strip: from the
     // side brush's tip to the main brush's left edge), turning radius and connectivity ignored:
-    // floor that this robot's brushes cannot reach at all, though the checker's reachability (a
-    // disc of the body's width) counts it.
+    // floor that this robot's brushes cannot reach at all (the checker's reachability, from the
+    // body's poses too, counts little of it).
     let bm = build_bitmap(&src, &[])?;
     let (a, b) = brush_band(Some(LaneKind::Wall), &req.robot, bm.res).expect("a wall band");
     let centre = |k: usize| {

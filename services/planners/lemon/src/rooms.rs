@@ -8,7 +8,7 @@
 
 use std::collections::VecDeque;
 
-use crate::bitmap::{euclidean_transform_sq, Bitmap, OBSTACLE, REACHABLE};
+use crate::bitmap::{Bitmap, OBSTACLE, REACHABLE};
 
 /// Clearance (m) above which a pixel is inside a room rather than in a doorway: half of a 1.2 m
 /// door plus a little.
@@ -51,7 +51,9 @@ pub fn segment_rooms(bm: &Bitmap) -> (Vec<u32>, usize) {
         out
     };
     let clearance = clearance_without_specks(bm);
-    let limit = (DOOR_CLEARANCE / bm.res).powi(2);
+    let limit = (3.0 * DOOR_CLEARANCE / bm.res)
+        .round()
+        .min(f64::from(u16::MAX)) as u16;
     let core = |k: usize| reach(k) && clearance[k] >= limit;
     let mut queue = VecDeque::new();
     let mut members = Vec::new();
@@ -101,26 +103,40 @@ pub fn segment_rooms(bm: &Bitmap) -> (Vec<u32>, usize) {
     (label, rooms as usize)
 }
 
-/// Squared distance (pixels²) from each pixel to the nearest obstacle pixel of a component larger
-/// than [`MAX_SPECK_AREA`] or touching the grid's edge. Obstacle pixels up to two pixels apart are
-/// of one component: a wall drawn from laser points as far apart as the pixels is dotted.
-fn clearance_without_specks(bm: &Bitmap) -> Vec<f64> {
+/// Distance from each pixel to the nearest obstacle pixel of a component larger than
+/// [`MAX_SPECK_AREA`] or touching the grid's edge, in thirds of a pixel (a 3-4 chamfer: within 6 %
+/// of the Euclidean distance, two bytes a pixel, capped at `u16::MAX`). Obstacle pixels up to two
+/// pixels apart are of one component: a wall drawn from laser points as far apart as the pixels is
+/// dotted.
+fn clearance_without_specks(bm: &Bitmap) -> Vec<u16> {
     let (w, h) = (bm.width, bm.height);
     let max_px = (MAX_SPECK_AREA / (bm.res * bm.res)).ceil() as usize;
     let obstacle = |k: usize| bm.labels()[k] & OBSTACLE != 0;
-    let mut walls = vec![false; w * h];
+    // 0 where a wall (an obstacle that is not a speck), u16::MAX elsewhere.
+    let mut d = vec![u16::MAX; w * h];
     let mut seen = vec![false; w * h];
-    let (mut stack, mut comp) = (Vec::new(), Vec::new());
+    // A component's first pixels (enough to tell a speck) and the pixels still to visit.
+    let (mut stack, mut first): (Vec<u32>, Vec<u32>) = (Vec::new(), Vec::new());
     for k0 in 0..w * h {
         if seen[k0] || !obstacle(k0) {
             continue;
         }
         seen[k0] = true;
-        stack.push(k0);
-        comp.clear();
+        stack.push(k0 as u32);
+        first.clear();
+        let mut big = false;
         while let Some(k) = stack.pop() {
-            comp.push(k);
+            let k = k as usize;
             let (i, j) = ((k % w) as i64, (k / w) as i64);
+            big |= i == 0 || j == 0 || i + 1 == w as i64 || j + 1 == h as i64;
+            if first.len() <= max_px {
+                first.push(k as u32);
+            } else {
+                big = true;
+            }
+            if big {
+                d[k] = 0;
+            }
             for dj in -2..=2 {
                 for di in -2..=2 {
                     let (a, b) = (i + di, j + dj);
@@ -130,22 +146,60 @@ fn clearance_without_specks(bm: &Bitmap) -> Vec<f64> {
                     let m = b as usize * w + a as usize;
                     if !seen[m] && obstacle(m) {
                         seen[m] = true;
-                        stack.push(m);
+                        stack.push(m as u32);
                     }
                 }
             }
         }
-        let on_edge = comp.iter().any(|&k| {
-            let (i, j) = (k % w, k / w);
-            i == 0 || j == 0 || i + 1 == w || j + 1 == h
-        });
-        if comp.len() > max_px || on_edge {
-            for &k in &comp {
-                walls[k] = true;
+        if big {
+            for &k in &first {
+                d[k as usize] = 0;
             }
         }
     }
-    euclidean_transform_sq(&walls, w, h)
+    drop(seen);
+    // Two passes of the 3-4 chamfer.
+    let relax = |d: &mut Vec<u16>, k: usize, m: usize, cost: u16| {
+        let via = d[m].saturating_add(cost);
+        if via < d[k] {
+            d[k] = via;
+        }
+    };
+    for j in 0..h {
+        for i in 0..w {
+            let k = j * w + i;
+            if i > 0 {
+                relax(&mut d, k, k - 1, 3);
+            }
+            if j > 0 {
+                relax(&mut d, k, k - w, 3);
+                if i > 0 {
+                    relax(&mut d, k, k - w - 1, 4);
+                }
+                if i + 1 < w {
+                    relax(&mut d, k, k - w + 1, 4);
+                }
+            }
+        }
+    }
+    for j in (0..h).rev() {
+        for i in (0..w).rev() {
+            let k = j * w + i;
+            if i + 1 < w {
+                relax(&mut d, k, k + 1, 3);
+            }
+            if j + 1 < h {
+                relax(&mut d, k, k + w, 3);
+                if i + 1 < w {
+                    relax(&mut d, k, k + w + 1, 4);
+                }
+                if i > 0 {
+                    relax(&mut d, k, k + w - 1, 4);
+                }
+            }
+        }
+    }
+    d
 }
 
 /// The room of the pixel under a map-frame point (`NO_ROOM` outside or unreachable).
