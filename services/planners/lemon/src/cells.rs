@@ -232,20 +232,25 @@ pub fn cellular_surface_lanes(
                 }
             }
         }
-        let base_gain = gain(bm, &owned, band);
+        // The dominant lanes' gain is counted only when a candidate is fast enough to need it
+        // (on the 200 m × 80 m split map none is, and the count was a sixth of the cells' time).
+        let mut base_gain: Option<usize> = None;
         let mut best = (base_time, dominant_local, owned);
-        {
-            for &d in dirs.iter().skip(1) {
-                if budget.exhausted() {
-                    cut = true;
-                    break;
-                }
-                let cand = surface_lanes(bm, robot, d, Some(&mask), false);
-                if cand.is_empty() {
-                    continue;
-                }
-                let t = sweep_time(&cand, robot, turn);
-                if t < 0.9 * best.0 && gain(bm, &cand, band) as f64 >= 0.95 * base_gain as f64 {
+        for &d in dirs.iter().skip(1) {
+            if budget.exhausted() {
+                cut = true;
+                break;
+            }
+            let cand = surface_lanes(bm, robot, d, Some(&mask), false);
+            if cand.is_empty() {
+                continue;
+            }
+            let t = sweep_time(&cand, robot, turn);
+            if t < 0.9 * best.0 {
+                // Still the dominant lanes in `best`: a candidate replaces them only after the
+                // gain is counted.
+                let base_gain = *base_gain.get_or_insert_with(|| gain(bm, &best.2, band));
+                if gain(bm, &cand, band) as f64 >= 0.95 * base_gain as f64 {
                     best = (t, d, cand);
                 }
             }
