@@ -745,31 +745,51 @@ pub fn manhattan_transform(sources: &[bool], w: usize, h: usize) -> Vec<u32> {
     d
 }
 
-/// Exact squared Euclidean distance (pixels squared) to the nearest `true` pixel
-/// (Felzenszwalb and Huttenlocher's separable lower-envelope algorithm).
+/// Exact squared Euclidean distance (pixels squared) to the nearest `true` pixel, 1e20 or about
+/// where there is none (Felzenszwalb and Huttenlocher's separable lower-envelope algorithm).
 pub fn euclidean_transform_sq(sources: &[bool], w: usize, h: usize) -> Vec<f64> {
-    let inf = 1e20;
-    let mut g: Vec<f64> = sources.iter().map(|&s| if s { 0.0 } else { inf }).collect();
+    let mut g = column_distance_sq(sources, w, h);
     let n = w.max(h);
     let mut f = vec![0.0; n];
     let mut out = vec![0.0; n];
     let mut v = vec![0usize; n];
     let mut z = vec![0.0; n + 1];
-    // Columns.
-    for i in 0..w {
-        for j in 0..h {
-            f[j] = g[j * w + i];
-        }
-        edt_1d(&f[..h], &mut out[..h], &mut v, &mut z);
-        for j in 0..h {
-            g[j * w + i] = out[j];
-        }
-    }
-    // Rows.
+    // Rows: the lower envelope of the columns' parabolas.
     for j in 0..h {
         f[..w].copy_from_slice(&g[j * w..(j + 1) * w]);
         edt_1d(&f[..w], &mut out[..w], &mut v, &mut z);
         g[j * w..(j + 1) * w].copy_from_slice(&out[..w]);
+    }
+    g
+}
+
+/// The first pass of [`euclidean_transform_sq`]: the squared distance (pixels squared) to the
+/// nearest `true` pixel of the same column, 1e20 in a column without one. The lower envelope of
+/// a column of zeros and 1e20s is that distance, so two scans of whole rows (down, then up) give
+/// the same numbers as the envelope taken column by column, without striding through memory a
+/// row at a time (the column pass was most of the transform's time on the 4000 × 1600 split map).
+fn column_distance_sq(sources: &[bool], w: usize, h: usize) -> Vec<f64> {
+    let inf = 1e20;
+    // Distances in pixels first (1e20 + 1 is 1e20: "none" stays none), squared at the end.
+    let mut g: Vec<f64> = sources.iter().map(|&s| if s { 0.0 } else { inf }).collect();
+    for j in 1..h {
+        let (done, row) = g.split_at_mut(j * w);
+        let below = &done[(j - 1) * w..];
+        for (d, b) in row[..w].iter_mut().zip(below) {
+            *d = d.min(b + 1.0);
+        }
+    }
+    for j in (0..h.saturating_sub(1)).rev() {
+        let (row, rest) = g.split_at_mut((j + 1) * w);
+        let above = &rest[..w];
+        for (d, a) in row[j * w..].iter_mut().zip(above) {
+            *d = d.min(a + 1.0);
+        }
+    }
+    for d in &mut g {
+        if *d < inf {
+            *d *= *d;
+        }
     }
     g
 }
@@ -1022,6 +1042,49 @@ mod tests {
                 assert_eq!(euc[j * w + i], be);
             }
         }
+    }
+
+    #[test]
+    fn column_distances_match_brute_force() {
+        // Columns with no source, with one and with several; the rows' pass then the whole
+        // transform, against the nearest source found by search.
+        let (w, h) = (9, 31);
+        let mut src = vec![false; w * h];
+        for &(i, j) in &[
+            (1, 0),
+            (2, 30),
+            (3, 7),
+            (3, 8),
+            (3, 25),
+            (5, 15),
+            (8, 3),
+            (8, 29),
+        ] {
+            src[j * w + i] = true;
+        }
+        let col = column_distance_sq(&src, w, h);
+        let euc = euclidean_transform_sq(&src, w, h);
+        for i in 0..w {
+            for j in 0..h {
+                let nearest = (0..h)
+                    .filter(|&jj| src[jj * w + i])
+                    .map(|jj| ((j as f64) - jj as f64).powi(2))
+                    .fold(1e20, f64::min);
+                assert_eq!(col[j * w + i], nearest, "column {i}, row {j}");
+                let mut best = f64::MAX;
+                for jj in 0..h {
+                    for ii in 0..w {
+                        if src[jj * w + ii] {
+                            let (di, dj) = (i as f64 - ii as f64, j as f64 - jj as f64);
+                            best = best.min(di * di + dj * dj);
+                        }
+                    }
+                }
+                assert_eq!(euc[j * w + i], best);
+            }
+        }
+        let none = euclidean_transform_sq(&[false; 12], 4, 3);
+        assert!(none.iter().all(|&d| d >= 1e20));
     }
 
     #[test]
