@@ -133,8 +133,10 @@ fn gain(bm: &Bitmap, lanes: &[Lane], band: (f64, f64)) -> usize {
 }
 
 /// Surface lanes with a per-cell sweep direction. `dominant_local` and `candidates_local`
-/// are directions in the grid frame. Marks the chosen lanes CLEANED. Once `budget` is exhausted the
-/// remaining cells keep the dominant direction; the returned flag says whether that happened.
+/// are directions in the grid frame. The chosen lanes are marked CLEANED only where a later cell's
+/// trial of other directions reads the floor near them (see [`Deferred`]), so CLEANED is left
+/// incomplete: the caller sweeps the final path afresh. Once `budget` is exhausted the remaining
+/// cells keep the dominant direction; the returned flag says whether that happened.
 pub fn cellular_surface_lanes(
     bm: &mut Bitmap,
     robot: &RobotConfig,
@@ -168,6 +170,7 @@ pub fn cellular_surface_lanes(
     }
     let mut out = Vec::new();
     let mut infos = Vec::new();
+    let mut deferred = Deferred::default();
     // Each lane of the dominant sweep is moved into its cell, not copied: on the 200 m × 80 m
     // split map the home robot's lanes hold 2 million poses, and a copy of them all was a sixth of
     // the peak memory.
@@ -184,15 +187,29 @@ pub fn cellular_surface_lanes(
         if members.len() < 3 || cut || budget.exhausted() {
             cut |= members.len() >= 3;
             push_cell(
-                bm,
                 &mut out,
                 &mut infos,
+                &mut deferred,
                 cell,
                 (base_time, dominant_local, owned),
                 base_time,
-                band,
+                bm.angle,
             );
             continue;
+        }
+        // The poses whose sweep can flag a pixel the trials below read. The mask's pixels lie
+        // within half a body length (the extensions) and half a spacing and two pixels of the
+        // lanes' poses, its box one pixel more; the trials read CLEANED within half a brush and a
+        // pixel of stations in that box, and a pose flags pixels within half a brush and a pixel.
+        let half_brush = band.1.max(-band.0);
+        let reach = robot.length / 2.0 + bm.res + spacing / 2.0 + 2.0 * half_brush + 6.0 * bm.res;
+        let region = members
+            .iter()
+            .map(|l| Bounds::of(&l.poses))
+            .reduce(Bounds::union)
+            .map(|b| b.grown(reach));
+        if let Some(region) = region {
+            deferred.sweep_near(bm, &out, region, band);
         }
         // Centre positions allowed in this cell: the strips between its lanes.
         let mut mask = vec![false; bm.width * bm.height];
@@ -255,32 +272,148 @@ pub fn cellular_surface_lanes(
                 }
             }
         }
-        push_cell(bm, &mut out, &mut infos, cell, best, base_time, band);
+        push_cell(
+            &mut out,
+            &mut infos,
+            &mut deferred,
+            cell,
+            best,
+            base_time,
+            bm.angle,
+        );
     }
     (out, infos, cut)
 }
 
-/// Keeps the lanes chosen for a cell (sweeping them CLEANED) and its description.
+/// Keeps the lanes chosen for a cell (their sweep deferred) and its description.
+#[allow(clippy::too_many_arguments)]
 fn push_cell(
-    bm: &mut Bitmap,
     out: &mut Vec<Lane>,
     infos: &mut Vec<CellInfo>,
+    deferred: &mut Deferred,
     cell: usize,
     (t, d, lanes): (f64, f64, Vec<Lane>),
     base_time: f64,
-    band: (f64, f64),
+    grid_angle: f64,
 ) {
     infos.push(CellInfo {
         id: cell,
-        direction: (d + bm.angle).rem_euclid(PI),
+        direction: (d + grid_angle).rem_euclid(PI),
         lanes: lanes.len(),
         estimated_time: t,
         dominant_time: base_time,
     });
     for mut l in lanes {
         l.cell = Some(cell);
-        bm.sweep_band(&l.poses, band.0, band.1, CLEANED, 0);
+        deferred.push(&l);
         out.push(l);
+    }
+}
+
+/// An axis-aligned box of the map frame (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Bounds {
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+}
+
+impl Bounds {
+    /// The box of the poses' positions (an empty box, which meets nothing, for no pose).
+    fn of(poses: &[Pose]) -> Bounds {
+        let empty = Bounds {
+            x0: f64::INFINITY,
+            x1: f64::NEG_INFINITY,
+            y0: f64::INFINITY,
+            y1: f64::NEG_INFINITY,
+        };
+        poses.iter().fold(empty, |b, q| Bounds {
+            x0: b.x0.min(q.x),
+            x1: b.x1.max(q.x),
+            y0: b.y0.min(q.y),
+            y1: b.y1.max(q.y),
+        })
+    }
+
+    /// The smallest box holding both.
+    fn union(self, o: Bounds) -> Bounds {
+        Bounds {
+            x0: self.x0.min(o.x0),
+            x1: self.x1.max(o.x1),
+            y0: self.y0.min(o.y0),
+            y1: self.y1.max(o.y1),
+        }
+    }
+
+    /// The box grown by `m` on every side.
+    fn grown(self, m: f64) -> Bounds {
+        Bounds {
+            x0: self.x0 - m,
+            x1: self.x1 + m,
+            y0: self.y0 - m,
+            y1: self.y1 + m,
+        }
+    }
+
+    /// True when the point is inside (or on the edge).
+    fn holds(&self, x: f64, y: f64) -> bool {
+        self.x0 <= x && x <= self.x1 && self.y0 <= y && y <= self.y1
+    }
+
+    /// True when the boxes share a point.
+    fn meets(&self, o: &Bounds) -> bool {
+        self.x0 <= o.x1 && o.x0 <= self.x1 && self.y0 <= o.y1 && o.y0 <= self.y1
+    }
+
+    /// True when `o` lies inside.
+    fn contains(&self, o: &Bounds) -> bool {
+        self.x0 <= o.x0 && o.x1 <= self.x1 && self.y0 <= o.y0 && o.y1 <= self.y1
+    }
+}
+
+/// The chosen lanes' CLEANED sweeps, put off until a later cell's trial reads the floor near them.
+/// Only those trials (the candidate lanes' gains and the lazily counted dominant gain) read CLEANED
+/// before the planner clears it for the final path's sweep, and a sweep flags only pixels within
+/// half a brush of the poses swept, so sweeping, before each trial, the poses within reach of the
+/// cell leaves every pixel the trial reads as it was when all lanes were swept at once (sweeps
+/// commute). On the 200 m × 80 m split map that skips most of the sweeps: its few cells meet
+/// only along their borders.
+#[derive(Debug, Default)]
+struct Deferred {
+    /// Index in the output of each lane not yet swept whole, with the box of its poses.
+    pending: Vec<(usize, Bounds)>,
+    /// Lanes pushed so far (the next lane's index in the output).
+    pushed: usize,
+}
+
+impl Deferred {
+    /// Records the next lane of the output.
+    fn push(&mut self, lane: &Lane) {
+        self.pending.push((self.pushed, Bounds::of(&lane.poses)));
+        self.pushed += 1;
+    }
+
+    /// Sweeps (CLEANED, the band `band`) the pending lanes' poses inside `region`; a lane inside
+    /// it is swept whole and no longer pending.
+    fn sweep_near(&mut self, bm: &mut Bitmap, out: &[Lane], region: Bounds, band: (f64, f64)) {
+        self.pending.retain(|&(k, b)| {
+            if !region.meets(&b) {
+                return true;
+            }
+            let poses = &out[k].poses;
+            if region.contains(&b) {
+                bm.sweep_band(poses, band.0, band.1, CLEANED, 0);
+                return false;
+            }
+            let inside: Vec<Pose> = poses
+                .iter()
+                .filter(|q| region.holds(q.x, q.y))
+                .copied()
+                .collect();
+            bm.sweep_band(&inside, band.0, band.1, CLEANED, 0);
+            true
+        });
     }
 }
 
@@ -298,6 +431,86 @@ mod tests {
             reversible: true,
             cell: None,
         }
+    }
+
+    #[test]
+    fn bounds_of_poses_grow_meet_and_contain() {
+        let b = Bounds::of(&[pose(1.0, 2.0, 0.0), pose(3.0, -1.0, 1.0)]);
+        assert_eq!(
+            b,
+            Bounds {
+                x0: 1.0,
+                x1: 3.0,
+                y0: -1.0,
+                y1: 2.0
+            }
+        );
+        let g = b.grown(0.5);
+        assert!(g.holds(0.5, 2.5) && !g.holds(0.4, 0.0));
+        assert!(g.contains(&b) && !b.contains(&g));
+        let far = Bounds::of(&[pose(3.6, 0.0, 0.0)]);
+        assert!(g.meets(&far.grown(0.1)) && !g.meets(&far));
+        assert_eq!(b.union(far).x1, 3.6);
+        // No pose: meets nothing.
+        assert!(!g.meets(&Bounds::of(&[])));
+    }
+
+    #[test]
+    fn deferred_sweeps_leave_the_region_as_sweeping_everything() {
+        // Ten horizontal lanes across a 12 m × 8 m room; a region over the room's left part.
+        let (mut all, _) = crate::bitmap::tests_support::box_room(12.0, 8.0);
+        let mut part = all.clone();
+        let band = (-0.4, 0.4);
+        let lanes: Vec<Lane> = (0..10)
+            .map(|k| {
+                let y = 0.6 + 0.7 * k as f64;
+                let poses = (0..=400).map(|s| pose(1.0 + 0.025 * s as f64, y, 0.0));
+                Lane {
+                    poses: poses.collect(),
+                    ..lane(y, 0.0, 1.0)
+                }
+            })
+            .collect();
+        let mut deferred = Deferred::default();
+        for l in &lanes {
+            all.sweep_band(&l.poses, band.0, band.1, CLEANED, 0);
+            deferred.push(l);
+        }
+        // A region across the room's lower part holds four lanes, swept whole; one over the
+        // upper left cuts the other six.
+        let lower = Bounds {
+            x0: -1.0,
+            x1: 13.0,
+            y0: -1.0,
+            y1: 3.0,
+        };
+        deferred.sweep_near(&mut part, &lanes, lower, band);
+        assert_eq!(deferred.pending.len(), 6);
+        let upper_left = Bounds {
+            x0: -1.0,
+            x1: 5.0,
+            y0: 3.0,
+            y1: 9.0,
+        };
+        deferred.sweep_near(&mut part, &lanes, upper_left, band);
+        assert_eq!(deferred.pending.len(), 6);
+        let (mut same, mut swept) = (0, 0);
+        for region in [lower, upper_left] {
+            let inner = region.grown(-0.4 - 0.05);
+            for j in 0..all.height {
+                for i in 0..all.width {
+                    let c = all.pixel_center(i, j);
+                    if inner.holds(c.x, c.y) {
+                        assert_eq!(all.label(i, j), part.label(i, j), "pixel ({i}, {j})");
+                        same += 1;
+                        swept += usize::from(all.label(i, j) & CLEANED != 0);
+                    }
+                }
+            }
+        }
+        assert!(same > 1000 && swept > 500, "{same} {swept}");
+        // The rest of the floor is left for later.
+        assert!(part.count(CLEANED) < all.count(CLEANED));
     }
 
     #[test]

@@ -606,7 +606,8 @@ pub fn plan(
             bm.sweep_band(&l.poses, a, b, CLEANED, 0);
         }
     }
-    // Surface lanes.
+    // Surface lanes. After them CLEANED may be incomplete (the per-cell sweep marks its lanes only
+    // where a later cell's trial reads it); nothing reads it until the final path's sweep below.
     progress("surface lanes", 0.0);
     let (surface, cells) = if req.single_direction {
         (
