@@ -298,16 +298,12 @@ impl Bitmap {
         if !(u.is_finite() && v.is_finite()) {
             return None;
         }
-        let fi = floor_fast(u / self.res);
-        let fj = floor_fast(v / self.res);
-        if fi < 0.0 || fj < 0.0 {
+        // Integers straight away (one conversion each, no float floor then a second conversion).
+        let (i, j) = (floor_to_i64(u / self.res), floor_to_i64(v / self.res));
+        if i < 0 || j < 0 || i as u64 >= self.width as u64 || j as u64 >= self.height as u64 {
             return None;
         }
-        let (i, j) = (fi as usize, fj as usize);
-        if i >= self.width || j >= self.height {
-            return None;
-        }
-        Some((i, j))
+        Some((i as usize, j as usize))
     }
 
     /// Map-frame centre of pixel (i, j).
@@ -660,12 +656,10 @@ impl Bitmap {
         count_mask: u8,
     ) -> usize {
         let mut newly = 0;
-        let step = self.res * 0.5;
-        let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
+        let lats = band_offsets(left_min, left_max, self.res * 0.5);
         for q in poses {
             let (sin_q, cos_q) = q.heading.sin_cos();
-            for t in 0..=n {
-                let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
+            for &lat in &lats {
                 // `q.local_to_world(0.0, lat)` with the pose's sine and cosine taken once (the
                 // same numbers: they were an eighth of the split map's planning time).
                 let p = Point::new(q.x - lat * sin_q, q.y + lat * cos_q);
@@ -694,12 +688,10 @@ impl Bitmap {
     /// pixel's centre), without changing any label.
     pub fn band_pixels(&self, poses: &[Pose], left_min: f64, left_max: f64) -> Vec<usize> {
         let mut out = Vec::new();
-        let step = self.res * 0.5;
-        let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
+        let lats = band_offsets(left_min, left_max, self.res * 0.5);
         for q in poses {
             let (sin_q, cos_q) = q.heading.sin_cos();
-            for t in 0..=n {
-                let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
+            for &lat in &lats {
                 let p = Point::new(q.x - lat * sin_q, q.y + lat * cos_q);
                 if let Some((i, j)) = self.world_to_pixel(&p) {
                     let c = self.pixel_center(i, j);
@@ -714,6 +706,15 @@ impl Bitmap {
         out.dedup();
         out
     }
+}
+
+/// The lateral offsets at which [`Bitmap::sweep_band`] samples the band `[left_min, left_max]`:
+/// `n + 1` evenly spaced from one edge to the other, `n` the fewest steps of at most `step`.
+pub fn band_offsets(left_min: f64, left_max: f64, step: f64) -> Vec<f64> {
+    let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
+    (0..=n)
+        .map(|t| left_min + (left_max - left_min) * t as f64 / n as f64)
+        .collect()
 }
 
 /// Manhattan (4-neighbour) distance in pixels to the nearest `true` pixel (two passes).
@@ -879,6 +880,18 @@ pub(crate) fn floor_fast(x: f64) -> f64 {
     }
 }
 
+/// `x.floor()` as an integer, saturating beyond the range of `i64` (0 for NaN): the integer of
+/// [`floor_fast`], converted once.
+#[inline]
+pub(crate) fn floor_to_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if t as f64 > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 /// `x.ceil()` without the libm call; exact for |x| < 2^53.
 #[inline]
 fn ceil_fast(x: f64) -> f64 {
@@ -953,6 +966,19 @@ mod tests {
         assert!((230..=275).contains(&n), "{n} pixels");
         assert_eq!(bm.sweep_band(&poses, -0.3, 0.3, CLEANED, REACHABLE), 0);
         assert_eq!(bm.count(CLEANED), n);
+    }
+
+    #[test]
+    fn band_offsets_span_the_band_in_half_pixel_steps() {
+        let lats = band_offsets(-0.35, 0.2, 0.025);
+        assert_eq!(lats.len(), 23);
+        assert_eq!(lats[0], -0.35);
+        assert!((lats[22] - 0.2).abs() < 1e-12);
+        assert!(lats
+            .windows(2)
+            .all(|w| w[1] > w[0] && w[1] - w[0] <= 0.025 + 1e-12));
+        // A band of no width still has its two ends.
+        assert_eq!(band_offsets(0.1, 0.1, 0.025), vec![0.1, 0.1]);
     }
 
     #[test]
@@ -1109,7 +1135,20 @@ mod tests {
             for v in [v, v.round(), -v.round(), v + 0.5] {
                 assert_eq!(floor_fast(v), v.floor(), "{v}");
                 assert_eq!(ceil_fast(v), v.ceil(), "{v}");
+                assert_eq!(floor_to_i64(v), v.floor() as i64, "{v}");
             }
+        }
+        for v in [
+            -0.0,
+            -1e-300,
+            1e300,
+            -1e300,
+            9.3e18,
+            -9.3e18,
+            f64::NAN,
+            f64::INFINITY,
+        ] {
+            assert_eq!(floor_to_i64(v), v.floor() as i64, "{v}");
         }
     }
 

@@ -4,7 +4,7 @@
 //! re-swept along whichever candidate direction needs the least estimated time without
 //! losing coverage.
 
-use crate::bitmap::{Bitmap, CLEANED, REACHABLE};
+use crate::bitmap::{band_offsets, Bitmap, CLEANED, REACHABLE};
 use crate::curves::{dubins, reeds_shepp};
 use crate::geom::pose;
 use crate::geom::{Point, Pose};
@@ -111,12 +111,11 @@ fn sweep_time(lanes: &[Lane], robot: &RobotConfig, turn: f64) -> f64 {
 fn gain(bm: &Bitmap, lanes: &[Lane], band: (f64, f64)) -> usize {
     // The distinct pixels, sorted and deduplicated (a hash set before: the same count).
     let mut seen = Vec::new();
+    let lats = band_offsets(band.0, band.1, bm.res);
     for l in lanes {
         for q in l.poses.iter().step_by(2) {
-            let n = ((band.1 - band.0) / bm.res).ceil() as usize;
             let (s, c) = q.heading.sin_cos();
-            for t in 0..=n {
-                let lat = band.0 + (band.1 - band.0) * t as f64 / n as f64;
+            for &lat in &lats {
                 // `q.local_to_world(0.0, lat)`, the sine and cosine taken once.
                 if let Some((i, j)) = bm.world_to_pixel(&Point::new(q.x - lat * s, q.y + lat * c)) {
                     let lab = bm.label(i, j);
@@ -214,6 +213,11 @@ pub fn cellular_surface_lanes(
         // Centre positions allowed in this cell: the strips between its lanes.
         let mut mask = vec![false; bm.width * bm.height];
         let ext = (robot.length / 2.0 / (bm.res / 2.0)).ceil() as i64;
+        // Across each pose: a spacing and a pixel either side, in steps of about half a pixel.
+        let n = (spacing / bm.res).ceil() as usize * 2;
+        let mask_lats: Vec<f64> = (0..=n)
+            .map(|t| -spacing / 2.0 - bm.res + (spacing + 2.0 * bm.res) * t as f64 / n as f64)
+            .collect();
         for l in members {
             // The lane extended at both ends by half a body length.
             let (a, b) = (l.start(), l.end());
@@ -237,11 +241,8 @@ pub fn cellular_surface_lanes(
                 }))
                 .collect();
             for q in l.poses.iter().chain(ahead.iter()) {
-                let n = (spacing / bm.res).ceil() as usize * 2;
                 let (s, c) = q.heading.sin_cos();
-                for t in 0..=n {
-                    let lat =
-                        -spacing / 2.0 - bm.res + (spacing + 2.0 * bm.res) * t as f64 / n as f64;
+                for &lat in &mask_lats {
                     let p = Point::new(q.x - lat * s, q.y + lat * c);
                     if let Some((i, j)) = bm.world_to_pixel(&p) {
                         mask[bm.idx(i, j)] = true;

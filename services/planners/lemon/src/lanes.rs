@@ -1,6 +1,6 @@
 //! Wall lanes (thesis algorithm C-2 and annex 1) and surface lanes (section C.4).
 
-use crate::bitmap::{Bitmap, BOUNDARY, CENTER_OK, CLEANED, REACHABLE};
+use crate::bitmap::{band_offsets, Bitmap, BOUNDARY, CENTER_OK, CLEANED, REACHABLE};
 use crate::geom::{pose, PoseExt};
 use crate::geom::{wrap_angle, Point, Pose};
 use crate::hough::{find_circles, refine_line, HoughLine, LineAccumulator};
@@ -852,6 +852,7 @@ fn surface_lanes_in(
     let omin = proj.iter().cloned().fold(f64::MAX, f64::min);
     let omax = proj.iter().cloned().fold(f64::MIN, f64::max);
     let band = (-robot.main_brush_width / 2.0, robot.main_brush_width / 2.0);
+    let lats = band_offsets(band.0, band.1, res * 0.5);
     let min_len = (robot.length / 2.0).max(4.0 * res);
     let mut out = Vec::new();
     let boxed = match mask {
@@ -917,7 +918,7 @@ fn surface_lanes_in(
             }
             let run = &poses[a..k];
             // Per-station gain, then split on long stretches of no gain.
-            let gains: Vec<bool> = run.iter().map(|q| band_has_new(bm, q, band)).collect();
+            let gains: Vec<bool> = run.iter().map(|q| band_has_new(bm, q, &lats)).collect();
             let gap = (robot.length / step).ceil() as usize;
             let mut s = 0;
             while s < run.len() {
@@ -959,18 +960,20 @@ fn surface_lanes_in(
     out
 }
 
-fn band_has_new(bm: &Bitmap, q: &Pose, band: (f64, f64)) -> bool {
-    let n = ((band.1 - band.0) / (bm.res * 0.5)).ceil() as usize;
-    (0..=n).any(|t| {
-        let lat = band.0 + (band.1 - band.0) * t as f64 / n as f64;
-        match bm.world_to_pixel(&q.local_to_world(0.0, lat)) {
+/// True when the band at the lateral offsets `lats` (the main brush's, [`band_offsets`]) across
+/// the pose holds a reachable pixel not yet cleaned.
+fn band_has_new(bm: &Bitmap, q: &Pose, lats: &[f64]) -> bool {
+    // `q.local_to_world(0.0, lat)` with the sine and cosine taken once per pose.
+    let (s, c) = q.heading.sin_cos();
+    lats.iter().any(
+        |&lat| match bm.world_to_pixel(&Point::new(q.x - lat * s, q.y + lat * c)) {
             Some((i, j)) => {
                 let l = bm.label(i, j);
                 l & REACHABLE != 0 && l & CLEANED == 0
             }
             None => false,
-        }
-    })
+        },
+    )
 }
 
 #[cfg(test)]
