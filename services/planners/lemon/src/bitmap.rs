@@ -2,7 +2,7 @@
 
 use crate::error::{LemonError, Result};
 use crate::geom::PoseExt;
-use crate::geom::{min_area_rect, point_in_polygon, Point, Pose};
+use crate::geom::{min_area_rect, point_in_polygon, HeadingTrig, Point, Pose};
 use crate::robot::RobotConfig;
 use serde::{Deserialize, Serialize};
 
@@ -657,8 +657,9 @@ impl Bitmap {
     ) -> usize {
         let mut newly = 0;
         let lats = band_offsets(left_min, left_max, self.res * 0.5);
+        let mut trig = HeadingTrig::default();
         for q in poses {
-            let (sin_q, cos_q) = q.heading.sin_cos();
+            let (sin_q, cos_q) = trig.of(q.heading);
             for &lat in &lats {
                 // `q.local_to_world(0.0, lat)` with the pose's sine and cosine taken once (the
                 // same numbers: they were an eighth of the split map's planning time).
@@ -689,8 +690,9 @@ impl Bitmap {
     pub fn band_pixels(&self, poses: &[Pose], left_min: f64, left_max: f64) -> Vec<usize> {
         let mut out = Vec::new();
         let lats = band_offsets(left_min, left_max, self.res * 0.5);
+        let mut trig = HeadingTrig::default();
         for q in poses {
-            let (sin_q, cos_q) = q.heading.sin_cos();
+            let (sin_q, cos_q) = trig.of(q.heading);
             for &lat in &lats {
                 let p = Point::new(q.x - lat * sin_q, q.y + lat * cos_q);
                 if let Some((i, j)) = self.world_to_pixel(&p) {

@@ -7,7 +7,7 @@
 use crate::bitmap::{band_offsets, Bitmap, CLEANED, REACHABLE};
 use crate::curves::{dubins, reeds_shepp};
 use crate::geom::pose;
-use crate::geom::{Point, Pose};
+use crate::geom::{HeadingTrig, Point, Pose};
 use crate::lanes::{surface_lanes, Lane};
 use crate::robot::RobotConfig;
 use std::f64::consts::PI;
@@ -112,9 +112,10 @@ fn gain(bm: &Bitmap, lanes: &[Lane], band: (f64, f64)) -> usize {
     // The distinct pixels, sorted and deduplicated (a hash set before: the same count).
     let mut seen = Vec::new();
     let lats = band_offsets(band.0, band.1, bm.res);
+    let mut trig = HeadingTrig::default();
     for l in lanes {
         for q in l.poses.iter().step_by(2) {
-            let (s, c) = q.heading.sin_cos();
+            let (s, c) = trig.of(q.heading);
             for &lat in &lats {
                 // `q.local_to_world(0.0, lat)`, the sine and cosine taken once.
                 if let Some((i, j)) = bm.world_to_pixel(&Point::new(q.x - lat * s, q.y + lat * c)) {
@@ -218,6 +219,7 @@ pub fn cellular_surface_lanes(
         let mask_lats: Vec<f64> = (0..=n)
             .map(|t| -spacing / 2.0 - bm.res + (spacing + 2.0 * bm.res) * t as f64 / n as f64)
             .collect();
+        let mut trig = HeadingTrig::default();
         for l in members {
             // The lane extended at both ends by half a body length.
             let (a, b) = (l.start(), l.end());
@@ -241,7 +243,7 @@ pub fn cellular_surface_lanes(
                 }))
                 .collect();
             for q in l.poses.iter().chain(ahead.iter()) {
-                let (s, c) = q.heading.sin_cos();
+                let (s, c) = trig.of(q.heading);
                 for &lat in &mask_lats {
                     let p = Point::new(q.x - lat * s, q.y + lat * c);
                     if let Some((i, j)) = bm.world_to_pixel(&p) {

@@ -61,6 +61,30 @@ impl PoseExt for Pose {
     }
 }
 
+/// The sine and cosine of successive headings, taken again only when the heading changes (the
+/// poses of a lane share one): the same numbers as `heading.sin_cos()` each time.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct HeadingTrig {
+    /// The last heading (its bits) with its sine and cosine.
+    last: Option<(u64, (f64, f64))>,
+}
+
+impl HeadingTrig {
+    /// `heading.sin_cos()`.
+    #[inline]
+    pub fn of(&mut self, heading: f64) -> (f64, f64) {
+        // Compared bit for bit: -0.0 and 0.0 have sines of opposite signs.
+        match self.last {
+            Some((bits, sc)) if bits == heading.to_bits() => sc,
+            _ => {
+                let sc = heading.sin_cos();
+                self.last = Some((heading.to_bits(), sc));
+                sc
+            }
+        }
+    }
+}
+
 /// Wraps an angle into (-pi, pi].
 pub fn wrap_angle(a: f64) -> f64 {
     let mut v = a.rem_euclid(2.0 * PI);
@@ -196,6 +220,20 @@ pub fn point_in_polygon(p: &Point, poly: &[Point]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn heading_trig_is_sin_cos() {
+        let mut trig = HeadingTrig::default();
+        for h in [0.0, 0.0, -0.0, 1.0, 1.0, PI, -PI, PI, 0.5, 0.5] {
+            let (s, c) = trig.of(h);
+            let (es, ec) = f64::sin_cos(h);
+            assert!(
+                s.to_bits() == es.to_bits() && c.to_bits() == ec.to_bits(),
+                "{h}"
+            );
+        }
+        assert!(trig.of(f64::NAN).0.is_nan());
+    }
 
     #[test]
     fn hull_of_square_with_inner_points() {

@@ -2,7 +2,7 @@
 
 use crate::bitmap::{band_offsets, Bitmap, BOUNDARY, CENTER_OK, CLEANED, REACHABLE};
 use crate::geom::{pose, PoseExt};
-use crate::geom::{wrap_angle, Point, Pose};
+use crate::geom::{wrap_angle, HeadingTrig, Point, Pose};
 use crate::hough::{find_circles, refine_line, HoughLine, LineAccumulator};
 use crate::robot::RobotConfig;
 use serde::{Deserialize, Serialize};
@@ -918,7 +918,11 @@ fn surface_lanes_in(
             }
             let run = &poses[a..k];
             // Per-station gain, then split on long stretches of no gain.
-            let gains: Vec<bool> = run.iter().map(|q| band_has_new(bm, q, &lats)).collect();
+            let mut trig = HeadingTrig::default();
+            let gains: Vec<bool> = run
+                .iter()
+                .map(|q| band_has_new(bm, q, &lats, &mut trig))
+                .collect();
             let gap = (robot.length / step).ceil() as usize;
             let mut s = 0;
             while s < run.len() {
@@ -962,9 +966,9 @@ fn surface_lanes_in(
 
 /// True when the band at the lateral offsets `lats` (the main brush's, [`band_offsets`]) across
 /// the pose holds a reachable pixel not yet cleaned.
-fn band_has_new(bm: &Bitmap, q: &Pose, lats: &[f64]) -> bool {
-    // `q.local_to_world(0.0, lat)` with the sine and cosine taken once per pose.
-    let (s, c) = q.heading.sin_cos();
+fn band_has_new(bm: &Bitmap, q: &Pose, lats: &[f64], trig: &mut HeadingTrig) -> bool {
+    // `q.local_to_world(0.0, lat)` with the sine and cosine taken once per heading.
+    let (s, c) = trig.of(q.heading);
     lats.iter().any(
         |&lat| match bm.world_to_pixel(&Point::new(q.x - lat * s, q.y + lat * c)) {
             Some((i, j)) => {
