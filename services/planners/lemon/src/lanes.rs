@@ -118,10 +118,11 @@ pub fn line(rho: f64, theta: f64, sigma: i32, step: f64, w: f64, h: f64) -> Vec<
     let len = (e.0 - s.0).hypot(e.1 - s.1);
     let heading = (e.1 - s.1).atan2(e.0 - s.0);
     let n = (len / step).floor() as usize;
+    let (sin_h, cos_h) = (heading.sin(), heading.cos());
     (0..=n)
         .map(|k| {
             let t = k as f64 * step;
-            (s.0 + t * heading.cos(), s.1 + t * heading.sin(), heading)
+            (s.0 + t * cos_h, s.1 + t * sin_h, heading)
         })
         .collect()
 }
@@ -898,13 +899,12 @@ fn surface_lanes_in(
             } else {
                 pose(c.x, c.y, wrap_angle(hd + bm.angle))
             };
-            let inside = match (mask, bm.world_to_pixel(&q.point())) {
-                (Some(m), Some((i, j))) => m[bm.idx(i, j)],
-                (None, Some(_)) => true,
-                _ => false,
-            };
+            // Inside the mask and on a CENTER_OK pixel (`center_ok`, the pixel found once).
+            let centre = bm.world_to_pixel(&q.point()).filter(|&(i, j)| {
+                mask.is_none_or(|m| m[bm.idx(i, j)]) && bm.label(i, j) & CENTER_OK != 0
+            });
             poses.push(q);
-            valid.push(inside && center_ok(bm, &q) && bm.footprint_free(&q, robot));
+            valid.push(centre.is_some() && bm.footprint_free(&q, robot));
         }
         let mut k = 0;
         while k < poses.len() {
