@@ -2,7 +2,7 @@
 
 use crate::error::{LemonError, Result};
 use crate::geom::PoseExt;
-use crate::geom::{min_area_rect, point_in_polygon, Point, Pose};
+use crate::geom::{min_area_rect, point_in_polygon, HeadingTrig, Point, Pose};
 use crate::robot::RobotConfig;
 use serde::{Deserialize, Serialize};
 
@@ -298,16 +298,12 @@ impl Bitmap {
         if !(u.is_finite() && v.is_finite()) {
             return None;
         }
-        let fi = floor_fast(u / self.res);
-        let fj = floor_fast(v / self.res);
-        if fi < 0.0 || fj < 0.0 {
+        // Integers straight away (one conversion each, no float floor then a second conversion).
+        let (i, j) = (floor_to_i64(u / self.res), floor_to_i64(v / self.res));
+        if i < 0 || j < 0 || i as u64 >= self.width as u64 || j as u64 >= self.height as u64 {
             return None;
         }
-        let (i, j) = (fi as usize, fj as usize);
-        if i >= self.width || j >= self.height {
-            return None;
-        }
-        Some((i, j))
+        Some((i as usize, j as usize))
     }
 
     /// Map-frame centre of pixel (i, j).
@@ -660,12 +656,11 @@ impl Bitmap {
         count_mask: u8,
     ) -> usize {
         let mut newly = 0;
-        let step = self.res * 0.5;
-        let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
+        let lats = band_offsets(left_min, left_max, self.res * 0.5);
+        let mut trig = HeadingTrig::default();
         for q in poses {
-            let (sin_q, cos_q) = q.heading.sin_cos();
-            for t in 0..=n {
-                let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
+            let (sin_q, cos_q) = trig.of(q.heading);
+            for &lat in &lats {
                 // `q.local_to_world(0.0, lat)` with the pose's sine and cosine taken once (the
                 // same numbers: they were an eighth of the split map's planning time).
                 let p = Point::new(q.x - lat * sin_q, q.y + lat * cos_q);
@@ -694,12 +689,11 @@ impl Bitmap {
     /// pixel's centre), without changing any label.
     pub fn band_pixels(&self, poses: &[Pose], left_min: f64, left_max: f64) -> Vec<usize> {
         let mut out = Vec::new();
-        let step = self.res * 0.5;
-        let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
+        let lats = band_offsets(left_min, left_max, self.res * 0.5);
+        let mut trig = HeadingTrig::default();
         for q in poses {
-            let (sin_q, cos_q) = q.heading.sin_cos();
-            for t in 0..=n {
-                let lat = left_min + (left_max - left_min) * t as f64 / n as f64;
+            let (sin_q, cos_q) = trig.of(q.heading);
+            for &lat in &lats {
                 let p = Point::new(q.x - lat * sin_q, q.y + lat * cos_q);
                 if let Some((i, j)) = self.world_to_pixel(&p) {
                     let c = self.pixel_center(i, j);
@@ -714,6 +708,15 @@ impl Bitmap {
         out.dedup();
         out
     }
+}
+
+/// The lateral offsets at which [`Bitmap::sweep_band`] samples the band `[left_min, left_max]`:
+/// `n + 1` evenly spaced from one edge to the other, `n` the fewest steps of at most `step`.
+pub fn band_offsets(left_min: f64, left_max: f64, step: f64) -> Vec<f64> {
+    let n = ((left_max - left_min) / step).ceil().max(1.0) as usize;
+    (0..=n)
+        .map(|t| left_min + (left_max - left_min) * t as f64 / n as f64)
+        .collect()
 }
 
 /// Manhattan (4-neighbour) distance in pixels to the nearest `true` pixel (two passes).
@@ -745,31 +748,51 @@ pub fn manhattan_transform(sources: &[bool], w: usize, h: usize) -> Vec<u32> {
     d
 }
 
-/// Exact squared Euclidean distance (pixels squared) to the nearest `true` pixel
-/// (Felzenszwalb and Huttenlocher's separable lower-envelope algorithm).
+/// Exact squared Euclidean distance (pixels squared) to the nearest `true` pixel, 1e20 or about
+/// where there is none (Felzenszwalb and Huttenlocher's separable lower-envelope algorithm).
 pub fn euclidean_transform_sq(sources: &[bool], w: usize, h: usize) -> Vec<f64> {
-    let inf = 1e20;
-    let mut g: Vec<f64> = sources.iter().map(|&s| if s { 0.0 } else { inf }).collect();
+    let mut g = column_distance_sq(sources, w, h);
     let n = w.max(h);
     let mut f = vec![0.0; n];
     let mut out = vec![0.0; n];
     let mut v = vec![0usize; n];
     let mut z = vec![0.0; n + 1];
-    // Columns.
-    for i in 0..w {
-        for j in 0..h {
-            f[j] = g[j * w + i];
-        }
-        edt_1d(&f[..h], &mut out[..h], &mut v, &mut z);
-        for j in 0..h {
-            g[j * w + i] = out[j];
-        }
-    }
-    // Rows.
+    // Rows: the lower envelope of the columns' parabolas.
     for j in 0..h {
         f[..w].copy_from_slice(&g[j * w..(j + 1) * w]);
         edt_1d(&f[..w], &mut out[..w], &mut v, &mut z);
         g[j * w..(j + 1) * w].copy_from_slice(&out[..w]);
+    }
+    g
+}
+
+/// The first pass of [`euclidean_transform_sq`]: the squared distance (pixels squared) to the
+/// nearest `true` pixel of the same column, 1e20 in a column without one. The lower envelope of
+/// a column of zeros and 1e20s is that distance, so two scans of whole rows (down, then up) give
+/// the same numbers as the envelope taken column by column, without striding through memory a
+/// row at a time (the column pass was most of the transform's time on the 4000 × 1600 split map).
+fn column_distance_sq(sources: &[bool], w: usize, h: usize) -> Vec<f64> {
+    let inf = 1e20;
+    // Distances in pixels first (1e20 + 1 is 1e20: "none" stays none), squared at the end.
+    let mut g: Vec<f64> = sources.iter().map(|&s| if s { 0.0 } else { inf }).collect();
+    for j in 1..h {
+        let (done, row) = g.split_at_mut(j * w);
+        let below = &done[(j - 1) * w..];
+        for (d, b) in row[..w].iter_mut().zip(below) {
+            *d = d.min(b + 1.0);
+        }
+    }
+    for j in (0..h.saturating_sub(1)).rev() {
+        let (row, rest) = g.split_at_mut((j + 1) * w);
+        let above = &rest[..w];
+        for (d, a) in row[j * w..].iter_mut().zip(above) {
+            *d = d.min(a + 1.0);
+        }
+    }
+    for d in &mut g {
+        if *d < inf {
+            *d *= *d;
+        }
     }
     g
 }
@@ -859,6 +882,18 @@ pub(crate) fn floor_fast(x: f64) -> f64 {
     }
 }
 
+/// `x.floor()` as an integer, saturating beyond the range of `i64` (0 for NaN): the integer of
+/// [`floor_fast`], converted once.
+#[inline]
+pub(crate) fn floor_to_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if t as f64 > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 /// `x.ceil()` without the libm call; exact for |x| < 2^53.
 #[inline]
 fn ceil_fast(x: f64) -> f64 {
@@ -933,6 +968,19 @@ mod tests {
         assert!((230..=275).contains(&n), "{n} pixels");
         assert_eq!(bm.sweep_band(&poses, -0.3, 0.3, CLEANED, REACHABLE), 0);
         assert_eq!(bm.count(CLEANED), n);
+    }
+
+    #[test]
+    fn band_offsets_span_the_band_in_half_pixel_steps() {
+        let lats = band_offsets(-0.35, 0.2, 0.025);
+        assert_eq!(lats.len(), 23);
+        assert_eq!(lats[0], -0.35);
+        assert!((lats[22] - 0.2).abs() < 1e-12);
+        assert!(lats
+            .windows(2)
+            .all(|w| w[1] > w[0] && w[1] - w[0] <= 0.025 + 1e-12));
+        // A band of no width still has its two ends.
+        assert_eq!(band_offsets(0.1, 0.1, 0.025), vec![0.1, 0.1]);
     }
 
     #[test]
@@ -1025,6 +1073,49 @@ mod tests {
     }
 
     #[test]
+    fn column_distances_match_brute_force() {
+        // Columns with no source, with one and with several; the rows' pass then the whole
+        // transform, against the nearest source found by search.
+        let (w, h) = (9, 31);
+        let mut src = vec![false; w * h];
+        for &(i, j) in &[
+            (1, 0),
+            (2, 30),
+            (3, 7),
+            (3, 8),
+            (3, 25),
+            (5, 15),
+            (8, 3),
+            (8, 29),
+        ] {
+            src[j * w + i] = true;
+        }
+        let col = column_distance_sq(&src, w, h);
+        let euc = euclidean_transform_sq(&src, w, h);
+        for i in 0..w {
+            for j in 0..h {
+                let nearest = (0..h)
+                    .filter(|&jj| src[jj * w + i])
+                    .map(|jj| ((j as f64) - jj as f64).powi(2))
+                    .fold(1e20, f64::min);
+                assert_eq!(col[j * w + i], nearest, "column {i}, row {j}");
+                let mut best = f64::MAX;
+                for jj in 0..h {
+                    for ii in 0..w {
+                        if src[jj * w + ii] {
+                            let (di, dj) = (i as f64 - ii as f64, j as f64 - jj as f64);
+                            best = best.min(di * di + dj * dj);
+                        }
+                    }
+                }
+                assert_eq!(euc[j * w + i], best);
+            }
+        }
+        let none = euclidean_transform_sq(&[false; 12], 4, 3);
+        assert!(none.iter().all(|&d| d >= 1e20));
+    }
+
+    #[test]
     fn footprint_check_against_wall() {
         let mut bm = Bitmap::from_points(&box_points(10.0, 6.0), 0.05).unwrap();
         bm.compute_fields();
@@ -1046,7 +1137,20 @@ mod tests {
             for v in [v, v.round(), -v.round(), v + 0.5] {
                 assert_eq!(floor_fast(v), v.floor(), "{v}");
                 assert_eq!(ceil_fast(v), v.ceil(), "{v}");
+                assert_eq!(floor_to_i64(v), v.floor() as i64, "{v}");
             }
+        }
+        for v in [
+            -0.0,
+            -1e-300,
+            1e300,
+            -1e300,
+            9.3e18,
+            -9.3e18,
+            f64::NAN,
+            f64::INFINITY,
+        ] {
+            assert_eq!(floor_to_i64(v), v.floor() as i64, "{v}");
         }
     }
 

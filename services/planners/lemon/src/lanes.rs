@@ -1,8 +1,8 @@
 //! Wall lanes (thesis algorithm C-2 and annex 1) and surface lanes (section C.4).
 
-use crate::bitmap::{Bitmap, BOUNDARY, CENTER_OK, CLEANED, REACHABLE};
+use crate::bitmap::{band_offsets, Bitmap, BOUNDARY, CENTER_OK, CLEANED, REACHABLE};
 use crate::geom::{pose, PoseExt};
-use crate::geom::{wrap_angle, Point, Pose};
+use crate::geom::{wrap_angle, HeadingTrig, Point, Pose};
 use crate::hough::{find_circles, refine_line, HoughLine, LineAccumulator};
 use crate::robot::RobotConfig;
 use serde::{Deserialize, Serialize};
@@ -118,10 +118,11 @@ pub fn line(rho: f64, theta: f64, sigma: i32, step: f64, w: f64, h: f64) -> Vec<
     let len = (e.0 - s.0).hypot(e.1 - s.1);
     let heading = (e.1 - s.1).atan2(e.0 - s.0);
     let n = (len / step).floor() as usize;
+    let (sin_h, cos_h) = (heading.sin(), heading.cos());
     (0..=n)
         .map(|k| {
             let t = k as f64 * step;
-            (s.0 + t * heading.cos(), s.1 + t * heading.sin(), heading)
+            (s.0 + t * cos_h, s.1 + t * sin_h, heading)
         })
         .collect()
 }
@@ -852,6 +853,7 @@ fn surface_lanes_in(
     let omin = proj.iter().cloned().fold(f64::MAX, f64::min);
     let omax = proj.iter().cloned().fold(f64::MIN, f64::max);
     let band = (-robot.main_brush_width / 2.0, robot.main_brush_width / 2.0);
+    let lats = band_offsets(band.0, band.1, res * 0.5);
     let min_len = (robot.length / 2.0).max(4.0 * res);
     let mut out = Vec::new();
     let boxed = match mask {
@@ -897,13 +899,12 @@ fn surface_lanes_in(
             } else {
                 pose(c.x, c.y, wrap_angle(hd + bm.angle))
             };
-            let inside = match (mask, bm.world_to_pixel(&q.point())) {
-                (Some(m), Some((i, j))) => m[bm.idx(i, j)],
-                (None, Some(_)) => true,
-                _ => false,
-            };
+            // Inside the mask and on a CENTER_OK pixel (`center_ok`, the pixel found once).
+            let centre = bm.world_to_pixel(&q.point()).filter(|&(i, j)| {
+                mask.is_none_or(|m| m[bm.idx(i, j)]) && bm.label(i, j) & CENTER_OK != 0
+            });
             poses.push(q);
-            valid.push(inside && center_ok(bm, &q) && bm.footprint_free(&q, robot));
+            valid.push(centre.is_some() && bm.footprint_free(&q, robot));
         }
         let mut k = 0;
         while k < poses.len() {
@@ -917,7 +918,11 @@ fn surface_lanes_in(
             }
             let run = &poses[a..k];
             // Per-station gain, then split on long stretches of no gain.
-            let gains: Vec<bool> = run.iter().map(|q| band_has_new(bm, q, band)).collect();
+            let mut trig = HeadingTrig::default();
+            let gains: Vec<bool> = run
+                .iter()
+                .map(|q| band_has_new(bm, q, &lats, &mut trig))
+                .collect();
             let gap = (robot.length / step).ceil() as usize;
             let mut s = 0;
             while s < run.len() {
@@ -959,18 +964,20 @@ fn surface_lanes_in(
     out
 }
 
-fn band_has_new(bm: &Bitmap, q: &Pose, band: (f64, f64)) -> bool {
-    let n = ((band.1 - band.0) / (bm.res * 0.5)).ceil() as usize;
-    (0..=n).any(|t| {
-        let lat = band.0 + (band.1 - band.0) * t as f64 / n as f64;
-        match bm.world_to_pixel(&q.local_to_world(0.0, lat)) {
+/// True when the band at the lateral offsets `lats` (the main brush's, [`band_offsets`]) across
+/// the pose holds a reachable pixel not yet cleaned.
+fn band_has_new(bm: &Bitmap, q: &Pose, lats: &[f64], trig: &mut HeadingTrig) -> bool {
+    // `q.local_to_world(0.0, lat)` with the sine and cosine taken once per heading.
+    let (s, c) = trig.of(q.heading);
+    lats.iter().any(
+        |&lat| match bm.world_to_pixel(&Point::new(q.x - lat * s, q.y + lat * c)) {
             Some((i, j)) => {
                 let l = bm.label(i, j);
                 l & REACHABLE != 0 && l & CLEANED == 0
             }
             None => false,
-        }
-    })
+        },
+    )
 }
 
 #[cfg(test)]
