@@ -134,7 +134,7 @@ fn gain(bm: &Bitmap, lanes: &[Lane], band: (f64, f64)) -> usize {
 
 /// Surface lanes with a per-cell sweep direction. `dominant_local` and `candidates_local`
 /// are directions in the grid frame. The chosen lanes are marked CLEANED only where a later cell's
-/// trial of other directions reads the floor near them (see [`Deferred`]), so CLEANED is left
+/// trial of other directions reads the floor near them (see `Deferred`), so CLEANED is left
 /// incomplete: the caller sweeps the final path afresh. Once `budget` is exhausted the remaining
 /// cells keep the dominant direction; the returned flag says whether that happened.
 pub fn cellular_surface_lanes(
