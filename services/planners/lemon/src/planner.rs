@@ -1235,6 +1235,16 @@ mod tests {
         }
     }
 
+    /// [`order_tasks`] without a time limit or progress reports.
+    fn order_unlimited(
+        model: &mut CostModel,
+        from: &Pose,
+        tasks: &[Task],
+        rooms: &RoomGraph,
+    ) -> (Vec<(usize, bool)>, bool) {
+        order_tasks(model, from, tasks, rooms, &mut |_| {}, &Unlimited)
+    }
+
     #[test]
     fn ordering_beats_the_input_order() {
         let (bm, robot) = split_room();
@@ -1255,14 +1265,7 @@ mod tests {
         let from = pose(1.0, 0.8, 0.0);
         let naive: Vec<(usize, bool)> = (0..tasks.len()).map(|k| (k, false)).collect();
         let c0 = tour_cost(&mut model, &from, &tasks, &naive);
-        let (tour, cut) = order_tasks(
-            &mut model,
-            &from,
-            &tasks,
-            &RoomGraph::default(),
-            &mut |_| {},
-            &Unlimited,
-        );
+        let (tour, cut) = order_unlimited(&mut model, &from, &tasks, &RoomGraph::default());
         assert!(!cut);
         let c1 = tour_cost(&mut model, &from, &tasks, &tour);
         assert_eq!(tour.len(), tasks.len());
@@ -1298,18 +1301,11 @@ mod tests {
             r.dedup();
             r
         };
-        let (free, _) = order_tasks(
-            &mut model,
-            &from,
-            &tasks,
-            &RoomGraph::default(),
-            &mut |_| {},
-            &Unlimited,
-        );
+        let (free, _) = order_unlimited(&mut model, &from, &tasks, &RoomGraph::default());
         assert_eq!(rooms_of(&free)[..2], [0, 2], "{free:?}");
         // Doors 0-1 and 1-2 only: room 1 before room 2, each room one block.
         let graph = RoomGraph::new(3, [(0, 1), (1, 2)]);
-        let (walk, cut) = order_tasks(&mut model, &from, &tasks, &graph, &mut |_| {}, &Unlimited);
+        let (walk, cut) = order_unlimited(&mut model, &from, &tasks, &graph);
         assert!(!cut);
         assert_eq!(rooms_of(&walk), vec![0, 1, 2], "{walk:?}");
         assert_eq!(walk.len(), tasks.len());
