@@ -643,6 +643,27 @@ fn judge(
     start: (f64, f64, Option<f64>),
     samples: &[Sample],
 ) -> Result<(CheckReport, Vec<PixelVerdict>)> {
+    // The body's footprints and the brushes' span are walked pixel by pixel: a body or a brush
+    // larger than the map (a hostile or broken document) is refused instead of walked for hours.
+    let diagonal = (grid.width as f64).hypot(grid.height as f64) * grid.res;
+    let size = |value: f64, field: &str, positive: bool| -> Result<()> {
+        if (positive && value <= 0.0) || value.abs() > diagonal {
+            return Err(LemonError::MapFile {
+                field: field.to_string(),
+                reason: format!(
+                    "{value} m: must be {}at most the map's diagonal ({diagonal:.1} m)",
+                    if positive { "positive and " } else { "" }
+                ),
+            });
+        }
+        Ok(())
+    };
+    size(2.0 * g.half_width, "robot.config.width", true)?;
+    size(2.0 * g.half_length, "robot.config.length", true)?;
+    for (b, field) in [(g.main, "robot.main_brush"), (g.side, "robot.side_brush")] {
+        size(b.0, field, false)?;
+        size(b.1, field, false)?;
+    }
     let reach = reachable(grid, g, start)?;
     let mut painted = vec![false; grid.free.len()];
     let mut collisions = 0;
@@ -827,6 +848,21 @@ mod tests {
         assert!(check_plan(&bad, &grid).is_err());
         assert!(check_plan_text(bad.to_string(), &grid).is_err());
         assert!(check_plan_text("{\"path\": [".into(), &grid).is_err());
+        // A body or a brush larger than the map, or no body at all, is refused by name.
+        for (path, value, field) in [
+            (["config", "width"], json!(1e9), "robot.config.width"),
+            (["config", "length"], json!(-0.5), "robot.config.length"),
+            (
+                ["main_brush", "lateral_max"],
+                json!(5e8),
+                "robot.main_brush",
+            ),
+        ] {
+            let mut d = doc(vec![]);
+            d["robot"][path[0]][path[1]] = value;
+            let err = check_plan(&d, &grid).unwrap_err().to_string();
+            assert!(err.contains(field), "{err}");
+        }
         bad["robot"]["config"]["width"] = json!("wide");
         assert!(check_plan(&bad, &grid)
             .unwrap_err()
