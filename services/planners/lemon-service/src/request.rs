@@ -292,6 +292,7 @@ pub fn parse(value: &Value, limits: &Limits) -> Result<Request, RequestError> {
             single_direction: raw.single_direction,
             whole_floor: raw.whole_floor,
             no_corner_shortcut: false,
+            no_corner_poke: false,
         },
     })
 }

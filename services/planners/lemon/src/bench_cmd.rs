@@ -35,6 +35,9 @@ pub struct BenchArgs {
     /// Without the C.6 corner shortcut, for comparison.
     #[arg(long)]
     no_corner_shortcut: bool,
+    /// Without the corner pokes (inner corners turned without driving into them), for comparison.
+    #[arg(long)]
+    no_corner_poke: bool,
     /// Links clean nothing (but the corner turns), for comparison.
     #[arg(long)]
     no_link_brush: bool,
@@ -212,6 +215,7 @@ pub fn run_one(
     time_limit: f64,
     wall_clock: bool,
     no_corner_shortcut: bool,
+    no_corner_poke: bool,
 ) -> anyhow::Result<Row> {
     let t0 = Instant::now();
     let cpu = if wall_clock { None } else { CpuClock::new() };
@@ -226,6 +230,7 @@ pub fn run_one(
         robot: robot.clone(),
         pillar_radii: entry.pillars.clone(),
         no_corner_shortcut,
+        no_corner_poke,
         ..Default::default()
     };
     let p = plan(bm, &req, &mut |_, _| {}, &budget)?;
@@ -263,8 +268,8 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             "CPU time of the planning thread"
         }
     );
-    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes | door crossings (≤ 2 × (rooms − 1)) | wall corners | cusps / corner | shortcuts | peak MB |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| map | grid px | time s | coverage (planner) | coverage (checker) | collisions | path m | cusps | dropped lanes | cut | rooms | room changes | door crossings (≤ 2 × (rooms − 1)) | wall corners | cusps / corner | shortcuts | pokes | peak MB |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let names: Vec<String> = corpus(&args.corpus, args.seeds, None)?
         .into_iter()
         .map(|e| e.name)
@@ -292,6 +297,9 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
         if args.no_corner_shortcut {
             cmd.arg("--no-corner-shortcut");
         }
+        if args.no_corner_poke {
+            cmd.arg("--no-corner-poke");
+        }
         if args.no_link_brush {
             cmd.arg("--no-link-brush");
         }
@@ -301,7 +309,7 @@ pub fn bench(args: &BenchArgs) -> anyhow::Result<()> {
             Some(l) if out.status.success() => println!("{l}"),
             _ => {
                 println!(
-                "| {name} | error: the child process failed ({}): {} | | | | | | | | | | | | | | | |",
+                "| {name} | error: the child process failed ({}): {} | | | | | | | | | | | | | | | | |",
                 out.status,
                 String::from_utf8_lossy(&out.stderr).trim().replace('\n', " ")
             )
@@ -329,13 +337,14 @@ fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
         args.time_limit,
         args.wall_clock,
         args.no_corner_shortcut,
+        args.no_corner_poke,
     );
     let peak = peak_rss_kb();
     match result {
         Ok(r) => {
             let m = &r.metrics;
             println!(
-                "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} / {} | {} | {:.2} | {} | {} |",
+                "| {} | {}×{} | {:.2} | {:.3} | {:.3} | {} | {:.0} | {} | {} | {} | {} | {} | {} / {} | {} | {:.2} | {} | {} | {} |",
                 entry.name,
                 r.size.0,
                 r.size.1,
@@ -354,11 +363,12 @@ fn bench_child(args: &BenchArgs, k: usize) -> anyhow::Result<()> {
                 m.wall_corners,
                 m.cusps_per_wall_corner,
                 m.corner_shortcuts,
+                m.corner_pokes,
                 peak.map_or("?".to_string(), |kb| format!("{:.0}", kb as f64 / 1024.0))
             );
         }
         Err(e) => println!(
-            "| {} | error: {e:#} | | | | | | | | | | | | | | | |",
+            "| {} | error: {e:#} | | | | | | | | | | | | | | | | |",
             entry.name
         ),
     }

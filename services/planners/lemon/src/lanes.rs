@@ -26,6 +26,10 @@ pub enum LaneKind {
 pub enum LaneShape {
     /// Straight segment.
     Line,
+    /// A straight surface lane that swerves sideways round short blocked stretches of its line
+    /// (a speck, a chair leg) instead of stopping before them and starting again after them
+    /// (`swerve_round_blocks`): its poses, not its ends, say where it goes.
+    Swerve,
     /// Clockwise arc around `center` with the robot centre at `radius`.
     Arc {
         /// Pillar centre.
@@ -906,6 +910,7 @@ fn surface_lanes_in(
             poses.push(q);
             valid.push(centre.is_some() && bm.footprint_free(&q, robot));
         }
+        let bent = swerve_round_blocks(bm, robot, mask, &mut poses, &mut valid, step, spacing);
         let mut k = 0;
         while k < poses.len() {
             if !valid[k] {
@@ -945,9 +950,14 @@ fn surface_lanes_in(
                     // between samples starts at the first sample, so the first pixel with a gain
                     // would otherwise keep the half before its centre.
                     let (s0, e0) = (s.saturating_sub(2), (last + 2).min(run.len() - 1));
+                    let shape = if bent[a + s0..=a + e0].contains(&true) {
+                        LaneShape::Swerve
+                    } else {
+                        LaneShape::Line
+                    };
                     let lane = Lane {
                         kind: LaneKind::Surface,
-                        shape: LaneShape::Line,
+                        shape,
                         poses: run[s0..=e0].to_vec(),
                         reversible: true,
                         cell: None,
@@ -962,6 +972,253 @@ fn surface_lanes_in(
         }
     }
     out
+}
+
+/// Longest blocked stretch of a surface line (m, beyond the body length) that a lane swerves
+/// round: a speck or a chair's legs, not a piece of furniture.
+const SWERVE_MAX_BLOCK: f64 = 2.0;
+
+/// True when every obstacle pixel whose centre lies under the body at `q` belongs to an
+/// obstacle component (8-connected) no larger than the room segmentation's speck
+/// ([`crate::rooms::MAX_SPECK_AREA`], 0.1 m²: 40 pixels at 5 cm) that does not touch the grid's
+/// border. A stretch blocked by a wall (a door jamb beside the line, a wall the line crosses) is
+/// not swerved round: swerving through a doorway would make a lane of two rooms.
+fn blocked_by_specks_only(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    q: &Pose,
+    seen: &mut Vec<usize>,
+) -> bool {
+    use crate::bitmap::OBSTACLE;
+    let (w, h) = (bm.width, bm.height);
+    let (hl, hw) = (robot.length / 2.0, robot.width / 2.0);
+    let (u, v) = bm.to_local(&q.point());
+    let local_heading = q.heading - bm.angle;
+    let (s, c) = local_heading.sin_cos();
+    let ext = (hl * c.abs() + hw * s.abs()).max(hl * s.abs() + hw * c.abs());
+    let lo = |x: f64| ((x - ext) / bm.res - 0.5).floor().max(0.0) as usize;
+    let hi = |x: f64, n: usize| (((x + ext) / bm.res - 0.5).ceil().max(0.0) as usize).min(n - 1);
+    let max_px = (crate::rooms::MAX_SPECK_AREA / (bm.res * bm.res)).round() as usize;
+    seen.clear();
+    let mut stack = Vec::new();
+    for j in lo(v)..=hi(v, h) {
+        for i in lo(u)..=hi(u, w) {
+            if bm.label(i, j) & OBSTACLE == 0 {
+                continue;
+            }
+            let (du, dv) = ((i as f64 + 0.5) * bm.res - u, (j as f64 + 0.5) * bm.res - v);
+            if (du * c + dv * s).abs() > hl || (-du * s + dv * c).abs() > hw {
+                continue;
+            }
+            let k0 = j * w + i;
+            if seen.contains(&k0) {
+                continue;
+            }
+            // Its component, up to one pixel more than a speck may have.
+            let start = seen.len();
+            seen.push(k0);
+            stack.clear();
+            stack.push(k0);
+            while let Some(k) = stack.pop() {
+                let (ci, cj) = (k % w, k / w);
+                if ci == 0 || cj == 0 || ci + 1 == w || cj + 1 == h {
+                    return false;
+                }
+                for (di, dj) in [
+                    (-1, -1),
+                    (0, -1),
+                    (1, -1),
+                    (-1, 0),
+                    (1, 0),
+                    (-1, 1),
+                    (0, 1),
+                    (1, 1),
+                ] {
+                    let n = ((cj as i64 + dj) as usize) * w + (ci as i64 + di) as usize;
+                    if bm.labels()[n] & OBSTACLE != 0 && !seen[start..].contains(&n) {
+                        if seen.len() - start >= max_px {
+                            return false;
+                        }
+                        seen.push(n);
+                        stack.push(n);
+                    }
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Sideways detours of one surface line round its short blocked stretches (algorithm C-2 stops
+/// a lane half a body before a speck and starts the next half a body after it, leaving the
+/// strip before and after the speck to no lane: most of what the scrubber missed beside specks).
+///
+/// `poses` are the line's stations, `step` apart along one straight line, and `valid` whether
+/// each is a pose the lane may use. A blocked stretch between two valid runs, at most a body
+/// length and [`SWERVE_MAX_BLOCK`] long and blocked by specks only
+/// ([`blocked_by_specks_only`]), is replaced by the smallest sideways offset (either side, in
+/// steps of a pixel up to the lane spacing, so never beyond the next line) at which every pose
+/// is valid: a half-cosine ramp into the offset over the valid run before, the offset held
+/// across the block and two stations either side, a ramp back over the run after. The ramps are
+/// long enough that their curvature stays within 0.8 of the turning radius's; a ramp may begin
+/// before the start of the line's valid run (the lane then starts on it, offset already) but
+/// not inside an earlier detour. The detoured stations become valid; the returned flags mark
+/// them.
+fn swerve_round_blocks(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    mask: Option<&[bool]>,
+    poses: &mut [Pose],
+    valid: &mut [bool],
+    step: f64,
+    spacing: f64,
+) -> Vec<bool> {
+    let n = poses.len();
+    let mut bent = vec![false; n];
+    if n < 2 {
+        return bent;
+    }
+    let max_block = ((robot.length + SWERVE_MAX_BLOCK) / step).ceil() as usize;
+    let ok = |q: &Pose| {
+        bm.world_to_pixel(&q.point()).is_some_and(|(i, j)| {
+            mask.is_none_or(|m| m[bm.idx(i, j)]) && bm.label(i, j) & CENTER_OK != 0
+        }) && bm.footprint_free(q, robot)
+    };
+    const HOLD: usize = 2;
+    // The straight line of the stations (a detour replaces some of `poses`), from a valid one
+    // (the others may hold grid coordinates, never used).
+    let Some(r) = valid.iter().position(|&v| v) else {
+        return bent;
+    };
+    let heading = poses[r].heading;
+    let (s, c) = heading.sin_cos();
+    let origin = Point::new(
+        poses[r].x - r as f64 * step * c,
+        poses[r].y - r as f64 * step * s,
+    );
+    let base = |i: usize| {
+        Point::new(
+            origin.x + i as f64 * step * c,
+            origin.y + i as f64 * step * s,
+        )
+    };
+    let straight = |i: usize| pose(base(i).x, base(i).y, heading);
+    let max_m = (spacing / bm.res).floor() as usize;
+    let brush = robot.main_brush_width;
+    let mut seen = Vec::new();
+    // Stations before this one belong to an earlier detour or precede it.
+    let mut free_from = 0usize;
+    let mut k = 0;
+    while k < n {
+        if valid[k] {
+            k += 1;
+            continue;
+        }
+        // The blocked stretch [g0, g1) and the valid runs [a0, g0) and [g1, b1) beside it.
+        let g0 = k;
+        while k < n && !valid[k] {
+            k += 1;
+        }
+        let g1 = k;
+        if g0 == 0 || g1 == n || g1 - g0 > max_block {
+            continue;
+        }
+        let a0 = (0..g0).rev().take_while(|&i| valid[i]).last().unwrap_or(g0);
+        let b1 = (g1..n)
+            .take_while(|&i| valid[i])
+            .last()
+            .map_or(g1, |i| i + 1);
+        // A ramp clipped at the run's start begins the lane; one clipped by an earlier detour
+        // would jump off it.
+        let run_start = a0.max(free_from);
+        let clip_ok = a0 >= free_from;
+        if g0 < run_start + HOLD || g1 + HOLD > b1 {
+            continue;
+        }
+        let blocked = [g0, (g0 + g1) / 2, g1 - 1];
+        if !blocked
+            .iter()
+            .all(|&i| blocked_by_specks_only(bm, robot, &straight(i), &mut seen))
+        {
+            continue;
+        }
+        let mut chosen: Option<Vec<(usize, Pose)>> = None;
+        'offsets: for m in 1..=max_m {
+            let d_abs = m as f64 * bm.res;
+            // Half-cosine ramp y = d (1 - cos(pi t / L)) / 2: curvature at most d pi^2 / (2 L^2).
+            let ramp = PI * (d_abs * robot.turning_radius / (2.0 * 0.8)).sqrt();
+            let nr = (ramp / step).ceil().max(1.0) as usize;
+            // The ramps' ends, which may lie beyond the valid runs.
+            let (r0, r1) = (g0 as f64 - (HOLD + nr) as f64, (g1 - 1 + HOLD + nr) as f64);
+            if !clip_ok && r0 < run_start as f64 {
+                continue;
+            }
+            let i0 = (g0 - HOLD).saturating_sub(nr).max(run_start);
+            let i1 = (g1 - 1 + HOLD + nr).min(b1 - 1);
+            let w = PI / (nr as f64 * step);
+            for sign in [1.0, -1.0] {
+                let d = sign * d_abs;
+                let at = |i: usize| {
+                    let fi = i as f64;
+                    let (y, dy) = if fi < r0 + nr as f64 {
+                        let t = (fi - r0) / nr as f64;
+                        (
+                            d * (1.0 - (PI * t).cos()) / 2.0,
+                            d * w * (PI * t).sin() / 2.0,
+                        )
+                    } else if fi > r1 - nr as f64 {
+                        let t = (r1 - fi) / nr as f64;
+                        (
+                            d * (1.0 - (PI * t).cos()) / 2.0,
+                            -d * w * (PI * t).sin() / 2.0,
+                        )
+                    } else {
+                        (d, 0.0)
+                    };
+                    let p = base(i);
+                    pose(p.x - y * s, p.y + y * c, wrap_angle(heading + dy.atan()))
+                };
+                // The held offset first, from the block's middle out (where a detour fails
+                // first), then the ramps.
+                let mid = (g0 + g1) / 2;
+                let mut order: Vec<usize> = (i0..=i1).collect();
+                order.sort_by_key(|i| i.abs_diff(mid));
+                let mut detour = Vec::with_capacity(order.len());
+                for i in order {
+                    let q = at(i);
+                    if !ok(&q) {
+                        break;
+                    }
+                    detour.push((i, q));
+                }
+                if detour.len() == i1 - i0 + 1 {
+                    // The lane's own strip the detour leaves (its offset, up to the brush width,
+                    // along it) against what stopping before the block and starting after it
+                    // leaves (the block, the brush wide); a larger offset only leaves more.
+                    let left: f64 = detour
+                        .iter()
+                        .map(|(i, q)| {
+                            let b = base(*i);
+                            ((q.y - b.y) * c - (q.x - b.x) * s).abs().min(brush) * step
+                        })
+                        .sum();
+                    if left <= (g1 - g0) as f64 * step * brush {
+                        chosen = Some(detour);
+                    }
+                    break 'offsets;
+                }
+            }
+        }
+        if let Some(detour) = chosen {
+            for (i, q) in detour {
+                poses[i] = q;
+                valid[i] = true;
+                bent[i] = true;
+                free_from = free_from.max(i + 1);
+            }
+        }
+    }
+    bent
 }
 
 /// True when the band at the lateral offsets `lats` (the main brush's, [`band_offsets`]) across
@@ -1095,7 +1352,7 @@ mod tests {
             .iter()
             .filter(|l| match l.shape {
                 LaneShape::Arc { center, .. } => center.dist(&Point::new(2.05, 2.05)) < 0.06,
-                LaneShape::Line => false,
+                LaneShape::Line | LaneShape::Swerve => false,
             })
             .collect();
         assert!(!round.is_empty());
@@ -1168,6 +1425,100 @@ mod tests {
             assert!(!fast.is_empty(), "direction {dir}");
             assert_eq!(format!("{fast:?}"), format!("{slow:?}"), "direction {dir}");
         }
+    }
+
+    /// A 10 m × 6 m room of 5 cm pixels (walls two pixels thick) with the obstacle pixels `extra`
+    /// gives inside, labelled for the scrubber started at (1, 1).
+    fn scrubber_room(extra: impl Fn(usize, usize) -> bool) -> (Bitmap, RobotConfig) {
+        let (w, h) = (200usize, 120usize);
+        let rows: Vec<Vec<bool>> = (0..h)
+            .map(|r| {
+                let j = h - 1 - r;
+                (0..w)
+                    .map(|i| i < 2 || j < 2 || i >= w - 2 || j >= h - 2 || extra(i, j))
+                    .collect()
+            })
+            .collect();
+        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
+        bm.compute_fields();
+        let robot = RobotConfig::default();
+        bm.compute_reachable(&pose(1.0, 1.0, 0.0), &robot).unwrap();
+        (bm, robot)
+    }
+
+    #[test]
+    fn surface_lanes_swerve_round_a_speck() {
+        // One pixel at (5.025, 3.275) m, between the lines at y = 3.025 and 3.575 m and within half
+        // a body of both: each would stop a body length before it and start again after it.
+        let (mut bm, robot) = scrubber_room(|i, j| i == 100 && j == 65);
+        let lanes = surface_lanes(&mut bm, &robot, 0.0, None, false);
+        let speck = Point::new(5.025, 3.275);
+        let near: Vec<&Lane> = lanes
+            .iter()
+            .filter(|l| (l.start().y - speck.y).abs() < robot.width / 2.0 + bm.res)
+            .collect();
+        assert_eq!(near.len(), 2, "one lane on each of the two lines");
+        let spacing = robot.main_brush_width - bm.res;
+        let step = bm.res / 2.0;
+        for lane in near {
+            // One lane past the speck, ending on its line.
+            assert_eq!(lane.shape, LaneShape::Swerve);
+            let (a, b) = (
+                lane.start().x.min(lane.end().x),
+                lane.start().x.max(lane.end().x),
+            );
+            assert!(a < speck.x - 2.0 && b > speck.x + 2.0, "{a}..{b}");
+            let line_y = lane.start().y;
+            assert!((lane.end().y - line_y).abs() < 1e-9);
+            let mut max_offset: f64 = 0.0;
+            for w in lane.poses.windows(2) {
+                assert!(bm.footprint_free(&w[1], &robot), "{:?}", w[1]);
+                // Stations a step apart along the line, a little more on the ramps.
+                let d = w[0].point().dist(&w[1].point());
+                assert!(d <= 1.3 * step, "{d} m between poses");
+                // Curvature within the turning radius's.
+                let turn = crate::geom::wrap_angle(w[1].heading - w[0].heading).abs();
+                assert!(
+                    turn <= 1.05 * d / robot.turning_radius,
+                    "{turn} rad over {d} m"
+                );
+                max_offset = max_offset.max((w[1].y - line_y).abs());
+            }
+            // Off the line by enough for the body to clear the pixel, away from it, within the
+            // spacing.
+            let clear = robot.width / 2.0 + bm.res / 2.0 - (speck.y - line_y).abs();
+            assert!(max_offset >= clear - 1e-9, "{max_offset} m off the line");
+            assert!(max_offset <= spacing / 2.0, "{max_offset} m off the line");
+        }
+        // A pixel on a line: swerving round it would leave more of the lane's strip (the ramps')
+        // than stopping before it does, and the lane stops.
+        let (mut bm, robot) = scrubber_room(|i, j| i == 100 && j == 60);
+        let lanes = surface_lanes(&mut bm, &robot, 0.0, None, false);
+        assert!(lanes.iter().all(|l| l.shape == LaneShape::Line));
+        let on_line = lanes
+            .iter()
+            .filter(|l| (l.start().y - 3.025).abs() < 1e-6)
+            .count();
+        assert_eq!(on_line, 2);
+    }
+
+    #[test]
+    fn surface_lanes_do_not_swerve_through_a_doorway() {
+        // A wall across the room at x = 5 m (two pixels) with a 1.2 m doorway from y = 2.4 m: a
+        // line beside the doorway is blocked by the jamb, and swerving through the doorway would
+        // make one lane of two rooms.
+        let (mut bm, robot) =
+            scrubber_room(|i, j| (i == 100 || i == 101) && !(48..72).contains(&j));
+        let lanes = surface_lanes(&mut bm, &robot, 0.0, None, false);
+        let through: Vec<&Lane> = lanes
+            .iter()
+            .filter(|l| l.start().x.min(l.end().x) < 4.5 && l.start().x.max(l.end().x) > 5.5)
+            .collect();
+        assert!(
+            !through.is_empty(),
+            "a lane through the middle of the doorway"
+        );
+        assert!(lanes.iter().all(|l| l.shape == LaneShape::Line));
     }
 
     #[test]

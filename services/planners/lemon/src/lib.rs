@@ -123,6 +123,9 @@ pub struct PlanRequest {
     /// of cutting the corner: truncating both lanes and joining them with a Dubins curve driven
     /// with the side brush out.
     pub no_corner_shortcut: bool,
+    /// Turn at inner corners between wall lanes without driving into the corner
+    /// ([`corner_poke`]), as before, for comparison.
+    pub no_corner_poke: bool,
 }
 
 /// Brush state along a piece of path.
@@ -380,6 +383,112 @@ pub fn corner_shortcut(
     None
 }
 
+/// How far the body turns at each of a corner poke's two visits to the corner ([`corner_poke`]),
+/// tried in this order.
+const POKE_TURNS_DEG: [f64; 5] = [30.0, 25.0, 35.0, 20.0, 40.0];
+
+/// The corner turn that sweeps an inner corner, for a robot whose brushes sit at mid-length.
+///
+/// A wall lane ends where the body's front meets the next wall, and the next lane starts where
+/// its rear leaves the first one, so the square between their brushes' ends and the corner
+/// (half a body length a side: 0.25 m² for the scrubber) is swept by neither; the checker finds
+/// half of it reachable, by a body turned towards the corner whose side brush reaches into it.
+/// This drives there twice: from the end of `prev` back and forward into the corner with the
+/// body turned away from the first wall (its front-right corner on the next wall, its right side
+/// clear of the first), back out, into the corner again backwards with the body turned the
+/// other way in `next`'s frame, and on to `next`'s start. Each leg is the shortest collision-free
+/// Reeds–Shepp curve, and the whole turn is checked as driven; `None` when the lanes do not meet
+/// at an inner corner of 60° to 120° or none of the turns tried (`POKE_TURNS_DEG`: 20° to 40°)
+/// gives a free turn.
+pub fn corner_poke(bm: &Bitmap, robot: &RobotConfig, prev: &Lane, next: &Lane) -> Option<Curve> {
+    let (a, b) = (prev.end(), next.start());
+    let turn = geom::wrap_angle(b.heading - a.heading);
+    if !(60f64.to_radians()..=120f64.to_radians()).contains(&turn)
+        || a.point().dist(&b.point()) > robot.length / 2.0
+    {
+        return None;
+    }
+    let (hl, hw) = (robot.length / 2.0, robot.width / 2.0);
+    let r = robot.turning_radius;
+    let leg = |from: &Pose, to: &Pose| {
+        curves::reeds_shepp_all(from, to, r)
+            .into_iter()
+            .find(|c| planner::curve_free(bm, robot, from, c))
+    };
+    for deg in POKE_TURNS_DEG {
+        let d = deg.to_radians();
+        let (s, c) = d.sin_cos();
+        // Back from the front wall by what the turned front-right corner gains; off the side wall
+        // (the lanes' side brush tip is on it) by what the turned rear-right (front-right) corner
+        // loses, then a centimetre at a time until the body is free.
+        let back = hl * c + hw * s - hl;
+        let off0 = (hl * s + hw * c - robot.side_brush_offset()).max(0.0);
+        let visit = |lane_end: &Pose, forward: f64, heading: f64| {
+            (0..=12).find_map(|k| {
+                let p = lane_end.local_to_world(forward, off0 + 0.01 * k as f64);
+                let q = pose(p.x, p.y, geom::wrap_angle(heading));
+                bm.footprint_free(&q, robot).then_some(q)
+            })
+        };
+        let (Some(p1), Some(p2)) = (
+            visit(&a, -back, a.heading + d),
+            visit(&b, back, b.heading - d),
+        ) else {
+            continue;
+        };
+        // Each leg searched only when the one before it was found.
+        let legs = leg(&a, &p1)
+            .and_then(|l1| leg(&p1, &p2).map(|l2| (l1, l2)))
+            .and_then(|(l1, l2)| leg(&p2, &b).map(|l3| (l1, l2, l3)));
+        let Some((l1, l2, l3)) = legs else {
+            continue;
+        };
+        let mut segs = l1.segs;
+        segs.extend(l2.segs);
+        segs.extend(l3.segs);
+        let curve = Curve {
+            segs: planner::merge_segs(segs),
+            radius: r,
+        };
+        // Checked as driven from `a` (each leg was checked from its own start).
+        if planner::curve_free(bm, robot, &a, &curve) {
+            return Some(curve);
+        }
+    }
+    None
+}
+
+/// The motions (arcs of the turning radius `r` and straight steps) that drive `poses` one step at
+/// a time: each step turns by its heading change on an arc of radius `r` and goes straight for the
+/// rest of its length. Exact in heading and length, within a millimetre or so in position over a
+/// swerve's ramp (a step's chord is neither its arc nor its straight): the driven history of a lane
+/// that is neither straight nor an arc ([`lanes::LaneShape::Swerve`]), so that a back-out can
+/// retrace it (checked for collisions, as every back-out is). Without it a lane that swerved and
+/// ended where no link leaves could not be backed out of (floor 10, scrubber: 98 lanes dropped).
+fn motions_of(poses: &[Pose], r: f64) -> Vec<curves::CurveSeg> {
+    let mut segs = Vec::with_capacity(2 * poses.len());
+    for w in poses.windows(2) {
+        let ds = w[0].point().dist(&w[1].point());
+        let dh = geom::wrap_angle(w[1].heading - w[0].heading);
+        let arc = (dh.abs() * r).min(ds);
+        if arc > 0.0 {
+            segs.push(curves::CurveSeg {
+                kind: if dh > 0.0 {
+                    curves::SegKind::Left
+                } else {
+                    curves::SegKind::Right
+                },
+                length: arc,
+            });
+        }
+        segs.push(curves::CurveSeg {
+            kind: curves::SegKind::Straight,
+            length: ds - arc,
+        });
+    }
+    planner::merge_segs(segs)
+}
+
 /// A link from `a` (in room `ra`) to the start of `lane` (in room `rb`): door by door when the rooms
 /// differ and the door graph has a route (a bounded search in each room), else one search bounded
 /// by `expansions`.
@@ -430,9 +539,9 @@ fn link_between(
     }
 }
 
-/// The motions that drive the last `lanes` straight lanes of `pieces` and the links between and
-/// before them backwards (from the history of driven motions, which ends with them); `None` when
-/// the path does not end with a straight lane or the history is shorter.
+/// The motions that drive the last `lanes` straight or swerving lanes of `pieces` and the links
+/// between and before them backwards (from the history of driven motions, which ends with them);
+/// `None` when the path does not end with a straight or swerving lane or the history is shorter.
 fn back_out_link(
     pieces: &[Piece],
     history: &[curves::CurveSeg],
@@ -442,7 +551,9 @@ fn back_out_link(
     let mut counted = 0;
     for p in pieces.iter().rev() {
         match p {
-            Piece::Lane(l) if l.shape == lanes::LaneShape::Line => {
+            Piece::Lane(l)
+                if matches!(l.shape, lanes::LaneShape::Line | lanes::LaneShape::Swerve) =>
+            {
                 if counted == lanes {
                     break;
                 }
@@ -820,12 +931,21 @@ pub fn plan(
         // Thesis C.6: at a corner between two wall lanes, cut the end of the one and the start of
         // the other and join them with a Dubins curve, brushing, so the corner needs no manoeuvre.
         let mut lane = lane;
+        let corner = match pieces.last() {
+            Some(Piece::Lane(prev)) => is_wall_corner(prev, &lane, &robot) && !budget.exhausted(),
+            _ => false,
+        };
+        // The corner poke first (it sweeps the corner; with the home robot, which takes only
+        // shortcuts that lose no floor, trying the shortcut first reached 0.98 on 28 corpus maps
+        // instead of 34), else the thesis' shortcut.
+        let poke = match pieces.last() {
+            Some(Piece::Lane(prev)) if corner && !req.no_corner_poke => {
+                corner_poke(&bm, &robot, prev, &lane)
+            }
+            _ => None,
+        };
         let shortcut = match pieces.last() {
-            Some(Piece::Lane(prev))
-                if !req.no_corner_shortcut
-                    && is_wall_corner(prev, &lane, &robot)
-                    && !budget.exhausted() =>
-            {
+            Some(Piece::Lane(prev)) if corner && poke.is_none() && !req.no_corner_shortcut => {
                 corner_shortcut(&bm, &robot, prev, &lane)
             }
             _ => None,
@@ -852,7 +972,12 @@ pub fn plan(
             lane.poses.drain(..resume);
             cur = lane.start();
         }
-        let mut found = if shortcut_taken(&pieces, &cur, &lane) {
+        let mut found = if let Some(curve) = poke {
+            Some(Link {
+                curve,
+                method: planner::LinkMethod::CornerPoke,
+            })
+        } else if shortcut_taken(&pieces, &cur, &lane) {
             Some(Link {
                 curve: Curve {
                     segs: Vec::new(),
@@ -987,6 +1112,9 @@ pub fn plan(
                         kind: curves::SegKind::Straight,
                         length: l,
                     }),
+                    None if lane.shape == lanes::LaneShape::Swerve => {
+                        history.extend(motions_of(&lane.poses, robot.turning_radius))
+                    }
                     None => history.clear(),
                 }
                 pieces.push(Piece::Lane(lane));
@@ -1321,6 +1449,109 @@ mod tests {
             .iter()
             .enumerate()
             .all(|(k, s)| k == lone || k == lone + 1 || s.0));
+    }
+
+    #[test]
+    fn a_corner_poke_reaches_into_the_corner() {
+        let scrubber = RobotConfig::default();
+        let (mut bm, east, north) = corner(&scrubber);
+        let curve = corner_poke(&bm, &scrubber, &east, &north).expect("a poke");
+        let a = east.end();
+        assert!(planner::curve_free(&bm, &scrubber, &a, &curve));
+        let end = curve.end(&a);
+        assert!(end.point().dist(&north.start().point()) < 1e-6, "{end:?}");
+        assert!(geom::wrap_angle(end.heading - north.start().heading).abs() < 1e-6);
+        // The corner's square beyond the lanes' ends (x > 5.9 - 0.5, y < 0.1 + 0.5): the lanes'
+        // strips sweep a fifth of it along its sides, the poke's a tenth more (of the half of the
+        // square a body reaches, by the checker's reachability).
+        let (lo, hi) = brush_band(Some(LaneKind::Wall), &scrubber, bm.res).unwrap();
+        bm.sweep_band(&east.poses, lo, hi, CLEANED, 0);
+        bm.sweep_band(&north.poses, lo, hi, CLEANED, 0);
+        let in_square = |bm: &Bitmap| {
+            let mut n = 0;
+            for j in 0..bm.height {
+                for i in 0..bm.width {
+                    let p = bm.pixel_center(i, j);
+                    if p.x > 5.4 && p.x < 5.9 && p.y > 0.1 && p.y < 0.6 {
+                        n += usize::from(bm.label(i, j) & CLEANED != 0);
+                    }
+                }
+            }
+            n
+        };
+        let by_lanes = in_square(&bm);
+        let samples: Vec<Pose> = curve.sample(&a, 0.025).into_iter().map(|s| s.0).collect();
+        bm.sweep_band(&samples, lo, hi, CLEANED, 0);
+        let with_poke = in_square(&bm);
+        // 100 pixels in the square (19 and 31 when this was written).
+        assert!(by_lanes <= 25, "{by_lanes} pixels swept by the lanes");
+        assert!(
+            with_poke >= by_lanes + 10,
+            "{by_lanes} -> {with_poke} pixels"
+        );
+        // Lanes that do not meet at an inner corner get no poke: the next lane turned by 40°, or
+        // starting a metre away.
+        let mut turned = north.clone();
+        for q in &mut turned.poses {
+            q.heading = 40f64.to_radians();
+        }
+        assert!(corner_poke(&bm, &scrubber, &east, &turned).is_none());
+        let mut far = north.clone();
+        far.poses.drain(..40);
+        assert!(corner_poke(&bm, &scrubber, &east, &far).is_none());
+    }
+
+    #[test]
+    fn the_motions_of_a_swerve_drive_its_poses() {
+        // Straight, a half-cosine ramp of 0.3 m over 1 m, held 1 m, back over 1 m, straight; poses
+        // 2.5 cm apart. The motions from the first pose end within 2 mm of the last pose, with its
+        // heading, over the same length, and retraced they come back to the first.
+        use std::f64::consts::PI;
+        let (d, step) = (0.3, 0.025);
+        let offset = |x: f64| -> (f64, f64) {
+            let ramp = |t: f64| {
+                (
+                    d * (1.0 - (PI * t).cos()) / 2.0,
+                    d * PI * (PI * t).sin() / 2.0,
+                )
+            };
+            match x {
+                x if (1.0..2.0).contains(&x) => ramp(x - 1.0),
+                x if (2.0..3.0).contains(&x) => (d, 0.0),
+                x if (3.0..4.0).contains(&x) => {
+                    let (y, dy) = ramp(4.0 - x);
+                    (y, -dy)
+                }
+                _ => (0.0, 0.0),
+            }
+        };
+        let n = (5.0 / step) as usize;
+        let poses: Vec<Pose> = (0..=n)
+            .map(|k| {
+                let x = k as f64 * step;
+                let (y, dy) = offset(x);
+                pose(x, y, dy.atan())
+            })
+            .collect();
+        let curve = Curve {
+            segs: motions_of(&poses, 0.5),
+            radius: 0.5,
+        };
+        let length: f64 = poses
+            .windows(2)
+            .map(|w| w[0].point().dist(&w[1].point()))
+            .sum();
+        assert!((curve.length() - length).abs() < 1e-9);
+        let end = curve.end(&poses[0]);
+        assert!(end.point().dist(&poses[n].point()) < 0.002, "{end:?}");
+        assert!(geom::wrap_angle(end.heading - poses[n].heading).abs() < 1e-9);
+        let back = Curve {
+            segs: planner::retrace(&curve.segs, length),
+            radius: 0.5,
+        };
+        let home = back.end(&end);
+        assert!(home.point().dist(&poses[0].point()) < 1e-6, "{home:?}");
+        assert!(home.heading.abs() < 1e-9);
     }
 
     #[test]

@@ -120,6 +120,11 @@ struct PlanArgs {
     /// cut short and joined by a brushing Dubins curve), for comparison.
     #[arg(long)]
     no_corner_shortcut: bool,
+    /// Turn at inner corners between wall lanes without driving into the corner twice with the
+    /// body turned (the side brush reaching the corner's floor that no lane sweeps), for
+    /// comparison.
+    #[arg(long)]
+    no_corner_poke: bool,
     /// Links clean nothing (but the corner turns driven with the side brush out), for comparison:
     /// by default the main brush runs on their forward motions (the robot file's `link_brush`).
     #[arg(long)]
@@ -384,6 +389,7 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
         single_direction: args.single_direction,
         whole_floor: args.whole_floor,
         no_corner_shortcut: args.no_corner_shortcut,
+        no_corner_poke: args.no_corner_poke,
     };
     let mut last_stage = String::new();
     let mut progress = |stage: &str, f: f64| {

@@ -163,6 +163,8 @@ pub struct Metrics {
     pub cusps_per_wall_corner: f64,
     /// Corners cut by the C.6 shortcut (a Dubins curve with the side brush out).
     pub corner_shortcuts: usize,
+    /// Inner corners turned by driving into them ([`crate::corner_poke`]).
+    pub corner_pokes: usize,
 }
 
 /// The JSON plan document.
@@ -364,6 +366,7 @@ impl PlanDocument {
         }
         let cusps = dirs.windows(2).filter(|w| w[0] != w[1]).count();
         let (mut wall_corners, mut wall_corner_cusps, mut corner_shortcuts) = (0, 0, 0);
+        let mut corner_pokes = 0;
         let mut last_lane: Option<&crate::lanes::Lane> = None;
         let mut cusps_since = 0;
         for piece in &plan.pieces {
@@ -378,8 +381,10 @@ impl PlanDocument {
                 }
                 Piece::Link { link, .. } => {
                     cusps_since += link.curve.cusps();
-                    if link.method == LinkMethod::CornerShortcut {
-                        corner_shortcuts += 1;
+                    match link.method {
+                        LinkMethod::CornerShortcut => corner_shortcuts += 1,
+                        LinkMethod::CornerPoke => corner_pokes += 1,
+                        _ => {}
                     }
                 }
             }
@@ -434,6 +439,7 @@ impl PlanDocument {
                 0.0
             },
             corner_shortcuts,
+            corner_pokes,
         };
         let side = brush_band(Some(LaneKind::Wall), robot, 0.0).unwrap_or((0.0, 0.0));
         let main = brush_band(Some(LaneKind::Surface), robot, 0.0).unwrap_or((0.0, 0.0));

@@ -293,14 +293,16 @@ impl Task {
 
 /// Link cost estimate in metres of driving: the cheaper of the Dubins curve and the
 /// Reeds–Shepp curve with its cusp stops converted to distance, raised to the geodesic
-/// distance. It is unchanged when a block of lanes is reversed and flipped (both curve
-/// families are invariant under time reversal with flipped headings), which keeps 2-opt
-/// moves exact.
+/// distance, except that a turn of 60° to 120° within half a body length costs its arc (a wall
+/// corner, turned by the corner poke or shortcut). It is unchanged when a block of lanes is
+/// reversed and flipped (both curve families are invariant under time reversal with flipped
+/// headings, and so is the turn's rule), which keeps 2-opt moves exact.
 pub struct CostModel<'a> {
     bm: &'a Bitmap,
     graph: &'a mut CoarseGraph,
     radius: f64,
     cusp_m: f64,
+    half_length: f64,
     // Curve part of the cost by the exact bits of both poses: the local search asks for the same
     // pairs pass after pass.
     memo: KeyMap<[u64; 6], f64>,
@@ -314,6 +316,7 @@ impl<'a> CostModel<'a> {
             graph,
             radius: robot.turning_radius,
             cusp_m: robot.effective_cusp_time() * robot.speed,
+            half_length: robot.length / 2.0,
             memo: KeyMap::default(),
         }
     }
@@ -327,6 +330,17 @@ impl<'a> CostModel<'a> {
                 let mut c = rs.length() + rs.cusps() as f64 * self.cusp_m;
                 if rs.cusps() > 0 && self.cusp_m > 0.0 {
                     c = c.min(dubins(a, b, self.radius).length());
+                }
+                // A turn of 60° to 120° on the spot (within half a body): the turn round a corner
+                // between two wall lanes, which the corner shortcut or poke drives; counted as its
+                // arc, so that the lanes round a room follow one another (before, a lane a metre
+                // ahead was cheaper than the corner's manoeuvre, and 5 of floor 15's 21 corners
+                // were turned between consecutive lanes).
+                let turn = crate::geom::wrap_angle(b.heading - a.heading).abs();
+                if a.point().dist(&b.point()) <= self.half_length
+                    && (60f64.to_radians()..=120f64.to_radians()).contains(&turn)
+                {
+                    c = c.min(turn * self.radius + a.point().dist(&b.point()));
                 }
                 self.memo.insert(key, c);
                 c
@@ -673,6 +687,10 @@ pub enum LinkMethod {
     /// Between rooms, door by door ([`crate::doors`]): searches inside each room joined by
     /// straight crossings of the doors.
     Doors,
+    /// At an inner corner between two wall lanes: into the corner and out twice, the body turned
+    /// so that the side brush reaches the corner's floor that neither lane's brush does
+    /// ([`crate::corner_poke`]), driven with the side brush out.
+    CornerPoke,
 }
 
 /// A collision-free connection between two poses.
@@ -1163,6 +1181,32 @@ mod tests {
         let robot = RobotConfig::default();
         bm.compute_reachable(&pose(3.0, 3.0, 0.0), &robot).unwrap();
         (bm, robot)
+    }
+
+    #[test]
+    fn a_turn_on_the_spot_costs_its_arc() {
+        // The turn round a corner between two wall lanes (90° where one lane ends and the next
+        // starts) costs the quarter circle of the turning radius, either way round and reversed
+        // and flipped; the same turn a metre away, or a 45° turn, costs its curve.
+        let (bm, robot) = split_room();
+        let mut g = CoarseGraph::new(&bm, &robot);
+        let mut model = CostModel::new(&bm, &mut g, &robot);
+        let quarter = std::f64::consts::FRAC_PI_2 * robot.turning_radius;
+        let (a, b) = (
+            pose(3.0, 3.0, 0.0),
+            pose(3.0, 3.02, std::f64::consts::FRAC_PI_2),
+        );
+        assert!((model.cost(&a, &b) - (quarter + 0.02)).abs() < 1e-9);
+        assert!((model.cost(&b.flipped(), &a.flipped()) - (quarter + 0.02)).abs() < 1e-9);
+        let right = pose(3.0, 3.02, -std::f64::consts::FRAC_PI_2);
+        assert!((model.cost(&a, &right) - (quarter + 0.02)).abs() < 1e-9);
+        let far = pose(4.0, 4.0, std::f64::consts::FRAC_PI_2);
+        let rs = reeds_shepp(&a, &far, robot.turning_radius);
+        let curve = (rs.length() + rs.cusps() as f64 * model.cusp_m)
+            .min(dubins(&a, &far, robot.turning_radius).length());
+        assert!((model.cost(&a, &far) - curve).abs() < 1e-9);
+        let half = pose(3.0, 3.0, std::f64::consts::FRAC_PI_4);
+        assert!(model.cost(&a, &half) > std::f64::consts::FRAC_PI_4 * robot.turning_radius + 0.1);
     }
 
     #[test]

@@ -375,6 +375,8 @@ fn random_rooms_plan_safely() {
 /// Thesis C.6: in an empty 8 m × 6 m room the four wall corners are cut by brushing Dubins curves
 /// (no cusp at a corner), the independent checker finds no collision and about the coverage of the
 /// plan without the shortcut (within half a point); `no_corner_shortcut` gives the manoeuvres back.
+/// (Without the corner pokes, which the planner prefers to the shortcut at inner corners: see the
+/// next test.)
 #[test]
 fn corner_shortcut_removes_the_cusps_at_wall_corners() {
     use transhumus_lemon::check::{check_plan, CheckGrid};
@@ -397,6 +399,7 @@ fn corner_shortcut_removes_the_cusps_at_wall_corners() {
         let req = PlanRequest {
             start: Some(pose(4.0, 3.0, 0.0)),
             no_corner_shortcut: off,
+            no_corner_poke: true,
             ..Default::default()
         };
         let p = plan(
@@ -431,10 +434,71 @@ fn corner_shortcut_removes_the_cusps_at_wall_corners() {
     assert!(with.cusps < without.cusps);
 }
 
+/// Corner pokes: in the empty 8 m × 6 m room every inner corner between wall lanes is driven into
+/// (the body turned, its side brush reaching the corner's floor that neither lane's brush does),
+/// and the independent checker finds more of the room swept than with the C.6 shortcut alone, with
+/// no collision; the pokes cost cusps.
+#[test]
+fn corner_pokes_sweep_the_corners_the_lanes_leave() {
+    use transhumus_lemon::check::{check_plan, CheckGrid};
+    let (w, h) = (160, 120);
+    let rows: Vec<Vec<bool>> = (0..h)
+        .map(|j| {
+            (0..w)
+                .map(|i| i < 2 || j < 2 || i >= w - 2 || j >= h - 2)
+                .collect()
+        })
+        .collect();
+    let source = MapSource::Occupancy {
+        rows,
+        scale: 0.05,
+        origin: Point::new(0.0, 0.0),
+        yaw: 0.0,
+    };
+    let grid = CheckGrid::from_source(&source).unwrap();
+    let run = |off: bool| {
+        let req = PlanRequest {
+            start: Some(pose(4.0, 3.0, 0.0)),
+            no_corner_poke: off,
+            ..Default::default()
+        };
+        let p = plan(
+            build_bitmap(&source, &[]).unwrap(),
+            &req,
+            &mut |_, _| {},
+            &transhumus_lemon::budget::Unlimited,
+        )
+        .unwrap();
+        let doc = check_path(&p);
+        let report = check_plan(&serde_json::to_value(&doc).unwrap(), &grid).unwrap();
+        (doc.metrics, report)
+    };
+    let (with, with_check) = run(false);
+    let (without, without_check) = run(true);
+    println!("with: {with:?} {with_check:?}\nwithout: {without:?} {without_check:?}");
+    assert!(with.wall_corners >= 3, "{with:?}");
+    assert_eq!(with.corner_pokes, with.wall_corners, "{with:?}");
+    assert_eq!(without.corner_pokes, 0);
+    assert_eq!(with_check.collision_samples, 0);
+    assert_eq!(without_check.collision_samples, 0);
+    // Each corner's reachable triangle not swept by the lanes is about 0.06 m² (of the room's
+    // 44 m² reachable): the pokes sweep most of it.
+    let gained = (with_check.coverage - without_check.coverage) * with_check.reachable_area_m2;
+    assert!(
+        gained >= 0.04 * with.corner_pokes as f64,
+        "{gained} m² more swept: {} vs {}",
+        with_check.coverage,
+        without_check.coverage
+    );
+    assert!(with.cusps > without.cusps);
+}
+
 /// The home robot (which takes no corner shortcut that loses floor) turns between two wall lanes
 /// round a corner with the side brush out: on the shipped `turtlebot3_world` scan those links are
 /// labelled `side` in the plan document, and the independent checker finds more floor swept with
-/// them than with the same path's turns labelled `none` (0.917 and 0.912).
+/// them than with the same path's turns labelled `none`. Without the corner shortcut and the corner
+/// pokes, so that every corner is such a turn (with them, the lanes round this arena now follow one
+/// another and every corner is cut by a shortcut that loses no floor).
 #[test]
 fn corner_turns_between_wall_lanes_brush_the_corner() {
     use transhumus_lemon::check::{check_plan, CheckGrid};
@@ -449,6 +513,8 @@ fn corner_turns_between_wall_lanes_brush_the_corner() {
     let grid = CheckGrid::from_source(&source).unwrap();
     let req = PlanRequest {
         robot: RobotConfig::preset("home").unwrap(),
+        no_corner_shortcut: true,
+        no_corner_poke: true,
         ..Default::default()
     };
     let p = plan(
