@@ -706,8 +706,14 @@ fn follow_line(
     // Brush tip a third of a pixel beyond the line through boundary pixel centres, body to its
     // left, so that the strip holds those centres. (Putting the tip half a pixel further, on
     // the wall surface, would bring the body so close that single noisy obstacle pixels split
-    // the lanes.)
-    let off = robot.side_brush_offset() - res / 3.0;
+    // the lanes.) A wall at an angle to the grid is a staircase of pixels whose boundary pixel
+    // centres spread further from the line through them: the tip goes (|sin| + |cos| − 1) pixels
+    // further (a quarter of a pixel at 15°, two fifths at 45°; 1.5 times that was worse), or the
+    // steps' outer pixels are left (the home robot's turned floors 2, 5, 11, 14, 17, 23: 0.973–0.982
+    // → 0.979–0.987 checked coverage).
+    let (st, ct) = l.theta.sin_cos();
+    let beyond = 1.0 / 3.0 + (st.abs() + ct.abs() - 1.0);
+    let off = robot.side_brush_offset() - res * beyond;
     let stations: Vec<Station> = line(l.rho * res, l.theta, sigma, tol.step, w, h)
         .into_iter()
         .map(|(u, v, hd)| {
@@ -1294,6 +1300,54 @@ mod tests {
         // The dominant direction is along a long wall (x axis of the grid).
         let d = res.dominant_local.rem_euclid(PI);
         assert!(d.min(PI - d) < 1f64.to_radians(), "dominant {d}");
+    }
+
+    #[test]
+    fn wall_lanes_sweep_the_steps_of_a_turned_wall() {
+        // An 8 m × 5 m room turned by 15° in the grid: each wall is a staircase of pixels. The
+        // wall lanes' strips hold the boundary pixels along the walls (away from the corners,
+        // where the lanes end), the steps' outer ones included.
+        let (w, h) = (220usize, 170usize);
+        let (s, c) = 15f64.to_radians().sin_cos();
+        let inside = |i: usize, j: usize| {
+            let (x, y) = (
+                (i as f64 + 0.5) * 0.05 - 5.5,
+                (j as f64 + 0.5) * 0.05 - 4.25,
+            );
+            let (u, v) = (x * c + y * s, -x * s + y * c);
+            u.abs() < 4.0 && v.abs() < 2.5
+        };
+        let rows: Vec<Vec<bool>> = (0..h)
+            .map(|r| (0..w).map(|i| !inside(i, h - 1 - r)).collect())
+            .collect();
+        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
+        bm.compute_fields();
+        let robot = RobotConfig::preset("home").unwrap();
+        bm.compute_reachable(&pose(5.5, 4.25, 0.0), &robot).unwrap();
+        let res = wall_lanes(&bm, &robot, &[], &mut |_| {}, &crate::budget::Unlimited);
+        let (lo, hi) = brush_band(Some(LaneKind::Wall), &robot, bm.res).unwrap();
+        for l in &res.lanes {
+            bm.sweep_band(&l.poses, lo, hi, CLEANED, 0);
+        }
+        let (mut along, mut swept) = (0, 0);
+        for j in 0..h {
+            for i in 0..w {
+                let (x, y) = (
+                    (i as f64 + 0.5) * 0.05 - 5.5,
+                    (j as f64 + 0.5) * 0.05 - 4.25,
+                );
+                let (u, v) = (x * c + y * s, -x * s + y * c);
+                // Boundary pixels at least 0.6 m from the corners.
+                if bm.label(i, j) & BOUNDARY != 0 && (u.abs() < 3.4 || v.abs() < 1.9) {
+                    along += 1;
+                    swept += usize::from(bm.label(i, j) & CLEANED != 0);
+                }
+            }
+        }
+        // 410 of 410 when this was written; 342 with the tip a third of a pixel beyond the line.
+        let share = swept as f64 / along as f64;
+        assert!(along > 400, "{along}");
+        assert!(share > 0.995, "{swept} of {along} boundary pixels swept");
     }
 
     /// A 6 m × 4 m room of 5 cm pixels (walls two pixels thick) holding a 2 × 2 speck at pixels
