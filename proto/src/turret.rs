@@ -1051,7 +1051,15 @@ mod tests {
             if let Some(exit) = path.first_exit(&bound, change) {
                 // The whole way up to it is within the limits, and just past it is not.
                 for k in 0..=50 {
-                    let s = (largest * f64::from(k) / 50.0).min(largest);
+                    // The last point is the limit itself: `largest * 50 / 50` may round a unit in
+                    // the last place below it, where the limits' own rounding may say either
+                    // (a case saved in proptest-regressions: out one ulp below the limit, within
+                    // at it and 1e-15 below it).
+                    let s = if k == 50 {
+                        largest
+                    } else {
+                        largest * f64::from(k) / 50.0
+                    };
                     proptest::prop_assert!(path.within(s, &bound, change), "{s} of {largest}");
                 }
                 proptest::prop_assert!((largest - exit).abs() < 1e-9);
