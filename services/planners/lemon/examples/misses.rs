@@ -19,7 +19,7 @@
 
 use std::collections::VecDeque;
 use std::time::Instant;
-use transhumus_lemon::bitmap::{CLEANED, REACHABLE};
+use transhumus_lemon::bitmap::{CLEANED, NEIGHBOURS_8, REACHABLE};
 use transhumus_lemon::budget::Fraction;
 use transhumus_lemon::check::{check_plan_pixels, CheckGrid, PixelVerdict};
 use transhumus_lemon::geom::pose;
@@ -84,19 +84,10 @@ fn main() -> anyhow::Result<()> {
         let mut n = 0;
         while let Some(k) = stack.pop() {
             n += 1;
-            let (i, j) = ((k % w) as i64, (k / w) as i64);
-            for (di, dj) in [
-                (-1, -1),
-                (0, -1),
-                (1, -1),
-                (-1, 0),
-                (1, 0),
-                (-1, 1),
-                (0, 1),
-                (1, 1),
-            ] {
+            let (i, j) = ((k % w) as isize, (k / w) as isize);
+            for (di, dj) in NEIGHBOURS_8 {
                 let (a, b) = (i + di, j + dj);
-                if a < 0 || b < 0 || a >= w as i64 || b >= h as i64 {
+                if a < 0 || b < 0 || a >= w as isize || b >= h as isize {
                     continue;
                 }
                 let m = b as usize * w + a as usize;

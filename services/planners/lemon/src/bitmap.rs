@@ -18,6 +18,19 @@ pub const CLEANED: u8 = 8;
 /// to the start pose.
 pub const CENTER_OK: u8 = 16;
 
+/// Offsets (column, row) of a pixel's eight neighbours, for the floods over 8-connected
+/// obstacle components.
+pub const NEIGHBOURS_8: [(isize, isize); 8] = [
+    (-1, -1),
+    (0, -1),
+    (1, -1),
+    (-1, 0),
+    (1, 0),
+    (-1, 1),
+    (0, 1),
+    (1, 1),
+];
+
 /// Largest grid accepted, in pixels (about 1.6 GB of working memory at the limit).
 pub const MAX_PIXELS: usize = 60_000_000;
 

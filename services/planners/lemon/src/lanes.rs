@@ -197,16 +197,7 @@ pub fn specks(bm: &Bitmap, max_pixels: usize) -> Vec<(Point, f64)> {
             } else {
                 too_big = true;
             }
-            for (di, dj) in [
-                (-1, -1),
-                (0, -1),
-                (1, -1),
-                (-1, 0),
-                (1, 0),
-                (-1, 1),
-                (0, 1),
-                (1, 1),
-            ] {
+            for (di, dj) in crate::bitmap::NEIGHBOURS_8 {
                 let (ii, jj) = (i as isize + di, j as isize + dj);
                 if ii < 0 || jj < 0 || ii as usize >= w || jj as usize >= h {
                     continue;
@@ -993,7 +984,7 @@ fn blocked_by_specks_only(
     bm: &Bitmap,
     robot: &RobotConfig,
     q: &Pose,
-    seen: &mut Vec<usize>,
+    seen: &mut std::collections::HashSet<usize>,
 ) -> bool {
     use crate::bitmap::OBSTACLE;
     let (w, h) = (bm.width, bm.height);
@@ -1017,12 +1008,12 @@ fn blocked_by_specks_only(
                 continue;
             }
             let k0 = j * w + i;
-            if seen.contains(&k0) {
+            if !seen.insert(k0) {
                 continue;
             }
             // Its component, up to one pixel more than a speck may have.
-            let start = seen.len();
-            seen.push(k0);
+            // Earlier components were flooded whole: a pixel seen is this component's.
+            let mut size = 1;
             stack.clear();
             stack.push(k0);
             while let Some(k) = stack.pop() {
@@ -1030,22 +1021,13 @@ fn blocked_by_specks_only(
                 if ci == 0 || cj == 0 || ci + 1 == w || cj + 1 == h {
                     return false;
                 }
-                for (di, dj) in [
-                    (-1, -1),
-                    (0, -1),
-                    (1, -1),
-                    (-1, 0),
-                    (1, 0),
-                    (-1, 1),
-                    (0, 1),
-                    (1, 1),
-                ] {
-                    let n = ((cj as i64 + dj) as usize) * w + (ci as i64 + di) as usize;
-                    if bm.labels()[n] & OBSTACLE != 0 && !seen[start..].contains(&n) {
-                        if seen.len() - start >= max_px {
+                for (di, dj) in crate::bitmap::NEIGHBOURS_8 {
+                    let n = (cj as isize + dj) as usize * w + (ci as isize + di) as usize;
+                    if bm.labels()[n] & OBSTACLE != 0 && seen.insert(n) {
+                        if size >= max_px {
                             return false;
                         }
-                        seen.push(n);
+                        size += 1;
                         stack.push(n);
                     }
                 }
@@ -1111,7 +1093,7 @@ fn swerve_round_blocks(
     let straight = |i: usize| pose(base(i).x, base(i).y, heading);
     let max_m = (spacing / bm.res).floor() as usize;
     let brush = robot.main_brush_width;
-    let mut seen = Vec::new();
+    let mut seen = std::collections::HashSet::new();
     // Stations before this one belong to an earlier detour or precede it.
     let mut free_from = 0usize;
     let mut k = 0;

@@ -402,10 +402,7 @@ const POKE_TURNS_DEG: [f64; 5] = [30.0, 25.0, 35.0, 20.0, 40.0];
 /// gives a free turn.
 pub fn corner_poke(bm: &Bitmap, robot: &RobotConfig, prev: &Lane, next: &Lane) -> Option<Curve> {
     let (a, b) = (prev.end(), next.start());
-    let turn = geom::wrap_angle(b.heading - a.heading);
-    if !(60f64.to_radians()..=120f64.to_radians()).contains(&turn)
-        || a.point().dist(&b.point()) > robot.length / 2.0
-    {
+    if !planner::turn_on_the_spot(&a, &b, robot.length / 2.0).is_some_and(|turn| turn > 0.0) {
         return None;
     }
     let (hl, hw) = (robot.length / 2.0, robot.width / 2.0);

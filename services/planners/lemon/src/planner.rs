@@ -291,6 +291,17 @@ impl Task {
     }
 }
 
+/// The heading change (rad, left positive) from `a` to `b` when it is a turn of 60° to 120° either
+/// way with `b` within `reach` of `a`: a wall corner between a lane's end and the next lane's
+/// start, which the ordering counts as its arc and the corner poke drives into (left turns, the
+/// inner corners, for a side brush on the right).
+pub fn turn_on_the_spot(a: &Pose, b: &Pose, reach: f64) -> Option<f64> {
+    let turn = crate::geom::wrap_angle(b.heading - a.heading);
+    (a.point().dist(&b.point()) <= reach
+        && (60f64.to_radians()..=120f64.to_radians()).contains(&turn.abs()))
+    .then_some(turn)
+}
+
 /// Link cost estimate in metres of driving: the cheaper of the Dubins curve and the
 /// Reeds–Shepp curve with its cusp stops converted to distance, raised to the geodesic
 /// distance, except that a turn of 60° to 120° within half a body length costs its arc (a wall
@@ -336,11 +347,8 @@ impl<'a> CostModel<'a> {
                 // arc, so that the lanes round a room follow one another (before, a lane a metre
                 // ahead was cheaper than the corner's manoeuvre, and 5 of floor 15's 21 corners
                 // were turned between consecutive lanes).
-                let turn = crate::geom::wrap_angle(b.heading - a.heading).abs();
-                if a.point().dist(&b.point()) <= self.half_length
-                    && (60f64.to_radians()..=120f64.to_radians()).contains(&turn)
-                {
-                    c = c.min(turn * self.radius + a.point().dist(&b.point()));
+                if let Some(turn) = turn_on_the_spot(a, b, self.half_length) {
+                    c = c.min(turn.abs() * self.radius + a.point().dist(&b.point()));
                 }
                 self.memo.insert(key, c);
                 c

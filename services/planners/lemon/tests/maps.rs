@@ -372,13 +372,14 @@ fn random_rooms_plan_safely() {
     }
 }
 
-/// Thesis C.6: in an empty 8 m × 6 m room the four wall corners are cut by brushing Dubins curves
-/// (no cusp at a corner), the independent checker finds no collision and about the coverage of the
-/// plan without the shortcut (within half a point); `no_corner_shortcut` gives the manoeuvres back.
-/// (Without the corner pokes, which the planner prefers to the shortcut at inner corners: see the
-/// next test.)
-#[test]
-fn corner_shortcut_removes_the_cusps_at_wall_corners() {
+/// Plans an empty 8 m × 6 m room of 5 cm pixels (walls two pixels thick) from its middle with
+/// `req` (its start replaced), and checks the plan: its metrics and the checker's report.
+fn plan_empty_room(
+    req: PlanRequest,
+) -> (
+    transhumus_lemon::output::Metrics,
+    transhumus_lemon::check::CheckReport,
+) {
     use transhumus_lemon::check::{check_plan, CheckGrid};
     let (w, h) = (160, 120);
     let rows: Vec<Vec<bool>> = (0..h)
@@ -395,23 +396,35 @@ fn corner_shortcut_removes_the_cusps_at_wall_corners() {
         yaw: 0.0,
     };
     let grid = CheckGrid::from_source(&source).unwrap();
+    let req = PlanRequest {
+        start: Some(pose(4.0, 3.0, 0.0)),
+        ..req
+    };
+    let p = plan(
+        build_bitmap(&source, &[]).unwrap(),
+        &req,
+        &mut |_, _| {},
+        &transhumus_lemon::budget::Unlimited,
+    )
+    .unwrap();
+    let doc = check_path(&p);
+    let report = check_plan(&serde_json::to_value(&doc).unwrap(), &grid).unwrap();
+    (doc.metrics, report)
+}
+
+/// Thesis C.6: in an empty 8 m × 6 m room the four wall corners are cut by brushing Dubins curves
+/// (no cusp at a corner), the independent checker finds no collision and about the coverage of the
+/// plan without the shortcut (within half a point); `no_corner_shortcut` gives the manoeuvres back.
+/// (Without the corner pokes, which the planner prefers to the shortcut at inner corners: see the
+/// next test.)
+#[test]
+fn corner_shortcut_removes_the_cusps_at_wall_corners() {
     let run = |off: bool| {
-        let req = PlanRequest {
-            start: Some(pose(4.0, 3.0, 0.0)),
+        plan_empty_room(PlanRequest {
             no_corner_shortcut: off,
             no_corner_poke: true,
             ..Default::default()
-        };
-        let p = plan(
-            build_bitmap(&source, &[]).unwrap(),
-            &req,
-            &mut |_, _| {},
-            &transhumus_lemon::budget::Unlimited,
-        )
-        .unwrap();
-        let doc = check_path(&p);
-        let report = check_plan(&serde_json::to_value(&doc).unwrap(), &grid).unwrap();
-        (doc.metrics, report)
+        })
     };
     let (with, with_check) = run(false);
     let (without, without_check) = run(true);
@@ -440,38 +453,11 @@ fn corner_shortcut_removes_the_cusps_at_wall_corners() {
 /// no collision; the pokes cost cusps.
 #[test]
 fn corner_pokes_sweep_the_corners_the_lanes_leave() {
-    use transhumus_lemon::check::{check_plan, CheckGrid};
-    let (w, h) = (160, 120);
-    let rows: Vec<Vec<bool>> = (0..h)
-        .map(|j| {
-            (0..w)
-                .map(|i| i < 2 || j < 2 || i >= w - 2 || j >= h - 2)
-                .collect()
-        })
-        .collect();
-    let source = MapSource::Occupancy {
-        rows,
-        scale: 0.05,
-        origin: Point::new(0.0, 0.0),
-        yaw: 0.0,
-    };
-    let grid = CheckGrid::from_source(&source).unwrap();
     let run = |off: bool| {
-        let req = PlanRequest {
-            start: Some(pose(4.0, 3.0, 0.0)),
+        plan_empty_room(PlanRequest {
             no_corner_poke: off,
             ..Default::default()
-        };
-        let p = plan(
-            build_bitmap(&source, &[]).unwrap(),
-            &req,
-            &mut |_, _| {},
-            &transhumus_lemon::budget::Unlimited,
-        )
-        .unwrap();
-        let doc = check_path(&p);
-        let report = check_plan(&serde_json::to_value(&doc).unwrap(), &grid).unwrap();
-        (doc.metrics, report)
+        })
     };
     let (with, with_check) = run(false);
     let (without, without_check) = run(true);
