@@ -586,3 +586,85 @@ fn door_crossings_are_counted_on_rooms_in_a_row() {
     assert!(m.door_crossings >= 2, "{m:?}");
     assert!(m.room_changes >= 2, "{m:?}");
 }
+
+/// Floors no one would draw: a room with pseudo-random speckle over 3 % of its pixels, the same
+/// over one pixel in 200, and a 1 cm map with 0.04 m² blocks (400 pixels each: the swerve's speck
+/// test floods components of up to 1000 pixels there). The scrubber's start in the dense speckle,
+/// where no 0.7 m body fits, is refused by name; the home robot plans the other two, every sample
+/// collision-free by the planner and by the independent checker, lanes swerving round the speckle
+/// and the blocks.
+#[test]
+fn hostile_floors_are_planned_safely_or_refused_by_name() {
+    use transhumus_lemon::check::{check_plan, CheckGrid};
+    let mut seed: u64 = 0x5bec_c1e5;
+    let mut rnd = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    // 10 m × 10 m at 5 cm, walls two pixels thick, speckle over a share of the pixels.
+    let mut speckle = |share: f64| -> Vec<Vec<bool>> {
+        (0..200)
+            .map(|j| {
+                (0..200)
+                    .map(|i| i < 2 || j < 2 || i >= 198 || j >= 198 || rnd() < share)
+                    .collect()
+            })
+            .collect()
+    };
+    let (dense, sparse) = (speckle(0.03), speckle(0.005));
+    // 4 m × 4 m at 1 cm with nine 20 × 20 pixel blocks.
+    let blocks: Vec<Vec<bool>> = (0..400)
+        .map(|j| {
+            (0..400)
+                .map(|i| {
+                    let block = (i % 120 >= 60 && i % 120 < 80) && (j % 120 >= 60 && j % 120 < 80);
+                    i < 3 || j < 3 || i >= 397 || j >= 397 || block
+                })
+                .collect()
+        })
+        .collect();
+    let source = |rows: Vec<Vec<bool>>, scale: f64| MapSource::Occupancy {
+        rows,
+        scale,
+        origin: Point::new(0.0, 0.0),
+        yaw: 0.0,
+    };
+    let Err(err) = plan(
+        build_bitmap(&source(dense, 0.05), &[]).unwrap(),
+        &PlanRequest::default(),
+        &mut |_, _| {},
+        &transhumus_lemon::budget::Unlimited,
+    ) else {
+        panic!("no place for the scrubber");
+    };
+    let err = err.to_string();
+    assert!(err.contains("start pose"), "{err}");
+    for map in [source(sparse, 0.05), source(blocks, 0.01)] {
+        let req = PlanRequest {
+            robot: RobotConfig::preset("home").unwrap(),
+            ..Default::default()
+        };
+        let p = plan(
+            build_bitmap(&map, &[]).unwrap(),
+            &req,
+            &mut |_, _| {},
+            &transhumus_lemon::budget::Unlimited,
+        )
+        .unwrap();
+        let doc = check_path(&p);
+        let value = serde_json::to_value(&doc).unwrap();
+        let report = check_plan(&value, &CheckGrid::from_source(&map).unwrap()).unwrap();
+        assert_eq!(report.collision_samples, 0, "{report:?}");
+        assert!(report.coverage > 0.5, "{report:?}");
+        let swerving = value["segments"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|s| s["shape"]["shape"] == "swerve")
+            .count();
+        // Both are specks to the swerve (0.04 m² blocks: at most 0.1 m²).
+        assert!(swerving > 0, "{swerving} swerving lanes");
+    }
+}
