@@ -144,7 +144,7 @@ pub struct WallStats {
     pub theta_bins: usize,
     /// Circles accepted by the circular transform.
     pub circles_found: usize,
-    /// Arcs kept round specks (small isolated obstacles).
+    /// Arcs kept round specks (small isolated obstacles, and round ones up to [`ROUND_MAX_RADIUS`]).
     pub specks_swept: usize,
 }
 
@@ -166,11 +166,20 @@ pub struct WallResult {
 /// Largest obstacle component (pixels, 8-connected) swept around as a speck.
 pub const SPECK_MAX_PIXELS: usize = 12;
 
-/// Specks of the map: obstacle components of at most `max_pixels` pixels (8-connected) with a
-/// reachable boundary pixel beside them, as (centre in the map frame, radius in m of the disc
-/// round their pixels' centres that holds the pixels). A component touching the grid's border is
-/// not a speck.
-pub fn specks(bm: &Bitmap, max_pixels: usize) -> Vec<(Point, f64)> {
+/// Largest radius (m) of a round obstacle swept around as a pillar without being told its radius
+/// (`--pillar-radius`): a column, a pot, the cylinders of the TurtleBot arenas.
+pub const ROUND_MAX_RADIUS: f64 = 0.75;
+
+/// How round a larger component must be to be swept around as a pillar: the distances from its
+/// centre to its edge pixels spread over at most this share of the largest (or 1.5 px, whichever
+/// is larger). A regular hexagon's spread is 13 %, a square's 29 %.
+pub const ROUND_SPREAD: f64 = 0.15;
+
+/// Specks of the map: obstacle components of at most `max_pixels` pixels (8-connected), and round
+/// ones ([`ROUND_SPREAD`]) of at most `round_max_radius` m, with a reachable boundary pixel beside
+/// them, as (centre in the map frame, radius in m of the disc round their pixels' centres that
+/// holds the pixels). A component touching the grid's border is not a speck.
+pub fn specks(bm: &Bitmap, max_pixels: usize, round_max_radius: f64) -> Vec<(Point, f64)> {
     use crate::bitmap::OBSTACLE;
     let (w, h) = (bm.width, bm.height);
     let labels = bm.labels();
@@ -178,6 +187,10 @@ pub fn specks(bm: &Bitmap, max_pixels: usize) -> Vec<(Point, f64)> {
     let mut out = Vec::new();
     let mut stack = Vec::new();
     let mut comp: Vec<usize> = Vec::new();
+    // Of which the edge pixels (beside a pixel that is not an obstacle, 4-neighbours).
+    let mut edge: Vec<usize> = Vec::new();
+    let round_r_px = round_max_radius.max(0.0) / bm.res;
+    let limit = max_pixels.max((std::f64::consts::PI * round_r_px * round_r_px).ceil() as usize);
     for k0 in 0..w * h {
         if seen[k0] || labels[k0] & OBSTACLE == 0 {
             continue;
@@ -185,6 +198,7 @@ pub fn specks(bm: &Bitmap, max_pixels: usize) -> Vec<(Point, f64)> {
         seen[k0] = true;
         stack.push(k0);
         comp.clear();
+        edge.clear();
         let mut too_big = false;
         let mut reachable_side = false;
         while let Some(k) = stack.pop() {
@@ -192,11 +206,12 @@ pub fn specks(bm: &Bitmap, max_pixels: usize) -> Vec<(Point, f64)> {
             if i == 0 || j == 0 || i + 1 == w || j + 1 == h {
                 too_big = true;
             }
-            if comp.len() < max_pixels {
+            if comp.len() < limit {
                 comp.push(k);
             } else {
                 too_big = true;
             }
+            let mut on_edge = false;
             for (di, dj) in crate::bitmap::NEIGHBOURS_8 {
                 let (ii, jj) = (i as isize + di, j as isize + dj);
                 if ii < 0 || jj < 0 || ii as usize >= w || jj as usize >= h {
@@ -208,12 +223,18 @@ pub fn specks(bm: &Bitmap, max_pixels: usize) -> Vec<(Point, f64)> {
                         seen[m] = true;
                         stack.push(m);
                     }
-                } else if labels[m] & REACHABLE != 0 && labels[m] & BOUNDARY != 0 {
-                    reachable_side = true;
+                } else {
+                    on_edge |= di == 0 || dj == 0;
+                    if labels[m] & REACHABLE != 0 && labels[m] & BOUNDARY != 0 {
+                        reachable_side = true;
+                    }
                 }
             }
+            if on_edge && !too_big {
+                edge.push(k);
+            }
         }
-        if too_big || !reachable_side {
+        if too_big || !reachable_side || comp.is_empty() {
             continue;
         }
         let n = comp.len() as f64;
@@ -221,14 +242,26 @@ pub fn specks(bm: &Bitmap, max_pixels: usize) -> Vec<(Point, f64)> {
             (a + (k % w) as f64 + 0.5, b + (k / w) as f64 + 0.5)
         });
         let (cu, cv) = (su / n, sv / n);
-        let r_px = comp
-            .iter()
-            .map(|&k| {
-                let (du, dv) = ((k % w) as f64 + 0.5 - cu, (k / w) as f64 + 0.5 - cv);
-                (du * du + dv * dv).sqrt()
-            })
-            .fold(0.0, f64::max)
-            + std::f64::consts::FRAC_1_SQRT_2;
+        let dist = |k: usize| {
+            let (du, dv) = ((k % w) as f64 + 0.5 - cu, (k / w) as f64 + 0.5 - cv);
+            (du * du + dv * dv).sqrt()
+        };
+        let r_px = if comp.len() > max_pixels {
+            // A larger component only when round and small enough.
+            let (lo, hi) = edge
+                .iter()
+                .map(|&k| dist(k))
+                .fold((f64::INFINITY, 0.0f64), |(a, b), d| (a.min(d), b.max(d)));
+            if edge.is_empty() || hi - lo > (ROUND_SPREAD * hi).max(1.5) || hi > round_r_px {
+                continue;
+            }
+            // The brush tip a pixel beyond the nearest edge pixel's centre, over the floor pixels
+            // beside every edge pixel (the disc holding the pixels, as for a speck, leaves the
+            // floor beside the nearer edge pixels: TurtleBot arena 0.956 against 0.969).
+            (lo + 1.0).min(hi + std::f64::consts::FRAC_1_SQRT_2)
+        } else {
+            comp.iter().map(|&k| dist(k)).fold(0.0, f64::max) + std::f64::consts::FRAC_1_SQRT_2
+        };
         out.push((bm.to_world(cu * bm.res, cv * bm.res), r_px * bm.res));
     }
     out
@@ -374,14 +407,15 @@ pub fn wall_lanes(
             stats.boundary_cleaned += removed.len();
         }
     }
-    // Specks: small isolated obstacles (a chair leg, laser noise) are swept around with the side
+    // Specks: small isolated obstacles (a chair leg, laser noise), and round ones up to
+    // ROUND_MAX_RADIUS (a column, a pot) whose radius nobody gave, are swept around with the side
     // brush on their edge, as pillars of their own size. A straight lane stops half a body
     // length before a speck and the next lane passes beside it, which leaves a patch unswept
     // before and after every speck (46 % of what the checker found missed on floor 7, home
     // robot). Only specks with the whole circle free: a partial arc can end in a slot between
     // the speck and a wall that no link leaves and that an arc cannot back out of (floor 21:
     // 350 lanes dropped from the end of one such arc).
-    for (center, ring) in specks(bm, SPECK_MAX_PIXELS) {
+    for (center, ring) in specks(bm, SPECK_MAX_PIXELS, ROUND_MAX_RADIUS) {
         let rc = ring + robot.side_brush_offset();
         if rc < robot.turning_radius || budget.exhausted() {
             continue;
@@ -1363,19 +1397,71 @@ mod tests {
         let (bm, _) = room_with_specks();
         // Only the 2 × 2 speck: the block is too big, the bump belongs to the wall, the hidden
         // pixel has no reachable floor beside it and the box round it is too big.
-        let found = specks(&bm, SPECK_MAX_PIXELS);
+        let found = specks(&bm, SPECK_MAX_PIXELS, 0.0);
         assert_eq!(found.len(), 1, "{found:?}");
         let (c, r) = found[0];
         assert!(c.dist(&Point::new(2.05, 2.05)) < 1e-9, "{c:?}");
         // Pixel centres 0.707 px from the centre, plus half a pixel's diagonal.
         assert!((r - 2f64.sqrt() * 0.05).abs() < 1e-9, "{r}");
         // The limit counts pixels: the speck has 4, the block 25.
-        assert!(specks(&bm, 3).is_empty());
-        let mut big = specks(&bm, 25);
+        assert!(specks(&bm, 3, 0.0).is_empty());
+        let mut big = specks(&bm, 25, 0.0);
         big.sort_by(|a, b| a.0.x.total_cmp(&b.0.x));
         assert_eq!(big.len(), 2, "{big:?}");
         assert!(big[1].0.dist(&Point::new(4.125, 1.125)) < 1e-9, "{big:?}");
-        assert!(specks(&bm, 0).is_empty());
+        assert!(specks(&bm, 0, 0.0).is_empty());
+    }
+
+    /// An 8 m × 5 m room of 5 cm pixels holding a disc of radius 0.3 m centred at (2, 2.5), a
+    /// 0.6 m square at (4..4.6, 2.2..2.8) and a disc of radius 0.9 m centred at (6.5, 2.5);
+    /// labelled for the home robot started at (0.5, 0.5).
+    fn room_with_round_and_square_obstacles() -> (Bitmap, RobotConfig) {
+        let (w, h) = (160usize, 100usize);
+        let occ = |i: usize, j: usize| {
+            let (x, y) = (i as f64 * 0.05 + 0.025, j as f64 * 0.05 + 0.025);
+            let wall = i < 2 || j < 2 || i >= w - 2 || j >= h - 2;
+            let disc = (x - 2.0).hypot(y - 2.5) <= 0.3;
+            let square = (80..92).contains(&i) && (44..56).contains(&j);
+            let big = (x - 6.5).hypot(y - 2.5) <= 0.9;
+            wall || disc || square || big
+        };
+        let rows: Vec<Vec<bool>> = (0..h)
+            .map(|r| (0..w).map(|i| occ(i, h - 1 - r)).collect())
+            .collect();
+        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
+        bm.compute_fields();
+        let robot = RobotConfig::preset("home").unwrap();
+        bm.compute_reachable(&pose(0.5, 0.5, 0.0), &robot).unwrap();
+        (bm, robot)
+    }
+
+    #[test]
+    fn round_obstacles_up_to_the_largest_radius_are_specks() {
+        let (bm, robot) = room_with_round_and_square_obstacles();
+        // Without the round extension none is a speck (all are over 12 pixels).
+        assert!(specks(&bm, SPECK_MAX_PIXELS, 0.0).is_empty());
+        // With it, only the small disc: the square is not round, the large disc too large.
+        let found = specks(&bm, SPECK_MAX_PIXELS, ROUND_MAX_RADIUS);
+        assert_eq!(found.len(), 1, "{found:?}");
+        let (c, ring) = found[0];
+        assert!(c.dist(&Point::new(2.0, 2.5)) < 1e-9, "{c:?}");
+        // The brush tip a pixel beyond the nearest edge pixel's centre: past the disc's radius
+        // less half a pixel, within the disc holding its pixels plus a pixel.
+        assert!(ring > 0.3 - 0.025 && ring <= 0.3 + 0.05, "{ring}");
+        // The large disc is one when the largest radius allows it.
+        assert_eq!(specks(&bm, SPECK_MAX_PIXELS, 1.0).len(), 2);
+        // Wall lanes sweep round the small disc with the side brush on its edge.
+        let res = wall_lanes(&bm, &robot, &[], &mut |_| {}, &crate::budget::Unlimited);
+        let round: Vec<f64> = res
+            .lanes
+            .iter()
+            .filter_map(|l| match l.shape {
+                LaneShape::Arc { center, radius } if center.dist(&c) < 1e-9 => Some(radius),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(round.len(), 1, "{round:?}");
+        assert!((round[0] - ring - robot.side_brush_offset()).abs() < 1e-9);
     }
 
     #[test]
