@@ -398,7 +398,7 @@ const POKE_TURNS_DEG: [f64; 5] = [30.0, 25.0, 35.0, 20.0, 40.0];
 /// clear of the first), back out, into the corner again backwards with the body turned the
 /// other way in `next`'s frame, and on to `next`'s start. Each leg is the shortest collision-free
 /// Reeds–Shepp curve, and the whole turn is checked as driven; `None` when the lanes do not meet
-/// at an inner corner of 60° to 120° or none of the turns tried (`POKE_TURNS_DEG`: 20° to 40°)
+/// at an inner corner turned by 45° to 135° ([`planner::CORNER_TURN_DEG`]) or none of the turns tried (`POKE_TURNS_DEG`: 20° to 40°)
 /// gives a free turn.
 pub fn corner_poke(bm: &Bitmap, robot: &RobotConfig, prev: &Lane, next: &Lane) -> Option<Curve> {
     let (a, b) = (prev.end(), next.start());

@@ -291,20 +291,28 @@ impl Task {
     }
 }
 
-/// The heading change (rad, left positive) from `a` to `b` when it is a turn of 60° to 120° either
-/// way with `b` within `reach` of `a`: a wall corner between a lane's end and the next lane's
-/// start, which the ordering counts as its arc and the corner poke drives into (left turns, the
-/// inner corners, for a side brush on the right).
+/// The smallest and largest heading change (degrees) of a wall corner turned on the spot
+/// ([`turn_on_the_spot`]): the inner corners of rectangular rooms and of hexagons (a 120° corner
+/// turns by 60°; the wall lanes found along the TurtleBot arenas' hexagons turn by 50°–66°: with
+/// 60° at the least their corners were cut instead of poked, checked coverage 0.969/0.973 against
+/// 0.980/0.978 with the home robot).
+pub const CORNER_TURN_DEG: (f64, f64) = (45.0, 135.0);
+
+/// The heading change (rad, left positive) from `a` to `b` when it is a turn of 45° to 135°
+/// ([`CORNER_TURN_DEG`]) either way with `b` within `reach` of `a`: a wall corner between a lane's
+/// end and the next lane's start, which the ordering counts as its arc and the corner poke drives
+/// into (left turns, the inner corners, for a side brush on the right).
 pub fn turn_on_the_spot(a: &Pose, b: &Pose, reach: f64) -> Option<f64> {
     let turn = crate::geom::wrap_angle(b.heading - a.heading);
+    let (lo, hi) = CORNER_TURN_DEG;
     (a.point().dist(&b.point()) <= reach
-        && (60f64.to_radians()..=120f64.to_radians()).contains(&turn.abs()))
+        && (lo.to_radians()..=hi.to_radians()).contains(&turn.abs()))
     .then_some(turn)
 }
 
 /// Link cost estimate in metres of driving: the cheaper of the Dubins curve and the
 /// Reeds–Shepp curve with its cusp stops converted to distance, raised to the geodesic
-/// distance, except that a turn of 60° to 120° within half a body length costs its arc (a wall
+/// distance, except that a turn of 45° to 135° within half a body length costs its arc (a wall
 /// corner, turned by the corner poke or shortcut). It is unchanged when a block of lanes is
 /// reversed and flipped (both curve families are invariant under time reversal with flipped
 /// headings, and so is the turn's rule), which keeps 2-opt moves exact.
@@ -342,7 +350,7 @@ impl<'a> CostModel<'a> {
                 if rs.cusps() > 0 && self.cusp_m > 0.0 {
                     c = c.min(dubins(a, b, self.radius).length());
                 }
-                // A turn of 60° to 120° on the spot (within half a body): the turn round a corner
+                // A turn of 45° to 135° on the spot (within half a body): the turn round a corner
                 // between two wall lanes, which the corner shortcut or poke drives; counted as its
                 // arc, so that the lanes round a room follow one another (before, a lane a metre
                 // ahead was cheaper than the corner's manoeuvre, and 5 of floor 15's 21 corners
@@ -1195,7 +1203,8 @@ mod tests {
     fn a_turn_on_the_spot_costs_its_arc() {
         // The turn round a corner between two wall lanes (90° where one lane ends and the next
         // starts) costs the quarter circle of the turning radius, either way round and reversed
-        // and flipped; the same turn a metre away, or a 45° turn, costs its curve.
+        // and flipped, and so does a 45° turn its eighth; the same turn a metre away, or a 30°
+        // turn, costs its curve.
         let (bm, robot) = split_room();
         let mut g = CoarseGraph::new(&bm, &robot);
         let mut model = CostModel::new(&bm, &mut g, &robot);
@@ -1213,8 +1222,11 @@ mod tests {
         let curve = (rs.length() + rs.cusps() as f64 * model.cusp_m)
             .min(dubins(&a, &far, robot.turning_radius).length());
         assert!((model.cost(&a, &far) - curve).abs() < 1e-9);
+        let eighth = std::f64::consts::FRAC_PI_4 * robot.turning_radius;
         let half = pose(3.0, 3.0, std::f64::consts::FRAC_PI_4);
-        assert!(model.cost(&a, &half) > std::f64::consts::FRAC_PI_4 * robot.turning_radius + 0.1);
+        assert!((model.cost(&a, &half) - eighth).abs() < 1e-9);
+        let third = pose(3.0, 3.0, std::f64::consts::FRAC_PI_6);
+        assert!(model.cost(&a, &third) > std::f64::consts::FRAC_PI_6 * robot.turning_radius + 0.1);
     }
 
     #[test]
