@@ -172,8 +172,15 @@ pub const ROUND_MAX_RADIUS: f64 = 0.75;
 
 /// How round a larger component must be to be swept around as a pillar: the distances from its
 /// centre to its edge pixels spread over at most this share of the largest (or 1.5 px, whichever
-/// is larger). A regular hexagon's spread is 13 %, a square's 29 %.
+/// is larger), between their [`ROUND_EDGE_QUANTILE`] quantiles. A regular hexagon's spread is
+/// 13 %, a square's 29 %.
 pub const ROUND_SPREAD: f64 = 0.15;
+
+/// The share of a round component's edge pixels left out at either end of their distances from
+/// its centre when its spread is measured: a notch or a bump of a pixel or two does not make a
+/// column square (one of the TurtleBot sandbox's cylinders has a notch 2.4 px deep: swept round,
+/// the sandbox's checked coverage with the home robot is 0.978 -> 0.982).
+pub const ROUND_EDGE_QUANTILE: f64 = 0.1;
 
 /// Specks of the map: obstacle components of at most `max_pixels` pixels (8-connected), and round
 /// ones ([`ROUND_SPREAD`]) of at most `round_max_radius` m, with a reachable boundary pixel beside
@@ -248,17 +255,20 @@ pub fn specks(bm: &Bitmap, max_pixels: usize, round_max_radius: f64) -> Vec<(Poi
         };
         let r_px = if comp.len() > max_pixels {
             // A larger component only when round and small enough.
-            let (lo, hi) = edge
-                .iter()
-                .map(|&k| dist(k))
-                .fold((f64::INFINITY, 0.0f64), |(a, b), d| (a.min(d), b.max(d)));
-            if edge.is_empty() || hi - lo > (ROUND_SPREAD * hi).max(1.5) || hi > round_r_px {
+            let mut d: Vec<f64> = edge.iter().map(|&k| dist(k)).collect();
+            if d.is_empty() {
                 continue;
             }
-            // The brush tip a pixel beyond the nearest edge pixel's centre, over the floor pixels
-            // beside every edge pixel (the disc holding the pixels, as for a speck, leaves the
-            // floor beside the nearer edge pixels: TurtleBot arena 0.956 against 0.969).
-            (lo + 1.0).min(hi + std::f64::consts::FRAC_1_SQRT_2)
+            d.sort_by(f64::total_cmp);
+            let at = |q: f64| d[((d.len() - 1) as f64 * q).round() as usize];
+            let (lo, hi) = (at(ROUND_EDGE_QUANTILE), at(1.0 - ROUND_EDGE_QUANTILE));
+            if hi - lo > (ROUND_SPREAD * hi).max(1.5) || d[d.len() - 1] > round_r_px {
+                continue;
+            }
+            // The brush tip a pixel beyond the near edge pixels' centres, over the floor pixels
+            // beside them (the disc holding the pixels, as for a speck, leaves the floor beside
+            // the nearer edge pixels: TurtleBot arena 0.956 against 0.969).
+            (lo + 1.0).min(d[d.len() - 1] + std::f64::consts::FRAC_1_SQRT_2)
         } else {
             comp.iter().map(|&k| dist(k)).fold(0.0, f64::max) + std::f64::consts::FRAC_1_SQRT_2
         };
