@@ -328,10 +328,7 @@ fn check(args: CheckArgs) -> Result<bool, Failure> {
         img.save(path)
             .map_err(|e| Failure::Other(anyhow::anyhow!("{}: {e}", path.display())))?;
     }
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&report).map_err(|e| Failure::Other(e.into()))?
-    );
+    print_stdout(&serde_json::to_string_pretty(&report).map_err(|e| Failure::Other(e.into()))?)?;
     Ok(report.collision_samples == 0 && report.coverage >= args.min_coverage)
 }
 
@@ -433,11 +430,24 @@ fn run(args: PlanArgs) -> Result<(), Failure> {
     if let Some(p) = &args.png {
         write(p, &png_bytes(&plan_image(&result)))?;
     }
-    println!(
-        "{}",
-        serde_json::to_string_pretty(&doc.metrics).map_err(|e| Failure::Other(e.into()))?
-    );
+    print_stdout(
+        &serde_json::to_string_pretty(&doc.metrics).map_err(|e| Failure::Other(e.into()))?,
+    )?;
     Ok(())
+}
+
+/// Prints `text` and a newline on stdout. A reader that has gone away (`lemon check ... | head`)
+/// is not an error: the files are written and the exit code still says what it says (`println!`
+/// panicked there).
+fn print_stdout(text: &str) -> Result<(), Failure> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(Failure::Other(
+            anyhow::anyhow!("cannot write to stdout: {e}"),
+        )),
+        _ => Ok(()),
+    }
 }
 
 fn write(path: &Path, bytes: &[u8]) -> Result<(), Failure> {

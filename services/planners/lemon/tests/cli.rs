@@ -122,6 +122,31 @@ fn exit_codes() {
     assert_eq!(st.status.code(), Some(66));
 }
 
+#[test]
+fn a_reader_that_goes_away_is_not_a_crash() {
+    // `lemon plan ... | head -0`: stdout closed before the metrics are printed. The plan is
+    // written and the exit code is that of the plan, not a panic's.
+    let pts = tmp("room_pipe.txt");
+    box_room(&pts);
+    let out = tmp("pipe.json");
+    let _ = std::fs::remove_file(&out);
+    let mut child = lemon()
+        .args(["plan", "--quiet", "--points"])
+        .arg(&pts)
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let done = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(0), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(std::fs::metadata(&out).unwrap().len() > 0);
+}
+
 /// A ROS map of a 6 m × 4 m room at 5 cm, unknown (205) around it, origin (x0, y0).
 fn ros_room(name: &str, x0: f64, y0: f64) -> PathBuf {
     let (pw, ph) = (140usize, 100usize);
