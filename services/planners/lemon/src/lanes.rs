@@ -146,6 +146,8 @@ pub struct WallStats {
     pub circles_found: usize,
     /// Arcs kept round specks (small isolated obstacles, and round ones up to [`ROUND_MAX_RADIUS`]).
     pub specks_swept: usize,
+    /// Wall ends ([`wall_ends`]) driven round by at least one arc.
+    pub wall_ends_swept: usize,
 }
 
 /// Result of the wall stage.
@@ -273,6 +275,86 @@ pub fn specks(bm: &Bitmap, max_pixels: usize, round_max_radius: f64) -> Vec<(Poi
             comp.iter().map(|&k| dist(k)).fold(0.0, f64::max) + std::f64::consts::FRAC_1_SQRT_2
         };
         out.push((bm.to_world(cu * bm.res, cv * bm.res), r_px * bm.res));
+    }
+    out
+}
+
+/// Least distance (m) between two wall ends ([`wall_ends`]): one end of a wall two pixels thick
+/// has two tip pixels, and a corner of a desk is one end.
+pub const WALL_END_SPACING: f64 = 0.3;
+
+/// How one-sided the obstacle round a wall end must be ([`wall_ends`]): the length of the mean of
+/// the unit vectors from the tip to the other obstacle pixels within [`WALL_END_SPACING`]. A thin
+/// wall's end is about 1, a square corner 0.9, the straight edge of a thick wall 0.64 (a half
+/// plane), a pixel step of a thin diagonal wall about 0 (the wall goes on both ways).
+pub const WALL_END_POINTEDNESS: f64 = 0.8;
+
+/// The convex tips of the obstacles, in the map frame: obstacle pixels (centres) with at least 5
+/// of their 8 neighbours free, one of them reachable floor beside the obstacle, and the rest of
+/// the obstacle within [`WALL_END_SPACING`] on one side ([`WALL_END_POINTEDNESS`]): the end of a
+/// wall, the corner of a block (not the pixel steps of a wall at an angle to the grid); at most one
+/// within [`WALL_END_SPACING`] of another (the first in row order).
+pub fn wall_ends(bm: &Bitmap) -> Vec<Point> {
+    use crate::bitmap::OBSTACLE;
+    let (w, h) = (bm.width, bm.height);
+    // The pointedness disc, in pixels (bounded on fine maps: its shape is what counts).
+    let reach = (WALL_END_SPACING / bm.res).round().clamp(2.0, 16.0) as isize;
+    let pointed = |i: usize, j: usize| {
+        let (mut sx, mut sy, mut n) = (0.0, 0.0, 0usize);
+        for dj in -reach..=reach {
+            for di in -reach..=reach {
+                let d2 = di * di + dj * dj;
+                if d2 == 0 || d2 > reach * reach {
+                    continue;
+                }
+                let (ii, jj) = (i as isize + di, j as isize + dj);
+                if ii < 0 || jj < 0 || ii as usize >= w || jj as usize >= h {
+                    continue;
+                }
+                if bm.label(ii as usize, jj as usize) & OBSTACLE != 0 {
+                    let d = (d2 as f64).sqrt();
+                    sx += di as f64 / d;
+                    sy += dj as f64 / d;
+                    n += 1;
+                }
+            }
+        }
+        n > 0 && sx.hypot(sy) / n as f64 >= WALL_END_POINTEDNESS
+    };
+    let cell = (WALL_END_SPACING / bm.res).ceil().max(1.0) as usize;
+    let mut taken: std::collections::HashMap<(usize, usize), Vec<(f64, f64)>> =
+        std::collections::HashMap::new();
+    let mut out = Vec::new();
+    let min_px = WALL_END_SPACING / bm.res;
+    for j in 1..h.saturating_sub(1) {
+        for i in 1..w.saturating_sub(1) {
+            if bm.label(i, j) & OBSTACLE == 0 {
+                continue;
+            }
+            let (mut free, mut reachable) = (0, false);
+            for (di, dj) in crate::bitmap::NEIGHBOURS_8 {
+                let l = bm.label((i as isize + di) as usize, (j as isize + dj) as usize);
+                if l & OBSTACLE == 0 {
+                    free += 1;
+                    reachable |= l & REACHABLE != 0 && l & BOUNDARY != 0;
+                }
+            }
+            if free < 5 || !reachable || !pointed(i, j) {
+                continue;
+            }
+            let (u, v) = (i as f64 + 0.5, j as f64 + 0.5);
+            let (ci, cj) = (i / cell, j / cell);
+            let near = (ci.saturating_sub(1)..=ci + 1)
+                .flat_map(|a| (cj.saturating_sub(1)..=cj + 1).map(move |b| (a, b)))
+                .filter_map(|k| taken.get(&k))
+                .flatten()
+                .any(|&(x, y)| (x - u).hypot(y - v) <= min_px);
+            if near {
+                continue;
+            }
+            taken.entry((ci, cj)).or_default().push((u, v));
+            out.push(bm.to_world(u * bm.res, v * bm.res));
+        }
     }
     out
 }
@@ -423,8 +505,8 @@ pub fn wall_lanes(
     // length before a speck and the next lane passes beside it, which leaves a patch unswept
     // before and after every speck (46 % of what the checker found missed on floor 7, home
     // robot). Only specks with the whole circle free: a partial arc can end in a slot between
-    // the speck and a wall that no link leaves and that an arc cannot back out of (floor 21:
-    // 350 lanes dropped from the end of one such arc).
+    // the speck and a wall that no link leaves (floor 21: 350 lanes dropped from the end of one
+    // such arc, before arcs could be retraced by a back-out).
     for (center, ring) in specks(bm, SPECK_MAX_PIXELS, ROUND_MAX_RADIUS) {
         let rc = ring + robot.side_brush_offset();
         if rc < robot.turning_radius || budget.exhausted() {
@@ -444,6 +526,40 @@ pub fn wall_lanes(
             lanes.push(lane);
             stats.specks_swept += 1;
         }
+        stats.boundary_cleaned += removed.len();
+    }
+    // Wall ends: the free end of a wall beside a door, a corner of furniture. A straight lane
+    // along a wall stops half a body before its end, and the lane along the wall's other side (or
+    // the next wall) starts half a body after it, which leaves the floor round the end unswept
+    // (two thirds of what the home robot missed on floors 2 and 14 lay within 0.3 m of a wall,
+    // most of it round wall ends). The robot drives round each end with the side brush on its
+    // tip, along the stretches of the circle where the body is free (a partial arc: its lane
+    // ends where the body meets the wall, which the links leave by backing out along it). Only
+    // a robot that turns on the spot: a car-like body's links out of those ends fail where doors
+    // are narrow (scrubber floor 10: 0.913 -> 0.814, floor 11: 0.944 -> 0.831, 42 lanes dropped).
+    let ends = if robot.drive == crate::robot::DriveMode::Differential {
+        wall_ends(bm)
+    } else {
+        Vec::new()
+    };
+    for center in ends {
+        let ring = std::f64::consts::FRAC_1_SQRT_2 * res;
+        let rc = ring + robot.side_brush_offset();
+        if rc < robot.turning_radius || budget.exhausted() {
+            continue;
+        }
+        let mut removed = Vec::new();
+        let arcs = follow_arc(
+            bm,
+            robot,
+            (center, ring, rc),
+            false,
+            &tol,
+            &mut rem,
+            &mut removed,
+        );
+        stats.wall_ends_swept += usize::from(!arcs.is_empty());
+        lanes.extend(arcs);
         stats.boundary_cleaned += removed.len();
     }
     // Lines.
@@ -776,8 +892,7 @@ fn follow_line(
 /// Drives clockwise around a pillar with the side brush on the ring of radius `ring`
 /// (centre at radius `rc`), keeping the valid arcs; with `whole`, nothing unless the whole circle
 /// is free (its lane then ends where it starts, where a link reached it: a partial arc can end in
-/// a slot between the obstacle and a wall that no link leaves, and an arc, unlike a straight
-/// lane, cannot be retraced to back out).
+/// a slot between the obstacle and a wall that no link leaves but a back-out along the arc).
 fn follow_arc(
     bm: &Bitmap,
     robot: &RobotConfig,
@@ -1472,6 +1587,56 @@ mod tests {
             .collect();
         assert_eq!(round.len(), 1, "{round:?}");
         assert!((round[0] - ring - robot.side_brush_offset()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn wall_lanes_drive_round_a_wall_end() {
+        // An 8 m × 5 m room of 5 cm pixels with a wall two pixels thick from the bottom wall up to
+        // y = 3 m at x = 4.0-4.1 m: its tip is the one wall end (the room's corners and the foot of
+        // the wall are concave), and the wall lanes drive round it with the side brush on the tip.
+        let (w, h) = (160usize, 100usize);
+        let occ = |i: usize, j: usize| {
+            let wall = i < 2 || j < 2 || i >= w - 2 || j >= h - 2;
+            wall || ((80..82).contains(&i) && j < 60)
+        };
+        let rows: Vec<Vec<bool>> = (0..h)
+            .map(|r| (0..w).map(|i| occ(i, h - 1 - r)).collect())
+            .collect();
+        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
+        bm.compute_fields();
+        let robot = RobotConfig::preset("home").unwrap();
+        bm.compute_reachable(&pose(1.0, 4.0, 0.0), &robot).unwrap();
+        let ends = wall_ends(&bm);
+        assert_eq!(ends.len(), 1, "{ends:?}");
+        assert!(ends[0].dist(&Point::new(4.025, 2.975)) < 1e-9, "{ends:?}");
+        let res = wall_lanes(&bm, &robot, &[], &mut |_| {}, &crate::budget::Unlimited);
+        assert_eq!(res.stats.wall_ends_swept, 1, "{:?}", res.stats);
+        let round: Vec<&Lane> = res
+            .lanes
+            .iter()
+            .filter(|l| match l.shape {
+                LaneShape::Arc { center, .. } => center.dist(&ends[0]) < 1e-9,
+                _ => false,
+            })
+            .collect();
+        // Round the tip from one side of the wall to the other: over half a circle.
+        let arc: f64 = round.iter().map(|l| l.length()).sum();
+        let rc = std::f64::consts::FRAC_1_SQRT_2 * 0.05 + robot.side_brush_offset();
+        assert!(
+            arc > std::f64::consts::PI * rc,
+            "{arc} for a radius of {rc}"
+        );
+        // Every pose of it is free.
+        for l in &round {
+            assert!(l.poses.iter().all(|q| bm.footprint_free(q, &robot)));
+        }
+        // Not for a car-like body.
+        let car = RobotConfig {
+            drive: crate::robot::DriveMode::CarLike,
+            ..robot.clone()
+        };
+        let res = wall_lanes(&bm, &car, &[], &mut |_| {}, &crate::budget::Unlimited);
+        assert_eq!(res.stats.wall_ends_swept, 0, "{:?}", res.stats);
     }
 
     #[test]

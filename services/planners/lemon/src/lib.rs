@@ -458,10 +458,12 @@ pub fn corner_poke(bm: &Bitmap, robot: &RobotConfig, prev: &Lane, next: &Lane) -
 /// The motions (arcs of the turning radius `r` and straight steps) that drive `poses` one step at
 /// a time: each step turns by its heading change on an arc of radius `r` and goes straight for the
 /// rest of its length. Exact in heading and length, within a millimetre or so in position over a
-/// swerve's ramp (a step's chord is neither its arc nor its straight): the driven history of a lane
-/// that is neither straight nor an arc ([`lanes::LaneShape::Swerve`]), so that a back-out can
-/// retrace it (checked for collisions, as every back-out is). Without it a lane that swerved and
-/// ended where no link leaves could not be backed out of (floor 10, scrubber: 98 lanes dropped).
+/// swerve's ramp or an arc wider than `r` (a step's chord is neither its arc nor its straight):
+/// the driven history of a lane that is not straight ([`lanes::LaneShape::Swerve`], the arcs round
+/// pillars, specks and wall ends), so that a back-out can retrace it (checked for collisions, as
+/// every back-out is). Without it a lane that swerved and ended where no link leaves could not be
+/// backed out of (floor 10, scrubber: 98 lanes dropped), nor a partial arc round a wall end that
+/// ended beside the wall (floor 1, home robot: 380 lanes dropped).
 fn motions_of(poses: &[Pose], r: f64) -> Vec<curves::CurveSeg> {
     let mut segs = Vec::with_capacity(2 * poses.len());
     for w in poses.windows(2) {
@@ -536,9 +538,9 @@ fn link_between(
     }
 }
 
-/// The motions that drive the last `lanes` straight or swerving lanes of `pieces` and the links
-/// between and before them backwards (from the history of driven motions, which ends with them);
-/// `None` when the path does not end with a straight or swerving lane or the history is shorter.
+/// The motions that drive the last `lanes` lanes of `pieces` and the links between and before them
+/// backwards (from the history of driven motions, which ends with them); `None` when the path
+/// has no lane yet.
 fn back_out_link(
     pieces: &[Piece],
     history: &[curves::CurveSeg],
@@ -548,16 +550,14 @@ fn back_out_link(
     let mut counted = 0;
     for p in pieces.iter().rev() {
         match p {
-            Piece::Lane(l)
-                if matches!(l.shape, lanes::LaneShape::Line | lanes::LaneShape::Swerve) =>
-            {
+            // Every lane's motions are in the history (straight, swerving or arc).
+            Piece::Lane(l) => {
                 if counted == lanes {
                     break;
                 }
                 d += l.length();
                 counted += 1;
             }
-            Piece::Lane(_) => break,
             Piece::Link { link, .. } => {
                 d += link.curve.segs.iter().map(|s| s.length.abs()).sum::<f64>();
             }
@@ -850,7 +850,7 @@ pub fn plan(
     let mut pieces = Vec::new();
     let mut cur = start;
     let mut dropped = 0;
-    // Motions driven so far that can be retraced (reset after a pillar arc).
+    // Motions driven so far that can be retraced.
     let mut history: Vec<curves::CurveSeg> = Vec::new();
     let n = sequence.len();
     let straight_len = |l: &Lane| {
@@ -1109,10 +1109,8 @@ pub fn plan(
                         kind: curves::SegKind::Straight,
                         length: l,
                     }),
-                    None if lane.shape == lanes::LaneShape::Swerve => {
-                        history.extend(motions_of(&lane.poses, robot.turning_radius))
-                    }
-                    None => history.clear(),
+                    // Swerves and arcs, step by step.
+                    None => history.extend(motions_of(&lane.poses, robot.turning_radius)),
                 }
                 pieces.push(Piece::Lane(lane));
             }

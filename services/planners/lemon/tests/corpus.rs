@@ -159,17 +159,18 @@ fn every_map_meets_the_targets() {
     );
 }
 
-/// The home robot on the first ten generated floors (offices and warehouses): every one at ≥ 0.90
+/// The home robot on the first ten generated floors (offices and warehouses): every one at ≥ 0.975
 /// of its reachable floor by the checker (0.165–0.957 before the room/door graph, 0.939–0.969
-/// with it), no collision. Release build only: a debug build does a fraction of the work in the
-/// same CPU time.
+/// with it, 0.981–0.995 since the twelfth session's wall ends; the margin for the plans a loaded
+/// machine's time limit cuts), no collision. Release build only: a debug build does a fraction of
+/// the work in the same CPU time.
 #[test]
 #[cfg_attr(debug_assertions, ignore = "release build only (cargo test --release)")]
 fn the_home_robot_covers_the_generated_floors() {
     let lines = bench_preset(Some("floor-"), 10, "home");
     assert_eq!(lines.len(), 10, "{lines:?}");
     for l in &lines {
-        assert!(l.checker >= 0.90 && l.collisions == 0, "{l:?}");
+        assert!(l.checker >= 0.975 && l.collisions == 0, "{l:?}");
         assert!(l.seconds <= LIMIT + 2.0, "{l:?}");
     }
 }
