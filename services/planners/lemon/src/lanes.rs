@@ -535,8 +535,8 @@ pub fn wall_lanes(
     // most of it round wall ends). The robot drives round each end with the side brush on its
     // tip, along the stretches of the circle where the body is free (a partial arc: its lane
     // ends where the body meets the wall, which the links leave by backing out along it). Only
-    // a robot that turns on the spot: a car-like body's links out of those ends fail where doors
-    // are narrow (scrubber floor 10: 0.913 -> 0.814, floor 11: 0.944 -> 0.831, 42 lanes dropped).
+    // a robot that turns on the spot: for a car-like body the many more links (hybrid A*
+    // searches) ran out of time (scrubber floor 10: 0.913 -> 0.814, floor 11: 0.944 -> 0.831).
     let ends = if robot.drive == crate::robot::DriveMode::Differential {
         wall_ends(bm)
     } else {
