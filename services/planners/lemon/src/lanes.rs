@@ -1458,13 +1458,13 @@ mod tests {
             let (u, v) = (x * c + y * s, -x * s + y * c);
             u.abs() < 4.0 && v.abs() < 2.5
         };
-        let rows: Vec<Vec<bool>> = (0..h)
-            .map(|r| (0..w).map(|i| !inside(i, h - 1 - r)).collect())
-            .collect();
-        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
-        bm.compute_fields();
-        let robot = RobotConfig::preset("home").unwrap();
-        bm.compute_reachable(&pose(5.5, 4.25, 0.0), &robot).unwrap();
+        let (mut bm, robot) = labelled_room(
+            w,
+            h,
+            |i, j| !inside(i, j),
+            RobotConfig::preset("home").unwrap(),
+            pose(5.5, 4.25, 0.0),
+        );
         let res = wall_lanes(&bm, &robot, &[], &mut |_| {}, &crate::budget::Unlimited);
         let (lo, hi) = brush_band(Some(LaneKind::Wall), &robot, bm.res).unwrap();
         for l in &res.lanes {
@@ -1507,14 +1507,13 @@ mod tests {
             let hidden = i == 25 && j == 65;
             wall || speck || block || bump || box_wall || hidden
         };
-        let rows: Vec<Vec<bool>> = (0..h)
-            .map(|r| (0..w).map(|i| occ(i, h - 1 - r)).collect())
-            .collect();
-        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
-        bm.compute_fields();
-        let robot = RobotConfig::preset("home").unwrap();
-        bm.compute_reachable(&pose(1.0, 1.0, 0.0), &robot).unwrap();
-        (bm, robot)
+        labelled_room(
+            w,
+            h,
+            occ,
+            RobotConfig::preset("home").unwrap(),
+            pose(1.0, 1.0, 0.0),
+        )
     }
 
     #[test]
@@ -1550,14 +1549,13 @@ mod tests {
             let big = (x - 6.5).hypot(y - 2.5) <= 0.9;
             wall || disc || square || big
         };
-        let rows: Vec<Vec<bool>> = (0..h)
-            .map(|r| (0..w).map(|i| occ(i, h - 1 - r)).collect())
-            .collect();
-        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
-        bm.compute_fields();
-        let robot = RobotConfig::preset("home").unwrap();
-        bm.compute_reachable(&pose(0.5, 0.5, 0.0), &robot).unwrap();
-        (bm, robot)
+        labelled_room(
+            w,
+            h,
+            occ,
+            RobotConfig::preset("home").unwrap(),
+            pose(0.5, 0.5, 0.0),
+        )
     }
 
     #[test]
@@ -1599,13 +1597,13 @@ mod tests {
             let wall = i < 2 || j < 2 || i >= w - 2 || j >= h - 2;
             wall || ((80..82).contains(&i) && j < 60)
         };
-        let rows: Vec<Vec<bool>> = (0..h)
-            .map(|r| (0..w).map(|i| occ(i, h - 1 - r)).collect())
-            .collect();
-        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
-        bm.compute_fields();
-        let robot = RobotConfig::preset("home").unwrap();
-        bm.compute_reachable(&pose(1.0, 4.0, 0.0), &robot).unwrap();
+        let (bm, robot) = labelled_room(
+            w,
+            h,
+            occ,
+            RobotConfig::preset("home").unwrap(),
+            pose(1.0, 4.0, 0.0),
+        );
         let ends = wall_ends(&bm);
         assert_eq!(ends.len(), 1, "{ends:?}");
         assert!(ends[0].dist(&Point::new(4.025, 2.975)) < 1e-9, "{ends:?}");
@@ -1724,23 +1722,30 @@ mod tests {
         }
     }
 
+    /// A `w` × `h` grid of 5 cm pixels, obstacle where `occ(i, j)` (column, row from the
+    /// bottom), with its fields and the reachability of `robot` from `start`.
+    fn labelled_room(
+        w: usize,
+        h: usize,
+        occ: impl Fn(usize, usize) -> bool,
+        robot: RobotConfig,
+        start: Pose,
+    ) -> (Bitmap, RobotConfig) {
+        let rows: Vec<Vec<bool>> = (0..h)
+            .map(|r| (0..w).map(|i| occ(i, h - 1 - r)).collect())
+            .collect();
+        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
+        bm.compute_fields();
+        bm.compute_reachable(&start, &robot).unwrap();
+        (bm, robot)
+    }
+
     /// A 10 m × 6 m room of 5 cm pixels (walls two pixels thick) with the obstacle pixels `extra`
     /// gives inside, labelled for the scrubber started at (1, 1).
     fn scrubber_room(extra: impl Fn(usize, usize) -> bool) -> (Bitmap, RobotConfig) {
         let (w, h) = (200usize, 120usize);
-        let rows: Vec<Vec<bool>> = (0..h)
-            .map(|r| {
-                let j = h - 1 - r;
-                (0..w)
-                    .map(|i| i < 2 || j < 2 || i >= w - 2 || j >= h - 2 || extra(i, j))
-                    .collect()
-            })
-            .collect();
-        let mut bm = Bitmap::from_occupancy_rows(&rows, 0.05).unwrap();
-        bm.compute_fields();
-        let robot = RobotConfig::default();
-        bm.compute_reachable(&pose(1.0, 1.0, 0.0), &robot).unwrap();
-        (bm, robot)
+        let occ = |i, j| i < 2 || j < 2 || i >= w - 2 || j >= h - 2 || extra(i, j);
+        labelled_room(w, h, occ, RobotConfig::default(), pose(1.0, 1.0, 0.0))
     }
 
     #[test]

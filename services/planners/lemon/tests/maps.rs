@@ -299,17 +299,22 @@ fn fields2cover_rectangle_comparison() {
     );
 }
 
-/// Deterministic pseudo-random rooms with an inner block and a forbidden disc: planning
-/// succeeds from a random free start, every sample is collision-free, nothing is dropped.
-#[test]
-fn random_rooms_plan_safely() {
-    let mut seed: u64 = 0x5eed_1e40;
-    let mut rnd = move || {
+/// A deterministic stream of numbers in [0, 1) from `seed` (a 64-bit linear congruential
+/// generator's top 53 bits): the same pseudo-random floors on every run.
+fn uniform(mut seed: u64) -> impl FnMut() -> f64 {
+    move || {
         seed = seed
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
         (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    }
+}
+
+/// Deterministic pseudo-random rooms with an inner block and a forbidden disc: planning
+/// succeeds from a random free start, every sample is collision-free, nothing is dropped.
+#[test]
+fn random_rooms_plan_safely() {
+    let mut rnd = uniform(0x5eed_1e40);
     for case in 0..4 {
         let (w, h) = (6.0 + 6.0 * rnd(), 5.0 + 4.0 * rnd());
         let mut pts = rectangle_points(w, h);
@@ -596,13 +601,7 @@ fn door_crossings_are_counted_on_rooms_in_a_row() {
 #[test]
 fn hostile_floors_are_planned_safely_or_refused_by_name() {
     use transhumus_lemon::check::{check_plan, CheckGrid};
-    let mut seed: u64 = 0x5bec_c1e5;
-    let mut rnd = move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut rnd = uniform(0x5bec_c1e5);
     // 10 m × 10 m at 5 cm, walls two pixels thick, speckle over a share of the pixels.
     let mut speckle = |share: f64| -> Vec<Vec<bool>> {
         (0..200)
