@@ -18,6 +18,10 @@ pub const CLEANED: u8 = 8;
 /// to the start pose.
 pub const CENTER_OK: u8 = 16;
 
+/// Margin (m) round the body of [`Bitmap::footprint_free`]: the poses of a plan keep 2 mm off
+/// every obstacle pixel centre.
+pub const FOOTPRINT_MARGIN: f64 = 0.002;
+
 /// Offsets (column, row) of a pixel's eight neighbours, for the floods over 8-connected
 /// obstacle components.
 pub const NEIGHBOURS_8: [(isize, isize); 8] = [
@@ -398,7 +402,7 @@ impl Bitmap {
     /// True when the robot footprint at `q`, grown by a 2 mm planning margin, covers no
     /// obstacle pixel centre and lies inside the grid.
     pub fn footprint_free(&self, q: &Pose, robot: &RobotConfig) -> bool {
-        self.footprint_free_with_margin(q, robot, 0.002)
+        self.footprint_free_with_margin(q, robot, FOOTPRINT_MARGIN)
     }
 
     /// True when the robot footprint at `q`, grown by `margin` metres on every side, covers

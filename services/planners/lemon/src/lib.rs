@@ -10,6 +10,7 @@ pub mod bitmap;
 pub mod budget;
 pub mod cells;
 pub mod check;
+pub mod cspace;
 pub mod curves;
 pub mod doors;
 pub mod error;
@@ -1062,6 +1063,8 @@ pub fn plan(
         }
         tracing::trace!(
             k,
+            from = ?cur,
+            to = ?lane.start(),
             from_room,
             to_room,
             closed,

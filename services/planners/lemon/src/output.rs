@@ -135,6 +135,9 @@ pub struct Metrics {
     pub dropped_lanes: usize,
     /// Links planned by hybrid A*.
     pub hybrid_a_star_links: usize,
+    /// Links along a route through the body's configuration space, where the hybrid A* gave up
+    /// (a car-like body only, [`crate::cspace`]).
+    pub config_route_links: usize,
     /// Share of reachable BOUNDARY pixels swept by the final path.
     pub boundary_cleaned_share: f64,
     /// Hough peaks examined.
@@ -269,6 +272,7 @@ impl PlanDocument {
         let mut dirs: Vec<bool> = Vec::new();
         let (mut lane_len, mut link_len) = (0.0, 0.0);
         let (mut n_wall, mut n_pillar, mut n_surf, mut n_astar) = (0, 0, 0, 0);
+        let mut n_route = 0;
         for piece in &plan.pieces {
             let samples = piece_samples(piece, PATH_STEP);
             // A link's forward motions carry the main brush (`RobotConfig::link_brush`).
@@ -343,8 +347,10 @@ impl PlanDocument {
                 Piece::Link { from, link, .. } => {
                     let len = link.curve.length();
                     link_len += len;
-                    if link.method == LinkMethod::HybridAStar {
-                        n_astar += 1;
+                    match link.method {
+                        LinkMethod::HybridAStar => n_astar += 1,
+                        LinkMethod::ConfigRoute => n_route += 1,
+                        _ => {}
                     }
                     SegmentDoc {
                         kind: SegmentKind::Link,
@@ -414,6 +420,7 @@ impl PlanDocument {
             surface_lanes: n_surf,
             dropped_lanes: plan.dropped_lanes,
             hybrid_a_star_links: n_astar,
+            config_route_links: n_route,
             boundary_cleaned_share: {
                 let all = bm.count(BOUNDARY | REACHABLE);
                 if all > 0 {

@@ -4,7 +4,8 @@
 //! coarse grid of the reachable space, so that a lane behind a wall is known to be far.
 //! The order is built greedily from the start pose (wall lanes first, then surface lanes,
 //! as in the thesis) and improved by 2-opt, or-opt and direction flips. Links are the
-//! cheapest collision-free Dubins or Reeds–Shepp curve, else a deterministic hybrid A*.
+//! cheapest collision-free Dubins or Reeds–Shepp curve, else a deterministic hybrid A*, else
+//! (a car-like body) a route through the body's configuration space ([`crate::cspace`]).
 
 use crate::bitmap::{Bitmap, CENTER_OK};
 use crate::budget::Budget;
@@ -36,6 +37,9 @@ pub struct CoarseGraph {
     // Edges: bit 0 = east, 1 = north, 2 = north-east, 3 = north-west.
     edges: Vec<u8>,
     cache: HashMap<usize, Vec<f32>>,
+    /// The configurations a car-like body's routes go through ([`crate::cspace`]), kept from
+    /// one link to the next; `None` for a robot that turns on the spot.
+    cspace: Option<crate::cspace::ConfigSpace>,
 }
 
 impl CoarseGraph {
@@ -108,6 +112,8 @@ impl CoarseGraph {
             open,
             edges,
             cache: HashMap::new(),
+            cspace: (robot.drive == crate::robot::DriveMode::CarLike)
+                .then(crate::cspace::ConfigSpace::new),
         }
     }
 
@@ -707,6 +713,9 @@ pub enum LinkMethod {
     /// so that the side brush reaches the corner's floor that neither lane's brush does
     /// ([`crate::corner_poke`]), driven with the side brush out.
     CornerPoke,
+    /// Where the hybrid A* gave up, for a car-like body: Reeds–Shepp curves along a route of
+    /// free configurations ([`crate::cspace`]).
+    ConfigRoute,
 }
 
 /// A collision-free connection between two poses.
@@ -721,6 +730,17 @@ pub struct Link {
 /// True when the robot can drive the curve from `a` without collision (checked every
 /// pixel of travel).
 pub fn curve_free(bm: &Bitmap, robot: &RobotConfig, a: &Pose, c: &Curve) -> bool {
+    curve_free_with_margin(bm, robot, a, c, crate::bitmap::FOOTPRINT_MARGIN)
+}
+
+/// [`curve_free`] with the body grown by `margin` metres on every side.
+pub fn curve_free_with_margin(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    a: &Pose,
+    c: &Curve,
+    margin: f64,
+) -> bool {
     let main = c.sampler(a, bm.res);
     // The plan document samples links from their start every `PATH_STEP`: on a map whose pixels
     // are smaller, those poses fall between the ones above and are checked too (on a 3 cm map the
@@ -736,7 +756,7 @@ pub fn curve_free(bm: &Bitmap, robot: &RobotConfig, a: &Pose, c: &Curve) -> bool
             Some(f) if k >= n0 => f.pose(k - n0).0,
             _ => main.pose(k).0,
         };
-        bm.footprint_free(&q, robot)
+        bm.footprint_free_with_margin(&q, robot, margin)
     };
     let n = n0 + fine.as_ref().map_or(0, |f| f.len());
     (0..n).step_by(8).all(free) && (0..n).filter(|k| k % 8 != 0).all(free)
@@ -821,6 +841,11 @@ pub fn plan_link_bounded(
         return Some(l);
     }
     let r = robot.turning_radius;
+    // A car-like body: a route through the configuration space, before the retraced and other
+    // escapes (on floor 10 with the scrubber, after them: 33 lanes dropped instead of 1).
+    if let Some(l) = plan_link_route(bm, robot, graph, a, b, budget) {
+        return Some(l);
+    }
     let driven: f64 = history.iter().map(|s| s.length.abs()).sum();
     // First resort: retrace the driven path back to the nearest place open enough to turn
     // in, then search with the full budget.
@@ -993,6 +1018,29 @@ fn plan_link_direct(
     hybrid_a_star(bm, robot, graph, a, b, expansions, budget).map(|curve| Link {
         curve,
         method: LinkMethod::HybridAStar,
+    })
+}
+
+/// States a configuration-space route may expand ([`crate::cspace::ConfigSpace::route`]).
+const ROUTE_EXPANSIONS: usize = 60_000;
+
+/// A link along a route of free configurations ([`crate::cspace`]), for a car-like body: where
+/// the hybrid A* gave up.
+fn plan_link_route(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    graph: &mut CoarseGraph,
+    a: &Pose,
+    b: &Pose,
+    budget: &dyn Budget,
+) -> Option<Link> {
+    let route = graph
+        .cspace
+        .as_mut()?
+        .route(bm, robot, a, b, ROUTE_EXPANSIONS, budget)?;
+    crate::cspace::drive_route(bm, robot, &route).map(|curve| Link {
+        curve,
+        method: LinkMethod::ConfigRoute,
     })
 }
 
