@@ -32,9 +32,8 @@ use crate::bitmap::{floor_fast, Bitmap};
 use crate::budget::Budget;
 use crate::curves::{dubins_shortest, reeds_shepp, reeds_shepp_shortest, Curve, CurveSeg, SegKind};
 use crate::geom::{pose, wrap_angle, Pose, PoseExt};
-use crate::planner::{curve_free, curve_free_with_margin, merge_segs, KeyMap};
+use crate::planner::{curve_free, curve_free_with_margin, merge_segs, HeapItem, KeyMap};
 use crate::robot::RobotConfig;
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::f64::consts::PI;
 
@@ -67,24 +66,6 @@ pub struct ConfigSpace {
     /// Pixels between the clearances that decide alone, by index: whether the body is free
     /// there at one of 16 headings of half a turn.
     passable: KeyMap<usize, bool>,
-}
-
-#[derive(PartialEq)]
-struct Open {
-    f: f64,
-    idx: usize,
-}
-impl Eq for Open {}
-impl PartialOrd for Open {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Open {
-    fn cmp(&self, o: &Self) -> Ordering {
-        // Least cost first; ties by insertion for determinism.
-        o.f.total_cmp(&self.f).then(o.idx.cmp(&self.idx))
-    }
 }
 
 struct RouteNode {
@@ -145,6 +126,12 @@ impl ConfigSpace {
         max_expansions: usize,
         budget: &dyn Budget,
     ) -> Option<Route> {
+        // Asked first: a plan whose time is up still asks for the links of the lanes left, and
+        // the distance heuristic alone can take a tenth of a second (scrubber, floor 24 with
+        // partial arcs round specks: 468 lanes left, 39.5 s for a 10 s limit).
+        if budget.exhausted() {
+            return None;
+        }
         let cell = bm.res * CELL_PX;
         let r = robot.turning_radius;
         let origin = pose(0.0, 0.0, 0.0);
@@ -196,7 +183,7 @@ impl ConfigSpace {
                 circum + reach + slack
             })
             .collect();
-        let geo = PixelGeodesic::from_goal(self, bm, robot, b, a)?;
+        let geo = PixelGeodesic::from_goal(self, bm, robot, b, a, budget)?;
         let h = |q: &Pose| -> f64 {
             let dg = geo.at(bm, q);
             let d = q.point().dist(&b.point()).max(dg);
@@ -219,10 +206,10 @@ impl ConfigSpace {
         let mut best: KeyMap<(i64, i64, i64), f64> = KeyMap::default();
         best.insert(key(a), 0.0);
         let mut heap = BinaryHeap::new();
-        heap.push(Open { f: h(a), idx: 0 });
+        heap.push(HeapItem { cost: h(a), idx: 0 });
         let mut expansions = 0usize;
         let mut found = None;
-        while let Some(Open { idx, .. }) = heap.pop() {
+        while let Some(HeapItem { idx, .. }) = heap.pop() {
             let (q, gq) = (nodes[idx].pose, nodes[idx].g);
             if best.get(&key(&q)).is_some_and(|&bg| gq > bg + 1e-9) {
                 continue;
@@ -261,8 +248,8 @@ impl ConfigSpace {
                     parent: idx,
                     mv: mv as u8,
                 });
-                heap.push(Open {
-                    f: ng + h(&nq),
+                heap.push(HeapItem {
+                    cost: ng + h(&nq),
                     idx: nodes.len() - 1,
                 });
             }
@@ -283,9 +270,9 @@ impl ConfigSpace {
     }
 }
 
-/// Distances (m) over the pixels where the body's centre may be (clearance of half its smaller
-/// side), 8-connected, from the goal out to 1.3 times the start's distance and a metre: the
-/// route's heuristic, which follows the doors where the straight line crosses walls.
+/// Distances (m) over the pixels where the body fits at some heading ([`ConfigSpace`]'s
+/// `passable`), 8-connected, from the goal out to 1.3 times the start's distance and a metre:
+/// the route's heuristic, which follows the doors where the straight line crosses walls.
 struct PixelGeodesic {
     settled: KeyMap<usize, f32>,
     /// The distance of the last pixel settled: a lower bound for those not settled.
@@ -300,6 +287,7 @@ impl PixelGeodesic {
         robot: &RobotConfig,
         goal: &Pose,
         start: &Pose,
+        budget: &dyn Budget,
     ) -> Option<Self> {
         let (gi, gj) = bm.world_to_pixel(&goal.point())?;
         let (si, sj) = bm.world_to_pixel(&start.point())?;
@@ -310,12 +298,15 @@ impl PixelGeodesic {
         let mut heap = BinaryHeap::new();
         let g0 = bm.idx(gi, gj);
         tentative.insert(g0, 0.0);
-        heap.push(Open { f: 0.0, idx: g0 });
+        heap.push(HeapItem { cost: 0.0, idx: g0 });
         let mut limit = f64::INFINITY;
         let mut bound = 0.0;
-        while let Some(Open { f: d, idx: k }) = heap.pop() {
+        while let Some(HeapItem { cost: d, idx: k }) = heap.pop() {
             if settled.contains_key(&k) {
                 continue;
+            }
+            if settled.len() % 4096 == 4095 && budget.exhausted() {
+                return None;
             }
             if d > limit {
                 break;
@@ -345,7 +336,7 @@ impl PixelGeodesic {
                     continue;
                 }
                 tentative.insert(m, nd);
-                heap.push(Open { f: nd, idx: m });
+                heap.push(HeapItem { cost: nd, idx: m });
             }
         }
         settled.contains_key(&sk).then_some(Self { settled, bound })

@@ -279,6 +279,32 @@ pub fn specks(bm: &Bitmap, max_pixels: usize, round_max_radius: f64) -> Vec<(Poi
     out
 }
 
+/// True when no obstacle pixel lies within two pixels beyond a speck's disc (centre and
+/// radius of [`specks`]): a chair leg, not a point of a wall that a laser saw as dots, whose
+/// specks only the whole circle is tried round (partial arcs along the dotted walls of the
+/// room_pillars point cloud: 248 pillar lanes instead of 2, a path of 854 m instead of 533 m).
+pub fn isolated(bm: &Bitmap, center: Point, ring: f64) -> bool {
+    use crate::bitmap::OBSTACLE;
+    let (u, v) = bm.to_local(&center);
+    let (cu, cv) = (u / bm.res, v / bm.res);
+    let (inner, outer) = (ring / bm.res + 0.5, ring / bm.res + 2.5);
+    let r = outer.ceil() as isize;
+    let (ci, cj) = (cu.floor() as isize, cv.floor() as isize);
+    for dj in -r..=r {
+        for di in -r..=r {
+            let (i, j) = (ci + di, cj + dj);
+            if i < 0 || j < 0 || i as usize >= bm.width || j as usize >= bm.height {
+                return false;
+            }
+            let d = (i as f64 + 0.5 - cu).hypot(j as f64 + 0.5 - cv);
+            if d > inner && d <= outer && bm.label(i as usize, j as usize) & OBSTACLE != 0 {
+                return false;
+            }
+        }
+    }
+    true
+}
+
 /// Least distance (m) between two wall ends ([`wall_ends`]): one end of a wall two pixels thick
 /// has two tip pixels, and a corner of a desk is one end.
 pub const WALL_END_SPACING: f64 = 0.3;
@@ -504,9 +530,11 @@ pub fn wall_lanes(
     // brush on their edge, as pillars of their own size. A straight lane stops half a body
     // length before a speck and the next lane passes beside it, which leaves a patch unswept
     // before and after every speck (46 % of what the checker found missed on floor 7, home
-    // robot). Only specks with the whole circle free: a partial arc can end in a slot between
-    // the speck and a wall that no link leaves (floor 21: 350 lanes dropped from the end of one
-    // such arc, before arcs could be retraced by a back-out).
+    // robot). Where the whole circle is not free (a speck beside a wall or another speck), the
+    // stretches of it where the body is, for an isolated speck (partial arcs; before arcs were
+    // retraced by a back-out, one ended in a slot no link left: floor 21, 350 lanes dropped; a
+    // car-like body's stop CAR_ARC_END_MARGIN off the obstacle). Scrubber: generated floors'
+    // mean 0.923 -> 0.932, lowest 0.865 -> 0.903; home robot 0.986 -> 0.988.
     for (center, ring) in specks(bm, SPECK_MAX_PIXELS, ROUND_MAX_RADIUS) {
         let rc = ring + robot.side_brush_offset();
         if rc < robot.turning_radius || budget.exhausted() {
@@ -517,7 +545,7 @@ pub fn wall_lanes(
             bm,
             robot,
             (center, ring, rc),
-            true,
+            !isolated(bm, center, ring),
             &tol,
             &mut rem,
             &mut removed,
@@ -536,7 +564,9 @@ pub fn wall_lanes(
     // tip, along the stretches of the circle where the body is free (a partial arc: its lane
     // ends where the body meets the wall, which the links leave by backing out along it). Only
     // a robot that turns on the spot: for a car-like body the many more links (hybrid A*
-    // searches) ran out of time (scrubber floor 10: 0.913 -> 0.814, floor 11: 0.944 -> 0.831).
+    // searches) ran out of time (scrubber floor 10: 0.913 -> 0.814, floor 11: 0.944 -> 0.831),
+    // and still do with the configuration-space routes and partial speck arcs (floor 13: 151
+    // lanes dropped, floor 10: 33; generated floors' mean 0.932 -> 0.925).
     let ends = if robot.drive == crate::robot::DriveMode::Differential {
         wall_ends(bm)
     } else {
@@ -756,6 +786,7 @@ fn runs_to_lanes(
     removed: &mut Vec<(usize, usize)>,
     kind: LaneKind,
     shape: LaneShape,
+    margin: f64,
 ) -> Vec<Lane> {
     let tol_px = tol.brush_tol / bm.res;
     let gap_steps = (tol.gap / tol.step).ceil() as usize;
@@ -807,7 +838,8 @@ fn runs_to_lanes(
     // tests (together `valid`) only where their answer matters.
     for (k, st) in stations.iter().enumerate() {
         let hits = brush_hits(rem, bm.height, st.tip, tol_px);
-        let valid = || center_ok(bm, &st.pose) && bm.footprint_free(&st.pose, robot);
+        let valid =
+            || center_ok(bm, &st.pose) && bm.footprint_free_with_margin(&st.pose, robot, margin);
         match start {
             None => {
                 if hits && valid() {
@@ -886,6 +918,7 @@ fn follow_line(
         removed,
         LaneKind::Wall,
         LaneShape::Line,
+        crate::bitmap::FOOTPRINT_MARGIN,
     )
 }
 
@@ -916,10 +949,18 @@ fn follow_arc(
         }
     };
     let all: Vec<Station> = (0..n).map(make).collect();
+    // A car-like body's partial arc ends that far off the obstacle that stops it: at the plan's
+    // 2 mm, no motion of the turning radius left the end of an arc between specks (scrubber,
+    // floor 24: 468 lanes dropped from one such end, every back-out failing).
+    let margin = if !whole && robot.drive == crate::robot::DriveMode::CarLike {
+        CAR_ARC_END_MARGIN
+    } else {
+        crate::bitmap::FOOTPRINT_MARGIN
+    };
     // Start the sweep at an invalid station so that arcs are not cut at angle 0.
-    let first_bad = all
-        .iter()
-        .position(|s| !(center_ok(bm, &s.pose) && bm.footprint_free(&s.pose, robot)));
+    let first_bad = all.iter().position(|s| {
+        !(center_ok(bm, &s.pose) && bm.footprint_free_with_margin(&s.pose, robot, margin))
+    });
     if whole && first_bad.is_some() {
         return Vec::new();
     }
@@ -937,8 +978,13 @@ fn follow_arc(
         removed,
         LaneKind::Pillar,
         shape,
+        margin,
     )
 }
+
+/// Margin (m) round a car-like body of the stations of its partial arcs (round pillars, specks
+/// and wall ends whose whole circle is not free).
+pub const CAR_ARC_END_MARGIN: f64 = 0.03;
 
 /// Lateral band (left_min, left_max) swept by the brushes of a lane kind, to the left of the
 /// robot centre, for a map of resolution `res`; `None` when no brush cleans.
@@ -1746,6 +1792,49 @@ mod tests {
         let (w, h) = (200usize, 120usize);
         let occ = |i, j| i < 2 || j < 2 || i >= w - 2 || j >= h - 2 || extra(i, j);
         labelled_room(w, h, occ, RobotConfig::default(), pose(1.0, 1.0, 0.0))
+    }
+
+    #[test]
+    fn a_speck_beside_a_wall_is_swept_round_where_the_body_is_free() {
+        // A pixel 0.6 m from the bottom wall: the scrubber's circle round it (radius 0.57 m,
+        // the body's outer corners a metre out) crosses the wall, so the arcs are the stretches
+        // where the body is free, their stations CAR_ARC_END_MARGIN off the wall.
+        let (bm, robot) = scrubber_room(|i, j| i == 100 && j == 14);
+        let speck = Point::new(5.025, 0.725);
+        let res = wall_lanes(&bm, &robot, &[], &mut |_| {}, &crate::budget::Unlimited);
+        let round: Vec<&Lane> = res
+            .lanes
+            .iter()
+            .filter(|l| match l.shape {
+                LaneShape::Arc { center, .. } => center.dist(&speck) < 0.06,
+                _ => false,
+            })
+            .collect();
+        assert!(!round.is_empty(), "{:?}", res.stats);
+        assert!(specks(&bm, SPECK_MAX_PIXELS, ROUND_MAX_RADIUS)
+            .iter()
+            .all(|&(c, r)| isolated(&bm, c, r)));
+        let LaneShape::Arc { radius, .. } = round[0].shape else {
+            unreachable!()
+        };
+        let arc: f64 = round.iter().map(|l| l.length()).sum();
+        let whole = 2.0 * PI * radius;
+        assert!(arc > 0.25 * whole && arc < 0.95 * whole, "{arc} of {whole}");
+        for l in &round {
+            assert!(l.poses.iter().all(|q| bm.footprint_free_with_margin(
+                q,
+                &robot,
+                CAR_ARC_END_MARGIN
+            )));
+        }
+        // Two such pixels 10 cm apart are dots of one obstacle (a wall seen by a laser): each is
+        // a speck but neither is isolated, and with no whole circle free, neither is swept round.
+        let (bm, robot) = scrubber_room(|i, j| (i == 100 || i == 102) && j == 14);
+        let found = specks(&bm, SPECK_MAX_PIXELS, ROUND_MAX_RADIUS);
+        assert_eq!(found.len(), 2, "{found:?}");
+        assert!(found.iter().all(|&(c, r)| !isolated(&bm, c, r)));
+        let res = wall_lanes(&bm, &robot, &[], &mut |_| {}, &crate::budget::Unlimited);
+        assert_eq!(res.stats.specks_swept, 0, "{:?}", res.stats);
     }
 
     #[test]

@@ -1024,7 +1024,7 @@ pub fn plan(
         let stuck = stuck && !entry_retry;
         if found.is_none() && stuck && !closed && !escape.exhausted() {
             // Further back at each failure from here: 1, 2, 4, ... lanes, up to 32.
-            back_depth = (back_depth * 2).max(1);
+            back_depth = (back_depth * 2).clamp(1, 64);
         }
         let mut backed_out = false;
         if found.is_none() && stuck && !closed && !escape.exhausted() && back_depth <= 32 {

@@ -252,10 +252,11 @@ impl CoarseGraph {
     }
 }
 
+/// An entry of the searches' open lists: least cost first, ties by index (deterministic).
 #[derive(PartialEq)]
-struct HeapItem {
-    cost: f64,
-    idx: usize,
+pub(crate) struct HeapItem {
+    pub(crate) cost: f64,
+    pub(crate) idx: usize,
 }
 impl Eq for HeapItem {}
 impl PartialOrd for HeapItem {
@@ -842,7 +843,7 @@ pub fn plan_link_bounded(
     }
     let r = robot.turning_radius;
     // A car-like body: a route through the configuration space, before the retraced and other
-    // escapes (on floor 10 with the scrubber, after them: 33 lanes dropped instead of 1).
+    // escapes (its moves back out of a slot and enter a lane from behind where they can).
     if let Some(l) = plan_link_route(bm, robot, graph, a, b, budget) {
         return Some(l);
     }

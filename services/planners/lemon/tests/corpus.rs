@@ -117,7 +117,8 @@ fn every_map_is_planned_within_its_time_limit_and_checked() {
         // checker coverage was 0.651 before it, 0.728 with it, 0.825–0.828 after the eighth
         // session, 0.876 with the main brush on the links' forward motions and three tries into
         // a room (ninth session; BENCHMARKS.md); 0.91 with the checker's reachability from the
-        // body's poses (tenth session).
+        // body's poses (tenth session); 0.932 with configuration-space routes and partial arcs
+        // round specks (thirteenth session).
         let floors: Vec<f64> = lines
             .iter()
             .filter(|l| l.name.starts_with("floor-"))
@@ -125,7 +126,7 @@ fn every_map_is_planned_within_its_time_limit_and_checked() {
             .collect();
         let mean = floors.iter().sum::<f64>() / floors.len() as f64;
         assert!(
-            floors.len() == 30 && mean >= 0.89,
+            floors.len() == 30 && mean >= 0.92,
             "mean {mean}: {lines:#?}"
         );
     }
