@@ -98,7 +98,8 @@ impl ConfigSpace {
     fn passable(&mut self, bm: &Bitmap, robot: &RobotConfig, k: usize) -> bool {
         let c = bm.clearance[k] as f64;
         let slack = bm.res * std::f64::consts::FRAC_1_SQRT_2;
-        let margin = -bm.res / 2.0;
+        // (Never more than a quarter of the body's smaller side, on a map of coarse pixels.)
+        let margin = -(bm.res / 2.0).min(robot.width.min(robot.length) / 4.0);
         let (hw, hl) = (robot.width / 2.0 + margin, robot.length / 2.0 + margin);
         if c - slack > hw.hypot(hl) {
             return true;
@@ -394,10 +395,11 @@ fn connect(bm: &Bitmap, robot: &RobotConfig, p: &Pose, q: &Pose, ends: bool) -> 
     cands.into_iter().find(|c| curve_free(bm, robot, p, c))
 }
 
-/// Drives a route ([`ConfigSpace::route`]): from each pose, the curve of [`connect`] to the
-/// furthest pose it reaches (halving the jump until one does, then the furthest between that
-/// one and the jump that failed), else the route's own step to the next pose. `None` when the
-/// whole curve, checked as driven, is not free.
+/// Drives a route ([`ConfigSpace::route`]): from each pose, the cheapest free curve (among the
+/// shortest Reeds–Shepp and Dubins ones, by time with the cusp stops) to the furthest pose it
+/// reaches (halving the jump until one does, then the furthest between that one and the jump
+/// that failed), else the route's own step to the next pose. `None` when the whole curve,
+/// checked as driven, is not free.
 pub fn drive_route(bm: &Bitmap, robot: &RobotConfig, route: &Route) -> Option<Curve> {
     let poses = &route.poses;
     let n = poses.len();
