@@ -16,9 +16,9 @@
 //! radius forwards and backwards (the hybrid A*'s motions), and by the two manoeuvres a car needs
 //! where it cannot turn: the shortest Reeds–Shepp curves that shift the body sideways by a step
 //! ([`LATERAL_COST`] times the step's cost) and that turn it on the spot by one heading
-//! ([`TURN_COST`]). The poses keep the plan's 2 mm off the walls ([`ROUTE_MARGIN`]: a lane that
-//! ends beside a wall has no more), the arcs and manoeuvres [`PIECE_MARGIN`]. The search is
-//! guided by the distance to the goal over the pixels where the body is free at some heading
+//! ([`TURN_COST`]). The poses keep the plan's 2 mm off the walls ([`Bitmap::footprint_free`]: a
+//! lane that ends beside a wall has no more), the arcs and manoeuvres [`PIECE_MARGIN`]. The search
+//! is guided by the distance to the goal over the pixels where the body is free at some heading
 //! (it takes the doors the body fits through, where the straight line and the coarse graph's
 //! distance lead into walls), and by the turn from the pose's heading to the direction in which
 //! that distance falls. Near the goal every pose tries the curve to it. The route is then driven
@@ -32,7 +32,7 @@ use crate::bitmap::{floor_fast, Bitmap};
 use crate::budget::Budget;
 use crate::curves::{dubins_shortest, reeds_shepp, reeds_shepp_shortest, Curve, CurveSeg, SegKind};
 use crate::geom::{pose, wrap_angle, Pose, PoseExt};
-use crate::planner::{curve_free, curve_free_with_margin, merge_segs, HeapItem, KeyMap};
+use crate::planner::{curve_free, curve_free_with_margin, merge_segs, time_cost, HeapItem, KeyMap};
 use crate::robot::RobotConfig;
 use std::collections::BinaryHeap;
 use std::f64::consts::PI;
@@ -43,9 +43,6 @@ pub const HEADINGS: usize = 64;
 pub const LATERAL_COST: f64 = 4.0;
 /// Cost (m) of turning on the spot by one heading of [`HEADINGS`].
 pub const TURN_COST: f64 = 0.1;
-/// Margin (m) round the body of the route's poses: the plan's own
-/// ([`crate::bitmap::FOOTPRINT_MARGIN`]).
-pub const ROUTE_MARGIN: f64 = crate::bitmap::FOOTPRINT_MARGIN;
 /// Margin (m) round the body of the route's arcs and manoeuvres and of the curves that drive
 /// the route: more than the whole link's 2 mm, with which the link is checked again as driven (a
 /// piece's samples fall elsewhere along the whole curve; with 6 mm, one sample of a 13 m link on
@@ -147,7 +144,6 @@ impl ConfigSpace {
                     % HEADINGS as i64,
             )
         };
-        let free = |q: &Pose| bm.footprint_free_with_margin(q, robot, ROUTE_MARGIN);
         // The moves as curves (the same from every pose) and their costs: straight steps
         // forwards and backwards, the shortest Reeds–Shepp manoeuvres that shift the body
         // sideways or turn it on the spot, and arcs of the turning radius forwards and
@@ -235,7 +231,7 @@ impl ConfigSpace {
                 // A cell reached no dearer is dropped before the footprint test. The other moves
                 // are checked as driven (a straight step sweeps nothing its two ends do not).
                 if best.get(&kk).is_some_and(|&bg| ng >= bg - 1e-9)
-                    || !free(&nq)
+                    || !bm.footprint_free(&nq, robot)
                     || (mv >= 2
                         && open <= open_beyond[mv]
                         && !curve_free_with_margin(bm, robot, &q, curve, PIECE_MARGIN))
@@ -380,9 +376,7 @@ fn connect(bm: &Bitmap, robot: &RobotConfig, p: &Pose, q: &Pose, ends: bool) -> 
     let r = robot.turning_radius;
     let mut cands = reeds_shepp_shortest(p, q, r, 4);
     cands.extend(dubins_shortest(p, q, r, 2));
-    let cost =
-        |c: &Curve| c.length() / robot.speed + c.cusps() as f64 * robot.effective_cusp_time();
-    cands.sort_by(|x, y| cost(x).total_cmp(&cost(y)));
+    cands.sort_by(|x, y| time_cost(x, robot).total_cmp(&time_cost(y, robot)));
     if let Some(k) = cands
         .iter()
         .position(|c| curve_free_with_margin(bm, robot, p, c, PIECE_MARGIN))

@@ -506,23 +506,10 @@ pub fn wall_lanes(
             }
             stats.circles_found += 1;
             let center = bm.to_world(c.cx * res, c.cy * res);
-            let ring = c.radius * res;
-            let rc = ring + robot.side_brush_offset();
-            if rc < robot.turning_radius {
-                continue;
-            }
-            let mut removed = Vec::new();
-            let arcs = follow_arc(
-                bm,
-                robot,
-                (center, ring, rc),
-                false,
-                &tol,
-                &mut rem,
-                &mut removed,
-            );
+            let (arcs, cleaned) =
+                arcs_round(bm, robot, (center, c.radius * res), false, &tol, &mut rem);
             lanes.extend(arcs);
-            stats.boundary_cleaned += removed.len();
+            stats.boundary_cleaned += cleaned;
         }
     }
     // Specks: small isolated obstacles (a chair leg, laser noise), and round ones up to
@@ -536,25 +523,14 @@ pub fn wall_lanes(
     // car-like body's stop CAR_ARC_END_MARGIN off the obstacle). Scrubber: generated floors'
     // mean 0.923 -> 0.932, lowest 0.865 -> 0.903; home robot 0.986 -> 0.988.
     for (center, ring) in specks(bm, SPECK_MAX_PIXELS, ROUND_MAX_RADIUS) {
-        let rc = ring + robot.side_brush_offset();
-        if rc < robot.turning_radius || budget.exhausted() {
+        if budget.exhausted() {
             continue;
         }
-        let mut removed = Vec::new();
-        let arcs = follow_arc(
-            bm,
-            robot,
-            (center, ring, rc),
-            !isolated(bm, center, ring),
-            &tol,
-            &mut rem,
-            &mut removed,
-        );
-        for lane in arcs {
-            lanes.push(lane);
-            stats.specks_swept += 1;
-        }
-        stats.boundary_cleaned += removed.len();
+        let whole = !isolated(bm, center, ring);
+        let (arcs, cleaned) = arcs_round(bm, robot, (center, ring), whole, &tol, &mut rem);
+        stats.specks_swept += arcs.len();
+        lanes.extend(arcs);
+        stats.boundary_cleaned += cleaned;
     }
     // Wall ends: the free end of a wall beside a door, a corner of furniture. A straight lane
     // along a wall stops half a body before its end, and the lane along the wall's other side (or
@@ -573,24 +549,14 @@ pub fn wall_lanes(
         Vec::new()
     };
     for center in ends {
-        let ring = std::f64::consts::FRAC_1_SQRT_2 * res;
-        let rc = ring + robot.side_brush_offset();
-        if rc < robot.turning_radius || budget.exhausted() {
+        if budget.exhausted() {
             continue;
         }
-        let mut removed = Vec::new();
-        let arcs = follow_arc(
-            bm,
-            robot,
-            (center, ring, rc),
-            false,
-            &tol,
-            &mut rem,
-            &mut removed,
-        );
+        let ring = std::f64::consts::FRAC_1_SQRT_2 * res;
+        let (arcs, cleaned) = arcs_round(bm, robot, (center, ring), false, &tol, &mut rem);
         stats.wall_ends_swept += usize::from(!arcs.is_empty());
         lanes.extend(arcs);
-        stats.boundary_cleaned += removed.len();
+        stats.boundary_cleaned += cleaned;
     }
     // Lines.
     let theta_bins = LineAccumulator::theta_bins_for(4.0 * robot.length / res);
@@ -926,6 +892,27 @@ fn follow_line(
 /// (centre at radius `rc`), keeping the valid arcs; with `whole`, nothing unless the whole circle
 /// is free (its lane then ends where it starts, where a link reached it: a partial arc can end in
 /// a slot between the obstacle and a wall that no link leaves but a back-out along the arc).
+/// The arcs round an obstacle (a pillar, a speck, a wall end) of radius `ring` about `center`,
+/// driven clockwise with the side brush on its edge ([`follow_arc`]; `whole`: only if the whole
+/// circle is free), and the boundary pixels they clean; none when that circle is tighter than
+/// the turning radius.
+fn arcs_round(
+    bm: &Bitmap,
+    robot: &RobotConfig,
+    (center, ring): (Point, f64),
+    whole: bool,
+    tol: &Tolerances,
+    rem: &mut Remaining,
+) -> (Vec<Lane>, usize) {
+    let rc = ring + robot.side_brush_offset();
+    if rc < robot.turning_radius {
+        return (Vec::new(), 0);
+    }
+    let mut removed = Vec::new();
+    let arcs = follow_arc(bm, robot, (center, ring, rc), whole, tol, rem, &mut removed);
+    (arcs, removed.len())
+}
+
 fn follow_arc(
     bm: &Bitmap,
     robot: &RobotConfig,

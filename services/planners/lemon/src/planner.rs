@@ -763,7 +763,8 @@ pub fn curve_free_with_margin(
     (0..n).step_by(8).all(free) && (0..n).filter(|k| k % 8 != 0).all(free)
 }
 
-fn time_cost(c: &Curve, robot: &RobotConfig) -> f64 {
+/// Time (s) to drive a curve: its length at the robot's speed and a stop at each cusp.
+pub(crate) fn time_cost(c: &Curve, robot: &RobotConfig) -> f64 {
     c.length() / robot.speed + c.cusps() as f64 * robot.effective_cusp_time()
 }
 
