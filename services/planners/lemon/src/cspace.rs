@@ -516,6 +516,26 @@ mod tests {
     }
 
     #[test]
+    fn a_route_asks_the_budget_before_any_search() {
+        // A plan whose time is up still asks for the links of the lanes left: the route answers
+        // at the first question, before its distance heuristic (which fills `passable`).
+        let (bm, robot) = two_rooms(0.9);
+        let (a, b) = (pose(1.0, 3.3, 0.0), pose(4.5, 1.0, -PI / 2.0));
+        let asked = std::cell::Cell::new(0);
+        let spent = || {
+            asked.set(asked.get() + 1);
+            true
+        };
+        let mut cs = ConfigSpace::new();
+        assert!(cs.route(&bm, &robot, &a, &b, 200_000, &spent).is_none());
+        assert_eq!(asked.get(), 1);
+        assert!(cs.passable.is_empty());
+        // With time left, the same route is found and the heuristic has looked at the map.
+        assert!(cs.route(&bm, &robot, &a, &b, 200_000, &Unlimited).is_some());
+        assert!(!cs.passable.is_empty());
+    }
+
+    #[test]
     fn no_route_into_a_room_without_a_door() {
         let (bm, robot) = two_rooms(0.0);
         let (a, b) = (pose(1.0, 2.0, 0.0), pose(4.5, 2.0, 0.0));

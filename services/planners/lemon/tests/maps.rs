@@ -667,3 +667,60 @@ fn hostile_floors_are_planned_safely_or_refused_by_name() {
         assert!(swerving > 0, "{swerving} swerving lanes");
     }
 }
+
+/// The scrubber in a speckled room split by a wall with a 0.85 m door, on a budget that runs out
+/// during the links (a deterministic count of the budget's questions): the plan still comes back,
+/// says what was cut, and no path sample touches an occupied cell. (A plan that ran out of time
+/// once kept searching configuration-space routes for every lane left: 39.5 s for a 10 s limit.)
+#[test]
+fn the_scrubber_on_a_budget_in_a_speckled_room_with_a_door() {
+    use transhumus_lemon::check::{check_plan, CheckGrid};
+    let mut rnd = uniform(0x0d00_25ec);
+    // 10 m × 6 m at 5 cm, walls two pixels thick, a wall at x = 5 m with the door at y = 2–2.85 m,
+    // and 30 single-pixel specks.
+    let mut rows: Vec<Vec<bool>> = (0..120)
+        .map(|j| {
+            (0..200)
+                .map(|i| {
+                    let door = (40..57).contains(&j);
+                    i < 2 || j < 2 || i >= 198 || j >= 118 || ((100..102).contains(&i) && !door)
+                })
+                .collect()
+        })
+        .collect();
+    for _ in 0..30 {
+        let (i, j) = (4 + (rnd() * 190.0) as usize, 4 + (rnd() * 110.0) as usize);
+        rows[j][i] = true;
+    }
+    let map = MapSource::Occupancy {
+        rows,
+        scale: 0.05,
+        origin: Point::new(0.0, 0.0),
+        yaw: 0.0,
+    };
+    let req = PlanRequest {
+        start: Some(pose(1.0, 1.0, 0.0)),
+        ..Default::default()
+    };
+    let budget = transhumus_lemon::budget::Steps::new(BUDGET_QUESTIONS);
+    let p = plan(
+        build_bitmap(&map, &[]).unwrap(),
+        &req,
+        &mut |_, _| {},
+        &budget,
+    )
+    .unwrap();
+    let doc = check_path(&p);
+    assert!(
+        !doc.metrics.cut.is_empty() && doc.metrics.dropped_lanes > 0,
+        "the budget ran out during the links: {:?}",
+        doc.metrics
+    );
+    let value = serde_json::to_value(&doc).unwrap();
+    let report = check_plan(&value, &CheckGrid::from_source(&map).unwrap()).unwrap();
+    assert_eq!(report.collision_samples, 0, "{report:?}");
+    assert!(report.coverage > 0.25, "{report:?}");
+}
+
+/// Questions the budget of the test above answers before it runs out.
+const BUDGET_QUESTIONS: u64 = 1_500;
