@@ -14,8 +14,8 @@ pub const BOUNDARY: u8 = 2;
 pub const REACHABLE: u8 = 4;
 /// Label flag: pixel swept by a brush along the final path.
 pub const CLEANED: u8 = 8;
-/// Label flag: pixel where the robot centre can stand (clearance >= half width), connected
-/// to the start pose.
+/// Label flag: pixel where the robot centre can stand (the body free at some heading, joined
+/// to the start pose through free poses: [`Bitmap::compute_reachable`]).
 pub const CENTER_OK: u8 = 16;
 
 /// Margin (m) round the body of [`Bitmap::footprint_free`]: the poses of a plan keep 2 mm off
@@ -34,6 +34,227 @@ pub const NEIGHBOURS_8: [(isize, isize); 8] = [
     (0, 1),
     (1, 1),
 ];
+
+/// Headings (of half a turn) at which [`Bitmap::compute_reachable`] stands the body on each pixel
+/// centre; the checker's number.
+pub const BODY_HEADINGS: usize = 32;
+
+/// The headings of `mask` joined to those of `seed` through neighbouring free headings, the
+/// heading after the last being the first (half a turn later, the same body).
+fn heading_closure(seed: u32, mask: u32) -> u32 {
+    let all: u32 = u32::MAX >> (32 - BODY_HEADINGS);
+    let n = BODY_HEADINGS as u32;
+    let mut x = seed & mask;
+    loop {
+        let next = ((x << 1) | (x >> (n - 1)) | (x >> 1) | (x << (n - 1))) & all;
+        let grown = x | (next & mask);
+        if grown == x {
+            return x;
+        }
+        x = grown;
+    }
+}
+
+/// Margin (m) round the body of the stances by which [`Bitmap::compute_reachable`] judges what
+/// the robot reaches: the margin of the pieces of the links' configuration-space routes
+/// ([`crate::cspace`]), so that a room the body enters with less to spare, which no link would
+/// reach, is not planned.
+pub const STANCE_MARGIN: f64 = crate::cspace::PIECE_MARGIN;
+
+/// Pixels round a stance of the body that [`Bitmap::compute_reachable`] keeps CENTER_OK (where
+/// the disc of the body's width stands): enough for the stances of lanes that run 2 mm off a wall
+/// and for the corners of rooms, so that the wall lanes of a room the body enters are those of
+/// the disc's reachability (one pixel changed the lanes of every corner: floor 22 lost 0.03).
+pub const STANCE_SLACK_PX: usize = 3;
+
+/// The body's stances for [`Bitmap::compute_reachable`]: the body grown by [`STANCE_MARGIN`], as row
+/// spans of pixel offsets at each of [`BODY_HEADINGS`] headings, and the clearances that decide
+/// a pixel without them.
+struct BodyStances {
+    /// Per heading, `(row offset, first column offset, last column offset)`: the pixels whose
+    /// centre is strictly inside the grown body centred on a pixel centre.
+    spans: Vec<Vec<(i64, i64, i64)>>,
+    /// Below this clearance (m) no heading is free.
+    inner: f64,
+    /// From this clearance (m) every heading is free.
+    outer: f64,
+}
+
+impl BodyStances {
+    fn new(res: f64, robot: &RobotConfig) -> Self {
+        let (hl, hw) = (
+            robot.length / 2.0 + STANCE_MARGIN,
+            robot.width / 2.0 + STANCE_MARGIN,
+        );
+        let (pl, pw) = (hl / res, hw / res);
+        let r = pl.hypot(pw).ceil() as i64 + 1;
+        let spans = (0..BODY_HEADINGS)
+            .map(|b| {
+                let (s, c) = (b as f64 * std::f64::consts::PI / BODY_HEADINGS as f64).sin_cos();
+                (-r..=r)
+                    .filter_map(|dj| {
+                        let inside = |di: i64| {
+                            let (du, dv) = (di as f64, dj as f64);
+                            (c * du + s * dv).abs() < pl && (-s * du + c * dv).abs() < pw
+                        };
+                        let a = (-r..=r).find(|&di| inside(di))?;
+                        let b = (-r..=r).rev().find(|&di| inside(di))?;
+                        Some((dj, a, b))
+                    })
+                    .collect()
+            })
+            .collect();
+        BodyStances {
+            spans,
+            inner: hl.min(hw),
+            outer: hl.hypot(hw),
+        }
+    }
+
+    /// The free headings (bit `b`: `b` π / [`BODY_HEADINGS`] from the grid's x axis, the body
+    /// centred on the pixel centre covering no obstacle pixel centre and staying on the grid) of
+    /// every CENTER_OK pixel whose clearance does not decide them (0 elsewhere). Bit-parallel,
+    /// 64 pixels of a row at once: a row span of the body is clear where the row's obstacles,
+    /// dilated along the row by the span's length (two shifted copies of a power-of-two
+    /// dilation), are clear at the span's offset.
+    fn tight_masks(&self, bm: &Bitmap) -> Vec<u32> {
+        let (w, h) = (bm.width, bm.height);
+        let words = w.div_ceil(64);
+        // Rows of candidate pixels, as bits.
+        let mut tight = vec![0u64; words * h];
+        let mut any_row = vec![false; h];
+        for j in 0..h {
+            for i in 0..w {
+                let k = j * w + i;
+                let c = bm.clearance[k] as f64;
+                if bm.labels[k] & CENTER_OK != 0 && c >= self.inner && c < self.outer {
+                    tight[j * words + i / 64] |= 1 << (i % 64);
+                    any_row[j] = true;
+                }
+            }
+        }
+        let mut masks = vec![0u32; w * h];
+        if !any_row.iter().any(|&r| r) {
+            return masks;
+        }
+        // dilated[level][row]: bit x set when an obstacle (or the grid's end) is in columns
+        // x .. x + 2^level of that row.
+        let longest = self
+            .spans
+            .iter()
+            .flatten()
+            .map(|&(_, a, b)| (b - a + 1) as usize)
+            .max()
+            .unwrap_or(1);
+        let levels = (usize::BITS - longest.leading_zeros()) as usize;
+        let mut dilated: Vec<Vec<u64>> = Vec::with_capacity(levels);
+        let mut base = vec![0u64; words * h];
+        for j in 0..h {
+            for i in 0..w {
+                if bm.labels[j * w + i] & OBSTACLE != 0 {
+                    base[j * words + i / 64] |= 1 << (i % 64);
+                }
+            }
+            if w % 64 != 0 {
+                base[j * words + words - 1] |= u64::MAX << (w % 64);
+            }
+        }
+        dilated.push(base);
+        for level in 1..levels {
+            let prev = &dilated[level - 1];
+            let shift = 1i64 << (level - 1);
+            let mut next = prev.clone();
+            for j in 0..h {
+                let row = &prev[j * words..(j + 1) * words];
+                for t in 0..words {
+                    next[j * words + t] |= bits_from(row, t as i64 * 64 + shift);
+                }
+            }
+            dilated.push(next);
+        }
+        let mut blocked = vec![0u64; words];
+        for (bit, spans) in self.spans.iter().enumerate() {
+            for j in 0..h {
+                if !any_row[j] {
+                    continue;
+                }
+                blocked.iter_mut().for_each(|b| *b = 0);
+                for &(dj, a, b) in spans {
+                    let jj = j as i64 + dj;
+                    if jj < 0 || jj >= h as i64 {
+                        blocked.iter_mut().for_each(|b| *b = u64::MAX);
+                        break;
+                    }
+                    let len = (b - a + 1) as usize;
+                    let level = (usize::BITS - 1 - len.leading_zeros()) as usize;
+                    let p = 1i64 << level;
+                    let jj = jj as usize;
+                    let row = &dilated[level][jj * words..(jj + 1) * words];
+                    for (t, out) in blocked.iter_mut().enumerate() {
+                        let x = t as i64 * 64;
+                        *out |= bits_from(row, x + a) | bits_from(row, x + b + 1 - p);
+                    }
+                }
+                for t in 0..words {
+                    let mut free = !blocked[t] & tight[j * words + t];
+                    while free != 0 {
+                        let i = t * 64 + free.trailing_zeros() as usize;
+                        masks[j * w + i] |= 1 << bit;
+                        free &= free - 1;
+                    }
+                }
+            }
+        }
+        masks
+    }
+}
+
+/// The 64 bits of `row` (bits of a grid row, lowest column first) from bit `start` on; bits before
+/// the row or after its words read as set (off the grid is blocked).
+fn bits_from(row: &[u64], start: i64) -> u64 {
+    let word = |q: i64| -> u64 {
+        if q < 0 || q >= row.len() as i64 {
+            u64::MAX
+        } else {
+            row[q as usize]
+        }
+    };
+    let q = start.div_euclid(64);
+    let r = start.rem_euclid(64) as u32;
+    if r == 0 {
+        word(q)
+    } else {
+        (word(q) >> r) | (word(q + 1) << (64 - r))
+    }
+}
+
+/// Pixels of `mask` (`width` wide) with a true pixel in the square of half side `r` round them.
+pub(crate) fn dilate_square(mask: &[bool], width: usize, r: usize) -> Vec<bool> {
+    let height = mask.len() / width.max(1);
+    let window = |line: &mut dyn Iterator<Item = bool>, n: usize| -> Vec<bool> {
+        // Prefix counts, then a window of 2r + 1 round each index.
+        let mut pre = vec![0usize; n + 1];
+        for (k, v) in line.enumerate() {
+            pre[k + 1] = pre[k] + v as usize;
+        }
+        (0..n)
+            .map(|k| pre[(k + r + 1).min(n)] > pre[k.saturating_sub(r)])
+            .collect()
+    };
+    let mut rows = vec![false; mask.len()];
+    for j in 0..height {
+        let line = window(&mut mask[j * width..(j + 1) * width].iter().copied(), width);
+        rows[j * width..(j + 1) * width].copy_from_slice(&line);
+    }
+    let mut out = vec![false; mask.len()];
+    for i in 0..width {
+        let line = window(&mut (0..height).map(|j| rows[j * width + i]), height);
+        for (j, v) in line.into_iter().enumerate() {
+            out[j * width + i] = v;
+        }
+    }
+    out
+}
 
 /// Largest grid accepted, in pixels (about 1.6 GB of working memory at the limit).
 pub const MAX_PIXELS: usize = 60_000_000;
@@ -77,6 +298,10 @@ pub struct Bitmap {
     /// Obstacle pixels before each column of each row (`(width + 1)` entries a row), for the
     /// exact footprint test: a row of the footprint is one subtraction.
     obstacle_prefix: Vec<u32>,
+    /// Per pixel, the eighths of half a turn in which a stance of the body joined to the start
+    /// stands there ([`Bitmap::compute_reachable`]; bit `s`: headings `s` π/8 to `(s + 1)` π/8
+    /// from the grid's x axis); empty before it or where no stance was found round the start.
+    stance_sectors: Vec<u8>,
     cos_a: f64,
     sin_a: f64,
 }
@@ -105,6 +330,7 @@ impl Bitmap {
             manhattan: Vec::new(),
             clearance: Vec::new(),
             obstacle_prefix: Vec::new(),
+            stance_sectors: Vec::new(),
             cos_a,
             sin_a,
         })
@@ -576,7 +802,8 @@ impl Bitmap {
         true
     }
 
-    /// Computes CENTER_OK (clearance >= half width, connected to `start`) and REACHABLE
+    /// Computes CENTER_OK (clearance >= half width, connected to `start`, then narrowed to the
+    /// body's reachable poses) and REACHABLE
     /// (free pixels within the brush reach of a CENTER_OK pixel). Fails when the start
     /// footprint collides.
     pub fn compute_reachable(&mut self, start: &Pose, robot: &RobotConfig) -> Result<()> {
@@ -622,6 +849,7 @@ impl Bitmap {
                 visit(i, j + 1, self);
             }
         }
+        self.restrict_to_body_poses(start, robot);
         // Free pixels 4-connected to the start: brushes do not reach through walls.
         let mut component = vec![false; w * h];
         let mut stack = vec![(si, sj)];
@@ -657,6 +885,144 @@ impl Bitmap {
             }
         }
         Ok(())
+    }
+
+    /// Narrows CENTER_OK to the pixels within [`STANCE_SLACK_PX`] of a stance of the body itself joined to
+    /// the start, not only of its width's disc: a room whose door passes the disc but not the
+    /// body (the scrubber's 0.7 m x 1 m body turning into a door off a narrow corridor) is left
+    /// out instead of being planned and never linked. Stances are the body at the pixel centres
+    /// at [`BODY_HEADINGS`] headings of half a turn (it is symmetric), two joined when they share
+    /// a heading and their pixels are 8-neighbours, or share a pixel and their headings are
+    /// neighbours; turning radius and cusps do not enter (a car that reverses gets from any
+    /// stance to any other of one connected region). The body is grown by [`STANCE_MARGIN`], what
+    /// the links keep.
+    /// (The checker judges plans by a like reachability of a body grown by half a pixel, on its
+    /// own grid: [`crate::check`].)
+    fn restrict_to_body_poses(&mut self, start: &Pose, robot: &RobotConfig) {
+        let (w, h) = (self.width, self.height);
+        let body = BodyStances::new(self.res, robot);
+        let all: u32 = u32::MAX >> (32 - BODY_HEADINGS);
+        let tight = body.tight_masks(self);
+        let free_mask = |bm: &Bitmap, k: usize| -> u32 {
+            if bm.labels[k] & CENTER_OK == 0 {
+                return 0;
+            }
+            let c = bm.clearance[k] as f64;
+            if c < body.inner {
+                0
+            } else if c >= body.outer {
+                all
+            } else {
+                tight[k]
+            }
+        };
+        // The seed: the pixel nearest the start (within half a metre) with a free heading, at the
+        // free heading nearest the start's.
+        let (su, sv) = self.to_local(&start.point());
+        let (su, sv) = (
+            (su / self.res).floor() as i64,
+            (sv / self.res).floor() as i64,
+        );
+        let r = (0.5 / self.res).ceil() as i64;
+        let mut seed = None;
+        let mut best = i64::MAX;
+        for dj in -r..=r {
+            for di in -r..=r {
+                let (i, j) = (su + di, sv + dj);
+                let d = di * di + dj * dj;
+                if i < 0 || j < 0 || i >= w as i64 || j >= h as i64 || d >= best {
+                    continue;
+                }
+                let k = j as usize * w + i as usize;
+                if free_mask(self, k) != 0 {
+                    best = d;
+                    seed = Some(k);
+                }
+            }
+        }
+        // (None only where the start's own pose is free and no stance within half a metre is:
+        // the disc's flood stands.)
+        let Some(seed) = seed else {
+            return;
+        };
+        let step = std::f64::consts::PI / BODY_HEADINGS as f64;
+        let wanted = ((start.heading - self.angle).rem_euclid(std::f64::consts::PI) / step).round()
+            as usize
+            % BODY_HEADINGS;
+        let free = free_mask(self, seed);
+        let bit = (0..BODY_HEADINGS)
+            .flat_map(|d| {
+                [
+                    (wanted + d) % BODY_HEADINGS,
+                    (wanted + BODY_HEADINGS - d) % BODY_HEADINGS,
+                ]
+            })
+            .find(|&b| free & (1 << b) != 0)
+            .unwrap_or(0);
+        let mut reached = vec![0u32; w * h];
+        reached[seed] = heading_closure(1 << bit, free);
+        let mut stack = vec![seed];
+        while let Some(k) = stack.pop() {
+            let (i, j) = ((k % w) as isize, (k / w) as isize);
+            let mask = reached[k];
+            for (di, dj) in NEIGHBOURS_8 {
+                let (a, b) = (i + di, j + dj);
+                if a < 0 || b < 0 || a >= w as isize || b >= h as isize {
+                    continue;
+                }
+                let m = b as usize * w + a as usize;
+                if mask & !reached[m] == 0 {
+                    continue;
+                }
+                let free = free_mask(self, m);
+                if mask & free & !reached[m] != 0 {
+                    reached[m] = heading_closure(reached[m] | (mask & free), free);
+                    stack.push(m);
+                }
+            }
+        }
+        let stands: Vec<bool> = reached.iter().map(|&r| r != 0).collect();
+        let per_sector = BODY_HEADINGS / 8;
+        let sector = (1u32 << per_sector) - 1;
+        self.stance_sectors = reached
+            .iter()
+            .map(|&r| {
+                (0..8).fold(0u8, |s, q| {
+                    s | u8::from(r & (sector << (q * per_sector)) != 0) << q
+                })
+            })
+            .collect();
+        drop(reached);
+        let near = dilate_square(&stands, w, STANCE_SLACK_PX);
+        for (label, near) in self.labels.iter_mut().zip(near) {
+            if !near {
+                *label &= !CENTER_OK;
+            }
+        }
+    }
+
+    /// False when no stance of the body joined to the start is near pose `q`: none within two
+    /// pixels at its heading's eighth of half a turn or the two beside it. A link to such a pose
+    /// cannot be found (it is in a pocket the body enters with less than the links' margin, or
+    /// not at that heading), and a search for it would run to its bound: the links stage asks
+    /// first. True when the stances were not computed.
+    pub fn stance_reachable(&self, q: &Pose) -> bool {
+        if self.stance_sectors.is_empty() {
+            return true;
+        }
+        let Some((i, j)) = self.world_to_pixel(&q.point()) else {
+            return false;
+        };
+        let eighth = std::f64::consts::PI / 8.0;
+        let s = ((q.heading - self.angle).rem_euclid(std::f64::consts::PI) / eighth) as u32 % 8;
+        let around = [(s + 7) % 8, s, (s + 1) % 8]
+            .iter()
+            .fold(0u8, |m, &t| m | 1 << t);
+        let (w, h) = (self.width, self.height);
+        (j.saturating_sub(2)..(j + 3).min(h)).any(|jj| {
+            (i.saturating_sub(2)..(i + 3).min(w))
+                .any(|ii| self.stance_sectors[jj * w + ii] & around != 0)
+        })
     }
 
     /// Marks with `flag` the pixels whose centre lies under the lateral band
@@ -1169,6 +1535,105 @@ mod tests {
         ] {
             assert_eq!(floor_to_i64(v), v.floor() as i64, "{v}");
         }
+    }
+
+    #[test]
+    fn stance_masks_agree_with_a_pixel_by_pixel_test() {
+        // Speckle, a wall and a turned grid: the bit-parallel free headings of every pixel the
+        // clearance does not decide are those of a test of each obstacle pixel centre against
+        // the body grown by STANCE_MARGIN, both robots.
+        let mut pts = box_points(7.0, 4.0);
+        let mut x = 0.29f64;
+        for k in 0..40 {
+            x = (x * 3.7 + 0.113).fract();
+            let y = ((k as f64) * 0.618).fract();
+            pts.push(Point::new(0.2 + 6.6 * x, 0.2 + 3.6 * y));
+        }
+        for k in 0..40 {
+            pts.push(Point::new(3.0 + 0.02 * k as f64, 0.5 + 0.05 * k as f64));
+        }
+        let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
+        bm.compute_fields();
+        let (w, h) = (bm.width, bm.height);
+        for k in 0..w * h {
+            if bm.labels[k] & OBSTACLE == 0 {
+                bm.labels[k] |= CENTER_OK;
+            }
+        }
+        for robot in [RobotConfig::default(), RobotConfig::preset("home").unwrap()] {
+            let body = BodyStances::new(bm.res, &robot);
+            let masks = body.tight_masks(&bm);
+            let (pl, pw) = (
+                (robot.length / 2.0 + STANCE_MARGIN) / bm.res,
+                (robot.width / 2.0 + STANCE_MARGIN) / bm.res,
+            );
+            let mut tested = 0;
+            for (k, &mask) in masks.iter().enumerate() {
+                let c = bm.clearance[k] as f64;
+                if bm.labels[k] & CENTER_OK == 0 || c < body.inner || c >= body.outer {
+                    assert_eq!(mask, 0);
+                    continue;
+                }
+                let (i, j) = ((k % w) as i64, (k / w) as i64);
+                for b in 0..BODY_HEADINGS {
+                    let (sn, cs) =
+                        (b as f64 * std::f64::consts::PI / BODY_HEADINGS as f64).sin_cos();
+                    let r = pl.hypot(pw).ceil() as i64 + 1;
+                    let mut free = true;
+                    for dj in -r..=r {
+                        for di in -r..=r {
+                            let (du, dv) = (di as f64, dj as f64);
+                            let inside =
+                                (cs * du + sn * dv).abs() < pl && (-sn * du + cs * dv).abs() < pw;
+                            let (a, bb) = (i + di, j + dj);
+                            let off = a < 0 || bb < 0 || a >= w as i64 || bb >= h as i64;
+                            if inside
+                                && (off || bm.labels[bb as usize * w + a as usize] & OBSTACLE != 0)
+                            {
+                                free = false;
+                            }
+                        }
+                    }
+                    assert_eq!(mask & (1 << b) != 0, free, "pixel {i},{j} heading {b}");
+                }
+                tested += 1;
+            }
+            assert!(tested > 500, "{tested} pixels tested");
+        }
+    }
+
+    #[test]
+    fn a_room_whose_door_passes_the_disc_but_not_the_body_is_not_reachable() {
+        // A 0.9 m corridor along y = 0 and a room above it behind a 0.75 m door in the
+        // corridor's wall: the scrubber's 0.7 m disc goes through, its 0.7 m x 1 m body would
+        // have to turn a right angle inside the corridor to face the door.
+        let room = |corridor: f64, door: f64| {
+            let mut pts = box_points(10.0, 5.0);
+            for k in 0..=200 {
+                let x = k as f64 * 0.05;
+                if !(5.0..5.0 + door).contains(&x) {
+                    pts.push(Point::new(x, corridor));
+                }
+            }
+            let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
+            bm.compute_fields();
+            bm.compute_reachable(&pose(1.0, corridor / 2.0, 0.0), &RobotConfig::default())
+                .unwrap();
+            let inside = bm.world_to_pixel(&Point::new(5.0, 3.0)).unwrap();
+            let far = bm.world_to_pixel(&Point::new(8.0, corridor / 2.0)).unwrap();
+            // A link's goal in the room is known to be out of reach before any search.
+            let in_room = bm.stance_reachable(&pose(5.0, 3.0, 0.0));
+            assert_eq!(in_room, bm.label(inside.0, inside.1) & CENTER_OK != 0);
+            assert!(bm.stance_reachable(&pose(8.0, corridor / 2.0, 0.0)));
+            (
+                bm.label(inside.0, inside.1) & (CENTER_OK | REACHABLE),
+                bm.label(far.0, far.1) & CENTER_OK,
+            )
+        };
+        assert_eq!(room(0.9, 0.75), (0, CENTER_OK));
+        // Where the body can swing its end into the door, or a wider door, it gets in.
+        assert_eq!(room(1.0, 0.75), (CENTER_OK | REACHABLE, CENTER_OK));
+        assert_eq!(room(0.9, 1.0), (CENTER_OK | REACHABLE, CENTER_OK));
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! Wall lanes (thesis algorithm C-2 and annex 1) and surface lanes (section C.4).
 
-use crate::bitmap::{band_offsets, Bitmap, BOUNDARY, CENTER_OK, CLEANED, REACHABLE};
+use crate::bitmap::{band_offsets, dilate_square, Bitmap, BOUNDARY, CENTER_OK, CLEANED, REACHABLE};
 use crate::geom::{pose, PoseExt};
 use crate::geom::{wrap_angle, HeadingTrig, Point, Pose};
 use crate::hough::{find_circles, refine_line, HoughLine, LineAccumulator};
@@ -392,34 +392,6 @@ struct Remaining {
     /// pixel `k` (pixels only leave the mask, so none there means none now).
     near: Vec<bool>,
     near_r: isize,
-}
-
-/// Pixels of `mask` (`width` wide) with a true pixel in the square of half side `r` round them.
-fn dilate_square(mask: &[bool], width: usize, r: usize) -> Vec<bool> {
-    let height = mask.len() / width.max(1);
-    let window = |line: &mut dyn Iterator<Item = bool>, n: usize| -> Vec<bool> {
-        // Prefix counts, then a window of 2r + 1 round each index.
-        let mut pre = vec![0usize; n + 1];
-        for (k, v) in line.enumerate() {
-            pre[k + 1] = pre[k] + v as usize;
-        }
-        (0..n)
-            .map(|k| pre[(k + r + 1).min(n)] > pre[k.saturating_sub(r)])
-            .collect()
-    };
-    let mut rows = vec![false; mask.len()];
-    for j in 0..height {
-        let line = window(&mut mask[j * width..(j + 1) * width].iter().copied(), width);
-        rows[j * width..(j + 1) * width].copy_from_slice(&line);
-    }
-    let mut out = vec![false; mask.len()];
-    for i in 0..width {
-        let line = window(&mut (0..height).map(|j| rows[j * width + i]), height);
-        for (j, v) in line.into_iter().enumerate() {
-            out[j * width + i] = v;
-        }
-    }
-    out
 }
 
 /// Geometric tolerances derived from the robot and the map.

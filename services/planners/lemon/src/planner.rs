@@ -839,6 +839,10 @@ pub fn plan_link_bounded(
     budget: &dyn Budget,
     expansions: usize,
 ) -> Option<Link> {
+    // A goal no stance of the body reaches: every search would run to its bound for nothing.
+    if !bm.stance_reachable(b) {
+        return None;
+    }
     if let Some(l) = plan_link_direct(bm, robot, graph, a, b, expansions, budget) {
         return Some(l);
     }

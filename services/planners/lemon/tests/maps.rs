@@ -677,7 +677,7 @@ fn the_scrubber_on_a_budget_in_a_speckled_room_with_a_door() {
     use transhumus_lemon::check::{check_plan, CheckGrid};
     let mut rnd = uniform(0x0d00_25ec);
     // 10 m × 6 m at 5 cm, walls two pixels thick, a wall at x = 5 m with the door at y = 2–2.85 m,
-    // and 30 single-pixel specks.
+    // and 30 single-pixel specks, the body's stances joined through the door.
     let mut rows: Vec<Vec<bool>> = (0..120)
         .map(|j| {
             (0..200)
@@ -688,9 +688,14 @@ fn the_scrubber_on_a_budget_in_a_speckled_room_with_a_door() {
                 .collect()
         })
         .collect();
-    for _ in 0..30 {
+    // (None within 1.5 m of the door: three specks before it would close it to the body.)
+    let mut specks = 0;
+    while specks < 30 {
         let (i, j) = (4 + (rnd() * 190.0) as usize, 4 + (rnd() * 110.0) as usize);
-        rows[j][i] = true;
+        if i.abs_diff(100) > 30 || !(10..87).contains(&j) {
+            rows[j][i] = true;
+            specks += 1;
+        }
     }
     let map = MapSource::Occupancy {
         rows,
@@ -720,6 +725,8 @@ fn the_scrubber_on_a_budget_in_a_speckled_room_with_a_door() {
     let report = check_plan(&value, &CheckGrid::from_source(&map).unwrap()).unwrap();
     assert_eq!(report.collision_samples, 0, "{report:?}");
     assert!(report.coverage > 0.25, "{report:?}");
+    // Both rooms are the robot's (56 m² of floor): what was cut lies beyond the door too.
+    assert!(report.reachable_area_m2 > 45.0, "{report:?}");
 }
 
 /// Questions the budget of the test above answers before it runs out.
