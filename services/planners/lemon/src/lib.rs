@@ -43,6 +43,10 @@ use std::collections::HashMap;
 /// 60 000 every time, and a failed link took about 4 s).
 const FIRST_EXPANSIONS: usize = 20_000;
 
+/// How many times its share of the plan's lanes (by count or by length) a lane retried at the end
+/// of the links stage may take of the links' time ([`plan`]).
+const RETRY_SHARES: f64 = 3.0;
+
 /// How many of a room's lanes a link from another room may try to reach, one after the other in
 /// the order, before the room is closed for the round (its other lanes wait for the retry round,
 /// or are dropped in it). With one try, a room whose first lane starts where no search from the
@@ -867,6 +871,9 @@ pub fn plan(
     let mut deferred: Vec<(f64, Lane)> = Vec::new();
     let mut queue: std::collections::VecDeque<(f64, Lane)> =
         sequence.into_iter().map(|l| (l.length(), l)).collect();
+    // The lanes' whole length, by which a retried lane's time is measured.
+    let all_lanes_len = queue.iter().map(|l| l.0).sum::<f64>().max(1e-9);
+    let all_lanes = queue.len().max(1) as f64;
     let mut retry_round = false;
     // Where the last link search started, when it failed.
     let mut stuck_at: Option<Pose> = None;
@@ -912,9 +919,20 @@ pub fn plan(
                 .min(1.0);
         }
         let used = budget.used();
+        let mut until = used + (1.0 - used) * (3.0 * share).min(1.0);
+        let fair = until;
+        if retry_round {
+            // A lane retried has at most RETRY_SHARES times its share of the whole plan's lanes,
+            // by count or by length: with few lanes left, its share of what is left would be most
+            // of the time, and most retries fail (a lane that no link reached from one place
+            // usually ends where none reaches it): on twelve floors with the scrubber, 22 failed
+            // retries took 27 s and 11 found ones 6 s, of 50 s.
+            let whole = (lane_len / all_lanes_len).max(1.0 / all_lanes);
+            until = until.min(used + RETRY_SHARES * whole);
+        }
         let slice = Share {
             inner: budget,
-            until: used + (1.0 - used) * (3.0 * share).min(1.0),
+            until,
         };
         let entry_fails = if from_room != to_room {
             closed_rooms.get(&to_room).copied().unwrap_or(0)
@@ -1122,7 +1140,8 @@ pub fn plan(
             None => {
                 tracing::debug!(from = ?cur, to = ?lane.start(), kind = ?lane.kind, "no link found, lane dropped");
                 dropped += 1;
-                if slice.exhausted() {
+                // (Left out by the time limit when its fair share ran out, not a retry's cap.)
+                if budget.exhausted() || budget.used() >= fair {
                     dropped_by_budget += 1;
                 }
             }
