@@ -902,10 +902,10 @@ pub fn plan(
         // A room that could not be entered from another one is not searched again from outside
         // in this round (its lanes follow one another in the order).
         let (from_room, to_room) = (room_of(&bm, &cur), room_of(&bm, &lane.start()));
+        let (mut count, mut len) = (1.0, lane_len);
         if from_room != to_room {
             // Going through a door opens the whole room: the link is worth the lanes of the room
             // that follow in the order, by count or by length.
-            let (mut count, mut len) = (1.0, lane_len);
             for (l, _) in queue
                 .iter()
                 .take_while(|l| room_of(&bm, &l.1.start()) == to_room)
@@ -921,14 +921,17 @@ pub fn plan(
         let used = budget.used();
         let mut until = used + (1.0 - used) * (3.0 * share).min(1.0);
         let fair = until;
+        let mut cap = f64::INFINITY;
         if retry_round {
             // A lane retried has at most RETRY_SHARES times its share of the whole plan's lanes,
             // by count or by length: with few lanes left, its share of what is left would be most
             // of the time, and most retries fail (a lane that no link reached from one place
             // usually ends where none reaches it): on twelve floors with the scrubber, 22 failed
             // retries took 27 s and 11 found ones 6 s, of 50 s.
-            let whole = (lane_len / all_lanes_len).max(1.0 / all_lanes);
-            until = until.min(used + RETRY_SHARES * whole);
+            // (The back-out from a place where links keep failing too: floor 3 stuck at one
+            // place took 0.6-0.9 s a retry in its back-outs.)
+            cap = RETRY_SHARES * (len / all_lanes_len).max(count / all_lanes);
+            until = until.min(used + cap);
         }
         let slice = Share {
             inner: budget,
@@ -1037,7 +1040,7 @@ pub fn plan(
         let stuck = stuck_at == Some(cur);
         let escape = Share {
             inner: budget,
-            until: budget.used() + (1.0 - budget.used()) * ESCAPE_SHARE,
+            until: budget.used() + ((1.0 - budget.used()) * ESCAPE_SHARE).min(cap),
         };
         let stuck = stuck && !entry_retry;
         if found.is_none() && stuck && !closed && !escape.exhausted() {
