@@ -113,11 +113,11 @@ impl BodyStances {
 
     /// The free headings (bit `b`: `b` π / [`BODY_HEADINGS`] from the grid's x axis, the body
     /// centred on the pixel centre covering no obstacle pixel centre and staying on the grid) of
-    /// every CENTER_OK pixel whose clearance does not decide them (0 elsewhere). Bit-parallel,
+    /// every CENTER_OK pixel whose clearance does not decide them (absent: none). Bit-parallel,
     /// 64 pixels of a row at once: a row span of the body is clear where the row's obstacles,
     /// dilated along the row by the span's length (two shifted copies of a power-of-two
     /// dilation), are clear at the span's offset.
-    fn tight_masks(&self, bm: &Bitmap) -> Vec<u32> {
+    fn tight_masks(&self, bm: &Bitmap) -> rustc_hash::FxHashMap<u32, u32> {
         let (w, h) = (bm.width, bm.height);
         let words = w.div_ceil(64);
         // Rows of candidate pixels, as bits.
@@ -133,7 +133,7 @@ impl BodyStances {
                 }
             }
         }
-        let mut masks = vec![0u32; w * h];
+        let mut masks = rustc_hash::FxHashMap::default();
         if !any_row.iter().any(|&r| r) {
             return masks;
         }
@@ -172,34 +172,39 @@ impl BodyStances {
             }
             dilated.push(next);
         }
-        let mut blocked = vec![0u64; words];
+        // Only the words that hold candidates: a row's span tests are done for 64 pixels at once.
         for (bit, spans) in self.spans.iter().enumerate() {
             for j in 0..h {
                 if !any_row[j] {
                     continue;
                 }
-                blocked.iter_mut().for_each(|b| *b = 0);
-                for &(dj, a, b) in spans {
-                    let jj = j as i64 + dj;
-                    if jj < 0 || jj >= h as i64 {
-                        blocked.iter_mut().for_each(|b| *b = u64::MAX);
-                        break;
-                    }
-                    let len = (b - a + 1) as usize;
-                    let level = (usize::BITS - 1 - len.leading_zeros()) as usize;
-                    let p = 1i64 << level;
-                    let jj = jj as usize;
-                    let row = &dilated[level][jj * words..(jj + 1) * words];
-                    for (t, out) in blocked.iter_mut().enumerate() {
-                        let x = t as i64 * 64;
-                        *out |= bits_from(row, x + a) | bits_from(row, x + b + 1 - p);
-                    }
-                }
                 for t in 0..words {
-                    let mut free = !blocked[t] & tight[j * words + t];
+                    let candidates = tight[j * words + t];
+                    if candidates == 0 {
+                        continue;
+                    }
+                    let x = t as i64 * 64;
+                    let mut blocked = 0u64;
+                    for &(dj, a, b) in spans {
+                        let jj = j as i64 + dj;
+                        if jj < 0 || jj >= h as i64 {
+                            blocked = u64::MAX;
+                            break;
+                        }
+                        let len = (b - a + 1) as usize;
+                        let level = (usize::BITS - 1 - len.leading_zeros()) as usize;
+                        let p = 1i64 << level;
+                        let jj = jj as usize;
+                        let row = &dilated[level][jj * words..(jj + 1) * words];
+                        blocked |= bits_from(row, x + a) | bits_from(row, x + b + 1 - p);
+                        if blocked & candidates == candidates {
+                            break;
+                        }
+                    }
+                    let mut free = !blocked & candidates;
                     while free != 0 {
                         let i = t * 64 + free.trailing_zeros() as usize;
-                        masks[j * w + i] |= 1 << bit;
+                        *masks.entry((j * w + i) as u32).or_insert(0) |= 1 << bit;
                         free &= free - 1;
                     }
                 }
@@ -913,7 +918,7 @@ impl Bitmap {
             } else if c >= body.outer {
                 all
             } else {
-                tight[k]
+                tight.get(&(k as u32)).copied().unwrap_or(0)
             }
         };
         // The seed: the pixel nearest the start (within half a metre) with a free heading, at the
@@ -961,23 +966,34 @@ impl Bitmap {
             .unwrap_or(0);
         let mut reached = vec![0u32; w * h];
         reached[seed] = heading_closure(1 << bit, free);
-        let mut stack = vec![seed];
+        // (Indices as u32: MAX_PIXELS is below 2^32; a stack half the size.)
+        let mut stack: Vec<u32> = vec![seed as u32];
+        let offsets = NEIGHBOURS_8.map(|(di, dj)| dj * w as isize + di);
         while let Some(k) = stack.pop() {
-            let (i, j) = ((k % w) as isize, (k / w) as isize);
+            let k = k as usize;
+            let (i, j) = (k % w, k / w);
             let mask = reached[k];
-            for (di, dj) in NEIGHBOURS_8 {
-                let (a, b) = (i + di, j + dj);
-                if a < 0 || b < 0 || a >= w as isize || b >= h as isize {
-                    continue;
+            let inside = i > 0 && j > 0 && i + 1 < w && j + 1 < h;
+            for (n, &(di, dj)) in NEIGHBOURS_8.iter().enumerate() {
+                if !inside {
+                    let (a, b) = (i as isize + di, j as isize + dj);
+                    if a < 0 || b < 0 || a >= w as isize || b >= h as isize {
+                        continue;
+                    }
                 }
-                let m = b as usize * w + a as usize;
+                let m = (k as isize + offsets[n]) as usize;
                 if mask & !reached[m] == 0 {
                     continue;
                 }
                 let free = free_mask(self, m);
                 if mask & free & !reached[m] != 0 {
-                    reached[m] = heading_closure(reached[m] | (mask & free), free);
-                    stack.push(m);
+                    // (Every heading free: the closure is all of them.)
+                    reached[m] = if free == all {
+                        all
+                    } else {
+                        heading_closure(reached[m] | (mask & free), free)
+                    };
+                    stack.push(m as u32);
                 }
             }
         }
@@ -1568,7 +1584,8 @@ mod tests {
                 (robot.width / 2.0 + STANCE_MARGIN) / bm.res,
             );
             let mut tested = 0;
-            for (k, &mask) in masks.iter().enumerate() {
+            for k in 0..w * h {
+                let mask = masks.get(&(k as u32)).copied().unwrap_or(0);
                 let c = bm.clearance[k] as f64;
                 if bm.labels[k] & CENTER_OK == 0 || c < body.inner || c >= body.outer {
                     assert_eq!(mask, 0);
