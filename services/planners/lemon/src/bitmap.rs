@@ -303,9 +303,11 @@ pub struct Bitmap {
     /// Obstacle pixels before each column of each row (`(width + 1)` entries a row), for the
     /// exact footprint test: a row of the footprint is one subtraction.
     obstacle_prefix: Vec<u32>,
-    /// Per pixel, the eighths of half a turn in which a stance of the body joined to the start
-    /// stands there ([`Bitmap::compute_reachable`]; bit `s`: headings `s` π/8 to `(s + 1)` π/8
-    /// from the grid's x axis); empty before it or where no stance was found round the start.
+    /// Per block of 2 x 2 pixels (rows of `width.div_ceil(2)` blocks), the eighths of half a turn
+    /// in which a stance of the body joined to the start stands there
+    /// ([`Bitmap::compute_reachable`]; bit `s`: headings `s` π/8 to `(s + 1)` π/8 from the grid's
+    /// x axis); empty before it or where no stance was found round the start. (Blocks: a byte a
+    /// pixel was 6 MB on the 200 m x 80 m map, near its 300 MB.)
     stance_sectors: Vec<u8>,
     cos_a: f64,
     sin_a: f64,
@@ -1000,14 +1002,16 @@ impl Bitmap {
         let stands: Vec<bool> = reached.iter().map(|&r| r != 0).collect();
         let per_sector = BODY_HEADINGS / 8;
         let sector = (1u32 << per_sector) - 1;
-        self.stance_sectors = reached
-            .iter()
-            .map(|&r| {
-                (0..8).fold(0u8, |s, q| {
+        let bw = w.div_ceil(2);
+        let mut sectors = vec![0u8; bw * h.div_ceil(2)];
+        for (k, &r) in reached.iter().enumerate() {
+            if r != 0 {
+                sectors[(k / w / 2) * bw + (k % w) / 2] |= (0..8).fold(0u8, |s, q| {
                     s | u8::from(r & (sector << (q * per_sector)) != 0) << q
-                })
-            })
-            .collect();
+                });
+            }
+        }
+        self.stance_sectors = sectors;
         drop(reached);
         let near = dilate_square(&stands, w, STANCE_SLACK_PX);
         for (label, near) in self.labels.iter_mut().zip(near) {
@@ -1017,8 +1021,9 @@ impl Bitmap {
         }
     }
 
-    /// False when no stance of the body joined to the start is near pose `q`: none within two
-    /// pixels at its heading's eighth of half a turn or the two beside it. A link to such a pose
+    /// False when no stance of the body joined to the start is near pose `q`: none in its block of
+    /// 2 x 2 pixels or the eight round it (two to three pixels) at its heading's eighth of half a
+    /// turn or the two beside it. A link to such a pose
     /// cannot be found (it is in a pocket the body enters with less than the links' margin, or
     /// not at that heading), and a search for it would run to its bound: the links stage asks
     /// first. True when the stances were not computed.
@@ -1034,10 +1039,11 @@ impl Bitmap {
         let around = [(s + 7) % 8, s, (s + 1) % 8]
             .iter()
             .fold(0u8, |m, &t| m | 1 << t);
-        let (w, h) = (self.width, self.height);
-        (j.saturating_sub(2)..(j + 3).min(h)).any(|jj| {
-            (i.saturating_sub(2)..(i + 3).min(w))
-                .any(|ii| self.stance_sectors[jj * w + ii] & around != 0)
+        let (bw, bh) = (self.width.div_ceil(2), self.height.div_ceil(2));
+        let (bi, bj) = (i / 2, j / 2);
+        (bj.saturating_sub(1)..(bj + 2).min(bh)).any(|jj| {
+            (bi.saturating_sub(1)..(bi + 2).min(bw))
+                .any(|ii| self.stance_sectors[jj * bw + ii] & around != 0)
         })
     }
 
