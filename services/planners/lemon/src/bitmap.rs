@@ -261,7 +261,8 @@ pub(crate) fn dilate_square(mask: &[bool], width: usize, r: usize) -> Vec<bool> 
     out
 }
 
-/// Largest grid accepted, in pixels (about 1.6 GB of working memory at the limit).
+/// Largest grid accepted, in pixels (the 6.4-million-pixel split map peaks at about 260 MB: some
+/// 2.5 GB of working memory at the limit).
 pub const MAX_PIXELS: usize = 60_000_000;
 
 /// A zone the robot must not enter, given by the operator.
@@ -1559,23 +1560,38 @@ mod tests {
         }
     }
 
+    /// A box of `size` (m) at 5 cm, with pseudo-random specks (`seed`, count) 0.2 m inside its
+    /// walls and a steep wall of points from `from` stepping `dx` across and 5 cm up: a grid turned
+    /// to no axis, for the footprint tests. Distance fields computed.
+    fn speckled_box(
+        (width, height): (f64, f64),
+        (seed, specks): (f64, usize),
+        (from, dx, points): (Point, f64, usize),
+    ) -> Bitmap {
+        let mut pts = box_points(width, height);
+        let mut x = seed;
+        for k in 0..specks {
+            x = (x * 3.7 + 0.113).fract();
+            let y = ((k as f64) * 0.618).fract();
+            pts.push(Point::new(
+                0.2 + (width - 0.4) * x,
+                0.2 + (height - 0.4) * y,
+            ));
+        }
+        for k in 0..points {
+            pts.push(Point::new(from.x + dx * k as f64, from.y + 0.05 * k as f64));
+        }
+        let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
+        bm.compute_fields();
+        bm
+    }
+
     #[test]
     fn stance_masks_agree_with_a_pixel_by_pixel_test() {
         // Speckle, a wall and a turned grid: the bit-parallel free headings of every pixel the
         // clearance does not decide are those of a test of each obstacle pixel centre against
         // the body grown by STANCE_MARGIN, both robots.
-        let mut pts = box_points(7.0, 4.0);
-        let mut x = 0.29f64;
-        for k in 0..40 {
-            x = (x * 3.7 + 0.113).fract();
-            let y = ((k as f64) * 0.618).fract();
-            pts.push(Point::new(0.2 + 6.6 * x, 0.2 + 3.6 * y));
-        }
-        for k in 0..40 {
-            pts.push(Point::new(3.0 + 0.02 * k as f64, 0.5 + 0.05 * k as f64));
-        }
-        let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
-        bm.compute_fields();
+        let mut bm = speckled_box((7.0, 4.0), (0.29, 40), (Point::new(3.0, 0.5), 0.02, 40));
         let (w, h) = (bm.width, bm.height);
         for k in 0..w * h {
             if bm.labels[k] & OBSTACLE == 0 {
@@ -1662,18 +1678,7 @@ mod tests {
     #[test]
     fn row_interval_footprint_test_agrees_with_the_pixel_scan() {
         // A turned grid with speckle and walls: the fast test and the scan agree everywhere.
-        let mut pts = box_points(8.0, 5.0);
-        let mut x = 0.37f64;
-        for k in 0..25 {
-            x = (x * 3.7 + 0.113).fract();
-            let y = ((k as f64) * 0.618).fract();
-            pts.push(Point::new(0.2 + 7.6 * x, 0.2 + 4.6 * y));
-        }
-        for k in 0..60 {
-            pts.push(Point::new(4.0 + 0.01 * k as f64, 1.0 + 0.05 * k as f64));
-        }
-        let mut bm = Bitmap::from_points(&pts, 0.05).unwrap();
-        bm.compute_fields();
+        let bm = speckled_box((8.0, 5.0), (0.37, 25), (Point::new(4.0, 1.0), 0.01, 60));
         // The scrubber (long body) and the home robot (square one).
         for robot in [
             RobotConfig::default(),
