@@ -643,6 +643,19 @@ impl Bitmap {
     /// no obstacle pixel centre and lies inside the grid. Uses the distance field to decide
     /// most cases without scanning pixels.
     pub fn footprint_free_with_margin(&self, q: &Pose, robot: &RobotConfig, margin: f64) -> bool {
+        self.footprint_free_with_trig(q, robot, margin, &mut HeadingTrig::default())
+    }
+
+    /// [`Bitmap::footprint_free_with_margin`] for poses tested one after the other, `trig` keeping
+    /// the sine and cosine of the last heading relative to the grid (the stations of a lane share
+    /// one: its trigonometry was a seventh of a speckled office's planning time).
+    pub fn footprint_free_with_trig(
+        &self,
+        q: &Pose,
+        robot: &RobotConfig,
+        margin: f64,
+        trig: &mut HeadingTrig,
+    ) -> bool {
         let Some((ci, cj)) = self.world_to_pixel(&q.point()) else {
             return false;
         };
@@ -664,7 +677,7 @@ impl Bitmap {
         // interval of columns, found from the two slabs |f| <= half_l and |l| <= half_w, and its
         // obstacle count is a difference of the row's prefix sums.
         let (cu, cv) = self.to_local(&q.point());
-        let (s, co) = (q.heading - self.angle).sin_cos();
+        let (s, co) = trig.of(q.heading - self.angle);
         let ext_u = half_l * co.abs() + half_w * s.abs();
         let ext_v = half_l * s.abs() + half_w * co.abs();
         let i0 = floor_fast((cu - ext_u) / self.res - 0.5);
@@ -1691,6 +1704,8 @@ mod tests {
     fn footprint_tests_agree(bm: &Bitmap, robot: &RobotConfig) {
         let (mut free, mut blocked, mut discs_free, mut discs_blocked) = (0, 0, 0, 0);
         let mut r = 0.71f64;
+        // One trigonometry cache across poses whose headings change every other pose.
+        let mut trig = HeadingTrig::default();
         for _ in 0..20_000 {
             let mut next = || {
                 r = (r * 9.31 + 0.377).fract();
@@ -1699,6 +1714,14 @@ mod tests {
             let q = pose(-0.5 + 9.0 * next(), -0.5 + 6.0 * next(), 7.0 * next() - 3.5);
             for margin in [0.0, 0.002, 0.1] {
                 let fast = bm.footprint_free_with_margin(&q, robot, margin);
+                let again = pose(q.x + 0.01, q.y, q.heading);
+                for p in [q, again] {
+                    assert_eq!(
+                        bm.footprint_free_with_trig(&p, robot, margin, &mut trig),
+                        bm.footprint_free_with_margin(&p, robot, margin),
+                        "{p:?} margin {margin}, the sine and cosine kept"
+                    );
+                }
                 let (half_l, half_w) = (robot.length / 2.0 + margin, robot.width / 2.0 + margin);
                 let slow = bm.footprint_scan(&q, half_l, half_w);
                 assert_eq!(fast, slow, "{q:?} margin {margin}");

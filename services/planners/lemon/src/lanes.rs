@@ -743,8 +743,9 @@ fn runs_to_lanes(
         // Everything the brushes sweep, from just beyond the tip to the main brush's far
         // edge, is cleaned: those pixels must not seed a parallel duplicate lane.
         let inward = (robot.side_brush_offset() + robot.main_brush_width / 2.0) / bm.res;
+        let mut trig = HeadingTrig::default();
         for st in &stations[a..=b] {
-            let (s, c) = st.pose.heading.sin_cos();
+            let (s, c) = trig.of(st.pose.heading);
             // Unit vector from the tip towards the body, in grid pixels.
             let (dx, dy) = (
                 -(s * bm.cos_angle() - c * bm.sin_angle()),
@@ -774,10 +775,13 @@ fn runs_to_lanes(
     // brush cleans something, or inside a lane within the bridged gap.
     // The brush test first (mostly one look-up in the dilated mask), the centre and footprint
     // tests (together `valid`) only where their answer matters.
+    let mut trig = HeadingTrig::default();
     for (k, st) in stations.iter().enumerate() {
         let hits = brush_hits(rem, bm.height, st.tip, tol_px);
-        let valid =
-            || center_ok(bm, &st.pose) && bm.footprint_free_with_margin(&st.pose, robot, margin);
+        let mut valid = || {
+            center_ok(bm, &st.pose)
+                && bm.footprint_free_with_trig(&st.pose, robot, margin, &mut trig)
+        };
         match start {
             None => {
                 if hits && valid() {
@@ -835,11 +839,13 @@ fn follow_line(
     let (st, ct) = l.theta.sin_cos();
     let beyond = 1.0 / 3.0 + (st.abs() + ct.abs() - 1.0);
     let off = robot.side_brush_offset() - res * beyond;
+    let mut trig = HeadingTrig::default();
     let stations: Vec<Station> = line(l.rho * res, l.theta, sigma, tol.step, w, h)
         .into_iter()
         .map(|(u, v, hd)| {
-            let cu = u - off * hd.sin();
-            let cv = v + off * hd.cos();
+            let (s, c) = trig.of(hd);
+            let cu = u - off * s;
+            let cv = v + off * c;
             let c = bm.to_world(cu, cv);
             Station {
                 pose: pose(c.x, c.y, wrap_angle(hd + bm.angle)),
@@ -1051,6 +1057,7 @@ fn surface_lanes_in(
         let heading = wrap_angle(pts[0].2 + bm.angle);
         let mut poses: Vec<Pose> = Vec::with_capacity(pts.len());
         let mut valid: Vec<bool> = Vec::with_capacity(pts.len());
+        let mut trig = HeadingTrig::default();
         for &(u, v, hd) in &pts {
             if boxed.is_some_and(|(u0, u1, v0, v1)| u < u0 || u > u1 || v < v0 || v > v1) {
                 // Outside the mask: never part of a run, its pose is not used.
@@ -1069,7 +1076,15 @@ fn surface_lanes_in(
                 mask.is_none_or(|m| m[bm.idx(i, j)]) && bm.label(i, j) & CENTER_OK != 0
             });
             poses.push(q);
-            valid.push(centre.is_some() && bm.footprint_free(&q, robot));
+            valid.push(
+                centre.is_some()
+                    && bm.footprint_free_with_trig(
+                        &q,
+                        robot,
+                        crate::bitmap::FOOTPRINT_MARGIN,
+                        &mut trig,
+                    ),
+            );
         }
         let bent = swerve_round_blocks(bm, robot, mask, &mut poses, &mut valid, step, spacing);
         let mut k = 0;

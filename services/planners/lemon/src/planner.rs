@@ -752,15 +752,17 @@ pub fn curve_free_with_margin(
     // eight finds most collisions at an eighth of the cost; the answer is the same. The poses are
     // computed one by one, so a colliding curve stops at the first collision found.
     let n0 = main.len();
-    let free = |k: usize| {
+    // (A straight piece's samples share a heading, and so its sine and cosine.)
+    let mut trig = crate::geom::HeadingTrig::default();
+    let mut free = |k: usize| {
         let q = match &fine {
             Some(f) if k >= n0 => f.pose(k - n0).0,
             _ => main.pose(k).0,
         };
-        bm.footprint_free_with_margin(&q, robot, margin)
+        bm.footprint_free_with_trig(&q, robot, margin, &mut trig)
     };
     let n = n0 + fine.as_ref().map_or(0, |f| f.len());
-    (0..n).step_by(8).all(free) && (0..n).filter(|k| k % 8 != 0).all(free)
+    (0..n).step_by(8).all(&mut free) && (0..n).filter(|k| k % 8 != 0).all(&mut free)
 }
 
 /// Time (s) to drive a curve: its length at the robot's speed and a stop at each cusp.
