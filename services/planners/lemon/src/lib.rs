@@ -43,6 +43,10 @@ use std::collections::HashMap;
 /// 60 000 every time, and a failed link took about 4 s).
 const FIRST_EXPANSIONS: usize = 20_000;
 
+/// How many times its share of the plan's lanes (by count or by length) a link in the first round
+/// may take of the links' time ([`plan`]).
+const FIRST_ROUND_SHARES: f64 = 6.0;
+
 /// How many times its share of the plan's lanes (by count or by length) a lane retried at the end
 /// of the links stage may take of the links' time ([`plan`]).
 const RETRY_SHARES: f64 = 3.0;
@@ -921,7 +925,11 @@ pub fn plan(
         let used = budget.used();
         let mut until = used + (1.0 - used) * (3.0 * share).min(1.0);
         let fair = until;
-        let mut cap = f64::INFINITY;
+        // In the first round a link has at most FIRST_ROUND_SHARES times its share of the whole
+        // plan's lanes: towards the end of the round few lanes are left and a link's fair share
+        // of what is left grows, which a failing search uses up (0.2-0.6 s each on the slow
+        // offices; twelve of them 22.2 -> 20.4 s with it, 0.0001 of coverage).
+        let mut cap = FIRST_ROUND_SHARES * (len / all_lanes_len).max(count / all_lanes);
         if retry_round {
             // A lane retried has at most RETRY_SHARES times its share of the whole plan's lanes,
             // by count or by length: with few lanes left, its share of what is left would be most
@@ -931,8 +939,8 @@ pub fn plan(
             // (The back-out from a place where links keep failing too: floor 3 stuck at one
             // place took 0.6-0.9 s a retry in its back-outs.)
             cap = RETRY_SHARES * (len / all_lanes_len).max(count / all_lanes);
-            until = until.min(used + cap);
         }
+        until = until.min(used + cap);
         let slice = Share {
             inner: budget,
             until,
@@ -1040,7 +1048,14 @@ pub fn plan(
         let stuck = stuck_at == Some(cur);
         let escape = Share {
             inner: budget,
-            until: budget.used() + ((1.0 - budget.used()) * ESCAPE_SHARE).min(cap),
+            // (Capped in the retry round only: in the first, a back-out out of a pocket may need
+            // more than a lane's worth, or every later lane is lost with it.)
+            until: budget.used()
+                + ((1.0 - budget.used()) * ESCAPE_SHARE).min(if retry_round {
+                    cap
+                } else {
+                    f64::INFINITY
+                }),
         };
         let stuck = stuck && !entry_retry;
         if found.is_none() && stuck && !closed && !escape.exhausted() {
