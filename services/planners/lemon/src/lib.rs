@@ -875,7 +875,8 @@ pub fn plan(
     let mut deferred: Vec<(f64, Lane)> = Vec::new();
     let mut queue: std::collections::VecDeque<(f64, Lane)> =
         sequence.into_iter().map(|l| (l.length(), l)).collect();
-    // The lanes' whole length, by which a retried lane's time is measured.
+    // The lanes' whole length and count, by which a link's time is bounded (FIRST_ROUND_SHARES,
+    // RETRY_SHARES).
     let all_lanes_len = queue.iter().map(|l| l.0).sum::<f64>().max(1e-9);
     let all_lanes = queue.len().max(1) as f64;
     let mut retry_round = false;
